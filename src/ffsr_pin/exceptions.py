@@ -1,0 +1,88 @@
+"""The error tree of ffsr-pin.
+
+Every error the library raises on purpose derives from :class:`FfsrPinError`,
+so ``except ffsr_pin.FfsrPinError`` catches all refusals of bad input without
+hiding genuine bugs. Subclasses carry the context a user needs to fix the
+input (the offending link, joint, frame or argument).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+
+class FfsrPinError(Exception):
+    """Root of every error raised deliberately by ffsr-pin."""
+
+
+class InvalidRobotError(FfsrPinError):
+    """The robot description (file, URDF, inertias, structure) is not usable.
+
+    Attributes:
+        source: the file (or other origin) of the description, if known.
+        item: the link or joint that is at fault, if one is.
+    """
+
+    def __init__(self, message: str, *, source: str | None = None, item: str | None = None):
+        prefix = f"{source}: " if source else ""
+        super().__init__(prefix + message)
+        self.source = source
+        self.item = item
+
+
+class UnknownFrameError(FfsrPinError, KeyError):
+    """A frame name that the model does not contain. The message lists the valid names."""
+
+    def __init__(self, name: str, valid: Sequence[str]):
+        self.name = name
+        self.valid = list(valid)
+        super().__init__(f"unknown frame {name!r}; valid frames: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:  # KeyError would quote the whole message
+        return str(self.args[0])
+
+
+class ShapeError(FfsrPinError, ValueError):
+    """An array argument has the wrong shape.
+
+    Attributes:
+        argument: the argument's name.
+        expected: the shape that was expected.
+        got: the shape that was passed.
+    """
+
+    def __init__(self, argument: str, expected: tuple[int, ...], got: tuple[int, ...]):
+        self.argument = argument
+        self.expected = expected
+        self.got = got
+        super().__init__(f"argument {argument!r} has shape {got}, expected {expected}")
+
+
+class NonFiniteError(FfsrPinError, ValueError):
+    """An array argument contains NaN or infinity."""
+
+    def __init__(self, argument: str, index: Any):
+        self.argument = argument
+        self.index = index
+        super().__init__(f"argument {argument!r} is not finite (NaN or inf at index {index})")
+
+
+class ConfigurationError(FfsrPinError, ValueError):
+    """An option, gain or parameter has an invalid value (named in the message)."""
+
+
+class SimulationDiverged(FfsrPinError):
+    """A simulation left the finite or configured-bounded state space.
+
+    Attributes:
+        time: the simulated time [s] at which divergence was detected.
+        quantity: what diverged (e.g. ``"dq"`` or ``"tau"``).
+        partial: the result recorded up to that time (a ``SimulationResult``).
+    """
+
+    def __init__(self, message: str, *, time: float, quantity: str, partial: Any = None):
+        super().__init__(message)
+        self.time = time
+        self.quantity = quantity
+        self.partial = partial

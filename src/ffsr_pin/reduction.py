@@ -1,0 +1,204 @@
+r"""Momentum reduction of free-floating dynamics: :math:`M^*`, :math:`C^*`, :math:`J^*`.
+
+This is the only module where the reduced physics is written. Every function
+takes a Pinocchio ``model`` with a free-flyer root (``nv = 6 + n``), a matching
+``data``, the full configuration ``q_full`` of shape ``(nq,)`` (base position,
+base quaternion ``[x, y, z, w]``, joints) and joint rates ``dq`` of shape
+``(n,)``. Inputs are assumed validated (see :class:`ffsr_pin.SpaceRobot` for the
+checked public face).
+
+Partition of the joint-space inertia :math:`H` of ``pin.crba``:
+
+.. math::
+
+    H = \begin{bmatrix} H_b & H_{bm} \\ H_{bm}^T & H_m \end{bmatrix},\quad
+    X = H_b^{-1} H_{bm} \in \mathbb{R}^{6\times n},\quad
+    S = \begin{bmatrix} -X \\ I_n \end{bmatrix}.
+
+The first six rows of :math:`H v` are the system's spatial momentum
+:math:`h_b` about the base origin, expressed in the base frame (Pinocchio's
+free-flyer velocity ``v[:6]`` is the base twist ``[linear; angular]`` in the
+LOCAL base frame). With :math:`h_b = 0`, :math:`v = S \dot q`,
+:math:`M^* = S^T H S = H_m - H_{bm}^T X` and
+:math:`C^* = S^T C(q, S\dot q) S`, where ``pin.computeCoriolisMatrix`` gives
+:math:`C` with :math:`\dot H = C + C^T`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dposv
+
+from .exceptions import InvalidRobotError
+
+
+def _inertia_blocks(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``crba`` and return ``(H, X)`` with ``X = H_b^{-1} H_bm`` ``(6, n)``.
+
+    ``H`` is ``(nv, nv)`` with only its upper triangle guaranteed (Pinocchio's
+    ``crba`` convention); ``dposv`` reads only the upper triangle of ``H_b``.
+    """
+    H = pin.crba(model, data, q_full)
+    _, X, info = dposv(H[:6, :6], H[:6, 6:], lower=0, overwrite_a=0, overwrite_b=0)
+    if info != 0:
+        raise InvalidRobotError(
+            "the base inertia H_b is singular or not positive definite "
+            f"(Cholesky failed at pivot {info}); the system has no well-defined momentum reduction"
+        )
+    return H, X
+
+
+def _symmetric_from_upper(A: np.ndarray) -> np.ndarray:
+    """Fill the lower triangle of a square matrix from its upper triangle (in place)."""
+    lower = np.tril_indices_from(A, -1)
+    A[lower] = A.T[lower]
+    return A
+
+
+def _h_m_minus(H: np.ndarray, X: np.ndarray) -> np.ndarray:
+    r""":math:`M^* = H_m - H_{bm}^T X`, symmetrized, ``(n, n)``."""
+    Hm = _symmetric_from_upper(H[6:, 6:].copy())
+    M = Hm - H[:6, 6:].T @ X
+    return 0.5 * (M + M.T)
+
+
+def base_twist_from_momentum(
+    X: np.ndarray, dq: np.ndarray, H_b_solve_momentum: np.ndarray | None
+) -> np.ndarray:
+    r"""Base twist :math:`v_b = H_b^{-1} h_b - X \dot q` ``(6,)`` (LOCAL base frame).
+
+    ``H_b_solve_momentum`` is :math:`H_b^{-1} h_b` (``None`` for zero momentum).
+    """
+    vb = -(X @ dq)
+    if H_b_solve_momentum is not None:
+        vb += H_b_solve_momentum
+    return vb
+
+
+def momentum_in_base_frame(model: pin.Model, data: pin.Data, q_full: np.ndarray,
+                           momentum_world: np.ndarray) -> np.ndarray:
+    r"""Express a world-frame spatial momentum in the base frame.
+
+    Args:
+        momentum_world: ``(6,)`` ``[p; L]``, linear momentum [kg m/s] and angular
+            momentum about the WORLD origin [kg m^2/s], in world axes.
+
+    Returns:
+        ``(6,)`` the same momentum about the base origin in base axes,
+        i.e. the first six rows of :math:`H v`.
+    """
+    oMb = pin.XYZQUATToSE3(q_full[:7])
+    return oMb.actInv(pin.Force(momentum_world)).vector
+
+
+def momentum_in_world_frame(q_full: np.ndarray, momentum_base: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`momentum_in_base_frame`: base-frame ``(6,)`` -> world-frame ``(6,)``."""
+    oMb = pin.XYZQUATToSE3(q_full[:7])
+    return oMb.act(pin.Force(momentum_base)).vector
+
+
+def _momentum_term(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, H: np.ndarray,
+    momentum_world: np.ndarray | None,
+) -> np.ndarray | None:
+    """:math:`H_b^{-1} h_b` for a world-frame momentum, or ``None`` when it is zero/absent."""
+    if momentum_world is None or not np.any(momentum_world):
+        return None
+    h_b = momentum_in_base_frame(model, data, q_full, momentum_world)
+    _, y, _ = dposv(H[:6, :6], h_b, lower=0)
+    return np.asarray(y)
+
+
+def full_velocity(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, dq: np.ndarray,
+    momentum_world: np.ndarray | None = None,
+) -> np.ndarray:
+    r"""Full velocity :math:`v = [v_b; \dot q]` ``(6 + n,)`` for joint rates and a momentum."""
+    H, X = _inertia_blocks(model, data, q_full)
+    vb = base_twist_from_momentum(X, dq, _momentum_term(model, data, q_full, H, momentum_world))
+    return np.concatenate([vb, dq])
+
+
+def generalized_inertia(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> np.ndarray:
+    r"""Generalized inertia matrix :math:`M^*(q) = H_m - H_{bm}^T H_b^{-1} H_{bm}` ``(n, n)`` [SI]."""
+    H, X = _inertia_blocks(model, data, q_full)
+    return _h_m_minus(H, X)
+
+
+def _reduce_coriolis(C: np.ndarray, X: np.ndarray) -> np.ndarray:
+    r""":math:`S^T C S` for :math:`S = [-X; I]`, ``(n, n)``."""
+    CS = C[:, 6:] - C[:, :6] @ X
+    return CS[6:] - X.T @ CS[:6]
+
+
+def generalized_inertia_and_coriolis(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, dq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    r""":math:`(M^*(q), C^*(q, \dot q))`, both ``(n, n)``, from one ``crba`` and one Coriolis call.
+
+    Zero momentum: the Coriolis matrix is taken at :math:`v = S \dot q`.
+    """
+    H, X = _inertia_blocks(model, data, q_full)
+    M = _h_m_minus(H, X)
+    v = np.concatenate([-(X @ dq), dq])
+    C = pin.computeCoriolisMatrix(model, data, q_full, v)
+    return M, _reduce_coriolis(C, X)
+
+
+def reduced_coriolis(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, dq: np.ndarray
+) -> np.ndarray:
+    r"""Reduced Coriolis matrix :math:`C^*(q, \dot q) = S^T C(q, S\dot q) S` ``(n, n)``, zero momentum.
+
+    With this choice :math:`\dot M^* - 2 C^*` is skew-symmetric (property P2).
+    """
+    return generalized_inertia_and_coriolis(model, data, q_full, dq)[1]
+
+
+def reduced_bias(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, dq: np.ndarray,
+    momentum_world: np.ndarray | None = None,
+) -> np.ndarray:
+    r"""Reduced bias :math:`c^* = c_m - H_{bm}^T H_b^{-1} c_b` ``(n,)`` [N m].
+
+    :math:`c = \mathrm{rnea}(q, v, 0)` at the TRUE full velocity :math:`v` for the
+    given world-frame momentum (zero by default). For zero momentum it equals
+    :math:`C^* \dot q`; for nonzero momentum the matrix form does not hold but
+    this vector form does: :math:`M^* \ddot q + c^* + d = \tau`.
+    """
+    H, X = _inertia_blocks(model, data, q_full)
+    vb = base_twist_from_momentum(X, dq, _momentum_term(model, data, q_full, H, momentum_world))
+    v = np.concatenate([vb, dq])
+    c = pin.rnea(model, data, q_full, v, np.zeros(model.nv))
+    return c[6:] - X.T @ c[:6]
+
+
+def forward_dynamics(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, dq: np.ndarray,
+    tau: np.ndarray, momentum_world: np.ndarray | None = None,
+) -> np.ndarray:
+    r"""Joint accelerations :math:`\ddot q` ``(n,)`` [rad/s^2 or m/s^2] of the free-floating system.
+
+    Pinocchio's ABA on the full system with velocity :math:`v = [v_b; \dot q]`
+    for the given momentum and generalized force :math:`[0_6; \tau]`.
+    """
+    v = full_velocity(model, data, q_full, dq, momentum_world)
+    u = np.concatenate([np.zeros(6), tau])
+    return pin.aba(model, data, q_full, v, u)[6:]
+
+
+def generalized_jacobian(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, frame_id: int,
+    reference_frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED,
+) -> np.ndarray:
+    r"""Generalized Jacobian :math:`J^* = J_m - J_b H_b^{-1} H_{bm}` ``(6, n)`` of a frame.
+
+    Maps joint rates to the frame's twist ``[linear; angular]`` along
+    zero-momentum motion, expressed in ``reference_frame``.
+    """
+    _, X = _inertia_blocks(model, data, q_full)
+    J = pin.computeFrameJacobian(model, data, q_full, frame_id, reference_frame)
+    return J[:, 6:] - J[:, :6] @ X

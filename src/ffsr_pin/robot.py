@@ -1,0 +1,383 @@
+"""The free-floating space robot: a Pinocchio model with a free-flyer root and zero gravity.
+
+:class:`SpaceRobot` wraps (never hides) a Pinocchio ``model``/``data`` pair whose
+root joint is ``pin.JointModelFreeFlyer()``: the URDF root link is the
+spacecraft base. It is the checked public face of :mod:`ffsr_pin.reduction`:
+every method validates shapes and finiteness, builds the full configuration
+from the manipulator configuration and an optional base pose, and calls the
+reduction.
+
+Conventions:
+
+* ``q`` is the manipulator configuration ``(nq_m,)`` in Pinocchio's joint
+  conventions (a continuous joint has two entries, ``cos`` and ``sin``);
+  ``dq`` the joint velocities ``(n,)``.
+* ``base_pose`` is ``(7,)`` ``[x, y, z, qx, qy, qz, qw]`` of the base in the
+  world (default: origin, identity).
+* ``momentum`` is the system's spatial momentum ``[p; L]`` ``(6,)`` about the
+  WORLD origin in world axes [kg m/s, kg m^2/s], the conserved quantity.
+  ``None`` means zero.
+* The base twist is Pinocchio's free-flyer velocity: ``[linear; angular]``
+  ``(6,)`` of the base frame origin, expressed in the LOCAL base frame.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from . import reduction
+from .exceptions import InvalidRobotError, UnknownFrameError
+from .validation import as_vector, check_inertia, check_model_inertias, check_urdf_file
+
+_URDF_DIR = Path(__file__).resolve().parent / "urdf"
+#: The paper's two-link robot (Section 5), true parameters.
+TWO_LINK_URDF: str = str(_URDF_DIR / "two_link.urdf")
+#: The paper's two-link robot with the paper's estimated (nominal) parameters.
+TWO_LINK_NOMINAL_URDF: str = str(_URDF_DIR / "two_link_nominal.urdf")
+
+#: Condition number of H_b above which the momentum reduction is refused.
+MAX_BASE_CONDITION = 1e12
+
+#: Substrings of joint names locked by default when mounting an example-robot-data arm.
+GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
+
+
+class SpaceRobot:
+    """A free-floating space robot: base (free flyer) plus an n-DOF manipulator tree.
+
+    Args:
+        model: Pinocchio model whose joint 1 is a free flyer (the base).
+            Gravity is set to zero.
+        visual_model: optional ``pin.GeometryModel`` of visuals (for meshcat).
+        name: a human-readable name.
+        source: the file the model came from (used in messages and by viewers).
+        package_dirs: directories used to resolve ``package://`` mesh paths.
+        validate: check every moving body's inertia (default ``True``).
+
+    Attributes:
+        model: the Pinocchio model (public; do not mutate after construction).
+        data: a Pinocchio data used by the methods (not thread-safe: use one
+            ``SpaceRobot`` per thread or process).
+        n: manipulator velocity dimension.
+        nq_joints: manipulator configuration dimension.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        visual_model: pin.GeometryModel | None = None,
+        name: str | None = None,
+        source: str | None = None,
+        package_dirs: Sequence[str] = (),
+        validate: bool = True,
+    ) -> None:
+        if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise InvalidRobotError(
+                "joint 1 must be a free flyer (the spacecraft base); "
+                "load the URDF with SpaceRobot.from_urdf", source=source,
+            )
+        if model.nv <= 6:
+            raise InvalidRobotError("the robot has no manipulator joint (nv == 6)", source=source)
+        model.gravity = pin.Motion.Zero()  # in orbit
+        if validate:
+            check_model_inertias(model, source=source)
+        self.model = model
+        self.data = model.createData()
+        self.n = model.nv - 6
+        self.nq_joints = model.nq - 7
+        self.name = name or model.name
+        self.source = source
+        self.package_dirs = list(package_dirs)
+        self._visual_model = visual_model
+        self._check_base_inertia()
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        package_dirs: Sequence[str] | None = None,
+        validate: bool = True,
+    ) -> SpaceRobot:
+        """Load a URDF whose root link is the spacecraft base.
+
+        Args:
+            path: the URDF file.
+            package_dirs: where to resolve ``package://`` meshes (default: the
+                file's directory and its parent).
+            validate: check the file and every moving body's inertia.
+
+        Raises:
+            InvalidRobotError: the file is missing, empty, malformed, not a
+                URDF, or describes an unphysical or unreducible robot.
+        """
+        source = os.fspath(path)
+        if validate:
+            check_urdf_file(source)
+        elif not os.path.isfile(source):
+            raise InvalidRobotError("no such file", source=source)
+        try:
+            model = pin.buildModelFromUrdf(source, pin.JointModelFreeFlyer())
+        except (ValueError, RuntimeError) as error:
+            raise InvalidRobotError(f"Pinocchio could not build the model: {error}", source=source) from None
+        here = Path(source).resolve().parent
+        dirs = list(package_dirs) if package_dirs is not None else [str(here), str(here.parent)]
+        return cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate)
+
+    @classmethod
+    def from_example_robot(
+        cls,
+        name: str,
+        *,
+        base_mass: float = 500.0,
+        base_inertia: Iterable[float] | np.ndarray = (100.0, 100.0, 100.0),
+        base_size: float = 1.0,
+        mount: pin.SE3 | None = None,
+        lock_joints: Sequence[str] | None = None,
+    ) -> SpaceRobot:
+        """Mount an arm from ``example-robot-data`` on a rigid spacecraft base.
+
+        The arm's fixed base is attached with Pinocchio's ``appendModel`` to a
+        base body carried by a free flyer; joints in ``lock_joints`` are
+        removed with ``buildReducedModel`` at their neutral value.
+
+        Args:
+            name: an ``example_robot_data.load`` name, e.g. ``"panda"``, ``"ur5"``.
+            base_mass: base mass [kg].
+            base_inertia: base rotational inertia about its centre of mass
+                [kg m^2], ``(3,)`` principal moments or ``(3, 3)``.
+            base_size: edge of the cube drawn for the base [m] (visual only).
+            mount: pose of the arm's root in the base frame (default: on the
+                top face, ``z = base_size / 2``).
+            lock_joints: joint names to lock; default: every joint whose name
+                contains one of :data:`GRIPPER_JOINT_KEYWORDS`.
+
+        Raises:
+            InvalidRobotError: unknown robot, invalid base inertia, unknown joint.
+        """
+        import coal
+        import example_robot_data
+
+        inertia = np.asarray(base_inertia, dtype=float)
+        inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
+        check_inertia(float(base_mass), inertia, what="base")
+        try:
+            arm = example_robot_data.load(name)
+        except (ValueError, KeyError, ImportError) as error:
+            raise InvalidRobotError(
+                f"example-robot-data has no robot {name!r} ({error}); "
+                f"some names: {', '.join(sorted(example_robot_data.robots_loader.ROBOTS)[:40])}"
+            ) from None
+        if arm.model.joints[1].shortname() == "JointModelFreeFlyer":
+            raise InvalidRobotError(f"{name!r} is a floating-base robot, not an arm to mount")
+
+        base = pin.Model()
+        base.name = f"{name}_on_base"
+        joint = base.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+        base.appendBodyToJoint(joint, pin.Inertia(float(base_mass), np.zeros(3), inertia), pin.SE3.Identity())
+        base_frame = base.addBodyFrame("spacecraft_base", joint, pin.SE3.Identity(), 0)
+        base_visuals = pin.GeometryModel()
+        box = pin.GeometryObject("base_box", base_frame, joint, pin.SE3.Identity(),
+                                 coal.Box(base_size, base_size, base_size))
+        box.meshColor = np.array([0.75, 0.75, 0.8, 1.0])
+        base_visuals.addGeometryObject(box)
+        mount = mount if mount is not None else pin.SE3(np.eye(3), np.array([0.0, 0.0, base_size / 2]))
+        try:
+            model, visuals = pin.appendModel(base, arm.model, base_visuals, arm.visual_model, base_frame, mount)
+        except ValueError as error:
+            raise InvalidRobotError(f"cannot mount {name!r} on a base: {error}") from None
+
+        arm_joints = [model.names[j] for j in range(2, model.njoints)]
+        if lock_joints is None:
+            lock_joints = [j for j in arm_joints if any(k in j.lower() for k in GRIPPER_JOINT_KEYWORDS)]
+        unknown = [j for j in lock_joints if j not in arm_joints]
+        if unknown:
+            raise InvalidRobotError(f"cannot lock unknown joint(s) {unknown}; joints: {', '.join(arm_joints)}")
+        if lock_joints:
+            ids = [model.getJointId(j) for j in lock_joints]
+            model, visuals = pin.buildReducedModel(model, visuals, ids, pin.neutral(model))
+        model.name = base.name
+        return cls(model, visual_model=visuals, name=base.name, source=f"example-robot-data:{name}")
+
+    # ------------------------------------------------------------------ helpers
+    def _check_base_inertia(self) -> None:
+        H = pin.crba(self.model, self.data, pin.neutral(self.model))
+        H_b = reduction._symmetric_from_upper(H[:6, :6].copy())
+        eig = np.linalg.eigvalsh(H_b)
+        if eig[0] <= 0.0 or eig[-1] > MAX_BASE_CONDITION * eig[0]:
+            raise InvalidRobotError(
+                f"the base inertia H_b is singular (eigenvalues {eig.tolist()}): "
+                "the whole system's mass or rotational inertia is degenerate",
+                source=self.source,
+            )
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (built from the URDF on first access)."""
+        if self._visual_model is None:
+            if self.source is None or not os.path.isfile(self.source):
+                self._visual_model = pin.GeometryModel()
+            else:
+                self._visual_model = pin.buildGeomFromUrdf(
+                    self.model, self.source, pin.GeometryType.VISUAL, package_dirs=self.package_dirs
+                )
+        return self._visual_model
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the manipulator joints (the free flyer excluded), in model order."""
+        return [self.model.names[j] for j in range(2, self.model.njoints)]
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of every frame of the model."""
+        return [frame.name for frame in self.model.frames]
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass of base and manipulator [kg]."""
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def frame_id(self, frame: str | int) -> int:
+        """Index of a frame given by name (or an index, checked).
+
+        Raises:
+            UnknownFrameError: listing the valid names.
+        """
+        if isinstance(frame, (int, np.integer)):
+            if 0 <= frame < self.model.nframes:
+                return int(frame)
+            raise UnknownFrameError(str(frame), self.frame_names)
+        if not self.model.existFrame(frame):
+            raise UnknownFrameError(frame, self.frame_names)
+        return int(self.model.getFrameId(frame))
+
+    def neutral(self) -> np.ndarray:
+        """The manipulator's neutral configuration ``(nq_m,)``."""
+        return pin.neutral(self.model)[7:].copy()
+
+    def random_state(self, rng: np.random.Generator, *, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """A random manipulator state ``(q (nq_m,), dq (n,))`` for tests and checks.
+
+        ``q`` is the neutral configuration moved along a random tangent vector of
+        standard deviation ``scale`` (works for every joint type); ``dq`` is
+        normal with standard deviation ``scale``.
+        """
+        tangent = np.concatenate([np.zeros(6), scale * rng.standard_normal(self.n)])
+        q_full = pin.integrate(self.model, pin.neutral(self.model), tangent)
+        return q_full[7:].copy(), scale * rng.standard_normal(self.n)
+
+    def full_configuration(self, q: Any, base_pose: Any = None) -> np.ndarray:
+        """Full configuration ``(nq,)`` from ``q`` ``(nq_m,)`` and ``base_pose`` ``(7,)``."""
+        q = as_vector(q, self.nq_joints, "q")
+        if base_pose is None:
+            pose = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+        else:
+            pose = as_vector(base_pose, 7, "base_pose")
+            norm = np.linalg.norm(pose[3:])
+            if not 0.5 < norm < 2.0:
+                raise InvalidRobotError(f"base_pose quaternion has norm {norm}, expected 1")
+            pose = pose.copy()
+            pose[3:] /= norm
+        return np.concatenate([pose, q])
+
+    def _momentum(self, momentum: Any) -> np.ndarray | None:
+        return None if momentum is None else as_vector(momentum, 6, "momentum")
+
+    # ------------------------------------------------------------------ dynamics
+    def generalized_inertia(self, q: Any, *, base_pose: Any = None) -> np.ndarray:
+        r"""Generalized inertia matrix :math:`M^*(q)` ``(n, n)``, symmetric positive definite.
+
+        :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
+        """
+        return reduction.generalized_inertia(self.model, self.data, self.full_configuration(q, base_pose))
+
+    def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
+        r"""Reduced Coriolis matrix :math:`C^*(q, \dot q)` ``(n, n)`` at ZERO momentum.
+
+        :math:`C^* = S^T C(q, S\dot q) S`, so that :math:`\dot M^* - 2C^*` is
+        skew-symmetric (P2). For nonzero momentum use :meth:`reduced_bias`.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        return reduction.reduced_coriolis(self.model, self.data, q_full, dq)
+
+    def generalized_inertia_and_coriolis(
+        self, q: Any, dq: Any, *, base_pose: Any = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
+
+    def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
+        r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.
+
+        ``M* ddq + c* + d = tau``; at zero momentum ``c* = C* dq``.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        return reduction.reduced_bias(self.model, self.data, q_full, dq, self._momentum(momentum))
+
+    def reduced_forward_dynamics(
+        self, q: Any, dq: Any, tau: Any, *, momentum: Any = None, base_pose: Any = None
+    ) -> np.ndarray:
+        r"""Joint accelerations :math:`\ddot q` ``(n,)`` of the free-floating system.
+
+        Args:
+            q: ``(nq_m,)``; dq: ``(n,)``; tau: joint torques ``(n,)`` [N m].
+            momentum: world-frame momentum ``(6,)`` (default zero).
+            base_pose: ``(7,)``; matters only for a nonzero momentum.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        tau = as_vector(tau, self.n, "tau")
+        return reduction.forward_dynamics(self.model, self.data, q_full, dq, tau, self._momentum(momentum))
+
+    def base_twist(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
+        """Base twist ``[linear; angular]`` ``(6,)`` in the LOCAL base frame [m/s, rad/s].
+
+        Zero momentum: ``-H_b^{-1} H_bm dq``; otherwise ``H_b^{-1}(h_b - H_bm dq)``.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        return reduction.full_velocity(self.model, self.data, q_full, dq, self._momentum(momentum))[:6]
+
+    def generalized_jacobian(
+        self, q: Any, frame: str | int, *, base_pose: Any = None,
+        reference_frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED,
+    ) -> np.ndarray:
+        r"""Generalized Jacobian :math:`J^*(q)` ``(6, n)`` of ``frame`` (zero momentum).
+
+        ``J* dq`` is the frame twist ``[linear; angular]`` in ``reference_frame``
+        (default ``LOCAL_WORLD_ALIGNED``: frame origin, world axes).
+
+        Raises:
+            UnknownFrameError: listing the valid frame names.
+        """
+        frame_id = self.frame_id(frame)
+        q_full = self.full_configuration(q, base_pose)
+        return reduction.generalized_jacobian(self.model, self.data, q_full, frame_id, reference_frame)
+
+    def momentum(self, q_full: Any, v: Any) -> np.ndarray:
+        """World-frame spatial momentum ``[p; L]`` ``(6,)`` about the world origin of a full state."""
+        q_full = as_vector(q_full, self.model.nq, "q_full")
+        v = as_vector(v, self.model.nv, "v")
+        h_b = reduction._symmetric_from_upper(pin.crba(self.model, self.data, q_full))[:6] @ v
+        return reduction.momentum_in_world_frame(q_full, h_b)
+
+    def center_of_mass(self, q_full: Any) -> np.ndarray:
+        """System centre of mass ``(3,)`` [m] in the world of a full configuration."""
+        q_full = as_vector(q_full, self.model.nq, "q_full")
+        return np.array(pin.centerOfMass(self.model, self.data, q_full))
+
+    def __repr__(self) -> str:
+        return f"SpaceRobot({self.name!r}, n={self.n}, mass={self.total_mass:.4g} kg)"
