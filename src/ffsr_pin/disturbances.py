@@ -1,0 +1,112 @@
+r"""Joint-space disturbances :math:`d(t, q, \dot q)` ``(n,)`` [N m].
+
+They enter the plant as :math:`M^* \ddot q + C^* \dot q + d = \tau`, i.e. the
+simulator applies :math:`\tau - d` at the joints. Every disturbance is a
+deterministic function of ``(t, q, dq)`` (random ones are seeded and
+piecewise constant in time) so that all integrator stages see one signal.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from .exceptions import ConfigurationError
+
+
+class Disturbance(ABC):
+    """A joint disturbance; instances can be added: ``d1 + d2``."""
+
+    @abstractmethod
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Disturbance torque ``(n,)`` [N m] at time ``t`` [s] and joint state ``q, dq``."""
+
+    def __add__(self, other: Disturbance) -> Disturbance:
+        return SumOfDisturbances([self, other])
+
+
+class SumOfDisturbances(Disturbance):
+    """The sum of several disturbances."""
+
+    def __init__(self, parts: list[Disturbance]) -> None:
+        self.parts = parts
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        total = self.parts[0](t, q, dq)
+        for part in self.parts[1:]:
+            total = total + part(t, q, dq)
+        return total
+
+
+class PaperDisturbance(Disturbance):
+    r"""The paper's ``d = [q1 dq1 0.1 sin t, q2 dq2 0.1 sin t]``.
+
+    The OCR'd text juxtaposes the factors; readings (option ``reading``):
+
+    * ``"product"`` (default): :math:`d_i = a\, q_i \dot q_i \sin t` -- the
+      juxtaposition read as multiplication, as written in the paper's
+      notation elsewhere; bounded along bounded motion, consistent with A2.
+    * ``"sum"``: :math:`d_i = q_i + \dot q_i + a \sin t` (a much larger
+      disturbance, offered to test robustness).
+
+    Args:
+        amplitude: the factor ``a`` (paper: 0.1).
+    """
+
+    def __init__(self, amplitude: float = 0.1, reading: str = "product") -> None:
+        if reading not in ("product", "sum"):
+            raise ConfigurationError(f"disturbance reading must be 'product' or 'sum', got {reading!r}")
+        self.amplitude = float(amplitude)
+        self.reading = reading
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        if self.reading == "product":
+            return self.amplitude * np.sin(t) * q * dq
+        return q + dq + self.amplitude * np.sin(t)
+
+
+class Friction(Disturbance):
+    r"""Smooth viscous plus Coulomb friction :math:`d = b \dot q + f_c \tanh(\dot q / v_s)`.
+
+    Args:
+        viscous: ``b`` [N m s/rad], scalar or ``(n,)``.
+        coulomb: ``f_c`` [N m], scalar or ``(n,)``.
+        smoothing_velocity: ``v_s`` [rad/s] > 0, the width of the smoothed sign.
+    """
+
+    def __init__(self, viscous: float | np.ndarray = 0.0, coulomb: float | np.ndarray = 0.0,
+                 smoothing_velocity: float = 1e-2) -> None:
+        if smoothing_velocity <= 0:
+            raise ConfigurationError("friction smoothing_velocity must be positive")
+        self.viscous = np.asarray(viscous, dtype=float)
+        self.coulomb = np.asarray(coulomb, dtype=float)
+        self.smoothing_velocity = float(smoothing_velocity)
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return self.viscous * dq + self.coulomb * np.tanh(dq / self.smoothing_velocity)
+
+
+class BoundedRandom(Disturbance):
+    r"""Seeded random torques, uniform in :math:`[-a, a]` per joint, held over periods of ``hold`` [s].
+
+    The value on period ``k`` depends only on ``(seed, k)``: reproducible and
+    identical for every integrator stage inside the period.
+    """
+
+    def __init__(self, amplitude: float | np.ndarray, n: int, *, seed: int = 0, hold: float = 0.05) -> None:
+        if hold <= 0:
+            raise ConfigurationError("random disturbance hold must be positive")
+        self.amplitude = np.asarray(amplitude, dtype=float)
+        self.n, self.seed, self.hold = int(n), int(seed), float(hold)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        k = int(np.floor(t / self.hold))
+        value = self._cache.get(k)
+        if value is None:
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            value = self.amplitude * np.random.default_rng([self.seed, k]).uniform(-1.0, 1.0, self.n)
+            self._cache[k] = value
+        return value

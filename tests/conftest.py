@@ -1,0 +1,44 @@
+"""Shared fixtures: the robots every physics test is parametrized over (built once per session)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import ffsr_pin
+from ffsr_pin import SpaceRobot
+from urdf_factory import dual_arm_urdf, random_chain_urdf
+
+ROBOT_NAMES = ["two_link", "panda_on_base", "dual_arm", "random_chain12"]
+
+
+@pytest.fixture(scope="session")
+def robot_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("urdf")
+    files = {"dual_arm": dual_arm_urdf(), "random_chain12": random_chain_urdf(12, seed=0)}
+    paths = {}
+    for name, text in files.items():
+        paths[name] = folder / f"{name}.urdf"
+        paths[name].write_text(text)
+    return paths
+
+
+_CACHE: dict[str, SpaceRobot] = {}
+
+
+def build_robot(name: str, robot_files: dict[str, Path]) -> SpaceRobot:
+    if name not in _CACHE:
+        if name == "two_link":
+            _CACHE[name] = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+        elif name == "panda_on_base":
+            _CACHE[name] = SpaceRobot.from_example_robot("panda", base_mass=400.0,
+                                                          base_inertia=(60.0, 70.0, 80.0))
+        else:
+            _CACHE[name] = SpaceRobot.from_urdf(robot_files[name])
+    return _CACHE[name]
+
+
+@pytest.fixture(params=ROBOT_NAMES)
+def robot(request: pytest.FixtureRequest, robot_files: dict[str, Path]) -> SpaceRobot:
+    return build_robot(request.param, robot_files)
