@@ -96,7 +96,20 @@ class SpaceRobot:
         self.source = source
         self.package_dirs = list(package_dirs)
         self._visual_model = visual_model
+        self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
         self._check_base_inertia()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickle the model only: data is recreated, visuals (meshes: up to hundreds of MB) rebuilt on demand.
+        state = dict(self.__dict__)
+        del state["data"]
+        if self.source is not None and (os.path.isfile(self.source) or self._example_robot_args):
+            state["_visual_model"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.data = self.model.createData()
 
     # ------------------------------------------------------------------ builders
     @classmethod
@@ -205,7 +218,10 @@ class SpaceRobot:
             ids = [model.getJointId(j) for j in lock_joints]
             model, visuals = pin.buildReducedModel(model, visuals, ids, pin.neutral(model))
         model.name = base.name
-        return cls(model, visual_model=visuals, name=base.name, source=f"example-robot-data:{name}")
+        robot = cls(model, visual_model=visuals, name=base.name, source=f"example-robot-data:{name}")
+        robot._example_robot_args = {"name": name, "base_mass": base_mass, "base_inertia": inertia.tolist(),
+                                     "base_size": base_size, "mount": mount, "lock_joints": list(lock_joints)}
+        return robot
 
     # ------------------------------------------------------------------ helpers
     def _check_base_inertia(self) -> None:
@@ -223,7 +239,9 @@ class SpaceRobot:
     def visual_model(self) -> pin.GeometryModel:
         """Visual geometry (built from the URDF on first access)."""
         if self._visual_model is None:
-            if self.source is None or not os.path.isfile(self.source):
+            if self._example_robot_args is not None:
+                self._visual_model = SpaceRobot.from_example_robot(**self._example_robot_args).visual_model
+            elif self.source is None or not os.path.isfile(self.source):
                 self._visual_model = pin.GeometryModel()
             else:
                 self._visual_model = pin.buildGeomFromUrdf(
