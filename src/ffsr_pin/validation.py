@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import InvalidRobotError, NonFiniteError, ShapeError
+from .exceptions import ConfigurationError, InvalidRobotError, NonFiniteError, ShapeError
 
 #: Relative tolerance on the triangle inequality of principal moments.
 TRIANGLE_RTOL = 1e-9
@@ -190,8 +189,6 @@ def as_matrix_gain(value: object, size: int, argument: str) -> np.ndarray:
     Raises:
         ShapeError, NonFiniteError, ConfigurationError: naming ``argument``.
     """
-    from .exceptions import ConfigurationError
-
     array = np.asarray(value, dtype=float)
     if array.ndim == 0:
         array = np.full(size, float(array))
@@ -206,13 +203,3 @@ def as_matrix_gain(value: object, size: int, argument: str) -> np.ndarray:
     if np.linalg.eigvalsh(array)[0] <= 0.0:
         raise ConfigurationError(f"gain {argument!r} must be positive definite")
     return array
-
-
-def names_or_all(requested: Sequence[str] | None, valid: Sequence[str]) -> list[str]:
-    """``requested`` if every name is in ``valid``, else raise; ``valid`` when ``None``."""
-    if requested is None:
-        return list(valid)
-    unknown = [n for n in requested if n not in valid]
-    if unknown:
-        raise InvalidRobotError(f"unknown joint(s) {unknown}; valid joints: {', '.join(valid)}")
-    return list(requested)
