@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import reduction
-from .exceptions import InvalidRobotError, UnknownFrameError
+from .exceptions import ConfigurationError, InvalidRobotError, UnknownFrameError
 from .validation import as_vector, check_inertia, check_model_inertias, check_urdf_file
 
 _URDF_DIR = Path(__file__).resolve().parent / "urdf"
@@ -302,7 +302,7 @@ class SpaceRobot:
             pose = as_vector(base_pose, 7, "base_pose")
             norm = np.linalg.norm(pose[3:])
             if not 0.5 < norm < 2.0:
-                raise InvalidRobotError(f"base_pose quaternion has norm {norm}, expected 1")
+                raise ConfigurationError(f"argument 'base_pose' has a quaternion of norm {norm:.3g}, expected 1")
             pose = pose.copy()
             pose[3:] /= norm
         return np.concatenate([pose, q])
