@@ -54,7 +54,9 @@ class Controller(ABC):
         return {name: np.asarray(getattr(self, name), dtype=float) for name in self.log_names}
 
 
-def tracking_errors(q: np.ndarray, dq: np.ndarray, ref: Reference, Lambda: np.ndarray):
+def tracking_errors(
+    q: np.ndarray, dq: np.ndarray, ref: Reference, Lambda: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     r"""The paper's error signals, all ``(n,)``.
 
     :math:`e = q_d - q`, :math:`\dot e = \dot q_d - \dot q`, :math:`s = \dot e + \Lambda e`,
