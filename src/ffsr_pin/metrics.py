@@ -87,3 +87,73 @@ def summary(result: SimulationResult) -> dict[str, Any]:
     out["model_error"] = None if nn is None else nn.tolist()
     out["final_lambda_hat"] = float(result["lambda_hat"][-1]) if "lambda_hat" in result else None
     return out
+
+
+def desired_torque(robot: Any, trajectory: Any, times: np.ndarray) -> np.ndarray:
+    r"""Inverse-dynamics torque along the desired path, :math:`M^*(q_d)\ddot q_d + C^*(q_d, \dot q_d)\dot q_d`
+    ``(N, n)`` [N m] at ``times`` ``(N,)`` [s], at zero momentum (the torque an exact model needs)."""
+    rows = []
+    for t in np.asarray(times, dtype=float):
+        ref = trajectory.sample(float(t))
+        M, C = robot.generalized_inertia_and_coriolis(ref.q, ref.dq)
+        rows.append(M @ ref.ddq + C @ ref.dq)
+    return np.asarray(rows)
+
+
+def lambda_change(result: SimulationResult, window: tuple[float, float] = (5.0, 10.0)) -> float | None:
+    r"""Relative change of :math:`\hat\lambda` over ``window``: :math:`|\hat\lambda(t_1) - \hat\lambda(t_0)|
+    / \max(|\hat\lambda(t_0)|, \epsilon)`; ``None`` if ``lambda_hat`` was not logged."""
+    if "lambda_hat" not in result:
+        return None
+    lam = result["lambda_hat"][result.window(*window)]
+    return float(abs(lam[-1] - lam[0]) / max(abs(lam[0]), 1e-12))
+
+
+#: The six targets of the controller issue for the paper scenario (see :func:`targets`).
+TARGETS = {
+    "max_error": 5e-3,  # [rad] max |e_i| over [3, 10] s
+    "model_error": 0.2,  # relative RMS of f_hat vs f over [2, 10] s
+    "peak_after_1s": 1.25,  # x peak inverse-dynamics torque, t >= 1 s
+    "peak_overall": 2.0,  # x peak inverse-dynamics torque, whole run
+    "variation": 2.0,  # x total variation of the inverse-dynamics torque over [3, 10] s
+    "lambda_change": 0.05,  # relative change of lambda_hat over [5, 10] s
+    "pd_ratio": 10.0,  # PD RMS error / this RMS error over [3, 10] s, at least
+}
+
+
+def targets(result: SimulationResult, desired: np.ndarray, pd: SimulationResult | None = None) -> dict[str, Any]:
+    """The six targets of the controller issue, computed from saved arrays.
+
+    Args:
+        result: a run with ``f`` and ``f_hat`` recorded and ``lambda_hat`` logged.
+        desired: :func:`desired_torque` at ``result["t"]`` ``(N, n)`` [N m].
+        pd: the PD run on the same scenario (same Kp, Kd), for target 6.
+
+    Returns:
+        ``{"values": {...}, "limits": {...}, "pass": {...}, "all": bool}``; per-joint values are
+        lists; ratios are value / reference (so each limit applies directly).
+    """
+    t = result["t"]
+    track = result.window(*TRACKING_WINDOW)
+    ref_peak = np.abs(desired).max(axis=0)
+    ref_tv = total_variation(desired, (t >= TRACKING_WINDOW[0] - 1e-12) & (t <= TRACKING_WINDOW[1] + 1e-12))
+    nn = model_error(result)
+    values: dict[str, Any] = {
+        "max_error": max_error(result).tolist(),
+        "model_error": None if nn is None else nn.tolist(),
+        "peak_after_1s": (torque_peak(result, 1.0) / ref_peak).tolist(),
+        "peak_overall": (torque_peak(result) / ref_peak).tolist(),
+        "variation": (total_variation(result["tau"], track) / ref_tv).tolist(),
+        "lambda_change": lambda_change(result),
+        "pd_ratio": None if pd is None else (rms_error(pd) / rms_error(result)).tolist(),
+    }
+    ok: dict[str, bool] = {}
+    for key, limit in TARGETS.items():
+        value = values[key]
+        if value is None:
+            ok[key] = False
+        elif key == "pd_ratio":
+            ok[key] = bool(np.min(value) >= limit)
+        else:
+            ok[key] = bool(np.max(value) <= limit)
+    return {"values": values, "limits": dict(TARGETS), "pass": ok, "all": all(ok.values())}

@@ -1,41 +1,36 @@
 """Named, validated set-ups: robot, nominal model, trajectory, disturbance, timing, gains.
 
 :func:`paper_two_link` is the paper's Section 5. ``scenario.controller(name)``
-builds a fresh controller from the registry :data:`CONTROLLERS`, which maps a
-name to a factory ``factory(scenario, **overrides) -> Controller``; control-law
-modules register their presets there with :func:`register_controller`.
+builds a fresh controller from the preset registry
+(:mod:`ffsr_pin.controllers.registry`, re-exported here as :data:`CONTROLLERS`
+and :func:`register_controller`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .controllers.base import Controller
-from .controllers.baselines import ComputedTorqueController, PDController
+from .controllers.registry import CONTROLLERS, available_controllers, build_controller, register_controller
 from .disturbances import Disturbance, PaperDisturbance
 from .exceptions import ConfigurationError
 from .results import SimulationResult
 from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
-from .trajectories import Trajectory, paper_trajectory
+from .trajectories import SumOfSines, Trajectory, paper_trajectory
 
-ControllerFactory = Callable[..., Controller]
-#: name -> factory(scenario, **overrides)
-CONTROLLERS: dict[str, ControllerFactory] = {}
-
-
-def register_controller(name: str) -> Callable[[ControllerFactory], ControllerFactory]:
-    """Decorator registering a controller factory under ``name``."""
-
-    def decorate(factory: ControllerFactory) -> ControllerFactory:
-        CONTROLLERS[name] = factory
-        return factory
-
-    return decorate
-
+__all__ = [
+    "CONTROLLERS",
+    "PAPER_GAINS",
+    "Scenario",
+    "arm_on_base",
+    "available_controllers",
+    "paper_two_link",
+    "perturbed_copy",
+    "register_controller",
+]
 
 #: The paper's controller parameters (Section 5).
 PAPER_GAINS: dict[str, float] = {
@@ -71,15 +66,12 @@ class Scenario:
     dt: float
     q0: np.ndarray
     dq0: np.ndarray
-    gains: dict[str, float] = field(default_factory=lambda: dict(PAPER_GAINS))
+    gains: dict[str, Any] = field(default_factory=lambda: dict(PAPER_GAINS))
     name: str = "scenario"
 
     def controller(self, name: str, **overrides: Any) -> Controller:
         """A fresh controller built by the factory registered as ``name``."""
-        _load_control_laws()
-        if name not in CONTROLLERS:
-            raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))}")
-        return CONTROLLERS[name](self, **overrides)
+        return build_controller(name, self, **overrides)
 
     def run(self, controller: Controller | str, **options: Any) -> SimulationResult:
         """Simulate this scenario with ``controller`` (an object or a registered name)."""
@@ -89,30 +81,6 @@ class Scenario:
             controller = self.controller(controller)
         return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
                         disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
-
-
-def _load_control_laws() -> None:
-    """Import the modules that register presets (kept lazy to keep import light)."""
-    import importlib
-
-    for module in ("ffsr_pin.controllers.adaptive_nn",):
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as error:
-            if error.name != module:
-                raise
-
-
-@register_controller("pd")
-def _pd(scenario: Scenario, **overrides: Any) -> Controller:
-    g = {**scenario.gains, **overrides}
-    return PDController(scenario.robot.n, Kp=g["Kp"], Kd=g["Kd"])
-
-
-@register_controller("computed_torque")
-def _computed_torque(scenario: Scenario, **overrides: Any) -> Controller:
-    g = {**scenario.gains, **overrides}
-    return ComputedTorqueController(scenario.nominal, Lambda=g["Lambda"], Kv=g.get("Kv", g["Kd"]))
 
 
 def paper_two_link(*, disturbance_reading: str = "product") -> Scenario:
@@ -134,3 +102,63 @@ def paper_two_link(*, disturbance_reading: str = "product") -> Scenario:
         dq0=np.zeros(2),
         name="paper_two_link",
     )
+
+
+def perturbed_copy(robot: SpaceRobot, *, mass_scale: float = 1.1, name: str | None = None) -> SpaceRobot:
+    """A nominal model: ``robot`` with every manipulator body's mass and rotational inertia scaled
+    by ``mass_scale`` (centres of mass kept); the base is unchanged.
+
+    Raises:
+        ConfigurationError: ``mass_scale <= 0``.
+    """
+    import pinocchio as pin
+
+    if not mass_scale > 0:
+        raise ConfigurationError(f"mass_scale must be positive, got {mass_scale}")
+    model = robot.model.copy()
+    for i in range(2, model.njoints):
+        inertia = model.inertias[i]
+        model.inertias[i] = pin.Inertia(mass_scale * inertia.mass, inertia.lever.copy(),
+                                        mass_scale * inertia.inertia.copy())
+    return SpaceRobot(model, name=name or f"{robot.name}_nominal", source=f"{robot.source} (x{mass_scale} arm)")
+
+
+#: A comfortable starting configuration of the Panda arm [rad].
+PANDA_Q0 = (0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8)
+
+
+def arm_on_base(name: str = "panda", *, base_mass: float = 500.0, amplitude: float = 0.3,
+                mass_scale: float = 1.1, q0: Any = None, t_final: float = 10.0, dt: float = 1e-3,
+                seed: int = 0) -> Scenario:
+    r"""An ``example-robot-data`` arm on a free-floating base tracking smooth sums of sines.
+
+    Per joint, :math:`q_{d,i}(t) = q_{0,i} + \sum_{k=1}^{2} a_{ik}(1 - \cos\omega_{ik} t)` with
+    :math:`a_{ik} = amplitude / 4` (so :math:`0 \le q_d - q_0 \le amplitude`) and seeded
+    frequencies in [0.5, 1.5] rad/s: it starts at the initial state, :math:`q_d(0) = q_0`,
+    :math:`\dot q_d(0) = 0`. No disturbance. Nominal model: :func:`perturbed_copy` of the true
+    robot (arm masses and inertias x ``mass_scale``).
+
+    Gains: the paper's :math:`\Lambda, \varepsilon_M, \eta, \gamma_1, \gamma_2`; :math:`K_p, K_d`
+    per joint, the paper's values scaled by :math:`\mu_i = M^*_{nom,ii}(q_0) / \bar m` with
+    :math:`\bar m = 2` kg m^2 (about the paper robot's mean diagonal inertia), because the paper's
+    :math:`K_d = 15` N m s/rad is unstable at 1 kHz on a 0.005 kg m^2 wrist
+    (:math:`K_d\,dt/\lambda_{min}(M^*) = 3 > 2`).
+    """
+    robot = SpaceRobot.from_example_robot(name, base_mass=base_mass)
+    n = robot.n
+    if q0 is None:
+        q0 = np.array(PANDA_Q0) if name == "panda" and n == len(PANDA_Q0) else np.zeros(n)
+    q0 = np.asarray(q0, dtype=float)
+    rng = np.random.default_rng(seed)
+    freqs = rng.uniform(0.5, 1.5, size=(n, 2))
+    amps = np.full((n, 2), amplitude / 4.0)
+    half_pi = 0.5 * np.pi
+    # a (1 - cos w t) = a + a sin(w t - pi/2)
+    trajectory = SumOfSines(amps, freqs, phases=np.full((n, 2), -half_pi), offset=q0 + amps.sum(axis=1))
+    nominal = perturbed_copy(robot, mass_scale=mass_scale)
+    mu = np.diag(nominal.generalized_inertia(q0)) / 2.0
+    gains: dict[str, Any] = dict(PAPER_GAINS)
+    gains["Kp"] = PAPER_GAINS["Kp"] * mu
+    gains["Kd"] = PAPER_GAINS["Kd"] * mu
+    return Scenario(robot=robot, nominal=nominal, trajectory=trajectory, disturbance=None, t_final=t_final,
+                    dt=dt, q0=q0, dq0=np.zeros(n), gains=gains, name=f"{name}_on_base")

@@ -1,0 +1,512 @@
+r"""The paper's adaptive RBF neural-network robust controller, eqs. (8)-(18), for any ``n``.
+
+With :math:`e = q_d - q`, :math:`s = \dot e + \Lambda e`, :math:`\dot q_r = \dot q_d + \Lambda e`,
+:math:`\ddot q_r = \ddot q_d + \Lambda \dot e` (all ``(n,)``):
+
+.. math::
+
+    \tau = \hat f + \tau_{SL} + K_p e + K_d \dot e + \tau_{rc}                \quad (17)
+
+    \hat f = \hat\theta^\top \varphi(x)\ [+\ M^*_{nom}(q)\ddot q_r + C^*_{nom}(q,\dot q)\dot q_r]  \quad (14)
+
+    \tau_{SL} = \varepsilon_M \tanh(s)                                        \quad (16)
+
+    \tau_{rc} = \frac{(\rho\hat\lambda)^2}{\rho\hat\lambda\lVert s\rVert + \omega^2}\, s,
+    \quad \rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)                  \quad (9)
+
+    \dot{\hat\theta} = \eta\, \varphi\, s^\top,\quad \dot{\hat\lambda} = \gamma_1\rho\lVert s\rVert,
+    \quad \dot\omega = -\gamma_2\omega                                        \quad (18), (10), (11)
+
+Presets registered in :data:`ffsr_pin.controllers.registry.CONTROLLERS`:
+
+* ``"paper"`` -- the literal reading with the paper's gains (no safeguard).
+* ``"robust"`` -- the recommended design (see :func:`robust_options`). It USES the nominal model
+  (feedforward and an inertia bound); model-free variants reached the targets only fragilely.
+* ``"nn_nominal"`` -- the paper's law and gains plus the nominal feedforward, the network
+  learning the residual (see :func:`nn_nominal_options`).
+
+``docs/controllers.md`` reports what each does on the paper scenario.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..exceptions import ConfigurationError
+from ..robot import SpaceRobot
+from ..trajectories import Reference, Trajectory
+from .base import Controller, gain, tracking_errors
+from .rbf import RBFNetwork, grid_centres, random_centres, spacing_widths
+from .registry import register_controller
+
+NN_INPUTS = ("per_joint", "shared", "desired")
+CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
+THETA_MODIFICATIONS = ("none", "sigma", "e")
+
+
+class AdaptiveNNRobustController(Controller):
+    r"""Adaptive RBF-network robust control law (17) for ``n`` joints, sampled at period ``dt``.
+
+    Gains (scalar, ``(n,)`` diagonal or ``(n, n)``, as in the paper):
+
+    Args:
+        n: number of joints.
+        dt: control period [s]; the adaptive states are advanced over one period (below).
+        Lambda: :math:`\Lambda` [1/s].
+        Kp: :math:`K_p` [N m/rad].
+        Kd: :math:`K_d` [N m s/rad].
+        epsilon_M: :math:`\varepsilon_M` [N m], gain of :math:`\tau_{SL} = \varepsilon_M\tanh(s)`
+            (``s`` in rad/s, so the boundary layer is 1 rad/s).
+        eta: :math:`\eta` [N m / (rad/s) / s per unit feature], learning gain of (18).
+        gamma1: :math:`\gamma_1` [N m / (rad/s) / s], adaptation gain of :math:`\hat\lambda` (10).
+        gamma2: :math:`\gamma_2` [1/s], decay rate of :math:`\omega` (11).
+        lambda0: :math:`\hat\lambda(0)` [N m] (default 0).
+        omega0: :math:`\omega(0)` [(N m rad/s)^{1/2}] (default 1).
+
+    Network (the paper leaves ``x`` open; ``docs/control-law.md`` reading (e)):
+
+    Args:
+        nn_input: the input :math:`x`:
+            ``"per_joint"`` -- one network per joint, :math:`x_i = [e_i, \dot e_i, q_{di}, \dot q_{di},
+            \ddot q_{di}]` ``(5,)``, :math:`\hat f_i = \hat\theta_{:,i}^\top\varphi(x_i)`,
+            :math:`\dot{\hat\theta}_{:,i} = \eta\varphi(x_i)s_i`;
+            ``"shared"`` -- one network, :math:`x = [q, \dot q, \dot q_r, \ddot q_r]` ``(4n,)``
+            (the arguments of :math:`f` in (7));
+            ``"desired"`` -- one network, :math:`x = [q_d, \dot q_d, \ddot q_d]` ``(3n,)``
+            (learns :math:`f` along the desired path; the input is known in advance).
+        centres: placement of the ``nodes`` centres :math:`c_j`:
+            ``"random"`` -- uniform in ``random_range`` (the paper's "(0, 0.01)", seeded);
+            ``"grid"`` -- a tensor grid of ``nodes`` points per input dimension over ``[-1, 1]``
+            in scaled units (``nodes**d`` centres; refused beyond 20000);
+            ``"trajectory"`` -- the network input along the desired path (with zero
+            tracking error) at ``nodes`` instants evenly spread over ``[0, horizon]``;
+            or an explicit array ``(m, d)`` / ``(p, m, d)`` in scaled units.
+        nodes: node count ``m`` (points per dimension for ``"grid"``).
+        width: :math:`\sigma_j` in scaled input units: a positive number (all nodes),
+            or ``None``: random in ``random_range`` for ``"random"`` centres (the paper),
+            else ``width_factor`` times each centre's nearest-neighbour distance.
+        width_factor: see ``width``.
+        bias: append a constant node :math:`\varphi_{m+1} = 1` (learns a constant offset).
+        normalize: divide each input component by a scale before the Gaussian: the
+            largest :math:`|x_k|` along the desired path over ``[0, horizon]`` (for the
+            error components of ``"per_joint"``: ``error_scale``). Needs ``trajectory``.
+            ``False``: raw SI units (the paper). An explicit ``(d,)`` or ``(p, d)`` array is
+            also accepted.
+        error_scale: ``(e, de)`` scales [rad, rad/s] of the error inputs of ``"per_joint"``.
+        trajectory: the desired trajectory (for ``"trajectory"`` centres and normalization).
+        horizon: time span [s] sampled for centres and scales.
+        initial_weights: ``"zero"`` or ``"random"`` (uniform in ``random_range``, the paper).
+        random_range: the ``(low, high)`` range of random centres, widths and weights.
+        seed: seed of every random choice (reproducible).
+
+    Safeguards (all off by default, i.e. the literal law):
+
+    Args:
+        theta_modification: ``"none"``; ``"sigma"``: :math:`\dot{\hat\theta} = \eta\varphi s^\top -
+            \sigma\hat\theta`; ``"e"``: :math:`\dot{\hat\theta} = \eta(\varphi s^\top - \nu\lVert s\rVert
+            \hat\theta)`; the gain (:math:`\sigma` [1/s] or :math:`\nu` [s/rad]) is ``modification_gain``.
+        theta_max: projection of :math:`\hat\theta` onto the Frobenius ball of this radius after each
+            update (``inf``: none).
+        lambda_leakage: :math:`\gamma_\ell` [1/s] in :math:`\dot{\hat\lambda} = \gamma_1\rho\lVert s\rVert
+            - \gamma_\ell\hat\lambda`.
+        lambda_max: cap on :math:`\hat\lambda` [N m].
+        lambda_dead_zone: :math:`\delta` [rad/s]: (10) becomes
+            :math:`\dot{\hat\lambda} = \gamma_1\rho\max(0, \lVert s\rVert - \delta)`, so that the residual
+            :math:`\lVert s\rVert` left by the approximation error does not drive :math:`\hat\lambda` up forever.
+        omega_min: floor on :math:`\omega`.
+        robust_gain_max: cap :math:`k_{max}` [N m s/rad] on the small-``s`` gain of (9),
+            :math:`k = (\rho\hat\lambda)^2/\omega^2`: :math:`\omega^2` is replaced by
+            :math:`\max(\omega^2, \omega_{min}^2, (\rho\hat\lambda)^2/k_{max})`. A sampled loop
+            needs :math:`(K_d + k)\,dt / \lambda_{min}(M^*) < 2` (docs/control-law.md (i)).
+        tau_max: symmetric saturation of each :math:`\tau_i` [N m] (scalar or ``(n,)``).
+        adaptation_gate: :math:`\hat\theta` (and :math:`\hat\lambda` if ``gate_lambda``) adapt only
+            while :math:`z = \max(\lVert s\rVert_\infty, \lVert\Lambda e\rVert_\infty) \le` this value
+            [rad/s] (``inf``: always). Including :math:`\Lambda e` keeps the network from learning
+            while the state is far from the path even when :math:`s` is small (on the sliding surface).
+        gate_on_error: include :math:`\lVert\Lambda e\rVert_\infty` in the gate variable (default ``True``;
+            ``False``: :math:`z = \lVert s\rVert_\infty`).
+        gate_lambda: whether the gate also freezes :math:`\hat\lambda` (default ``False``).
+        adaptation_error_bound: the adaptation laws use :math:`\mathrm{sat}(s)` clipped element-wise
+            to this bound [rad/s] instead of ``s`` (``inf``: none).
+        nominal: a nominal model; if given, :math:`\hat f` includes the feedforward
+            :math:`M^*_{nom}(q)\ddot q_r + C^*_{nom}(q,\dot q)\dot q_r` and the network learns the residual.
+
+    Discretization over one period :math:`[t_k, t_k + dt)`: the torque uses the states at
+    :math:`t_k`; then, with every right-hand side evaluated at :math:`t_k` (explicit Euler),
+    :math:`\hat\theta_{k+1} = \Pi(\hat\theta_k + dt\,\dot{\hat\theta}_k)`,
+    :math:`\hat\lambda_{k+1} = \min(\lambda_{max}, \max(0, \hat\lambda_k + dt\,\dot{\hat\lambda}_k))`,
+    and :math:`\omega_{k+1} = \max(\omega_{min}, \omega_k e^{-\gamma_2 dt})` (the exact flow of (11)).
+
+    Attributes (inspectable state, logged through ``log_names``):
+        theta: :math:`\hat\theta` ``(F, n)`` with ``F = m (+1)`` features.
+        lambda_hat, omega: scalars.
+        f_hat: the whole model-based estimate of :math:`f` at the last call ``(n,)`` [N m].
+        weight_norm: :math:`\lVert\hat\theta\rVert_F`.
+        network: the :class:`~ffsr_pin.controllers.rbf.RBFNetwork`.
+    """
+
+    name = "adaptive_nn"
+    log_names: ClassVar[tuple[str, ...]] = ("f_hat", "lambda_hat", "omega", "weight_norm")
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        dt: float,
+        Lambda: object,
+        Kp: object,
+        Kd: object,
+        epsilon_M: float,
+        eta: float,
+        gamma1: float,
+        gamma2: float,
+        lambda0: float = 0.0,
+        omega0: float = 1.0,
+        nn_input: str = "shared",
+        centres: str | np.ndarray = "random",
+        nodes: int = 64,
+        width: float | None = None,
+        width_factor: float = 2.0,
+        bias: bool = False,
+        normalize: bool | np.ndarray = False,
+        error_scale: tuple[float, float] = (0.1, 1.0),
+        trajectory: Trajectory | None = None,
+        horizon: float = 10.0,
+        initial_weights: str = "random",
+        random_range: tuple[float, float] = (0.0, 0.01),
+        seed: int = 0,
+        theta_modification: str = "none",
+        modification_gain: float = 0.0,
+        theta_max: float = np.inf,
+        lambda_leakage: float = 0.0,
+        lambda_max: float = np.inf,
+        lambda_dead_zone: float = 0.0,
+        omega_min: float = 0.0,
+        robust_gain_max: float = np.inf,
+        tau_max: float | np.ndarray = np.inf,
+        adaptation_gate: float = np.inf,
+        gate_lambda: bool = False,
+        gate_on_error: bool = True,
+        adaptation_error_bound: float = np.inf,
+        nominal: SpaceRobot | None = None,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(n, dt=dt)
+        if dt is None:
+            raise ConfigurationError("dt: the adaptive controller needs its control period")
+        self.Lambda = gain(Lambda, n, "Lambda")
+        self.Kp = gain(Kp, n, "Kp")
+        self.Kd = gain(Kd, n, "Kd")
+        for key, value in (("epsilon_M", epsilon_M), ("eta", eta), ("gamma1", gamma1), ("gamma2", gamma2),
+                           ("lambda0", lambda0), ("omega_min", omega_min), ("modification_gain", modification_gain),
+                           ("lambda_leakage", lambda_leakage),
+                           ("lambda_dead_zone", lambda_dead_zone)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigurationError(f"{key} must be finite and >= 0, got {value}")
+        for key, value in (("omega0", omega0), ("theta_max", theta_max), ("lambda_max", lambda_max),
+                           ("robust_gain_max", robust_gain_max), ("adaptation_gate", adaptation_gate),
+                           ("adaptation_error_bound", adaptation_error_bound)):
+            if not value > 0:
+                raise ConfigurationError(f"{key} must be > 0, got {value}")
+        if nn_input not in NN_INPUTS:
+            raise ConfigurationError(f"nn_input must be one of {NN_INPUTS}, got {nn_input!r}")
+        if theta_modification not in THETA_MODIFICATIONS:
+            raise ConfigurationError(f"theta_modification must be one of {THETA_MODIFICATIONS}, "
+                                     f"got {theta_modification!r}")
+        if initial_weights not in ("zero", "random"):
+            raise ConfigurationError(f"initial_weights must be 'zero' or 'random', got {initial_weights!r}")
+        if nominal is not None and nominal.n != n:
+            raise ConfigurationError(f"nominal: model has {nominal.n} joints, controller {n}")
+        tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+        if not (tau_cap > 0).all():
+            raise ConfigurationError(f"tau_max must be > 0, got {tau_max}")
+        if name is not None:
+            self.name = name
+        self.epsilon_M, self.eta, self.gamma1, self.gamma2 = float(epsilon_M), float(eta), float(gamma1), float(gamma2)
+        self.lambda0, self.omega0 = float(lambda0), float(omega0)
+        self.nn_input = nn_input
+        self.theta_modification, self.modification_gain = theta_modification, float(modification_gain)
+        self.theta_max, self.lambda_max = float(theta_max), float(lambda_max)
+        self.lambda_leakage = float(lambda_leakage)
+        self.lambda_dead_zone = float(lambda_dead_zone)
+        self.omega_min, self.robust_gain_max = float(omega_min), float(robust_gain_max)
+        self.tau_max = tau_cap
+        self.adaptation_gate, self.gate_lambda = float(adaptation_gate), bool(gate_lambda)
+        self.gate_on_error = bool(gate_on_error)
+        self.adaptation_error_bound = float(adaptation_error_bound)
+        self.nominal = nominal
+        self.initial_weights, self.seed = initial_weights, int(seed)
+        self.random_range = (float(random_range[0]), float(random_range[1]))
+        self.network = self._build_network(centres, nodes, width, width_factor, bias, normalize, error_scale,
+                                           trajectory, horizon)
+        self.reset()
+
+    # ---------------------------------------------------------------- network
+    def _input_dim(self) -> tuple[int, int]:
+        """``(p, d)``: groups and input dimension for :attr:`nn_input`."""
+        n = self.n
+        return {"per_joint": (n, 5), "shared": (1, 4 * n), "desired": (1, 3 * n)}[self.nn_input]
+
+    def _desired_inputs(self, ref: Reference) -> np.ndarray:
+        """The network input ``(p, d)`` along the desired path (zero tracking error)."""
+        zero = np.zeros(self.n)
+        e_de = (zero, zero)
+        return self._inputs(ref.q, ref.dq, *e_de, ref.dq, ref.ddq, ref)
+
+    def _inputs(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray, dq_r: np.ndarray,
+                ddq_r: np.ndarray, ref: Reference) -> np.ndarray:
+        if self.nn_input == "per_joint":
+            return np.stack([e, de, ref.q, ref.dq, ref.ddq], axis=1)
+        if self.nn_input == "shared":
+            return np.concatenate([q, dq, dq_r, ddq_r])[None]
+        return np.concatenate([ref.q, ref.dq, ref.ddq])[None]
+
+    def _build_network(self, centres: str | np.ndarray, nodes: int, width: float | None, width_factor: float,
+                       bias: bool, normalize: bool | np.ndarray, error_scale: tuple[float, float],
+                       trajectory: Trajectory | None, horizon: float) -> RBFNetwork:
+        p, d = self._input_dim()
+        rng = np.random.default_rng(self.seed)
+        low, high = self.random_range
+        if not low < high:
+            raise ConfigurationError(f"random_range must have low < high, got {self.random_range}")
+        if nodes < 1:
+            raise ConfigurationError(f"nodes must be >= 1, got {nodes}")
+        path = None
+        if (isinstance(centres, str) and centres == "trajectory") or (isinstance(normalize, bool) and normalize):
+            if trajectory is None:
+                raise ConfigurationError("trajectory: needed for centres='trajectory' and normalize=True")
+            if trajectory.n != self.n:
+                raise ConfigurationError(f"trajectory has {trajectory.n} joints, controller {self.n}")
+            if not horizon > 0:
+                raise ConfigurationError(f"horizon must be positive, got {horizon}")
+            path = np.stack([self._desired_inputs(trajectory.sample(t))
+                             for t in np.linspace(0.0, horizon, 2001)])  # (K, p, d)
+        # input scale
+        if isinstance(normalize, bool):
+            if normalize:
+                assert path is not None
+                scale = np.abs(path).max(axis=0)  # (p, d)
+                if self.nn_input == "per_joint":
+                    scale[:, 0], scale[:, 1] = error_scale
+                scale = np.where(scale > 1e-9, scale, 1.0)
+            else:
+                scale = np.ones((p, d))
+        else:
+            scale = np.broadcast_to(np.asarray(normalize, dtype=float), (p, d)).copy()
+        # centres
+        if isinstance(centres, str):
+            if centres not in CENTRE_PLACEMENTS:
+                raise ConfigurationError(f"centres must be one of {CENTRE_PLACEMENTS} or an array, got {centres!r}")
+            if centres == "random":
+                c = random_centres(rng, (p, nodes, d), low, high)
+            elif centres == "grid":
+                c = np.broadcast_to(grid_centres(-np.ones(d), np.ones(d), nodes), (p, nodes**d, d)).copy()
+            else:
+                assert path is not None
+                idx = np.linspace(0, path.shape[0] - 1, nodes, endpoint=nodes == 1).round().astype(int)
+                c = np.transpose(path[idx], (1, 0, 2)) / scale[:, None, :]
+        else:
+            c = np.asarray(centres, dtype=float)
+            c = c[None] if c.ndim == 2 else c
+            if c.shape[0] == 1 and p > 1:
+                c = np.broadcast_to(c, (p, *c.shape[1:])).copy()
+        # widths
+        if width is None:
+            if isinstance(centres, str) and centres == "random":
+                w = rng.uniform(low, high, size=c.shape[:2])
+                w = np.maximum(w, 1e-12)
+            else:
+                w = spacing_widths(c, width_factor)
+        else:
+            if not width > 0:
+                raise ConfigurationError(f"width must be positive, got {width}")
+            w = np.full(c.shape[:2], float(width))
+        return RBFNetwork(c, w, scale=scale, bias=bias)
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`."""
+        F = self.network.features
+        if self.initial_weights == "random":
+            rng = np.random.default_rng([self.seed, 1])
+            low, high = self.random_range
+            self.theta = rng.uniform(low, high, size=(F, self.n))
+        else:
+            self.theta = np.zeros((F, self.n))
+        self.lambda_hat = self.lambda0
+        self.omega = self.omega0
+        self.f_hat = np.zeros(self.n)
+        self.weight_norm = float(np.linalg.norm(self.theta))
+
+    # ------------------------------------------------------------------ terms
+    @staticmethod
+    def rho(e: np.ndarray, de: np.ndarray) -> float:
+        r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms)."""
+        return max(1.0, float(np.linalg.norm(e)), float(np.linalg.norm(de)))
+
+    def robust_term(self, s: np.ndarray, rho: float) -> np.ndarray:
+        r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m], with the
+        ``omega_min`` floor and the ``robust_gain_max`` cap applied to :math:`\omega^2`."""
+        a = rho * self.lambda_hat
+        if a == 0.0:
+            return np.zeros(self.n)
+        w2 = max(self.omega**2, self.omega_min**2, a * a / self.robust_gain_max)
+        return (a * a / (a * float(np.linalg.norm(s)) + w2)) * s
+
+    def sliding_term(self, s: np.ndarray) -> np.ndarray:
+        r""":math:`\tau_{SL} = \varepsilon_M \tanh(s)` (16) ``(n,)`` [N m]."""
+        return self.epsilon_M * np.tanh(s)
+
+    def network_output(self, phi: np.ndarray) -> np.ndarray:
+        r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)``."""
+        if phi.shape[0] == 1:
+            return phi[0] @ self.theta
+        return np.einsum("if,fi->i", phi, self.theta)
+
+    def weight_rate(self, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
+        r""":math:`\dot{\hat\theta}` ``(F, n)`` from (18) with the chosen modification (``s`` as used by the law)."""
+        rate = self.eta * (phi.T * s)  # shared: outer(phi, s); per joint: column i = phi_i s_i
+        if self.theta_modification == "sigma":
+            rate -= self.modification_gain * self.theta
+        elif self.theta_modification == "e":
+            rate -= self.eta * self.modification_gain * float(np.linalg.norm(s)) * self.theta
+        return rate
+
+    # ---------------------------------------------------------------- control
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
+        phi = self.network(self._inputs(q, dq, e, de, dq_r, ddq_r, ref))
+        f_hat = self.network_output(phi)
+        if self.nominal is not None:
+            M, C = self.nominal.generalized_inertia_and_coriolis(q, dq)
+            f_hat = f_hat + M @ ddq_r + C @ dq_r
+        rho = self.rho(e, de)
+        tau = f_hat + self.sliding_term(s) + self.Kp @ e + self.Kd @ de + self.robust_term(s, rho)
+        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        self.f_hat = f_hat
+        z = float(np.abs(s).max())
+        if self.gate_on_error:
+            z = max(z, float(np.abs(self.Lambda @ e).max()))
+        self._advance(phi, s, z, rho)
+        return tau
+
+    def _advance(self, phi: np.ndarray, s: np.ndarray, z: float, rho: float) -> None:
+        """Advance theta, lambda_hat, omega over one period (explicit Euler; exact flow for omega).
+
+        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)``."""
+        dt = float(self.dt)  # type: ignore[arg-type]
+        open_gate = z <= self.adaptation_gate
+        s_a = np.clip(s, -self.adaptation_error_bound, self.adaptation_error_bound)
+        if open_gate:
+            theta = self.theta + dt * self.weight_rate(phi, s_a)
+            norm = float(np.linalg.norm(theta))
+            if norm > self.theta_max:
+                theta *= self.theta_max / norm
+                norm = self.theta_max
+            self.theta = theta
+            self.weight_norm = norm
+        rate = -self.lambda_leakage * self.lambda_hat
+        if open_gate or not self.gate_lambda:
+            rate += self.gamma1 * rho * max(0.0, float(np.linalg.norm(s_a)) - self.lambda_dead_zone)
+        self.lambda_hat = min(self.lambda_max, max(0.0, self.lambda_hat + dt * rate))
+        self.omega = max(self.omega_min, self.omega * np.exp(-self.gamma2 * dt))
+
+
+# ------------------------------------------------------------------- presets
+def paper_options() -> dict[str, Any]:
+    """The literal reading: shared input ``[q, dq, dq_r, ddq_r]``, 64 nodes with centres, widths
+    and initial weights random in (0, 0.01), raw units, no safeguard, ``lambda0 = 0``, ``omega0 = 1``."""
+    return {"nn_input": "shared", "centres": "random", "nodes": 64, "width": None, "normalize": False,
+            "initial_weights": "random", "random_range": (0.0, 0.01)}
+
+
+def robust_options() -> dict[str, Any]:
+    r"""The recommended design; every change from the paper is justified in docs/controllers.md.
+
+    Kept from the paper: :math:`\Lambda, K_p, K_d, \varepsilon_M, \gamma_1, \gamma_2` (from the
+    scenario's gains). Changed or added: the nominal feedforward (``nominal`` is set by the
+    factory), a network on desired states with 128 centres along the desired path and a bias
+    node, :math:`\eta = 1000`, an adaptation gate at 0.2 rad/s on :math:`\max(|s|, |\Lambda e|)`
+    with the error signal bounded at 0.05 rad/s, :math:`\hat\lambda(0) = 30` N m with a 0.05 rad/s
+    dead zone, :math:`\omega(0) = 0.1` and the sampled-data cap on the robust gain
+    (``robust_gain_fraction`` of :math:`\lambda_{min}(M^*_{nom})/dt`, minus :math:`K_d`).
+    """
+    return {
+        "nn_input": "desired", "centres": "trajectory", "nodes": 128, "width": None, "width_factor": 2.0,
+        "bias": True, "normalize": True, "initial_weights": "zero",
+        "eta": 1000.0,
+        "adaptation_gate": 0.2, "gate_on_error": True, "adaptation_error_bound": 0.05, "gate_lambda": False,
+        "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
+        "robust_gain_fraction": 1.0,
+        "use_nominal": True,
+    }
+
+
+def nn_nominal_options() -> dict[str, Any]:
+    r"""The paper's law and gains (no safeguard, :math:`\omega` decays, :math:`\hat\lambda` free) with the
+    nominal feedforward and a network on desired states (64 centres along the path, zero initial
+    weights) learning the residual: what the nominal model alone adds to the literal law."""
+    return {"nn_input": "desired", "centres": "trajectory", "nodes": 64, "width": None, "width_factor": 2.0,
+            "bias": False, "normalize": True, "initial_weights": "zero", "use_nominal": True}
+
+
+def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: float, Kd: np.ndarray,
+                        fraction: float, dt: float) -> float:
+    r"""Cap on the small-``s`` robust gain ``k`` [N m s/rad] from the sampled-data condition.
+
+    Over one held period the fast loop is :math:`s_{j+1} \approx (I - dt\,M^{*-1}(K_d + kI))s_j`;
+    it is stable when :math:`dt\,\lambda_{max}(M^{*-1}(K_d + kI)) < 2`. With
+    :math:`\lambda_{max}(M^{-1}(K_d + kI)) \le \lambda_{max}(M^{-1}K_d) + k/\lambda_{min}(M)` along the
+    desired path (41 samples over ``[0, horizon]``), :math:`k_{max} = m_{min}(\text{fraction}/dt -
+    \max \lambda_{max}(M^{-1}K_d))`; ``fraction = 1`` keeps a factor-2 margin.
+
+    Raises:
+        ConfigurationError: ``Kd`` alone exceeds the bound.
+    """
+    from scipy.linalg import eigh
+
+    m_min, kd_rate = np.inf, 0.0
+    for t in np.linspace(0.0, horizon, 41):
+        M = robot.generalized_inertia(trajectory.sample(float(t)).q)
+        m_min = min(m_min, float(np.linalg.eigvalsh(M)[0]))
+        kd_rate = max(kd_rate, float(eigh(Kd, M, eigvals_only=True)[-1]))
+    k_max = m_min * (fraction / dt - kd_rate)
+    if k_max <= 0:
+        raise ConfigurationError(f"Kd: dt * lambda_max(M^-1 Kd) = {kd_rate * dt:.3g} leaves no room for the robust "
+                                 f"gain under robust_gain_fraction = {fraction}; lower Kd or dt")
+    return k_max
+
+
+def _build(scenario: Any, base: dict[str, Any], overrides: dict[str, Any], *, name: str) -> AdaptiveNNRobustController:
+    g = {**scenario.gains}
+    for key in ("Kp", "Kd", "Lambda", "epsilon_M", "eta", "gamma1", "gamma2"):
+        base.setdefault(key, g[key])
+    options = {**base, **overrides}
+    if options.pop("use_nominal", False):
+        options.setdefault("nominal", scenario.nominal)
+    fraction = options.pop("robust_gain_fraction", None)
+    if fraction is not None and "robust_gain_max" not in overrides:
+        # Sampled-data bound (docs/control-law.md (i)) from the NOMINAL model's inertia.
+        options["robust_gain_max"] = _sampled_gain_bound(
+            scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kd"], scenario.robot.n, "Kd"),
+            float(fraction), scenario.dt)
+    options.setdefault("trajectory", scenario.trajectory)
+    options.setdefault("horizon", scenario.t_final)
+    return AdaptiveNNRobustController(scenario.robot.n, dt=scenario.dt, name=name, **options)
+
+
+@register_controller("paper")
+def _paper(scenario: Any, **overrides: Any) -> Controller:
+    return _build(scenario, paper_options(), overrides, name="paper")
+
+
+@register_controller("robust")
+def _robust(scenario: Any, **overrides: Any) -> Controller:
+    return _build(scenario, robust_options(), overrides, name="robust")
+
+
+@register_controller("nn_nominal")
+def _nn_nominal(scenario: Any, **overrides: Any) -> Controller:
+    return _build(scenario, nn_nominal_options(), overrides, name="nn_nominal")
