@@ -1,0 +1,464 @@
+"""ffsr-pin: dynamics and control of free-floating space robots, on Pinocchio.
+
+Commands:
+  check     certify a URDF (or an example-robot-data arm on a base): structure,
+            masses, inertias, and the momentum-reduction identities at random states
+  simulate  run a scenario file, write the result .npz, metrics, figures, playback
+  compare   run one scenario with several controllers, print the side-by-side table
+  view      play a result in meshcat, or export it as one self-contained HTML file
+  campaign  Monte-Carlo robustness campaigns (when ffsr_pin.campaign is installed)
+
+Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
+simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
+(use --debug for the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .exceptions import FfsrPinError, SimulationDiverged
+
+PROG = "ffsr-pin"
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_ERROR = 0, 1, 2
+
+
+class FeatureUnavailable(FfsrPinError):
+    """An optional part (plots, meshcat playback, campaign) is not available in this installation."""
+
+
+# ---------------------------------------------------------------------------- output helpers
+class _Output:
+    """Where messages go: results to stdout, notices to stderr (silenced by --quiet)."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+
+    def result(self, text: str) -> None:
+        print(text, flush=True)
+
+    def notice(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split()) or type(error).__name__
+
+
+def _write_json(path: Path, payload: Any) -> Path:
+    from .results import atomic_write_text
+
+    return atomic_write_text(path, json.dumps(payload, indent=2, default=_json_default) + "\n")
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot serialize {type(value).__name__}")
+
+
+def _progress(args: argparse.Namespace) -> bool | None:
+    return False if args.quiet else None  # None: a bar on a terminal for long runs
+
+
+# ---------------------------------------------------------------------------- check
+def _format_number(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2e}"
+
+
+def format_report(report: Any) -> str:
+    """Human-readable text of a :class:`~ffsr_pin.check.CheckReport`."""
+    lines = [f"robot   {report.robot}  ({report.source})"]
+    if report.joints:
+        lines.append(f"DOF     n = {report.n} (configuration {report.nq_joints}), {len(report.bodies)} moving bodies")
+        lines.append(f"mass    total {report.total_mass:.6g} kg, base {report.base_mass:.6g} kg, "
+                     f"arm {report.arm_mass:.6g} kg, base/arm ratio {report.mass_ratio:.4g}")
+        lines.append("joints")
+        width = max(len(j.name) for j in report.joints)
+        for j in report.joints:
+            lines.append(f"  {j.name:<{width}}  {j.type.removeprefix('JointModel'):<12} nq={j.nq} nv={j.nv}")
+        lines.append("bodies  (mass [kg], principal moments about the centre of mass [kg m^2])")
+        width = max(len(b.name) for b in report.bodies)
+        for b in report.bodies:
+            moments = ", ".join(f"{m:.4g}" for m in b.principal_moments)
+            flag = "ok" if b.valid else "INVALID"
+            lines.append(f"  {b.name:<{width}}  {b.mass:>10.5g}  [{moments}]  {flag}")
+    lines.append(f"checks  ({report.states} random states, seed {report.seed}, frame {report.frame!r})")
+    width = max(len(c.name) for c in report.checks)
+    for c in report.checks:
+        figure = "" if c.residual is None else f"  {_format_number(c.residual)} <= {c.tolerance:g}"
+        lines.append(f"  {c.status.upper():<4}  {c.name:<{width}}  {c.description}{figure}")
+        if c.detail and (c.status != "pass" or c.residual is not None):
+            lines.append(f"        {'':<{width}}  {c.detail}")
+    if report.passed:
+        lines.append(f"all {len(report.checks)} checks passed")
+    else:
+        failed = [c.name for c in report.failed]
+        lines.append(f"FAILED: {', '.join(failed)}")
+    return "\n".join(lines)
+
+
+def _check_target(args: argparse.Namespace) -> Any:
+    from . import check, config
+    from .robot import SpaceRobot
+
+    options = {"frame": args.frame, "seed": args.seed, "states": args.states}
+    if args.example_robot is not None:
+        if args.robot is not None:
+            raise FfsrPinError("give either ROBOT.urdf or --example-robot, not both")
+        robot = SpaceRobot.from_example_robot(args.example_robot, base_mass=args.base_mass,
+                                              base_inertia=args.base_inertia)
+        return check.check_robot(robot, **options)
+    if args.robot is None:
+        raise FfsrPinError("give a URDF file (or a shipped name, or a scenario .toml) or --example-robot NAME")
+    target = args.robot
+    path = Path(target)
+    if path.suffix == ".toml":
+        spec = config.load_spec(path)
+        try:
+            robot = config.robot_from_spec(spec["robot"], base_dir=path.resolve().parent)
+        except FfsrPinError as error:
+            raise FfsrPinError(f"{path}: robot: {error}") from None
+        return check.check_robot(robot, **options)
+    if not path.exists() and target in config.SHIPPED_URDFS:
+        target = config.SHIPPED_URDFS[target]
+    return check.check_urdf(target, **options)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """``ffsr-pin check``: exit 0 when every check passes, 1 otherwise."""
+    out = _Output(args.quiet)
+    report = _check_target(args)
+    if args.json:
+        out.result(json.dumps(report.to_dict(), indent=2, default=_json_default))
+    else:
+        out.result(format_report(report))
+    if not report.passed:
+        print(f"{PROG}: check failed: {', '.join(c.name for c in report.failed) or 'skipped checks'}",
+              file=sys.stderr)
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------- simulate / compare
+def summarize(result: Any) -> dict[str, Any]:
+    """:func:`ffsr_pin.metrics.summary`, with windows shortened for runs shorter than the paper's.
+
+    The paper's windows start at 3 s (tracking) and 2 s (learning); a shorter
+    run is summarized over its second half, and the windows used are recorded
+    under ``"windows"``.
+    """
+    from . import metrics
+
+    t_end = float(result["t"][-1])
+    tracking, learning = metrics.TRACKING_WINDOW, metrics.LEARNING_WINDOW
+    if t_end >= max(tracking[0], learning[0]):
+        summary = metrics.summary(result)
+        summary["windows"] = {"tracking": list(tracking), "learning": list(learning)}
+        return summary
+    window = (0.5 * t_end, t_end)
+    nn = metrics.model_error(result, window)
+    return {
+        "rms_error": metrics.rms_error(result, window).tolist(),
+        "max_error": metrics.max_error(result, window).tolist(),
+        "iae": metrics.iae(result).tolist(),
+        "max_torque": metrics.torque_peak(result).tolist(),
+        "torque_energy": metrics.torque_energy(result),
+        "torque_variation": metrics.torque_variation(result, window).tolist(),
+        "momentum_drift": result.meta.get("momentum_drift"),
+        "wall_time": result.meta.get("wall_time"),
+        "model_error": None if nn is None else nn.tolist(),
+        "final_lambda_hat": float(result["lambda_hat"][-1]) if "lambda_hat" in result else None,
+        "windows": {"tracking": list(window), "learning": list(window)},
+    }
+
+
+def _load(path: Path) -> tuple[dict[str, Any], Any]:
+    from . import config
+
+    spec = config.load_spec(path)
+    scenario = config.scenario_from_spec(spec, base_dir=path.resolve().parent, source=path)
+    return spec, scenario
+
+
+def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_dir: Path,
+         args: argparse.Namespace, out: _Output) -> tuple[str, Any]:
+    from . import config
+
+    controller = config.controller_from_spec(spec, scenario, name, source=path)
+    label = name or spec["controller"]["name"]
+    out.notice(f"simulating {scenario.name} with {label!r}: {scenario.t_final:g} s at dt = {scenario.dt:g} s")
+    try:
+        result = scenario.run(controller, progress=_progress(args), **config.run_options(spec))
+    except SimulationDiverged as error:
+        if error.partial is not None:
+            saved = error.partial.save(out_dir / f"{label}.partial.npz")
+            out.notice(f"partial result up to t = {error.time:g} s written to {saved}")
+        raise
+    return label, result
+
+
+#: Functions of :mod:`ffsr_pin.plots` used: one result into a directory, several results overlaid.
+FIGURES_FUNCTION, OVERLAY_FUNCTION = "paper_figures", "comparison_figures"
+
+
+def _figures(kind: str, *arguments: Any, out: _Output, **options: Any) -> list[Path] | None:
+    """``ffsr_pin.plots.<kind>(*arguments, **options)``; a notice and ``None`` when it is not available."""
+    try:
+        make = getattr(importlib.import_module("ffsr_pin.plots"), kind)
+    except (ImportError, AttributeError) as error:
+        out.notice(f"figures skipped: ffsr_pin.plots.{kind} is not available ({_one_line(error)})")
+        return None
+    try:
+        paths = [Path(p) for p in (make(*arguments, **options) or [])]
+    except NotImplementedError as error:
+        out.notice(f"figures skipped: {_one_line(error)}")
+        return None
+    for p in paths:
+        out.notice(f"wrote {p}")
+    return paths
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``ffsr-pin simulate``: result ``.npz``, ``metrics.json``, figures and optional playback."""
+    out = _Output(args.quiet)
+    spec, scenario = _load(args.scenario)
+    args.out.mkdir(parents=True, exist_ok=True)
+    label, result = _run(spec, scenario, args.controller, args.scenario, args.out, args, out)
+    npz = result.save(args.out / f"{label}.npz")
+    summary = summarize(result)
+    metrics_path = _write_json(args.out / "metrics.json", {
+        "scenario": scenario.name, "file": str(args.scenario), "controller": label,
+        "metrics": summary, "meta": result.meta})
+    out.result(f"wrote {npz}\nwrote {metrics_path}")
+    if not args.no_figures:
+        _figures(FIGURES_FUNCTION, result, args.out, out=out, label=label)
+    if args.html:
+        try:
+            from . import viz
+
+            page = viz.export_html(result, args.out / "playback.html", robot=scenario.robot)
+            out.result(f"wrote {page}")
+        except (NotImplementedError, AttributeError, ImportError) as error:
+            out.notice(f"playback skipped: {_one_line(error)}")
+    out.result(_table({label: summary}))
+    return EXIT_OK
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, list):
+        return "/".join(f"{v:.3g}" for v in value)
+    return f"{value:.3g}"
+
+
+#: (column header, summary key) of the comparison table.
+TABLE_COLUMNS = (
+    ("RMS e [rad]", "rms_error"), ("max |e| [rad]", "max_error"), ("IAE [rad s]", "iae"),
+    ("max |tau| [N m]", "max_torque"), ("int |tau|^2 dt", "torque_energy"), ("TV(tau) [N m]", "torque_variation"),
+    ("NN error", "model_error"), ("final lambda_hat", "final_lambda_hat"), ("momentum drift", "momentum_drift"),
+    ("wall [s]", "wall_time"),
+)
+
+
+def _table(summaries: dict[str, dict[str, Any]]) -> str:
+    """A Markdown table, one row per controller (per-joint figures joined by '/')."""
+    header = ["controller"] + [title for title, _ in TABLE_COLUMNS]
+    rows = [[name] + [_cell(summary.get(key)) for _, key in TABLE_COLUMNS] for name, summary in summaries.items()]
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
+    return "\n".join([line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, rows)])
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``ffsr-pin compare``: every listed controller on one scenario, a table and overlay plots."""
+    out = _Output(args.quiet)
+    spec, scenario = _load(args.scenario)
+    names = [n.strip() for n in (args.controllers or spec["controller"]["name"]).split(",") if n.strip()]
+    if not names:
+        raise FfsrPinError("--controllers: give at least one controller name")
+    from . import config
+
+    for name in names:  # refuse an unknown name before running anything
+        try:
+            config.controller_from_spec(spec, scenario, name, source=args.scenario)
+        except FfsrPinError as error:
+            raise FfsrPinError(f"--controllers: {error}") from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {}
+    summaries: dict[str, dict[str, Any]] = {}
+    for name in names:
+        label, result = _run(spec, scenario, name, args.scenario, args.out, args, out)
+        result.save(args.out / f"{label}.npz")
+        results[label], summaries[label] = result, summarize(result)
+    table = _table(summaries)
+    from .results import atomic_write_text
+
+    atomic_write_text(args.out / "comparison.md", f"# {scenario.name}\n\n{table}\n")
+    _write_json(args.out / "metrics.json", {"scenario": scenario.name, "file": str(args.scenario),
+                                             "controllers": summaries})
+    if not args.no_figures and _figures(OVERLAY_FUNCTION, results, args.out, out=out) is None:
+        out.notice("writing each controller's own figures instead (prefix NAME_)")
+        for label, result in results.items():
+            _figures(FIGURES_FUNCTION, result, args.out, out=out, prefix=f"{label}_", label=label)
+    out.result(table)
+    out.notice(f"wrote {len(results)} results, comparison.md and metrics.json to {args.out}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------- view
+#: The live playback function of :mod:`ffsr_pin.viz`:
+#: ``view_result(result, *, robot, speed, announce) -> viewer`` (a viewer with ``close()``).
+LIVE_FUNCTION = "view_result"
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """``ffsr-pin view``: live meshcat playback, or ``--html OUT`` for a self-contained page."""
+    from .results import load
+
+    out = _Output(args.quiet)
+    result = load(args.result)
+    try:
+        from . import viz
+
+        if args.html is not None:
+            page = viz.export_html(result, args.html, robot=None)
+            out.result(f"wrote {page}")
+            return EXIT_OK
+        live = getattr(viz, LIVE_FUNCTION)
+        viewer = live(result, robot=None, speed=args.speed,
+                      announce=lambda url: out.result(f"meshcat viewer at {url} (open it in a browser)"))
+    except (NotImplementedError, AttributeError, ImportError) as error:
+        what = "HTML export" if args.html is not None else "live meshcat playback"
+        raise FeatureUnavailable(f"{what} is not available yet ({_one_line(error)})") from None
+    try:
+        if sys.stdin is not None and sys.stdin.isatty():
+            input("playback done; press Enter to close the viewer ")
+    finally:
+        close = getattr(viewer, "close", None)
+        if close is not None:
+            close()
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------- parser
+def _add_campaign(subparsers: Any, common: argparse.ArgumentParser) -> None:
+    """The ``campaign`` subcommand from ``ffsr_pin.campaign.add_cli(subparsers)``, or a stub saying why not."""
+    try:
+        add_cli = importlib.import_module("ffsr_pin.campaign").add_cli
+    except (ImportError, AttributeError) as error:
+        reason = _one_line(error)
+    else:
+        add_cli(subparsers)
+        return
+    stub = subparsers.add_parser("campaign", parents=[common], help="Monte-Carlo campaigns (not available)",
+                                 description=f"Not available in this installation: {reason}")
+    stub.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+
+    def unavailable(args: argparse.Namespace) -> int:
+        raise FeatureUnavailable(f"campaign is not available in this installation ({reason})")
+
+    stub.set_defaults(func=unavailable)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ffsr-pin`` argument parser (subcommands check, simulate, compare, view, campaign)."""
+    from . import __version__
+
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bars or notices")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of errors")
+    # the same two flags after the subcommand; SUPPRESS keeps a flag given before it
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="no progress bars or notices")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("check", parents=[common], help="certify a URDF or an example-robot-data arm",
+                       description="Structure, masses, inertias and the momentum-reduction identities "
+                                   "(P1, P2, C* vs RNEA, reduced vs full forward dynamics, momentum of the "
+                                   "reduced motion, generalized Jacobian) at random states. Exit 0 when all "
+                                   "pass, 1 naming the failing checks.")
+    p.add_argument("robot", nargs="?", default=None,
+                   help="a URDF file whose root link is the base, a shipped name (two_link, two_link_nominal), "
+                        "or a scenario .toml (its [robot])")
+    p.add_argument("--example-robot", metavar="NAME", help="an example-robot-data arm mounted on a base, e.g. panda")
+    p.add_argument("--base-mass", type=float, default=500.0, metavar="KG", help="base mass for --example-robot [kg]")
+    p.add_argument("--base-inertia", type=float, nargs=3, default=(100.0, 100.0, 100.0),
+                   metavar=("IXX", "IYY", "IZZ"), help="base principal moments for --example-robot [kg m^2]")
+    p.add_argument("--frame", help="frame of the generalized-Jacobian check (default: the end effector)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
+    p.add_argument("--states", type=int, default=5, help="number of random states (default 5)")
+    p.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("simulate", parents=[common], help="run a scenario file",
+                       description="Run SCENARIO.toml; write DIR/<controller>.npz, DIR/metrics.json, figures "
+                                   "and, with --html, DIR/playback.html.")
+    p.add_argument("scenario", type=Path, help="a scenario file (TOML)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--controller", metavar="NAME", help="override the file's controller.name")
+    p.add_argument("--html", action="store_true", help="also write a self-contained HTML playback")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("compare", parents=[common], help="one scenario, several controllers",
+                       description="Run SCENARIO.toml with each controller; write DIR/<name>.npz, "
+                                   "DIR/comparison.md, DIR/metrics.json and overlay plots; print the table.")
+    p.add_argument("scenario", type=Path, help="a scenario file (TOML)")
+    p.add_argument("--controllers", metavar="A,B,...",
+                   help="comma-separated registered names (default: the file's controller)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("view", parents=[common], help="play a result (meshcat) or export HTML",
+                       description="Live meshcat playback of RESULT.npz, or --html OUT for one self-contained page.")
+    p.add_argument("result", type=Path, help="a result .npz written by simulate/compare")
+    p.add_argument("--html", type=Path, metavar="OUT", help="write a self-contained HTML playback instead")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed factor for the live view (default 1)")
+    p.set_defaults(func=cmd_view)
+
+    _add_campaign(sub, common)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ffsr-pin`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args.func(args)
+    except FfsrPinError as error:
+        if getattr(args, "debug", False):
+            raise
+        print(f"{PROG}: error: {_one_line(error)}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

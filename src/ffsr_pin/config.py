@@ -1,0 +1,638 @@
+r"""Scenario files: a TOML description of a closed-loop run, validated on load.
+
+A scenario file has these tables (every key is checked: an unknown key, a
+wrong type, a negative gain, a gain matrix that is not symmetric positive
+definite or an array with the wrong number of joints raises
+:class:`~ffsr_pin.ConfigurationError` naming the file and the key):
+
+.. code-block:: toml
+
+    name = "paper_two_link"            # optional label (default: the file name)
+    description = "..."                # optional
+
+    [robot]                            # the TRUE plant; exactly one of urdf / example
+    urdf = "two_link"                  # a shipped URDF ("two_link", "two_link_nominal")
+                                       # or a path relative to this file
+    # example = "panda"                # an example-robot-data arm mounted on a base:
+    # base_mass = 400.0                #   [kg]
+    # base_inertia = [60.0, 70.0, 80.0]#   [kg m^2], (3,) principal moments or (3, 3)
+    # base_size = 1.0                  #   [m], edge of the drawn cube
+    # mount = { xyz = [0.0, 0.0, 0.5], rpy = [0.0, 0.0, 0.0] }  # [m], [rad]
+    # lock_joints = ["panda_finger_joint1", "panda_finger_joint2"]
+
+    [nominal]                          # optional: the model a model-based controller uses
+    urdf = "two_link_nominal"          # same keys as [robot], or none of urdf/example to
+    # mass_scale = 0.9                 # derive it from the robot; mass_scale (> 0) scales
+                                       # every manipulator body's mass and inertia
+
+    [controller]
+    name = "paper"                     # a registered controller (scenarios.CONTROLLERS)
+    Kp = 20.0                          # gains: scalar >= 0, (n,) list >= 0, or an (n, n)
+    Kd = [15.0, 15.0]                  #   symmetric positive-definite matrix
+    [controller.options]               # passed unchecked to the controller's factory
+
+    [trajectory]
+    kind = "paper"                     # "paper" (2 joints), "sines" or "quintic"
+    # sines:   amplitudes (n,) or (n, K) [rad], frequencies [rad/s], phases [rad], offset (n,)
+    # quintic: goal (n,), start (n,) (default: initial.q), duration [s], t0 [s]
+
+    [disturbance]                      # optional; or an array [[disturbance]] (summed)
+    kind = "paper"                     # "paper", "friction", "random" or "none"
+    amplitude = 0.1                    # paper: a; reading = "product" | "sum"
+    # friction: viscous [N m s/rad], coulomb [N m], smoothing_velocity [rad/s]
+    # random:   amplitude [N m], seed, hold [s]
+
+    [initial]                          # optional, default zeros
+    q = [0.0, 0.0]                     # joint coordinates (n,) [rad or m]
+    dq = [0.0, 0.0]                    # joint rates (n,)
+
+    [simulation]
+    duration = 10.0                    # [s], a whole number of control periods
+    control_period = 0.001             # [s]
+    integrator = "rk4"                 # "euler", "rk2", "rk3", "rk4"
+    substeps = 1
+    max_joint_velocity = 1000.0        # [rad/s], divergence bound
+    record_f = false                   # also record the TRUE f (needs a controller with Lambda)
+
+:func:`load_spec` parses and validates a file into a plain dictionary with
+every default filled in; :func:`scenario_from_spec` builds the robots and
+checks every dimension against the robot's ``n``; :func:`load_scenario` does
+both. The controller named in the file is built by :func:`controller_from_spec`
+and the simulation options by :func:`run_options`.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .controllers.base import Controller
+from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
+from .exceptions import ConfigurationError, FfsrPinError
+from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
+from .scenarios import PAPER_GAINS, Scenario
+from .simulation import INTEGRATORS
+from .trajectories import QuinticPointToPoint, SumOfSines, Trajectory, paper_trajectory
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: Short names of the URDFs shipped with the package, usable as ``robot.urdf``.
+SHIPPED_URDFS: dict[str, str] = {"two_link": TWO_LINK_URDF, "two_link_nominal": TWO_LINK_NOMINAL_URDF}
+
+TRAJECTORY_KINDS = ("paper", "sines", "quintic")
+DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
+
+_REQUIRED = object()
+_TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
+             "initial", "simulation")
+_ROBOT_KEYS = ("urdf", "example", "base_mass", "base_inertia", "base_size", "mount", "lock_joints")
+_EXAMPLE_ONLY = ("base_mass", "base_inertia", "base_size", "mount", "lock_joints")
+
+
+class _Context:
+    """Where a value comes from, for messages: ``FILE: KEY: problem``."""
+
+    def __init__(self, source: str | None) -> None:
+        self.source = source
+
+    def error(self, key: str, message: str) -> ConfigurationError:
+        prefix = f"{self.source}: " if self.source else ""
+        return ConfigurationError(f"{prefix}{key}: {message}")
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
+            dict: "a table"}.get(type(value), type(value).__name__)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _table(value: Any, key: str, ctx: _Context, allowed: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ctx.error(key, f"expected a table, got {_type_name(value)}")
+    for name in value:
+        if name not in allowed:
+            raise ctx.error(f"{key}.{name}" if key else name,
+                            f"unknown key; allowed here: {', '.join(allowed)}")
+    return dict(value)
+
+
+def _string(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = _REQUIRED,
+            choices: tuple[str, ...] | None = None) -> Any:
+    value = table.get(key, default)
+    if value is _REQUIRED:
+        raise ctx.error(path, "missing (required)")
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise ctx.error(path, f"expected a string, got {_type_name(value)}")
+    if choices is not None and value not in choices:
+        raise ctx.error(path, f"{value!r} is not one of {', '.join(choices)}")
+    return value
+
+
+def _number(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = _REQUIRED, *,
+            positive: bool = False, nonnegative: bool = False, integer: bool = False) -> Any:
+    value = table.get(key, default)
+    if value is _REQUIRED:
+        raise ctx.error(path, "missing (required)")
+    if value is None:
+        return None
+    if integer and not (isinstance(value, int) and not isinstance(value, bool)):
+        raise ctx.error(path, f"expected an integer, got {_type_name(value)}")
+    if not _is_number(value):
+        raise ctx.error(path, f"expected a number, got {_type_name(value)}")
+    if not np.isfinite(value):
+        raise ctx.error(path, f"must be finite, got {value}")
+    if positive and not value > 0:
+        raise ctx.error(path, f"must be positive, got {value}")
+    if nonnegative and value < 0:
+        raise ctx.error(path, f"must not be negative, got {value}")
+    return int(value) if integer else float(value)
+
+
+def _array(value: Any, path: str, ctx: _Context, *, ndim: tuple[int, ...] = (1,)) -> np.ndarray:
+    """A finite float array from a TOML array (of arrays), checked for type and rectangularity."""
+    if not isinstance(value, list):
+        raise ctx.error(path, f"expected an array, got {_type_name(value)}")
+    rows = value if value and isinstance(value[0], list) else None
+    if rows is not None:
+        if 2 not in ndim:
+            raise ctx.error(path, "expected a flat array of numbers, got an array of arrays")
+        if not all(isinstance(r, list) and len(r) == len(rows[0]) for r in rows):
+            raise ctx.error(path, "rows must be arrays of equal length")
+        flat = [x for r in rows for x in r]
+    else:
+        if 1 not in ndim:
+            raise ctx.error(path, "expected an array of arrays (a matrix)")
+        flat = value
+    for x in flat:
+        if not _is_number(x):
+            raise ctx.error(path, f"expected numbers, found {_type_name(x)}")
+    array = np.array(value, dtype=float)
+    if not np.isfinite(array).all():
+        raise ctx.error(path, "must be finite")
+    return array
+
+
+def _vector_or_number(value: Any, path: str, ctx: _Context, *, nonnegative: bool = False) -> float | np.ndarray:
+    if _is_number(value):
+        return _number({"v": value}, "v", path, ctx, nonnegative=nonnegative)
+    array = _array(value, path, ctx)
+    if nonnegative and (array < 0).any():
+        raise ctx.error(path, f"must not be negative, got {array.tolist()}")
+    return array
+
+
+def _plain(value: float | np.ndarray) -> float | list[Any]:
+    """A float or a nested list (what TOML gives), so that a validated spec validates again."""
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+def _gain(value: Any, path: str, ctx: _Context) -> float | np.ndarray:
+    """A gain: scalar >= 0, a vector of entries >= 0, or a symmetric positive-definite square matrix."""
+    if isinstance(value, (str, bool, Mapping)):
+        raise ctx.error(path, f"a gain must be a number, an array or a matrix, got {_type_name(value)}; "
+                              "put other controller options under [controller.options]")
+    if _is_number(value):
+        if not np.isfinite(value):
+            raise ctx.error(path, f"gain must be finite, got {value}")
+        if value < 0:
+            raise ctx.error(path, f"negative gain {value}; gains must be >= 0")
+        return float(value)
+    array = _array(value, path, ctx, ndim=(1, 2))
+    if array.ndim == 1:
+        if (array < 0).any():
+            raise ctx.error(path, f"negative gain entries in {array.tolist()}; gains must be >= 0")
+        return array
+    if array.shape[0] != array.shape[1]:
+        raise ctx.error(path, f"a gain matrix must be square, got shape {array.shape}")
+    if not np.allclose(array, array.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(array).max())):
+        raise ctx.error(path, "gain matrix is not symmetric")
+    eig = np.linalg.eigvalsh(array)
+    if eig[0] <= 0:
+        raise ctx.error(path, f"gain matrix is not positive definite (eigenvalues {np.round(eig, 6).tolist()})")
+    return array
+
+
+# ---------------------------------------------------------------------------- validation of the file
+def _robot_spec(value: Any, key: str, ctx: _Context, *, nominal: bool) -> dict[str, Any]:
+    allowed = _ROBOT_KEYS + (("mass_scale",) if nominal else ())
+    table = _table(value, key, ctx, allowed)
+    out: dict[str, Any] = {}
+    urdf = _string(table, "urdf", f"{key}.urdf", ctx, None)
+    example = _string(table, "example", f"{key}.example", ctx, None)
+    if urdf is not None and example is not None:
+        raise ctx.error(key, "give either 'urdf' or 'example', not both")
+    if urdf is None and example is None and not nominal:
+        raise ctx.error(key, "missing 'urdf' (a file or a shipped name) or 'example' (an example-robot-data arm)")
+    out["urdf"], out["example"] = urdf, example
+    if example is None:
+        for name in _EXAMPLE_ONLY:
+            if name in table:
+                raise ctx.error(f"{key}.{name}", "applies only to an example-robot-data arm ('example')")
+    else:
+        out["base_mass"] = _number(table, "base_mass", f"{key}.base_mass", ctx, 500.0, positive=True)
+        inertia = table.get("base_inertia", [100.0, 100.0, 100.0])
+        array = _array(inertia, f"{key}.base_inertia", ctx, ndim=(1, 2))
+        if array.shape not in ((3,), (3, 3)):
+            raise ctx.error(f"{key}.base_inertia", f"expected 3 principal moments or a 3x3 matrix, got {array.shape}")
+        out["base_inertia"] = array.tolist()
+        out["base_size"] = _number(table, "base_size", f"{key}.base_size", ctx, 1.0, positive=True)
+        mount = _table(table.get("mount", {}), f"{key}.mount", ctx, ("xyz", "rpy"))
+        xyz = _array(mount.get("xyz", [0.0, 0.0, out["base_size"] / 2]), f"{key}.mount.xyz", ctx)
+        rpy = _array(mount.get("rpy", [0.0, 0.0, 0.0]), f"{key}.mount.rpy", ctx)
+        for name, array in (("xyz", xyz), ("rpy", rpy)):
+            if array.shape != (3,):
+                raise ctx.error(f"{key}.mount.{name}", f"expected 3 numbers, got {array.size}")
+        out["mount"] = {"xyz": xyz.tolist(), "rpy": rpy.tolist()}
+        lock = table.get("lock_joints")
+        if lock is not None and not (isinstance(lock, list) and all(isinstance(j, str) for j in lock)):
+            raise ctx.error(f"{key}.lock_joints", "expected an array of joint names")
+        out["lock_joints"] = lock
+    if nominal:
+        out["mass_scale"] = _number(table, "mass_scale", f"{key}.mass_scale", ctx, 1.0, positive=True)
+    return out
+
+
+def _controller_spec(value: Any, ctx: _Context) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ctx.error("controller", f"expected a table, got {_type_name(value)}")
+    out: dict[str, Any] = {"name": _string(value, "name", "controller.name", ctx)}
+    options = value.get("options", {})
+    if not isinstance(options, Mapping):
+        raise ctx.error("controller.options", f"expected a table, got {_type_name(options)}")
+    out["options"] = dict(options)
+    out["gains"] = {}
+    for key, gain in value.items():
+        if key in ("name", "options"):
+            continue
+        if key == "gains" and isinstance(gain, Mapping):  # also accept a [controller.gains] table
+            for sub, item in gain.items():
+                out["gains"][sub] = _plain(_gain(item, f"controller.gains.{sub}", ctx))
+            continue
+        out["gains"][key] = _plain(_gain(gain, f"controller.{key}", ctx))
+    return out
+
+
+def _trajectory_spec(value: Any, ctx: _Context) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ctx.error("trajectory", f"expected a table, got {_type_name(value)}")
+    kind = _string(value, "kind", "trajectory.kind", ctx, choices=TRAJECTORY_KINDS)
+    allowed: dict[str, tuple[str, ...]] = {
+        "paper": ("kind",),
+        "sines": ("kind", "amplitudes", "frequencies", "phases", "offset"),
+        "quintic": ("kind", "start", "goal", "duration", "t0"),
+    }
+    table = _table(value, "trajectory", ctx, allowed[kind])
+    out: dict[str, Any] = {"kind": kind}
+    if kind == "sines":
+        for name in ("amplitudes", "frequencies", "phases"):
+            if table.get(name) is None:
+                if name == "phases":
+                    out[name] = None
+                    continue
+                raise ctx.error(f"trajectory.{name}", "missing (required for kind = 'sines')")
+            out[name] = _array(table[name], f"trajectory.{name}", ctx, ndim=(1, 2)).tolist()
+        offset = table.get("offset")
+        out["offset"] = None if offset is None else _array(offset, "trajectory.offset", ctx).tolist()
+    elif kind == "quintic":
+        if "goal" not in table:
+            raise ctx.error("trajectory.goal", "missing (required for kind = 'quintic')")
+        out["goal"] = _array(table["goal"], "trajectory.goal", ctx).tolist()
+        start = table.get("start")
+        out["start"] = None if start is None else _array(start, "trajectory.start", ctx).tolist()
+        out["duration"] = _number(table, "duration", "trajectory.duration", ctx, positive=True)
+        out["t0"] = _number(table, "t0", "trajectory.t0", ctx, 0.0, nonnegative=True)
+    return out
+
+
+def _disturbance_spec(value: Any, key: str, ctx: _Context) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ctx.error(key, f"expected a table, got {_type_name(value)}")
+    kind = _string(value, "kind", f"{key}.kind", ctx, choices=DISTURBANCE_KINDS)
+    allowed: dict[str, tuple[str, ...]] = {
+        "paper": ("kind", "amplitude", "reading"),
+        "friction": ("kind", "viscous", "coulomb", "smoothing_velocity"),
+        "random": ("kind", "amplitude", "seed", "hold"),
+        "none": ("kind",),
+    }
+    table = _table(value, key, ctx, allowed[kind])
+    out: dict[str, Any] = {"kind": kind}
+    if kind == "paper":
+        out["amplitude"] = _number(table, "amplitude", f"{key}.amplitude", ctx, 0.1)
+        out["reading"] = _string(table, "reading", f"{key}.reading", ctx, "product", choices=("product", "sum"))
+    elif kind == "friction":
+        for name in ("viscous", "coulomb"):
+            item = _vector_or_number(table.get(name, 0.0), f"{key}.{name}", ctx, nonnegative=True)
+            out[name] = item.tolist() if isinstance(item, np.ndarray) else item
+        out["smoothing_velocity"] = _number(table, "smoothing_velocity", f"{key}.smoothing_velocity", ctx, 1e-2,
+                                            positive=True)
+    elif kind == "random":
+        if "amplitude" not in table:
+            raise ctx.error(f"{key}.amplitude", "missing (required for kind = 'random')")
+        item = _vector_or_number(table["amplitude"], f"{key}.amplitude", ctx, nonnegative=True)
+        out["amplitude"] = item.tolist() if isinstance(item, np.ndarray) else item
+        out["seed"] = _number(table, "seed", f"{key}.seed", ctx, 0, integer=True, nonnegative=True)
+        out["hold"] = _number(table, "hold", f"{key}.hold", ctx, 0.05, positive=True)
+    return out
+
+
+def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Validate a parsed scenario (e.g. from :mod:`tomllib`) and fill in the defaults.
+
+    Checks every key, type and sign that does not need the robot; the
+    dimensions are checked by :func:`scenario_from_spec`. Idempotent: the
+    output is a valid input.
+
+    Args:
+        raw: the parsed file.
+        source: the file, named in messages.
+
+    Returns:
+        A plain dictionary with the tables of the module docstring, defaults filled in.
+
+    Raises:
+        ConfigurationError: ``"FILE: KEY: problem"``.
+    """
+    ctx = _Context(None if source is None else os.fspath(source))
+    top = _table(raw, "", ctx, _TOP_KEYS)
+    for key in ("robot", "controller", "trajectory", "simulation"):
+        if key not in top:
+            raise ctx.error(key, f"missing [{key}] table (required)")
+    stem = Path(ctx.source).stem if ctx.source else "scenario"
+    spec: dict[str, Any] = {
+        "name": _string(top, "name", "name", ctx, stem),
+        "description": _string(top, "description", "description", ctx, ""),
+        "robot": _robot_spec(top["robot"], "robot", ctx, nominal=False),
+        "nominal": None if top.get("nominal") is None else _robot_spec(top["nominal"], "nominal", ctx, nominal=True),
+        "controller": _controller_spec(top["controller"], ctx),
+        "trajectory": _trajectory_spec(top["trajectory"], ctx),
+    }
+    disturbance = top.get("disturbance", [])
+    parts = disturbance if isinstance(disturbance, list) else [disturbance]
+    spec["disturbance"] = [_disturbance_spec(part, f"disturbance[{i}]" if isinstance(disturbance, list)
+                                             else "disturbance", ctx) for i, part in enumerate(parts)]
+    initial = _table(top.get("initial", {}), "initial", ctx, ("q", "dq"))
+    spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
+                       for k in ("q", "dq")}
+    sim = _table(top["simulation"], "simulation", ctx,
+                 ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f"))
+    duration = _number(sim, "duration", "simulation.duration", ctx, positive=True)
+    dt = _number(sim, "control_period", "simulation.control_period", ctx, 1e-3, positive=True)
+    steps = round(duration / dt)
+    if abs(steps * dt - duration) > 1e-9 * max(1.0, duration):
+        raise ctx.error("simulation.duration", f"{duration} s is not a whole number of control periods ({dt} s)")
+    record_f = sim.get("record_f", False)
+    if not isinstance(record_f, bool):
+        raise ctx.error("simulation.record_f", f"expected a boolean, got {_type_name(record_f)}")
+    spec["simulation"] = {
+        "duration": duration,
+        "control_period": dt,
+        "integrator": _string(sim, "integrator", "simulation.integrator", ctx, "rk4", choices=tuple(INTEGRATORS)),
+        "substeps": _number(sim, "substeps", "simulation.substeps", ctx, 1, integer=True, positive=True),
+        "max_joint_velocity": _number(sim, "max_joint_velocity", "simulation.max_joint_velocity", ctx, 1e3,
+                                      positive=True),
+        "record_f": record_f,
+    }
+    return spec
+
+
+def load_spec(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate a scenario file (see the module docstring for its keys).
+
+    Raises:
+        ConfigurationError: missing file, invalid TOML, or an invalid key
+            (the message names the file and the key).
+    """
+    source = os.fspath(path)
+    try:
+        with open(source, "rb") as stream:
+            raw = tomllib.load(stream)
+    except FileNotFoundError:
+        raise ConfigurationError(f"{source}: no such scenario file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigurationError(f"{source}: cannot read the file ({error})") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigurationError(f"{source}: invalid TOML: {error}") from None
+    return validate_spec(raw, source=source)
+
+
+# ---------------------------------------------------------------------------- building
+def resolve_urdf(name: str, base_dir: str | os.PathLike[str]) -> str:
+    """A shipped short name (:data:`SHIPPED_URDFS`) or a path relative to ``base_dir``.
+
+    Raises:
+        ConfigurationError: the file does not exist.
+    """
+    if name in SHIPPED_URDFS:
+        return SHIPPED_URDFS[name]
+    path = Path(name).expanduser()
+    if not path.is_absolute():
+        path = Path(base_dir) / path
+    if not path.is_file():
+        raise ConfigurationError(f"no such URDF {name!r} (looked for {path}); shipped names: "
+                                 f"{', '.join(SHIPPED_URDFS)}")
+    return str(path)
+
+
+def _scaled(robot: SpaceRobot, scale: float) -> SpaceRobot:
+    """A copy of ``robot`` whose manipulator bodies have mass and inertia times ``scale`` (same centres)."""
+    model = pin.Model(robot.model)
+    for j in range(2, model.njoints):
+        body = model.inertias[j]
+        model.inertias[j] = pin.Inertia(scale * body.mass, body.lever.copy(), scale * body.inertia)
+    suffix = "" if scale == 1.0 else f"_mass_x{scale:g}"
+    return SpaceRobot(model, name=f"{robot.name}{suffix}", source=robot.source, package_dirs=robot.package_dirs)
+
+
+def robot_from_spec(robot_spec: Mapping[str, Any], *, base_dir: str | os.PathLike[str],
+                    like: SpaceRobot | None = None) -> SpaceRobot:
+    """Build a :class:`~ffsr_pin.SpaceRobot` from a validated ``[robot]`` or ``[nominal]`` table.
+
+    Args:
+        robot_spec: the table (from :func:`validate_spec`).
+        base_dir: the directory relative URDF paths are resolved in.
+        like: the robot a ``[nominal]`` table without ``urdf``/``example`` is derived from.
+
+    Raises:
+        ConfigurationError, InvalidRobotError: missing file or unusable robot.
+    """
+    if robot_spec.get("urdf") is not None:
+        robot = SpaceRobot.from_urdf(resolve_urdf(robot_spec["urdf"], base_dir))
+    elif robot_spec.get("example") is not None:
+        mount = robot_spec.get("mount") or {"xyz": [0.0, 0.0, robot_spec["base_size"] / 2], "rpy": [0.0, 0.0, 0.0]}
+        placement = pin.SE3(pin.rpy.rpyToMatrix(np.array(mount["rpy"], dtype=float)),
+                            np.array(mount["xyz"], dtype=float))
+        robot = SpaceRobot.from_example_robot(
+            robot_spec["example"], base_mass=robot_spec["base_mass"],
+            base_inertia=np.array(robot_spec["base_inertia"], dtype=float), base_size=robot_spec["base_size"],
+            mount=placement, lock_joints=robot_spec.get("lock_joints"))
+    elif like is not None:
+        robot = like
+    else:
+        raise ConfigurationError("a robot needs 'urdf' or 'example'")
+    scale = float(robot_spec.get("mass_scale", 1.0))
+    if robot is like or scale != 1.0:
+        robot = _scaled(robot, scale)  # a nominal model never shares the plant's object
+    return robot
+
+
+def _sized(value: Any, n: int, key: str, ctx: _Context) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != (n,):
+        raise ctx.error(key, f"has {array.size} entries, the robot has {n} joints")
+    return array
+
+
+def _trajectory(spec: Mapping[str, Any], n: int, q0: np.ndarray, ctx: _Context) -> Trajectory:
+    kind = spec["kind"]
+    if kind == "paper":
+        if n != 2:
+            raise ctx.error("trajectory.kind", f"the paper's trajectory is for 2 joints, the robot has {n}")
+        return paper_trajectory()
+    if kind == "sines":
+        arrays = {}
+        for name in ("amplitudes", "frequencies", "phases"):
+            if spec.get(name) is None:
+                continue
+            array = np.asarray(spec[name], dtype=float)
+            array = array.reshape(-1, 1) if array.ndim == 1 else array
+            if array.shape[0] != n:
+                raise ctx.error(f"trajectory.{name}", f"has {array.shape[0]} rows (joints), the robot has {n}")
+            arrays[name] = array
+        for name in ("frequencies", "phases"):
+            if name in arrays and arrays[name].shape != arrays["amplitudes"].shape:
+                raise ctx.error(f"trajectory.{name}",
+                                f"shape {arrays[name].shape} differs from amplitudes {arrays['amplitudes'].shape}")
+        offset = None if spec.get("offset") is None else _sized(spec["offset"], n, "trajectory.offset", ctx)
+        return SumOfSines(arrays["amplitudes"], arrays["frequencies"], arrays.get("phases"), offset)
+    start = q0 if spec.get("start") is None else _sized(spec["start"], n, "trajectory.start", ctx)
+    goal = _sized(spec["goal"], n, "trajectory.goal", ctx)
+    return QuinticPointToPoint(start, goal, spec["duration"], spec["t0"])
+
+
+def _per_joint(value: Any, n: int, key: str, ctx: _Context) -> float | np.ndarray:
+    return float(value) if np.ndim(value) == 0 else _sized(value, n, key, ctx)
+
+
+def _disturbance(parts: list[dict[str, Any]], n: int, ctx: _Context) -> Disturbance | None:
+    built: list[Disturbance] = []
+    for i, part in enumerate(parts):
+        key = "disturbance" if len(parts) == 1 else f"disturbance[{i}]"
+        kind = part["kind"]
+        if kind == "paper":
+            built.append(PaperDisturbance(part["amplitude"], reading=part["reading"]))
+        elif kind == "friction":
+            built.append(Friction(_per_joint(part["viscous"], n, f"{key}.viscous", ctx),
+                                  _per_joint(part["coulomb"], n, f"{key}.coulomb", ctx),
+                                  part["smoothing_velocity"]))
+        elif kind == "random":
+            built.append(BoundedRandom(_per_joint(part["amplitude"], n, f"{key}.amplitude", ctx), n,
+                                       seed=part["seed"], hold=part["hold"]))
+    if not built:
+        return None
+    return built[0] if len(built) == 1 else SumOfDisturbances(built)
+
+
+def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[str] = ".",
+                       source: str | os.PathLike[str] | None = None) -> Scenario:
+    """Build the :class:`~ffsr_pin.scenarios.Scenario` of a spec, checking dimensions against the robot.
+
+    The controller is not built here (see :func:`controller_from_spec`): a
+    scenario can be run with any registered controller.
+
+    Args:
+        spec: from :func:`load_spec` or :func:`validate_spec` (validated again here).
+        base_dir: directory against which relative URDF paths are resolved.
+        source: the file, named in messages.
+
+    Raises:
+        ConfigurationError: ``"FILE: KEY: problem"``.
+    """
+    ctx = _Context(None if source is None else os.fspath(source))
+    spec = validate_spec(spec, source=source)
+    try:
+        robot = robot_from_spec(spec["robot"], base_dir=base_dir)
+    except FfsrPinError as error:
+        raise ctx.error("robot", str(error)) from None
+    try:
+        nominal = robot_from_spec(spec["nominal"] or {}, base_dir=base_dir, like=robot)
+    except FfsrPinError as error:
+        raise ctx.error("nominal", str(error)) from None
+    n = robot.n
+    if nominal.n != n:
+        raise ctx.error("nominal", f"has {nominal.n} joints, the robot has {n}")
+    q0 = np.zeros(n) if spec["initial"]["q"] is None else _sized(spec["initial"]["q"], n, "initial.q", ctx)
+    dq0 = np.zeros(n) if spec["initial"]["dq"] is None else _sized(spec["initial"]["dq"], n, "initial.dq", ctx)
+    gains: dict[str, Any] = dict(PAPER_GAINS)
+    for key, value in spec["controller"]["gains"].items():
+        array = np.asarray(value, dtype=float)
+        if array.ndim == 1 and array.shape != (n,):
+            raise ctx.error(f"controller.{key}", f"has {array.size} entries, the robot has {n} joints")
+        if array.ndim == 2 and array.shape != (n, n):
+            raise ctx.error(f"controller.{key}", f"is a {array.shape[0]}x{array.shape[1]} matrix, "
+                                                 f"the robot has {n} joints")
+        gains[key] = float(array) if array.ndim == 0 else array
+    scenario = Scenario(
+        robot=robot,
+        nominal=nominal,
+        trajectory=_trajectory(spec["trajectory"], n, q0, ctx),
+        disturbance=_disturbance(spec["disturbance"], n, ctx),
+        t_final=spec["simulation"]["duration"],
+        dt=spec["simulation"]["control_period"],
+        q0=q0,
+        dq0=dq0,
+        gains=gains,
+        name=spec["name"],
+    )
+    return scenario
+
+
+def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str | None = None, *,
+                         source: str | os.PathLike[str] | None = None) -> Controller:
+    """A fresh controller: ``name`` (default: the file's ``controller.name``) from the registry.
+
+    The file's ``[controller.options]`` are passed to the factory only for the
+    controller the file names; gains are shared through ``scenario.gains``.
+
+    Raises:
+        ConfigurationError: unknown name, or a gain the controller refuses
+            (the message names the file and the controller).
+    """
+    ctx = _Context(None if source is None else os.fspath(source))
+    own = spec["controller"]["name"]
+    chosen = own if name is None else name
+    options = dict(spec["controller"]["options"]) if chosen == own else {}
+    try:
+        return scenario.controller(chosen, **options)
+    except (FfsrPinError, TypeError) as error:
+        key = "controller.name" if name is None else "controller"
+        raise ctx.error(key, f"cannot build controller {chosen!r}: {error}") from None
+
+
+def run_options(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """Keyword options of :func:`~ffsr_pin.simulate` (beyond the scenario's own) from ``[simulation]``."""
+    sim = spec["simulation"]
+    return {k: sim[k] for k in ("integrator", "substeps", "max_joint_velocity", "record_f")}
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read, validate and build the scenario of a TOML file (relative URDF paths from its directory).
+
+    Raises:
+        ConfigurationError: naming the file and the key.
+    """
+    spec = load_spec(path)
+    return scenario_from_spec(spec, base_dir=Path(path).resolve().parent, source=path)

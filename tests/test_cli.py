@@ -1,0 +1,229 @@
+"""The ``ffsr-pin`` command line: exit codes, machine-readable output, files written, one-line errors.
+
+Commands run in-process through :func:`ffsr_pin.cli.main` (fast); one test
+runs the real console entry point in a subprocess to see exactly what a user
+sees on stderr.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ffsr_pin
+from ffsr_pin import ConfigurationError, cli
+from urdf_factory import inertial_xml, random_chain_urdf
+
+SHORT = """
+name = "short"
+[robot]
+urdf = "two_link"
+[controller]
+name = "pd"
+[trajectory]
+kind = "paper"
+[disturbance]
+kind = "paper"
+[simulation]
+duration = 0.05
+control_period = 0.001
+"""
+
+NUMERICAL = {"P1", "P2", "coriolis_bias", "forward_dynamics", "momentum", "generalized_jacobian"}
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_check_paper_robot_passes(capsys) -> None:
+    code, out, err = run(capsys, "check", ffsr_pin.TWO_LINK_URDF)
+    assert code == 0, out + err
+    assert "all 9 checks passed" in out
+    assert "base/arm ratio" in out and "end_effector" in out
+
+
+def test_check_json_parses_and_lists_every_check(capsys) -> None:
+    code, out, _ = run(capsys, "check", "two_link", "--json", "--states", "2", "--seed", "3")
+    assert code == 0
+    report = json.loads(out)
+    assert report["passed"] is True and report["failed"] == []
+    assert {c["name"] for c in report["checks"]} == NUMERICAL | {"urdf_file", "structure", "inertias"}
+    assert report["n"] == 2 and report["states"] == 2 and report["seed"] == 3
+    # the masses are those of the URDF, summed independently here
+    assert report["total_mass"] == pytest.approx(300.0 + 10.0 + 12.0)
+    assert report["mass_ratio"] == pytest.approx(300.0 / 22.0)
+    for check in report["checks"]:
+        if check["residual"] is not None:
+            assert 0.0 <= check["residual"] <= check["tolerance"]
+
+
+def _massless_moving_link_urdf() -> str:
+    return ('<?xml version="1.0"?><robot name="broken">'
+            f'<link name="base">{inertial_xml(100.0, np.zeros(3), np.diag([10.0, 10.0, 10.0]))}</link>'
+            '<joint name="j1" type="revolute"><parent link="base"/><child link="ghost"/>'
+            '<origin xyz="0.5 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+            '<link name="ghost"/></robot>')
+
+
+def test_check_broken_urdf_fails_naming_the_check(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "broken.urdf"
+    path.write_text(_massless_moving_link_urdf())  # legal XML, but a moving body without mass
+    code, out, err = run(capsys, "check", str(path))
+    assert code == 1
+    assert "FAILED: inertias" in out
+    assert "'ghost'" in out
+    assert err.strip() == "ffsr-pin: check failed: inertias"
+    code, out, _ = run(capsys, "check", str(path), "--json")
+    report = json.loads(out)
+    assert code == 1 and report["failed"] == ["inertias"]
+    assert {c["name"] for c in report["checks"] if c["status"] == "skip"} == NUMERICAL
+
+
+def test_check_unphysical_inertial_in_the_file_fails_urdf_file(tmp_path: Path, capsys) -> None:
+    text = random_chain_urdf(2, seed=0).replace('izz="', 'izz="5', 1)  # breaks the triangle inequality of 'base'
+    path = tmp_path / "triangle.urdf"
+    path.write_text(text)
+    code, out, err = run(capsys, "check", str(path))
+    assert code == 1
+    assert "urdf_file" in err and "triangle inequality" in out
+
+
+def test_check_malformed_file_fails_and_missing_file_is_an_error(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "bad.urdf"
+    path.write_text("<robot><link name='a'>")
+    code, out, err = run(capsys, "check", str(path))
+    assert code == 1 and "urdf_file" in err and "malformed XML" in out
+    code, out, err = run(capsys, "check", str(tmp_path / "absent.urdf"))
+    assert code == 2 and err.strip() == f"ffsr-pin: error: {tmp_path / 'absent.urdf'}: no such file"
+
+
+def test_check_scenario_file_checks_its_robot_and_zero_states_is_refused(capsys) -> None:
+    paper = Path(__file__).resolve().parents[1] / "examples" / "paper_two_link.toml"
+    code, out, _ = run(capsys, "check", str(paper), "--states", "1", "--json")
+    assert code == 0 and json.loads(out)["source"] == ffsr_pin.TWO_LINK_URDF
+    code, _, err = run(capsys, "check", "two_link", "--states", "0")
+    assert code == 2 and err.strip() == "ffsr-pin: error: states must be >= 1, got 0"
+
+
+def test_check_unknown_frame_lists_the_frames(capsys) -> None:
+    code, _, err = run(capsys, "check", "two_link", "--frame", "nose")
+    assert code == 2
+    assert err.startswith("ffsr-pin: error: unknown frame 'nose'") and "end_effector" in err
+
+
+def test_check_example_robot_arm(capsys) -> None:
+    code, out, _ = run(capsys, "check", "--example-robot", "panda", "--base-mass", "400",
+                       "--base-inertia", "60", "70", "80", "--states", "2", "--json")
+    report = json.loads(out)
+    assert code == 0 and report["passed"] and report["n"] == 7
+    assert report["bodies"][0]["mass"] == pytest.approx(400.0, abs=1.0)
+
+
+def test_simulate_writes_result_and_metrics(tmp_path: Path, capsys) -> None:
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(SHORT)
+    code, out, err = run(capsys, "simulate", str(scenario), "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    result = ffsr_pin.load(tmp_path / "out" / "pd.npz")
+    np.testing.assert_allclose(result.t, np.arange(51) * 1e-3, atol=1e-12)
+    assert result.meta["controller"] == "pd" and result.q.shape == (51, 2)
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["controller"] == "pd" and metrics["scenario"] == "short"
+    assert len(metrics["metrics"]["rms_error"]) == 2
+    assert "| pd " in out
+    plots = importlib.import_module("ffsr_pin.plots") if importlib.util.find_spec("ffsr_pin.plots") else None
+    if hasattr(plots, cli.FIGURES_FUNCTION):
+        assert (tmp_path / "out" / "errors.png").stat().st_size > 0
+
+
+def test_compare_writes_a_row_per_controller(tmp_path: Path, capsys) -> None:
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(SHORT)
+    code, out, _ = run(capsys, "--quiet", "compare", str(scenario), "--controllers", "pd,computed_torque",
+                       "--out", str(tmp_path / "cmp"), "--no-figures")
+    assert code == 0
+    table = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert "| pd " in table and "| computed_torque " in table
+    assert (tmp_path / "cmp" / "computed_torque.npz").is_file()
+    assert set(json.loads((tmp_path / "cmp" / "metrics.json").read_text())["controllers"]) == {
+        "pd", "computed_torque"}
+
+
+def test_compare_refuses_an_unknown_controller_before_running(tmp_path: Path, capsys) -> None:
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(SHORT)
+    code, _, err = run(capsys, "compare", str(scenario), "--controllers", "pd,telepathy", "--out",
+                       str(tmp_path / "cmp"))
+    assert code == 2 and "'telepathy'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "cmp" / "pd.npz").exists()
+
+
+def test_bad_scenario_is_one_line_and_debug_gives_the_exception(tmp_path: Path, capsys) -> None:
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(SHORT.replace('name = "pd"', 'name = "pd"\nKp = -3.0'))
+    code, out, err = run(capsys, "simulate", str(scenario), "--out", str(tmp_path / "out"))
+    assert code == 2 and out == ""
+    assert err == f"ffsr-pin: error: {scenario}: controller.Kp: negative gain -3.0; gains must be >= 0\n"
+    with pytest.raises(ConfigurationError):
+        cli.main(["--debug", "simulate", str(scenario), "--out", str(tmp_path / "out")])
+    with pytest.raises(ConfigurationError):
+        cli.main(["simulate", str(scenario), "--out", str(tmp_path / "out"), "--debug"])
+
+
+def test_view_of_a_missing_result_is_one_line(tmp_path: Path, capsys) -> None:
+    code, _, err = run(capsys, "view", str(tmp_path / "none.npz"))
+    assert code == 2 and err.startswith("ffsr-pin: error: ") and len(err.strip().splitlines()) == 1
+
+
+def test_console_script_prints_no_traceback(tmp_path: Path) -> None:
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(SHORT.replace("duration = 0.05", "duration = -1.0"))
+    process = subprocess.run([sys.executable, "-m", "ffsr_pin.cli", "simulate", str(scenario), "--out",
+                              str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert process.returncode == 2
+    assert process.stderr == f"ffsr-pin: error: {scenario}: simulation.duration: must be positive, got -1.0\n"
+    assert "Traceback" not in process.stdout + process.stderr
+
+
+def test_help_lists_every_command(capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        cli.main(["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    for command in ("check", "simulate", "compare", "view", "campaign"):
+        assert command in out
+
+
+def test_view_calls_the_live_viewer_and_closes_it(tmp_path: Path, capsys, monkeypatch) -> None:
+    viz = importlib.import_module("ffsr_pin.viz")
+    calls: list[dict] = []
+
+    class FakeViewer:
+        closed = False
+
+        def close(self) -> None:
+            FakeViewer.closed = True
+
+    def fake_live(result, **options):
+        calls.append(options)
+        options["announce"]("http://127.0.0.1:7000/static/")
+        return FakeViewer()
+
+    monkeypatch.setattr(viz, cli.LIVE_FUNCTION, fake_live, raising=False)
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(SHORT)
+    assert cli.main(["-q", "simulate", str(scenario), "--out", str(tmp_path), "--no-figures"]) == 0
+    capsys.readouterr()
+    code, out, _ = run(capsys, "view", str(tmp_path / "pd.npz"), "--speed", "2")
+    assert code == 0 and calls[0]["speed"] == 2.0 and FakeViewer.closed
+    assert "http://127.0.0.1:7000/static/" in out
