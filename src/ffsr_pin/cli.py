@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from . import metrics
 from .exceptions import FfsrPinError, SimulationDiverged
 
 PROG = "ffsr-pin"
@@ -152,38 +153,6 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- simulate / compare
-def summarize(result: Any) -> dict[str, Any]:
-    """:func:`ffsr_pin.metrics.summary`, with windows shortened for runs shorter than the paper's.
-
-    The paper's windows start at 3 s (tracking) and 2 s (learning); a shorter
-    run is summarized over its second half, and the windows used are recorded
-    under ``"windows"``.
-    """
-    from . import metrics
-
-    t_end = float(result["t"][-1])
-    tracking, learning = metrics.TRACKING_WINDOW, metrics.LEARNING_WINDOW
-    if t_end >= max(tracking[0], learning[0]):
-        summary = metrics.summary(result)
-        summary["windows"] = {"tracking": list(tracking), "learning": list(learning)}
-        return summary
-    window = (0.5 * t_end, t_end)
-    nn = metrics.model_error(result, window)
-    return {
-        "rms_error": metrics.rms_error(result, window).tolist(),
-        "max_error": metrics.max_error(result, window).tolist(),
-        "iae": metrics.iae(result).tolist(),
-        "max_torque": metrics.torque_peak(result).tolist(),
-        "torque_energy": metrics.torque_energy(result),
-        "torque_variation": metrics.torque_variation(result, window).tolist(),
-        "momentum_drift": result.meta.get("momentum_drift"),
-        "wall_time": result.meta.get("wall_time"),
-        "model_error": None if nn is None else nn.tolist(),
-        "final_lambda_hat": float(result["lambda_hat"][-1]) if "lambda_hat" in result else None,
-        "windows": {"tracking": list(window), "learning": list(window)},
-    }
-
-
 def _load(path: Path) -> tuple[dict[str, Any], Any]:
     from . import config
 
@@ -237,7 +206,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     label, result = _run(spec, scenario, args.controller, args.scenario, args.out, args, out)
     npz = result.save(args.out / f"{label}.npz")
-    summary = summarize(result)
+    summary = metrics.summary(result)
     metrics_path = _write_json(args.out / "metrics.json", {
         "scenario": scenario.name, "file": str(args.scenario), "controller": label,
         "metrics": summary, "meta": result.meta})
@@ -305,7 +274,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     for name in names:
         label, result = _run(spec, scenario, name, args.scenario, args.out, args, out)
         result.save(args.out / f"{label}.npz")
-        results[label], summaries[label] = result, summarize(result)
+        results[label], summaries[label] = result, metrics.summary(result)
     table = _table(summaries)
     from .results import atomic_write_text
 

@@ -71,21 +71,41 @@ def model_error(result: SimulationResult, window: tuple[float, float] = LEARNING
     return np.sqrt(((f - f_hat) ** 2).sum(axis=0) / (f**2).sum(axis=0))
 
 
-def summary(result: SimulationResult) -> dict[str, Any]:
-    """Every figure of the comparison table, JSON-serializable."""
+def fit_window(window: tuple[float, float], t_end: float) -> tuple[float, float]:
+    """``window`` if the run reaches its start, else the run's second half ``[t_end / 2, t_end]``.
+
+    The paper's windows start at 2-3 s; shorter runs (tests, campaigns with
+    short horizons) are summarized over their second half instead.
+    """
+    if t_end >= window[0]:
+        return (float(window[0]), float(min(window[1], t_end)))
+    return (0.5 * t_end, t_end)
+
+
+def summary(result: SimulationResult, *, tracking_window: tuple[float, float] = TRACKING_WINDOW,
+            learning_window: tuple[float, float] = LEARNING_WINDOW) -> dict[str, Any]:
+    """Every figure of the comparison table, JSON-serializable.
+
+    Windows are fitted to the run with :func:`fit_window`; the windows used
+    are returned under ``"windows"``.
+    """
+    t_end = float(result["t"][-1])
+    tracking = fit_window(tracking_window, t_end)
+    learning = fit_window(learning_window, t_end)
     out: dict[str, Any] = {
-        "rms_error": rms_error(result).tolist(),
-        "max_error": max_error(result).tolist(),
+        "rms_error": rms_error(result, tracking).tolist(),
+        "max_error": max_error(result, tracking).tolist(),
         "iae": iae(result).tolist(),
         "max_torque": torque_peak(result).tolist(),
         "torque_energy": torque_energy(result),
-        "torque_variation": torque_variation(result).tolist(),
+        "torque_variation": torque_variation(result, tracking).tolist(),
         "momentum_drift": result.meta.get("momentum_drift"),
         "wall_time": result.meta.get("wall_time"),
     }
-    nn = model_error(result)
+    nn = model_error(result, learning)
     out["model_error"] = None if nn is None else nn.tolist()
     out["final_lambda_hat"] = float(result["lambda_hat"][-1]) if "lambda_hat" in result else None
+    out["windows"] = {"tracking": list(tracking), "learning": list(learning)}
     return out
 
 
