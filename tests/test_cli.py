@@ -141,20 +141,19 @@ def test_simulate_writes_result_and_metrics(tmp_path: Path, capsys) -> None:
     assert metrics["controller"] == "pd" and metrics["scenario"] == "short"
     assert len(metrics["metrics"]["rms_error"]) == 2
     assert "| pd " in out
-    plots = importlib.import_module("ffsr_pin.plots") if importlib.util.find_spec("ffsr_pin.plots") else None
-    if hasattr(plots, cli.FIGURES_FUNCTION):
-        assert (tmp_path / "out" / "errors.png").stat().st_size > 0
+    assert (tmp_path / "out" / "errors.png").stat().st_size > 0
 
 
 def test_compare_writes_a_row_per_controller(tmp_path: Path, capsys) -> None:
     scenario = tmp_path / "short.toml"
     scenario.write_text(SHORT)
     code, out, _ = run(capsys, "--quiet", "compare", str(scenario), "--controllers", "pd,computed_torque",
-                       "--out", str(tmp_path / "cmp"), "--no-figures")
+                       "--out", str(tmp_path / "cmp"))
     assert code == 0
     table = (tmp_path / "cmp" / "comparison.md").read_text()
     assert "| pd " in table and "| computed_torque " in table
     assert (tmp_path / "cmp" / "computed_torque.npz").is_file()
+    assert (tmp_path / "cmp" / "compare_errors.png").stat().st_size > 0
     assert set(json.loads((tmp_path / "cmp" / "metrics.json").read_text())["controllers"]) == {
         "pd", "computed_torque"}
 
@@ -219,7 +218,7 @@ def test_view_calls_the_live_viewer_and_closes_it(tmp_path: Path, capsys, monkey
         options["announce"]("http://127.0.0.1:7000/static/")
         return FakeViewer()
 
-    monkeypatch.setattr(viz, cli.LIVE_FUNCTION, fake_live, raising=False)
+    monkeypatch.setattr(viz, "view_result", fake_live)
     scenario = tmp_path / "short.toml"
     scenario.write_text(SHORT)
     assert cli.main(["-q", "simulate", str(scenario), "--out", str(tmp_path), "--no-figures"]) == 0

@@ -178,25 +178,9 @@ def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_
     return label, result
 
 
-#: Functions of :mod:`ffsr_pin.plots` used: one result into a directory, several results overlaid.
-FIGURES_FUNCTION, OVERLAY_FUNCTION = "paper_figures", "comparison_figures"
-
-
-def _figures(kind: str, *arguments: Any, out: _Output, **options: Any) -> list[Path] | None:
-    """``ffsr_pin.plots.<kind>(*arguments, **options)``; a notice and ``None`` when it is not available."""
-    try:
-        make = getattr(importlib.import_module("ffsr_pin.plots"), kind)
-    except (ImportError, AttributeError) as error:
-        out.notice(f"figures skipped: ffsr_pin.plots.{kind} is not available ({_one_line(error)})")
-        return None
-    try:
-        paths = [Path(p) for p in (make(*arguments, **options) or [])]
-    except NotImplementedError as error:
-        out.notice(f"figures skipped: {_one_line(error)}")
-        return None
-    for p in paths:
-        out.notice(f"wrote {p}")
-    return paths
+def _notice_paths(paths: list[Path], out: _Output) -> None:
+    for path in paths:
+        out.notice(f"wrote {path}")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -212,15 +196,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "metrics": summary, "meta": result.meta})
     out.result(f"wrote {npz}\nwrote {metrics_path}")
     if not args.no_figures:
-        _figures(FIGURES_FUNCTION, result, args.out, out=out, label=label)
-    if args.html:
-        try:
-            from . import viz
+        from . import plots
 
-            page = viz.export_html(result, args.out / "playback.html", robot=scenario.robot)
-            out.result(f"wrote {page}")
-        except (NotImplementedError, AttributeError, ImportError) as error:
-            out.notice(f"playback skipped: {_one_line(error)}")
+        _notice_paths(plots.paper_figures(result, args.out, label=label), out)
+    if args.html:
+        from . import viz
+
+        out.result(f"wrote {viz.export_html(result, args.out / 'playback.html', robot=scenario.robot)}")
     out.result(_table({label: summary}))
     return EXIT_OK
 
@@ -281,47 +263,33 @@ def cmd_compare(args: argparse.Namespace) -> int:
     atomic_write_text(args.out / "comparison.md", f"# {scenario.name}\n\n{table}\n")
     _write_json(args.out / "metrics.json", {"scenario": scenario.name, "file": str(args.scenario),
                                              "controllers": summaries})
-    if not args.no_figures and _figures(OVERLAY_FUNCTION, results, args.out, out=out) is None:
-        out.notice("writing each controller's own figures instead (prefix NAME_)")
-        for label, result in results.items():
-            _figures(FIGURES_FUNCTION, result, args.out, out=out, prefix=f"{label}_", label=label)
+    if not args.no_figures:
+        from . import plots
+
+        _notice_paths(plots.comparison_figures(results, args.out), out)
     out.result(table)
     out.notice(f"wrote {len(results)} results, comparison.md and metrics.json to {args.out}")
     return EXIT_OK
 
 
 # ---------------------------------------------------------------------------- view
-#: The live playback function of :mod:`ffsr_pin.viz`:
-#: ``view_result(result, *, robot, speed, announce) -> viewer`` (a viewer with ``close()``).
-LIVE_FUNCTION = "view_result"
-
-
 def cmd_view(args: argparse.Namespace) -> int:
     """``ffsr-pin view``: live meshcat playback, or ``--html OUT`` for a self-contained page."""
+    from . import viz
     from .results import load
 
     out = _Output(args.quiet)
     result = load(args.result)
-    try:
-        from . import viz
-
-        if args.html is not None:
-            page = viz.export_html(result, args.html, robot=None)
-            out.result(f"wrote {page}")
-            return EXIT_OK
-        live = getattr(viz, LIVE_FUNCTION)
-        viewer = live(result, robot=None, speed=args.speed,
-                      announce=lambda url: out.result(f"meshcat viewer at {url} (open it in a browser)"))
-    except (NotImplementedError, AttributeError, ImportError) as error:
-        what = "HTML export" if args.html is not None else "live meshcat playback"
-        raise FeatureUnavailable(f"{what} is not available yet ({_one_line(error)})") from None
+    if args.html is not None:
+        out.result(f"wrote {viz.export_html(result, args.html, robot=None)}")
+        return EXIT_OK
+    viewer = viz.view_result(result, robot=None, speed=args.speed,
+                             announce=lambda url: out.result(f"meshcat viewer at {url} (open it in a browser)"))
     try:
         if sys.stdin is not None and sys.stdin.isatty():
             input("playback done; press Enter to close the viewer ")
     finally:
-        close = getattr(viewer, "close", None)
-        if close is not None:
-            close()
+        viewer.close()
     return EXIT_OK
 
 

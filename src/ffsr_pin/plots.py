@@ -10,6 +10,7 @@ file, then rename) with :func:`ffsr_pin.results.atomic_write_bytes`.
 * :func:`plot_errors` -- tracking errors :math:`e = q_d - q` of every joint [rad] (log scale).
 * :func:`plot_base` -- base position [m] and attitude (rotation vector) [rad].
 * :func:`paper_figures` -- all of the above for one result into a directory.
+* :func:`comparison_figures` -- several controllers overlaid: tracking errors and torques per joint.
 """
 
 from __future__ import annotations
@@ -156,6 +157,33 @@ def paper_figures(result: SimulationResult, directory: str | os.PathLike[str], *
         paths.append(plot_torque(result, out / f"{prefix}fig{4 + j}_torque_joint{j + 1}.png", j, label=label))
     paths.append(plot_errors(result, out / f"{prefix}errors.png", label=label))
     paths.append(plot_base(result, out / f"{prefix}base.png", label=label))
+    return paths
+
+
+def comparison_figures(results: dict[str, SimulationResult], directory: str | os.PathLike[str]) -> list[Path]:
+    """Overlay several runs of one scenario: ``compare_errors.png`` (``|e_i|`` [rad], log scale)
+    and ``compare_torques.png`` (``tau_i`` [N m]), one panel per joint (at most 7)."""
+    plt = _pyplot()
+    out = Path(directory)
+    n = min(7, next(iter(results.values())).n)
+    paths = []
+    for name, ylabel, log in (("errors", "|e| [rad]", True), ("torques", "tau [N m]", False)):
+        fig, axes = plt.subplots(n, 1, sharex=True, figsize=(7, 1.9 * n + 0.6), squeeze=False)
+        for label, result in results.items():
+            values = np.abs(result["q_ref"] - result["q"]) if log else result["tau"]
+            for i in range(n):
+                ax = axes[i, 0]
+                if log:
+                    ax.semilogy(result["t"], np.maximum(values[:, i], 1e-12), lw=0.9, label=label)
+                else:
+                    ax.plot(result["t"], values[:, i], lw=0.9, label=label)
+        for i in range(n):
+            axes[i, 0].set_ylabel(f"joint {i + 1}\n{ylabel}")
+            axes[i, 0].grid(alpha=0.3, which="both")
+        axes[0, 0].legend(loc="upper right", fontsize=8, ncol=min(5, len(results)))
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.tight_layout()
+        paths.append(_save(fig, out / f"compare_{name}.png"))
     return paths
 
 

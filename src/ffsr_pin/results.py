@@ -1,9 +1,9 @@
 """Simulation results: named time series, diagnostics, atomic ``.npz`` save and load.
 
 A :class:`SimulationResult` holds arrays sampled once per control period:
-``t (N,)``; ``q, dq, q_ref, dq_ref, ddq_ref, tau (N, n)`` (``q`` is
-``(N, nq_m)``); ``base_position (N, 3)`` [m]; ``base_quaternion (N, 4)``
-``[x, y, z, w]``; ``momentum (N, 6)`` world-frame ``[p; L]`` about the world
+``t (N,)``; ``q, dq, q_ref, dq_ref, ddq_ref, tau (N, n)`` (``q`` holds joint
+coordinates: continuous joints as angles); ``base_position (N, 3)`` [m];
+``base_quaternion (N, 4)`` ``[x, y, z, w]``; ``momentum (N, 6)`` world-frame ``[p; L]`` about the world
 origin; ``center_of_mass (N, 3)``; plus every internal the controller exposes
 (e.g. ``f_hat``, ``lambda_hat``, ``omega``) and, when recorded, the true
 ``f``. Arrays are reachable as attributes (``result.q``) and by key

@@ -1,0 +1,124 @@
+"""The exported playback in a real browser: headless Chromium, WebGL through SwiftShader.
+
+Checks that the page of the paper's run loads with no console error, that
+its WebGL canvas shows the scene, and that the robot moves.
+
+"Shows the scene" is decided on the pixels of a screenshot, twice over:
+three.js reports triangles drawn in the last frame, and the screenshot holds
+(a) at least ``MIN_ROBOT_PIXELS`` pixels of the URDF's orange link colour
+(``link_orange``, 0.9 0.5 0.1: only the lit robot can produce them) and (b)
+meshcat's background gradient (top rows lighter than bottom rows), which
+WebGL draws too. A failed WebGL context leaves a blank (uniform) canvas and
+fails all three.
+
+Skipped, with the reason, only when no Chromium (``/usr/bin/chromium``) or no
+Playwright is found AND the environment variable ``CI`` is unset; in CI
+their absence fails the test (``.ci/run`` installs Chromium).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import ffsr_pin
+from ffsr_pin import viz
+
+CHROMIUM = os.environ.get("FFSR_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox", "--disable-gpu",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]
+VIEWPORT = {"width": 800, "height": 560}
+MIN_ROBOT_PIXELS = 300  # orange link pixels expected in a 800 x 560 view (the link covers several thousand)
+MIN_CHANGED_PIXELS = 500  # pixels that must change between t = 2 s and t = 7 s
+TIMEOUT_MS = 30_000
+
+
+def _unavailable(reason: str) -> None:
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}; CI is set, so the browser test must run (.ci/run installs Chromium)")
+    pytest.skip(f"{reason} (and CI is not set)")
+
+
+@pytest.fixture(scope="module")
+def browser_page(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, list[str]]]:
+    chromium = CHROMIUM if os.path.exists(CHROMIUM) else shutil.which("chromium")
+    if not chromium:
+        _unavailable(f"no Chromium at {CHROMIUM} nor on PATH")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _unavailable("Playwright is not installed (pip install -e '.[test]')")
+    scenario = ffsr_pin.scenarios.paper_two_link()
+    folder = tmp_path_factory.mktemp("browser")
+    html = viz.export_html(scenario.run("computed_torque"), folder / "playback.html", robot=scenario.robot)
+    errors: list[str] = []
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(folder / "profile"), executable_path=chromium, headless=True, args=CHROMIUM_ARGS,
+            viewport=VIEWPORT, offline=True,
+        )
+        try:
+            page = context.new_page()
+            page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+            page.on("pageerror", lambda error: errors.append(f"page error: {error}"))
+            page.goto(html.as_uri())
+            page.wait_for_function("window.viewer && viewer.animator && viewer.animator.actions.length > 0",
+                                   timeout=TIMEOUT_MS)
+            yield page, errors
+        finally:
+            context.close()
+
+
+def _canvas_at(page: Any, time_s: float) -> np.ndarray:
+    """Screenshot ``(H, W, 3)`` uint8 of the page, overlay hidden, with the animation paused at ``time_s``."""
+    from PIL import Image
+
+    page.evaluate(f"viewer.animator.pause(); viewer.animator.seek({time_s}); viewer.render()")
+    page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+    png = page.screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _orange_pixels(image: np.ndarray) -> int:
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return int(np.sum((r > 140) & (r - b > 90) & (g > 0.35 * r) & (g < 0.8 * r)))
+
+
+def test_playback_renders_and_moves_in_chromium(browser_page: tuple[Any, list[str]], tmp_path: Path) -> None:
+    page, errors = browser_page
+    # it plays by itself: the animation clock advances
+    start = page.evaluate("viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0)")
+    page.wait_for_timeout(1200)
+    later = page.evaluate("viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0)")
+    assert page.evaluate("viewer.animator.playing") and later > start, (start, later)
+    assert page.evaluate("viewer.animator.duration") == pytest.approx(10.0, abs=1e-6)
+
+    page.add_style_tag(content="#ffsr-overlay, .dg.main { display: none !important; }")  # pixels of the scene only
+    early = _canvas_at(page, 2.0)
+    triangles = page.evaluate("viewer.renderer.info.render.triangles")
+    late = _canvas_at(page, 7.0)
+    from PIL import Image
+
+    Image.fromarray(early.astype(np.uint8)).save(tmp_path / "t2.png")  # kept by pytest for inspection
+    Image.fromarray(late.astype(np.uint8)).save(tmp_path / "t7.png")
+
+    assert errors == [], f"console errors: {errors}"
+    # the scene is rendered, not blank
+    assert triangles > 0
+    for image in (early, late):
+        assert image.std() > 10.0, "uniform screenshot: nothing rendered"
+        assert _orange_pixels(image) >= MIN_ROBOT_PIXELS, f"robot not visible ({_orange_pixels(image)} px)"
+        top, bottom = image[:20].mean(axis=(0, 1)), image[-20:].mean(axis=(0, 1))
+        assert top.sum() > bottom.sum() + 60, f"no background gradient (top {top}, bottom {bottom})"
+    # and the robot moves between t = 2 s and t = 7 s
+    changed = int(np.sum(np.abs(early - late).max(axis=2) > 40))
+    assert changed >= MIN_CHANGED_PIXELS, f"only {changed} pixels differ between t = 2 s and t = 7 s"
