@@ -341,11 +341,9 @@ def test_live_play_paces_frames_in_simulated_time(paper: tuple[SpaceRobot, Simul
     assert np.allclose(slept, due, atol=0.2)
 
 
-def test_view_result_writes_html_or_plays_live(paper: tuple[SpaceRobot, SimulationResult], tmp_path: Path) -> None:
+def test_view_result_plays_live(paper: tuple[SpaceRobot, SimulationResult]) -> None:
     robot, result = paper
     short = result.truncated(2001)
-    out = viz.view_result(short, html=tmp_path / "v.html", fps=25)
-    assert out == tmp_path / "v.html" and page_meta(out)["fps"] == 25
     urls: list[str] = []
     viewer = viz.view_result(short, robot=robot, speed=100.0, wait_for_browser=False, announce=urls.append)
     try:

@@ -26,6 +26,8 @@ LOCAL base frame). With :math:`h_b = 0`, :math:`v = S \dot q`,
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dposv
@@ -38,8 +40,9 @@ def _inertia_blocks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run ``crba`` and return ``(H, X)`` with ``X = H_b^{-1} H_bm`` ``(6, n)``.
 
-    ``H`` is ``(nv, nv)`` with only its upper triangle guaranteed (Pinocchio's
-    ``crba`` convention); ``dposv`` reads only the upper triangle of ``H_b``.
+    ``H`` is ``(nv, nv)``. ``dposv`` reads only the upper triangle of ``H_b``;
+    the other users of ``H`` rely on Pinocchio's Python ``crba``, which returns
+    the full symmetric matrix (its binding mirrors the upper triangle).
     """
     H = pin.crba(model, data, q_full)
     _, X, info = dposv(H[:6, :6], H[:6, 6:], lower=0, overwrite_a=0, overwrite_b=0)
@@ -58,11 +61,25 @@ def _symmetric_from_upper(A: np.ndarray) -> np.ndarray:
     return A
 
 
-def _h_m_minus(H: np.ndarray, X: np.ndarray) -> np.ndarray:
-    r""":math:`M^* = H_m - H_{bm}^T X`, symmetrized, ``(n, n)``."""
-    Hm = _symmetric_from_upper(H[6:, 6:].copy())
-    M = Hm - H[:6, 6:].T @ X
-    return 0.5 * (M + M.T)
+@lru_cache(maxsize=32)
+def _identity(n: int) -> np.ndarray:
+    """A read-only ``(n, n)`` identity (cached: the reduction runs once per control step)."""
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+def _basis(X: np.ndarray) -> np.ndarray:
+    r"""The zero-momentum basis :math:`S = [-X; I_n]` ``(6 + n, n)``: :math:`v = S \dot q`."""
+    return np.concatenate((-X, _identity(X.shape[1])))
+
+
+def _reduced_inertia(H: np.ndarray, X: np.ndarray) -> np.ndarray:
+    r""":math:`M^* = H_m - H_{bm}^T X`, symmetrized in place, ``(n, n)`` (the one formula for M*)."""
+    M = H[6:, 6:] - H[:6, 6:].T @ X
+    M += M.T
+    M *= 0.5
+    return M
 
 
 def base_twist_from_momentum(
@@ -125,13 +142,7 @@ def full_velocity(
 def generalized_inertia(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> np.ndarray:
     r"""Generalized inertia matrix :math:`M^*(q) = H_m - H_{bm}^T H_b^{-1} H_{bm}` ``(n, n)`` [SI]."""
     H, X = _inertia_blocks(model, data, q_full)
-    return _h_m_minus(H, X)
-
-
-def _reduce_coriolis(C: np.ndarray, X: np.ndarray) -> np.ndarray:
-    r""":math:`S^T C S` for :math:`S = [-X; I]`, ``(n, n)``."""
-    CS = C[:, 6:] - C[:, :6] @ X
-    return CS[6:] - X.T @ CS[:6]
+    return _reduced_inertia(H, X)
 
 
 def generalized_inertia_and_coriolis(
@@ -139,13 +150,13 @@ def generalized_inertia_and_coriolis(
 ) -> tuple[np.ndarray, np.ndarray]:
     r""":math:`(M^*(q), C^*(q, \dot q))`, both ``(n, n)``, from one ``crba`` and one Coriolis call.
 
-    Zero momentum: the Coriolis matrix is taken at :math:`v = S \dot q`.
+    Zero momentum: the Coriolis matrix is taken at :math:`v = S \dot q` and
+    reduced as :math:`C^* = S^T C S` with :math:`S = [-X; I]`.
     """
     H, X = _inertia_blocks(model, data, q_full)
-    M = _h_m_minus(H, X)
-    v = np.concatenate([-(X @ dq), dq])
-    C = pin.computeCoriolisMatrix(model, data, q_full, v)
-    return M, _reduce_coriolis(C, X)
+    S = _basis(X)
+    C = pin.computeCoriolisMatrix(model, data, q_full, S @ dq)
+    return _reduced_inertia(H, X), S.T @ C @ S
 
 
 def reduced_coriolis(

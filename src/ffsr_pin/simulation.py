@@ -7,16 +7,34 @@ and ``v = [base twist (LOCAL); joint rates]``. The generalized force is
 is sampled once per control period ``dt`` and its torque held over the period
 (zero-order hold), as on a digital controller.
 
-Integrators are explicit Runge-Kutta-Munthe-Kaas schemes: stage
-configurations are ``pin.integrate(q_k, xi)``, and the tangent increment
-``xi`` of the base obeys ``xi_dot = dexp^{-1}_{-xi}(v_b)``, truncated after
-the second commutator (enough for order 4). Joint spaces are abelian, so the
-joint part is the classical scheme. Available: ``"euler"``, ``"rk2"``
+Integrators are explicit Runge-Kutta schemes on the configuration manifold,
+written for the structure of this plant:
+
+* With zero gravity the accelerations do not depend on the base pose
+  (``pin.aba`` is invariant under a change of the base pose: the difference
+  is exactly zero). The joint state and the velocity ``v`` therefore form a
+  closed system, integrated by the classical scheme (joint spaces are
+  abelian); stage configurations ``pin.integrate(q_k, h sum_j a_ij v_j)``
+  move the joints exactly as the classical scheme and the base only
+  approximately, which the accelerations do not see.
+* The base pose obeys ``g' = g v_b(t)`` with the base twist from the stages.
+  It is advanced once per step by two exponentials (a commutator-free
+  Lie-group update): ``g_{k+1} = g_k exp(h sum beta_i v_i) exp(h sum gamma_i v_i)``
+  with ``beta + gamma = b``. For order >= 3, ``beta - gamma = (e_1 - e_s) / (3 c_s)``
+  reproduces the Magnus term ``h^3/12 [v_b, dv_b/dt]`` (for ``"rk4"`` these
+  are the weights of the fourth-order commutator-free method CF4 of
+  Celledoni, Marthinsen and Owren); otherwise ``beta = gamma = b / 2``.
+
+Every stage combination is one matrix product of precomputed coefficients
+with the rows ``[v_k; a_1; ...; a_s]`` (Runge-Kutta-Nystrom form of the
+scheme: ``q_i = q_k + h c_i v_k + h^2 sum_j (A^2)_ij a_j``,
+``v_i = v_k + h sum_j a_ij a_j``). Available: ``"euler"``, ``"rk2"``
 (midpoint), ``"rk3"`` (Kutta), ``"rk4"`` (classical, default).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -77,6 +95,14 @@ class FreeFloatingPlant:
         self._u = np.zeros(self.model.nv)
         self._neutral = pin.neutral(self.model)
         self._flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
+        s, nv = len(self.tableau.c), self.model.nv
+        self._rows = np.zeros((s + 1, nv))  # [v_k; a_1; ...; a_s] of the current step
+        self._stage = np.zeros((2, nv))  # [tangent increment; velocity] of the current stage
+        self._tangent, self._velocity = self._stage[0], self._stage[1]
+        self._h: float | None = None
+        self._stage_maps: list[tuple[np.ndarray, np.ndarray, int, float]] = []  # stages 2..s
+        self._final_map = np.zeros((3, s + 1))
+        self._final = np.zeros((3, nv))  # [early exponent; late exponent; new velocity]
 
     def joint_coordinates(self, q_full: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)``: angles/positions (continuous joints unwrapped from cos, sin)."""
@@ -90,44 +116,60 @@ class FreeFloatingPlant:
         q[:7] = base_pose
         return q
 
-    def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``pin.aba`` with generalized force ``[0; tau - d]``: ``(nv,)``."""
+    def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The generalized force ``[0_6; tau - d(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
         u = self._u
         if self.disturbance is None:
             u[6:] = tau
         else:
             u[6:] = tau - self.disturbance(t, self.joint_coordinates(q_full), v[6:])
-        return pin.aba(self.model, self.data, q_full, v, u)
+        return u
 
-    def _tangent_rate(self, xi: np.ndarray | None, v: np.ndarray) -> np.ndarray:
-        """``d xi / dt`` for ``q = integrate(q_k, xi)``: base part ``dexp^{-1}_{-xi}(v_b)``."""
-        if xi is None:
-            return v
-        rate = v.copy()
-        x, vb = pin.Motion(xi[:6]), pin.Motion(v[:6])
-        ad = x.cross(vb)
-        rate[:6] += 0.5 * ad.vector + (1.0 / 12.0) * x.cross(ad).vector
-        return rate
+    def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``pin.aba`` with generalized force ``[0; tau - d]``: ``(nv,)``."""
+        return pin.aba(self.model, self.data, q_full, v, self._force(t, q_full, v, tau))
+
+    def _build_maps(self, h: float) -> None:
+        """Coefficients of the stage and final combinations of ``[v_k; a_1; ...; a_s]`` for step ``h``."""
+        tab = self.tableau
+        s = len(tab.c)
+        A = np.zeros((s, s))
+        for i, row in enumerate(tab.a):
+            A[i, :len(row)] = row
+        b, c, A2 = np.array(tab.b), A.sum(axis=1), A @ A
+        self._stage_maps = []
+        for i in range(1, s):  # stage i + 1 reads v_k and a_1..a_i only
+            G = np.zeros((2, i + 1))
+            G[0, 0], G[0, 1:] = h * c[i], h * h * A2[i, :i]  # tangent increment of the configuration
+            G[1, 0], G[1, 1:] = 1.0, h * A[i, :i]  # velocity
+            self._stage_maps.append((G, self._rows[:i + 1], i + 1, float(c[i]) * h))
+        split = np.zeros(s)
+        if tab.order >= 3:
+            split[0], split[-1] = 1.0 / (3.0 * c[-1]), -1.0 / (3.0 * c[-1])
+        F = self._final_map
+        for r, weights in enumerate((0.5 * (b + split), 0.5 * (b - split))):  # the two exponentials
+            F[r, 0], F[r, 1:] = h * weights.sum(), h * h * (weights @ A)
+        F[2, 0], F[2, 1:] = 1.0, h * b  # new velocity
+        self._h = h
 
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
-        """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state."""
-        tab = self.tableau
-        rates: list[np.ndarray] = []
-        accels: list[np.ndarray] = []
-        xi: Any
-        for i, c in enumerate(tab.c):
-            if i == 0:
-                qi, vi, xi = q_full, v, None
-            else:
-                xi = h * sum(a * k for a, k in zip(tab.a[i], rates, strict=False) if a)
-                vi = v + h * sum(a * k for a, k in zip(tab.a[i], accels, strict=False) if a)
-                qi = pin.integrate(self.model, q_full, xi)
-            accels.append(self.acceleration(t + c * h, qi, vi, tau))
-            rates.append(self._tangent_rate(xi, vi))
-        xi = h * sum(b * k for b, k in zip(tab.b, rates, strict=True) if b)
-        v_new = v + h * sum(b * k for b, k in zip(tab.b, accels, strict=True) if b)
-        return pin.integrate(self.model, q_full, xi), v_new
+        """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
+        if h != self._h:
+            self._build_maps(h)
+        model, data, rows, stage = self.model, self.data, self._rows, self._stage
+        tangent, velocity, disturbance, final = self._tangent, self._velocity, self.disturbance, self._final
+        u = self._force(t, q_full, v, tau)
+        rows[0] = v
+        rows[1] = pin.aba(model, data, q_full, v, u)
+        for G, known, row, dt_stage in self._stage_maps:
+            np.dot(G, known, out=stage)  # [tangent increment; velocity] of this stage
+            q_stage = pin.integrate(model, q_full, tangent)
+            if disturbance is not None:
+                u = self._force(t + dt_stage, q_stage, velocity, tau)
+            rows[row] = pin.aba(model, data, q_stage, velocity, u)
+        np.dot(self._final_map, rows, out=final)
+        return pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1]), final[2].copy()
 
 
 def _progress_bar(total: int, enabled: bool | None) -> Any:
@@ -216,51 +258,60 @@ def simulate(
     q_full = plant.configuration(coords0, pose)
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
-    base_inertia = model.inertias[1]
+    base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
 
-    rows: dict[str, list[Any]] = {k: [] for k in (
-        "t", "q", "dq", "q_ref", "dq_ref", "ddq_ref", "tau", "base_position", "base_quaternion",
-        "momentum", "center_of_mass", "base_momentum")}
+    # One row per sample [q, v, tau, base pose, centroidal momentum, com], split once in finish().
+    widths = {"q": n, "v": model.nv, "tau": n, "pose": 7, "hg": 6, "com": 3}
+    columns, offset = {}, 0
+    for key, width in widths.items():
+        columns[key], offset = slice(offset, offset + width), offset + width
+    times: list[float] = []
+    states: list[np.ndarray] = []
+    refs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     logged: dict[str, list[np.ndarray]] = {name: [] for name in controller.log_names}
     f_rows: list[np.ndarray] = []
 
     def finish(count: int, wall: float) -> SimulationResult:
-        arrays = {k: np.asarray(v_, dtype=float) for k, v_ in rows.items()}
+        table = np.array(states, dtype=float).reshape(len(states), offset)
+        col = {key: table[:, s] for key, s in columns.items()}
+        reference = np.array(refs, dtype=float).reshape(len(refs), 3, n)
+        linear, com = col["hg"][:, :3], col["com"]
+        arrays = {
+            "t": np.array(times, dtype=float), "q": col["q"], "dq": col["v"][:, 6:],
+            "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": col["tau"],
+            "base_position": col["pose"][:, :3], "base_quaternion": col["pose"][:, 3:],
+            # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
+            "momentum": np.concatenate([linear, col["hg"][:, 3:] + np.cross(com, linear)], axis=1),
+            "center_of_mass": com,
+        }
+        arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
         arrays.update({k: np.asarray(v_, dtype=float) for k, v_ in logged.items()})
         if record_f:
             arrays["f"] = np.asarray(f_rows, dtype=float)
-        base_momentum = arrays.pop("base_momentum")
         meta = {
             "dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps,
             "steps": count, "wall_time": wall, "controller": getattr(controller, "name", type(controller).__name__),
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
-        meta.update(_momentum_drift(arrays["momentum"], base_momentum))
+        meta.update(_momentum_drift(arrays["momentum"], col["v"][:, :6] @ base_inertia.T))
         return SimulationResult(arrays, meta)
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
-        rows["t"].append(t)
-        rows["q"].append(coords.copy())
-        rows["dq"].append(dq_.copy())
-        rows["q_ref"].append(ref.q)
-        rows["dq_ref"].append(ref.dq)
-        rows["ddq_ref"].append(ref.ddq)
-        rows["tau"].append(tau.copy())
-        rows["base_position"].append(q_full[:3].copy())
-        rows["base_quaternion"].append(q_full[3:7].copy())
-        hg = pin.computeCentroidalMomentum(model, data, q_full, v)
-        com = data.com[0].copy()
-        rows["center_of_mass"].append(com)
-        linear = hg.linear.copy()
-        rows["momentum"].append(np.concatenate([linear, hg.angular + np.cross(com, linear)]))
-        rows["base_momentum"].append((base_inertia * pin.Motion(v[:6])).vector)
-        for name, value in controller.internals().items():
-            logged[name].append(value.copy())
+        hg = pin.computeCentroidalMomentum(model, data, q_full, v).vector
+        times.append(t)
+        states.append(np.concatenate((coords, v, tau, q_full[:7], hg, data.com[0])))
+        refs.append((ref.q, ref.dq, ref.ddq))
+        if logged:
+            for name, value in controller.internals().items():
+                logged[name].append(value.copy())
         if Lambda is not None:
             _, _, _, dq_r, ddq_r = tracking_errors(coords, dq_, ref, Lambda)
             M, C = generalized_inertia_and_coriolis(model, robot.data, q_full, dq_)
             f_rows.append(M @ ddq_r + C @ dq_r)
 
+    # Cheap per-step guards: one dot product each; the exact checks run only when they fail.
+    torque_bound_sq = max_torque * max_torque
+    speed_bound_sq = max_joint_velocity * max_joint_velocity
     controller.reset()
     bar = _progress_bar(steps, progress)
     h = dt / substeps
@@ -272,24 +323,25 @@ def simulate(
             dq = v[6:]
             ref = trajectory.sample(t)
             tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
-            bad = tau.shape != (n,) or not np.isfinite(tau).all() or np.abs(tau).max() > max_torque
-            if bad:
-                raise SimulationDiverged(
-                    f"controller torque diverged at t = {t:.6g} s (tau = {tau})", time=t, quantity="tau",
-                    partial=finish(k, time.perf_counter() - start))
+            if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
+                if tau.shape != (n,) or not np.isfinite(tau).all() or np.abs(tau).max() > max_torque:
+                    raise SimulationDiverged(
+                        f"controller torque diverged at t = {t:.6g} s (tau = {tau})", time=t, quantity="tau",
+                        partial=finish(k, time.perf_counter() - start))
             record(t, coords, dq, ref, tau)
             if k == steps:
                 break
             for sub in range(substeps):
                 q_full, v = plant.step(t + sub * h, q_full, v, tau, h)
-            if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
-                raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,
-                                         quantity="state", partial=finish(k + 1, time.perf_counter() - start))
-            if np.abs(v[6:]).max() > max_joint_velocity:
-                raise SimulationDiverged(
-                    f"joint velocity |dq| = {np.abs(v[6:]).max():.3g} exceeded {max_joint_velocity:g} rad/s "
-                    f"at t = {t + dt:.6g} s", time=t + dt, quantity="dq",
-                    partial=finish(k + 1, time.perf_counter() - start))
+            if not (math.isfinite(q_full @ q_full) and v @ v <= speed_bound_sq):
+                if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
+                    raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,
+                                             quantity="state", partial=finish(k + 1, time.perf_counter() - start))
+                if np.abs(v[6:]).max() > max_joint_velocity:
+                    raise SimulationDiverged(
+                        f"joint velocity |dq| = {np.abs(v[6:]).max():.3g} exceeded {max_joint_velocity:g} rad/s "
+                        f"at t = {t + dt:.6g} s", time=t + dt, quantity="dq",
+                        partial=finish(k + 1, time.perf_counter() - start))
             if bar is not None:
                 bar.update(1)
             if callback is not None:

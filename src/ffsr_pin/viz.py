@@ -915,24 +915,17 @@ class MeshcatViewer:
         return f"MeshcatViewer({self.robot.name!r}, url={self.url!r})"
 
 
-def view_result(result: SimulationResult, *, robot: SpaceRobot | None = None,
-                html: str | os.PathLike[str] | None = None, speed: float = 1.0,
+def view_result(result: SimulationResult, *, robot: SpaceRobot | None = None, speed: float = 1.0,
                 wait_for_browser: bool = True, announce: Callable[[str], None] | None = None,
-                **options: Any) -> Path | MeshcatViewer:
-    """Show a result: write an HTML playback (``html``) or play it in a live viewer.
+                **options: Any) -> MeshcatViewer:
+    """Play a result in a live viewer (``ffsr-pin view RESULT.npz``; ``--html`` uses :func:`export_html`).
 
-    For ``ffsr-pin view RESULT.npz [--html OUT]``.
-
-    * ``html`` given: :func:`export_html` to that path (``options`` passed on);
-      returns the path.
-    * otherwise: starts a :class:`MeshcatViewer`, calls ``announce(url)``
-      (e.g. ``print``) once the server is up, waits for a browser to connect
-      (``wait_for_browser``), plays the result at ``speed`` and returns the
-      viewer, still open (close it when done; its server stops with the
-      process otherwise).
+    Starts a :class:`MeshcatViewer`, calls ``announce(url)`` (e.g. ``print``)
+    once the server is up, waits for a browser to connect
+    (``wait_for_browser``), plays the result at ``speed`` and returns the
+    viewer, still open (close it when done; its server stops with the process
+    otherwise).
     """
-    if html is not None:
-        return export_html(result, html, robot=robot, **options)
     robot = robot if robot is not None else robot_for_result(result)
     viewer = MeshcatViewer(robot)
     try:
