@@ -30,28 +30,42 @@ from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dposv
+from scipy.linalg.blas import dtrsm
+from scipy.linalg.lapack import dposv, dpotrf
 
 from .exceptions import InvalidRobotError
+
+
+def _factor(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""Run ``crba`` and factor :math:`H = L L^T` (base rows first); returns ``(H, L)``, both ``(nv, nv)``.
+
+    With :math:`L = [[L_b, 0], [L_{mb}, L_m]]`: :math:`H_b = L_b L_b^T`,
+    :math:`H_{bm} = L_b L_{mb}^T`, and the Schur complement of :math:`H_b` is
+    :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm} = L_m L_m^T`. One LAPACK call
+    gives both the reduction and a check that :math:`H_b` is invertible.
+    """
+    H = pin.crba(model, data, q_full)
+    L, info = dpotrf(H, lower=1)
+    if info != 0:
+        part = "base inertia H_b" if info <= 6 else "joint-space inertia H"
+        raise InvalidRobotError(
+            f"the {part} is singular or not positive definite (Cholesky failed at pivot {info}); "
+            "the system has no well-defined momentum reduction"
+        )
+    return H, L
+
+
+def _coupling(L: np.ndarray) -> np.ndarray:
+    r""":math:`X = H_b^{-1} H_{bm} = L_b^{-T} L_{mb}^T` ``(6, n)`` from the factor of :func:`_factor`."""
+    return dtrsm(1.0, L[:6, :6], L[6:, :6].T, lower=1, trans_a=1)
 
 
 def _inertia_blocks(
     model: pin.Model, data: pin.Data, q_full: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Run ``crba`` and return ``(H, X)`` with ``X = H_b^{-1} H_bm`` ``(6, n)``.
-
-    ``H`` is ``(nv, nv)``. ``dposv`` reads only the upper triangle of ``H_b``;
-    the other users of ``H`` rely on Pinocchio's Python ``crba``, which returns
-    the full symmetric matrix (its binding mirrors the upper triangle).
-    """
-    H = pin.crba(model, data, q_full)
-    _, X, info = dposv(H[:6, :6], H[:6, 6:], lower=0, overwrite_a=0, overwrite_b=0)
-    if info != 0:
-        raise InvalidRobotError(
-            "the base inertia H_b is singular or not positive definite "
-            f"(Cholesky failed at pivot {info}); the system has no well-defined momentum reduction"
-        )
-    return H, X
+    """``(H, X)``: the joint-space inertia ``(nv, nv)`` and :math:`X = H_b^{-1} H_{bm}` ``(6, n)``."""
+    H, L = _factor(model, data, q_full)
+    return H, _coupling(L)
 
 
 def _symmetric_from_upper(A: np.ndarray) -> np.ndarray:
@@ -61,25 +75,27 @@ def _symmetric_from_upper(A: np.ndarray) -> np.ndarray:
     return A
 
 
+def _reduced_inertia(L: np.ndarray) -> np.ndarray:
+    r""":math:`M^* = L_m L_m^T` ``(n, n)``: exactly symmetric (NumPy computes ``A @ A.T`` with ``syrk``)."""
+    Lm = L[6:, 6:]
+    return Lm @ Lm.T
+
+
+def _basis(X: np.ndarray) -> np.ndarray:
+    r"""The zero-momentum basis :math:`S = [-X; I_n]` ``(6 + n, n)``: :math:`v = S \dot q`."""
+    n = X.shape[1]
+    S = np.empty((6 + n, n))
+    np.negative(X, out=S[:6])
+    S[6:] = _identity(n)
+    return S
+
+
 @lru_cache(maxsize=32)
 def _identity(n: int) -> np.ndarray:
     """A read-only ``(n, n)`` identity (cached: the reduction runs once per control step)."""
     eye = np.eye(n)
     eye.flags.writeable = False
     return eye
-
-
-def _basis(X: np.ndarray) -> np.ndarray:
-    r"""The zero-momentum basis :math:`S = [-X; I_n]` ``(6 + n, n)``: :math:`v = S \dot q`."""
-    return np.concatenate((-X, _identity(X.shape[1])))
-
-
-def _reduced_inertia(H: np.ndarray, X: np.ndarray) -> np.ndarray:
-    r""":math:`M^* = H_m - H_{bm}^T X`, symmetrized in place, ``(n, n)`` (the one formula for M*)."""
-    M = H[6:, 6:] - H[:6, 6:].T @ X
-    M += M.T
-    M *= 0.5
-    return M
 
 
 def base_twist_from_momentum(
@@ -141,8 +157,7 @@ def full_velocity(
 
 def generalized_inertia(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> np.ndarray:
     r"""Generalized inertia matrix :math:`M^*(q) = H_m - H_{bm}^T H_b^{-1} H_{bm}` ``(n, n)`` [SI]."""
-    H, X = _inertia_blocks(model, data, q_full)
-    return _reduced_inertia(H, X)
+    return _reduced_inertia(_factor(model, data, q_full)[1])
 
 
 def generalized_inertia_and_coriolis(
@@ -153,10 +168,10 @@ def generalized_inertia_and_coriolis(
     Zero momentum: the Coriolis matrix is taken at :math:`v = S \dot q` and
     reduced as :math:`C^* = S^T C S` with :math:`S = [-X; I]`.
     """
-    H, X = _inertia_blocks(model, data, q_full)
-    S = _basis(X)
+    _, L = _factor(model, data, q_full)
+    S = _basis(_coupling(L))
     C = pin.computeCoriolisMatrix(model, data, q_full, S @ dq)
-    return _reduced_inertia(H, X), S.T @ C @ S
+    return _reduced_inertia(L), S.T @ (C @ S)
 
 
 def reduced_coriolis(
