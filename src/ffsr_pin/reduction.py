@@ -83,11 +83,7 @@ def _reduced_inertia(L: np.ndarray) -> np.ndarray:
 
 def _basis(X: np.ndarray) -> np.ndarray:
     r"""The zero-momentum basis :math:`S = [-X; I_n]` ``(6 + n, n)``: :math:`v = S \dot q`."""
-    n = X.shape[1]
-    S = np.empty((6 + n, n))
-    np.negative(X, out=S[:6])
-    S[6:] = _identity(n)
-    return S
+    return np.concatenate((-X, _identity(X.shape[1])))
 
 
 @lru_cache(maxsize=32)
