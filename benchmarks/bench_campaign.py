@@ -1,0 +1,176 @@
+"""Throughput of Monte-Carlo campaigns: runs/s with 1 and 2 Dask workers, parallel efficiency, Dask overhead.
+
+Measures, on the paper's two-link scenario cut to ``--t-final`` seconds (the
+same seeded samples everywhere):
+
+* a plain loop on one core (``campaign.run_batch`` plus the Parquet part
+  writes, no Dask) -- the reference;
+* the Dask path with 1 worker and with 2 workers (embedded ``LocalCluster``);
+  runs/s is counted from the first submission to the last part written, and
+  again including the cluster's start-up;
+* parallel efficiency ``rate(2) / (2 rate(1))`` (target >= 85 %) and the
+  overhead of the Dask path over the plain loop on one core (target <= 10 %);
+* each figure is the best of ``--repeat`` repetitions (default 2);
+* with ``--batching``, 1 worker with one sample per task vs the default batch.
+
+``--full`` then runs the 1 000-sample campaign of the full 10 s paper scenario
+for "robust" and "pd" ("computed_torque" if "robust" is not registered) and
+reports its wall time and success rates. A run succeeds when it does not
+diverge and ``max_j max_{t in [3, 10] s} |e_j| <= bound``; rates are given
+for several bounds. The machine's load average is printed with every figure
+(other processes share the cores).
+
+    python benchmarks/bench_campaign.py [--samples 48] [--t-final 2] [--batching] [--full] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from ffsr_pin import campaign
+from ffsr_pin.perturbation import Uncertainty
+from ffsr_pin.scenarios import CONTROLLERS, Scenario, paper_two_link
+
+BOUNDS = (0.005, 0.05, 0.1)  # [rad] success bounds reported by --full
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load {one:.2f}/{five:.2f} (1/5 min) on {os.cpu_count()} cores"
+
+
+def plain_loop(scenario: Scenario, samples: int, controllers: list[str], store: Path, batch: int) -> float:
+    """The same work without Dask: batches run in this process, parts written as the campaign does. Seconds."""
+    uncertainty = Uncertainty()
+    schema = campaign.store_schema(scenario, uncertainty)
+    options = campaign.RunOptions()
+    (store / "runs").mkdir(parents=True)
+    start = time.perf_counter()
+    for first in range(0, samples, batch):
+        work = [(i, controllers) for i in range(first, min(samples, first + batch))]
+        rows = campaign.run_batch(scenario, uncertainty, 0, work, options)
+        campaign._write_part(store, rows, schema)
+    return time.perf_counter() - start
+
+
+def dask_run(scenario: Scenario, samples: int, controllers: list[str], store: Path, workers: int,
+             batch: int | None) -> campaign.CampaignSummary:
+    return campaign.run_campaign(scenario, samples=samples, seed=0, controllers=controllers, store=store,
+                                 workers=workers, batch_size=batch, progress=False, report=False)
+
+
+def utilisation(summary: campaign.CampaignSummary) -> tuple[float, float]:
+    """``(sum of run CPU times / (workers x run_time), sum of run wall times / (workers x run_time))``.
+
+    The first is the share of the workers' time that was simulation CPU; below
+    the second when other processes took the cores (a run's wall > its CPU).
+    """
+    table = campaign.load_store(summary.store, columns=["cpu_time", "wall_time"])
+    span = summary.workers * summary.run_time
+    return (sum(table.column("cpu_time").to_pylist()) / span, sum(table.column("wall_time").to_pylist()) / span)
+
+
+def throughput(args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    scenario = dataclasses.replace(paper_two_link(), t_final=args.t_final)
+    controllers = ["pd"]
+    runs = args.samples * len(controllers)
+    batch = campaign._default_batch_size(args.samples, 2)
+    out: dict[str, Any] = {"samples": args.samples, "t_final": args.t_final, "controllers": controllers}
+    print(f"throughput: {runs} runs of {args.t_final} s (pd), batch {batch} samples/task; {load()}")
+
+    campaign.run_batch(scenario, Uncertainty(), 0, [(0, controllers)], campaign.RunOptions())  # warm-up imports
+    wall = min(plain_loop(scenario, args.samples, controllers, root / f"plain{r}", batch) for r in range(args.repeat))
+    out["plain"] = {"seconds": wall, "runs_per_s": runs / wall, "load": load()}
+    print(f"  plain loop, 1 core : {runs / wall:6.2f} runs/s ({wall:.2f} s)             {load()}")
+    for workers in (1, 2):
+        s = min((dask_run(scenario, args.samples, controllers, root / f"dask{workers}-{r}", workers, batch)
+                 for r in range(args.repeat)), key=lambda summary: summary.run_time)
+        cpu, busy = utilisation(s)
+        out[f"dask{workers}"] = {"run_time": s.run_time, "wall_time": s.wall_time, "startup": s.startup_time,
+                                 "runs_per_s": s.runs_per_second, "runs_per_s_with_startup": runs / s.wall_time,
+                                 "cpu_utilisation": cpu, "busy_fraction": busy, "load": load()}
+        print(f"  dask, {workers} worker(s)  : {s.runs_per_second:6.2f} runs/s ({s.run_time:.2f} s; "
+              f"{runs / s.wall_time:.2f} runs/s with {s.startup_time:.2f} s start-up; workers in runs "
+              f"{100 * busy:.0f} % of the time, simulation CPU {100 * cpu:.0f} %)  {load()}")
+    one, two = out["dask1"], out["dask2"]
+    out["efficiency"] = two["runs_per_s"] / (2 * one["runs_per_s"])
+    out["efficiency_with_startup"] = two["runs_per_s_with_startup"] / (2 * one["runs_per_s_with_startup"])
+    out["overhead"] = one["run_time"] / wall - 1.0
+    out["overhead_with_startup"] = one["wall_time"] / wall - 1.0
+    print(f"  parallel efficiency (2 workers): {100 * out['efficiency']:.1f} % "
+          f"({100 * out['efficiency_with_startup']:.1f} % with start-up); target >= 85 %")
+    print(f"  Dask overhead vs plain loop (1 core): {100 * out['overhead']:+.1f} % "
+          f"({100 * out['overhead_with_startup']:+.1f} % with start-up); target <= 10 %")
+    if args.batching:
+        s = dask_run(scenario, args.samples, controllers, root / "batch1", 1, 1)
+        out["batch1"] = {"runs_per_s": s.runs_per_second, "run_time": s.run_time, "load": load()}
+        print(f"  1 worker, 1 sample/task: {s.runs_per_second:6.2f} runs/s vs {one['runs_per_s']:.2f} with "
+              f"{batch} samples/task  {load()}")
+    return out
+
+
+def full(args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    scenario = paper_two_link()
+    scenario.controller("pd")  # loads the registered control laws
+    main = "robust" if "robust" in CONTROLLERS else "computed_torque"
+    if main != "robust":
+        print('  "robust" is not registered: using "computed_torque" instead')
+    controllers = [main, "pd"]
+    store = Path(args.out) if args.out else root / "full"
+    print(f"full: {args.full_samples} samples x {controllers} of the 10 s paper scenario into {store}; {load()}")
+    s = campaign.run_campaign(scenario, samples=args.full_samples, seed=args.seed, controllers=controllers,
+                              store=store, workers=args.workers, resume=args.resume, progress=True)
+    out: dict[str, Any] = {"samples": args.full_samples, "controllers": controllers, "wall_time": s.wall_time,
+                           "run_time": s.run_time, "executed": s.executed, "runs_per_s": s.runs_per_second,
+                           "workers": s.workers, "store": str(store), "report": str(s.report), "load": load()}
+    print(f"  {s.executed} runs executed in {s.wall_time:.1f} s ({s.runs_per_second:.2f} runs/s, "
+          f"{s.workers} workers); {load()}")
+    print(s.table())
+    rates: dict[str, dict[str, float]] = {}
+    for bound in BOUNDS:
+        for name, c in campaign.summarize_store(store, controllers, success_bound=bound).items():
+            rates.setdefault(name, {})[f"{bound:g}"] = c.success_rate
+            print(f"  success rate of {name:<16} with max|e| <= {bound:g} rad over [3, 10] s: "
+                  f"{100 * c.success_rate:.1f} % ({c.successes}/{c.runs}; statuses {c.statuses})")
+    out["success_rates"] = rates
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--samples", type=int, default=48, help="samples of the throughput runs")
+    parser.add_argument("--t-final", type=float, default=2.0, help="duration of the throughput runs [s]")
+    parser.add_argument("--repeat", type=int, default=2, help="repetitions of each measurement (best kept)")
+    parser.add_argument("--batching", action="store_true", help="also measure one sample per task")
+    parser.add_argument("--full", action="store_true", help="run the 1 000-sample paper campaign")
+    parser.add_argument("--full-only", action="store_true", help="skip the throughput part")
+    parser.add_argument("--full-samples", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--resume", action="store_true", help="resume the --full store in --out")
+    parser.add_argument("--out", default=None, help="store of the --full campaign (default: a temporary folder)")
+    parser.add_argument("--json", default=None, help="write the figures to this JSON file")
+    args = parser.parse_args()
+    root = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
+    figures: dict[str, Any] = {}
+    try:
+        if not args.full_only:
+            figures["throughput"] = throughput(args, root)
+        if args.full or args.full_only:
+            figures["full"] = full(args, root)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)  # the --full store survives only in --out
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2))
+
+
+if __name__ == "__main__":
+    main()

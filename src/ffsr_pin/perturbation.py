@@ -1,0 +1,399 @@
+r"""Uncertainty of a scenario: seeded samples of a perturbed TRUE plant, disturbance, initial state and sensor.
+
+An :class:`Uncertainty` states the spread of every uncertain quantity; a
+:class:`Sample` is one draw of it, and depends only on ``(seed, index)``
+(``np.random.default_rng([seed, index])``), never on the order in which
+samples are drawn or on the number of workers drawing them.
+
+What a sample changes, and what it leaves alone:
+
+* The TRUE plant: a copy of ``scenario.robot.model`` whose moving bodies
+  (the base, joint 1, and every link, joints ``2 ..``) get new inertias,
+  rebuilt into a new :class:`~ffsr_pin.robot.SpaceRobot`, which checks its
+  physical validity. The controller's nominal model (``scenario.nominal``)
+  is never touched.
+* Inertias stay physical by construction. A body's rotational inertia about
+  its centre of mass, :math:`I_c = R\,\mathrm{diag}(\lambda)\,R^T`, is
+  written through its principal second moments of mass
+  :math:`s_i = \int x_i^2\,dm = (\lambda_j + \lambda_k - \lambda_i)/2 \ge 0`
+  (the triangle inequality is exactly :math:`s \ge 0`). A sample scales
+  :math:`s_i \leftarrow s_i\,(m'/m)(1 + u_i)` with :math:`u_i \in [-r, r]`,
+  :math:`r < 1`, and rebuilds :math:`\lambda_i = s_j + s_k`: the result is
+  positive definite and obeys the triangle inequality whenever the original
+  does. Mass: :math:`m' = m (1 + u_m)`. Centre of mass:
+  :math:`c' = c + \|c\|\,u_c`, :math:`u_c \in [-r, r]^3` (a body whose
+  centre of mass is at its joint keeps it there).
+* The disturbance: a copy whose ``amplitude`` (where it has one, also inside
+  sums) is scaled by :math:`1 + u_d`.
+* The initial state: ``q0 + dq0_err``, uniform errors per joint.
+* The sensor and the actuation (:class:`PerturbedController`): Gaussian noise
+  of fixed standard deviations on the measured ``q`` and ``dq`` (seeded per
+  sample, so every controller of one sample sees the same noise sequence) and
+  a delay of ``k`` control periods on ``tau``, ``k`` uniform in
+  ``delay_periods``.
+
+A quantity whose spread is zero is not drawn at all and stays bitwise equal
+to the scenario's: :meth:`Uncertainty.none` reproduces the nominal run exactly.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .controllers.base import Controller
+from .disturbances import Disturbance, SumOfDisturbances
+from .exceptions import ConfigurationError
+from .robot import SpaceRobot
+from .scenarios import Scenario
+from .trajectories import Reference
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Spreads of the uncertain quantities of a scenario (all uniform unless stated).
+
+    Attributes:
+        link_mass: relative half-width ``r`` of each link mass, ``m (1 + u)``, ``u in [-r, r]``.
+        link_inertia: relative half-width of each link's three principal second moments.
+        link_com: relative half-width of each link's centre-of-mass offset, ``c + |c| u``, ``u in [-r, r]^3``.
+        base_mass: relative half-width of the base mass.
+        base_inertia: relative half-width of the base's three principal second moments.
+        disturbance_amplitude: relative half-width of the disturbance amplitude.
+        q0_error: half-width of the initial joint-coordinate error, per joint [rad or m].
+        dq0_error: half-width of the initial joint-rate error, per joint [rad/s or m/s].
+        noise_q: standard deviation of Gaussian sensor noise on the measured ``q`` [rad or m].
+        noise_dq: standard deviation of Gaussian sensor noise on the measured ``dq`` [rad/s or m/s].
+        delay_periods: inclusive range ``(k_min, k_max)`` of the torque delay in control periods.
+
+    Every relative spread must lie in ``[0, 1)`` (so masses and moments stay
+    positive); the others must be ``>= 0``.
+    """
+
+    link_mass: float = 0.3
+    link_inertia: float = 0.3
+    link_com: float = 0.3
+    base_mass: float = 0.1
+    base_inertia: float = 0.1
+    disturbance_amplitude: float = 0.5
+    q0_error: float = 0.02  # [rad]
+    dq0_error: float = 0.02  # [rad/s]
+    noise_q: float = 1e-4  # [rad]
+    noise_dq: float = 1e-3  # [rad/s]
+    delay_periods: tuple[int, int] = (0, 1)
+
+    def __post_init__(self) -> None:
+        for name in ("link_mass", "link_inertia", "link_com", "base_mass", "base_inertia",
+                     "disturbance_amplitude"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0.0 <= value < 1.0):
+                raise ConfigurationError(f"uncertainty {name!r} is a relative spread in [0, 1), got {value!r}")
+        for name in ("q0_error", "dq0_error", "noise_q", "noise_dq"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ConfigurationError(f"uncertainty {name!r} must be finite and >= 0, got {value!r}")
+        delay = tuple(self.delay_periods)
+        if len(delay) != 2 or any(int(k) != k or k < 0 for k in delay) or delay[0] > delay[1]:
+            raise ConfigurationError(
+                f"uncertainty 'delay_periods' must be integers (k_min, k_max) with 0 <= k_min <= k_max, got {delay!r}")
+        object.__setattr__(self, "delay_periods", (int(delay[0]), int(delay[1])))
+
+    @classmethod
+    def none(cls) -> Uncertainty:
+        """No uncertainty at all: every sample is the nominal scenario."""
+        return cls(link_mass=0.0, link_inertia=0.0, link_com=0.0, base_mass=0.0, base_inertia=0.0,
+                   disturbance_amplitude=0.0, q0_error=0.0, dq0_error=0.0, noise_q=0.0, noise_dq=0.0,
+                   delay_periods=(0, 0))
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any]) -> Uncertainty:
+        """Build from a mapping (e.g. a TOML ``[uncertainty]`` table); unknown keys are refused.
+
+        Raises:
+            ConfigurationError: naming the unknown keys and the valid ones.
+        """
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ConfigurationError(f"unknown uncertainty option(s) {unknown}; valid: {', '.join(names)}")
+        values = dict(values)
+        if "delay_periods" in values:
+            delay = values["delay_periods"]
+            values["delay_periods"] = (delay, delay) if np.isscalar(delay) else tuple(delay)
+        return cls(**values)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-serializable form (the store's manifest records it)."""
+        out = dataclasses.asdict(self)
+        out["delay_periods"] = list(self.delay_periods)
+        return out
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One draw of an :class:`Uncertainty` for a robot with ``L`` links and ``n`` joints.
+
+    Attributes:
+        index: the sample id ``i``; with ``seed`` it determines everything below.
+        seed: the campaign seed.
+        link_mass_scale: ``(L,)`` factors ``m'/m`` of the links (joint order).
+        link_inertia_scale: ``(L, 3)`` factors ``1 + u`` of the principal second moments (mass factor excluded).
+        link_com_shift: ``(L, 3)`` centre-of-mass shifts in the joint frame [m].
+        base_mass_scale: factor of the base mass.
+        base_inertia_scale: ``(3,)`` factors of the base's principal second moments.
+        disturbance_scale: factor of the disturbance amplitude.
+        q0_error, dq0_error: ``(n,)`` initial-state errors.
+        noise_q, noise_dq: sensor-noise standard deviations.
+        delay: torque delay [control periods].
+    """
+
+    index: int
+    seed: int
+    link_mass_scale: np.ndarray
+    link_inertia_scale: np.ndarray
+    link_com_shift: np.ndarray
+    base_mass_scale: float
+    base_inertia_scale: np.ndarray
+    disturbance_scale: float
+    q0_error: np.ndarray
+    dq0_error: np.ndarray
+    noise_q: float
+    noise_dq: float
+    delay: int
+
+    @property
+    def noise_seed(self) -> list[int]:
+        """Seed sequence of the sensor noise of this sample: ``[seed, index, 1]``."""
+        return [int(self.seed), int(self.index), 1]
+
+    def parameters(self) -> dict[str, float | int]:
+        """Flat ``name -> value`` of every drawn quantity (the store's parameter columns).
+
+        Links are numbered ``1..L`` in joint order, joints ``1..n``; principal
+        axes ``a, b, c`` follow the order of ascending principal moments of the
+        unperturbed body; centre-of-mass shifts ``x, y, z`` are in the joint frame.
+        """
+        out: dict[str, float | int] = {}
+        for k in range(len(self.link_mass_scale)):
+            out[f"link_mass_scale_{k + 1}"] = float(self.link_mass_scale[k])
+            for a, axis in enumerate("abc"):
+                out[f"link_inertia_scale_{k + 1}_{axis}"] = float(self.link_inertia_scale[k, a])
+            for a, axis in enumerate("xyz"):
+                out[f"link_com_shift_{k + 1}_{axis}"] = float(self.link_com_shift[k, a])
+        out["base_mass_scale"] = float(self.base_mass_scale)
+        for a, axis in enumerate("abc"):
+            out[f"base_inertia_scale_{axis}"] = float(self.base_inertia_scale[a])
+        out["disturbance_scale"] = float(self.disturbance_scale)
+        for i in range(len(self.q0_error)):
+            out[f"q0_error_{i + 1}"] = float(self.q0_error[i])
+            out[f"dq0_error_{i + 1}"] = float(self.dq0_error[i])
+        out["noise_q"] = float(self.noise_q)
+        out["noise_dq"] = float(self.noise_dq)
+        out["delay"] = int(self.delay)
+        return out
+
+
+def _uniform(rng: np.random.Generator, half_width: float, size: Any = None) -> Any:
+    """``U[-h, h]``; exactly zero (and no draw) when ``h == 0``."""
+    if half_width == 0.0:
+        return 0.0 if size is None else np.zeros(size)
+    return rng.uniform(-half_width, half_width, size)
+
+
+def draw_sample(robot: SpaceRobot, uncertainty: Uncertainty, seed: int, index: int) -> Sample:
+    """Draw sample ``index`` of the campaign seeded ``seed``.
+
+    The draw uses ``np.random.default_rng([seed, index])`` in a fixed order,
+    so it depends on ``(seed, index)`` only.
+
+    Args:
+        robot: the unperturbed TRUE robot (gives the number of links ``L`` and joints ``n``).
+        uncertainty: the spreads.
+        seed: campaign seed (``>= 0``).
+        index: sample id (``>= 0``).
+    """
+    if seed < 0 or index < 0:
+        raise ConfigurationError(f"seed and sample index must be >= 0, got seed={seed}, index={index}")
+    rng = np.random.default_rng([int(seed), int(index)])
+    u = uncertainty
+    links = robot.model.njoints - 2
+    n = robot.n
+    mass = 1.0 + _uniform(rng, u.link_mass, links)
+    inertia = 1.0 + _uniform(rng, u.link_inertia, (links, 3))
+    com_unit = _uniform(rng, u.link_com, (links, 3))
+    com = np.array([np.linalg.norm(robot.model.inertias[j + 2].lever) * com_unit[j] for j in range(links)])
+    com = com.reshape(links, 3)
+    base_mass = 1.0 + _uniform(rng, u.base_mass)
+    base_inertia = 1.0 + _uniform(rng, u.base_inertia, 3)
+    disturbance = 1.0 + _uniform(rng, u.disturbance_amplitude)
+    q0 = _uniform(rng, u.q0_error, n)
+    dq0 = _uniform(rng, u.dq0_error, n)
+    k_min, k_max = u.delay_periods
+    delay = int(rng.integers(k_min, k_max + 1)) if k_max > k_min else k_min
+    return Sample(index=int(index), seed=int(seed), link_mass_scale=mass, link_inertia_scale=inertia,
+                  link_com_shift=com, base_mass_scale=float(base_mass), base_inertia_scale=base_inertia,
+                  disturbance_scale=float(disturbance), q0_error=q0, dq0_error=dq0,
+                  noise_q=u.noise_q, noise_dq=u.noise_dq, delay=delay)
+
+
+def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: np.ndarray,
+                   com_shift: np.ndarray) -> pin.Inertia:
+    r"""A body inertia with mass ``m * mass_scale``, lever ``c + com_shift`` and scaled second moments.
+
+    The principal second moments :math:`s` of the rotational inertia about the
+    centre of mass are multiplied by ``mass_scale * moment_scale`` ``(3,)``
+    (axes in ascending order of the principal moments), so a physical inertia
+    stays physical. Identity factors return ``body`` itself, unchanged to the bit.
+    """
+    moment_scale = np.asarray(moment_scale, dtype=float)
+    com_shift = np.asarray(com_shift, dtype=float)
+    if mass_scale == 1.0 and np.all(moment_scale == 1.0) and not com_shift.any():
+        return body
+    moments, axes = np.linalg.eigh(np.array(body.inertia))
+    second = 0.5 * (moments.sum() - 2.0 * moments)  # s_i = (l_j + l_k - l_i) / 2
+    second = np.maximum(second, 0.0) * mass_scale * moment_scale
+    new_moments = second.sum() - second  # l_i = s_j + s_k
+    rotational = axes @ np.diag(new_moments) @ axes.T
+    rotational = 0.5 * (rotational + rotational.T)
+    return pin.Inertia(float(body.mass) * mass_scale, np.array(body.lever) + com_shift, rotational)
+
+
+def perturbed_robot(robot: SpaceRobot, sample: Sample) -> SpaceRobot:
+    """The TRUE plant of ``sample``: a new :class:`SpaceRobot` on a copy of ``robot.model``.
+
+    Raises:
+        InvalidRobotError: the perturbed model fails the physical-validity
+            checks (cannot happen for relative spreads below 1 on a valid robot).
+    """
+    model = pin.Model(robot.model)
+    model.inertias[1] = scaled_inertia(robot.model.inertias[1], sample.base_mass_scale,
+                                       sample.base_inertia_scale, np.zeros(3))
+    for k in range(robot.model.njoints - 2):
+        model.inertias[k + 2] = scaled_inertia(robot.model.inertias[k + 2], float(sample.link_mass_scale[k]),
+                                               sample.link_inertia_scale[k], sample.link_com_shift[k])
+    perturbed = SpaceRobot(model, name=robot.name, source=robot.source, package_dirs=robot.package_dirs)
+    return perturbed
+
+
+def scaled_disturbance(disturbance: Disturbance | None, scale: float) -> Disturbance | None:
+    """A copy of ``disturbance`` whose ``amplitude`` (also inside sums) is multiplied by ``scale``.
+
+    Disturbances without an ``amplitude`` are returned as they are; ``scale == 1`` returns the original.
+    """
+    if disturbance is None or scale == 1.0:
+        return disturbance
+    if isinstance(disturbance, SumOfDisturbances):
+        parts = [scaled_disturbance(part, scale) for part in disturbance.parts]
+        return SumOfDisturbances([p for p in parts if p is not None])
+    if not hasattr(disturbance, "amplitude"):
+        return disturbance
+    scaled: Any = copy.copy(disturbance)
+    amplitude = np.asarray(scaled.amplitude, dtype=float) * scale
+    scaled.amplitude = float(amplitude) if amplitude.ndim == 0 else amplitude
+    return scaled
+
+
+def perturbed_scenario(scenario: Scenario, sample: Sample) -> Scenario:
+    """The scenario of ``sample``: perturbed TRUE plant, disturbance and initial state; same nominal model.
+
+    Sensor noise and delay are not part of a scenario: wrap the controller
+    with :func:`perturbed_controller`.
+    """
+    return dataclasses.replace(
+        scenario,
+        robot=perturbed_robot(scenario.robot, sample),
+        disturbance=scaled_disturbance(scenario.disturbance, sample.disturbance_scale),
+        q0=np.asarray(scenario.q0, dtype=float) + sample.q0_error,
+        dq0=np.asarray(scenario.dq0, dtype=float) + sample.dq0_error,
+    )
+
+
+class PerturbedController(Controller):
+    r"""Wraps a controller with sensor noise on ``q``, ``dq`` and a torque delay of ``delay`` periods.
+
+    Each call draws :math:`\nu_q \sim N(0, \sigma_q^2 I_n)`,
+    :math:`\nu_{\dot q} \sim N(0, \sigma_{\dot q}^2 I_n)` and computes
+    ``tau_k = inner.compute(t, q + nu_q, dq + nu_dq, ref)``; it returns
+    ``tau_{k - delay}`` (zero torque for the first ``delay`` periods, before
+    any command has arrived). The inner controller is called every period,
+    so its internal states advance as they would undelayed. ``reset``
+    restarts the noise sequence from ``seed``: a run is reproducible.
+
+    Args:
+        inner: the real controller (its ``name``, ``dt``, ``log_names`` and internals are passed through).
+        noise_q: :math:`\sigma_q` [rad or m], ``>= 0`` (``0``: no noise, no draw).
+        noise_dq: :math:`\sigma_{\dot q}` [rad/s or m/s], ``>= 0``.
+        delay: periods, ``>= 0``.
+        seed: seed sequence of the noise (e.g. :attr:`Sample.noise_seed`).
+    """
+
+    def __init__(self, inner: Controller, *, noise_q: float = 0.0, noise_dq: float = 0.0, delay: int = 0,
+                 seed: int | list[int] = 0) -> None:
+        super().__init__(inner.n, dt=inner.dt)
+        if noise_q < 0 or noise_dq < 0 or delay < 0 or int(delay) != delay:
+            raise ConfigurationError(
+                f"noise standard deviations and delay must be >= 0 (delay an integer), "
+                f"got noise_q={noise_q}, noise_dq={noise_dq}, delay={delay}")
+        self.inner = inner
+        self.name = inner.name
+        self.log_names = inner.log_names  # type: ignore[misc]
+        self.noise_q = float(noise_q)
+        self.noise_dq = float(noise_dq)
+        self.delay = int(delay)
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+        self._queue: deque[np.ndarray] = deque()
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._rng = np.random.default_rng(self.seed)
+        self._queue.clear()
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        if self.noise_q > 0.0:
+            q = q + self.noise_q * self._rng.standard_normal(self.n)
+        if self.noise_dq > 0.0:
+            dq = dq + self.noise_dq * self._rng.standard_normal(self.n)
+        tau = np.asarray(self.inner.compute(t, q, dq, ref), dtype=float)
+        if self.delay == 0:
+            return tau
+        self._queue.append(tau.copy())
+        if len(self._queue) > self.delay:
+            return self._queue.popleft()
+        return np.zeros(self.n)
+
+    def internals(self) -> dict[str, np.ndarray]:
+        return self.inner.internals()
+
+    def __getattr__(self, name: str) -> Any:
+        # Pass read-only attributes (e.g. ``Lambda`` for ``record_f``) through to the inner law.
+        if name.startswith("_") or "inner" not in self.__dict__:
+            raise AttributeError(name)
+        return getattr(self.__dict__["inner"], name)
+
+
+def perturbed_controller(controller: Controller, sample: Sample) -> Controller:
+    """``controller`` wrapped with the sample's noise and delay; itself when the sample has neither."""
+    if sample.noise_q == 0.0 and sample.noise_dq == 0.0 and sample.delay == 0:
+        return controller
+    return PerturbedController(controller, noise_q=sample.noise_q, noise_dq=sample.noise_dq,
+                               delay=sample.delay, seed=sample.noise_seed)
+
+
+__all__ = [
+    "PerturbedController",
+    "Sample",
+    "Uncertainty",
+    "draw_sample",
+    "perturbed_controller",
+    "perturbed_robot",
+    "perturbed_scenario",
+    "scaled_disturbance",
+    "scaled_inertia",
+]
