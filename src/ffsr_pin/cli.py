@@ -23,10 +23,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import metrics
 from .exceptions import FfsrPinError, SimulationDiverged
+from .results import json_default
 
 PROG = "ffsr-pin"
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_ERROR = 0, 1, 2
@@ -58,15 +57,7 @@ def _one_line(error: BaseException) -> str:
 def _write_json(path: Path, payload: Any) -> Path:
     from .results import atomic_write_text
 
-    return atomic_write_text(path, json.dumps(payload, indent=2, default=_json_default) + "\n")
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"cannot serialize {type(value).__name__}")
+    return atomic_write_text(path, json.dumps(payload, indent=2, default=json_default) + "\n")
 
 
 def _progress(args: argparse.Namespace) -> bool | None:
@@ -142,7 +133,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     out = _Output(args.quiet)
     report = _check_target(args)
     if args.json:
-        out.result(json.dumps(report.to_dict(), indent=2, default=_json_default))
+        out.result(json.dumps(report.to_dict(), indent=2, default=json_default))
     else:
         out.result(format_report(report))
     if not report.passed:

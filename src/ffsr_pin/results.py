@@ -101,7 +101,7 @@ class SimulationResult:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write every array and the diagnostics to one ``.npz``, atomically (temp file + rename)."""
         payload = dict(self.arrays)
-        payload[_META_KEY] = np.array(json.dumps(self.meta, default=_json_default))
+        payload[_META_KEY] = np.array(json.dumps(self.meta, default=json_default))
         return atomic_write_bytes(path, lambda handle: np.savez_compressed(handle, **payload),  # type: ignore[arg-type]
                                   suffix=".npz")
 
@@ -138,7 +138,8 @@ def load(path: str | os.PathLike[str]) -> SimulationResult:
     return SimulationResult.load(path)
 
 
-def _json_default(value: Any) -> Any:
+def json_default(value: Any) -> Any:
+    """``json.dumps(..., default=json_default)``: NumPy arrays and scalars as plain lists and numbers."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
