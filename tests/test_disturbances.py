@@ -29,16 +29,17 @@ def test_friction_is_viscous_plus_smooth_coulomb() -> None:
 
 
 def test_bounded_random_is_bounded_seeded_and_piecewise_constant() -> None:
+    Z = np.zeros(2)  # the random disturbance ignores the state
     d = BoundedRandom([1.0, 3.0], n=2, seed=5, hold=0.1)
-    values = np.array([d(t, None, None) for t in np.arange(0.0, 5.0, 0.01)])  # type: ignore[arg-type]
+    values = np.array([d(t, Z, Z) for t in np.arange(0.0, 5.0, 0.01)])
     assert np.all(np.abs(values) <= [1.0, 3.0])
     assert np.abs(values).max(axis=0)[1] > 1.0  # uses its range
-    np.testing.assert_array_equal(d(0.123, None, None), d(0.199, None, None))  # type: ignore[arg-type]
-    assert not np.array_equal(d(0.15, None, None), d(0.25, None, None))  # type: ignore[arg-type]
+    np.testing.assert_array_equal(d(0.123, Z, Z), d(0.199, Z, Z))
+    assert not np.array_equal(d(0.15, Z, Z), d(0.25, Z, Z))
     again = BoundedRandom([1.0, 3.0], n=2, seed=5, hold=0.1)
-    np.testing.assert_array_equal(again(3.3, None, None), d(3.3, None, None))  # type: ignore[arg-type]
+    np.testing.assert_array_equal(again(3.3, Z, Z), d(3.3, Z, Z))
     other = BoundedRandom([1.0, 3.0], n=2, seed=6, hold=0.1)
-    assert not np.array_equal(other(3.3, None, None), d(3.3, None, None))  # type: ignore[arg-type]
+    assert not np.array_equal(other(3.3, Z, Z), d(3.3, Z, Z))
 
 
 def test_disturbances_add() -> None:
