@@ -8,6 +8,7 @@ piecewise constant in time) so that all integrator stages see one signal.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -62,7 +63,7 @@ class PaperDisturbance(Disturbance):
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         if self.reading == "product":
-            return self.amplitude * np.sin(t) * q * dq
+            return (self.amplitude * math.sin(t)) * q * dq  # math.sin: a scalar, no numpy call
         return q + dq + self.amplitude * np.sin(t)
 
 

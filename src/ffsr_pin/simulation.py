@@ -14,9 +14,10 @@ written for the structure of this plant:
   (``pin.aba`` is invariant under a change of the base pose: the difference
   is exactly zero). The joint state and the velocity ``v`` therefore form a
   closed system, integrated by the classical scheme (joint spaces are
-  abelian); stage configurations ``pin.integrate(q_k, h sum_j a_ij v_j)``
-  move the joints exactly as the classical scheme and the base only
-  approximately, which the accelerations do not see.
+  abelian). The stage configurations keep the base frozen (the accelerations
+  do not see it) and move the joints in flat coordinates, one ``np.add``
+  (``pin.integrate`` when a continuous joint is present); a non-zero gravity
+  is refused.
 * The base pose obeys ``g' = g v_b(t)`` with the base twist from the stages.
   It is advanced once per step by two exponentials (a commutator-free
   Lie-group update): ``g_{k+1} = g_k exp(h sum beta_i v_i) exp(h sum gamma_i v_i)``
@@ -28,7 +29,10 @@ written for the structure of this plant:
 Every stage combination is one matrix product of precomputed coefficients
 with the rows ``[v_k; a_1; ...; a_s]`` (Runge-Kutta-Nystrom form of the
 scheme: ``q_i = q_k + h c_i v_k + h^2 sum_j (A^2)_ij a_j``,
-``v_i = v_k + h sum_j a_ij a_j``). Available: ``"euler"``, ``"rk2"``
+``v_i = v_k + h sum_j a_ij a_j``). The cost for small systems is the
+number of Python-level calls, so buffers and views are prepared once and the
+simulator logs by appending references, deriving momentum and centre of mass
+in one pass at the end. Available: ``"euler"``, ``"rk2"``
 (midpoint), ``"rk3"`` (Kutta), ``"rk4"`` (classical, default).
 """
 
@@ -93,16 +97,22 @@ class FreeFloatingPlant:
         self.tableau = INTEGRATORS[integrator]
         self.integrator = integrator
         self._u = np.zeros(self.model.nv)
+        self._u_joints = self._u[6:]
         self._neutral = pin.neutral(self.model)
         self._flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
+        if np.any(self.model.gravity.vector != 0.0):
+            raise ConfigurationError("FreeFloatingPlant assumes zero gravity (the base pose is frozen in the stages)")
         s, nv = len(self.tableau.c), self.model.nv
         self._rows = np.zeros((s + 1, nv))  # [v_k; a_1; ...; a_s] of the current step
         self._stage = np.zeros((2, nv))  # [tangent increment; velocity] of the current stage
         self._tangent, self._velocity = self._stage[0], self._stage[1]
+        # Stage configuration: base pose frozen at the identity (aba does not see it), joints moved flat.
+        self._q_stage = self._neutral.copy()
+        self._q_stage_joints, self._tangent_joints = self._q_stage[7:], self._tangent[6:]
+        self._dq_stage = self._velocity[6:]
         self._h: float | None = None
         self._stage_maps: list[tuple[np.ndarray, np.ndarray, int, float]] = []  # stages 2..s
         self._final_map = np.zeros((3, s + 1))
-        self._final = np.zeros((3, nv))  # [early exponent; late exponent; new velocity]
 
     def joint_coordinates(self, q_full: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)``: angles/positions (continuous joints unwrapped from cos, sin)."""
@@ -118,12 +128,11 @@ class FreeFloatingPlant:
 
     def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The generalized force ``[0_6; tau - d(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
-        u = self._u
         if self.disturbance is None:
-            u[6:] = tau
+            self._u_joints[:] = tau
         else:
-            u[6:] = tau - self.disturbance(t, self.joint_coordinates(q_full), v[6:])
-        return u
+            np.subtract(tau, self.disturbance(t, self.joint_coordinates(q_full), v[6:]), out=self._u_joints)
+        return self._u
 
     def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``pin.aba`` with generalized force ``[0; tau - d]``: ``(nv,)``."""
@@ -157,19 +166,30 @@ class FreeFloatingPlant:
         """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
         if h != self._h:
             self._build_maps(h)
-        model, data, rows, stage = self.model, self.data, self._rows, self._stage
-        tangent, velocity, disturbance, final = self._tangent, self._velocity, self.disturbance, self._final
-        u = self._force(t, q_full, v, tau)
+        # Written for few Python-level calls: per stage one product, one configuration update,
+        # the disturbance (if any) and one aba; every buffer and view is prepared in __init__.
+        model, data, rows, stage, velocity = self.model, self.data, self._rows, self._stage, self._velocity
+        disturbance, u, u_joints = self.disturbance, self._u, self._u_joints
+        if disturbance is None:
+            u_joints[:] = tau
+        else:
+            np.subtract(tau, disturbance(t, self.joint_coordinates(q_full), v[6:]), out=u_joints)
         rows[0] = v
         rows[1] = pin.aba(model, data, q_full, v, u)
+        flat, q_stage, q_joints = self._flat_joints, self._q_stage, q_full[7:]
+        stage_joints, tangent_joints, dq_stage = self._q_stage_joints, self._tangent_joints, self._dq_stage
         for G, known, row, dt_stage in self._stage_maps:
             np.dot(G, known, out=stage)  # [tangent increment; velocity] of this stage
-            q_stage = pin.integrate(model, q_full, tangent)
+            if flat:  # base frozen (aba does not see it), joints moved flat
+                np.add(q_joints, tangent_joints, out=stage_joints)
+            else:
+                q_stage = pin.integrate(model, q_full, self._tangent)
             if disturbance is not None:
-                u = self._force(t + dt_stage, q_stage, velocity, tau)
+                coords = stage_joints if flat else self.joint_coordinates(q_stage)
+                np.subtract(tau, disturbance(t + dt_stage, coords, dq_stage), out=u_joints)
             rows[row] = pin.aba(model, data, q_stage, velocity, u)
-        np.dot(self._final_map, rows, out=final)
-        return pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1]), final[2].copy()
+        final = self._final_map @ rows  # [early exponent; late exponent; new velocity], a new array
+        return pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1]), final[2]
 
 
 def _progress_bar(total: int, enabled: bool | None) -> Any:
@@ -260,28 +280,35 @@ def simulate(
     v = full_velocity(model, robot.data, q_full, dq, momentum)
     base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
 
-    # One row per sample [q, v, tau, base pose, centroidal momentum, com], split once in finish().
-    widths = {"q": n, "v": model.nv, "tau": n, "pose": 7, "hg": 6, "com": 3}
-    columns, offset = {}, 0
-    for key, width in widths.items():
-        columns[key], offset = slice(offset, offset + width), offset + width
+    # Per sample, the loop only appends references to arrays it does not mutate (the plant returns
+    # new arrays); finish() converts once and derives the momentum and centre of mass in one batch.
     times: list[float] = []
-    states: list[np.ndarray] = []
-    refs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    states: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (q_full, v, tau)
+    refs: list[Any] = []
     logged: dict[str, list[np.ndarray]] = {name: [] for name in controller.log_names}
     f_rows: list[np.ndarray] = []
 
     def finish(count: int, wall: float) -> SimulationResult:
-        table = np.array(states, dtype=float).reshape(len(states), offset)
-        col = {key: table[:, s] for key, s in columns.items()}
-        reference = np.array(refs, dtype=float).reshape(len(refs), 3, n)
-        linear, com = col["hg"][:, :3], col["com"]
+        rows = len(states)
+        q_table = np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq)
+        v_table = np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv)
+        tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
+        coords_table = (q_table[:, 7:] if plant._flat_joints
+                        else np.array([plant.joint_coordinates(q) for q in q_table]).reshape(rows, n))
+        hg_rows, com_rows, com_buffer = [], [], data.com
+        for q_, v_, _ in states:
+            hg_rows.append(pin.computeCentroidalMomentum(model, data, q_, v_).vector)
+            com_rows.append(com_buffer[0].copy())
+        centroidal = np.concatenate([np.array(hg_rows, dtype=float).reshape(rows, 6),
+                                     np.array(com_rows, dtype=float).reshape(rows, 3)], axis=1)
+        reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
+        linear, com = centroidal[:, :3], centroidal[:, 6:]
         arrays = {
-            "t": np.array(times, dtype=float), "q": col["q"], "dq": col["v"][:, 6:],
-            "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": col["tau"],
-            "base_position": col["pose"][:, :3], "base_quaternion": col["pose"][:, 3:],
+            "t": np.array(times, dtype=float), "q": coords_table, "dq": v_table[:, 6:],
+            "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": tau_table,
+            "base_position": q_table[:, :3], "base_quaternion": q_table[:, 3:7],
             # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
-            "momentum": np.concatenate([linear, col["hg"][:, 3:] + np.cross(com, linear)], axis=1),
+            "momentum": np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1),
             "center_of_mass": com,
         }
         arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
@@ -293,14 +320,13 @@ def simulate(
             "steps": count, "wall_time": wall, "controller": getattr(controller, "name", type(controller).__name__),
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
-        meta.update(_momentum_drift(arrays["momentum"], col["v"][:, :6] @ base_inertia.T))
+        meta.update(_momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
         return SimulationResult(arrays, meta)
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
-        hg = pin.computeCentroidalMomentum(model, data, q_full, v).vector
         times.append(t)
-        states.append(np.concatenate((coords, v, tau, q_full[:7], hg, data.com[0])))
-        refs.append((ref.q, ref.dq, ref.ddq))
+        states.append((q_full, v, tau.copy()))  # tau copied: a controller may reuse its output buffer
+        refs.append(ref)
         if logged:
             for name, value in controller.internals().items():
                 logged[name].append(value.copy())
