@@ -10,7 +10,11 @@ same seeded samples everywhere):
   again including the cluster's start-up;
 * parallel efficiency ``rate(2) / (2 rate(1))`` (target >= 85 %) and the
   overhead of the Dask path over the plain loop on one core (target <= 10 %);
-* each figure is the best of ``--repeat`` repetitions (default 2);
+* every worker (and the plain loop) is warmed before the clock starts
+  (``campaign._warm_up``: imports, the scenario, a short run per controller),
+  as a long campaign amortizes it; the warm-up is reported with the start-up;
+* repetitions are interleaved (plain, 1 worker, 2 workers, plain, ...) and each
+  figure is the best of ``--repeat`` (default 2);
 * with ``--batching``, 1 worker with one sample per task vs the default batch.
 
 ``--full`` then runs the 1 000-sample campaign of the full 10 s paper scenario
@@ -27,8 +31,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import os
+import pickle
 import shutil
 import tempfile
 import time
@@ -48,15 +54,23 @@ def load() -> str:
 
 
 def plain_loop(scenario: Scenario, samples: int, controllers: list[str], store: Path, batch: int) -> float:
-    """The same work without Dask: batches run in this process, parts written as the campaign does. Seconds."""
+    """The same work without Dask, in this process, as a worker does it. Seconds of the steady-state loop.
+
+    Same scenario unpickling (``campaign._scenario_from_bytes``), same warm-up
+    (``campaign._warm_up``, off the clock as on the workers), then the same
+    batches through ``run_batch`` (rows, metrics) and the same Parquet part writes.
+    """
     uncertainty = Uncertainty()
     schema = campaign.store_schema(scenario, uncertainty)
     options = campaign.RunOptions()
+    payload = pickle.dumps(scenario, protocol=pickle.HIGHEST_PROTOCOL)
+    token = hashlib.sha256(payload).hexdigest()
+    campaign._warm_up(token, payload, uncertainty, 0, controllers, options)
     (store / "runs").mkdir(parents=True)
     start = time.perf_counter()
     for first in range(0, samples, batch):
         work = [(i, controllers) for i in range(first, min(samples, first + batch))]
-        rows = campaign.run_batch(scenario, uncertainty, 0, work, options)
+        rows = campaign._run_batch_task(token, payload, uncertainty, 0, work, options)
         campaign._write_part(store, rows, schema)
     return time.perf_counter() - start
 
@@ -86,20 +100,33 @@ def throughput(args: argparse.Namespace, root: Path) -> dict[str, Any]:
     out: dict[str, Any] = {"samples": args.samples, "t_final": args.t_final, "controllers": controllers}
     print(f"throughput: {runs} runs of {args.t_final} s (pd), batch {batch} samples/task; {load()}")
 
-    campaign.run_batch(scenario, Uncertainty(), 0, [(0, controllers)], campaign.RunOptions())  # warm-up imports
-    wall = min(plain_loop(scenario, args.samples, controllers, root / f"plain{r}", batch) for r in range(args.repeat))
-    out["plain"] = {"seconds": wall, "runs_per_s": runs / wall, "load": load()}
-    print(f"  plain loop, 1 core : {runs / wall:6.2f} runs/s ({wall:.2f} s)             {load()}")
+    # Interleaved repetitions (plain, 1 worker, 2 workers, plain, ...), best of each: a job of another user
+    # that loads the cores for a while then hurts every measurement alike, not one of them.
+    walls: list[float] = []
+    best: dict[int, campaign.CampaignSummary] = {}
+    for r in range(args.repeat):
+        walls.append(plain_loop(scenario, args.samples, controllers, root / f"plain{r}", batch))
+        print(f"  [{r}] plain loop, 1 core : {runs / walls[-1]:6.2f} runs/s ({walls[-1]:.2f} s)  {load()}")
+        for workers in (1, 2):
+            s = dask_run(scenario, args.samples, controllers, root / f"dask{workers}-{r}", workers, batch)
+            print(f"  [{r}] dask, {workers} worker(s)  : {s.runs_per_second:6.2f} runs/s ({s.run_time:.2f} s; "
+                  f"warm-up {s.warm_up_time:.2f} s)  {load()}")
+            if workers not in best or s.run_time < best[workers].run_time:
+                best[workers] = s
+    wall = min(walls)
+    out["plain"] = {"seconds": wall, "runs_per_s": runs / wall, "all_seconds": walls, "load": load()}
+    print(f"best of {args.repeat}:")
+    print(f"  plain loop, 1 core : {runs / wall:6.2f} runs/s ({wall:.2f} s)")
     for workers in (1, 2):
-        s = min((dask_run(scenario, args.samples, controllers, root / f"dask{workers}-{r}", workers, batch)
-                 for r in range(args.repeat)), key=lambda summary: summary.run_time)
+        s = best[workers]
         cpu, busy = utilisation(s)
         out[f"dask{workers}"] = {"run_time": s.run_time, "wall_time": s.wall_time, "startup": s.startup_time,
+                                 "warm_up": s.warm_up_time,
                                  "runs_per_s": s.runs_per_second, "runs_per_s_with_startup": runs / s.wall_time,
                                  "cpu_utilisation": cpu, "busy_fraction": busy, "load": load()}
         print(f"  dask, {workers} worker(s)  : {s.runs_per_second:6.2f} runs/s ({s.run_time:.2f} s; "
-              f"{runs / s.wall_time:.2f} runs/s with {s.startup_time:.2f} s start-up; workers in runs "
-              f"{100 * busy:.0f} % of the time, simulation CPU {100 * cpu:.0f} %)  {load()}")
+              f"{runs / s.wall_time:.2f} runs/s with {s.startup_time:.2f} s start-up incl. {s.warm_up_time:.2f} s "
+              f"warm-up; workers in runs {100 * busy:.0f} % of the time, simulation CPU {100 * cpu:.0f} %)")
     one, two = out["dask1"], out["dask2"]
     out["efficiency"] = two["runs_per_s"] / (2 * one["runs_per_s"])
     out["efficiency_with_startup"] = two["runs_per_s_with_startup"] / (2 * one["runs_per_s_with_startup"])

@@ -47,7 +47,7 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -202,11 +202,33 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int,
     return rows
 
 
-def _warm_up(token: str, payload: bytes) -> int:
-    """Run on every worker before the first task: import the simulator and the control laws, cache the scenario."""
-    from . import controllers, simulation  # noqa: F401  (importing controllers registers every preset)
-    _scenario_from_bytes(token, payload)
-    return os.getpid()
+#: Simulated time [s] of each controller's warm-up run on a fresh worker (see :func:`_warm_up`).
+WARM_UP_TIME = 1.0
+_WARMED: set[str] = set()
+
+
+def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, controllers: list[str],
+             options: RunOptions) -> float:
+    """Warm a worker before the campaign's clock starts; returns the seconds it took (0 if already warm).
+
+    Imports the simulator and the control laws, caches the scenario, then runs
+    sample 0 of every controller over ``min(t_final, WARM_UP_TIME)`` (result
+    discarded): a fresh process runs its first closed loops markedly slower
+    (first-call caches, page faults, allocator growth), a cost a long campaign
+    pays once. Done once per worker process and scenario, in the worker's
+    task thread, like the runs.
+    """
+    start = time.perf_counter()
+    from . import controllers as _controllers  # noqa: F401  (importing controllers registers every preset)
+    from . import simulation  # noqa: F401
+
+    scenario = _scenario_from_bytes(token, payload)
+    if token in _WARMED:
+        return 0.0
+    _WARMED.add(token)
+    short = replace(scenario, t_final=min(scenario.t_final, WARM_UP_TIME))
+    run_batch(short, uncertainty, seed, [(0, list(controllers))], options)
+    return time.perf_counter() - start
 
 
 def _run_batch_task(token: str, payload: bytes, uncertainty: Uncertainty, seed: int,
@@ -383,8 +405,9 @@ class CampaignSummary:
         failures: runs of this call with a status other than ``"ok"``.
         lost_batches: batches that could not be computed (e.g. a task that killed
             workers repeatedly); their pairs are missing and ``resume`` retries them.
-        wall_time: total [s]; startup_time: cluster start and connection [s];
+        wall_time: total [s]; startup_time: cluster start, connection and the workers' warm-up [s];
             run_time: from the first submission to the last part written [s].
+        warm_up_time: the slowest worker's warm-up (part of ``startup_time``) [s].
         workers: worker processes of the cluster; batch_size: samples per task.
         per_controller: ``name -> ControllerSummary`` over the whole store.
         report: the report page, if written.
@@ -407,6 +430,7 @@ class CampaignSummary:
     batch_size: int
     per_controller: dict[str, ControllerSummary]
     report: Path | None = None
+    warm_up_time: float = 0.0
 
     @property
     def complete(self) -> bool:
@@ -729,7 +753,7 @@ def run_campaign(
     n_workers = 0
     size = 0
     t_run = time.perf_counter()
-    run_time = 0.0
+    run_time = warm_up_time = 0.0
     bar = None
     if total_runs:
         if scheduler is None:
@@ -743,7 +767,15 @@ def run_campaign(
             client = Client(scheduler)
         try:
             n_workers = len(client.scheduler_info().get("workers", {})) or n_workers
-            client.run(_warm_up, token, payload)  # imports and the scenario, off the clock of the runs
+            # Warm every worker (imports, the scenario, a short run per controller) off the clock of the runs,
+            # in its task thread: one pinned task per worker.
+            warm = [client.submit(_warm_up, token, payload, uncertainty, int(seed), controllers, options,
+                                  workers=[address], allow_other_workers=False, pure=False,
+                                  key=f"ffsr-warm-up-{uuid.uuid4().hex[:8]}")
+                    for address in client.scheduler_info().get("workers", {})]
+            warm_up_time = max((f.result() for f in warm), default=0.0)
+            for f in warm:
+                f.release()
             size = batch_size or _default_batch_size(len(todo), max(1, n_workers))
             t_run = time.perf_counter()
             futures = [client.submit(_run_batch_task, token, payload, uncertainty, int(seed),
@@ -785,7 +817,7 @@ def run_campaign(
         expected=samples * len(controllers), stored=stored, executed=executed, skipped=skipped, failures=failures,
         lost_batches=lost, wall_time=time.perf_counter() - t0, startup_time=t_run - t0 if total_runs else 0.0,
         run_time=run_time, workers=n_workers, batch_size=size, per_controller=per_controller,
-        report=page)
+        report=page, warm_up_time=warm_up_time)
 
 
 # ---------------------------------------------------------------------------------------------- CLI
