@@ -210,3 +210,10 @@ def test_fused_and_separate_routes_agree(robot: SpaceRobot) -> None:
         np.testing.assert_array_equal(C, robot.reduced_coriolis(q, dq))
         q_full = robot.full_configuration(q)
         np.testing.assert_array_equal(M, reduction.generalized_inertia(robot.model, robot.data, q_full))
+
+
+def test_pinocchio_crba_returns_the_full_symmetric_matrix(robot: SpaceRobot) -> None:
+    # The reduction factors H with LAPACK and reads both triangles; older Pinocchio filled only the upper one.
+    for q, _ in states(robot, 12, count=2):
+        H = pin.crba(robot.model, robot.data, robot.full_configuration(q))
+        np.testing.assert_array_equal(H, H.T)

@@ -68,13 +68,6 @@ def _inertia_blocks(
     return H, _coupling(L)
 
 
-def _symmetric_from_upper(A: np.ndarray) -> np.ndarray:
-    """Fill the lower triangle of a square matrix from its upper triangle (in place)."""
-    lower = np.tril_indices_from(A, -1)
-    A[lower] = A.T[lower]
-    return A
-
-
 def _reduced_inertia(L: np.ndarray) -> np.ndarray:
     r""":math:`M^* = L_m L_m^T` ``(n, n)``: exactly symmetric (NumPy computes ``A @ A.T`` with ``syrk``)."""
     Lm = L[6:, 6:]

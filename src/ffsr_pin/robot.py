@@ -226,8 +226,7 @@ class SpaceRobot:
     # ------------------------------------------------------------------ helpers
     def _check_base_inertia(self) -> None:
         H = pin.crba(self.model, self.data, pin.neutral(self.model))
-        H_b = reduction._symmetric_from_upper(H[:6, :6].copy())
-        eig = np.linalg.eigvalsh(H_b)
+        eig = np.linalg.eigvalsh(H[:6, :6])  # reads the lower triangle; Pinocchio's Python crba fills both
         if eig[0] <= 0.0 or eig[-1] > MAX_BASE_CONDITION * eig[0]:
             raise InvalidRobotError(
                 f"the base inertia H_b is singular (eigenvalues {eig.tolist()}): "
@@ -389,7 +388,7 @@ class SpaceRobot:
         """World-frame spatial momentum ``[p; L]`` ``(6,)`` about the world origin of a full state."""
         q_full = as_vector(q_full, self.model.nq, "q_full")
         v = as_vector(v, self.model.nv, "v")
-        h_b = reduction._symmetric_from_upper(pin.crba(self.model, self.data, q_full))[:6] @ v
+        h_b = pin.crba(self.model, self.data, q_full)[:6] @ v  # first six rows of H v: momentum in the base frame
         return reduction.momentum_in_world_frame(q_full, h_b)
 
     def center_of_mass(self, q_full: Any) -> np.ndarray:
