@@ -228,3 +228,24 @@ def test_robust_tracks_the_paper_scenario(paper_runs: dict) -> None:
 def test_robust_meets_the_six_targets(paper_runs: dict) -> None:
     report = metrics.targets(paper_runs["robust"], paper_runs["desired"], paper_runs["pd"])
     assert report["all"], report
+
+
+def test_robust_with_the_papers_gains_unchanged_on_a_seven_dof_arm() -> None:
+    """Only robot and trajectory swapped: the paper's Kp = 20, Kd = 15 (unstable as such at 1 kHz on
+    the Panda's 0.005 kg m^2 wrist) are capped by the preset's sampled-data condition, and it tracks."""
+    from scipy.linalg import eigh
+
+    scenario = scenarios.arm_on_base("panda")
+    scenario.gains = dict(scenarios.PAPER_GAINS)
+    controller = scenario.controller("robust")
+    rates = [eigh(controller.Kd, scenario.nominal.generalized_inertia(scenario.trajectory.sample(t).q),
+                  eigvals_only=True)[-1] * scenario.dt for t in np.linspace(0.0, scenario.t_final, 11)]
+    assert max(rates) <= 0.5 + 1e-12  # the feedback_gain_fraction of the preset
+    result = scenario.run(controller)
+    assert metrics.max_error(result).max() <= 1e-2
+
+
+def test_feedback_gain_cap_leaves_the_paper_robot_alone() -> None:
+    controller = scenarios.paper_two_link().controller("robust")
+    np.testing.assert_array_equal(controller.Kp, 20.0 * np.eye(2))
+    np.testing.assert_array_equal(controller.Kd, 15.0 * np.eye(2))

@@ -430,8 +430,11 @@ def robust_options() -> dict[str, Any]:
     factory), a network on desired states with 128 centres along the desired path and a bias
     node, :math:`\eta = 1000`, an adaptation gate at 0.2 rad/s on :math:`\max(|s|, |\Lambda e|)`
     with the error signal bounded at 0.05 rad/s, :math:`\hat\lambda(0) = 30` N m with a 0.05 rad/s
-    dead zone, :math:`\omega(0) = 0.1` and the sampled-data cap on the robust gain
-    (``robust_gain_fraction`` of :math:`\lambda_{min}(M^*_{nom})/dt`, minus :math:`K_d`).
+    dead zone, :math:`\omega(0) = 0.1`, the sampled-data cap on the robust gain
+    (``robust_gain_fraction`` of :math:`\lambda_{min}(M^*_{nom})/dt`, minus :math:`K_d`), and the
+    same condition on the PD gains (``feedback_gain_fraction``, see :func:`_sampled_feedback_gains`),
+    which leaves the paper's :math:`K_p, K_d` untouched on the paper's robot and scales them down
+    only on joints whose inertia is too small for them at the control rate.
     """
     return {
         "nn_input": "desired", "centres": "trajectory", "nodes": 128, "width": None, "width_factor": 2.0,
@@ -440,6 +443,7 @@ def robust_options() -> dict[str, Any]:
         "adaptation_gate": 0.2, "gate_on_error": True, "adaptation_error_bound": 0.05, "gate_lambda": False,
         "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
         "robust_gain_fraction": 1.0,
+        "feedback_gain_fraction": 0.5,
         "use_nominal": True,
     }
 
@@ -450,6 +454,35 @@ def nn_nominal_options() -> dict[str, Any]:
     weights) learning the residual: what the nominal model alone adds to the literal law."""
     return {"nn_input": "desired", "centres": "trajectory", "nodes": 64, "width": None, "width_factor": 2.0,
             "bias": False, "normalize": True, "initial_weights": "zero", "use_nominal": True}
+
+
+def _path_inertias(robot: SpaceRobot, trajectory: Trajectory, horizon: float) -> list[np.ndarray]:
+    """:math:`M^*(q_d(t))` ``(n, n)`` at 41 samples of the desired path over ``[0, horizon]``."""
+    return [robot.generalized_inertia(trajectory.sample(float(t)).q) for t in np.linspace(0.0, horizon, 41)]
+
+
+def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: float, Kp: np.ndarray,
+                            Kd: np.ndarray, fraction: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""``(Kp, Kd)`` scaled down where the control period cannot hold them: :math:`dt\,\lambda_{max}(M^{*-1}K_d)
+    \le` ``fraction`` along the desired path (the damping part of the sampled-data condition of
+    :func:`_sampled_gain_bound`).
+
+    Joint :math:`i` is first scaled by :math:`\mu_i = \min(1, 	ext{fraction}\,\min_t M^*_{ii} / (dt\,K_{d,ii}))`
+    (:math:`K_p` and :math:`K_d` alike, so the PD's corner frequency :math:`K_p/K_d` is kept), then all joints
+    by one factor if the coupled bound still fails. Gains inside the bound are returned unchanged (the
+    paper's robot: :math:`dt\,\lambda_{max}(M^{*-1}K_d) pprox 0.02`).
+    """
+    from scipy.linalg import eigh
+
+    inertias = _path_inertias(robot, trajectory, horizon)
+    m_diag = np.min([np.diag(M) for M in inertias], axis=0)
+    mu = np.minimum(1.0, fraction * m_diag / (dt * np.maximum(np.diag(Kd), 1e-300)))
+    scale = np.sqrt(np.outer(mu, mu))  # symmetric scaling keeps a SPD gain SPD
+    Kp, Kd = Kp * scale, Kd * scale
+    rate = max(float(eigh(Kd, M, eigvals_only=True)[-1]) for M in inertias) * dt
+    if rate > fraction:
+        Kp, Kd = Kp * (fraction / rate), Kd * (fraction / rate)
+    return Kp, Kd
 
 
 def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: float, Kd: np.ndarray,
@@ -468,8 +501,7 @@ def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: floa
     from scipy.linalg import eigh
 
     m_min, kd_rate = np.inf, 0.0
-    for t in np.linspace(0.0, horizon, 41):
-        M = robot.generalized_inertia(trajectory.sample(float(t)).q)
+    for M in _path_inertias(robot, trajectory, horizon):
         m_min = min(m_min, float(np.linalg.eigvalsh(M)[0]))
         kd_rate = max(kd_rate, float(eigh(Kd, M, eigvals_only=True)[-1]))
     k_max = m_min * (fraction / dt - kd_rate)
@@ -486,6 +518,12 @@ def _build(scenario: Any, base: dict[str, Any], overrides: dict[str, Any], *, na
     options = {**base, **overrides}
     if options.pop("use_nominal", False):
         options.setdefault("nominal", scenario.nominal)
+    n = scenario.robot.n
+    feedback_fraction = options.pop("feedback_gain_fraction", None)
+    if feedback_fraction is not None:
+        options["Kp"], options["Kd"] = _sampled_feedback_gains(
+            scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kp"], n, "Kp"),
+            gain(options["Kd"], n, "Kd"), float(feedback_fraction), scenario.dt)
     fraction = options.pop("robust_gain_fraction", None)
     if fraction is not None and "robust_gain_max" not in overrides:
         # Sampled-data bound (docs/control-law.md (i)) from the NOMINAL model's inertia.
