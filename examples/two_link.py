@@ -61,14 +61,10 @@ def table_rows(table: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def export_playback(result: SimulationResult, path: Path, robot: Any, quiet: bool) -> None:
-    """HTML playback through ffsr_pin.viz; a one-line notice while viz is not implemented."""
+    """Self-contained HTML playback (ffsr_pin.viz)."""
     from ffsr_pin import viz
 
-    try:
-        viz.export_html(result, path, robot=robot)
-    except NotImplementedError as error:
-        print(f"note: no {path.name}: HTML playback not available yet ({error})")
-        return
+    viz.export_html(result, path, robot=robot)
     if not quiet:
         print(f"wrote {path}")
 
