@@ -1,0 +1,38 @@
+"""The examples run headless (smoke tests): the README's main job writes everything it promises."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+
+import ffsr_pin
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def load_example(name: str):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: Path) -> None:
+    example = load_example("two_link")
+    assert example.main(["--out", str(tmp_path), "--quiet"]) == 0
+    controllers = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
+    for name in controllers:
+        result = ffsr_pin.load(tmp_path / f"{name}.npz")
+        assert result["t"][-1] == 10.0 and np.isfinite(result["tau"]).all()
+        model_based = name != "pd"  # PD has no model term and no Lambda to define f
+        assert ("f" in result) == model_based and ("f_hat" in result) == model_based
+    for figure in ("fig1_model", "fig2_tracking_joint1", "fig3_tracking_joint2", "fig4_torque_joint1",
+                   "fig5_torque_joint2", "errors", "base"):
+        assert (tmp_path / f"robust_{figure}.png").stat().st_size > 1000
+    table = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(controllers) <= set(table["controllers"])
+    assert all(table["targets_robust"]["pass"].values())  # the controller issue's six targets, from the arrays
+    assert (tmp_path / "playback.html").stat().st_size > 100_000
