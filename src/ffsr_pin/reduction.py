@@ -56,8 +56,15 @@ def _factor(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> tuple[np.nd
 
 
 def _coupling(L: np.ndarray) -> np.ndarray:
-    r""":math:`X = H_b^{-1} H_{bm} = L_b^{-T} L_{mb}^T` ``(6, n)`` from the factor of :func:`_factor`."""
-    return dtrsm(1.0, L[:6, :6], L[6:, :6].T, lower=1, trans_a=1)
+    r""":math:`X = H_b^{-1} H_{bm} = L_b^{-T} L_{mb}^T` ``(6, n)`` from the factor of :func:`_factor`
+    (computed as :math:`X^T = L_{mb} L_b^{-1}`, one right-side triangular solve)."""
+    return dtrsm(1.0, L[:6, :6], L[6:, :6], side=1, lower=1).T
+
+
+def _basis_transpose(L: np.ndarray) -> np.ndarray:
+    r""":math:`S^T = [-X^T, I_n]` ``(n, 6 + n)``: the triangular solve writes :math:`-X^T` directly."""
+    n = L.shape[0] - 6
+    return np.concatenate((dtrsm(-1.0, L[:6, :6], L[6:, :6], side=1, lower=1), _identity(n)), axis=1)
 
 
 def _inertia_blocks(
@@ -72,11 +79,6 @@ def _reduced_inertia(L: np.ndarray) -> np.ndarray:
     r""":math:`M^* = L_m L_m^T` ``(n, n)``: exactly symmetric (NumPy computes ``A @ A.T`` with ``syrk``)."""
     Lm = L[6:, 6:]
     return Lm @ Lm.T
-
-
-def _basis(X: np.ndarray) -> np.ndarray:
-    r"""The zero-momentum basis :math:`S = [-X; I_n]` ``(6 + n, n)``: :math:`v = S \dot q`."""
-    return np.concatenate((-X, _identity(X.shape[1])))
 
 
 @lru_cache(maxsize=32)
@@ -158,9 +160,9 @@ def generalized_inertia_and_coriolis(
     reduced as :math:`C^* = S^T C S` with :math:`S = [-X; I]`.
     """
     _, L = _factor(model, data, q_full)
-    S = _basis(_coupling(L))
-    C = pin.computeCoriolisMatrix(model, data, q_full, S @ dq)
-    return _reduced_inertia(L), S.T @ (C @ S)
+    ST = _basis_transpose(L)
+    C = pin.computeCoriolisMatrix(model, data, q_full, dq @ ST)
+    return _reduced_inertia(L), ST @ C @ ST.T
 
 
 def reduced_coriolis(
