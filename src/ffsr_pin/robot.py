@@ -44,6 +44,10 @@ TWO_LINK_NOMINAL_URDF: str = str(_URDF_DIR / "two_link_nominal.urdf")
 #: Condition number of H_b above which the momentum reduction is refused.
 MAX_BASE_CONDITION = 1e12
 
+#: Base pose at the origin with the identity orientation ``[x, y, z, qx, qy, qz, qw]`` (read-only).
+_IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+_IDENTITY_POSE.flags.writeable = False
+
 #: Substrings of joint names locked by default when mounting an example-robot-data arm.
 GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
 
@@ -296,7 +300,7 @@ class SpaceRobot:
         """Full configuration ``(nq,)`` from ``q`` ``(nq_m,)`` and ``base_pose`` ``(7,)``."""
         q = as_vector(q, self.nq_joints, "q")
         if base_pose is None:
-            pose = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+            pose = _IDENTITY_POSE
         else:
             pose = as_vector(base_pose, 7, "base_pose")
             norm = np.linalg.norm(pose[3:])
@@ -304,7 +308,7 @@ class SpaceRobot:
                 raise ConfigurationError(f"argument 'base_pose' has a quaternion of norm {norm:.3g}, expected 1")
             pose = pose.copy()
             pose[3:] /= norm
-        return np.concatenate([pose, q])
+        return np.concatenate((pose, q))
 
     def _momentum(self, momentum: Any) -> np.ndarray | None:
         return None if momentum is None else as_vector(momentum, 6, "momentum")
