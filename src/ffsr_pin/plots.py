@@ -43,6 +43,17 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     return atomic_write_bytes(path, lambda handle: handle.write(data), suffix=".png")
 
 
+def _save_single(fig: Any, ax: Any, path: str | os.PathLike[str], *, ylabel: str, title: str) -> Path:
+    """Label, legend and grid of a one-panel time plot, then write it."""
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def _label(result: SimulationResult, label: str | None) -> str:
     return label if label is not None else str(result.meta.get("controller", "controller"))
 
@@ -79,13 +90,7 @@ def plot_tracking(result: SimulationResult, path: str | os.PathLike[str], joint:
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.plot(t, result["q_ref"][:, joint], "k-", lw=1.2, label=f"$q_{{d{joint + 1}}}$")
     ax.plot(t, result["q"][:, joint], "r--", lw=1.0, label=f"$q_{joint + 1}$ ({_label(result, label)})")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("rad")
-    ax.set_title(f"Tracking of joint {joint + 1}")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _save_single(fig, ax, path, ylabel="rad", title=f"Tracking of joint {joint + 1}")
 
 
 def plot_torque(result: SimulationResult, path: str | os.PathLike[str], joint: int, *,
@@ -95,13 +100,7 @@ def plot_torque(result: SimulationResult, path: str | os.PathLike[str], joint: i
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.plot(result["t"], result["tau"][:, joint], "b-", lw=0.8, label=rf"$\tau_{joint + 1}$ ({_label(result, label)})")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("N m")
-    ax.set_title(f"Control torque of joint {joint + 1}")
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _save_single(fig, ax, path, ylabel="N m", title=f"Control torque of joint {joint + 1}")
 
 
 def plot_errors(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
