@@ -209,7 +209,9 @@ def test_fused_and_separate_routes_agree(robot: SpaceRobot) -> None:
         np.testing.assert_array_equal(M, robot.generalized_inertia(q))
         np.testing.assert_array_equal(C, robot.reduced_coriolis(q, dq))
         q_full = robot.full_configuration(q)
-        np.testing.assert_array_equal(M, reduction.generalized_inertia(robot.model, robot.data, q_full))
+        # the public methods may run the compiled kernel: same algorithms, so agreement to rounding
+        np.testing.assert_allclose(M, reduction.generalized_inertia(robot.model, robot.data, q_full),
+                                   rtol=0, atol=1e-14 * np.abs(M).max())
 
 
 def test_pinocchio_crba_returns_the_full_symmetric_matrix(robot: SpaceRobot) -> None:

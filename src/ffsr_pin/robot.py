@@ -5,7 +5,10 @@ root joint is ``pin.JointModelFreeFlyer()``: the URDF root link is the
 spacecraft base. It is the checked public face of :mod:`ffsr_pin.reduction`:
 every method validates shapes and finiteness, builds the full configuration
 from the manipulator configuration and an optional base pose, and calls the
-reduction.
+reduction. :math:`M^*` and :math:`C^*` go through the compiled kernel
+(:mod:`ffsr_pin.kernel`: the same Pinocchio algorithms in one C++ call) when
+it is available; any input it refuses is passed to the Python path, which
+raises the error that names the problem.
 
 Conventions:
 
@@ -31,6 +34,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import kernel as compiled
 from . import reduction
 from .exceptions import ConfigurationError, InvalidRobotError, UnknownFrameError
 from .validation import as_vector, check_inertia, check_model_inertias, check_urdf_file
@@ -65,7 +69,8 @@ class SpaceRobot:
         validate: check every moving body's inertia (default ``True``).
 
     Attributes:
-        model: the Pinocchio model (public; do not mutate after construction).
+        model: the Pinocchio model (public; do not mutate after construction;
+            the compiled kernel holds its own copy).
         data: a Pinocchio data used by the methods (not thread-safe: use one
             ``SpaceRobot`` per thread or process).
         n: manipulator velocity dimension.
@@ -101,12 +106,14 @@ class SpaceRobot:
         self.package_dirs = list(package_dirs)
         self._visual_model = visual_model
         self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
+        self._kernel: compiled.Kernel | None | bool = False  # False: not built yet (built on first use)
         self._check_base_inertia()
 
     def __getstate__(self) -> dict[str, Any]:
         # Pickle the model only: data is recreated, visuals (meshes: up to hundreds of MB) rebuilt on demand.
         state = dict(self.__dict__)
         del state["data"]
+        state["_kernel"] = False  # a C++ object: rebuilt on first use after unpickling
         if self.source is not None and (os.path.isfile(self.source) or self._example_robot_args):
             state["_visual_model"] = None
         return state
@@ -114,6 +121,22 @@ class SpaceRobot:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.data = self.model.createData()
+
+    @property
+    def kernel(self) -> compiled.Kernel | None:
+        """The compiled kernel of this robot (built on first use), or ``None`` for the pure-Python path.
+
+        ``robot.kernel = None`` switches this robot to the pure-Python path.
+        """
+        if self._kernel is False:
+            self._kernel = compiled.build(self.model)
+        return self._kernel
+
+    @kernel.setter
+    def kernel(self, value: None) -> None:
+        if value is not None:
+            raise ConfigurationError("SpaceRobot.kernel can only be set to None (the pure-Python path)")
+        self._kernel = None
 
     # ------------------------------------------------------------------ builders
     @classmethod
@@ -319,6 +342,12 @@ class SpaceRobot:
 
         :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
         """
+        kernel = self.kernel
+        if kernel is not None and base_pose is None:
+            try:
+                return kernel.inertia(q)
+            except ValueError:
+                pass  # refused input: the checked path below names the problem
         return reduction.generalized_inertia(self.model, self.data, self.full_configuration(q, base_pose))
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
@@ -327,14 +356,18 @@ class SpaceRobot:
         :math:`C^* = S^T C(q, S\dot q) S`, so that :math:`\dot M^* - 2C^*` is
         skew-symmetric (P2). For nonzero momentum use :meth:`reduced_bias`.
         """
-        q_full = self.full_configuration(q, base_pose)
-        dq = as_vector(dq, self.n, "dq")
-        return reduction.reduced_coriolis(self.model, self.data, q_full, dq)
+        return self.generalized_inertia_and_coriolis(q, dq, base_pose=base_pose)[1]
 
     def generalized_inertia_and_coriolis(
         self, q: Any, dq: Any, *, base_pose: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
+        kernel = self.kernel
+        if kernel is not None and base_pose is None:
+            try:
+                return kernel.inertia_and_coriolis(q, dq)
+            except ValueError:
+                pass  # refused input: the checked path below names the problem
         q_full = self.full_configuration(q, base_pose)
         dq = as_vector(dq, self.n, "dq")
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)

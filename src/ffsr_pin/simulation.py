@@ -34,6 +34,12 @@ number of Python-level calls, so buffers and views are prepared once and the
 simulator logs by appending references, deriving momentum and centre of mass
 in one pass at the end. Available: ``"euler"``, ``"rk2"``
 (midpoint), ``"rk3"`` (Kutta), ``"rk4"`` (classical, default).
+
+The same step runs in one C++ call when the compiled kernel is available
+(:mod:`ffsr_pin.kernel`; it calls Pinocchio's C++ ``aba`` and ``integrate``
+in the same sequence): :attr:`FreeFloatingPlant.kernel`. The two agree to
+rounding (tested); ``robot.kernel = None`` or ``FFSR_PIN_KERNEL=off`` selects
+the Python step.
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import kernel as compiled
 from .controllers.base import Controller, tracking_errors
 from .disturbances import Disturbance
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
@@ -84,6 +91,10 @@ class FreeFloatingPlant:
         robot: the TRUE robot.
         disturbance: ``d(t, q, dq)`` ``(n,)`` [N m] or ``None``.
         integrator: a name of :data:`INTEGRATORS`.
+
+    Attributes:
+        kernel: the compiled kernel that runs :meth:`step` (its own copy of the
+            model, so plants do not share buffers), or ``None`` (Python step).
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
@@ -113,6 +124,9 @@ class FreeFloatingPlant:
         self._h: float | None = None
         self._stage_maps: list[tuple[np.ndarray, np.ndarray, int, float]] = []  # stages 2..s
         self._final_map = np.zeros((3, s + 1))
+        self.kernel = compiled.build(self.model) if robot.kernel is not None else None
+        if self.kernel is not None:
+            self.kernel.set_tableau(*self._scheme())
 
     def joint_coordinates(self, q_full: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)``: angles/positions (continuous joints unwrapped from cos, sin)."""
@@ -138,23 +152,30 @@ class FreeFloatingPlant:
         """``pin.aba`` with generalized force ``[0; tau - d]``: ``(nv,)``."""
         return pin.aba(self.model, self.data, q_full, v, self._force(t, q_full, v, tau))
 
-    def _build_maps(self, h: float) -> None:
-        """Coefficients of the stage and final combinations of ``[v_k; a_1; ...; a_s]`` for step ``h``."""
+    def _scheme(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(A (s, s), b (s,), split (s,))``: the tableau and the split of ``b`` into the two exponentials."""
         tab = self.tableau
         s = len(tab.c)
         A = np.zeros((s, s))
         for i, row in enumerate(tab.a):
             A[i, :len(row)] = row
-        b, c, A2 = np.array(tab.b), A.sum(axis=1), A @ A
+        c = A.sum(axis=1)
+        split = np.zeros(s)
+        if tab.order >= 3:
+            split[0], split[-1] = 1.0 / (3.0 * c[-1]), -1.0 / (3.0 * c[-1])
+        return A, np.array(tab.b), split
+
+    def _build_maps(self, h: float) -> None:
+        """Coefficients of the stage and final combinations of ``[v_k; a_1; ...; a_s]`` for step ``h``."""
+        A, b, split = self._scheme()
+        s = len(b)
+        c, A2 = A.sum(axis=1), A @ A
         self._stage_maps = []
         for i in range(1, s):  # stage i + 1 reads v_k and a_1..a_i only
             G = np.zeros((2, i + 1))
             G[0, 0], G[0, 1:] = h * c[i], h * h * A2[i, :i]  # tangent increment of the configuration
             G[1, 0], G[1, 1:] = 1.0, h * A[i, :i]  # velocity
             self._stage_maps.append((G, self._rows[:i + 1], i + 1, float(c[i]) * h))
-        split = np.zeros(s)
-        if tab.order >= 3:
-            split[0], split[-1] = 1.0 / (3.0 * c[-1]), -1.0 / (3.0 * c[-1])
         F = self._final_map
         for r, weights in enumerate((0.5 * (b + split), 0.5 * (b - split))):  # the two exponentials
             F[r, 0], F[r, 1:] = h * weights.sum(), h * h * (weights @ A)
@@ -164,6 +185,8 @@ class FreeFloatingPlant:
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
+        if self.kernel is not None:
+            return self.kernel.step(t, q_full, v, tau, h, self.disturbance)
         if h != self._h:
             self._build_maps(h)
         # Written for few Python-level calls: per stage one product, one configuration update,
@@ -295,12 +318,15 @@ def simulate(
         tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
         coords_table = (q_table[:, 7:] if plant._flat_joints
                         else np.array([plant.joint_coordinates(q) for q in q_table]).reshape(rows, n))
-        hg_rows, com_rows, com_buffer = [], [], data.com
-        for q_, v_, _ in states:
-            hg_rows.append(pin.computeCentroidalMomentum(model, data, q_, v_).vector)
-            com_rows.append(com_buffer[0].copy())
-        centroidal = np.concatenate([np.array(hg_rows, dtype=float).reshape(rows, 6),
-                                     np.array(com_rows, dtype=float).reshape(rows, 3)], axis=1)
+        if plant.kernel is not None:  # one C++ call for the whole table
+            centroidal = plant.kernel.centroidal(q_table, v_table)
+        else:
+            hg_rows, com_rows, com_buffer = [], [], data.com
+            for q_, v_, _ in states:
+                hg_rows.append(pin.computeCentroidalMomentum(model, data, q_, v_).vector)
+                com_rows.append(com_buffer[0].copy())
+            centroidal = np.concatenate([np.array(hg_rows, dtype=float).reshape(rows, 6),
+                                         np.array(com_rows, dtype=float).reshape(rows, 3)], axis=1)
         reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
         linear, com = centroidal[:, :3], centroidal[:, 6:]
         arrays = {
@@ -341,11 +367,13 @@ def simulate(
     controller.reset()
     bar = _progress_bar(steps, progress)
     h = dt / substeps
+    kernel_step = plant.kernel.step if plant.kernel is not None else None
+    flat = plant._flat_joints
     start = time.perf_counter()
     try:
         for k in range(steps + 1):
             t = k * dt
-            coords = plant.joint_coordinates(q_full)
+            coords = q_full[7:] if flat else plant.joint_coordinates(q_full)
             dq = v[6:]
             ref = trajectory.sample(t)
             tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
@@ -357,9 +385,15 @@ def simulate(
             record(t, coords, dq, ref, tau)
             if k == steps:
                 break
-            for sub in range(substeps):
-                q_full, v = plant.step(t + sub * h, q_full, v, tau, h)
-            if not (math.isfinite(q_full @ q_full) and v @ v <= speed_bound_sq):
+            if kernel_step is not None:  # the compiled step (no Python frame); it also evaluates the guard
+                for sub in range(substeps):
+                    q_full, v, healthy = kernel_step(t + sub * h, q_full, v, tau, h, disturbance,
+                                                     max_joint_velocity)
+            else:
+                for sub in range(substeps):
+                    q_full, v = plant.step(t + sub * h, q_full, v, tau, h)
+                healthy = math.isfinite(q_full @ q_full) and v @ v <= speed_bound_sq
+            if not healthy:
                 if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
                     raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,
                                              quantity="state", partial=finish(k + 1, time.perf_counter() - start))

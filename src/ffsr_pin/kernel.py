@@ -1,0 +1,237 @@
+r"""The compiled kernel: the reduction and the plant step in one C++ call each, over Pinocchio's C++.
+
+For small robots the cost of the pure-Python paths (:mod:`ffsr_pin.reduction`,
+:meth:`ffsr_pin.FreeFloatingPlant.step`) is the number of Python-level calls
+(about 0.4 us per Pinocchio call, 0.3-1 us per small NumPy call), not the
+arithmetic. ``_kernel/kernel.cpp`` runs the same sequence of Pinocchio
+algorithms (``crba``, ``computeCoriolisMatrix``, ``aba``, ``integrate``) in
+one call. It writes no dynamics of its own.
+
+It is compiled on first use against the headers of the installed ``pin``
+wheel (and Eigen from ``cmeel-eigen``), linked to that wheel's
+``libpinocchio_default``, and cached in ``$FFSR_PIN_CACHE_DIR`` (default
+``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``) under a key of the
+source, Pinocchio, NumPy and Python versions. The first compile takes about
+15 s; processes that start together (Dask workers) wait on a file lock for
+one compile.
+
+Each :class:`Kernel` rebuilds the Pinocchio model joint by joint in C++ and is
+used only after ``aba`` and ``crba`` agree with the Python model on random
+states (relative 1e-10). Whatever fails (no compiler, missing headers, a
+joint type the kernel does not know, a disagreement) leaves the pure-Python
+path in place, with one :class:`KernelUnavailableWarning` saying why.
+
+Environment: ``FFSR_PIN_KERNEL=auto`` (default: use it when it builds),
+``off`` (pure Python), ``require`` (raise :class:`KernelUnavailableError`
+instead of falling back; CI sets this).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .exceptions import FfsrPinError
+
+SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
+MODULE_NAME = "_ffsr_kernel"
+_DEFINES = ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "BOOST_MPL_LIMIT_LIST_SIZE=30",
+            "BOOST_MPL_LIMIT_VECTOR_SIZE=30", "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+            "BOOST_FUSION_INVOKE_MAX_ARITY=12")  # as libpinocchio_default was built (its CMake targets)
+_CHECK_STATES = 3
+_CHECK_TOLERANCE = 1e-10
+
+
+class KernelUnavailableError(FfsrPinError):
+    """``FFSR_PIN_KERNEL=require`` and the compiled kernel cannot be built or used."""
+
+
+class KernelUnavailableWarning(UserWarning):
+    """The compiled kernel is not used; the (slower) pure-Python path runs instead."""
+
+
+Kernel = Any  # _ffsr_kernel.Kernel (compiled; no stubs)
+_module: ModuleType | None = None
+_module_error: str | None = None
+_warned: set[str] = set()
+
+
+def mode() -> str:
+    """``"auto"``, ``"off"`` or ``"require"`` from ``FFSR_PIN_KERNEL``."""
+    value = os.environ.get("FFSR_PIN_KERNEL", "auto").strip().lower() or "auto"
+    if value not in ("auto", "off", "require"):
+        raise KernelUnavailableError(f"FFSR_PIN_KERNEL={value!r}: expected auto, off or require")
+    return value
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept."""
+    if "FFSR_PIN_CACHE_DIR" in os.environ:
+        return Path(os.environ["FFSR_PIN_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ffsr_pin"
+
+
+def _unavailable(reason: str) -> None:
+    """Fall back (warn once per reason), or raise when the kernel is required."""
+    if mode() == "require":
+        raise KernelUnavailableError(f"compiled kernel required (FFSR_PIN_KERNEL=require) but {reason}")
+    if reason not in _warned:
+        _warned.add(reason)
+        warnings.warn(f"ffsr_pin: compiled kernel not used ({reason}); running the pure-Python path",
+                      KernelUnavailableWarning, stacklevel=3)
+
+
+def _include_dirs() -> tuple[list[str], Path]:
+    """Include directories (Pinocchio, Boost, Eigen, NumPy, Python) and the library directory."""
+    prefix = Path(pin.__file__).resolve().parents[4]  # <prefix>/lib/pythonX.Y/site-packages/pinocchio
+    include = prefix / "include"
+    if not (include / "pinocchio" / "config.hpp").is_file():
+        raise RuntimeError(f"the Pinocchio headers are not in {include} (pin not installed from the wheel?)")
+    eigen = [p for p in (include / "eigen3", Path(sys.prefix) / "include" / "eigen3", Path("/usr/include/eigen3"))
+             if (p / "Eigen" / "Core").is_file()]
+    if not eigen:
+        raise RuntimeError("the Eigen headers are missing (pip install cmeel-eigen)")
+    dirs = [str(include), str(eigen[0]), np.get_include(), sysconfig.get_paths()["include"]]
+    return dirs, prefix / "lib"
+
+
+def _key() -> str:
+    text = "|".join((SOURCE.read_text(), pin.__version__, np.__version__, sys.version,
+                     str(sysconfig.get_config_var("EXT_SUFFIX")), " ".join(_DEFINES)))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@contextlib.contextmanager
+def _lock(path: Path) -> Iterator[None]:
+    """An exclusive lock on ``path`` (POSIX); no-op where ``fcntl`` is missing."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield
+        return
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _compile(target: Path, log: Path) -> None:
+    """Compile ``kernel.cpp`` into ``target`` (atomically: temp file + rename); the output goes to ``log``."""
+    includes, libdir = _include_dirs()
+    compiler = os.environ.get("CXX", "c++")
+    with tempfile.NamedTemporaryFile(dir=target.parent, suffix=".so", delete=False) as tmp:
+        partial = Path(tmp.name)
+    command = [compiler, "-O2", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-w",
+               *(f"-D{d}" for d in _DEFINES), *(f"-I{d}" for d in includes), str(SOURCE),
+               "-o", str(partial), f"-L{libdir}", "-lpinocchio_default", f"-Wl,-rpath,{libdir}"]
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    except (OSError, subprocess.TimeoutExpired) as error:
+        partial.unlink(missing_ok=True)
+        raise RuntimeError(f"the C++ compiler {compiler!r} could not run: {error}") from error
+    log.write_text(" ".join(command) + "\n\n" + done.stdout + done.stderr)
+    if done.returncode != 0:
+        partial.unlink(missing_ok=True)
+        raise RuntimeError(f"compiling the kernel failed; the compiler's output is in {log}")
+    os.replace(partial, target)
+
+
+def load_module() -> ModuleType | None:
+    """The compiled extension module (compiled on first use), or ``None`` when it cannot be built."""
+    global _module, _module_error
+    if _module is not None or _module_error is not None:
+        return _module
+    key = _key()
+    directory = cache_dir()
+    target = directory / f"{MODULE_NAME}-{key}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        if not target.is_file():
+            with _lock(directory / f"{key}.lock"):
+                if not target.is_file():  # another process may have built it while we waited
+                    _compile(target, directory / f"build-{key}.log")
+        loader = importlib.machinery.ExtensionFileLoader(MODULE_NAME, str(target))
+        spec = importlib.util.spec_from_file_location(MODULE_NAME, target, loader=loader)
+        assert spec is not None
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+    except Exception as error:  # no compiler, no headers, a broken cache file: fall back
+        _module_error = str(error)
+        return None
+    _module = module
+    return module
+
+
+def describe(model: pin.Model) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The model as the kernel's constructor takes it.
+
+    Returns ``(kinds, parents (nj,), placements (nj, 4, 4), dynamic parameters (nj, 10), axes (nj, 3),
+    armature (nv,))`` for joints ``1..njoints-1``; a joint's inertia is that of its whole body (fixed
+    links merged), as Pinocchio stores it.
+    """
+    joints = range(1, model.njoints)
+    kinds = [model.joints[j].shortname() for j in joints]
+    axes = np.zeros((len(kinds), 3))
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    for row, j in enumerate(joints):  # an unaligned joint's axis is its motion subspace (not bound for all)
+        if "Unaligned" in kinds[row]:
+            S = np.asarray(data.joints[j].S).reshape(6)
+            axes[row] = S[:3] if kinds[row].startswith("JointModelPrismatic") else S[3:]
+    return (kinds, np.array([model.parents[j] for j in joints], dtype=np.int64),
+            np.array([model.jointPlacements[j].homogeneous for j in joints]),
+            np.array([model.inertias[j].toDynamicParameters() for j in joints]), axes,
+            np.array(model.armature, dtype=float))
+
+
+def _agrees(kernel: Kernel, model: pin.Model) -> bool:
+    """``aba`` and ``crba`` of the kernel's model against the Python model, on seeded random states."""
+    data = model.createData()
+    rng = np.random.default_rng(20261213)
+    for _ in range(_CHECK_STATES):
+        q = pin.integrate(model, pin.neutral(model), rng.standard_normal(model.nv))
+        v, u = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
+        for ours, reference in ((kernel.aba(q, v, u), pin.aba(model, data, q, v, u)),
+                                (kernel.crba(q), pin.crba(model, data, q))):
+            if not np.all(np.abs(ours - reference) <= _CHECK_TOLERANCE * (1.0 + np.abs(reference).max())):
+                return False
+    return True
+
+
+def build(model: pin.Model) -> Kernel | None:
+    """A :class:`Kernel` for ``model`` (free-flyer root, zero gravity), or ``None`` to use pure Python."""
+    if mode() == "off":
+        return None
+    if np.any(model.gravity.vector != 0.0):
+        return None  # the plant step freezes the base in its stages, which needs zero gravity
+    module = load_module()
+    if module is None:
+        _unavailable(str(_module_error))
+        return None
+    try:
+        kernel = module.Kernel(*describe(model))
+    except module.KernelError as error:  # a joint type it does not know
+        _unavailable(str(error))
+        return None
+    if not _agrees(kernel, model):
+        _unavailable(f"its model of {model.name!r} disagrees with Pinocchio's (unsupported feature?)")
+        return None
+    return kernel
+
