@@ -3,11 +3,13 @@
 For the paper's two-link robot and a 7-DOF Panda on a base, at a random
 configuration: microseconds per call of
 
-* ``reduction.generalized_inertia`` (M*) against ``pin.crba`` alone,
-* ``reduction.generalized_inertia_and_coriolis`` (M*, C*) against
-  ``pin.crba`` + ``pin.computeCoriolisMatrix``,
-* the public ``SpaceRobot.generalized_inertia_and_coriolis`` (adds input
-  validation and the base-pose assembly) against the same floor.
+* the public ``SpaceRobot.generalized_inertia`` (M*, input checks included)
+  against ``pin.crba`` alone,
+* the public ``SpaceRobot.generalized_inertia_and_coriolis`` (M*, C*) against
+  ``pin.crba`` + ``pin.computeCoriolisMatrix`` (the bare Pinocchio calls the
+  reduction needs, called from Python),
+* the same two through the pure-Python path (``ffsr_pin.reduction``), which
+  the public methods use when the compiled kernel is unavailable.
 
 All calls are interleaved round-robin in one process and the best of many
 repeats is kept, so a loaded machine slows every variant alike; the ratios are
@@ -40,12 +42,15 @@ def measure(robot: SpaceRobot, repeats: int, number: int, seed: int = 0) -> dict
     q_m, dq = robot.random_state(rng)
     q = robot.full_configuration(q_m)
     v = np.concatenate([robot.base_twist(q_m, dq), dq])
+    if robot.kernel is None:
+        raise SystemExit("bench_reduction: the compiled kernel is unavailable (see the KernelUnavailableWarning)")
     calls = {
         "crba": lambda: pin.crba(model, data, q),
         "crba+coriolis": lambda: (pin.crba(model, data, q), pin.computeCoriolisMatrix(model, data, q, v)),
-        "M*": lambda: reduction.generalized_inertia(model, data, q),
-        "M*+C*": lambda: reduction.generalized_inertia_and_coriolis(model, data, q, dq),
-        "SpaceRobot M*+C*": lambda: robot.generalized_inertia_and_coriolis(q_m, dq),
+        "M*": lambda: robot.generalized_inertia(q_m),
+        "M*+C*": lambda: robot.generalized_inertia_and_coriolis(q_m, dq),
+        "python M*": lambda: reduction.generalized_inertia(model, data, q),
+        "python M*+C*": lambda: reduction.generalized_inertia_and_coriolis(model, data, q, dq),
     }
     best = {name: np.inf for name in calls}
     for _ in range(repeats):
@@ -56,7 +61,8 @@ def measure(robot: SpaceRobot, repeats: int, number: int, seed: int = 0) -> dict
         **{f"{name}_us": value for name, value in us.items()},
         "ratio_M": us["M*"] / us["crba"],
         "ratio_MC": us["M*+C*"] / us["crba+coriolis"],
-        "ratio_public_MC": us["SpaceRobot M*+C*"] / us["crba+coriolis"],
+        "ratio_python_M": us["python M*"] / us["crba"],
+        "ratio_python_MC": us["python M*+C*"] / us["crba+coriolis"],
     }
 
 
@@ -74,14 +80,15 @@ def main(argv: list[str] | None = None) -> int:
           f"pinocchio {pin.__version__}, numpy {np.__version__}; best of {repeats} x {number} calls, interleaved")
     results: dict[str, Any] = {}
     header = (f"{'robot':<15}{'n':>3}{'crba':>8}{'M*':>8}{'ratio':>7}{'crba+C':>9}{'M*+C*':>8}{'ratio':>7}"
-              f"{'public':>9}{'ratio':>7}   [us per call]")
+              f"   | pure Python: {'M*':>6}{'ratio':>7}{'M*+C*':>8}{'ratio':>7}   [us per call]")
     print(header)
     for name, robot in robots.items():
         r = measure(robot, repeats, number)
         results[name] = {"n": robot.n, **r}
         print(f"{name:<15}{robot.n:>3}{r['crba_us']:>8.2f}{r['M*_us']:>8.2f}{r['ratio_M']:>7.2f}"
               f"{r['crba+coriolis_us']:>9.2f}{r['M*+C*_us']:>8.2f}{r['ratio_MC']:>7.2f}"
-              f"{r['SpaceRobot M*+C*_us']:>9.2f}{r['ratio_public_MC']:>7.2f}")
+              f"   |              {r['python M*_us']:>6.2f}{r['ratio_python_M']:>7.2f}"
+              f"{r['python M*+C*_us']:>8.2f}{r['ratio_python_MC']:>7.2f}")
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"load_average": load, "quick": args.quick, "results": results}, handle, indent=2)

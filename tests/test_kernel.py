@@ -1,0 +1,191 @@
+"""The compiled kernel against the pure-Python reference paths, and its fall-back behaviour.
+
+The kernel runs the same Pinocchio algorithms in C++; the physics tests
+(test_reduction, test_simulation) already exercise it through the public
+API. Here: agreement with the pure-Python paths to rounding, on every robot
+and integrator, and what happens when it cannot be built or used.
+Tolerances are relative to the size of the compared quantity.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import ffsr_pin
+from ffsr_pin import INTEGRATORS, FreeFloatingPlant, SpaceRobot, kernel, reduction, scenarios, simulate
+from ffsr_pin.exceptions import NonFiniteError, ShapeError
+from ffsr_pin.kernel import KernelUnavailableError, KernelUnavailableWarning
+
+ROUNDING = 1e-13
+
+
+def require_kernel(robot: SpaceRobot) -> None:
+    """Skip where no kernel can be built (a machine without a compiler); in CI that is a failure."""
+    if robot.kernel is None:
+        if os.environ.get("CI"):
+            pytest.fail("the compiled kernel is unavailable in CI")
+        pytest.skip("compiled kernel unavailable on this machine")
+
+
+def python_twin(robot: SpaceRobot) -> SpaceRobot:
+    """The same robot on the pure-Python path."""
+    twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source)
+    twin.kernel = None
+    return twin
+
+
+def close(actual: np.ndarray, reference: np.ndarray, tolerance: float = ROUNDING) -> None:
+    np.testing.assert_allclose(actual, reference, rtol=0, atol=tolerance * max(1.0, np.abs(reference).max()))
+
+
+def test_reduction_agrees_with_the_python_path(robot: SpaceRobot) -> None:
+    require_kernel(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, dq = robot.random_state(rng)
+        M, C = robot.generalized_inertia_and_coriolis(q, dq)
+        q_full = robot.full_configuration(q)
+        M_ref, C_ref = reduction.generalized_inertia_and_coriolis(robot.model, robot.data, q_full, dq)
+        close(M, M_ref)
+        close(C, C_ref)
+        np.testing.assert_array_equal(M, M.T)  # exactly symmetric, as the Python path
+        close(robot.generalized_inertia(q), M_ref)
+
+
+@pytest.mark.parametrize("integrator", list(INTEGRATORS))
+def test_plant_step_agrees_with_the_python_step(robot: SpaceRobot, integrator: str) -> None:
+    """Both flat joints and continuous ones (dual arm: pinocchio::integrate in the stages), with a
+    state- and time-dependent disturbance evaluated at every stage."""
+    require_kernel(robot)
+
+    def disturbance(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return np.sin(3.0 * t) * q * dq + 0.1 * q
+
+    rng = np.random.default_rng(4)
+    compiled = FreeFloatingPlant(robot, disturbance, integrator)
+    reference = FreeFloatingPlant(python_twin(robot), disturbance, integrator)
+    assert compiled.kernel is not None and reference.kernel is None
+    q_m, dq = robot.random_state(rng)
+    pose = np.concatenate([rng.standard_normal(3), pin.Quaternion(pin.exp3(rng.standard_normal(3))).coeffs()])
+    q_full = robot.full_configuration(q_m, pose)
+    v = np.concatenate([rng.standard_normal(6), dq])
+    tau = rng.standard_normal(robot.n)
+    for h in (1e-3, 2.5e-3):
+        q_a, v_a = compiled.step(0.4, q_full, v, tau, h)
+        q_b, v_b = reference.step(0.4, q_full, v, tau, h)
+        close(q_a, q_b)
+        close(v_a, v_b)
+
+
+def test_closed_loop_agrees_with_the_python_loop() -> None:
+    """The paper scenario with PD and the disturbance, 0.3 s: every logged array, momentum included."""
+    scenario = scenarios.paper_two_link()
+    require_kernel(scenario.robot)
+    runs = []
+    for robot in (scenario.robot, python_twin(scenario.robot)):
+        runs.append(simulate(robot, scenario.controller("pd"), scenario.trajectory, t_final=0.3, dt=scenario.dt,
+                             disturbance=scenario.disturbance))
+    compiled, python = runs
+    assert set(compiled.arrays) == set(python.arrays)
+    for name in compiled.arrays:
+        close(compiled.arrays[name], python.arrays[name], 1e-11)
+
+
+def test_the_guard_flags_divergence() -> None:
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    plant = FreeFloatingPlant(robot)
+    require_kernel(robot)
+    q_full, v, tau = robot.full_configuration(np.zeros(2)), np.zeros(8), np.zeros(2)
+    assert plant.kernel.step(0.0, q_full, v, tau, 1e-3, None, 10.0)[2] is True
+    v[6] = 20.0
+    assert plant.kernel.step(0.0, q_full, v, tau, 1e-3, None, 10.0)[2] is False
+    v[6] = np.nan
+    assert plant.kernel.step(0.0, q_full, v, tau, 1e-3, None, 1e9)[2] is False
+
+
+def test_refused_input_still_gets_the_checked_error() -> None:
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(robot)
+    with pytest.raises(ShapeError, match="'q'"):
+        robot.generalized_inertia(np.zeros(3))
+    with pytest.raises(NonFiniteError, match="'dq'"):
+        robot.generalized_inertia_and_coriolis(np.zeros(2), np.array([0.0, np.inf]))
+
+
+def test_pickled_robot_rebuilds_its_kernel() -> None:
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(robot)
+    copy = pickle.loads(pickle.dumps(robot))
+    assert copy.kernel is not None and copy.kernel is not robot.kernel
+    np.testing.assert_array_equal(copy.generalized_inertia([0.3, 0.4]), robot.generalized_inertia([0.3, 0.4]))
+
+
+def test_kernel_can_be_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    robot.kernel = None
+    assert robot.kernel is None and FreeFloatingPlant(robot).kernel is None
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "off")
+    assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel is None
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "sometimes")
+    with pytest.raises(KernelUnavailableError, match="FFSR_PIN_KERNEL='sometimes'"):
+        kernel.mode()
+
+
+def spherical_joint_robot() -> SpaceRobot:
+    """A base with one spherical joint: a joint type the kernel does not rebuild."""
+    model = pin.Model()
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.appendBodyToJoint(base, pin.Inertia(100.0, np.zeros(3), np.diag([10.0, 11.0, 12.0])), pin.SE3.Identity())
+    ball = model.addJoint(base, pin.JointModelSpherical(), pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.0])), "ball")
+    model.appendBodyToJoint(ball, pin.Inertia(5.0, np.array([0.3, 0.0, 0.0]), np.diag([0.1, 0.2, 0.3])),
+                            pin.SE3.Identity())
+    return SpaceRobot(model, name="ball")
+
+
+def test_an_unsupported_joint_falls_back_with_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
+    robot = spherical_joint_robot()
+    with pytest.warns(KernelUnavailableWarning, match="JointModelSpherical"):
+        assert robot.kernel is None
+    reference = reduction.generalized_inertia(robot.model, robot.data, robot.full_configuration(robot.neutral()))
+    np.testing.assert_array_equal(robot.generalized_inertia(robot.neutral()), reference)
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
+    with pytest.raises(KernelUnavailableError, match="JointModelSpherical"):
+        spherical_joint_robot().kernel  # noqa: B018 - the property builds the kernel
+
+
+def test_a_failed_compile_falls_back_and_keeps_the_log(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    """No working compiler: the Python path runs, one warning names the log; 'require' raises."""
+    monkeypatch.setattr(kernel, "_module", None)
+    monkeypatch.setattr(kernel, "_module_error", None)
+    monkeypatch.setattr(kernel, "_warned", set())
+    monkeypatch.setenv("FFSR_PIN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CXX", "false")  # a "compiler" that always fails
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    with pytest.warns(KernelUnavailableWarning, match="compiler's output is in"):
+        assert robot.kernel is None
+    assert list(tmp_path.glob("build-*.log")) and not list(tmp_path.glob("_ffsr_kernel*"))
+    assert FreeFloatingPlant(robot).kernel is None
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
+    with pytest.raises(KernelUnavailableError, match="compiling the kernel failed"):
+        SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel  # noqa: B018
+
+
+@pytest.mark.slow
+def test_concurrent_first_use_compiles_once(tmp_path) -> None:
+    """Two processes starting on an empty cache: both get the kernel, from one compile (file lock)."""
+    code = ("import ffsr_pin; r = ffsr_pin.SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF); "
+            "assert r.kernel is not None")
+    env = {**os.environ, "FFSR_PIN_CACHE_DIR": str(tmp_path), "FFSR_PIN_KERNEL": "require"}
+    processes = [subprocess.Popen([sys.executable, "-c", code], env=env) for _ in range(2)]
+    assert [p.wait(timeout=900) for p in processes] == [0, 0]
+    assert len(list(tmp_path.glob("build-*.log"))) == 1
+    assert len(list(tmp_path.glob("_ffsr_kernel*"))) == 1
