@@ -11,7 +11,8 @@ It is compiled on first use against the headers of the installed ``pin``
 wheel (and Eigen from ``cmeel-eigen``), linked to that wheel's
 ``libpinocchio_default``, and cached in ``$FFSR_PIN_CACHE_DIR`` (default
 ``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``) under a key of the
-source, Pinocchio, NumPy and Python versions. The first compile takes about
+source, the Pinocchio, NumPy and Python versions and the Pinocchio
+installation it links to. The first compile takes about
 15 s; processes that start together (Dask workers) wait on a file lock for
 one compile.
 
@@ -111,8 +112,10 @@ def _include_dirs() -> tuple[list[str], Path]:
 
 
 def _key() -> str:
+    """The cache key: source, versions, and the Pinocchio installation it links to (one per environment)."""
     text = "|".join((SOURCE.read_text(), pin.__version__, np.__version__, sys.version,
-                     str(sysconfig.get_config_var("EXT_SUFFIX")), " ".join(_DEFINES)))
+                     str(Path(pin.__file__).resolve()), str(sysconfig.get_config_var("EXT_SUFFIX")),
+                     " ".join(_DEFINES)))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
