@@ -48,7 +48,7 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
 def test_check_paper_robot_passes(capsys) -> None:
     code, out, err = run(capsys, "check", ffsr_pin.TWO_LINK_URDF)
     assert code == 0, out + err
-    assert "all 9 checks passed" in out
+    assert "all 10 checks passed" in out or ("all 9 checks passed" in out and "pure Python" in out)
     assert "base/arm ratio" in out and "end_effector" in out
 
 
@@ -57,7 +57,8 @@ def test_check_json_parses_and_lists_every_check(capsys) -> None:
     assert code == 0
     report = json.loads(out)
     assert report["passed"] is True and report["failed"] == []
-    assert {c["name"] for c in report["checks"]} == NUMERICAL | {"urdf_file", "structure", "inertias"}
+    kernel = {"kernel"} if report["dynamics_path"] == "compiled kernel" else set()
+    assert {c["name"] for c in report["checks"]} == NUMERICAL | {"urdf_file", "structure", "inertias"} | kernel
     assert report["n"] == 2 and report["states"] == 2 and report["seed"] == 3
     # the masses are those of the URDF, summed independently here
     assert report["total_mass"] == pytest.approx(300.0 + 10.0 + 12.0)

@@ -189,3 +189,28 @@ def test_concurrent_first_use_compiles_once(tmp_path) -> None:
     assert [p.wait(timeout=900) for p in processes] == [0, 0]
     assert len(list(tmp_path.glob("build-*.log"))) == 1
     assert len(list(tmp_path.glob("_ffsr_kernel*"))) == 1
+
+
+def test_the_check_command_compares_the_kernel_and_can_fail() -> None:
+    from ffsr_pin.check import check_robot
+
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(robot)
+    report = check_robot(robot, states=2)
+    assert report.dynamics_path == "compiled kernel"
+    assert [c.status for c in report.checks if c.name == "kernel"] == ["pass"]
+
+    class Skewed:  # a kernel whose M* is off by 1e-6 (relative)
+        def __init__(self, inner: object) -> None:
+            self.inner = inner
+
+        def inertia(self, q: np.ndarray) -> np.ndarray:
+            return self.inner.inertia(q) * (1.0 + 1e-6)
+
+        def inertia_and_coriolis(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            M, C = self.inner.inertia_and_coriolis(q, dq)
+            return M * (1.0 + 1e-6), C
+
+    robot._kernel = Skewed(robot.kernel)
+    failed = [c for c in check_robot(robot, states=2).checks if c.name == "kernel"]
+    assert failed[0].status == "fail" and failed[0].residual > 1e-7

@@ -23,6 +23,11 @@ or m per joint), and each against an independent reference:
   independent of CRBA) is zero.
 * ``generalized_jacobian``: :math:`J^*\dot q = J v` for the chosen frame, and
   equals the frame twist by central differences of its placement.
+* ``kernel``: when the compiled kernel (:mod:`ffsr_pin.kernel`) is in use,
+  its :math:`M^*, C^*` equal those of the pure-Python path
+  (:mod:`ffsr_pin.reduction`). The checks above then test the kernel, since
+  they go through the public methods. Without the kernel this check is
+  absent, and ``report.dynamics_path`` says so.
 
 Residuals are relative: the largest absolute deviation divided by the size of
 the quantities compared (stated per check). Tolerances: :data:`EXACT` between
@@ -40,6 +45,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import reduction
 from .exceptions import ConfigurationError, InvalidRobotError
 from .robot import SpaceRobot
 from .validation import body_names, check_inertia, check_urdf_file
@@ -132,6 +138,8 @@ class CheckReport:
         mass_ratio: ``base_mass / arm_mass``.
         frame: the frame whose generalized Jacobian was checked.
         seed, states: how the random states were drawn.
+        dynamics_path: ``"compiled kernel"`` or ``"pure Python"`` (what the
+            public methods, and so the checks, ran).
         checks: the verdicts, in the order run.
     """
 
@@ -148,6 +156,7 @@ class CheckReport:
     frame: str | None = None
     seed: int = 0
     states: int = 0
+    dynamics_path: str = ""
     checks: list[CheckResult] = field(default_factory=list)
 
     @property
@@ -316,6 +325,17 @@ def _check_jacobian(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray
 
 
 #: The numerical checks in the order they run: name -> function(robot, states, frame, rng).
+def _check_kernel(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) -> CheckResult:
+    worst = 0.0
+    for q, dq in states:
+        M, C = robot.generalized_inertia_and_coriolis(q, dq)
+        M_ref, C_ref = reduction.generalized_inertia_and_coriolis(robot.model, robot.data,
+                                                                  robot.full_configuration(q), dq)
+        worst = max(worst, _relative(M - M_ref, _size(M_ref)), _relative(C - C_ref, _size(C_ref, M_ref)))
+    ok = worst <= EXACT
+    return CheckResult("kernel", PASS if ok else FAIL, "compiled M*, C* = pure-Python M*, C*", worst, EXACT)
+
+
 NUMERICAL_CHECKS: dict[str, Callable[..., CheckResult]] = {
     "P1": lambda robot, states, frame, rng: _check_p1(robot, states),
     "P2": lambda robot, states, frame, rng: _check_p2(robot, states),
@@ -393,7 +413,11 @@ def check_robot(robot: SpaceRobot, *, frame: str | None = None, seed: int = 0, s
         return _skip_numerical(report, "a body is unphysical")
     sampled = list(_states(robot, seed, states))
     rng = np.random.default_rng([seed, 1])
-    for name, run in NUMERICAL_CHECKS.items():
+    report.dynamics_path = "compiled kernel" if robot.kernel is not None else "pure Python"
+    checks = dict(NUMERICAL_CHECKS)
+    if robot.kernel is not None:
+        checks["kernel"] = lambda robot, states, frame, rng: _check_kernel(robot, states)
+    for name, run in checks.items():
         try:
             report.checks.append(run(robot, sampled, frame, rng))
         except (InvalidRobotError, np.linalg.LinAlgError) as error:

@@ -86,7 +86,8 @@ def format_report(report: Any) -> str:
             moments = ", ".join(f"{m:.4g}" for m in b.principal_moments)
             flag = "ok" if b.valid else "INVALID"
             lines.append(f"  {b.name:<{width}}  {b.mass:>10.5g}  [{moments}]  {flag}")
-    lines.append(f"checks  ({report.states} random states, seed {report.seed}, frame {report.frame!r})")
+    lines.append(f"checks  ({report.states} random states, seed {report.seed}, frame {report.frame!r}, "
+                 f"{report.dynamics_path or 'not run'})")
     width = max(len(c.name) for c in report.checks)
     for c in report.checks:
         figure = "" if c.residual is None else f"  {_format_number(c.residual)} <= {c.tolerance:g}"
