@@ -58,16 +58,17 @@ class SumOfSines(Trajectory):
                 raise ShapeError(name, shape, array.shape)
         self.n = shape[0]
         self.offset = np.zeros(self.n) if offset is None else as_vector(offset, self.n, "offset")
+        # q, dq, ddq as one weighted sum of sines (cos x = sin(x + pi/2)), evaluated by five NumPy calls:
+        # rows r = 0, 1, 2 of the (3, n, K) tables give q - offset, dq and ddq.
+        A, w, phi = self.amplitudes, self.frequencies, self.phases
+        self._rates = np.stack([w, w, w])
+        self._phases = np.stack([phi, phi + 0.5 * np.pi, phi])
+        self._weights = np.stack([A, A * w, -A * w * w])
 
     def sample(self, t: float) -> Reference:
-        angle = self.frequencies * t + self.phases
-        s, c = np.sin(angle), np.cos(angle)
-        A, w = self.amplitudes, self.frequencies
-        return Reference(
-            q=self.offset + (A * s).sum(axis=1),
-            dq=(A * w * c).sum(axis=1),
-            ddq=-(A * w * w * s).sum(axis=1),
-        )
+        values = np.einsum("rnk,rnk->rn", self._weights, np.sin(self._rates * t + self._phases))
+        values[0] += self.offset
+        return Reference(q=values[0], dq=values[1], ddq=values[2])
 
 
 def paper_trajectory() -> SumOfSines:

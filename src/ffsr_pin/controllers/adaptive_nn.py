@@ -30,6 +30,7 @@ Presets registered in :data:`ffsr_pin.controllers.registry.CONTROLLERS`:
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -233,6 +234,8 @@ class AdaptiveNNRobustController(Controller):
         self.lambda_dead_zone = float(lambda_dead_zone)
         self.omega_min, self.robust_gain_max = float(omega_min), float(robust_gain_max)
         self.tau_max = tau_cap
+        self._tau_min = -tau_cap
+        self._saturated = bool(np.isfinite(tau_cap).any())
         self.adaptation_gate, self.gate_lambda = float(adaptation_gate), bool(gate_lambda)
         self.gate_on_error = bool(gate_on_error)
         self.adaptation_error_bound = float(adaptation_error_bound)
@@ -344,7 +347,7 @@ class AdaptiveNNRobustController(Controller):
     @staticmethod
     def rho(e: np.ndarray, de: np.ndarray) -> float:
         r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms)."""
-        return max(1.0, float(np.linalg.norm(e)), float(np.linalg.norm(de)))
+        return math.sqrt(max(1.0, float(e @ e), float(de @ de)))  # sqrt of dots: 2 calls, not 2 norms
 
     def robust_term(self, s: np.ndarray, rho: float) -> np.ndarray:
         r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m], with the
@@ -353,7 +356,7 @@ class AdaptiveNNRobustController(Controller):
         if a == 0.0:
             return np.zeros(self.n)
         w2 = max(self.omega**2, self.omega_min**2, a * a / self.robust_gain_max)
-        return (a * a / (a * float(np.linalg.norm(s)) + w2)) * s
+        return (a * a / (a * math.sqrt(float(s @ s)) + w2)) * s
 
     def sliding_term(self, s: np.ndarray) -> np.ndarray:
         r""":math:`\tau_{SL} = \varepsilon_M \tanh(s)` (16) ``(n,)`` [N m]."""
@@ -371,7 +374,7 @@ class AdaptiveNNRobustController(Controller):
         if self.theta_modification == "sigma":
             rate -= self.modification_gain * self.theta
         elif self.theta_modification == "e":
-            rate -= self.eta * self.modification_gain * float(np.linalg.norm(s)) * self.theta
+            rate -= self.eta * self.modification_gain * math.sqrt(float(s @ s)) * self.theta
         return rate
 
     # ---------------------------------------------------------------- control
@@ -384,7 +387,8 @@ class AdaptiveNNRobustController(Controller):
             f_hat = f_hat + M @ ddq_r + C @ dq_r
         rho = self.rho(e, de)
         tau = f_hat + self.sliding_term(s) + self.Kp @ e + self.Kd @ de + self.robust_term(s, rho)
-        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
+            tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
         self.f_hat = f_hat
         z = float(np.abs(s).max())
         if self.gate_on_error:
@@ -398,10 +402,11 @@ class AdaptiveNNRobustController(Controller):
         ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)``."""
         dt = float(self.dt)  # type: ignore[arg-type]
         open_gate = z <= self.adaptation_gate
-        s_a = np.clip(s, -self.adaptation_error_bound, self.adaptation_error_bound)
+        bound = self.adaptation_error_bound
+        s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
         if open_gate:
             theta = self.theta + dt * self.weight_rate(phi, s_a)
-            norm = float(np.linalg.norm(theta))
+            norm = math.sqrt(float(np.vdot(theta, theta)))  # Frobenius norm
             if norm > self.theta_max:
                 theta *= self.theta_max / norm
                 norm = self.theta_max
@@ -409,7 +414,7 @@ class AdaptiveNNRobustController(Controller):
             self.weight_norm = norm
         rate = -self.lambda_leakage * self.lambda_hat
         if open_gate or not self.gate_lambda:
-            rate += self.gamma1 * rho * max(0.0, float(np.linalg.norm(s_a)) - self.lambda_dead_zone)
+            rate += self.gamma1 * rho * max(0.0, math.sqrt(float(s_a @ s_a)) - self.lambda_dead_zone)
         self.lambda_hat = min(self.lambda_max, max(0.0, self.lambda_hat + dt * rate))
         self.omega = max(self.omega_min, self.omega * np.exp(-self.gamma2 * dt))
 
