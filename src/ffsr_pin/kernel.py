@@ -54,6 +54,7 @@ MODULE_NAME = "_ffsr_kernel"
 _DEFINES = ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "BOOST_MPL_LIMIT_LIST_SIZE=30",
             "BOOST_MPL_LIMIT_VECTOR_SIZE=30", "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
             "BOOST_FUSION_INVOKE_MAX_ARITY=12")  # as libpinocchio_default was built (its CMake targets)
+_FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-w")
 _CHECK_STATES = 3
 _CHECK_TOLERANCE = 1e-10
 
@@ -115,7 +116,7 @@ def _key() -> str:
     """The cache key: source, versions, and the Pinocchio installation it links to (one per environment)."""
     text = "|".join((SOURCE.read_text(), pin.__version__, np.__version__, sys.version,
                      str(Path(pin.__file__).resolve()), str(sysconfig.get_config_var("EXT_SUFFIX")),
-                     " ".join(_DEFINES)))
+                     " ".join(_DEFINES), " ".join(_FLAGS)))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -141,9 +142,10 @@ def _compile(target: Path, log: Path) -> None:
     compiler = os.environ.get("CXX", "c++")
     with tempfile.NamedTemporaryFile(dir=target.parent, suffix=".so", delete=False) as tmp:
         partial = Path(tmp.name)
-    command = [compiler, "-O2", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-w",
-               *(f"-D{d}" for d in _DEFINES), *(f"-I{d}" for d in includes), str(SOURCE),
+    command = [compiler, *_FLAGS, *(f"-D{d}" for d in _DEFINES), *(f"-I{d}" for d in includes), str(SOURCE),
                "-o", str(partial), f"-L{libdir}", "-lpinocchio_default", f"-Wl,-rpath,{libdir}"]
+    if sys.platform == "darwin":  # Python's symbols resolve at load time, as for any extension module
+        command += ["-undefined", "dynamic_lookup"]
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=900)
     except (OSError, subprocess.TimeoutExpired) as error:
