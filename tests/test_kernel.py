@@ -214,3 +214,21 @@ def test_the_check_command_compares_the_kernel_and_can_fail() -> None:
     robot._kernel = Skewed(robot.kernel)
     failed = [c for c in check_robot(robot, states=2).checks if c.name == "kernel"]
     assert failed[0].status == "fail" and failed[0].residual > 1e-7
+
+
+def test_a_disturbance_of_the_wrong_shape_or_that_raises_is_reported() -> None:
+    """Both paths: a wrong shape is named before the run; an error raised mid-run reaches the caller."""
+    scenario = scenarios.paper_two_link()
+    for robot in (scenario.robot, python_twin(scenario.robot)):
+        with pytest.raises(ShapeError, match="'disturbance' has shape \\(3,\\), expected \\(2,\\)"):
+            simulate(robot, scenario.controller("pd"), scenario.trajectory, t_final=0.01, dt=scenario.dt,
+                     disturbance=lambda t, q, dq: np.zeros(3))
+
+        def failing(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+            if t > 0.005:
+                raise RuntimeError("sensor model failed")
+            return np.zeros(2)
+
+        with pytest.raises(RuntimeError, match="sensor model failed"):
+            simulate(robot, scenario.controller("pd"), scenario.trajectory, t_final=0.01, dt=scenario.dt,
+                     disturbance=failing)

@@ -301,6 +301,10 @@ def simulate(
     q_full = plant.configuration(coords0, pose)
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
+    if disturbance is not None:  # one evaluation up front, so that a wrong shape is named, not broadcast
+        d0 = np.asarray(disturbance(0.0, plant.joint_coordinates(q_full), v[6:]), dtype=float)
+        if d0.shape != (n,):
+            raise ShapeError("disturbance", (n,), d0.shape)
     base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
 
     # Per sample, the loop only appends references to arrays it does not mutate (the plant returns
