@@ -194,6 +194,8 @@ int kernel_init(Kernel* self, PyObject* args, PyObject*) {
   model->armature = ConstVectorMap(static_cast<const double*>(PyArray_DATA(armature)), model->nv);
   model->gravity.setZero();
   release();
+  delete self->model; delete self->data; delete self->tableau;  // __init__ called again: start afresh
+  delete self->u; delete self->neutral; delete self->rows;
   self->model = model.release();
   self->data = new pinocchio::Data(*self->model);
   self->tableau = new Tableau();
