@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import FfsrPinError
+from .exceptions import FfsrPinError, ShapeError
 
 SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
 MODULE_NAME = "_ffsr_kernel"
@@ -177,6 +177,7 @@ def load_module() -> ModuleType | None:
         assert spec is not None
         module = importlib.util.module_from_spec(spec)
         loader.exec_module(module)
+        module.set_shape_error(ShapeError)  # a disturbance of the wrong shape raises the project's error
     except Exception as error:  # no compiler, no headers, a broken cache file: fall back
         _module_error = str(error)
         return None

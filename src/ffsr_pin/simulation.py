@@ -145,7 +145,8 @@ class FreeFloatingPlant:
         if self.disturbance is None:
             self._u_joints[:] = tau
         else:
-            np.subtract(tau, self.disturbance(t, self.joint_coordinates(q_full), v[6:]), out=self._u_joints)
+            d = _joint_disturbance(self.disturbance, t, self.joint_coordinates(q_full), v[6:])
+            np.subtract(tau, d, out=self._u_joints)
         return self._u
 
     def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -196,7 +197,7 @@ class FreeFloatingPlant:
         if disturbance is None:
             u_joints[:] = tau
         else:
-            np.subtract(tau, disturbance(t, self.joint_coordinates(q_full), v[6:]), out=u_joints)
+            np.subtract(tau, _joint_disturbance(disturbance, t, self.joint_coordinates(q_full), v[6:]), out=u_joints)
         rows[0] = v
         rows[1] = pin.aba(model, data, q_full, v, u)
         flat, q_stage, q_joints = self._flat_joints, self._q_stage, q_full[7:]
@@ -209,10 +210,20 @@ class FreeFloatingPlant:
                 q_stage = pin.integrate(model, q_full, self._tangent)
             if disturbance is not None:
                 coords = stage_joints if flat else self.joint_coordinates(q_stage)
-                np.subtract(tau, disturbance(t + dt_stage, coords, dq_stage), out=u_joints)
+                np.subtract(tau, _joint_disturbance(disturbance, t + dt_stage, coords, dq_stage), out=u_joints)
             rows[row] = pin.aba(model, data, q_stage, velocity, u)
         final = self._final_map @ rows  # [early exponent; late exponent; new velocity], a new array
         return pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1]), final[2]
+
+
+def _joint_disturbance(disturbance: Disturbance, t: float, q: np.ndarray, dq: np.ndarray) -> Any:
+    """``d(t, q, dq)``, refused with a :class:`ShapeError` unless it is ``(n,)`` (no silent broadcast)."""
+    d = disturbance(t, q, dq)
+    if getattr(d, "shape", None) != dq.shape:
+        d = np.asarray(d, dtype=float)
+        if d.shape != dq.shape:
+            raise ShapeError("disturbance", dq.shape, d.shape)
+    return d
 
 
 def _progress_bar(total: int, enabled: bool | None) -> Any:
@@ -301,10 +312,6 @@ def simulate(
     q_full = plant.configuration(coords0, pose)
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
-    if disturbance is not None:  # one evaluation up front, so that a wrong shape is named, not broadcast
-        d0 = np.asarray(disturbance(0.0, plant.joint_coordinates(q_full), v[6:]), dtype=float)
-        if d0.shape != (n,):
-            raise ShapeError("disturbance", (n,), d0.shape)
     base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
 
     # Per sample, the loop only appends references to arrays it does not mutate (the plant returns

@@ -47,6 +47,7 @@ using ConstVectorMap = Eigen::Map<const Vector>;
 using CRef = Eigen::Ref<const Vector>;
 
 PyObject* kernel_error = nullptr;  // ffsr_pin._kernel.KernelError: bad input or a singular inertia
+PyObject* shape_error = nullptr;   // ffsr_pin.ShapeError (set_shape_error): a disturbance of the wrong shape
 
 struct Tableau {
   int stages = 0;
@@ -342,9 +343,23 @@ bool joint_force(Kernel* self, PyObject* disturbance, double t, const Eigen::Ref
   PyArrayObject* array = reinterpret_cast<PyArrayObject*>(PyArray_FROM_OTF(d, NPY_DOUBLE, NPY_ARRAY_IN_ARRAY));
   Py_DECREF(d);
   if (array == nullptr) return false;
-  if (PyArray_SIZE(array) != self->n) {
+  if (PyArray_NDIM(array) != 1 || PyArray_DIM(array, 0) != self->n) {
+    PyObject* got = PyTuple_New(PyArray_NDIM(array));
+    for (int k = 0; got != nullptr && k < PyArray_NDIM(array); ++k) {
+      PyTuple_SET_ITEM(got, k, PyLong_FromSsize_t(PyArray_DIM(array, k)));
+    }
     Py_DECREF(array);
-    return fail("the disturbance returned an array of the wrong size");
+    if (shape_error == nullptr || got == nullptr) {
+      Py_XDECREF(got);
+      return fail("the disturbance returned an array of the wrong shape");
+    }
+    PyObject* error = PyObject_CallFunction(shape_error, "s(i)O", "disturbance", self->n, got);
+    Py_DECREF(got);
+    if (error != nullptr) {
+      PyErr_SetObject(shape_error, error);
+      Py_DECREF(error);
+    }
+    return false;
   }
   u.tail(self->n) = tau - ConstVectorMap(static_cast<const double*>(PyArray_DATA(array)), self->n);
   Py_DECREF(array);
@@ -525,7 +540,19 @@ PyMethodDef kernel_methods[] = {
 
 PyTypeObject kernel_type = {PyVarObject_HEAD_INIT(nullptr, 0)};
 
-PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_ffsr_kernel", "Compiled hot paths of ffsr-pin", -1, nullptr};
+// set_shape_error(cls): the exception raised, as cls("disturbance", (n,), got), for a disturbance of the wrong shape.
+PyObject* module_set_shape_error(PyObject*, PyObject* cls) {
+  Py_XDECREF(shape_error);
+  Py_INCREF(cls);
+  shape_error = cls;
+  Py_RETURN_NONE;
+}
+
+PyMethodDef module_methods[] = {
+    {"set_shape_error", module_set_shape_error, METH_O, "set_shape_error(cls)"},
+    {nullptr, nullptr, 0, nullptr}};
+
+PyModuleDef module_def = {PyModuleDef_HEAD_INIT, "_ffsr_kernel", "Compiled hot paths of ffsr-pin", -1, module_methods};
 
 }  // namespace
 
