@@ -33,6 +33,7 @@ import contextlib
 import hashlib
 import importlib.machinery
 import importlib.util
+import logging
 import os
 import subprocess
 import sys
@@ -68,6 +69,7 @@ class KernelUnavailableWarning(UserWarning):
 
 
 Kernel = Any  # _ffsr_kernel.Kernel (compiled; no stubs)
+_log = logging.getLogger(__name__)
 _module: ModuleType | None = None
 _module_error: str | None = None
 _warned: set[str] = set()
@@ -171,6 +173,7 @@ def load_module() -> ModuleType | None:
         if not target.is_file():
             with _lock(directory / f"{key}.lock"):
                 if not target.is_file():  # another process may have built it while we waited
+                    _log.warning("ffsr_pin: compiling the kernel (once, about 15 s; cached in %s)", directory)
                     _compile(target, directory / f"build-{key}.log")
         loader = importlib.machinery.ExtensionFileLoader(MODULE_NAME, str(target))
         spec = importlib.util.spec_from_file_location(MODULE_NAME, target, loader=loader)
