@@ -9,7 +9,10 @@ states, prints the largest relative residual of each identity:
 * RNEA: ``C* dq`` against the reduced bias from ``rnea``;
 * ABA: ``M* ddq + C* dq - tau`` with ``ddq`` from ``pin.aba`` at the zero-momentum twist;
 * centroidal: ``H_b^{-1} H_bm`` against ``A_b^{-1} A_m`` of ``computeCentroidalMap``;
-* base pose: ``M*`` at a random base pose against the neutral one.
+* base pose: ``M*`` at a random base pose against the neutral one (both by the
+  pure-Python route, ``ffsr_pin.reduction``, so that only the pose differs);
+* kernel: the public ``M*, C*`` (the compiled kernel, when it is in use) against
+  the pure-Python route (0 when the kernel is off).
 
 Usage: python benchmarks/physics_residuals.py [--states K]
 """
@@ -25,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 import ffsr_pin
-from ffsr_pin import SpaceRobot
+from ffsr_pin import SpaceRobot, reduction
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from urdf_factory import dual_arm_urdf, random_chain_urdf  # noqa: E402
@@ -70,6 +73,7 @@ def residuals(robot: SpaceRobot, states: int, seed: int = 0) -> dict[str, float]
         tau = 10 * rng.standard_normal(n)
         ddq = robot.reduced_forward_dynamics(q, dq, tau)
         q_full = robot.full_configuration(q)
+        M_python, C_python = reduction.generalized_inertia_and_coriolis(robot.model, robot.data, q_full, dq)
         Hm = pin.crba(robot.model, robot.data, q_full)
         A = pin.computeCentroidalMap(robot.model, robot.data, q_full)
         pose = np.concatenate([rng.uniform(-5, 5, 3), pin.Quaternion(pin.SE3.Random().rotation).coeffs()])
@@ -79,7 +83,10 @@ def residuals(robot: SpaceRobot, states: int, seed: int = 0) -> dict[str, float]
             "rnea_bias": rel(C @ dq, robot.reduced_bias(q, dq)),
             "aba": rel(M @ ddq + C @ dq, tau),
             "centroidal": rel(np.linalg.solve(A[:, :6], A[:, 6:]), np.linalg.solve(Hm[:6, :6], Hm[:6, 6:])),
-            "base_pose": rel(robot.generalized_inertia(q, base_pose=pose), M),
+            "base_pose": rel(reduction.generalized_inertia(robot.model, robot.data,
+                                                           robot.full_configuration(q, pose)),
+                             reduction.generalized_inertia(robot.model, robot.data, q_full)),
+            "kernel": max(rel(M, M_python), rel(C, C_python)),
         }
         for key, value in found.items():
             worst[key] = max(worst.get(key, 0.0), value)
