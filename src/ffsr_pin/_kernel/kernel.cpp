@@ -8,7 +8,9 @@
 //     pinocchio::computeCoriolisMatrix at the zero-momentum velocity, C* = S^T C S;
 //   * Kernel.step(t, q_full, v, tau, h, disturbance) -> (q_full', v'): one explicit Runge-Kutta step of
 //     the free-floating plant (pinocchio::aba per stage, base frozen in the stages, commutator-free
-//     two-exponential base update), the same scheme as FreeFloatingPlant.step.
+//     two-exponential base update), the same scheme as FreeFloatingPlant.step;
+//   * Kernel.centroidal(q_table, v_table) -> (N, 9): pinocchio::computeCentroidalMomentum and the centre
+//     of mass per logged sample (the simulator's momentum log).
 // The model is rebuilt here joint by joint from the Python model (ffsr_pin.kernel checks that aba and
 // crba agree with the Python model before the kernel is used).
 #define PY_SSIZE_T_CLEAN
@@ -46,7 +48,7 @@ using ConstVectorMap = Eigen::Map<const Vector>;
 // with exactly these keeps the compile short (seconds, not minutes) and runs the library's own code.
 using CRef = Eigen::Ref<const Vector>;
 
-PyObject* kernel_error = nullptr;  // ffsr_pin._kernel.KernelError: bad input or a singular inertia
+PyObject* kernel_error = nullptr;  // _ffsr_kernel.KernelError (a ValueError): bad input or a singular inertia
 PyObject* shape_error = nullptr;   // ffsr_pin.ShapeError (set_shape_error): a disturbance of the wrong shape
 
 struct Tableau {
