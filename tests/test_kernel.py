@@ -232,3 +232,17 @@ def test_a_disturbance_of_the_wrong_shape_or_that_raises_is_reported() -> None:
         with pytest.raises(RuntimeError, match="sensor model failed"):
             simulate(robot, scenario.controller("pd"), scenario.trajectory, t_final=0.01, dt=scenario.dt,
                      disturbance=failing)
+
+
+def test_an_unwritable_home_cache_falls_back_to_the_temporary_directory(monkeypatch, tmp_path) -> None:
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / "ffsr_pin").write_text("a file where the cache folder should be")
+    monkeypatch.delenv("FFSR_PIN_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(home))
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr("tempfile.tempdir", None)  # re-read TMPDIR
+    assert kernel.cache_dir().parent == tmp_path / "tmp"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "writable"))
+    assert kernel.cache_dir() == tmp_path / "writable" / "ffsr_pin"

@@ -10,7 +10,8 @@ one call. It writes no dynamics of its own.
 It is compiled on first use against the headers of the installed ``pin``
 wheel (and Eigen from ``cmeel-eigen``), linked to that wheel's
 ``libpinocchio_default``, and cached in ``$FFSR_PIN_CACHE_DIR`` (default
-``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``) under a key of the
+``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``, or a per-user folder
+in the temporary directory when the home is read-only) under a key of the
 source, the Pinocchio, NumPy and Python versions and the Pinocchio
 installation it links to. The first compile takes about
 15 s; processes that start together (Dask workers) wait on a file lock for
@@ -84,10 +85,22 @@ def mode() -> str:
 
 
 def cache_dir() -> Path:
-    """Where compiled kernels are kept."""
+    """Where compiled kernels are kept (created if needed).
+
+    ``$FFSR_PIN_CACHE_DIR``, else ``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``; a per-user
+    folder in the temporary directory when that one cannot be written (a read-only home).
+    """
     if "FFSR_PIN_CACHE_DIR" in os.environ:
         return Path(os.environ["FFSR_PIN_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ffsr_pin"
+    home_cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ffsr_pin"
+    try:
+        home_cache.mkdir(parents=True, exist_ok=True)
+        if os.access(home_cache, os.W_OK):
+            return home_cache
+    except OSError:
+        pass
+    user = os.getuid() if hasattr(os, "getuid") else "user"
+    return Path(tempfile.gettempdir()) / f"ffsr_pin-{user}"
 
 
 def _unavailable(reason: str) -> None:
