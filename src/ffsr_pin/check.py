@@ -324,7 +324,6 @@ def _check_jacobian(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray
                        f"vs J v {worst_exact:.2e} (tol {EXACT:g}), vs differences {worst_fd:.2e}")
 
 
-#: The numerical checks in the order they run: name -> function(robot, states, frame, rng).
 def _check_kernel(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) -> CheckResult:
     worst = 0.0
     for q, dq in states:
@@ -336,6 +335,8 @@ def _check_kernel(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]
     return CheckResult("kernel", PASS if ok else FAIL, "compiled M*, C* = pure-Python M*, C*", worst, EXACT)
 
 
+#: The numerical checks in the order they run: name -> function(robot, states, frame, rng)
+#: (``check_robot`` adds ``kernel`` when the compiled kernel is in use).
 NUMERICAL_CHECKS: dict[str, Callable[..., CheckResult]] = {
     "P1": lambda robot, states, frame, rng: _check_p1(robot, states),
     "P2": lambda robot, states, frame, rng: _check_p2(robot, states),
