@@ -103,6 +103,11 @@ PyArrayObject* as_vector(PyObject* obj, npy_intp size, const char* name, bool ch
   return array;
 }
 
+// The elements of a contiguous float64 array (from as_vector or PyArray_FROM_OTF) as an Eigen vector.
+ConstVectorMap view(PyArrayObject* array) {
+  return ConstVectorMap(static_cast<const double*>(PyArray_DATA(array)), PyArray_SIZE(array));
+}
+
 PyObject* new_vector(const Eigen::Ref<const Vector>& x) {
   npy_intp dims[1] = {static_cast<npy_intp>(x.size())};
   PyObject* out = PyArray_SimpleNew(1, dims, NPY_DOUBLE);
@@ -194,7 +199,7 @@ int kernel_init(Kernel* self, PyObject* args, PyObject*) {
     PyErr_SetString(PyExc_ValueError, "the model needs a free-flyer base and manipulator joints");
     return -1;
   }
-  model->armature = ConstVectorMap(static_cast<const double*>(PyArray_DATA(armature)), model->nv);
+  model->armature = view(armature);
   model->gravity.setZero();
   release();
   delete self->model; delete self->data; delete self->tableau;  // __init__ called again: start afresh
@@ -228,6 +233,13 @@ PyObject* kernel_new(PyTypeObject* type, PyObject*, PyObject*) {
 }
 
 // ---------------------------------------------------------------- reduced dynamics
+// The full configuration [identity base pose; q] (M* and C* do not depend on the base pose).
+Vector with_identity_base(const Kernel* self, PyArrayObject* q) {
+  Vector q_full = *self->neutral;
+  q_full.tail(self->nq_joints) = view(q);
+  return q_full;
+}
+
 // Factor H = L L^T; M* = L_m L_m^T; S^T = [-L_mb L_b^{-1}, I]. Returns false (KernelError) if H is not PD.
 bool reduce(Kernel* self, const Eigen::Ref<const Vector>& q_full, Matrix& ST, Matrix* M_star) {
   const pinocchio::Model& model = *self->model;
@@ -259,10 +271,8 @@ PyObject* kernel_inertia_and_coriolis(Kernel* self, PyObject* const* args, Py_ss
   if (q == nullptr) return nullptr;
   PyArrayObject* dq = as_vector(args[1], self->n, "dq", true);
   if (dq == nullptr) { Py_DECREF(q); return nullptr; }
-  const int n = self->n;
-  Vector q_full = *self->neutral;
-  q_full.tail(self->nq_joints) = ConstVectorMap(static_cast<const double*>(PyArray_DATA(q)), self->nq_joints);
-  const ConstVectorMap dq_map(static_cast<const double*>(PyArray_DATA(dq)), n);
+  const Vector q_full = with_identity_base(self, q);
+  const ConstVectorMap dq_map = view(dq);
   Matrix ST, M_star;
   PyObject* result = nullptr;
   if (reduce(self, q_full, ST, &M_star)) {
@@ -282,8 +292,7 @@ PyObject* kernel_inertia(Kernel* self, PyObject* const* args, Py_ssize_t nargs) 
   if (nargs != 1) return PyErr_Format(PyExc_TypeError, "inertia(q) takes 1 argument");
   PyArrayObject* q = as_vector(args[0], self->nq_joints, "q", true);
   if (q == nullptr) return nullptr;
-  Vector q_full = *self->neutral;
-  q_full.tail(self->nq_joints) = ConstVectorMap(static_cast<const double*>(PyArray_DATA(q)), self->nq_joints);
+  const Vector q_full = with_identity_base(self, q);
   Py_DECREF(q);
   Matrix ST, M_star;
   if (!reduce(self, q_full, ST, &M_star)) return nullptr;
@@ -363,7 +372,7 @@ bool joint_force(Kernel* self, PyObject* disturbance, double t, const Eigen::Ref
     }
     return false;
   }
-  u.tail(self->n) = tau - ConstVectorMap(static_cast<const double*>(PyArray_DATA(array)), self->n);
+  u.tail(self->n) = tau - view(array);
   Py_DECREF(array);
   return true;
 }
@@ -389,9 +398,9 @@ PyObject* kernel_step(Kernel* self, PyObject* const* args, Py_ssize_t nargs) {
   PyArrayObject* v_arr = as_vector(args[2], nv, "v", false);
   PyArrayObject* tau_arr = v_arr ? as_vector(args[3], n, "tau", false) : nullptr;
   if (tau_arr == nullptr) { Py_DECREF(q_arr); Py_XDECREF(v_arr); return nullptr; }
-  const ConstVectorMap q(static_cast<const double*>(PyArray_DATA(q_arr)), model.nq);
-  const ConstVectorMap v(static_cast<const double*>(PyArray_DATA(v_arr)), nv);
-  const ConstVectorMap tau(static_cast<const double*>(PyArray_DATA(tau_arr)), n);
+  const ConstVectorMap q = view(q_arr);
+  const ConstVectorMap v = view(v_arr);
+  const ConstVectorMap tau = view(tau_arr);
   PyObject* disturbance = args[5];
   Matrix& rows = *self->rows;
   PyObject* result = nullptr;
@@ -469,10 +478,7 @@ PyObject* kernel_aba(Kernel* self, PyObject* const* args, Py_ssize_t nargs) {
   PyArrayObject* u = v ? as_vector(args[2], model.nv, "u", false) : nullptr;
   PyObject* result = nullptr;
   if (u != nullptr) {
-    result = new_vector(pinocchio::aba(
-        model, *self->data, CRef(ConstVectorMap(static_cast<const double*>(PyArray_DATA(q)), model.nq)),
-        CRef(ConstVectorMap(static_cast<const double*>(PyArray_DATA(v)), model.nv)),
-        CRef(ConstVectorMap(static_cast<const double*>(PyArray_DATA(u)), model.nv))));
+    result = new_vector(pinocchio::aba(model, *self->data, CRef(view(q)), CRef(view(v)), CRef(view(u))));
   }
   Py_XDECREF(q); Py_XDECREF(v); Py_XDECREF(u);
   return result;
@@ -484,7 +490,7 @@ PyObject* kernel_crba(Kernel* self, PyObject* const* args, Py_ssize_t nargs) {
   PyArrayObject* q = as_vector(args[0], model.nq, "q_full", false);
   if (q == nullptr) return nullptr;
   pinocchio::Data& data = *self->data;
-  pinocchio::crba(model, data, CRef(ConstVectorMap(static_cast<const double*>(PyArray_DATA(q)), model.nq)));
+  pinocchio::crba(model, data, CRef(view(q)));
   Py_DECREF(q);
   data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
   return new_matrix(data.M);
