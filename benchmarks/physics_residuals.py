@@ -48,7 +48,8 @@ def robots(folder: Path) -> dict[str, SpaceRobot]:
 
 
 def moved(robot: SpaceRobot, q: np.ndarray, direction: np.ndarray, step: float) -> np.ndarray:
-    return pin.integrate(robot.model, robot.full_configuration(q), np.concatenate([np.zeros(6), step * direction]))[7:]
+    q_full = pin.integrate(robot.model, robot.full_configuration(q), np.concatenate([np.zeros(6), step * direction]))
+    return robot.joint_coordinates(q_full, near=q)
 
 
 def rel(a: np.ndarray, b: np.ndarray) -> float:

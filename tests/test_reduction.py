@@ -27,10 +27,10 @@ def states(robot: SpaceRobot, seed: int, count: int = 4):
 
 
 def moved(robot: SpaceRobot, q: np.ndarray, direction: np.ndarray, step: float) -> np.ndarray:
-    """Manipulator configuration after moving ``step`` along joint tangent ``direction`` (on the manifold)."""
+    """Joint coordinates after moving ``step`` along joint tangent ``direction`` (on the manifold)."""
     q_full = robot.full_configuration(q)
     tangent = np.concatenate([np.zeros(6), step * direction])
-    return pin.integrate(robot.model, q_full, tangent)[7:]
+    return robot.joint_coordinates(pin.integrate(robot.model, q_full, tangent), near=q)
 
 
 def rel(a: np.ndarray, b: np.ndarray) -> float:

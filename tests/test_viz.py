@@ -206,6 +206,7 @@ def test_fallback_visual_model_places_shapes_on_the_bodies(tmp_path: Path) -> No
     data, gdata = robot.model.createData(), pin.GeometryData(geom)
     rng = np.random.default_rng(1)
     quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)  # a unit quaternion (a far-off norm is refused)
     q = robot.full_configuration(rng.normal(size=robot.n), np.concatenate([rng.normal(size=3), quat]))
     pin.forwardKinematics(robot.model, data, q)
     pin.updateGeometryPlacements(robot.model, data, geom, gdata)

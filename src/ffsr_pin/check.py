@@ -56,8 +56,6 @@ EXACT = 1e-9
 FINITE_DIFFERENCE = 1e-6
 #: Central-difference step along the configuration manifold [rad or m].
 STEP = 1e-5
-#: Frame names (lower case, substring match, in order of preference) taken as the end effector by default.
-END_EFFECTOR_HINTS = ("end_effector", "tcp", "ee_link", "ee", "tool", "hand")
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
 
@@ -179,9 +177,9 @@ class CheckReport:
 
 # ---------------------------------------------------------------------------- helpers
 def _moved(robot: SpaceRobot, q: np.ndarray, direction: np.ndarray, step: float) -> np.ndarray:
-    """Manipulator configuration after ``step`` along the joint tangent ``direction`` (on the manifold)."""
+    """Joint coordinates after ``step`` along the joint tangent ``direction`` (on the manifold)."""
     tangent = np.concatenate([np.zeros(6), step * direction])
-    return pin.integrate(robot.model, robot.full_configuration(q), tangent)[7:]
+    return robot.joint_coordinates(pin.integrate(robot.model, robot.full_configuration(q), tangent), near=q)
 
 
 def _size(*arrays: np.ndarray) -> float:
@@ -197,21 +195,8 @@ def _relative(deviation: np.ndarray, scale: float) -> float:
 
 
 def default_frame(robot: SpaceRobot) -> str:
-    """The frame checked by default.
-
-    Among body and operational frames: the first whose name equals, then
-    contains, one of :data:`END_EFFECTOR_HINTS`; else the last one.
-    """
-    bodies = [f.name for f in robot.model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
-    for hint in END_EFFECTOR_HINTS:
-        for name in bodies:
-            if name.lower() == hint:
-                return name
-    for hint in END_EFFECTOR_HINTS:
-        for name in bodies:
-            if hint in name.lower():
-                return name
-    return bodies[-1] if bodies else robot.frame_names[-1]
+    """The frame checked by default: :attr:`SpaceRobot.end_effector_frame` (the one rule)."""
+    return robot.end_effector_frame
 
 
 def _states(robot: SpaceRobot, seed: int, count: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:

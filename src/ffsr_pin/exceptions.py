@@ -50,13 +50,15 @@ class ShapeError(FfsrPinError, ValueError):
         argument: the argument's name.
         expected: the shape that was expected.
         got: the shape that was passed.
+        hint: what the argument means, when the shape suggests a mix-up of conventions.
     """
 
-    def __init__(self, argument: str, expected: tuple[int, ...], got: tuple[int, ...]):
+    def __init__(self, argument: str, expected: tuple[int, ...], got: tuple[int, ...], *, hint: str = ""):
         self.argument = argument
         self.expected = expected
         self.got = got
-        super().__init__(f"argument {argument!r} has shape {got}, expected {expected}")
+        self.hint = hint
+        super().__init__(f"argument {argument!r} has shape {got}, expected {expected}" + (f" ({hint})" if hint else ""))
 
 
 class NonFiniteError(FfsrPinError, ValueError):

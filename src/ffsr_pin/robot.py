@@ -10,13 +10,18 @@ reduction. :math:`M^*` and :math:`C^*` go through the compiled kernel
 it is available; any input it refuses is passed to the Python path, which
 raises the error that names the problem.
 
-Conventions:
+Conventions (one for every public method; :mod:`ffsr_pin.configuration` converts):
 
-* ``q`` is the manipulator configuration ``(nq_m,)`` in Pinocchio's joint
-  conventions (a continuous joint has two entries, ``cos`` and ``sin``);
-  ``dq`` the joint velocities ``(n,)``.
+* ``q`` is the manipulator's JOINT COORDINATES ``(n,)``: one number per degree
+  of freedom (a continuous joint's angle, not its ``cos, sin``), the same
+  convention as the controllers, trajectories and result arrays; ``dq`` the
+  joint velocities ``(n,)``. ``q_full`` ``(nq,)`` is Pinocchio's full
+  configuration; :meth:`SpaceRobot.full_configuration` and
+  :meth:`SpaceRobot.joint_coordinates` convert.
 * ``base_pose`` is ``(7,)`` ``[x, y, z, qx, qy, qz, qw]`` of the base in the
   world (default: origin, identity).
+* Unit quaternions and ``(cos, sin)`` pairs are normalized within
+  :data:`~ffsr_pin.configuration.UNIT_NORM_TOLERANCE` and refused beyond it.
 * ``momentum`` is the system's spatial momentum ``[p; L]`` ``(6,)`` about the
   WORLD origin in world axes [kg m/s, kg m^2/s], the conserved quantity.
   ``None`` means zero.
@@ -26,7 +31,9 @@ Conventions:
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,8 +41,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import configuration, reduction
 from . import kernel as compiled
-from . import reduction
 from .exceptions import ConfigurationError, InvalidRobotError, UnknownFrameError
 from .validation import as_vector, check_inertia, check_model_inertias, check_urdf_file
 
@@ -48,12 +55,12 @@ TWO_LINK_NOMINAL_URDF: str = str(_URDF_DIR / "two_link_nominal.urdf")
 #: Condition number of H_b above which the momentum reduction is refused.
 MAX_BASE_CONDITION = 1e12
 
-#: Base pose at the origin with the identity orientation ``[x, y, z, qx, qy, qz, qw]`` (read-only).
-_IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
-_IDENTITY_POSE.flags.writeable = False
-
 #: Substrings of joint names locked by default when mounting an example-robot-data arm.
 GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
+
+#: Name tokens that mark an end-effector frame among those on the longest chain's tip (whole tokens:
+#: "ee" matches ``ee_link`` but not ``wheel_left_link`` or ``screen``).
+END_EFFECTOR_TOKENS = ("end", "effector", "ee", "tcp", "tool", "tool0", "hand", "gripper", "grasp")
 
 
 class SpaceRobot:
@@ -74,7 +81,8 @@ class SpaceRobot:
         data: a Pinocchio data used by the methods (not thread-safe: use one
             ``SpaceRobot`` per thread or process).
         n: manipulator velocity dimension.
-        nq_joints: manipulator configuration dimension.
+        nq_joints: dimension of the manipulator's part of Pinocchio's configuration
+            (``nq - 7``; larger than ``n`` with continuous or spherical joints).
     """
 
     def __init__(
@@ -290,6 +298,37 @@ class SpaceRobot:
         """Total mass of base and manipulator [kg]."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
 
+    @property
+    def end_effector_frame(self) -> str:
+        """The default end-effector frame: the one rule every face uses (``check``, playback, task space).
+
+        1. A frame named exactly ``end_effector``, if any.
+        2. Else the tip of the longest chain: the leaf joint with the most moving joints between it
+           and the base (ties: the longer reach, the summed joint offsets at the neutral
+           configuration; then model order). Among the body and operational frames carried by that
+           joint, one whose name has a token (split at ``_``, ``-``, ``.``) in
+           :data:`END_EFFECTOR_TOKENS`; else the one farthest from the joint.
+        """
+        model = self.model
+        if model.existFrame("end_effector"):
+            return "end_effector"
+        children = {model.parents[j] for j in range(1, model.njoints)}
+        depth, reach = [0] * model.njoints, [0.0] * model.njoints
+        for j in range(2, model.njoints):  # parents precede children in a Pinocchio model
+            parent = model.parents[j]
+            depth[j] = depth[parent] + 1
+            reach[j] = reach[parent] + float(np.linalg.norm(model.jointPlacements[j].translation))
+        leaves = [j for j in range(2, model.njoints) if j not in children]
+        tip = max(leaves, key=lambda j: (depth[j], reach[j], -j))
+        kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+        carried = [f for f in model.frames if f.parentJoint == tip and f.type in kinds]
+        if not carried:
+            return str(model.names[tip])
+        tokens = [f for f in carried
+                  if set(re.split(r"[_\-.]", f.name.lower())) & set(END_EFFECTOR_TOKENS)]
+        pool = tokens or carried
+        return str(max(pool, key=lambda f: float(np.linalg.norm(f.placement.translation))).name)
+
     def frame_id(self, frame: str | int) -> int:
         """Index of a frame given by name (or an index, checked).
 
@@ -305,33 +344,30 @@ class SpaceRobot:
         return int(self.model.getFrameId(frame))
 
     def neutral(self) -> np.ndarray:
-        """The manipulator's neutral configuration ``(nq_m,)``."""
-        return pin.neutral(self.model)[7:].copy()
+        """The neutral joint coordinates ``(n,)`` (zeros: Pinocchio's neutral configuration)."""
+        return np.zeros(self.n)
 
     def random_state(self, rng: np.random.Generator, *, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        """A random manipulator state ``(q (nq_m,), dq (n,))`` for tests and checks.
-
-        ``q`` is the neutral configuration moved along a random tangent vector of
-        standard deviation ``scale`` (works for every joint type); ``dq`` is
-        normal with standard deviation ``scale``.
-        """
-        tangent = np.concatenate([np.zeros(6), scale * rng.standard_normal(self.n)])
-        q_full = pin.integrate(self.model, pin.neutral(self.model), tangent)
-        return q_full[7:].copy(), scale * rng.standard_normal(self.n)
+        """A random manipulator state ``(q (n,), dq (n,))`` for tests and checks, normal with std ``scale``."""
+        return scale * rng.standard_normal(self.n), scale * rng.standard_normal(self.n)
 
     def full_configuration(self, q: Any, base_pose: Any = None) -> np.ndarray:
-        """Full configuration ``(nq,)`` from ``q`` ``(nq_m,)`` and ``base_pose`` ``(7,)``."""
-        q = as_vector(q, self.nq_joints, "q")
-        if base_pose is None:
-            pose = _IDENTITY_POSE
-        else:
-            pose = as_vector(base_pose, 7, "base_pose")
-            norm = np.linalg.norm(pose[3:])
-            if not 0.5 < norm < 2.0:
-                raise ConfigurationError(f"argument 'base_pose' has a quaternion of norm {norm:.3g}, expected 1")
-            pose = pose.copy()
-            pose[3:] /= norm
-        return np.concatenate((pose, q))
+        """Pinocchio's full configuration ``(nq,)`` from joint coordinates ``q`` ``(n,)`` and ``base_pose`` ``(7,)``."""
+        return configuration.full_configuration(self.model, q, base_pose)
+
+    def joint_coordinates(self, q_full: Any, *, near: Any = None) -> np.ndarray:
+        r"""Joint coordinates ``(n,)`` of a full configuration ``q_full`` ``(nq,)`` (normalized first).
+
+        ``near`` ``(n,)``: unwrap continuous angles to the ones nearest it (default: in
+        :math:`(-\pi, \pi]`).
+        """
+        return configuration.joint_coordinates(self.model, q_full, near)
+
+    def _kernel_configuration(self, q: Any) -> np.ndarray | None:
+        """Checked coordinates as the kernel takes them (Pinocchio's ``(nq_m,)``), or ``None``: no kernel."""
+        if self.kernel is None:
+            return None
+        return configuration.joint_configuration(self.model, configuration.coordinates(self.model, q))
 
     def _momentum(self, momentum: Any) -> np.ndarray | None:
         return None if momentum is None else as_vector(momentum, 6, "momentum")
@@ -342,12 +378,9 @@ class SpaceRobot:
 
         :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
         """
-        kernel = self.kernel
-        if kernel is not None and base_pose is None:
-            try:
-                return kernel.inertia(q)
-            except ValueError:
-                pass  # refused input: the checked path below names the problem
+        if base_pose is None and (q_kernel := self._kernel_configuration(q)) is not None:
+            with contextlib.suppress(ValueError):  # a singular H: the Python path below names the problem
+                return self.kernel.inertia(q_kernel)
         return reduction.generalized_inertia(self.model, self.data, self.full_configuration(q, base_pose))
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
@@ -362,12 +395,9 @@ class SpaceRobot:
         self, q: Any, dq: Any, *, base_pose: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
-        kernel = self.kernel
-        if kernel is not None and base_pose is None:
-            try:
-                return kernel.inertia_and_coriolis(q, dq)
-            except ValueError:
-                pass  # refused input: the checked path below names the problem
+        if base_pose is None and (q_kernel := self._kernel_configuration(q)) is not None:
+            with contextlib.suppress(ValueError):  # a singular H: the Python path below names the problem
+                return self.kernel.inertia_and_coriolis(q_kernel, as_vector(dq, self.n, "dq"))
         q_full = self.full_configuration(q, base_pose)
         dq = as_vector(dq, self.n, "dq")
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
@@ -387,7 +417,7 @@ class SpaceRobot:
         r"""Joint accelerations :math:`\ddot q` ``(n,)`` of the free-floating system.
 
         Args:
-            q: ``(nq_m,)``; dq: ``(n,)``; tau: joint torques ``(n,)`` [N m].
+            q: ``(n,)``; dq: ``(n,)``; tau: joint torques ``(n,)`` [N m].
             momentum: world-frame momentum ``(6,)`` (default zero).
             base_pose: ``(7,)``; matters only for a nonzero momentum.
         """
@@ -422,15 +452,20 @@ class SpaceRobot:
         return reduction.generalized_jacobian(self.model, self.data, q_full, frame_id, reference_frame)
 
     def momentum(self, q_full: Any, v: Any) -> np.ndarray:
-        """World-frame spatial momentum ``[p; L]`` ``(6,)`` about the world origin of a full state."""
-        q_full = as_vector(q_full, self.model.nq, "q_full")
+        """World-frame spatial momentum ``[p; L]`` ``(6,)`` about the world origin of a full state.
+
+        Args:
+            q_full: Pinocchio's configuration ``(nq,)`` (unit blocks normalized, see module doc);
+            v: Pinocchio's velocity ``(nv,)`` (base twist in the LOCAL base frame, then ``dq``).
+        """
+        q_full = configuration.normalized_configuration(self.model, q_full)
         v = as_vector(v, self.model.nv, "v")
         h_b = pin.crba(self.model, self.data, q_full)[:6] @ v  # first six rows of H v: momentum in the base frame
         return reduction.momentum_in_world_frame(q_full, h_b)
 
     def center_of_mass(self, q_full: Any) -> np.ndarray:
-        """System centre of mass ``(3,)`` [m] in the world of a full configuration."""
-        q_full = as_vector(q_full, self.model.nq, "q_full")
+        """System centre of mass ``(3,)`` [m] in the world of a full configuration ``(nq,)``."""
+        q_full = configuration.normalized_configuration(self.model, q_full)
         return np.array(pin.centerOfMass(self.model, self.data, q_full))
 
     def __repr__(self) -> str:

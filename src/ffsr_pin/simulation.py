@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import configuration
 from . import kernel as compiled
 from .controllers.base import Controller, tracking_errors
 from .disturbances import Disturbance
@@ -128,17 +129,21 @@ class FreeFloatingPlant:
         if self.kernel is not None:
             self.kernel.set_tableau(*self._scheme())
 
-    def joint_coordinates(self, q_full: np.ndarray) -> np.ndarray:
-        """Joint coordinates ``(n,)``: angles/positions (continuous joints unwrapped from cos, sin)."""
+    def joint_coordinates(self, q_full: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
+        """Joint coordinates ``(n,)`` of a (normalized) full configuration; ``near``: unwrap continuous angles.
+
+        The simulator's own states are normalized by ``pin.integrate``, so the unchecked form of
+        :func:`ffsr_pin.configuration.joint_coordinates` is used (one ``difference`` per call).
+        """
         if self._flat_joints:
             return q_full[7:]
-        return pin.difference(self.model, self._neutral, q_full)[6:]
+        if near is None:
+            return pin.difference(self.model, self._neutral, q_full)[6:]
+        return near + pin.difference(self.model, self.configuration(near, q_full[:7]), q_full)[6:]
 
     def configuration(self, coordinates: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
         """Full configuration ``(nq,)`` from joint coordinates ``(n,)`` and a base pose ``(7,)``."""
-        q = pin.integrate(self.model, self._neutral, np.concatenate([np.zeros(6), coordinates]))
-        q[:7] = base_pose
-        return q
+        return configuration.full_configuration(self.model, coordinates, base_pose, argument="coordinates")
 
     def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The generalized force ``[0_6; tau - d(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
@@ -308,8 +313,8 @@ def simulate(
     model, data = plant.model, plant.data
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
     dq = np.zeros(n) if dq0 is None else as_vector(dq0, n, "dq0")
-    pose = robot.full_configuration(robot.neutral(), base_pose0)[:7]
-    q_full = plant.configuration(coords0, pose)
+    q_full = configuration.full_configuration(model, coords0, configuration.base_pose(base_pose0, "base_pose0"),
+                                              argument="q0")
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
     base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
@@ -318,6 +323,7 @@ def simulate(
     # new arrays); finish() converts once and derives the momentum and centre of mass in one batch.
     times: list[float] = []
     states: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (q_full, v, tau)
+    coord_rows: list[np.ndarray] = []  # joint coordinates, continuous angles unwrapped along the run
     refs: list[Any] = []
     logged: dict[str, list[np.ndarray]] = {name: [] for name in controller.log_names}
     f_rows: list[np.ndarray] = []
@@ -327,8 +333,7 @@ def simulate(
         q_table = np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq)
         v_table = np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv)
         tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
-        coords_table = (q_table[:, 7:] if plant._flat_joints
-                        else np.array([plant.joint_coordinates(q) for q in q_table]).reshape(rows, n))
+        coords_table = np.array(coord_rows, dtype=float).reshape(rows, n)
         if plant.kernel is not None:  # one C++ call for the whole table
             centroidal = plant.kernel.centroidal(q_table, v_table)
         else:
@@ -362,6 +367,7 @@ def simulate(
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)
+        coord_rows.append(coords)
         states.append((q_full, v, tau.copy()))  # tau copied: a controller may reuse its output buffer
         refs.append(ref)
         if logged:
@@ -380,11 +386,12 @@ def simulate(
     h = dt / substeps
     kernel_step = plant.kernel.step if plant.kernel is not None else None
     flat = plant._flat_joints
+    coords = coords0
     start = time.perf_counter()
     try:
         for k in range(steps + 1):
             t = k * dt
-            coords = q_full[7:] if flat else plant.joint_coordinates(q_full)
+            coords = q_full[7:] if flat else plant.joint_coordinates(q_full, near=coords)
             dq = v[6:]
             ref = trajectory.sample(t)
             tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)

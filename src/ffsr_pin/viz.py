@@ -212,23 +212,8 @@ def _configuration(robot: SpaceRobot, q: Any, base_pose: Any = None) -> np.ndarr
 
 
 def default_end_effector_frames(robot: SpaceRobot) -> list[str]:
-    """The frame(s) whose paths are drawn by default.
-
-    ``"end_effector"`` if the model has it; else frames whose name contains
-    ``end_effector``, ``tcp`` or ``tool`` (one per branch tip); else the last
-    frame attached to the last joint.
-    """
-    names = robot.frame_names
-    if "end_effector" in names:
-        return ["end_effector"]
-    kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
-    tips = [f.name for f in robot.model.frames
-            if f.type in kinds and any(k in f.name.lower() for k in ("end_effector", "tcp", "tool"))]
-    if tips:
-        return tips
-    last_joint = robot.model.njoints - 1
-    attached = [f.name for f in robot.model.frames if f.parentJoint == last_joint]
-    return [attached[-1]] if attached else [names[-1]]
+    """The frame(s) whose paths are drawn by default: :attr:`SpaceRobot.end_effector_frame` (the one rule)."""
+    return [robot.end_effector_frame]
 
 
 # ---------------------------------------------------------------------------- fallback geometry
