@@ -20,7 +20,6 @@ from ffsr_pin import SpaceRobot, metrics, reduction, scenarios
 from ffsr_pin.configuration import UNIT_NORM_TOLERANCE
 from ffsr_pin.controllers.base import tracking_errors
 from ffsr_pin.exceptions import ConfigurationError, ShapeError
-
 from urdf_factory import dual_arm_urdf
 
 PRESETS = ("pd", "computed_torque", "paper", "robust", "nn_nominal")
