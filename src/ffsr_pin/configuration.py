@@ -77,9 +77,10 @@ def normalized_configuration(model: pin.Model, q_full: Any, argument: str = "q_f
             deviation = float("inf")
         if not deviation <= UNIT_NORM_TOLERANCE:
             what = "the base pose" if j == 1 else f"joint {model.names[j]!r} ({joint.shortname()})"
+            values = np.array2string(q_full[block], precision=4)
             raise ConfigurationError(
                 f"argument {argument!r}: the unit-norm part of {what} (entries "
-                f"{joint.idx_q}..{joint.idx_q + joint.nq - 1} = {np.array2string(q_full[block], precision=4)}) is off unit norm by {deviation:.3g} "
+                f"{joint.idx_q}..{joint.idx_q + joint.nq - 1} = {values}) is off unit norm by {deviation:.3g} "
                 f"(> {UNIT_NORM_TOLERANCE:g}); pass a unit quaternion / (cos, sin) pair")
     return normalized
 
