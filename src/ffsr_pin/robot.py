@@ -363,11 +363,12 @@ class SpaceRobot:
         """
         return configuration.joint_coordinates(self.model, q_full, near)
 
-    def _kernel_configuration(self, q: Any) -> np.ndarray | None:
-        """Checked coordinates as the kernel takes them (Pinocchio's ``(nq_m,)``), or ``None``: no kernel."""
-        if self.kernel is None:
+    def _kernel_call(self, q: Any) -> tuple[compiled.Kernel, np.ndarray] | None:
+        """The kernel and checked ``q`` as it takes them (Pinocchio's ``(nq_m,)``), or ``None``: no kernel."""
+        kernel = self.kernel
+        if kernel is None:
             return None
-        return configuration.joint_configuration(self.model, configuration.coordinates(self.model, q))
+        return kernel, configuration.joint_configuration(self.model, configuration.coordinates(self.model, q))
 
     def _momentum(self, momentum: Any) -> np.ndarray | None:
         return None if momentum is None else as_vector(momentum, 6, "momentum")
@@ -378,9 +379,9 @@ class SpaceRobot:
 
         :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
         """
-        if base_pose is None and (q_kernel := self._kernel_configuration(q)) is not None:
+        if base_pose is None and (call := self._kernel_call(q)) is not None:
             with contextlib.suppress(ValueError):  # a singular H: the Python path below names the problem
-                return self.kernel.inertia(q_kernel)
+                return call[0].inertia(call[1])
         return reduction.generalized_inertia(self.model, self.data, self.full_configuration(q, base_pose))
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
@@ -395,9 +396,9 @@ class SpaceRobot:
         self, q: Any, dq: Any, *, base_pose: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
-        if base_pose is None and (q_kernel := self._kernel_configuration(q)) is not None:
+        if base_pose is None and (call := self._kernel_call(q)) is not None:
             with contextlib.suppress(ValueError):  # a singular H: the Python path below names the problem
-                return self.kernel.inertia_and_coriolis(q_kernel, as_vector(dq, self.n, "dq"))
+                return call[0].inertia_and_coriolis(call[1], as_vector(dq, self.n, "dq"))
         q_full = self.full_configuration(q, base_pose)
         dq = as_vector(dq, self.n, "dq")
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
