@@ -173,7 +173,8 @@ def test_bad_scenario_is_one_line_and_debug_gives_the_exception(tmp_path: Path, 
     scenario.write_text(SHORT.replace('name = "pd"', 'name = "pd"\nKp = -3.0'))
     code, out, err = run(capsys, "simulate", str(scenario), "--out", str(tmp_path / "out"))
     assert code == 2 and out == ""
-    assert err == f"ffsr-pin: error: {scenario}: controller.Kp: negative gain -3.0; gains must be >= 0\n"
+    assert err == (f"ffsr-pin: error: {scenario}: controller.Kp: negative gain -3; "
+                   "gains must be > 0 (positive definite)\n")
     with pytest.raises(ConfigurationError):
         cli.main(["--debug", "simulate", str(scenario), "--out", str(tmp_path / "out")])
     with pytest.raises(ConfigurationError):

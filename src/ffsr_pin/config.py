@@ -1,8 +1,8 @@
 r"""Scenario files: a TOML description of a closed-loop run, validated on load.
 
 A scenario file has these tables (every key is checked: an unknown key, a
-wrong type, a negative gain, a gain matrix that is not symmetric positive
-definite or an array with the wrong number of joints raises
+wrong type, a gain that is not positive, a gain matrix that is not symmetric positive
+definite, a value out of its declared bounds or an array with the wrong number of joints raises
 :class:`~ffsr_pin.ConfigurationError` naming the file and the key):
 
 .. code-block:: toml
@@ -27,9 +27,10 @@ definite or an array with the wrong number of joints raises
 
     [controller]
     name = "paper"                     # a registered controller (scenarios.CONTROLLERS)
-    Kp = 20.0                          # gains: scalar >= 0, (n,) list >= 0, or an (n, n)
-    Kd = [15.0, 15.0]                  #   symmetric positive-definite matrix
-    [controller.options]               # passed unchecked to the controller's factory
+    Kp = 20.0                          # shared gains (registry.shared_gains): scalar > 0, (n,) list
+    Kd = [15.0, 15.0]                  #   of entries > 0, or an (n, n) symmetric positive-definite matrix
+    [controller.options]               # parameters declared by the named preset (registry.PARAMETERS),
+                                       #   checked on read, given only to that controller
 
     [trajectory]
     kind = "paper"                     # "paper" (2 joints), "sines" or "quintic"
@@ -73,6 +74,8 @@ import numpy as np
 import pinocchio as pin
 
 from .controllers.base import Controller
+from .controllers.parameters import ParameterError, unknown_key_message
+from .controllers.registry import CONTROLLERS, PARAMETERS, shared_gains
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
 from .exceptions import ConfigurationError, FfsrPinError
 from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
@@ -123,8 +126,7 @@ def _table(value: Any, key: str, ctx: _Context, allowed: tuple[str, ...]) -> dic
         raise ctx.error(key, f"expected a table, got {_type_name(value)}")
     for name in value:
         if name not in allowed:
-            raise ctx.error(f"{key}.{name}" if key else name,
-                            f"unknown key; allowed here: {', '.join(allowed)}")
+            raise ctx.error(f"{key}.{name}" if key else name, unknown_key_message(name, allowed, "key"))
     return dict(value)
 
 
@@ -195,35 +197,9 @@ def _vector_or_number(value: Any, path: str, ctx: _Context, *, nonnegative: bool
     return array
 
 
-def _plain(value: float | np.ndarray) -> float | list[Any]:
-    """A float or a nested list (what TOML gives), so that a validated spec validates again."""
+def _plain(value: Any) -> Any:
+    """A nested list for an array (what TOML gives), so that a validated spec validates again."""
     return value.tolist() if isinstance(value, np.ndarray) else value
-
-
-def _gain(value: Any, path: str, ctx: _Context) -> float | np.ndarray:
-    """A gain: scalar >= 0, a vector of entries >= 0, or a symmetric positive-definite square matrix."""
-    if isinstance(value, (str, bool, Mapping)):
-        raise ctx.error(path, f"a gain must be a number, an array or a matrix, got {_type_name(value)}; "
-                              "put other controller options under [controller.options]")
-    if _is_number(value):
-        if not np.isfinite(value):
-            raise ctx.error(path, f"gain must be finite, got {value}")
-        if value < 0:
-            raise ctx.error(path, f"negative gain {value}; gains must be >= 0")
-        return float(value)
-    array = _array(value, path, ctx, ndim=(1, 2))
-    if array.ndim == 1:
-        if (array < 0).any():
-            raise ctx.error(path, f"negative gain entries in {array.tolist()}; gains must be >= 0")
-        return array
-    if array.shape[0] != array.shape[1]:
-        raise ctx.error(path, f"a gain matrix must be square, got shape {array.shape}")
-    if not np.allclose(array, array.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(array).max())):
-        raise ctx.error(path, "gain matrix is not symmetric")
-    eig = np.linalg.eigvalsh(array)
-    if eig[0] <= 0:
-        raise ctx.error(path, f"gain matrix is not positive definite (eigenvalues {np.round(eig, 6).tolist()})")
-    return array
 
 
 # ---------------------------------------------------------------------------- validation of the file
@@ -266,23 +242,62 @@ def _robot_spec(value: Any, key: str, ctx: _Context, *, nominal: bool) -> dict[s
     return out
 
 
+def _file_parameters(name: str) -> dict[str, Any] | None:
+    """The declared parameters of preset ``name`` settable from a file (``None``: unknown or undeclared)."""
+    declared = PARAMETERS.get(name) if name in CONTROLLERS else None
+    return None if declared is None else {p.name: p for p in declared if p.kind != "object"}
+
+
+def _controller_gain(key: str, value: Any, path: str, ctx: _Context, name: str, n: int | None = None) -> Any:
+    """A shared gain of ``[controller]`` (a key of ``scenario.gains``), checked by its declaration."""
+    gains = shared_gains()
+    if key not in gains:
+        own = _file_parameters(name) or {}
+        if key in own:
+            raise ctx.error(path, f"{key!r} is an option of controller {name!r}, not a shared gain; "
+                                  "put it under [controller.options]")
+        raise ctx.error(path, unknown_key_message(key, ["name", "options", *gains], "key under [controller]"))
+    try:
+        return gains[key].check(value, n)
+    except ParameterError as error:
+        raise ctx.error(path, error.problem) from None
+
+
+def _controller_option(key: str, value: Any, ctx: _Context, name: str, n: int | None = None) -> Any:
+    """An option of ``[controller.options]``, checked by the declaration of the named preset (unchecked for a
+    preset registered without declarations or an unknown name, which fails when the controller is built)."""
+    declared = _file_parameters(name)
+    if declared is None:
+        return value
+    path = f"controller.options.{key}"
+    if key not in declared:
+        python_only = [p.name for p in PARAMETERS[name] or () if p.kind == "object"]
+        hint = f" ({key} can be set from Python only)" if key in python_only else ""
+        raise ctx.error(path, unknown_key_message(key, declared, f"option of controller {name!r}") + hint)
+    try:
+        return declared[key].check(value, n)
+    except ParameterError as error:
+        raise ctx.error(path, error.problem) from None
+
+
 def _controller_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     if not isinstance(value, Mapping):
         raise ctx.error("controller", f"expected a table, got {_type_name(value)}")
-    out: dict[str, Any] = {"name": _string(value, "name", "controller.name", ctx)}
+    name = _string(value, "name", "controller.name", ctx)
+    out: dict[str, Any] = {"name": name}
     options = value.get("options", {})
     if not isinstance(options, Mapping):
         raise ctx.error("controller.options", f"expected a table, got {_type_name(options)}")
-    out["options"] = dict(options)
+    out["options"] = {key: _plain(_controller_option(key, item, ctx, name)) for key, item in options.items()}
     out["gains"] = {}
     for key, gain in value.items():
         if key in ("name", "options"):
             continue
         if key == "gains" and isinstance(gain, Mapping):  # also accept a [controller.gains] table
             for sub, item in gain.items():
-                out["gains"][sub] = _plain(_gain(item, f"controller.gains.{sub}", ctx))
+                out["gains"][sub] = _plain(_controller_gain(sub, item, f"controller.gains.{sub}", ctx, name))
             continue
-        out["gains"][key] = _plain(_gain(gain, f"controller.{key}", ctx))
+        out["gains"][key] = _plain(_controller_gain(key, gain, f"controller.{key}", ctx, name))
     return out
 
 
@@ -576,15 +591,12 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         raise ctx.error("nominal", f"has {nominal.n} joints, the robot has {n}")
     q0 = np.zeros(n) if spec["initial"]["q"] is None else _sized(spec["initial"]["q"], n, "initial.q", ctx)
     dq0 = np.zeros(n) if spec["initial"]["dq"] is None else _sized(spec["initial"]["dq"], n, "initial.dq", ctx)
+    controller = spec["controller"]
     gains: dict[str, Any] = dict(PAPER_GAINS)
-    for key, value in spec["controller"]["gains"].items():
-        array = np.asarray(value, dtype=float)
-        if array.ndim == 1 and array.shape != (n,):
-            raise ctx.error(f"controller.{key}", f"has {array.size} entries, the robot has {n} joints")
-        if array.ndim == 2 and array.shape != (n, n):
-            raise ctx.error(f"controller.{key}", f"is a {array.shape[0]}x{array.shape[1]} matrix, "
-                                                 f"the robot has {n} joints")
-        gains[key] = float(array) if array.ndim == 0 else array
+    for key, value in controller["gains"].items():
+        gains[key] = _controller_gain(key, value, f"controller.{key}", ctx, controller["name"], n)
+    for key, value in controller["options"].items():  # their joint dimensions, before anything runs
+        _controller_option(key, value, ctx, controller["name"], n)
     scenario = Scenario(
         robot=robot,
         nominal=nominal,
@@ -608,18 +620,25 @@ def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str 
     controller the file names; gains are shared through ``scenario.gains``.
 
     Raises:
-        ConfigurationError: unknown name, or a gain the controller refuses
-            (the message names the file and the controller).
+        ConfigurationError: unknown name (``controller.name``), a parameter the controller refuses
+            (``controller.KEY`` or ``controller.options.KEY``), or a failed build (``controller``);
+            the message names the file.
     """
     ctx = _Context(None if source is None else os.fspath(source))
     own = spec["controller"]["name"]
     chosen = own if name is None else name
     options = dict(spec["controller"]["options"]) if chosen == own else {}
+    if chosen not in CONTROLLERS:
+        key = "controller.name" if name is None else "controller"
+        raise ctx.error(key, f"unknown controller {chosen!r}; available: {', '.join(sorted(CONTROLLERS))}")
     try:
         return scenario.controller(chosen, **options)
-    except (FfsrPinError, TypeError) as error:
-        key = "controller.name" if name is None else "controller"
-        raise ctx.error(key, f"cannot build controller {chosen!r}: {error}") from None
+    except ParameterError as error:  # checked when the file was read; here for a spec edited in Python
+        key = error.key.removeprefix("gains.")
+        path = f"controller.options.{key}" if key in options else f"controller.{key}"
+        raise ctx.error(path, f"controller {chosen!r}: {error.problem}") from None
+    except FfsrPinError as error:
+        raise ctx.error("controller", f"cannot build controller {chosen!r}: {error}") from None
 
 
 def run_options(spec: Mapping[str, Any]) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .controllers.base import Controller
+from .controllers.parameters import PAPER_GAINS
 from .controllers.registry import CONTROLLERS, available_controllers, build_controller, register_controller
 from .disturbances import Disturbance, PaperDisturbance
 from .exceptions import ConfigurationError
@@ -31,18 +32,6 @@ __all__ = [
     "perturbed_copy",
     "register_controller",
 ]
-
-#: The paper's controller parameters (Section 5).
-PAPER_GAINS: dict[str, float] = {
-    "Kd": 15.0,  # [N m s/rad]
-    "Kp": 20.0,  # [N m/rad]
-    "epsilon_M": 0.9,  # [N m]
-    "eta": 20.0,
-    "Lambda": 6.0,  # [1/s]
-    "gamma1": 8.0,
-    "gamma2": 0.1,  # [1/s]
-}
-
 
 @dataclass
 class Scenario:
@@ -70,7 +59,15 @@ class Scenario:
     name: str = "scenario"
 
     def controller(self, name: str, **overrides: Any) -> Controller:
-        """A fresh controller built by the factory registered as ``name``."""
+        """A fresh controller built by the factory registered as ``name``.
+
+        ``overrides`` are the preset's declared parameters (``docs/controllers.md``); the shared
+        gains default to :attr:`gains`.
+
+        Raises:
+            ConfigurationError: unknown name; an override the preset does not declare (the
+                message lists the declared ones) or a bad value (named).
+        """
         return build_controller(name, self, **overrides)
 
     def run(self, controller: Controller | str, **options: Any) -> SimulationResult:

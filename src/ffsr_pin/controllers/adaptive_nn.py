@@ -31,6 +31,7 @@ Presets registered in :data:`ffsr_pin.controllers.registry.CONTROLLERS`:
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -39,12 +40,80 @@ from ..exceptions import ConfigurationError
 from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
 from .base import Controller, gain, tracking_errors
+from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
 from .rbf import RBFNetwork, grid_centres, random_centres, spacing_widths
 from .registry import register_controller
 
 NN_INPUTS = ("per_joint", "shared", "desired")
 CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
 THETA_MODIFICATIONS = ("none", "sigma", "e")
+
+_POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
+_NONNEGATIVE: dict[str, Any] = {"low": 0.0}
+_CAP: dict[str, Any] = {"low": 0.0, "strict": True, "finite": False}  # > 0, inf = no cap
+
+#: The parameters of :class:`AdaptiveNNRobustController` (its keyword arguments beyond ``n``, ``dt``,
+#: ``name``), checked by the constructor; the presets add theirs (:func:`preset_parameters`).
+ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("Lambda", "gain", REQUIRED, "1/s", "sliding-surface gain Lambda of s = de + Lambda e",
+              shapes=GAIN_SHAPES),
+    Parameter("Kp", "gain", REQUIRED, "N m/rad", "proportional gain K_p", shapes=GAIN_SHAPES),
+    Parameter("Kd", "gain", REQUIRED, "N m s/rad", "derivative gain K_d", shapes=GAIN_SHAPES),
+    Parameter("epsilon_M", "number", REQUIRED, "N m", "gain of the sliding term epsilon_M tanh(s) (16)",
+              **_NONNEGATIVE),
+    Parameter("eta", "number", REQUIRED, "N m/(rad/s)/s", "learning gain of the weights (18), per unit feature",
+              **_NONNEGATIVE),
+    Parameter("gamma1", "number", REQUIRED, "N m/(rad/s)/s", "adaptation gain of lambda-hat (10)", **_NONNEGATIVE),
+    Parameter("gamma2", "number", REQUIRED, "1/s", "decay rate of omega (11)", **_NONNEGATIVE),
+    Parameter("lambda0", "number", 0.0, "N m", "lambda-hat(0)", **_NONNEGATIVE),
+    Parameter("omega0", "number", 1.0, "(N m rad/s)^(1/2)", "omega(0)", **_POSITIVE),
+    Parameter("nn_input", "choice", "shared", "", "network input x: per_joint [e_i, de_i, q_di, dq_di, ddq_di] "
+              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]", choices=NN_INPUTS),
+    Parameter("centres", "choice", "random", "", "centre placement (random in random_range, grid over [-1, 1], "
+              "along the desired path), or explicit centres in scaled units", choices=CENTRE_PLACEMENTS,
+              shapes=(("m", "d"), ("p", "m", "d"))),
+    Parameter("nodes", "integer", 64, "", "node count m (points per input dimension for grid centres)", low=1),
+    Parameter("width", "number", None, "", "RBF width sigma in scaled units; none: random in random_range (random "
+              "centres) or width_factor x the nearest-centre distance", optional=True, **_POSITIVE),
+    Parameter("width_factor", "number", 2.0, "", "widths = width_factor x nearest-centre distance (see width)",
+              **_POSITIVE),
+    Parameter("bias", "boolean", False, "", "append a constant node phi = 1"),
+    Parameter("normalize", "boolean", False, "", "divide each input by its largest magnitude on the desired path "
+              "(or by an explicit positive scale)", shapes=(("d",), ("p", "d")), **_POSITIVE),
+    Parameter("error_scale", "number", (0.1, 1.0), "rad, rad/s", "scales of the error inputs (e, de) of per_joint",
+              shapes=((2,),), **_POSITIVE),
+    Parameter("trajectory", "object", None, "", "the desired trajectory (for path centres and normalization)",
+              cls=Trajectory, optional=True),
+    Parameter("horizon", "number", 10.0, "s", "time span sampled for path centres and scales", **_POSITIVE),
+    Parameter("initial_weights", "choice", "random", "", "initial theta-hat: zero, or uniform in random_range",
+              choices=("zero", "random")),
+    Parameter("random_range", "number", (0.0, 0.01), "", "(low, high) of random centres, widths and weights",
+              shapes=((2,),), increasing=True),
+    Parameter("seed", "integer", 0, "", "seed of every random choice", low=0),
+    Parameter("theta_modification", "choice", "none", "", "weight-law modification: sigma adds -sigma theta-hat, "
+              "e adds -eta nu ||s|| theta-hat", choices=THETA_MODIFICATIONS),
+    Parameter("modification_gain", "number", 0.0, "1/s or s/rad", "sigma (sigma-modification) or nu "
+              "(e-modification)", **_NONNEGATIVE),
+    Parameter("theta_max", "number", np.inf, "N m", "radius of the Frobenius ball theta-hat is projected onto",
+              **_CAP),
+    Parameter("lambda_leakage", "number", 0.0, "1/s", "leakage gamma_l of lambda-hat", **_NONNEGATIVE),
+    Parameter("lambda_max", "number", np.inf, "N m", "cap on lambda-hat", **_CAP),
+    Parameter("lambda_dead_zone", "number", 0.0, "rad/s", "dead zone delta of (10): lambda-hat grows only while "
+              "||s|| > delta", **_NONNEGATIVE),
+    Parameter("omega_min", "number", 0.0, "(N m rad/s)^(1/2)", "floor on omega", **_NONNEGATIVE),
+    Parameter("robust_gain_max", "number", np.inf, "N m s/rad", "cap k_max on the small-s robust gain "
+              "(rho lambda-hat / omega)^2", **_CAP),
+    Parameter("tau_max", "number", np.inf, "N m", "symmetric saturation of each torque", shapes=((), ("n",)),
+              **_CAP),
+    Parameter("adaptation_gate", "number", np.inf, "rad/s", "adapt only while max(|s|_inf, |Lambda e|_inf) <= this",
+              **_CAP),
+    Parameter("gate_lambda", "boolean", False, "", "the gate also freezes lambda-hat"),
+    Parameter("gate_on_error", "boolean", True, "", "include |Lambda e|_inf in the gate variable"),
+    Parameter("adaptation_error_bound", "number", np.inf, "rad/s", "the adaptation laws use s clipped to this "
+              "bound", **_CAP),
+    Parameter("nominal", "object", None, "", "a nominal model: adds the feedforward M*_nom ddq_r + C*_nom dq_r",
+              cls=SpaceRobot, optional=True),
+)
 
 
 class AdaptiveNNRobustController(Controller):
@@ -194,35 +263,18 @@ class AdaptiveNNRobustController(Controller):
         nominal: SpaceRobot | None = None,
         name: str | None = None,
     ) -> None:
+        arguments = dict(locals())  # the keyword arguments, checked against ADAPTIVE_NN_PARAMETERS
         super().__init__(n, dt=dt)
         if dt is None:
             raise ConfigurationError("dt: the adaptive controller needs its control period")
+        check_values(ADAPTIVE_NN_PARAMETERS, {p.name: arguments[p.name] for p in ADAPTIVE_NN_PARAMETERS}, n,
+                     what="parameter of the adaptive controller")
         self.Lambda = gain(Lambda, n, "Lambda")
         self.Kp = gain(Kp, n, "Kp")
         self.Kd = gain(Kd, n, "Kd")
-        for key, value in (("epsilon_M", epsilon_M), ("eta", eta), ("gamma1", gamma1), ("gamma2", gamma2),
-                           ("lambda0", lambda0), ("omega_min", omega_min), ("modification_gain", modification_gain),
-                           ("lambda_leakage", lambda_leakage),
-                           ("lambda_dead_zone", lambda_dead_zone)):
-            if not (np.isfinite(value) and value >= 0):
-                raise ConfigurationError(f"{key} must be finite and >= 0, got {value}")
-        for key, value in (("omega0", omega0), ("theta_max", theta_max), ("lambda_max", lambda_max),
-                           ("robust_gain_max", robust_gain_max), ("adaptation_gate", adaptation_gate),
-                           ("adaptation_error_bound", adaptation_error_bound)):
-            if not value > 0:
-                raise ConfigurationError(f"{key} must be > 0, got {value}")
-        if nn_input not in NN_INPUTS:
-            raise ConfigurationError(f"nn_input must be one of {NN_INPUTS}, got {nn_input!r}")
-        if theta_modification not in THETA_MODIFICATIONS:
-            raise ConfigurationError(f"theta_modification must be one of {THETA_MODIFICATIONS}, "
-                                     f"got {theta_modification!r}")
-        if initial_weights not in ("zero", "random"):
-            raise ConfigurationError(f"initial_weights must be 'zero' or 'random', got {initial_weights!r}")
         if nominal is not None and nominal.n != n:
             raise ConfigurationError(f"nominal: model has {nominal.n} joints, controller {n}")
         tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
-        if not (tau_cap > 0).all():
-            raise ConfigurationError(f"tau_max must be > 0, got {tau_max}")
         if name is not None:
             self.name = name
         self.epsilon_M, self.eta, self.gamma1, self.gamma2 = float(epsilon_M), float(eta), float(gamma1), float(gamma2)
@@ -271,19 +323,13 @@ class AdaptiveNNRobustController(Controller):
                        trajectory: Trajectory | None, horizon: float) -> RBFNetwork:
         p, d = self._input_dim()
         rng = np.random.default_rng(self.seed)
-        low, high = self.random_range
-        if not low < high:
-            raise ConfigurationError(f"random_range must have low < high, got {self.random_range}")
-        if nodes < 1:
-            raise ConfigurationError(f"nodes must be >= 1, got {nodes}")
+        low, high = self.random_range  # nodes, widths, ranges and horizon: checked by the constructor
         path = None
         if (isinstance(centres, str) and centres == "trajectory") or (isinstance(normalize, bool) and normalize):
             if trajectory is None:
                 raise ConfigurationError("trajectory: needed for centres='trajectory' and normalize=True")
             if trajectory.n != self.n:
                 raise ConfigurationError(f"trajectory has {trajectory.n} joints, controller {self.n}")
-            if not horizon > 0:
-                raise ConfigurationError(f"horizon must be positive, got {horizon}")
             path = np.stack([self._desired_inputs(trajectory.sample(t))
                              for t in np.linspace(0.0, horizon, 2001)])  # (K, p, d)
         # input scale
@@ -297,11 +343,13 @@ class AdaptiveNNRobustController(Controller):
             else:
                 scale = np.ones((p, d))
         else:
-            scale = np.broadcast_to(np.asarray(normalize, dtype=float), (p, d)).copy()
+            scale = np.asarray(normalize, dtype=float)
+            if scale.shape[-1] != d or scale.ndim == 2 and scale.shape[0] not in (1, p):
+                raise ConfigurationError(f"normalize: an explicit scale has shape {scale.shape}, expected ({d},) or "
+                                         f"({p}, {d}) for nn_input = {self.nn_input!r}")
+            scale = np.broadcast_to(scale, (p, d)).copy()
         # centres
         if isinstance(centres, str):
-            if centres not in CENTRE_PLACEMENTS:
-                raise ConfigurationError(f"centres must be one of {CENTRE_PLACEMENTS} or an array, got {centres!r}")
             if centres == "random":
                 c = random_centres(rng, (p, nodes, d), low, high)
             elif centres == "grid":
@@ -313,6 +361,9 @@ class AdaptiveNNRobustController(Controller):
         else:
             c = np.asarray(centres, dtype=float)
             c = c[None] if c.ndim == 2 else c
+            if c.shape[-1] != d or c.shape[0] not in (1, p):
+                raise ConfigurationError(f"centres: explicit centres have shape {np.shape(centres)}, expected "
+                                         f"(m, {d}) or ({p}, m, {d}) for nn_input = {self.nn_input!r}")
             if c.shape[0] == 1 and p > 1:
                 c = np.broadcast_to(c, (p, *c.shape[1:])).copy()
         # widths
@@ -323,8 +374,6 @@ class AdaptiveNNRobustController(Controller):
             else:
                 w = spacing_widths(c, width_factor)
         else:
-            if not width > 0:
-                raise ConfigurationError(f"width must be positive, got {width}")
             w = np.full(c.shape[:2], float(width))
         return RBFNetwork(c, w, scale=scale, bias=bias)
 
@@ -472,10 +521,10 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
     \le` ``fraction`` along the desired path (the damping part of the sampled-data condition of
     :func:`_sampled_gain_bound`).
 
-    Joint :math:`i` is first scaled by :math:`\mu_i = \min(1, 	ext{fraction}\,\min_t M^*_{ii} / (dt\,K_{d,ii}))`
+    Joint :math:`i` is first scaled by :math:`\mu_i = \min(1, \text{fraction}\,\min_t M^*_{ii} / (dt\,K_{d,ii}))`
     (:math:`K_p` and :math:`K_d` alike, so the PD's corner frequency :math:`K_p/K_d` is kept), then all joints
     by one factor if the coupled bound still fails. Gains inside the bound are returned unchanged (the
-    paper's robot: :math:`dt\,\lambda_{max}(M^{*-1}K_d) pprox 0.02`).
+    paper's robot: :math:`dt\,\lambda_{max}(M^{*-1}K_d) \approx 0.02`).
     """
     from scipy.linalg import eigh
 
@@ -516,40 +565,77 @@ def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: floa
     return k_max
 
 
-def _build(scenario: Any, base: dict[str, Any], overrides: dict[str, Any], *, name: str) -> AdaptiveNNRobustController:
-    g = {**scenario.gains}
-    for key in ("Kp", "Kd", "Lambda", "epsilon_M", "eta", "gamma1", "gamma2"):
-        base.setdefault(key, g[key])
-    options = {**base, **overrides}
-    if options.pop("use_nominal", False):
-        options.setdefault("nominal", scenario.nominal)
+#: Parameters of the presets' factories beyond the constructor's (see :func:`robust_options`).
+_FACTORY_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("use_nominal", "boolean", False, "", "set nominal to scenario.nominal (the nominal feedforward)"),
+    Parameter("feedback_gain_fraction", "number", None, "", "scale Kp, Kd down to dt lambda_max(M*_nom^-1 Kd) <= "
+              "this along the path (none: keep them)", optional=True, **_POSITIVE),
+    Parameter("robust_gain_fraction", "number", None, "", "robust_gain_max from the sampled-data bound with this "
+              "fraction (none: no bound)", optional=True, **_POSITIVE),
+)
+
+
+def preset_parameters(options: dict[str, Any]) -> tuple[Parameter, ...]:
+    """The declared parameters of an adaptive preset whose own defaults are ``options``.
+
+    The constructor's parameters (:data:`ADAPTIVE_NN_PARAMETERS`) with the preset's defaults; the
+    paper's gains (:data:`~ffsr_pin.controllers.parameters.PAPER_GAINS`) the preset does not set are
+    shared (from ``scenario.gains``); ``trajectory`` and ``horizon`` default to the scenario's
+    trajectory and duration; ``robust_gain_max`` defaults to none (derived from
+    ``robust_gain_fraction``, else no cap); plus the factory's ``use_nominal``,
+    ``feedback_gain_fraction`` and ``robust_gain_fraction``.
+    """
+    scenario_defaults = {"trajectory": FromScenario("trajectory"), "horizon": FromScenario("t_final")}
+    declared = []
+    for p in ADAPTIVE_NN_PARAMETERS + _FACTORY_PARAMETERS:
+        if p.name in options:
+            p = replace(p, default=options[p.name])
+        elif p.name in PAPER_GAINS:
+            p = replace(p, default=PAPER_GAINS[p.name], shared=True)
+        elif p.name in scenario_defaults:
+            p = replace(p, default=scenario_defaults[p.name])
+        elif p.name == "robust_gain_max":
+            p = replace(p, default=None, optional=True,
+                        description=p.description + "; none: from robust_gain_fraction if set, else no cap")
+        declared.append(p)
+    unknown = set(options) - {p.name for p in declared}
+    if unknown:
+        raise ValueError(f"preset options {sorted(unknown)} are not declared parameters")
+    return tuple(declared)
+
+
+def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRobustController:
+    """The controller from the resolved parameters of a preset (:func:`preset_parameters`)."""
+    options = dict(params)
+    if options.pop("use_nominal") and options["nominal"] is None:
+        options["nominal"] = scenario.nominal
     n = scenario.robot.n
-    feedback_fraction = options.pop("feedback_gain_fraction", None)
+    feedback_fraction = options.pop("feedback_gain_fraction")
     if feedback_fraction is not None:
         options["Kp"], options["Kd"] = _sampled_feedback_gains(
             scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kp"], n, "Kp"),
             gain(options["Kd"], n, "Kd"), float(feedback_fraction), scenario.dt)
-    fraction = options.pop("robust_gain_fraction", None)
-    if fraction is not None and "robust_gain_max" not in overrides:
-        # Sampled-data bound (docs/control-law.md (i)) from the NOMINAL model's inertia.
-        options["robust_gain_max"] = _sampled_gain_bound(
-            scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kd"], scenario.robot.n, "Kd"),
-            float(fraction), scenario.dt)
-    options.setdefault("trajectory", scenario.trajectory)
-    options.setdefault("horizon", scenario.t_final)
+    fraction = options.pop("robust_gain_fraction")
+    if options["robust_gain_max"] is None:
+        options["robust_gain_max"] = np.inf
+        if fraction is not None:
+            # Sampled-data bound (docs/control-law.md (i)) from the NOMINAL model's inertia.
+            options["robust_gain_max"] = _sampled_gain_bound(
+                scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kd"], scenario.robot.n, "Kd"),
+                float(fraction), scenario.dt)
     return AdaptiveNNRobustController(scenario.robot.n, dt=scenario.dt, name=name, **options)
 
 
-@register_controller("paper")
-def _paper(scenario: Any, **overrides: Any) -> Controller:
-    return _build(scenario, paper_options(), overrides, name="paper")
+@register_controller("paper", preset_parameters(paper_options()))
+def _paper(scenario: Any, **params: Any) -> Controller:
+    return _build(scenario, params, name="paper")
 
 
-@register_controller("robust")
-def _robust(scenario: Any, **overrides: Any) -> Controller:
-    return _build(scenario, robust_options(), overrides, name="robust")
+@register_controller("robust", preset_parameters(robust_options()))
+def _robust(scenario: Any, **params: Any) -> Controller:
+    return _build(scenario, params, name="robust")
 
 
-@register_controller("nn_nominal")
-def _nn_nominal(scenario: Any, **overrides: Any) -> Controller:
-    return _build(scenario, nn_nominal_options(), overrides, name="nn_nominal")
+@register_controller("nn_nominal", preset_parameters(nn_nominal_options()))
+def _nn_nominal(scenario: Any, **params: Any) -> Controller:
+    return _build(scenario, params, name="nn_nominal")
