@@ -14,8 +14,9 @@ where :math:`c_{ij}` are the centres, :math:`\sigma_{ij} > 0` the widths and
 (normalization: centres and widths are expressed in scaled units). With
 ``bias=True`` a constant node :math:`\varphi_{i,m+1} = 1` is appended.
 
-Evaluation is one fused numpy expression (about 3-5 us for 64 nodes on one
-group), see ``/work/shared/design/performance-notes.md``.
+Evaluation is one fused numpy expression per call (no Python loop over nodes);
+its cost is part of the controller's share of a closed-loop step, see
+``docs/performance.md`` ("What limits further speed-up").
 
 Helpers build centre sets: :func:`grid_centres` (a tensor grid over a box),
 :func:`random_centres` (uniform in a box, seeded; the paper's literal

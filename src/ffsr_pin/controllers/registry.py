@@ -208,9 +208,11 @@ def update_docs(root: str) -> list[str]:
         text = path.read_text(encoding="utf-8")
         pattern = re.compile(rf"<!-- BEGIN generated: {re.escape(marker)}[^\n]*-->\n.*?<!-- END generated: "
                              rf"{re.escape(marker)} -->", re.S)
-        new = pattern.sub(lambda _: generated_block(marker, make()), text)
+        new = pattern.sub(generated_block(marker, make()).replace("\\", "\\\\"), text)  # escaped: tables hold "\\|"
         if new != text:
-            path.write_text(new, encoding="utf-8")
+            temporary = path.with_name(path.name + ".tmp")
+            temporary.write_text(new, encoding="utf-8")
+            temporary.replace(path)  # atomic: a reader never sees half a file
             changed.append(name)
     return changed
 
