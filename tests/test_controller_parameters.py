@@ -265,3 +265,12 @@ def test_package_sources_refer_only_to_files_in_the_repository() -> None:
         assert not outside, f"{path.relative_to(ROOT)} points outside the repository: {outside}"
         for ref in re.findall(r"\bdocs/[\w./-]+\.md\b", text):
             assert (ROOT / ref).is_file(), f"{path.relative_to(ROOT)} refers to a missing {ref}"
+
+
+@pytest.mark.parametrize(("option", "key"), [({"centres": np.zeros((5, 3)), "width": 1.0}, "centres"),
+                                             ({"normalize": np.ones(3)}, "normalize")])
+def test_explicit_network_arrays_of_the_wrong_input_dimension_are_named(option: dict, key: str) -> None:
+    # shared input x = [q, dq, dq_r, ddq_r]: d = 4 n = 8; before: a raw numpy ValueError or a ShapeError on 'scale'
+    with pytest.raises(ConfigurationError, match=rf"^{key}: .*\(m, 8\)|^{key}: .*\(8,\)"):
+        AdaptiveNNRobustController(2, dt=1e-3, Lambda=6, Kp=20, Kd=15, epsilon_M=0.9, eta=20, gamma1=8, gamma2=0.1,
+                                   **option)

@@ -209,6 +209,10 @@ class AdaptiveNNRobustController(Controller):
     :math:`\hat\lambda_{k+1} = \min(\lambda_{max}, \max(0, \hat\lambda_k + dt\,\dot{\hat\lambda}_k))`,
     and :math:`\omega_{k+1} = \max(\omega_{min}, \omega_k e^{-\gamma_2 dt})` (the exact flow of (11)).
 
+    Raises:
+        ConfigurationError: an argument outside its declaration in :data:`ADAPTIVE_NN_PARAMETERS`
+            (type, shape, bounds; the message names it), or an inconsistent combination.
+
     Attributes (inspectable state, logged through ``log_names``):
         theta: :math:`\hat\theta` ``(F, n)`` with ``F = m (+1)`` features.
         lambda_hat, omega: scalars.
