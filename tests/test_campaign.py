@@ -321,3 +321,58 @@ def test_perturbed_scenario_keeps_the_nominal_model(base_scenario: Scenario) -> 
     assert perturbed.robot is not base_scenario.robot
     assert perturbed.disturbance.amplitude == pytest.approx(0.1 * sample.disturbance_scale)  # type: ignore[union-attr]
     np.testing.assert_array_equal(perturbed.q0, base_scenario.q0 + sample.q0_error)
+
+
+# ---------------------------------------------------------------------------------------------- order independence
+class Wobbly(Disturbance):
+    """A disturbance with memory (against the documented contract, as a user's may be): its value grows per call."""
+
+    amplitude = 0.5
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        return np.full(2, self.amplitude * (self.calls % 97) / 97.0)
+
+
+def _disturbance_kinds() -> dict[str, Disturbance]:
+    from ffsr_pin.disturbances import BoundedRandom, Friction
+
+    return {
+        "bounded_random": BoundedRandom([3.0, 2.0], 2, seed=9, hold=0.02),
+        "paper": PaperDisturbance(0.1),
+        "friction": Friction(viscous=[0.4, 0.2], coulomb=0.5),
+        "sum": BoundedRandom([3.0, 2.0], 2, seed=9, hold=0.02) + PaperDisturbance(0.1) + Friction(viscous=0.3),
+        "stateful": Wobbly(),
+    }
+
+
+@pytest.mark.parametrize("kind", sorted(_disturbance_kinds()))
+def test_a_sample_does_not_depend_on_the_order_samples_ran(base_scenario: Scenario, kind: str) -> None:
+    # A worker unpickles the scenario once and runs whatever batches it is given: here one fresh copy per
+    # order (as two workers would hold), samples forward in one, backward (and one alone) in the other.
+    import pickle
+
+    scenario = short(base_scenario, 0.2, disturbance=_disturbance_kinds()[kind])
+    payload = pickle.dumps(scenario)
+    options = campaign.RunOptions()
+    forward = campaign.run_batch(pickle.loads(payload), Uncertainty(), 6, [(i, CONTROLLERS) for i in range(3)],
+                                 options)
+    copy = pickle.loads(payload)
+    backward = [row for i in (2, 1) for row in campaign.run_batch(copy, Uncertainty(), 6, [(i, CONTROLLERS[::-1])],
+                                                                   options)]
+    backward += campaign.run_batch(copy, Uncertainty(), 6, [(0, CONTROLLERS)], options)
+
+    def keyed(rows: list[dict[str, Any]]) -> dict[tuple[int, str], dict[str, Any]]:
+        return {(r["sample"], r["controller"]): {k: v for k, v in r.items()
+                                                 if k not in campaign.NONDETERMINISTIC_COLUMNS} for r in rows}
+
+    a, b = keyed(forward), keyed(backward)
+    assert sorted(a) == sorted(b) and len(a) == 6
+    assert all(row["status"] == "ok" for row in a.values())
+    for key in a:
+        assert a[key] == b[key], key  # every stored metric, exactly
+    # the samples do differ (the comparison is not vacuous)
+    assert a[(0, "pd")]["max_error_1"] != a[(1, "pd")]["max_error_1"]

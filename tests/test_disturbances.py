@@ -46,3 +46,19 @@ def test_disturbances_add() -> None:
     q, dq = np.array([0.3, -1.2]), np.array([2.0, 0.5])
     total = PaperDisturbance() + Friction(viscous=1.0)
     np.testing.assert_allclose(total(0.5, q, dq), PaperDisturbance()(0.5, q, dq) + dq, rtol=1e-15)
+
+
+def test_bounded_random_copies_with_another_amplitude_stay_independent() -> None:
+    # A shallow copy shares the memo; its values must still follow its own amplitude (and the original's, its own).
+    import copy
+
+    Z = np.zeros(2)
+    original = BoundedRandom([1.0, 3.0], n=2, seed=5, hold=0.1)
+    doubled = copy.copy(original)
+    doubled.amplitude = 2.0 * original.amplitude
+    times = np.arange(0.0, 1.0, 0.05)
+    first = np.array([doubled(t, Z, Z) for t in times])  # fills the shared memo first
+    second = np.array([original(t, Z, Z) for t in times])
+    reference = np.array([BoundedRandom([1.0, 3.0], n=2, seed=5, hold=0.1)(t, Z, Z) for t in times])
+    np.testing.assert_array_equal(second, reference)
+    np.testing.assert_array_equal(first, 2.0 * reference)

@@ -35,6 +35,7 @@ the missing ``(sample, controller)`` pairs.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import json
@@ -156,7 +157,9 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int,
     """Run a batch: for each ``(sample, controllers)`` build the sample's plant once, run each controller.
 
     Never raises for a bad run: a divergence, an invalid perturbed plant or
-    any other exception becomes a row with ``status`` and ``reason``.
+    any other exception becomes a row with ``status`` and ``reason``. A row
+    depends only on ``(seed, sample, controller)``, not on the batch or the
+    order: every run gets its own deep copy of the sample's disturbance.
 
     Returns:
         One row (``column -> value``) per run; with ``options.save_series``
@@ -183,7 +186,9 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int,
             else:
                 try:
                     controller = perturbed_controller(scenario.controller(name), sample)
-                    result = perturbed.run(controller, **options.simulate_options)
+                    # each run its own copy of the disturbance: no run sees state left by another
+                    fresh = replace(perturbed, disturbance=copy.deepcopy(perturbed.disturbance))
+                    result = fresh.run(controller, **options.simulate_options)
                     row.update(status="ok", **run_metrics(result, tracking, learning))
                 except SimulationDiverged as error:
                     row.update(status="diverged", reason=f"{error.quantity}: {error}", diverged_time=error.time)

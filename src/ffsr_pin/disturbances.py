@@ -2,8 +2,15 @@ r"""Joint-space disturbances :math:`d(t, q, \dot q)` ``(n,)`` [N m].
 
 They enter the plant as :math:`M^* \ddot q + C^* \dot q + d = \tau`, i.e. the
 simulator applies :math:`\tau - d` at the joints. Every disturbance is a
-deterministic function of ``(t, q, dq)`` (random ones are seeded and
-piecewise constant in time) so that all integrator stages see one signal.
+deterministic function of ``(t, q, dq)`` and of its own parameters (random
+ones are seeded and piecewise constant in time) so that all integrator stages
+see one signal and a run does not depend on the runs before it. A disturbance
+keeps no state that changes its value: a cache may only memoize values that
+are a function of the constructor's arguments that do not change (see
+:class:`BoundedRandom`). Campaigns still give every run its own deep copy
+(:func:`ffsr_pin.perturbation.scaled_disturbance`,
+:func:`ffsr_pin.campaign.run_batch`), so a user's disturbance that does keep
+state cannot make one run depend on another.
 """
 
 from __future__ import annotations
@@ -91,8 +98,12 @@ class Friction(Disturbance):
 class BoundedRandom(Disturbance):
     r"""Seeded random torques, uniform in :math:`[-a, a]` per joint, held over periods of ``hold`` [s].
 
-    The value on period ``k`` depends only on ``(seed, k)``: reproducible and
-    identical for every integrator stage inside the period.
+    The value on period ``k`` is ``amplitude * u_k`` with ``u_k`` uniform in
+    :math:`[-1, 1]^n` drawn from ``np.random.default_rng([seed, k])``: it depends
+    only on ``(seed, k)`` and the current ``amplitude``, reproducible and
+    identical for every integrator stage inside the period. Only the unit draws
+    ``u_k`` (a function of ``seed``, ``k`` and ``n``) are memoized, so copies
+    that share the memo, e.g. with a rescaled ``amplitude``, stay correct.
     """
 
     def __init__(self, amplitude: float | np.ndarray, n: int, *, seed: int = 0, hold: float = 0.05) -> None:
@@ -100,14 +111,16 @@ class BoundedRandom(Disturbance):
             raise ConfigurationError("random disturbance hold must be positive")
         self.amplitude = np.asarray(amplitude, dtype=float)
         self.n, self.seed, self.hold = int(n), int(seed), float(hold)
-        self._cache: dict[int, np.ndarray] = {}
+        self._unit: dict[tuple[int, int, int], np.ndarray] = {}  # (seed, n, k) -> u_k, read-only
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         k = int(np.floor(t / self.hold))
-        value = self._cache.get(k)
-        if value is None:
-            if len(self._cache) > 4096:
-                self._cache.clear()
-            value = self.amplitude * np.random.default_rng([self.seed, k]).uniform(-1.0, 1.0, self.n)
-            self._cache[k] = value
-        return value
+        key = (self.seed, self.n, k)  # the memo is keyed by everything u_k depends on
+        unit = self._unit.get(key)
+        if unit is None:
+            if len(self._unit) > 4096:
+                self._unit.clear()
+            unit = np.random.default_rng([self.seed, k]).uniform(-1.0, 1.0, self.n)
+            unit.flags.writeable = False
+            self._unit[key] = unit
+        return self.amplitude * unit

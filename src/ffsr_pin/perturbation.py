@@ -23,8 +23,9 @@ What a sample changes, and what it leaves alone:
   does. Mass: :math:`m' = m (1 + u_m)`. Centre of mass:
   :math:`c' = c + \|c\|\,u_c`, :math:`u_c \in [-r, r]^3` (a body whose
   centre of mass is at its joint keeps it there).
-* The disturbance: a copy whose ``amplitude`` (where it has one, also inside
-  sums) is scaled by :math:`1 + u_d`.
+* The disturbance: a deep copy (sharing no state with the scenario's or
+  another sample's) whose ``amplitude`` (where it has one, also inside sums)
+  is scaled by :math:`1 + u_d`.
 * The initial state: ``q0 + dq0_err``, uniform errors per joint.
 * The sensor and the actuation (:class:`PerturbedController`): Gaussian noise
   of fixed standard deviations on the measured ``q`` and ``dq`` (seeded per
@@ -282,21 +283,29 @@ def perturbed_robot(robot: SpaceRobot, sample: Sample) -> SpaceRobot:
 
 
 def scaled_disturbance(disturbance: Disturbance | None, scale: float) -> Disturbance | None:
-    """A copy of ``disturbance`` whose ``amplitude`` (also inside sums) is multiplied by ``scale``.
+    """A deep copy of ``disturbance`` whose ``amplitude`` (also inside sums) is multiplied by ``scale``.
 
-    Disturbances without an ``amplitude`` are returned as they are; ``scale == 1`` returns the original.
+    The copy shares no mutable state (caches, counters) with ``disturbance``,
+    so what one sample's run does to it cannot reach another sample.
+    Disturbances without an ``amplitude`` are copied unchanged; ``scale == 1``
+    gives an equal copy.
     """
-    if disturbance is None or scale == 1.0:
-        return disturbance
+    if disturbance is None:
+        return None
+    return _scale_in_place(copy.deepcopy(disturbance), scale)
+
+
+def _scale_in_place(disturbance: Disturbance, scale: float) -> Disturbance:
+    if scale == 1.0:
+        return disturbance  # bitwise the scenario's values (Uncertainty.none() reproduces the nominal run)
     if isinstance(disturbance, SumOfDisturbances):
-        parts = [scaled_disturbance(part, scale) for part in disturbance.parts]
-        return SumOfDisturbances([p for p in parts if p is not None])
-    if not hasattr(disturbance, "amplitude"):
-        return disturbance
-    scaled: Any = copy.copy(disturbance)
-    amplitude = np.asarray(scaled.amplitude, dtype=float) * scale
-    scaled.amplitude = float(amplitude) if amplitude.ndim == 0 else amplitude
-    return scaled
+        for part in disturbance.parts:
+            _scale_in_place(part, scale)
+    elif hasattr(disturbance, "amplitude"):
+        scaled: Any = disturbance
+        amplitude = np.asarray(scaled.amplitude, dtype=float) * scale
+        scaled.amplitude = float(amplitude) if amplitude.ndim == 0 else amplitude
+    return disturbance
 
 
 def perturbed_scenario(scenario: Scenario, sample: Sample) -> Scenario:
