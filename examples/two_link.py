@@ -99,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
               "desired_torque_peak": np.abs(desired).max(axis=0).tolist()}
     atomic_write_text(out / "metrics.json", json.dumps(report, indent=2))
     print("\n".join(table_rows(table)))
-    print("errors over [3, 10] s; NN err = relative RMS of f_hat vs f over [2, 10] s; TV over [3, 10] s")
+    tracking, learning = (table["robust"]["windows"][k] for k in ("tracking", "learning"))  # metrics' windows
+    print(f"errors over [{tracking[0]:g}, {tracking[1]:g}] s; NN err = relative RMS of f_hat vs f over "
+          f"[{learning[0]:g}, {learning[1]:g}] s; TV over [{tracking[0]:g}, {tracking[1]:g}] s")
     verdict = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in robust_targets["pass"].items())
     print(f"robust targets: {verdict}")
     if args.html:

@@ -376,3 +376,11 @@ def test_a_sample_does_not_depend_on_the_order_samples_ran(base_scenario: Scenar
         assert a[key] == b[key], key  # every stored metric, exactly
     # the samples do differ (the comparison is not vacuous)
     assert a[(0, "pd")]["max_error_1"] != a[(1, "pd")]["max_error_1"]
+
+
+def test_a_window_too_short_for_the_runs_is_refused_before_any_run(base_scenario: Scenario, tmp_path: Path) -> None:
+    scenario = short(base_scenario, 1.0)
+    with pytest.raises(ConfigurationError, match=r"tracking window \[3, 10\] s .* holds 0 samples"):
+        campaign.run_campaign(scenario, samples=2, seed=0, controllers=["pd"], store=tmp_path / "store",
+                              tracking_window=(3.0, 10.0), progress=False, report=False)
+    assert not (tmp_path / "store").exists()

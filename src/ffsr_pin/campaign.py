@@ -94,32 +94,51 @@ class RunOptions:
     """What every run of a campaign computes (identical on all workers).
 
     Attributes:
-        tracking_window: ``(t_start, t_end)`` [s] of the error metrics; ``None``:
-            :data:`ffsr_pin.metrics.TRACKING_WINDOW`, fitted to the run by
-            :func:`ffsr_pin.metrics.fit_window` (the second half of a run that
-            ends before the window starts).
+        tracking_window: the window of the error metrics and the success rule, a
+            :class:`~ffsr_pin.metrics.Window` or ``(t_start, t_end)`` [s] (clipped to
+            the run); ``None``: :data:`ffsr_pin.metrics.TRACKING_WINDOW`. The rule
+            that resolves a window is in :mod:`ffsr_pin.metrics` (section *Windows*).
         learning_window: the same for ``model_error`` (default :data:`~ffsr_pin.metrics.LEARNING_WINDOW`).
         success_bound: a run succeeds when it does not diverge and
-            ``max_j max_{t in window} |e_j(t)| <= success_bound`` [rad].
+            ``max_j max_{t in window} |e_j(t)| <= success_bound`` [rad] (:func:`run_succeeded`).
         save_series: also store each run's full time series (``.npz``).
         simulate_options: keyword options passed to :func:`~ffsr_pin.simulation.simulate`.
     """
 
-    tracking_window: tuple[float, float] | None = None
-    learning_window: tuple[float, float] | None = None
+    tracking_window: metrics.Window | tuple[float, float] | None = None
+    learning_window: metrics.Window | tuple[float, float] | None = None
     success_bound: float = DEFAULT_SUCCESS_BOUND
     save_series: bool = False
     simulate_options: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def tracking(self) -> metrics.Window:
+        """The tracking window as a :class:`~ffsr_pin.metrics.Window`."""
+        return metrics.as_window(self.tracking_window or metrics.TRACKING_WINDOW)
+
+    @property
+    def learning(self) -> metrics.Window:
+        """The learning window as a :class:`~ffsr_pin.metrics.Window`."""
+        return metrics.as_window(self.learning_window or metrics.LEARNING_WINDOW)
+
     def windows(self, t_final: float) -> tuple[tuple[float, float], tuple[float, float]]:
-        """The tracking and learning windows [s] actually used for a run of ``t_final`` [s]."""
-        return (metrics.fit_window(self.tracking_window or metrics.TRACKING_WINDOW, t_final),
-                metrics.fit_window(self.learning_window or metrics.LEARNING_WINDOW, t_final))
+        """The tracking and learning windows ``(start, end)`` [s] on a run from 0 to ``t_final`` [s]."""
+        return self.tracking.bounds(0.0, t_final), self.learning.bounds(0.0, t_final)
+
+    def check(self, t_final: float, dt: float) -> None:
+        """Refuse windows that hold too few samples of a run of ``t_final`` [s] sampled every ``dt`` [s].
+
+        Raises:
+            ConfigurationError: naming the window (see :meth:`ffsr_pin.metrics.Window.mask`).
+        """
+        t = np.arange(int(round(t_final / dt)) + 1) * dt
+        self.tracking.mask(t, "tracking window")
+        self.learning.mask(t, "learning window")
 
 
 # ---------------------------------------------------------------------------------------------- one run
-def run_metrics(result: SimulationResult, tracking_window: tuple[float, float],
-                learning_window: tuple[float, float]) -> dict[str, float | None]:
+def run_metrics(result: SimulationResult, tracking_window: metrics.Window | tuple[float, float],
+                learning_window: metrics.Window | tuple[float, float]) -> dict[str, float | None]:
     """The figures of :func:`ffsr_pin.metrics.summary`, flattened per joint (``name_1 .. name_n``).
 
     Errors [rad] and torque variation over ``tracking_window``; ``model_error``
@@ -136,6 +155,21 @@ def run_metrics(result: SimulationResult, tracking_window: tuple[float, float],
     for name in ("torque_energy", "momentum_drift", "final_lambda_hat"):
         out[name] = None if summary[name] is None else float(summary[name])
     return out
+
+
+def run_succeeded(status: str, max_errors: Iterable[float | None], success_bound: float) -> bool:
+    """The success rule: ``status == "ok"`` and ``max_j max_error_j <= success_bound`` [rad].
+
+    Args:
+        status: the run's status (:data:`STATUSES`).
+        max_errors: the run's ``max_error_1 .. max_error_n`` over the tracking window [rad]
+            (``None``: not computed, which fails).
+        success_bound: the bound [rad]; a run exactly at the bound succeeds.
+    """
+    errors = [math.nan if e is None else float(e) for e in max_errors]
+    if status != "ok" or not errors or not all(math.isfinite(e) for e in errors):
+        return False
+    return max(errors) <= success_bound
 
 
 _SCENARIO_CACHE: dict[str, Scenario] = {}
@@ -166,7 +200,7 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int,
         a row also carries its result under the key ``"_series"``.
     """
     worker = f"{socket.gethostname()}:{os.getpid()}"
-    tracking, learning = options.windows(scenario.t_final)
+    tracking, learning = options.tracking, options.learning
     rows = []
     for index, controllers in work:
         sample = draw_sample(scenario.robot, uncertainty, seed, index)
@@ -199,8 +233,8 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int,
                                                       f"({Path(last.filename).name}:{last.lineno})")
             row["wall_time"] = time.perf_counter() - start
             row["cpu_time"] = time.process_time() - cpu_start
-            worst = max((row.get(f"max_error_{j + 1}") or np.inf) for j in range(scenario.robot.n))
-            row["success"] = bool(row["status"] == "ok" and worst <= options.success_bound)
+            row["success"] = run_succeeded(row["status"], [row.get(f"max_error_{j + 1}")
+                                                           for j in range(scenario.robot.n)], options.success_bound)
             if options.save_series and result is not None:
                 row["_series"] = result
             rows.append(row)
@@ -232,7 +266,9 @@ def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, co
         return 0.0
     _WARMED.add(token)
     short = replace(scenario, t_final=min(scenario.t_final, WARM_UP_TIME))
-    run_batch(short, uncertainty, seed, [(0, list(controllers))], options)
+    # the default (fractional) windows: a campaign's windows in seconds may not fit the short run
+    run_batch(short, uncertainty, seed, [(0, list(controllers))],
+              replace(options, tracking_window=None, learning_window=None, save_series=False))
     return time.perf_counter() - start
 
 
@@ -480,7 +516,8 @@ def summarize_store(store: str | os.PathLike[str], controllers: Iterable[str] | 
         if success_bound is None:
             successes = sum(bool(table["success"][i]) for i in idx)
         else:
-            successes = sum(worst_err[i] <= success_bound for i in ok)
+            successes = sum(run_succeeded(table["status"][i], [table[f"max_error_{j + 1}"][i] for j in range(n)],
+                                          success_bound) for i in idx)
         percentiles: dict[str, dict[str, float]] = {}
         columns = {m: [table[m][i] for i in ok] for m in metric_names}
         columns["max_error_worst"] = [worst_err[i] for i in ok]
@@ -676,7 +713,7 @@ def run_campaign(
     progress: bool = True,
     batch_size: int | None = None,
     success_bound: float = DEFAULT_SUCCESS_BOUND,
-    tracking_window: tuple[float, float] | None = None,
+    tracking_window: metrics.Window | tuple[float, float] | None = None,
     save_series: bool = False,
     report: bool = True,
     simulate_options: dict[str, Any] | None = None,
@@ -698,7 +735,7 @@ def run_campaign(
         progress: a tqdm bar with runs done, failures and rate.
         batch_size: samples per task (default: ``N / (4 workers)``, between 1 and 8).
         success_bound: [rad], see :class:`RunOptions`.
-        tracking_window: [s], see :class:`RunOptions`.
+        tracking_window: a :class:`~ffsr_pin.metrics.Window` or ``(t_start, t_end)`` [s], see :class:`RunOptions`.
         save_series: also store every run's time series.
         report: write the report page at the end.
         simulate_options: passed to :func:`~ffsr_pin.simulation.simulate`.
@@ -731,6 +768,7 @@ def run_campaign(
     uncertainty = Uncertainty() if uncertainty is None else uncertainty
     options = RunOptions(tracking_window=tracking_window, success_bound=float(success_bound),
                          save_series=save_series, simulate_options=dict(simulate_options or {}))
+    options.check(scenario.t_final, scenario.dt)  # a window too short for the runs: refused before any run
     _require_pyarrow()
     try:
         import dask
@@ -911,6 +949,7 @@ __all__ = [
     "run_batch",
     "run_campaign",
     "run_metrics",
+    "run_succeeded",
     "store_schema",
     "summarize_store",
     "write_report",

@@ -1,21 +1,146 @@
 r"""Figures of merit computed from a :class:`~ffsr_pin.results.SimulationResult`'s arrays.
 
-All windows are closed intervals ``[t_start, t_end]`` [s]. Errors are
-:math:`e = q_{ref} - q` [rad]. Per-joint figures are lists of length ``n``.
+Errors are :math:`e = q_{ref} - q` [rad]. Per-joint figures are arrays (or,
+in :func:`summary`, lists) of length ``n``.
+
+**Windows.** Every windowed figure is taken over a `Window` of the run, resolved against the run's sample times `t_0
+.. t_N` (duration `T = t_N - t_0`) by one rule. A window given as fractions, `Window.fraction(a, b)` with `0 <= a <
+b <= 1`, is `[t_0 + a T, t_0 + b T]`. A window given in seconds, `Window.seconds(t_s, t_e)` (or a plain tuple `(t_s,
+t_e)`), is clipped to the run: `[t_s, min(t_e, t_N)]`. A window holds the samples `t_k` inside it, both ends
+included (to `1e-9 max(1, |t_N|)` s), and must hold at least `MIN_WINDOW_SAMPLES` = 10 of them: a window with fewer
+(a short run, or a window in seconds that starts after the run ends) is refused with a `ConfigurationError` naming
+it, never summarized. The default windows are fractions, so that they exist for any duration, and they are the
+paper's windows on its 10 s run: tracking `TRACKING_WINDOW` = `[0.3 T, T]` (the paper's `[3, 10]` s), learning
+`LEARNING_WINDOW` = `[0.2 T, T]` (`[2, 10]` s), the torque peak after the transient `PEAK_WINDOW` = `[0.1 T, T]`
+(`[1, 10]` s) and the change of lambda-hat `LAMBDA_WINDOW` = `[0.5 T, T]` (`[5, 10]` s). The IAE, the overall torque
+peak and the torque energy are taken over the whole run, `FULL_RUN` = `[0, T]`.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 
+from .exceptions import ConfigurationError
 from .results import SimulationResult
 
-#: The tracking window of the paper's claims (tracking within about 3 s).
-TRACKING_WINDOW = (3.0, 10.0)
-#: The learning window (f learned in under 2 s).
-LEARNING_WINDOW = (2.0, 10.0)
+#: The fewest samples a window may hold (below it a figure like an RMS is not meaningful).
+MIN_WINDOW_SAMPLES = 10
+
+
+@dataclass(frozen=True)
+class Window:
+    """A time window of a run: ``[start, end]`` as fractions of the run (``unit="fraction"``) or in seconds (``"s"``).
+
+    Build it with :meth:`fraction` or :meth:`seconds`; the rule that turns it
+    into sample times is in the module docstring (section *Windows*).
+
+    Attributes:
+        start, end: the bounds, fractions of the duration ``T`` in ``[0, 1]`` or times [s] (``end`` may be ``inf``).
+        unit: ``"fraction"`` or ``"s"``.
+    """
+
+    start: float
+    end: float
+    unit: Literal["fraction", "s"] = "fraction"
+
+    def __post_init__(self) -> None:
+        start, end = float(self.start), float(self.end)
+        if self.unit == "fraction":
+            if not (0.0 <= start < end <= 1.0):
+                raise ConfigurationError(f"a window as fractions of the run needs 0 <= start < end <= 1, "
+                                         f"got ({self.start!r}, {self.end!r})")
+        elif self.unit == "s":
+            if not (math.isfinite(start) and 0.0 <= start < end):
+                raise ConfigurationError(f"a window in seconds needs 0 <= start < end (start finite), "
+                                         f"got ({self.start!r}, {self.end!r})")
+        else:
+            raise ConfigurationError(f"window unit must be 'fraction' or 's', got {self.unit!r}")
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "end", end)
+
+    @classmethod
+    def fraction(cls, start: float, end: float = 1.0) -> Window:
+        """``[t_0 + start T, t_0 + end T]`` for a run of duration ``T``."""
+        return cls(start, end, "fraction")
+
+    @classmethod
+    def seconds(cls, start: float, end: float = math.inf) -> Window:
+        """``[start, min(end, t_N)]`` [s]."""
+        return cls(start, end, "s")
+
+    def bounds(self, t_first: float, t_last: float) -> tuple[float, float]:
+        """``(start, end)`` [s] of this window on a run sampled from ``t_first`` to ``t_last`` [s]."""
+        if self.unit == "fraction":
+            span = t_last - t_first
+            return (t_first + self.start * span, t_first + self.end * span)
+        return (self.start, min(self.end, t_last))
+
+    def mask(self, t: np.ndarray, name: str = "window") -> np.ndarray:
+        """Boolean mask ``(N,)`` of the samples of ``t`` ``(N,)`` [s] inside the window.
+
+        Raises:
+            ConfigurationError: the window holds fewer than :data:`MIN_WINDOW_SAMPLES` samples.
+        """
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or len(t) == 0:
+            raise ConfigurationError(f"{name} {self}: the run has no samples")
+        lo, hi = self.bounds(float(t[0]), float(t[-1]))
+        tol = 1e-9 * max(1.0, abs(float(t[-1])))
+        inside = (t >= lo - tol) & (t <= hi + tol)
+        count = int(inside.sum())
+        if count < MIN_WINDOW_SAMPLES:
+            raise ConfigurationError(
+                f"{name} {self} is [{lo:.6g}, {hi:.6g}] s on this run (t = {t[0]:.6g} .. {t[-1]:.6g} s, "
+                f"{len(t)} samples) and holds {count} samples, fewer than MIN_WINDOW_SAMPLES = {MIN_WINDOW_SAMPLES}: "
+                "use a longer run, a finer dt or a wider window")
+        return inside
+
+    def __str__(self) -> str:
+        if self.unit == "fraction":
+            return f"[{self.start:g} T, {self.end:g} T]"
+        return f"[{self.start:g}, {self.end:g}] s"
+
+
+#: The tracking window: the last 70 % of the run (the paper's [3, 10] s: tracking within about 3 s).
+TRACKING_WINDOW = Window.fraction(0.3, 1.0)
+#: The learning window: the last 80 % of the run (the paper's [2, 10] s: f learned in under 2 s).
+LEARNING_WINDOW = Window.fraction(0.2, 1.0)
+#: The torque peak after the initial transient: the last 90 % of the run (the paper's t >= 1 s).
+PEAK_WINDOW = Window.fraction(0.1, 1.0)
+#: The change of lambda-hat: the second half of the run (the paper's [5, 10] s).
+LAMBDA_WINDOW = Window.fraction(0.5, 1.0)
+#: The whole run.
+FULL_RUN = Window.fraction(0.0, 1.0)
+
+
+def as_window(window: Window | tuple[float, float]) -> Window:
+    """``window`` as a :class:`Window` (a tuple ``(t_start, t_end)`` is in seconds)."""
+    if isinstance(window, Window):
+        return window
+    try:
+        start, end = window
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"a window is a Window or (t_start, t_end) [s], got {window!r}") from None
+    return Window.seconds(start, end)
+
+
+def window_mask(result: SimulationResult, window: Window | tuple[float, float], name: str = "window") -> np.ndarray:
+    """Mask ``(N,)`` of the samples of ``result`` in ``window`` (the rule of the module docstring).
+
+    Raises:
+        ConfigurationError: the window holds fewer than :data:`MIN_WINDOW_SAMPLES` samples.
+    """
+    return as_window(window).mask(result["t"], name)
+
+
+def window_bounds(result: SimulationResult, window: Window | tuple[float, float]) -> tuple[float, float]:
+    """``(start, end)`` [s] of ``window`` on ``result``'s run."""
+    t = result["t"]
+    return as_window(window).bounds(float(t[0]), float(t[-1]))
 
 
 def tracking_error(result: SimulationResult) -> np.ndarray:
@@ -23,89 +148,104 @@ def tracking_error(result: SimulationResult) -> np.ndarray:
     return result["q_ref"] - result["q"]
 
 
-def rms_error(result: SimulationResult, window: tuple[float, float] = TRACKING_WINDOW) -> np.ndarray:
-    """RMS of ``e`` per joint over ``window`` ``(n,)`` [rad]."""
-    e = tracking_error(result)[result.window(*window)]
+def rms_error(result: SimulationResult, window: Window | tuple[float, float] = TRACKING_WINDOW) -> np.ndarray:
+    r""":math:`\sqrt{\frac{1}{K}\sum_{k \in W} e_{k,i}^2}` per joint over the ``K`` samples of ``window``
+    ``(n,)`` [rad]."""
+    e = tracking_error(result)[window_mask(result, window, "tracking window")]
     return np.sqrt((e**2).mean(axis=0))
 
 
-def max_error(result: SimulationResult, window: tuple[float, float] = TRACKING_WINDOW) -> np.ndarray:
-    """``max |e_i|`` over ``window`` ``(n,)`` [rad]."""
-    return np.abs(tracking_error(result)[result.window(*window)]).max(axis=0)
+def max_error(result: SimulationResult, window: Window | tuple[float, float] = TRACKING_WINDOW) -> np.ndarray:
+    """``max |e_i|`` over the samples of ``window`` ``(n,)`` [rad]."""
+    return np.abs(tracking_error(result)[window_mask(result, window, "tracking window")]).max(axis=0)
 
 
 def iae(result: SimulationResult) -> np.ndarray:
-    r"""Integral of absolute error :math:`\int_0^T |e_i| dt` ``(n,)`` [rad s] (trapezoid)."""
+    r"""Integral of absolute error :math:`\int_0^T |e_i| dt` over the whole run ``(n,)`` [rad s] (trapezoid)."""
     return np.trapezoid(np.abs(tracking_error(result)), result["t"], axis=0)
 
 
-def torque_peak(result: SimulationResult, t_start: float = 0.0) -> np.ndarray:
-    """``max |tau_i|`` for ``t >= t_start`` ``(n,)`` [N m]."""
-    return np.abs(result["tau"][result.window(t_start)]).max(axis=0)
+def torque_peak(result: SimulationResult, window: Window | tuple[float, float] = FULL_RUN) -> np.ndarray:
+    """``max |tau_i|`` over the samples of ``window`` ``(n,)`` [N m]."""
+    return np.abs(result["tau"][window_mask(result, window, "torque window")]).max(axis=0)
 
 
 def torque_energy(result: SimulationResult) -> float:
-    r""":math:`\int \|\tau\|^2 dt` [N^2 m^2 s], torque held over each period."""
-    tau = result["tau"][:-1]
-    return float((tau**2).sum() * result.meta.get("dt", np.diff(result["t"]).mean()))
+    r""":math:`\int_0^T \|\tau\|^2 dt` [N^2 m^2 s] over the whole run, ``tau[k]`` held over ``[t_k, t_{k+1})``:
+    :math:`\sum_{k < N} \|\tau_k\|^2 (t_{k+1} - t_k)`."""
+    return float(((result["tau"][:-1] ** 2).sum(axis=1) * np.diff(result["t"])).sum())
 
 
 def total_variation(signal: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    r"""Total variation :math:`\sum_k |x_{k+1} - x_k|` per column ``(n,)``."""
+    r"""Total variation :math:`\sum_k |x_{k+1} - x_k|` per column ``(n,)`` (of the rows in ``mask``)."""
     x = signal if mask is None else signal[mask]
     return np.abs(np.diff(x, axis=0)).sum(axis=0)
 
 
-def torque_variation(result: SimulationResult, window: tuple[float, float] = TRACKING_WINDOW) -> np.ndarray:
-    """Total variation of ``tau`` over ``window`` ``(n,)`` [N m] (a chattering measure)."""
-    return total_variation(result["tau"], result.window(*window))
+def torque_variation(result: SimulationResult, window: Window | tuple[float, float] = TRACKING_WINDOW) -> np.ndarray:
+    """Total variation of ``tau`` over the samples of ``window`` ``(n,)`` [N m] (a chattering measure)."""
+    return total_variation(result["tau"], window_mask(result, window, "tracking window"))
 
 
-def model_error(result: SimulationResult, window: tuple[float, float] = LEARNING_WINDOW) -> np.ndarray | None:
+def model_error(result: SimulationResult,
+                window: Window | tuple[float, float] = LEARNING_WINDOW) -> np.ndarray | None:
     r"""Relative RMS error of ``f_hat`` against the true ``f`` per joint, ``(n,)``:
-    :math:`\sqrt{\sum (f - \hat f)^2 / \sum f^2}` over ``window``; ``None`` if not recorded."""
+    :math:`\sqrt{\sum (f - \hat f)^2 / \sum f^2}` over the samples of ``window``; ``None`` if not recorded."""
     if "f" not in result or "f_hat" not in result:
         return None
-    mask = result.window(*window)
+    mask = window_mask(result, window, "learning window")
     f, f_hat = result["f"][mask], result["f_hat"][mask]
     return np.sqrt(((f - f_hat) ** 2).sum(axis=0) / (f**2).sum(axis=0))
 
 
-def fit_window(window: tuple[float, float], t_end: float) -> tuple[float, float]:
-    """``window`` if the run reaches its start, else the run's second half ``[t_end / 2, t_end]``.
+def momentum_drift(momentum: np.ndarray, base_momentum: np.ndarray) -> dict[str, float]:
+    r"""Largest change of the world momentum over a run, absolute and relative.
 
-    The paper's windows start at 2-3 s; shorter runs (tests, campaigns with
-    short horizons) are summarized over their second half instead.
+    Args:
+        momentum: world momentum ``[p; L]`` ``(N, 6)`` [kg m/s, kg m^2/s] per sample.
+        base_momentum: the base's own momentum :math:`I_b v_b` ``(N, 6)`` (base frame) per sample.
+
+    Returns:
+        ``{"momentum_drift_abs": max_{k, i} |h_{k,i} - h_{0,i}|, "momentum_drift": max over the linear
+        and the angular part of max_k |h_k - h_0| / s}`` with the scale
+        ``s = max(|h_0|, max_k |base momentum_k|)`` of that part (the momentum exchanged between
+        base and arm, so that a zero-momentum run has a meaningful scale); a part with ``s = 0`` counts 0.
     """
-    if t_end >= window[0]:
-        return (float(window[0]), float(min(window[1], t_end)))
-    return (0.5 * t_end, t_end)
+    if len(momentum) == 0:
+        return {"momentum_drift": 0.0, "momentum_drift_abs": 0.0}
+    change = np.abs(momentum - momentum[0])
+    drift = []
+    for part in (slice(0, 3), slice(3, 6)):
+        scale = max(np.linalg.norm(momentum[0, part]), np.linalg.norm(base_momentum[:, part], axis=1).max())
+        drift.append(np.linalg.norm(change[:, part], axis=1).max() / scale if scale > 0 else 0.0)
+    return {"momentum_drift": float(max(drift)), "momentum_drift_abs": float(change.max())}
 
 
-def summary(result: SimulationResult, *, tracking_window: tuple[float, float] = TRACKING_WINDOW,
-            learning_window: tuple[float, float] = LEARNING_WINDOW) -> dict[str, Any]:
+def summary(result: SimulationResult, *, tracking_window: Window | tuple[float, float] = TRACKING_WINDOW,
+            learning_window: Window | tuple[float, float] = LEARNING_WINDOW) -> dict[str, Any]:
     """Every figure of the comparison table, JSON-serializable.
 
-    Windows are fitted to the run with :func:`fit_window`; the windows used
-    are returned under ``"windows"``.
+    Windows follow the rule of the module docstring; the windows used, in
+    seconds, are returned under ``"windows"``.
+
+    Raises:
+        ConfigurationError: a window holds fewer than :data:`MIN_WINDOW_SAMPLES` samples.
     """
-    t_end = float(result["t"][-1])
-    tracking = fit_window(tracking_window, t_end)
-    learning = fit_window(learning_window, t_end)
     out: dict[str, Any] = {
-        "rms_error": rms_error(result, tracking).tolist(),
-        "max_error": max_error(result, tracking).tolist(),
+        "rms_error": rms_error(result, tracking_window).tolist(),
+        "max_error": max_error(result, tracking_window).tolist(),
         "iae": iae(result).tolist(),
         "max_torque": torque_peak(result).tolist(),
         "torque_energy": torque_energy(result),
-        "torque_variation": torque_variation(result, tracking).tolist(),
+        "torque_variation": torque_variation(result, tracking_window).tolist(),
         "momentum_drift": result.meta.get("momentum_drift"),
         "wall_time": result.meta.get("wall_time"),
     }
-    nn = model_error(result, learning)
+    nn = model_error(result, learning_window)
     out["model_error"] = None if nn is None else nn.tolist()
     out["final_lambda_hat"] = float(result["lambda_hat"][-1]) if "lambda_hat" in result else None
-    out["windows"] = {"tracking": list(tracking), "learning": list(learning)}
+    out["windows"] = {"tracking": list(window_bounds(result, tracking_window)),
+                      "learning": list(window_bounds(result, learning_window))}
     return out
 
 
@@ -120,24 +260,25 @@ def desired_torque(robot: Any, trajectory: Any, times: np.ndarray) -> np.ndarray
     return np.asarray(rows)
 
 
-def lambda_change(result: SimulationResult, window: tuple[float, float] = (5.0, 10.0)) -> float | None:
+def lambda_change(result: SimulationResult, window: Window | tuple[float, float] = LAMBDA_WINDOW) -> float | None:
     r"""Relative change of :math:`\hat\lambda` over ``window``: :math:`|\hat\lambda(t_1) - \hat\lambda(t_0)|
-    / \max(|\hat\lambda(t_0)|, \epsilon)`; ``None`` if ``lambda_hat`` was not logged."""
+    / \max(|\hat\lambda(t_0)|, \epsilon)` with ``t_0, t_1`` its first and last samples; ``None`` if
+    ``lambda_hat`` was not logged."""
     if "lambda_hat" not in result:
         return None
-    lam = result["lambda_hat"][result.window(*window)]
+    lam = result["lambda_hat"][window_mask(result, window, "lambda window")]
     return float(abs(lam[-1] - lam[0]) / max(abs(lam[0]), 1e-12))
 
 
 #: The six targets of the controller issue for the paper scenario (see :func:`targets`).
 TARGETS = {
-    "max_error": 5e-3,  # [rad] max |e_i| over [3, 10] s
-    "model_error": 0.2,  # relative RMS of f_hat vs f over [2, 10] s
-    "peak_after_1s": 1.25,  # x peak inverse-dynamics torque, t >= 1 s
+    "max_error": 5e-3,  # [rad] max |e_i| over TRACKING_WINDOW ([3, 10] s of the paper's run)
+    "model_error": 0.2,  # relative RMS of f_hat vs f over LEARNING_WINDOW ([2, 10] s)
+    "peak_after_1s": 1.25,  # x peak inverse-dynamics torque over PEAK_WINDOW (t >= 1 s)
     "peak_overall": 2.0,  # x peak inverse-dynamics torque, whole run
-    "variation": 2.0,  # x total variation of the inverse-dynamics torque over [3, 10] s
-    "lambda_change": 0.05,  # relative change of lambda_hat over [5, 10] s
-    "pd_ratio": 10.0,  # PD RMS error / this RMS error over [3, 10] s, at least
+    "variation": 2.0,  # x total variation of the inverse-dynamics torque over TRACKING_WINDOW
+    "lambda_change": 0.05,  # relative change of lambda_hat over LAMBDA_WINDOW ([5, 10] s)
+    "pd_ratio": 10.0,  # PD RMS error / this RMS error over TRACKING_WINDOW, at least
 }
 
 
@@ -153,15 +294,14 @@ def targets(result: SimulationResult, desired: np.ndarray, pd: SimulationResult 
         ``{"values": {...}, "limits": {...}, "pass": {...}, "all": bool}``; per-joint values are
         lists; ratios are value / reference (so each limit applies directly).
     """
-    t = result["t"]
-    track = result.window(*TRACKING_WINDOW)
+    track = window_mask(result, TRACKING_WINDOW, "tracking window")
     ref_peak = np.abs(desired).max(axis=0)
-    ref_tv = total_variation(desired, (t >= TRACKING_WINDOW[0] - 1e-12) & (t <= TRACKING_WINDOW[1] + 1e-12))
+    ref_tv = total_variation(desired, track)
     nn = model_error(result)
     values: dict[str, Any] = {
         "max_error": max_error(result).tolist(),
         "model_error": None if nn is None else nn.tolist(),
-        "peak_after_1s": (torque_peak(result, 1.0) / ref_peak).tolist(),
+        "peak_after_1s": (torque_peak(result, PEAK_WINDOW) / ref_peak).tolist(),
         "peak_overall": (torque_peak(result) / ref_peak).tolist(),
         "variation": (total_variation(result["tau"], track) / ref_tv).tolist(),
         "lambda_change": lambda_change(result),

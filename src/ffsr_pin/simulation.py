@@ -58,6 +58,7 @@ from . import kernel as compiled
 from .controllers.base import Controller, tracking_errors
 from .disturbances import Disturbance
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
+from .metrics import momentum_drift
 from .reduction import full_velocity, generalized_inertia_and_coriolis
 from .results import SimulationResult
 from .robot import SpaceRobot
@@ -357,7 +358,7 @@ def simulate(
             "steps": count, "wall_time": wall, "controller": getattr(controller, "name", type(controller).__name__),
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
-        meta.update(_momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
+        meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
         return SimulationResult(arrays, meta)
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
@@ -421,20 +422,3 @@ def simulate(
         if bar is not None:
             bar.close()
     return finish(steps + 1, time.perf_counter() - start)
-
-
-def _momentum_drift(momentum: np.ndarray, base_momentum: np.ndarray) -> dict[str, float]:
-    """Largest change of the world momentum, absolute and relative.
-
-    Relative to the momentum exchanged between base and arm (the base's own
-    momentum, largest over the run), separately for the linear and angular
-    parts, so that a zero-momentum run has a meaningful scale.
-    """
-    if len(momentum) == 0:
-        return {"momentum_drift": 0.0, "momentum_drift_abs": 0.0}
-    change = np.abs(momentum - momentum[0])
-    drift = []
-    for part in (slice(0, 3), slice(3, 6)):
-        scale = max(np.linalg.norm(momentum[0, part]), np.linalg.norm(base_momentum[:, part], axis=1).max())
-        drift.append(np.linalg.norm(change[:, part], axis=1).max() / scale if scale > 0 else 0.0)
-    return {"momentum_drift": float(max(drift)), "momentum_drift_abs": float(change.max())}
