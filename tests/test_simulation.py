@@ -288,3 +288,49 @@ def test_paper_scenario_object() -> None:
     assert scenario.controller("pd") is not pd  # fresh each time
     with pytest.raises(ConfigurationError, match="unknown controller 'nope'.*pd"):
         scenario.controller("nope")
+
+
+@pytest.mark.parametrize(("t_final", "dt", "named"), [
+    (np.inf, 1e-3, "t_final"), (np.nan, 1e-3, "t_final"), (-1.0, 1e-3, "t_final"), (0.0, 1e-3, "t_final"),
+    (0.01, 0.0, "dt"), (0.01, -1e-3, "dt"), (0.01, np.nan, "dt"), (0.01, np.inf, "dt"),
+    (0.0004, 1e-3, "t_final"),  # shorter than one period
+    ("1.0", 1e-3, "t_final"),
+])
+def test_bad_timing_is_refused_naming_the_parameter(two_link: SpaceRobot, t_final, dt, named: str) -> None:
+    pd = PDController(2, Kp=1.0, Kd=1.0)
+    with pytest.raises(ConfigurationError, match=rf"\b{named}\b") as info:
+        simulate(two_link, pd, paper_trajectory(), t_final=t_final, dt=dt)
+    assert not isinstance(info.value, OverflowError)
+
+
+def test_bad_substeps_are_refused(two_link: SpaceRobot) -> None:
+    pd = PDController(2, Kp=1.0, Kd=1.0)
+    for substeps in (0, 1.5, -2):
+        with pytest.raises(ConfigurationError, match="substeps"):
+            simulate(two_link, pd, paper_trajectory(), t_final=0.01, dt=1e-3, substeps=substeps)
+
+
+class WrongCount(Controller):
+    """Returns ``count`` torques whatever the robot."""
+
+    name = "wrong_count"
+
+    def __init__(self, n: int, count: int | None) -> None:
+        super().__init__(n)
+        self.count = count
+        self.calls = 0
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        self.calls += 1
+        return np.array(0.0) if self.count is None else np.zeros(self.count)
+
+
+@pytest.mark.parametrize("count", [3, 1, None])
+def test_a_controller_returning_the_wrong_number_of_torques_is_a_shape_error(two_link: SpaceRobot,
+                                                                             count: int | None) -> None:
+    controller = WrongCount(2, count)
+    with pytest.raises(ShapeError, match="wrong_count") as info:
+        simulate(two_link, controller, paper_trajectory(), t_final=0.1, dt=1e-3)
+    assert not isinstance(info.value, SimulationDiverged)
+    assert info.value.expected == (2,) and info.value.got == ((count,) if count is not None else ())
+    assert controller.calls == 1  # reported at the first step

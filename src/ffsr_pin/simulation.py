@@ -227,6 +227,27 @@ def _joint_disturbance(disturbance: Disturbance, t: float, q: np.ndarray, dq: np
     return d
 
 
+def control_periods(t_final: Any, dt: Any) -> int:
+    """The number of control periods ``t_final / dt``, refused unless both are finite positive numbers [s]
+    and ``t_final`` is a whole number (at least one) of periods ``dt`` (to ``1e-9`` relative).
+
+    Raises:
+        ConfigurationError: naming ``t_final`` or ``dt`` and the value given.
+    """
+    for name, value in (("dt", dt), ("t_final", t_final)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ConfigurationError(f"{name} must be a number of seconds, got {value!r}")
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigurationError(f"{name} must be a finite positive duration [s], got {name}={value!r}")
+    periods = t_final / dt
+    steps = int(round(periods)) if math.isfinite(periods) else 0
+    if steps < 1 or abs(steps * dt - t_final) > 1e-9 * max(1.0, t_final):
+        nearest = max(1, steps) * dt
+        raise ConfigurationError(f"t_final={t_final!r} is not a whole number of control periods dt={dt!r} "
+                                 f"(t_final / dt = {periods:.6g}; e.g. t_final={nearest:.6g})")
+    return steps
+
+
 def _progress_bar(total: int, enabled: bool | None) -> Any:
     if enabled is None:
         enabled = total >= 2000 and sys.stderr.isatty()
@@ -263,15 +284,15 @@ def simulate(
         robot: the TRUE plant.
         controller: sampled once per period ``dt``; its torque is held.
         trajectory: gives ``ref`` (``.q, .dq, .ddq``) at each sample time.
-        t_final: duration [s] (a whole number of periods).
-        dt: control period [s].
+        t_final: duration [s]: finite, positive and a whole number (>= 1) of periods ``dt``.
+        dt: control period [s], finite and positive.
         disturbance: ``d(t, q, dq)`` acting at the joints.
         q0, dq0: initial joint coordinates and rates ``(n,)`` (default zero).
         base_pose0: initial base pose ``(7,)`` (default origin, identity).
         momentum0: initial world-frame momentum ``(6,)`` (default zero: the
             base twist follows from the joint rates).
         integrator: ``"rk4"`` (default), ``"rk3"``, ``"rk2"`` or ``"euler"``.
-        substeps: plant steps per control period.
+        substeps: plant steps per control period (an integer >= 1).
         max_joint_velocity: divergence bound on ``|dq|`` [rad/s].
         max_torque: divergence bound on ``|tau|`` [N m].
         record_f: also record the TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r`
@@ -285,26 +306,25 @@ def simulate(
     Raises:
         SimulationDiverged: a non-finite or out-of-bound state or torque;
             ``error.partial`` holds the result up to the last good sample.
-        ConfigurationError, ShapeError: inconsistent set-up.
+        ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named).
+        ShapeError: inconsistent dimensions, or a controller that returns other than ``n`` torques
+            (raised at the first such period, naming the controller).
     """
     n = robot.n
     if trajectory.n != n:
         raise ShapeError("trajectory", (n,), (trajectory.n,))
     if controller.n != n:
         raise ShapeError("controller", (n,), (controller.n,))
-    if not (dt > 0 and t_final > 0):
-        raise ConfigurationError(f"dt and t_final must be positive (got dt={dt}, t_final={t_final})")
-    steps = int(round(t_final / dt))
-    if abs(steps * dt - t_final) > 1e-9 * max(1.0, t_final):
-        raise ConfigurationError(f"t_final={t_final} is not a whole number of control periods dt={dt}")
+    steps = control_periods(t_final, dt)
     if controller.dt is not None and abs(controller.dt - dt) > 1e-12 * dt:
         raise ConfigurationError(f"controller was built for dt={controller.dt}, simulation uses dt={dt}")
-    if substeps < 1:
-        raise ConfigurationError(f"substeps must be >= 1, got {substeps}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
     Lambda = getattr(controller, "Lambda", None) if record_f else None
     if record_f and Lambda is None:
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
+    controller_name = getattr(controller, "name", type(controller).__name__)
     plant = FreeFloatingPlant(robot, disturbance, integrator)
     model, data = plant.model, plant.data
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
@@ -355,7 +375,7 @@ def simulate(
             arrays["f"] = np.asarray(f_rows, dtype=float)
         meta = {
             "dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps,
-            "steps": count, "wall_time": wall, "controller": getattr(controller, "name", type(controller).__name__),
+            "steps": count, "wall_time": wall, "controller": controller_name,
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
         meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
@@ -390,7 +410,10 @@ def simulate(
             ref = trajectory.sample(t)
             tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
             if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
-                if tau.shape != (n,) or not np.isfinite(tau).all() or np.abs(tau).max() > max_torque:
+                if tau.shape != (n,):  # a programming error of the controller, not a divergence
+                    raise ShapeError(f"tau returned by controller {controller_name}.compute at t = {t:.6g} s",
+                                     (n,), tau.shape)
+                if not np.isfinite(tau).all() or np.abs(tau).max() > max_torque:
                     raise SimulationDiverged(
                         f"controller torque diverged at t = {t:.6g} s (tau = {tau})", time=t, quantity="tau",
                         partial=finish(k, time.perf_counter() - start))
