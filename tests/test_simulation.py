@@ -334,3 +334,128 @@ def test_a_controller_returning_the_wrong_number_of_torques_is_a_shape_error(two
     assert not isinstance(info.value, SimulationDiverged)
     assert info.value.expected == (2,) and info.value.got == ((count,) if count is not None else ())
     assert controller.calls == 1  # reported at the first step
+
+
+# ---------------------------------------------------------------------------------------------- URDF joint friction
+def rotor_urdf(damping: float = 0.0, friction: float = 0.0, limit: str = "") -> str:
+    """A base (I_zz = 4 kg m^2) with a wheel spinning about its own symmetry axis z (I_zz = 0.5) through the
+    base's centre of mass: the reduced inertia is the constant M* = I_w I_b / (I_w + I_b) = 4/9 kg m^2."""
+    dynamics = f'<dynamics damping="{damping}" friction="{friction}"/>' if damping or friction else ""
+    kind = "revolute" if limit else "continuous"
+    return f"""<?xml version="1.0"?>
+<robot name="rotor">
+  <link name="base"><inertial><origin xyz="0 0 0"/><mass value="50"/>
+    <inertia ixx="10" ixy="0" ixz="0" iyy="10" iyz="0" izz="4"/></inertial></link>
+  <joint name="spin" type="{kind}"><parent link="base"/><child link="wheel"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 0 1"/>{dynamics}{limit}</joint>
+  <link name="wheel"><inertial><origin xyz="0 0 0"/><mass value="5"/>
+    <inertia ixx="0.3" ixy="0" ixz="0" iyy="0.3" iyz="0" izz="0.5"/></inertial></link>
+</robot>
+"""
+
+
+class ZeroTorque(Controller):
+    name = "zero"
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        return np.zeros(self.n)
+
+
+M_STAR = 0.5 * 4.0 / 4.5
+
+
+def rotor(tmp_path, python_path: bool, **urdf) -> SpaceRobot:
+    path = tmp_path / "rotor.urdf"
+    path.write_text(rotor_urdf(**urdf))
+    robot = SpaceRobot.from_urdf(path)
+    if python_path:
+        robot.kernel = None
+    elif robot.kernel is None:
+        pytest.skip("compiled kernel unavailable")
+    for angle in (0.0, 1.0, 2.5):  # the premise of the closed forms: M* is constant
+        q = np.array([np.cos(angle), np.sin(angle)]) if robot.nq_joints == 2 else np.array([angle / 3])
+        assert robot.generalized_inertia(q)[0, 0] == pytest.approx(M_STAR, rel=1e-12)
+    return robot
+
+
+@pytest.mark.parametrize("python_path", [True, False], ids=["python", "kernel"])
+def test_urdf_damping_decays_a_spinning_rotor_exponentially(tmp_path, python_path: bool) -> None:
+    b, dq0 = 0.7, 2.0
+    robot = rotor(tmp_path, python_path, damping=b)
+    rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
+    result = simulate(robot, ZeroTorque(1), rest, t_final=2.0, dt=1e-3, dq0=[dq0], joint_friction=True)
+    np.testing.assert_allclose(result.dq[:, 0], dq0 * np.exp(-b * result.t / M_STAR), rtol=1e-9)
+    # default: the damping is left out (and said so), the rotor spins on
+    free = simulate(robot, ZeroTorque(1), rest, t_final=0.1, dt=1e-3, dq0=[dq0])
+    np.testing.assert_allclose(free.dq[:, 0], dq0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("python_path", [True, False], ids=["python", "kernel"])
+def test_urdf_coulomb_friction_stops_a_rotor_linearly(tmp_path, python_path: bool) -> None:
+    from ffsr_pin.simulation import COULOMB_SMOOTHING_VELOCITY as v_s
+
+    f, dq0 = 0.2, 1.0
+    robot = rotor(tmp_path, python_path, friction=f)
+    rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
+    result = simulate(robot, ZeroTorque(1), rest, t_final=3.0, dt=1e-3, dq0=[dq0], joint_friction=True)
+    t, dq = result.t, result.dq[:, 0]
+    t_stop = M_STAR * dq0 / f  # 2.22 s
+    sliding = dq > 20 * v_s  # tanh(dq / v_s) = 1 to 1e-17 there
+    assert t[sliding].max() == pytest.approx(t_stop - 20 * v_s * M_STAR / f, abs=2e-3)  # slid until dq = 20 v_s
+    # constant deceleration f / M* while sliding (1 - tanh(20) = 8e-18: rounding and RK4 error only)
+    np.testing.assert_allclose(dq[sliding], dq0 - f / M_STAR * t[sliding], rtol=0, atol=1e-10)
+    late = t >= t_stop + 0.2
+    assert np.all(np.abs(dq[late]) < 1e-3 * v_s)  # at rest (the smoothed sign: exponential decay near zero)
+    assert dq.min() > -1e-3 * v_s  # never reverses
+
+
+def test_joint_friction_composes_with_a_disturbance_on_both_paths(tmp_path) -> None:
+    b = 0.7
+    results = []
+    for python_path in (True, False):
+        try:
+            robot = rotor(tmp_path, python_path, damping=b)
+        except pytest.skip.Exception:
+            continue
+        push = ffsr_pin.disturbances.Friction(viscous=-b)  # cancels the damping exactly: d = -b dq
+        rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
+        results.append(simulate(robot, ZeroTorque(1), rest, t_final=0.5, dt=1e-3, dq0=[1.0], disturbance=push,
+                                joint_friction=True))
+        np.testing.assert_allclose(results[-1].dq[:, 0], 1.0, rtol=1e-12)
+    if len(results) == 2:
+        np.testing.assert_allclose(results[0].q, results[1].q, rtol=0, atol=1e-12)
+
+
+def test_a_bad_disturbance_shape_is_still_refused_with_joint_friction(tmp_path) -> None:
+    robot = rotor(tmp_path, True, damping=0.5)
+    rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
+    with pytest.raises(ShapeError, match="disturbance"):
+        simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3, joint_friction=True,
+                 disturbance=lambda t, q, dq: 1.0)
+
+
+def test_unsimulated_urdf_dynamics_and_limits_are_warned_once(tmp_path, monkeypatch) -> None:
+    from ffsr_pin import simulation
+
+    monkeypatch.setattr(simulation, "_warned", set())
+    rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
+    robot = rotor(tmp_path, True, damping=0.7, friction=0.2,
+                  limit='<limit lower="-1" upper="1" effort="5" velocity="3"/>')
+    with pytest.warns(simulation.JointDynamicsWarning) as caught:
+        simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
+    messages = [str(w.message) for w in caught]
+    assert any("spin (damping 0.7, friction 0.2)" in m and "joint_friction=True" in m for m in messages)
+    assert any("limits" in m and "spin" in m and "not enforced" in m for m in messages)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", simulation.JointDynamicsWarning)  # once: the second plant is silent
+        simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
+    monkeypatch.setattr(simulation, "_warned", set())
+    with pytest.warns(simulation.JointDynamicsWarning) as caught:  # honoured: only the limits are left
+        simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3, joint_friction=True)
+    assert [m for m in map(lambda w: str(w.message), caught) if "damping" in m] == []
+    monkeypatch.setattr(simulation, "_warned", set())
+    with warnings.catch_warnings():  # a continuous joint without dynamics: nothing to say
+        warnings.simplefilter("error", simulation.JointDynamicsWarning)
+        simulate(rotor(tmp_path, True), ZeroTorque(1), rest, t_final=0.01, dt=1e-3)

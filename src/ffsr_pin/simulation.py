@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -56,7 +57,7 @@ import pinocchio as pin
 
 from . import kernel as compiled
 from .controllers.base import Controller, tracking_errors
-from .disturbances import Disturbance
+from .disturbances import Disturbance, Friction
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .metrics import momentum_drift
 from .reduction import full_velocity, generalized_inertia_and_coriolis
@@ -85,27 +86,113 @@ INTEGRATORS: dict[str, ButcherTableau] = {
 }
 
 
+#: Width :math:`v_s` [rad/s or m/s] of the smoothed sign :math:`\tanh(\dot q / v_s)` of the URDF's Coulomb friction.
+COULOMB_SMOOTHING_VELOCITY = 1e-2
+
+
+class JointDynamicsWarning(UserWarning):
+    """The URDF states joint dynamics (damping, friction) or limits that the simulation does not apply."""
+
+
+_warned: set[str] = set()
+
+
+def urdf_joint_friction(robot: SpaceRobot) -> Friction | None:
+    r"""The URDF's ``<dynamics damping="b" friction="f_c"/>`` of the joints as a
+    :class:`~ffsr_pin.disturbances.Friction`.
+
+    :math:`d = b\,\dot q + f_c \tanh(\dot q / v_s)` ``(n,)`` [N m] with ``b``
+    [N m s/rad], ``f_c`` [N m] per joint from Pinocchio's ``model.damping`` and
+    ``model.friction`` (joint part, ``[6:]``) and :math:`v_s` =
+    :data:`COULOMB_SMOOTHING_VELOCITY`: Coulomb friction with the sign smoothed
+    over :math:`|\dot q| \lesssim v_s` (a stiction-free regularization: a
+    joint slows to rest, then its rate decays exponentially with rate
+    :math:`f_c / (M^* v_s)`). ``None`` when every coefficient is zero.
+    """
+    viscous = np.array(robot.model.damping[6:], dtype=float)
+    coulomb = np.array(robot.model.friction[6:], dtype=float)
+    if not (viscous.any() or coulomb.any()):
+        return None
+    return Friction(viscous=viscous, coulomb=coulomb, smoothing_velocity=COULOMB_SMOOTHING_VELOCITY)
+
+
+def _warn_unsimulated_joint_dynamics(robot: SpaceRobot, joint_friction: bool) -> None:
+    """Warn (once per robot and message) about URDF damping/friction left out and joint limits not enforced."""
+    model = robot.model
+    unsimulated, limited = [], []
+    for name, j in zip(robot.joint_names, range(2, model.njoints), strict=True):
+        joint = model.joints[j]
+        q_range, v_range = slice(joint.idx_q, joint.idx_q + joint.nq), slice(joint.idx_v, joint.idx_v + joint.nv)
+        damping, friction = model.damping[v_range], model.friction[v_range]
+        if not joint_friction and (damping.any() or friction.any()):
+            unsimulated.append(f"{name} (damping {damping.max():g}, friction {friction.max():g})")
+        bounds = [model.velocityLimit[v_range], model.effortLimit[v_range]]
+        if joint.nq == joint.nv:  # a continuous joint's (cos, sin) bounds are not limits
+            bounds += [model.lowerPositionLimit[q_range], model.upperPositionLimit[q_range]]
+        if any(np.any(np.abs(b) < 1e300) for b in bounds):  # Pinocchio marks "no limit" by +-max double or inf
+            limited.append(name)
+    messages = []
+    if unsimulated:
+        messages.append(f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated; "
+                        "pass joint_friction=True to simulate() to apply them")
+    if limited:
+        messages.append(f"the joint limits (position, velocity, effort) of {', '.join(limited)} are not enforced "
+                        "by the simulation")
+    for message in messages:
+        text = f"ffsr_pin: {robot.name}: {message}"
+        if text not in _warned:
+            _warned.add(text)
+            warnings.warn(text, JointDynamicsWarning, stacklevel=4)
+
+
+class _JointLoad:
+    """``d(t, q, dq) + friction(dq)``: the user's disturbance (shape-checked) plus the URDF's joint friction."""
+
+    def __init__(self, disturbance: Disturbance | None, friction: Friction) -> None:
+        self.disturbance = disturbance
+        self.friction = friction
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        load = self.friction(t, q, dq)
+        if self.disturbance is not None:
+            load = load + _joint_disturbance(self.disturbance, t, q, dq)
+        return load
+
+
 class FreeFloatingPlant:
-    """The full free-floating dynamics of a :class:`SpaceRobot` with a joint disturbance.
+    r"""The full free-floating dynamics of a :class:`SpaceRobot` with a joint disturbance.
+
+    The joints see :math:`\tau - d(t, q, \dot q)`, and with ``joint_friction``
+    :math:`\tau - d - b\,\dot q - f_c \tanh(\dot q / v_s)` with the URDF's
+    viscous damping ``b`` and Coulomb friction ``f_c`` (:func:`urdf_joint_friction`).
+    Joint limits are never enforced. Building a plant warns once
+    (:class:`JointDynamicsWarning`) about URDF damping or friction it leaves
+    out and about the joints whose limits it does not enforce.
 
     Args:
         robot: the TRUE robot.
         disturbance: ``d(t, q, dq)`` ``(n,)`` [N m] or ``None``.
         integrator: a name of :data:`INTEGRATORS`.
+        joint_friction: apply the URDF's joint damping and Coulomb friction (default off).
 
     Attributes:
         kernel: the compiled kernel that runs :meth:`step` (its own copy of the
             model, so plants do not share buffers), or ``None`` (Python step).
+        load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
+            ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
-                 integrator: str = "rk4") -> None:
+                 integrator: str = "rk4", *, joint_friction: bool = False) -> None:
         if integrator not in INTEGRATORS:
             raise ConfigurationError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
         self.disturbance = disturbance
+        friction = urdf_joint_friction(robot) if joint_friction else None
+        self.load: Any = disturbance if friction is None else _JointLoad(disturbance, friction)
+        _warn_unsimulated_joint_dynamics(robot, joint_friction)
         self.tableau = INTEGRATORS[integrator]
         self.integrator = integrator
         self._u = np.zeros(self.model.nv)
@@ -142,16 +229,16 @@ class FreeFloatingPlant:
         return q
 
     def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """The generalized force ``[0_6; tau - d(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
-        if self.disturbance is None:
+        """The generalized force ``[0_6; tau - load(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
+        if self.load is None:
             self._u_joints[:] = tau
         else:
-            d = _joint_disturbance(self.disturbance, t, self.joint_coordinates(q_full), v[6:])
+            d = _joint_disturbance(self.load, t, self.joint_coordinates(q_full), v[6:])
             np.subtract(tau, d, out=self._u_joints)
         return self._u
 
     def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``pin.aba`` with generalized force ``[0; tau - d]``: ``(nv,)``."""
+        """``pin.aba`` with generalized force ``[0; tau - load]``: ``(nv,)``."""
         return pin.aba(self.model, self.data, q_full, v, self._force(t, q_full, v, tau))
 
     def _scheme(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -188,13 +275,13 @@ class FreeFloatingPlant:
              h: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
         if self.kernel is not None:
-            return self.kernel.step(t, q_full, v, tau, h, self.disturbance)
+            return self.kernel.step(t, q_full, v, tau, h, self.load)
         if h != self._h:
             self._build_maps(h)
         # Written for few Python-level calls: per stage one product, one configuration update,
         # the disturbance (if any) and one aba; every buffer and view is prepared in __init__.
         model, data, rows, stage, velocity = self.model, self.data, self._rows, self._stage, self._velocity
-        disturbance, u, u_joints = self.disturbance, self._u, self._u_joints
+        disturbance, u, u_joints = self.load, self._u, self._u_joints
         if disturbance is None:
             u_joints[:] = tau
         else:
@@ -272,6 +359,7 @@ def simulate(
     momentum0: np.ndarray | None = None,
     integrator: str = "rk4",
     substeps: int = 1,
+    joint_friction: bool = False,
     max_joint_velocity: float = 1e3,
     max_torque: float = np.inf,
     record_f: bool = False,
@@ -293,6 +381,12 @@ def simulate(
             base twist follows from the joint rates).
         integrator: ``"rk4"`` (default), ``"rk3"``, ``"rk2"`` or ``"euler"``.
         substeps: plant steps per control period (an integer >= 1).
+        joint_friction: apply the URDF's joint damping ``b`` and Coulomb friction
+            ``f_c`` (Pinocchio's ``model.damping``, ``model.friction``): the joints see
+            :math:`\tau - d - b\dot q - f_c \tanh(\dot q / v_s)`, :math:`v_s` =
+            :data:`COULOMB_SMOOTHING_VELOCITY` (see :class:`FreeFloatingPlant`). Default
+            off: the plant warns once that the URDF's values are not simulated. Joint
+            limits are never enforced (also warned once).
         max_joint_velocity: divergence bound on ``|dq|`` [rad/s].
         max_torque: divergence bound on ``|tau|`` [N m].
         record_f: also record the TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r`
@@ -325,7 +419,7 @@ def simulate(
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
     controller_name = getattr(controller, "name", type(controller).__name__)
-    plant = FreeFloatingPlant(robot, disturbance, integrator)
+    plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction)
     model, data = plant.model, plant.data
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
     dq = np.zeros(n) if dq0 is None else as_vector(dq0, n, "dq0")
@@ -400,6 +494,7 @@ def simulate(
     bar = _progress_bar(steps, progress)
     h = dt / substeps
     kernel_step = plant.kernel.step if plant.kernel is not None else None
+    load = plant.load
     flat = plant._flat_joints
     start = time.perf_counter()
     try:
@@ -422,7 +517,7 @@ def simulate(
                 break
             if kernel_step is not None:  # the compiled step (no Python frame); it also evaluates the guard
                 for sub in range(substeps):
-                    q_full, v, healthy = kernel_step(t + sub * h, q_full, v, tau, h, disturbance,
+                    q_full, v, healthy = kernel_step(t + sub * h, q_full, v, tau, h, load,
                                                      max_joint_velocity)
             else:
                 for sub in range(substeps):
