@@ -224,12 +224,13 @@ def test_summary_collects_every_figure() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- momentum drift
-def test_momentum_drift_of_an_injected_ramp() -> None:
+def test_momentum_drift_of_an_injected_excursion() -> None:
     count = 101
     s = np.linspace(0.0, 1.0, count)[:, None]
     h0 = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 2.0])
     delta = np.array([0.0, 0.03, -0.04, 0.0, 0.0, 0.0])  # |delta| = 0.05, linear part only
-    momentum = h0 + s * delta
+    profile = np.sin(1.25 * np.pi * s)  # up to 1 at s = 0.4 (a sample), then back to -0.71: not monotone
+    momentum = h0 + profile * delta
     base = np.zeros((count, 6))
     base[:, 0] = 4.0 * np.sin(np.linspace(0, 3, count))  # the base's own linear momentum, up to ~4
     scale = max(1.0, np.abs(base[:, 0]).max())
