@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -57,8 +58,9 @@ import pinocchio as pin
 from . import configuration
 from . import kernel as compiled
 from .controllers.base import Controller, tracking_errors
-from .disturbances import Disturbance
+from .disturbances import Disturbance, Friction
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
+from .metrics import momentum_drift
 from .reduction import full_velocity, generalized_inertia_and_coriolis
 from .results import SimulationResult
 from .robot import SpaceRobot
@@ -85,27 +87,113 @@ INTEGRATORS: dict[str, ButcherTableau] = {
 }
 
 
+#: Width :math:`v_s` [rad/s or m/s] of the smoothed sign :math:`\tanh(\dot q / v_s)` of the URDF's Coulomb friction.
+COULOMB_SMOOTHING_VELOCITY = 1e-2
+
+
+class JointDynamicsWarning(UserWarning):
+    """The URDF states joint dynamics (damping, friction) or limits that the simulation does not apply."""
+
+
+_warned: set[str] = set()
+
+
+def urdf_joint_friction(robot: SpaceRobot) -> Friction | None:
+    r"""The URDF's ``<dynamics damping="b" friction="f_c"/>`` of the joints as a
+    :class:`~ffsr_pin.disturbances.Friction`.
+
+    :math:`d = b\,\dot q + f_c \tanh(\dot q / v_s)` ``(n,)`` [N m] with ``b``
+    [N m s/rad], ``f_c`` [N m] per joint from Pinocchio's ``model.damping`` and
+    ``model.friction`` (joint part, ``[6:]``) and :math:`v_s` =
+    :data:`COULOMB_SMOOTHING_VELOCITY`: Coulomb friction with the sign smoothed
+    over :math:`|\dot q| \lesssim v_s` (a stiction-free regularization: a
+    joint slows to rest, then its rate decays exponentially with rate
+    :math:`f_c / (M^* v_s)`). ``None`` when every coefficient is zero.
+    """
+    viscous = np.array(robot.model.damping[6:], dtype=float)
+    coulomb = np.array(robot.model.friction[6:], dtype=float)
+    if not (viscous.any() or coulomb.any()):
+        return None
+    return Friction(viscous=viscous, coulomb=coulomb, smoothing_velocity=COULOMB_SMOOTHING_VELOCITY)
+
+
+def _warn_unsimulated_joint_dynamics(robot: SpaceRobot, joint_friction: bool) -> None:
+    """Warn (once per robot and message) about URDF damping/friction left out and joint limits not enforced."""
+    model = robot.model
+    unsimulated, limited = [], []
+    for name, j in zip(robot.joint_names, range(2, model.njoints), strict=True):
+        joint = model.joints[j]
+        q_range, v_range = slice(joint.idx_q, joint.idx_q + joint.nq), slice(joint.idx_v, joint.idx_v + joint.nv)
+        damping, friction = model.damping[v_range], model.friction[v_range]
+        if not joint_friction and (damping.any() or friction.any()):
+            unsimulated.append(f"{name} (damping {damping.max():g}, friction {friction.max():g})")
+        bounds = [model.velocityLimit[v_range], model.effortLimit[v_range]]
+        if joint.nq == joint.nv:  # a continuous joint's (cos, sin) bounds are not limits
+            bounds += [model.lowerPositionLimit[q_range], model.upperPositionLimit[q_range]]
+        if any(np.any(np.abs(b) < 1e300) for b in bounds):  # Pinocchio marks "no limit" by +-max double or inf
+            limited.append(name)
+    messages = []
+    if unsimulated:
+        messages.append(f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated; "
+                        "pass joint_friction=True to simulate() to apply them")
+    if limited:
+        messages.append(f"the joint limits (position, velocity, effort) of {', '.join(limited)} are not enforced "
+                        "by the simulation")
+    for message in messages:
+        text = f"ffsr_pin: {robot.name}: {message}"
+        if text not in _warned:
+            _warned.add(text)
+            warnings.warn(text, JointDynamicsWarning, stacklevel=4)
+
+
+class _JointLoad:
+    """``d(t, q, dq) + friction(dq)``: the user's disturbance (shape-checked) plus the URDF's joint friction."""
+
+    def __init__(self, disturbance: Disturbance | None, friction: Friction) -> None:
+        self.disturbance = disturbance
+        self.friction = friction
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        load = self.friction(t, q, dq)
+        if self.disturbance is not None:
+            load = load + _joint_disturbance(self.disturbance, t, q, dq)
+        return load
+
+
 class FreeFloatingPlant:
-    """The full free-floating dynamics of a :class:`SpaceRobot` with a joint disturbance.
+    r"""The full free-floating dynamics of a :class:`SpaceRobot` with a joint disturbance.
+
+    The joints see :math:`\tau - d(t, q, \dot q)`, and with ``joint_friction``
+    :math:`\tau - d - b\,\dot q - f_c \tanh(\dot q / v_s)` with the URDF's
+    viscous damping ``b`` and Coulomb friction ``f_c`` (:func:`urdf_joint_friction`).
+    Joint limits are never enforced. Building a plant warns once
+    (:class:`JointDynamicsWarning`) about URDF damping or friction it leaves
+    out and about the joints whose limits it does not enforce.
 
     Args:
         robot: the TRUE robot.
         disturbance: ``d(t, q, dq)`` ``(n,)`` [N m] or ``None``.
         integrator: a name of :data:`INTEGRATORS`.
+        joint_friction: apply the URDF's joint damping and Coulomb friction (default off).
 
     Attributes:
         kernel: the compiled kernel that runs :meth:`step` (its own copy of the
             model, so plants do not share buffers), or ``None`` (Python step).
+        load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
+            ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
-                 integrator: str = "rk4") -> None:
+                 integrator: str = "rk4", *, joint_friction: bool = False) -> None:
         if integrator not in INTEGRATORS:
             raise ConfigurationError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
         self.disturbance = disturbance
+        friction = urdf_joint_friction(robot) if joint_friction else None
+        self.load: Any = disturbance if friction is None else _JointLoad(disturbance, friction)
+        _warn_unsimulated_joint_dynamics(robot, joint_friction)
         self.tableau = INTEGRATORS[integrator]
         self.integrator = integrator
         self._u = np.zeros(self.model.nv)
@@ -146,16 +234,16 @@ class FreeFloatingPlant:
         return configuration.full_configuration(self.model, coordinates, base_pose, argument="coordinates")
 
     def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """The generalized force ``[0_6; tau - d(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
-        if self.disturbance is None:
+        """The generalized force ``[0_6; tau - load(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
+        if self.load is None:
             self._u_joints[:] = tau
         else:
-            d = _joint_disturbance(self.disturbance, t, self.joint_coordinates(q_full), v[6:])
+            d = _joint_disturbance(self.load, t, self.joint_coordinates(q_full), v[6:])
             np.subtract(tau, d, out=self._u_joints)
         return self._u
 
     def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``pin.aba`` with generalized force ``[0; tau - d]``: ``(nv,)``."""
+        """``pin.aba`` with generalized force ``[0; tau - load]``: ``(nv,)``."""
         return pin.aba(self.model, self.data, q_full, v, self._force(t, q_full, v, tau))
 
     def _scheme(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -192,13 +280,13 @@ class FreeFloatingPlant:
              h: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
         if self.kernel is not None:
-            return self.kernel.step(t, q_full, v, tau, h, self.disturbance)
+            return self.kernel.step(t, q_full, v, tau, h, self.load)
         if h != self._h:
             self._build_maps(h)
         # Written for few Python-level calls: per stage one product, one configuration update,
         # the disturbance (if any) and one aba; every buffer and view is prepared in __init__.
         model, data, rows, stage, velocity = self.model, self.data, self._rows, self._stage, self._velocity
-        disturbance, u, u_joints = self.disturbance, self._u, self._u_joints
+        disturbance, u, u_joints = self.load, self._u, self._u_joints
         if disturbance is None:
             u_joints[:] = tau
         else:
@@ -231,6 +319,27 @@ def _joint_disturbance(disturbance: Disturbance, t: float, q: np.ndarray, dq: np
     return d
 
 
+def control_periods(t_final: Any, dt: Any) -> int:
+    """The number of control periods ``t_final / dt``, refused unless both are finite positive numbers [s]
+    and ``t_final`` is a whole number (at least one) of periods ``dt`` (to ``1e-9`` relative).
+
+    Raises:
+        ConfigurationError: naming ``t_final`` or ``dt`` and the value given.
+    """
+    for name, value in (("dt", dt), ("t_final", t_final)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ConfigurationError(f"{name} must be a number of seconds, got {value!r}")
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigurationError(f"{name} must be a finite positive duration [s], got {name}={value!r}")
+    periods = t_final / dt
+    steps = int(round(periods)) if math.isfinite(periods) else 0
+    if steps < 1 or abs(steps * dt - t_final) > 1e-9 * max(1.0, t_final):
+        nearest = max(1, steps) * dt
+        raise ConfigurationError(f"t_final={t_final!r} is not a whole number of control periods dt={dt!r} "
+                                 f"(t_final / dt = {periods:.6g}; e.g. t_final={nearest:.6g})")
+    return steps
+
+
 def _progress_bar(total: int, enabled: bool | None) -> Any:
     if enabled is None:
         enabled = total >= 2000 and sys.stderr.isatty()
@@ -255,6 +364,7 @@ def simulate(
     momentum0: np.ndarray | None = None,
     integrator: str = "rk4",
     substeps: int = 1,
+    joint_friction: bool = False,
     max_joint_velocity: float = 1e3,
     max_torque: float = np.inf,
     record_f: bool = False,
@@ -267,15 +377,21 @@ def simulate(
         robot: the TRUE plant.
         controller: sampled once per period ``dt``; its torque is held.
         trajectory: gives ``ref`` (``.q, .dq, .ddq``) at each sample time.
-        t_final: duration [s] (a whole number of periods).
-        dt: control period [s].
+        t_final: duration [s]: finite, positive and a whole number (>= 1) of periods ``dt``.
+        dt: control period [s], finite and positive.
         disturbance: ``d(t, q, dq)`` acting at the joints.
         q0, dq0: initial joint coordinates and rates ``(n,)`` (default zero).
         base_pose0: initial base pose ``(7,)`` (default origin, identity).
         momentum0: initial world-frame momentum ``(6,)`` (default zero: the
             base twist follows from the joint rates).
         integrator: ``"rk4"`` (default), ``"rk3"``, ``"rk2"`` or ``"euler"``.
-        substeps: plant steps per control period.
+        substeps: plant steps per control period (an integer >= 1).
+        joint_friction: apply the URDF's joint damping ``b`` and Coulomb friction
+            ``f_c`` (Pinocchio's ``model.damping``, ``model.friction``): the joints see
+            :math:`\tau - d - b\dot q - f_c \tanh(\dot q / v_s)`, :math:`v_s` =
+            :data:`COULOMB_SMOOTHING_VELOCITY` (see :class:`FreeFloatingPlant`). Default
+            off: the plant warns once that the URDF's values are not simulated. Joint
+            limits are never enforced (also warned once).
         max_joint_velocity: divergence bound on ``|dq|`` [rad/s].
         max_torque: divergence bound on ``|tau|`` [N m].
         record_f: also record the TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r`
@@ -289,27 +405,26 @@ def simulate(
     Raises:
         SimulationDiverged: a non-finite or out-of-bound state or torque;
             ``error.partial`` holds the result up to the last good sample.
-        ConfigurationError, ShapeError: inconsistent set-up.
+        ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named).
+        ShapeError: inconsistent dimensions, or a controller that returns other than ``n`` torques
+            (raised at the first such period, naming the controller).
     """
     n = robot.n
     if trajectory.n != n:
         raise ShapeError("trajectory", (n,), (trajectory.n,))
     if controller.n != n:
         raise ShapeError("controller", (n,), (controller.n,))
-    if not (dt > 0 and t_final > 0):
-        raise ConfigurationError(f"dt and t_final must be positive (got dt={dt}, t_final={t_final})")
-    steps = int(round(t_final / dt))
-    if abs(steps * dt - t_final) > 1e-9 * max(1.0, t_final):
-        raise ConfigurationError(f"t_final={t_final} is not a whole number of control periods dt={dt}")
+    steps = control_periods(t_final, dt)
     if controller.dt is not None and abs(controller.dt - dt) > 1e-12 * dt:
         raise ConfigurationError(f"controller was built for dt={controller.dt}, simulation uses dt={dt}")
-    if substeps < 1:
-        raise ConfigurationError(f"substeps must be >= 1, got {substeps}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
     Lambda = getattr(controller, "Lambda", None) if record_f else None
     if record_f and Lambda is None:
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
-    plant = FreeFloatingPlant(robot, disturbance, integrator)
+    controller_name = getattr(controller, "name", type(controller).__name__)
+    plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction)
     model, data = plant.model, plant.data
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
     dq = np.zeros(n) if dq0 is None else as_vector(dq0, n, "dq0")
@@ -359,10 +474,10 @@ def simulate(
             arrays["f"] = np.asarray(f_rows, dtype=float)
         meta = {
             "dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps,
-            "steps": count, "wall_time": wall, "controller": getattr(controller, "name", type(controller).__name__),
+            "steps": count, "wall_time": wall, "controller": controller_name,
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
-        meta.update(_momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
+        meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
         return SimulationResult(arrays, meta)
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
@@ -385,6 +500,7 @@ def simulate(
     bar = _progress_bar(steps, progress)
     h = dt / substeps
     kernel_step = plant.kernel.step if plant.kernel is not None else None
+    load = plant.load
     flat = plant._flat_joints
     coords = coords0
     start = time.perf_counter()
@@ -396,7 +512,10 @@ def simulate(
             ref = trajectory.sample(t)
             tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
             if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
-                if tau.shape != (n,) or not np.isfinite(tau).all() or np.abs(tau).max() > max_torque:
+                if tau.shape != (n,):  # a programming error of the controller, not a divergence
+                    raise ShapeError(f"tau returned by controller {controller_name}.compute at t = {t:.6g} s",
+                                     (n,), tau.shape)
+                if not np.isfinite(tau).all() or np.abs(tau).max() > max_torque:
                     raise SimulationDiverged(
                         f"controller torque diverged at t = {t:.6g} s (tau = {tau})", time=t, quantity="tau",
                         partial=finish(k, time.perf_counter() - start))
@@ -405,7 +524,7 @@ def simulate(
                 break
             if kernel_step is not None:  # the compiled step (no Python frame); it also evaluates the guard
                 for sub in range(substeps):
-                    q_full, v, healthy = kernel_step(t + sub * h, q_full, v, tau, h, disturbance,
+                    q_full, v, healthy = kernel_step(t + sub * h, q_full, v, tau, h, load,
                                                      max_joint_velocity)
             else:
                 for sub in range(substeps):
@@ -428,20 +547,3 @@ def simulate(
         if bar is not None:
             bar.close()
     return finish(steps + 1, time.perf_counter() - start)
-
-
-def _momentum_drift(momentum: np.ndarray, base_momentum: np.ndarray) -> dict[str, float]:
-    """Largest change of the world momentum, absolute and relative.
-
-    Relative to the momentum exchanged between base and arm (the base's own
-    momentum, largest over the run), separately for the linear and angular
-    parts, so that a zero-momentum run has a meaningful scale.
-    """
-    if len(momentum) == 0:
-        return {"momentum_drift": 0.0, "momentum_drift_abs": 0.0}
-    change = np.abs(momentum - momentum[0])
-    drift = []
-    for part in (slice(0, 3), slice(3, 6)):
-        scale = max(np.linalg.norm(momentum[0, part]), np.linalg.norm(base_momentum[:, part], axis=1).max())
-        drift.append(np.linalg.norm(change[:, part], axis=1).max() / scale if scale > 0 else 0.0)
-    return {"momentum_drift": float(max(drift)), "momentum_drift_abs": float(change.max())}
