@@ -373,8 +373,7 @@ def rotor(tmp_path, python_path: bool, **urdf) -> SpaceRobot:
     elif robot.kernel is None:
         pytest.skip("compiled kernel unavailable")
     for angle in (0.0, 1.0, 2.5):  # the premise of the closed forms: M* is constant
-        q = np.array([np.cos(angle), np.sin(angle)]) if robot.nq_joints == 2 else np.array([angle / 3])
-        assert robot.generalized_inertia(q)[0, 0] == pytest.approx(M_STAR, rel=1e-12)
+        assert robot.generalized_inertia([angle])[0, 0] == pytest.approx(M_STAR, rel=1e-12)
     return robot
 
 
