@@ -90,13 +90,14 @@ def test_check_broken_urdf_fails_naming_the_check(tmp_path: Path, capsys) -> Non
     assert {c["name"] for c in report["checks"] if c["status"] == "skip"} == NUMERICAL
 
 
-def test_check_unphysical_inertial_in_the_file_fails_urdf_file(tmp_path: Path, capsys) -> None:
+def test_check_unphysical_moving_body_fails_inertias(tmp_path: Path, capsys) -> None:
     text = random_chain_urdf(2, seed=0).replace('izz="', 'izz="5', 1)  # breaks the triangle inequality of 'base'
     path = tmp_path / "triangle.urdf"
     path.write_text(text)
     code, out, err = run(capsys, "check", str(path))
     assert code == 1
-    assert "urdf_file" in err and "triangle inequality" in out
+    assert "check failed: inertias" in err and "'base'" in out and "triangle inequality" in out
+    assert "PASS  urdf_file" in out  # the file is readable; the merged body the dynamics uses is at fault
 
 
 def test_check_malformed_file_fails_and_missing_file_is_an_error(tmp_path: Path, capsys) -> None:

@@ -48,7 +48,14 @@ import pinocchio as pin
 from . import reduction
 from .exceptions import ConfigurationError, InvalidRobotError
 from .robot import SpaceRobot
-from .validation import body_names, check_inertia, check_urdf_file
+from .validation import (
+    body_names,
+    check_inertia,
+    check_urdf_file,
+    link_inertia_problems,
+    require_file,
+    warn_link_inertias,
+)
 
 #: Relative tolerance between two exact algorithms (CRBA, Coriolis, RNEA, ABA, centroidal).
 EXACT = 1e-9
@@ -60,6 +67,8 @@ STEP = 1e-5
 END_EFFECTOR_HINTS = ("end_effector", "tcp", "ee_link", "ee", "tool", "hand")
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
+#: What the ``urdf_file`` check certifies.
+URDF_FILE_CHECK = "readable UTF-8 URDF, joint axes nonzero"
 
 
 @dataclass(frozen=True)
@@ -430,26 +439,29 @@ def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: 
                states: int = 5) -> CheckReport:
     """Check a URDF file whose root link is the spacecraft base.
 
-    First the file (``urdf_file``: readable, well-formed, each declared
-    ``<inertial>`` physical), then the built model (``structure``: a free
-    flyer can carry it, it has joints, ``H_b`` is invertible), then
-    :func:`check_robot`. A failing structural check marks the later checks
-    ``"skip"``.
+    First the file (``urdf_file``: :func:`~ffsr_pin.validation.check_urdf_file`:
+    UTF-8, well-formed, numeric inertials, nonzero joint axes), then the built
+    model (``structure``: urdfdom accepts it, a free flyer can carry it, it has
+    joints, ``H_b`` is invertible), then :func:`check_robot`, which judges the
+    inertias of the merged bodies (links unphysical on their own but merged
+    into physical bodies give one warning, as in ``SpaceRobot.from_urdf``). A
+    failing structural check marks the later checks ``"skip"``.
 
     Raises:
-        InvalidRobotError: the file does not exist (a usage error, not a check).
+        InvalidRobotError: the path does not exist or is a directory (a usage
+            error, not a check).
         UnknownFrameError: ``frame`` is not in the model.
     """
-    source = os.fspath(path)
-    if not os.path.isfile(source):
-        raise InvalidRobotError("no such file", source=source)
+    source = require_file(path)
     report = CheckReport(os.path.splitext(os.path.basename(source))[0], source)
     try:
-        check_urdf_file(source)
-        report.checks.append(CheckResult("urdf_file", PASS, "well-formed URDF, declared inertials physical"))
+        root = check_urdf_file(source)
+        report.checks.append(CheckResult("urdf_file", PASS, URDF_FILE_CHECK))
     except InvalidRobotError as error:
-        report.checks.append(CheckResult("urdf_file", FAIL, "well-formed URDF, declared inertials physical",
-                                         detail=str(error)))
+        report.checks.append(CheckResult("urdf_file", FAIL, URDF_FILE_CHECK, detail=str(error)))
+        for name in ("structure", "inertias"):
+            report.checks.append(CheckResult(name, SKIP, "not run", detail="the file cannot be read as a URDF"))
+        return _skip_numerical(report, "the file cannot be read as a URDF")
     try:
         robot = SpaceRobot.from_urdf(source, validate=False)
     except InvalidRobotError as error:
@@ -458,4 +470,7 @@ def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: 
         report.checks.append(CheckResult("inertias", SKIP, "not run", detail="the model could not be built"))
         return _skip_numerical(report, "the model could not be built")
     report.checks.append(CheckResult("structure", PASS, "free-flyer model with joints and invertible H_b"))
-    return check_robot(robot, frame=frame, seed=seed, states=states, _report=report)
+    report = check_robot(robot, frame=frame, seed=seed, states=states, _report=report)
+    if all(check.passed for check in report.checks if check.name == "inertias"):  # the rule of from_urdf
+        warn_link_inertias(link_inertia_problems(root, source=source), source=source)
+    return report

@@ -21,7 +21,8 @@ class InvalidRobotError(FfsrPinError):
 
     Attributes:
         source: the file (or other origin) of the description, if known.
-        item: the link or joint that is at fault, if one is.
+        item: the (first) link or joint that is at fault, if one is.
+        items: every link or joint at fault (``[item]`` unless several are).
     """
 
     def __init__(self, message: str, *, source: str | None = None, item: str | None = None):
@@ -29,6 +30,25 @@ class InvalidRobotError(FfsrPinError):
         super().__init__(prefix + message)
         self.source = source
         self.item = item
+        self.items: list[str] = [item] if item is not None else []
+
+
+class MissingMeshError(InvalidRobotError, ValueError):
+    """A mesh of the robot's visuals cannot be found or read.
+
+    Attributes:
+        mesh: the mesh file as written in the URDF (e.g. ``package://pkg/m.stl``).
+        package_dirs: the directories searched for ``package://`` paths.
+    """
+
+    def __init__(self, message: str, *, mesh: str, package_dirs: Sequence[str], source: str | None = None):
+        super().__init__(message, source=source, item=mesh)
+        self.mesh = mesh
+        self.package_dirs = list(package_dirs)
+
+
+class RobotDescriptionWarning(UserWarning):
+    """The robot description is accepted, but part of it is suspicious or not used as written."""
 
 
 class UnknownFrameError(FfsrPinError, KeyError):

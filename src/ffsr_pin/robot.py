@@ -26,8 +26,15 @@ Conventions:
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Iterable, Sequence
+import re
+import sys
+import tempfile
+import threading
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +43,23 @@ import pinocchio as pin
 
 from . import kernel as compiled
 from . import reduction
-from .exceptions import ConfigurationError, InvalidRobotError, UnknownFrameError
-from .validation import as_vector, check_inertia, check_model_inertias, check_urdf_file
+from .exceptions import (
+    ConfigurationError,
+    InvalidRobotError,
+    MissingMeshError,
+    RobotDescriptionWarning,
+    UnknownFrameError,
+)
+from .validation import (
+    as_vector,
+    check_inertia,
+    check_model_inertias,
+    check_model_joints,
+    check_urdf_file,
+    link_inertia_problems,
+    mimic_joints,
+    warn_link_inertias,
+)
 
 _URDF_DIR = Path(__file__).resolve().parent / "urdf"
 #: The paper's two-link robot (Section 5), true parameters.
@@ -55,6 +77,131 @@ _IDENTITY_POSE.flags.writeable = False
 #: Substrings of joint names locked by default when mounting an example-robot-data arm.
 GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
 
+#: Serializes the redirection of file descriptor 2 (process-wide) around Pinocchio's parsers.
+_STDERR_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[list[str]]:
+    """Capture what C++ code writes to file descriptor 2 (urdfdom's diagnostics) into ``[text]``.
+
+    urdfdom prints the reason a URDF is refused (two roots, a joint naming a
+    missing link, a duplicate link) to stderr and Pinocchio raises a generic
+    error; the text is captured here so that the project error can carry it.
+    """
+    captured: list[str] = []
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            captured.append(sink.read().decode("utf-8", "replace"))
+
+
+def _urdfdom_reason(text: str) -> str:
+    """urdfdom's messages, without its source locations (``at line N in .../model.cpp``)."""
+    lines = [line.strip() for line in text.splitlines()]
+    lines = [re.sub(r"^Error:\s*", "", line) for line in lines if line and not re.match(r"at line \d+ in ", line)]
+    return "; ".join(lines)
+
+
+def _build_urdf_model(source: str) -> pin.Model:
+    """``pin.buildModelFromUrdf`` with a free-flyer root; urdfdom's stderr becomes the error message."""
+    with _captured_stderr() as stderr:
+        try:
+            model = pin.buildModelFromUrdf(source, pin.JointModelFreeFlyer())
+            error = None
+        except (ValueError, RuntimeError) as caught:
+            model, error = None, caught
+    if model is None:
+        reason = _urdfdom_reason(stderr[0])
+        detail = f"urdfdom: {reason}" if reason else str(error)
+        raise InvalidRobotError(f"Pinocchio could not build the model: {detail}", source=source)
+    if stderr[0].strip():
+        sys.stderr.write(stderr[0])  # warnings of a successful parse are not swallowed
+    return model
+
+
+def _lock_joints(model: pin.Model, root: ET.Element, lock: Sequence[str], *, source: str | None,
+                 visuals: pin.GeometryModel | None = None,
+                 ) -> tuple[pin.Model, pin.GeometryModel | None, list[str]]:
+    """Lock the joints ``lock`` plus every mimic joint of ``root`` and the joint it follows.
+
+    ffsr-pin does not simulate mimic couplings (Pinocchio's ABA, the plant's
+    forward dynamics, does not support ``JointModelMimic``), and treating them
+    as independent joints would be silently wrong. A mimic joint and the joint
+    it follows are therefore locked (``pin.buildReducedModel``) at the neutral
+    configuration with the mimic joint at ``multiplier * q_follows + offset``,
+    so that the coupling holds; one warning lists those not already in ``lock``.
+
+    Returns:
+        The reduced model, the reduced ``visuals`` (``None`` if none given)
+        and the names of all locked joints.
+
+    Raises:
+        InvalidRobotError: a joint to lock is not in the model.
+    """
+    joints = [model.names[j] for j in range(2, model.njoints)]  # the manipulator's (not the free flyer)
+    mimics = [m for m in mimic_joints(root) if m.joint in joints]
+    names = list(dict.fromkeys([*lock, *(n for m in mimics for n in (m.joint, m.follows))]))
+    missing = [n for n in names if n not in joints]
+    if missing:
+        raise InvalidRobotError(f"cannot lock unknown joint(s) {missing}; joints: {', '.join(joints)}",
+                                source=source)
+    if not names:
+        return model, visuals, []
+    q_ref = pin.neutral(model)
+    for mimic in mimics:
+        follows = model.joints[model.getJointId(mimic.follows)]
+        joint = model.joints[model.getJointId(mimic.joint)]
+        value = mimic.multiplier * (q_ref[follows.idx_q] if follows.nq == 1 else 0.0) + mimic.offset
+        if joint.nq == 1:
+            q_ref[joint.idx_q] = value
+        elif joint.nq == 2:  # continuous: (cos, sin)
+            q_ref[joint.idx_q:joint.idx_q + 2] = (np.cos(value), np.sin(value))
+    added = [m for m in mimics if m.joint not in lock or m.follows not in lock]  # not already asked for
+    if added:
+        followed = ", ".join(dict.fromkeys(repr(m.follows) for m in added))
+        warnings.warn(
+            f"{source + ': ' if source else ''}ffsr-pin does not simulate mimic joints (Pinocchio's ABA, "
+            "which the free-floating plant uses, does not support them): locked, at the neutral pose "
+            "where the coupling holds, the mimic joint(s) "
+            + ", ".join(f"{m.joint!r} (follows {m.follows!r})" for m in added)
+            + f" and the joint(s) they follow, {followed}",
+            RobotDescriptionWarning, stacklevel=3)
+    ids = [model.getJointId(n) for n in names]
+    if visuals is None:
+        reduced = pin.buildReducedModel(model, ids, q_ref)
+    else:
+        reduced, visuals = pin.buildReducedModel(model, visuals, ids, q_ref)
+    reduced.name = model.name
+    return reduced, visuals, names
+
+
+def _build_visuals(model: pin.Model, source: str, package_dirs: Sequence[str]) -> pin.GeometryModel:
+    """``pin.buildGeomFromUrdf`` (visuals); a mesh it cannot find or read becomes a :class:`MissingMeshError`."""
+    with _captured_stderr() as stderr:
+        try:
+            return pin.buildGeomFromUrdf(model, source, pin.GeometryType.VISUAL, package_dirs=list(package_dirs))
+        except (ValueError, RuntimeError) as error:
+            text = str(error)
+    if stderr[0].strip():
+        sys.stderr.write(stderr[0])
+    # Pinocchio: "Mesh package://p/m.stl could not be found."; coal/assimp: "Unable to open file "/abs/m.stl"."
+    found = re.search(r"Mesh (.+?) could not be found", text) or re.search(r'Unable to open file "([^"]+)"', text)
+    mesh = found.group(1) if found else "?"
+    searched = ", ".join(package_dirs) if package_dirs else "none"
+    reason = "" if found else f" ({' '.join(text.split())})"
+    raise MissingMeshError(
+        f"cannot load the visuals: mesh {mesh!r} not found or unreadable{reason}; package dirs searched: "
+        f"{searched} (pass package_dirs=[...] to SpaceRobot.from_urdf)",
+        mesh=mesh, package_dirs=package_dirs, source=source)
+
 
 class SpaceRobot:
     """A free-floating space robot: base (free flyer) plus an n-DOF manipulator tree.
@@ -66,7 +213,9 @@ class SpaceRobot:
         name: a human-readable name.
         source: the file the model came from (used in messages and by viewers).
         package_dirs: directories used to resolve ``package://`` mesh paths.
-        validate: check every moving body's inertia (default ``True``).
+        validate: check every moving body's inertia (default ``True``). The
+            joints are always checked (:func:`~ffsr_pin.validation.check_model_joints`):
+            a non-unit axis would abort the process, a mimic joint is refused.
 
     Attributes:
         model: the Pinocchio model (public; do not mutate after construction;
@@ -94,6 +243,7 @@ class SpaceRobot:
             )
         if model.nv <= 6:
             raise InvalidRobotError("the robot has no manipulator joint (nv == 6)", source=source)
+        check_model_joints(model, source=source)  # always: a bad axis aborts the process in Pinocchio's C++
         model.gravity = pin.Motion.Zero()  # in orbit
         if validate:
             check_model_inertias(model, source=source)
@@ -149,28 +299,36 @@ class SpaceRobot:
     ) -> SpaceRobot:
         """Load a URDF whose root link is the spacecraft base.
 
+        The rule, shared with :meth:`from_example_robot`: the bodies the
+        dynamics uses (after Pinocchio merges links on fixed joints) must be
+        physical; links that are unphysical on their own but merged into a
+        physical body (a massless sensor frame, a rank-1 inertia) are
+        accepted with one :class:`~ffsr_pin.exceptions.RobotDescriptionWarning`
+        listing them. Mimic joints are locked together with the joints they
+        follow, with a warning (ffsr-pin does not simulate mimic couplings).
+
         Args:
-            path: the URDF file.
+            path: the URDF file (UTF-8).
             package_dirs: where to resolve ``package://`` meshes (default: the
                 file's directory and its parent).
-            validate: check the file and every moving body's inertia.
+            validate: check every moving body's inertia. The file's structure
+                (encoding, XML, joint axes) is always checked.
 
         Raises:
-            InvalidRobotError: the file is missing, empty, malformed, not a
-                URDF, or describes an unphysical or unreducible robot.
+            InvalidRobotError: the file is missing, a directory, empty, not
+                UTF-8, malformed, not a URDF, refused by urdfdom (its reason is
+                in the message), or describes an unphysical or unreducible robot
+                (every bad body is listed).
         """
         source = os.fspath(path)
-        if validate:
-            check_urdf_file(source)
-        elif not os.path.isfile(source):
-            raise InvalidRobotError("no such file", source=source)
-        try:
-            model = pin.buildModelFromUrdf(source, pin.JointModelFreeFlyer())
-        except (ValueError, RuntimeError) as error:
-            raise InvalidRobotError(f"Pinocchio could not build the model: {error}", source=source) from None
+        root = check_urdf_file(source)  # always: what Pinocchio would abort on or misread
+        model, _, _ = _lock_joints(_build_urdf_model(source), root, (), source=source)
         here = Path(source).resolve().parent
         dirs = list(package_dirs) if package_dirs is not None else [str(here), str(here.parent)]
-        return cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate)
+        robot = cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate)
+        if validate:
+            warn_link_inertias(link_inertia_problems(root, source=source), source=source)
+        return robot
 
     @classmethod
     def from_example_robot(
@@ -198,7 +356,9 @@ class SpaceRobot:
             mount: pose of the arm's root in the base frame (default: on the
                 top face, ``z = base_size / 2``).
             lock_joints: joint names to lock; default: every joint whose name
-                contains one of :data:`GRIPPER_JOINT_KEYWORDS`.
+                contains one of :data:`GRIPPER_JOINT_KEYWORDS`. Mimic joints
+                and the joints they follow are always locked (warned), as in
+                :meth:`from_urdf`.
 
         Raises:
             InvalidRobotError: unknown robot, invalid base inertia, unknown joint.
@@ -210,12 +370,13 @@ class SpaceRobot:
         inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
         check_inertia(float(base_mass), inertia, what="base")
         try:
-            arm = example_robot_data.load(name)
+            loader = example_robot_data.robots_loader.loader(name)
         except (ValueError, KeyError, ImportError) as error:
             raise InvalidRobotError(
                 f"example-robot-data has no robot {name!r} ({error}); "
                 f"some names: {', '.join(sorted(example_robot_data.robots_loader.ROBOTS)[:40])}"
             ) from None
+        arm = loader.robot
         if arm.model.joints[1].shortname() == "JointModelFreeFlyer":
             raise InvalidRobotError(f"{name!r} is a floating-base robot, not an arm to mount")
 
@@ -235,19 +396,18 @@ class SpaceRobot:
         except ValueError as error:
             raise InvalidRobotError(f"cannot mount {name!r} on a base: {error}") from None
 
-        arm_joints = [model.names[j] for j in range(2, model.njoints)]
+        # The arm's URDF: its mimic joints and the links that are unphysical before merging (same rule as from_urdf).
+        source = f"example-robot-data:{name}"
+        root = check_urdf_file(loader.df_path)
         if lock_joints is None:
+            arm_joints = [model.names[j] for j in range(2, model.njoints)]
             lock_joints = [j for j in arm_joints if any(k in j.lower() for k in GRIPPER_JOINT_KEYWORDS)]
-        unknown = [j for j in lock_joints if j not in arm_joints]
-        if unknown:
-            raise InvalidRobotError(f"cannot lock unknown joint(s) {unknown}; joints: {', '.join(arm_joints)}")
-        if lock_joints:
-            ids = [model.getJointId(j) for j in lock_joints]
-            model, visuals = pin.buildReducedModel(model, visuals, ids, pin.neutral(model))
+        model, visuals, locked = _lock_joints(model, root, lock_joints, source=source, visuals=visuals)
         model.name = base.name
-        robot = cls(model, visual_model=visuals, name=base.name, source=f"example-robot-data:{name}")
+        robot = cls(model, visual_model=visuals, name=base.name, source=source)
+        warn_link_inertias(link_inertia_problems(root, source=loader.df_path), source=source)
         robot._example_robot_args = {"name": name, "base_mass": base_mass, "base_inertia": inertia.tolist(),
-                                     "base_size": base_size, "mount": mount, "lock_joints": list(lock_joints)}
+                                     "base_size": base_size, "mount": mount, "lock_joints": locked}
         return robot
 
     # ------------------------------------------------------------------ helpers
@@ -263,16 +423,19 @@ class SpaceRobot:
 
     @property
     def visual_model(self) -> pin.GeometryModel:
-        """Visual geometry (built from the URDF on first access)."""
+        """Visual geometry (built from the URDF on first access).
+
+        Raises:
+            MissingMeshError: a mesh cannot be found or read (the message names
+                the mesh file and the package directories searched).
+        """
         if self._visual_model is None:
             if self._example_robot_args is not None:
                 self._visual_model = SpaceRobot.from_example_robot(**self._example_robot_args).visual_model
             elif self.source is None or not os.path.isfile(self.source):
                 self._visual_model = pin.GeometryModel()
             else:
-                self._visual_model = pin.buildGeomFromUrdf(
-                    self.model, self.source, pin.GeometryType.VISUAL, package_dirs=self.package_dirs
-                )
+                self._visual_model = _build_visuals(self.model, self.source, self.package_dirs)
         return self._visual_model
 
     @property
