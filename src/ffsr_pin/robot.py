@@ -345,7 +345,9 @@ class SpaceRobot:
 
         The arm's fixed base is attached with Pinocchio's ``appendModel`` to a
         base body carried by a free flyer; joints in ``lock_joints`` are
-        removed with ``buildReducedModel`` at their neutral value.
+        removed with ``buildReducedModel`` at their neutral value. The rule
+        of :meth:`from_urdf` applies: the merged bodies must be physical, links
+        unphysical only before merging give one warning.
 
         Args:
             name: an ``example_robot_data.load`` name, e.g. ``"panda"``, ``"ur5"``.

@@ -36,6 +36,7 @@ import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -363,14 +364,15 @@ def check_model_inertias(model: pin.Model, *, source: str | None = None) -> None
         raise error
 
 
-def _joint_problems(joint: object, name: str) -> list[str]:
-    shortname = joint.shortname()  # type: ignore[attr-defined]
+def _joint_problems(joint: Any, name: str) -> list[str]:
+    """Why a Pinocchio joint model (generic or concrete, composites recursed) is refused."""
+    shortname = joint.shortname()
     if shortname == "JointModelMimic":
         return [f"joint {name!r} is a mimic joint (JointModelMimic): ffsr-pin cannot simulate it, since "
                 "Pinocchio's ABA, which the free-floating plant uses, does not support mimic joints; "
                 "lock it and the joint it follows (pin.buildReducedModel), or load the URDF with "
                 "SpaceRobot.from_urdf, which does that"]
-    concrete = joint.extract() if hasattr(joint, "extract") else joint  # type: ignore[attr-defined]
+    concrete = joint.extract() if hasattr(joint, "extract") else joint
     if shortname == "JointModelComposite":
         return [problem for part in concrete.joints for problem in _joint_problems(part, name)]
     problems = []
