@@ -91,6 +91,7 @@ def test_every_bad_axis_is_listed(tmp_path: Path) -> None:
     with pytest.raises(InvalidRobotError) as info:
         SpaceRobot.from_urdf(write(tmp_path, body))
     assert all(f"joint '{name}'" in str(info.value) for name in ("j1", "j2", "j3"))
+    assert info.value.items == ["j1", "j2", "j3"]
 
 
 HAND_BUILT = """

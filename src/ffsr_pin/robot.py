@@ -92,7 +92,11 @@ def _captured_stderr() -> Iterator[list[str]]:
     captured: list[str] = []
     with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
         sys.stderr.flush()
-        saved = os.dup(2)
+        try:
+            saved = os.dup(2)
+        except OSError:  # no file descriptor 2 (e.g. a windowless interpreter): nothing to capture
+            yield [""]
+            return
         os.dup2(sink.fileno(), 2)
         try:
             yield captured

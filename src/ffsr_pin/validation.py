@@ -216,7 +216,7 @@ def check_urdf_file(path: str | os.PathLike[str]) -> ET.Element:
 
     Raises:
         InvalidRobotError: naming the file and, where one is at fault, the
-            link or joint (all bad joints are listed).
+            link or joint (all bad joints are listed, and in ``items``).
     """
     source = require_file(path)
     with open(source, "rb") as stream:
@@ -240,8 +240,10 @@ def check_urdf_file(path: str | os.PathLike[str]) -> ET.Element:
     bad = [(joint.get("name", "<unnamed>"), problem) for joint in root.findall("joint")
            if (problem := _axis_problem(joint)) is not None]
     if bad:
-        raise InvalidRobotError("; ".join(f"joint {name!r}: {problem}" for name, problem in bad),
-                                source=source, item=bad[0][0])
+        refusal = InvalidRobotError("; ".join(f"joint {name!r}: {problem}" for name, problem in bad),
+                                    source=source, item=bad[0][0])
+        refusal.items = [name for name, _ in bad]
+        raise refusal
     return root
 
 
@@ -402,7 +404,9 @@ def check_model_joints(model: pin.Model, *, source: str | None = None) -> None:
     bad = [(model.names[j], problem) for j in range(1, model.njoints)
            for problem in _joint_problems(model.joints[j], model.names[j])]
     if bad:
-        raise InvalidRobotError("; ".join(problem for _, problem in bad), source=source, item=bad[0][0])
+        error = InvalidRobotError("; ".join(problem for _, problem in bad), source=source, item=bad[0][0])
+        error.items = list(dict.fromkeys(name for name, _ in bad))
+        raise error
 
 
 def as_vector(value: object, size: int, argument: str) -> np.ndarray:
