@@ -113,7 +113,7 @@ def _captured_stderr() -> Iterator[list[str]]:
 
 
 def _urdfdom_reason(text: str) -> str:
-    """urdfdom's messages, without its source locations (``at line N in .../model.cpp``)."""
+    """urdfdom's messages, without the C++ source locations it appends (``at line N in <file>``)."""
     lines = [line.strip() for line in text.splitlines()]
     lines = [re.sub(r"^Error:\s*", "", line) for line in lines if line and not re.match(r"at line \d+ in ", line)]
     return "; ".join(lines)
