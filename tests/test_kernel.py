@@ -9,6 +9,7 @@ Tolerances are relative to the size of the compared quantity.
 
 from __future__ import annotations
 
+import logging
 import os
 import pickle
 import subprocess
@@ -177,6 +178,54 @@ def test_a_failed_compile_falls_back_and_keeps_the_log(monkeypatch: pytest.Monke
     monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
     with pytest.raises(KernelUnavailableError, match="compiling the kernel failed"):
         SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel  # noqa: B018
+
+
+def test_a_failed_build_is_remembered_per_cache_key(monkeypatch: pytest.MonkeyPatch, tmp_path, caplog) -> None:
+    """A machine without a working compiler: the first process tries once and says what to install; later
+    processes neither compile nor announce a compile; a new source (a new cache key) or another compiler
+    tries again."""
+    calls = tmp_path / "calls"
+
+    def fake_compiler(name: str) -> str:  # a "compiler" that records each call and fails
+        path = tmp_path / name
+        path.write_text(f"#!/bin/sh\necho {name} >> '{calls}'\nexit 1\n")
+        path.chmod(0o755)
+        return str(path)
+
+    def new_process() -> list[str]:
+        """What a new Python process would see (no module loaded, nothing warned yet); the kernel's warnings."""
+        monkeypatch.setattr(kernel, "_module", None)
+        monkeypatch.setattr(kernel, "_module_error", None)
+        monkeypatch.setattr(kernel, "_warned", set())
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="ffsr_pin.kernel"), \
+                pytest.warns(KernelUnavailableWarning) as caught:
+            assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel is None
+        return [str(w.message) for w in caught if issubclass(w.category, KernelUnavailableWarning)]
+
+    def compiler_calls() -> list[str]:
+        return calls.read_text().split() if calls.exists() else []
+
+    monkeypatch.setenv("FFSR_PIN_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
+    monkeypatch.setenv("CXX", fake_compiler("cc-a"))
+    first = new_process()
+    assert compiler_calls() == ["cc-a"] and "compiling the kernel" in caplog.text
+    assert len(first) == 1 and "apt-get install g++" in first[0] and "compiler's output is in" in first[0]
+
+    second = new_process()
+    assert compiler_calls() == ["cc-a"], "the failed build was tried again"
+    assert "compiling" not in caplog.text
+    assert len(second) == 1 and "apt-get install g++" in second[0] and "remembered" in second[0]
+
+    source = tmp_path / "kernel.cpp"  # a changed source is a new cache key
+    source.write_text(kernel.SOURCE.read_text() + "\n// changed\n")
+    monkeypatch.setattr(kernel, "SOURCE", source)
+    new_process()
+    assert compiler_calls() == ["cc-a", "cc-a"] and "compiling the kernel" in caplog.text
+    monkeypatch.setenv("CXX", fake_compiler("cc-b"))  # another compiler (e.g. one installed since)
+    new_process()
+    assert compiler_calls() == ["cc-a", "cc-a", "cc-b"]
 
 
 @pytest.mark.slow

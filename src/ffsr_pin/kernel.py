@@ -23,6 +23,13 @@ states (relative 1e-10). Whatever fails (no compiler, missing headers, a
 joint type the kernel does not know, a disagreement) leaves the pure-Python
 path in place, with one :class:`KernelUnavailableWarning` saying why.
 
+A failed build is remembered in the cache (``build-KEY.failed``, holding the
+reason and the compiler it was tried with), so that later processes fall
+back at once instead of trying (and announcing) the compile again. A new
+cache key (another pin, NumPy or Python version, a changed source) or another
+compiler (``$CXX``, or a ``c++`` installed since) tries again; so does
+deleting the file.
+
 Environment: ``FFSR_PIN_KERNEL=auto`` (default: use it when it builds),
 ``off`` (pure Python), ``require`` (raise :class:`KernelUnavailableError`
 instead of falling back; CI sets this).
@@ -34,8 +41,10 @@ import contextlib
 import hashlib
 import importlib.machinery
 import importlib.util
+import json
 import logging
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -59,6 +68,9 @@ _DEFINES = ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "BOOST_MPL_LIMIT_LIST_SIZ
 _FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-w")
 _CHECK_STATES = 3
 _CHECK_TOLERANCE = 1e-10
+#: What the one warning of a failed build says to do about it.
+INSTALL_HINT = ("to get the fast path install a C++ compiler (e.g. `apt-get install g++`, or build-essential) "
+                "or point $CXX to one")
 
 
 class KernelUnavailableError(FfsrPinError):
@@ -151,10 +163,56 @@ def _lock(path: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+class _BuildFailed(RuntimeError):
+    """The kernel cannot be built here, and trying again will not help until something changes."""
+
+
+def _compiler() -> str:
+    return os.environ.get("CXX", "c++")
+
+
+def _compiler_identity() -> dict[str, Any]:
+    """The compiler a build is tried with: ``$CXX``, where it resolves, and that file's modification time."""
+    compiler = _compiler()
+    found = shutil.which(compiler)
+    try:
+        stamp = os.stat(found).st_mtime_ns if found else None
+    except OSError:
+        stamp = None
+    return {"compiler": compiler, "path": found, "mtime_ns": stamp}
+
+
+def _remembered_failure(marker: Path) -> str | None:
+    """The reason recorded in ``marker`` when it applies to the compiler of this process, else ``None``."""
+    try:
+        record = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        return None  # no marker (or an unreadable one): try the build
+    if not isinstance(record, dict) or record.get("identity") != _compiler_identity():
+        return None  # another compiler, or one installed or updated since: try again
+    return f"{record.get('reason')} (remembered from an earlier run; delete {marker} to retry)"
+
+
+def _remember_failure(marker: Path, reason: str) -> None:
+    """Record a failed build for later processes (best effort: an unwritable cache only costs a retry)."""
+    from .results import atomic_write_text
+
+    with contextlib.suppress(OSError):
+        atomic_write_text(marker, json.dumps({"reason": reason, "identity": _compiler_identity()}) + "\n")
+
+
 def _compile(target: Path, log: Path) -> None:
-    """Compile ``kernel.cpp`` into ``target`` (atomically: temp file + rename); the output goes to ``log``."""
-    includes, libdir = _include_dirs()
-    compiler = os.environ.get("CXX", "c++")
+    """Compile ``kernel.cpp`` into ``target`` (atomically: temp file + rename); the output goes to ``log``.
+
+    Raises:
+        _BuildFailed: no compiler, missing headers, or the compiler failed (a lasting condition).
+        RuntimeError: the compiler timed out or could not be started for a passing reason.
+    """
+    try:
+        includes, libdir = _include_dirs()
+    except RuntimeError as error:
+        raise _BuildFailed(str(error)) from None
+    compiler = _compiler()
     with tempfile.NamedTemporaryFile(dir=target.parent, suffix=".so", delete=False) as tmp:
         partial = Path(tmp.name)
     command = [compiler, *_FLAGS, *(f"-D{d}" for d in _DEFINES), *(f"-I{d}" for d in includes), str(SOURCE),
@@ -163,13 +221,16 @@ def _compile(target: Path, log: Path) -> None:
         command += ["-undefined", "dynamic_lookup"]
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    except (FileNotFoundError, PermissionError) as error:  # no such compiler, or not executable
+        partial.unlink(missing_ok=True)
+        raise _BuildFailed(f"no C++ compiler: {compiler!r} could not run ({error}); {INSTALL_HINT}") from None
     except (OSError, subprocess.TimeoutExpired) as error:
         partial.unlink(missing_ok=True)
         raise RuntimeError(f"the C++ compiler {compiler!r} could not run: {error}") from error
     log.write_text(" ".join(command) + "\n\n" + done.stdout + done.stderr)
     if done.returncode != 0:
         partial.unlink(missing_ok=True)
-        raise RuntimeError(f"compiling the kernel failed; the compiler's output is in {log}")
+        raise _BuildFailed(f"compiling the kernel failed; the compiler's output is in {log}; {INSTALL_HINT}")
     os.replace(partial, target)
 
 
@@ -181,13 +242,21 @@ def load_module() -> ModuleType | None:
     key = _key()
     directory = cache_dir()
     target = directory / f"{MODULE_NAME}-{key}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+    marker = directory / f"build-{key}.failed"
     try:
         directory.mkdir(parents=True, exist_ok=True)
         if not target.is_file():
             with _lock(directory / f"{key}.lock"):
                 if not target.is_file():  # another process may have built it while we waited
+                    remembered = _remembered_failure(marker)  # or failed to, now or in an earlier run
+                    if remembered is not None:
+                        raise _BuildFailed(remembered)
                     _log.warning("ffsr_pin: compiling the kernel (once, about 15 s; cached in %s)", directory)
-                    _compile(target, directory / f"build-{key}.log")
+                    try:
+                        _compile(target, directory / f"build-{key}.log")
+                    except _BuildFailed as error:
+                        _remember_failure(marker, str(error))
+                        raise
         loader = importlib.machinery.ExtensionFileLoader(MODULE_NAME, str(target))
         spec = importlib.util.spec_from_file_location(MODULE_NAME, target, loader=loader)
         assert spec is not None
