@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -193,6 +194,21 @@ def test_console_script_prints_no_traceback(tmp_path: Path) -> None:
     assert process.returncode == 2
     assert process.stderr == f"ffsr-pin: error: {scenario}: simulation.duration: must be positive, got -1.0\n"
     assert "Traceback" not in process.stdout + process.stderr
+
+
+def test_a_closed_stdout_pipe_exits_quietly() -> None:
+    """`ffsr-pin check ... --json | head`: the reader is gone before the report is written. No traceback,
+    the shell's SIGPIPE status 141."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to the pipe now fails with EPIPE
+    try:
+        process = subprocess.run([sys.executable, "-m", "ffsr_pin.cli", "check", "two_link", "--json",
+                                  "--states", "1"], stdout=write_end, stderr=subprocess.PIPE, text=True,
+                                 timeout=300)
+    finally:
+        os.close(write_end)
+    assert "Traceback" not in process.stderr and "BrokenPipeError" not in process.stderr, process.stderr
+    assert process.returncode == 141
 
 
 def test_help_lists_every_command(capsys) -> None:
