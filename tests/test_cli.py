@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import ffsr_pin
-from ffsr_pin import ConfigurationError, cli
-from urdf_factory import inertial_xml, random_chain_urdf
+from ffsr_pin import ConfigurationError, cli, config
+from urdf_factory import TRIANGLE_STL, inertial_xml, meshed_urdf, random_chain_urdf
 
 SHORT = """
 name = "short"
@@ -243,3 +243,78 @@ def test_view_calls_the_live_viewer_and_closes_it(tmp_path: Path, capsys, monkey
     code, out, _ = run(capsys, "view", str(tmp_path / "pd.npz"), "--speed", "2")
     assert code == 0 and calls[0]["speed"] == 2.0 and FakeViewer.closed
     assert "http://127.0.0.1:7000/static/" in out
+
+
+# ---------------------------------------------------------------------------- meshes (package:// paths)
+TRIANGLE = "package://mesh_pkg/meshes/triangle.stl"
+GONE = "package://mesh_pkg/meshes/gone.stl"
+
+
+def mesh_layout(tmp_path: Path, meshes: list[str]) -> tuple[Path, Path]:
+    """``ROOT/mesh_pkg/meshes/triangle.stl`` and ``robots/deep/robot.urdf`` showing ``meshes``; neither the
+    URDF's folder nor its parent holds ``mesh_pkg``. Returns (the URDF, ROOT)."""
+    root = tmp_path / "mesh_root"
+    (root / "mesh_pkg" / "meshes").mkdir(parents=True)
+    (root / "mesh_pkg" / "meshes" / "triangle.stl").write_text(TRIANGLE_STL)
+    urdf = tmp_path / "robots" / "deep" / "robot.urdf"
+    urdf.parent.mkdir(parents=True)
+    urdf.write_text(meshed_urdf(meshes))
+    return urdf, root
+
+
+def meshed_scenario(urdf: str, joints: int, robot_keys: str = "") -> str:
+    """A 0.05 s PD scenario on the URDF ``urdf`` (a path relative to the scenario file)."""
+    return (f'[robot]\nurdf = "{urdf}"\n{robot_keys}\n[controller]\nname = "pd"\n'
+            f'[trajectory]\nkind = "quintic"\ngoal = {[0.1] * joints}\nduration = 0.05\n'
+            '[simulation]\nduration = 0.05\n')
+
+
+def test_check_lists_the_missing_meshes_and_package_dir_finds_them(tmp_path: Path, capsys) -> None:
+    urdf, root = mesh_layout(tmp_path, [TRIANGLE, TRIANGLE, GONE])
+    code, out, err = run(capsys, "check", str(urdf), "--states", "1")
+    assert code == 0, err  # missing meshes are a warning: the dynamics do not need them
+    warnings = [line for line in err.splitlines() if line.startswith("ffsr-pin: warning:")]
+    assert len(warnings) == 1 and "2 of 2 visual meshes not found" in warnings[0]
+    assert TRIANGLE in warnings[0] and GONE in warnings[0] and "--package-dir" in warnings[0]
+    assert "meshes  2 visual meshes, 2 NOT FOUND" in out
+    code, out, err = run(capsys, "check", str(urdf), "--states", "1", "--json", "--package-dir", str(root))
+    report = json.loads(out)
+    assert code == 0 and report["missing_meshes"] == [GONE] and report["package_dirs"][0] == str(root)
+    assert GONE in err and TRIANGLE not in err
+    code, _, err = run(capsys, "check", str(urdf), "--package-dir", str(tmp_path / "nowhere"))
+    assert code == 2 and err.startswith("ffsr-pin: error: --package-dir: no such directory") and "nowhere" in err
+
+
+def test_scenario_package_dirs_are_relative_to_the_file(tmp_path: Path, capsys) -> None:
+    urdf, _ = mesh_layout(tmp_path, [TRIANGLE, TRIANGLE])
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    scenario = folder / "meshed.toml"
+    scenario.write_text(meshed_scenario("../robots/deep/robot.urdf", 1, 'package_dirs = ["../mesh_root"]'))
+    robot = config.load_scenario(scenario).robot
+    paths = [Path(g.meshPath) for g in robot.visual_model.geometryObjects]
+    assert paths == [tmp_path / "mesh_root" / "mesh_pkg" / "meshes" / "triangle.stl"] * 2
+    code, out, _ = run(capsys, "check", str(scenario), "--states", "1", "--json")
+    assert code == 0 and json.loads(out)["missing_meshes"] == []
+    scenario.write_text(scenario.read_text().replace('"../mesh_root"', '"../no_root"'))
+    with pytest.raises(ConfigurationError, match="robot: package_dirs: no such directory '../no_root'"):
+        config.load_scenario(scenario)
+    with pytest.raises(ConfigurationError, match="robot.package_dirs: applies only to a URDF"):
+        config.validate_spec({"robot": {"example": "panda", "package_dirs": ["x"]},
+                                       "controller": {"name": "pd"}, "trajectory": {"kind": "paper"},
+                                       "simulation": {"duration": 1.0}})
+
+
+def test_example_robot_data_meshes_are_found_by_default(tmp_path: Path, capsys) -> None:
+    """A URDF copied out of example-robot-data, its meshes left in the installed package: both the package
+    name of the installed files and the original ROS package name resolve without any flag."""
+    ours = "package://example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
+    ros = "package://ur_description/meshes/ur5/visual/shoulder.dae"
+    urdf = tmp_path / "ur_copy.urdf"
+    urdf.write_text(meshed_urdf([ours, ros]))
+    scenario = tmp_path / "ur.toml"
+    scenario.write_text(meshed_scenario("ur_copy.urdf", 1))
+    visuals = config.load_scenario(scenario).robot.visual_model
+    assert [Path(g.meshPath).name for g in visuals.geometryObjects] == ["base.dae", "shoulder.dae"]
+    code, out, err = run(capsys, "check", str(urdf), "--states", "1", "--json")
+    assert code == 0 and json.loads(out)["missing_meshes"] == [] and "warning" not in err

@@ -101,3 +101,24 @@ def planar_one_link_urdf(m0: float, I0: float, a0: float, m1: float, I1: float, 
             f'<link name="base">{inertial_xml(m0, np.zeros(3), ib)}</link>'
             + _joint("joint1", "revolute", "base", "link1", np.array([a0, 0, 0]), np.zeros(3), np.array([0, 0, 1.0]))
             + f'<link name="link1">{inertial_xml(m1, np.array([a1, 0, 0]), il)}</link></robot>')
+
+
+#: An ASCII STL file of one triangle (a mesh Pinocchio's loaders read).
+TRIANGLE_STL = ("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.2 0 0\nvertex 0 0.2 0\n"
+                "endloop\nendfacet\nendsolid t\n")
+
+
+def meshed_urdf(meshes: list[str]) -> str:
+    """A base and a serial chain of ``len(meshes) - 1`` revolute links; link ``i`` shows the mesh ``meshes[i]``."""
+    parts = ['<?xml version="1.0"?><robot name="meshed">']
+    for i, mesh in enumerate(meshes):
+        name = "base" if i == 0 else f"link{i}"
+        inertial = inertial_xml(300.0, np.zeros(3), np.diag([30.0, 30.0, 30.0])) if i == 0 else \
+            inertial_xml(5.0, np.array([0.25, 0, 0]), np.diag([0.05, 0.1, 0.1]))
+        parts.append(f'<link name="{name}">{inertial}<visual><geometry><mesh filename="{mesh}"/></geometry></visual>'
+                     '</link>')
+        if i:
+            parts.append(_joint(f"joint{i}", "revolute", "base" if i == 1 else f"link{i - 1}", name,
+                                np.array([0.5, 0, 0]), np.zeros(3), np.array([0, 0, 1.0])))
+    parts.append("</robot>")
+    return "".join(parts)

@@ -25,8 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import metrics
-from .exceptions import FfsrPinError, SimulationDiverged
+from . import meshes, metrics
+from .exceptions import ConfigurationError, FfsrPinError, SimulationDiverged
 from .results import json_default
 
 PROG = "ffsr-pin"
@@ -105,17 +105,52 @@ def format_report(report: Any) -> str:
     return "\n".join(lines)
 
 
-def _check_target(args: argparse.Namespace) -> Any:
+def _package_dirs(args: argparse.Namespace) -> list[str]:
+    """The ``--package-dir`` folders, absolute and checked to exist."""
+    try:
+        return meshes.existing_dirs(getattr(args, "package_dir", None) or ())
+    except ConfigurationError as error:
+        raise ConfigurationError(f"--package-dir: {error}") from None
+
+
+def _add_package_dir(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                        help="a folder where package:// meshes are looked for (repeatable; searched before the "
+                             "URDF's folder, its parent and example-robot-data's share folder)")
+
+
+class _MeshReport:
+    """The visual meshes of a URDF-based robot: the folders searched and the meshes none of them resolves."""
+
+    def __init__(self, urdf: str, package_dirs: list[str]) -> None:
+        text = meshes.read_urdf_text(urdf)
+        self.package_dirs = package_dirs
+        self.count = len(meshes.visual_meshes(text))
+        self.missing = meshes.missing_meshes(text, package_dirs)
+
+    def line(self) -> str:
+        found = "all found" if not self.missing else f"{len(self.missing)} NOT FOUND"
+        return f"meshes  {self.count} visual meshes, {found}"
+
+    def warning(self) -> str:
+        return (f"{PROG}: warning: {len(self.missing)} of {self.count} visual meshes not found "
+                f"(searched {', '.join(self.package_dirs) or 'no folder'}; add --package-dir DIR): "
+                f"{', '.join(self.missing)}")
+
+
+def _check_target(args: argparse.Namespace) -> tuple[Any, _MeshReport | None]:
+    """The check report, and the mesh report of a URDF-based robot (``None`` for an example-robot-data arm)."""
     from . import check, config
     from .robot import SpaceRobot
 
     options = {"frame": args.frame, "seed": args.seed, "states": args.states}
+    extra = _package_dirs(args)
     if args.example_robot is not None:
         if args.robot is not None:
             raise FfsrPinError("give either ROBOT.urdf or --example-robot, not both")
         robot = SpaceRobot.from_example_robot(args.example_robot, base_mass=args.base_mass,
                                               base_inertia=args.base_inertia)
-        return check.check_robot(robot, **options)
+        return check.check_robot(robot, **options), None
     if args.robot is None:
         raise FfsrPinError("give a URDF file (or a shipped name, or a scenario .toml) or --example-robot NAME")
     target = args.robot
@@ -123,23 +158,34 @@ def _check_target(args: argparse.Namespace) -> Any:
     if path.suffix == ".toml":
         spec = config.load_spec(path)
         try:
-            robot = config.robot_from_spec(spec["robot"], base_dir=path.resolve().parent)
+            robot = config.robot_from_spec(spec["robot"], base_dir=path.resolve().parent, package_dirs=extra)
         except FfsrPinError as error:
             raise FfsrPinError(f"{path}: robot: {error}") from None
-        return check.check_robot(robot, **options)
+        mesh_report = (_MeshReport(robot.source, robot.package_dirs)
+                       if robot.source is not None and os.path.isfile(robot.source) else None)
+        return check.check_robot(robot, **options), mesh_report
     if not path.exists() and target in config.SHIPPED_URDFS:
         target = config.SHIPPED_URDFS[target]
-    return check.check_urdf(target, **options)
+    report = check.check_urdf(target, **options)  # raises for a missing file
+    return report, _MeshReport(target, meshes.package_search_dirs(target, extra))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    """``ffsr-pin check``: exit 0 when every check passes, 1 otherwise."""
+    """``ffsr-pin check``: exit 0 when every check passes, 1 otherwise; a warning lists the missing meshes."""
     out = _Output(args.quiet)
-    report = _check_target(args)
+    report, mesh_report = _check_target(args)
     if args.json:
-        out.result(json.dumps(report.to_dict(), indent=2, default=json_default))
+        payload = report.to_dict()
+        if mesh_report is not None:
+            payload["package_dirs"], payload["missing_meshes"] = mesh_report.package_dirs, mesh_report.missing
+        out.result(json.dumps(payload, indent=2, default=json_default))
     else:
-        out.result(format_report(report))
+        text = format_report(report)
+        if mesh_report is not None and mesh_report.count > 0:
+            text += "\n" + mesh_report.line()
+        out.result(text)
+    if mesh_report is not None and mesh_report.missing:
+        print(mesh_report.warning(), file=sys.stderr)
     if not report.passed:
         print(f"{PROG}: check failed: {', '.join(c.name for c in report.failed) or 'skipped checks'}",
               file=sys.stderr)
@@ -148,11 +194,12 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- simulate / compare
-def _load(path: Path) -> tuple[dict[str, Any], Any]:
+def _load(path: Path, args: argparse.Namespace) -> tuple[dict[str, Any], Any]:
     from . import config
 
     spec = config.load_spec(path)
-    scenario = config.scenario_from_spec(spec, base_dir=path.resolve().parent, source=path)
+    scenario = config.scenario_from_spec(spec, base_dir=path.resolve().parent, source=path,
+                                         package_dirs=_package_dirs(args))
     return spec, scenario
 
 
@@ -181,7 +228,7 @@ def _notice_paths(paths: list[Path], out: _Output) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``ffsr-pin simulate``: result ``.npz``, ``metrics.json``, figures and optional playback."""
     out = _Output(args.quiet)
-    spec, scenario = _load(args.scenario)
+    spec, scenario = _load(args.scenario, args)
     args.out.mkdir(parents=True, exist_ok=True)
     label, result = _run(spec, scenario, args.controller, args.scenario, args.out, args, out)
     npz = result.save(args.out / f"{label}.npz")
@@ -234,7 +281,7 @@ def _table(summaries: dict[str, dict[str, Any]]) -> str:
 def cmd_compare(args: argparse.Namespace) -> int:
     """``ffsr-pin compare``: every listed controller on one scenario, a table and overlay plots."""
     out = _Output(args.quiet)
-    spec, scenario = _load(args.scenario)
+    spec, scenario = _load(args.scenario, args)
     names = [n.strip() for n in (args.controllers or spec["controller"]["name"]).split(",") if n.strip()]
     if not names:
         raise FfsrPinError("--controllers: give at least one controller name")
@@ -296,7 +343,7 @@ def _add_campaign(subparsers: Any, common: argparse.ArgumentParser) -> None:
     except (ImportError, AttributeError) as error:
         reason = _one_line(error)
     else:
-        add_cli(subparsers)
+        _with_package_dirs(add_cli(subparsers))
         return
     stub = subparsers.add_parser("campaign", parents=[common], help="Monte-Carlo campaigns (not available)",
                                  description=f"Not available in this installation: {reason}")
@@ -306,6 +353,21 @@ def _add_campaign(subparsers: Any, common: argparse.ArgumentParser) -> None:
         raise FeatureUnavailable(f"campaign is not available in this installation ({reason})")
 
     stub.set_defaults(func=unavailable)
+
+
+def _with_package_dirs(parser: argparse.ArgumentParser) -> None:
+    """``--package-dir`` for ``campaign``: a scenario file is then loaded here with those folders."""
+    _add_package_dir(parser)
+    run = parser.get_default("func")
+
+    def campaign(args: argparse.Namespace) -> int:
+        if args.package_dir and os.path.isfile(args.scenario):
+            from . import config
+
+            args.scenario = config.load_scenario(args.scenario, package_dirs=_package_dirs(args))
+        return int(run(args))
+
+    parser.set_defaults(func=campaign)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -342,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
     p.add_argument("--states", type=int, default=5, help="number of random states (default 5)")
     p.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    _add_package_dir(p)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("simulate", parents=[common], help="run a scenario file",
@@ -352,6 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", metavar="NAME", help="override the file's controller.name")
     p.add_argument("--html", action="store_true", help="also write a self-contained HTML playback")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    _add_package_dir(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("compare", parents=[common], help="one scenario, several controllers",
@@ -362,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated registered names (default: the file's controller)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    _add_package_dir(p)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("view", parents=[common], help="play a result (meshcat) or export HTML",
@@ -369,6 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("result", type=Path, help="a result .npz written by simulate/compare")
     p.add_argument("--html", type=Path, metavar="OUT", help="write a self-contained HTML playback instead")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor for the live view (default 1)")
+    _add_package_dir(p)
     p.set_defaults(func=cmd_view)
 
     _add_campaign(sub, common)

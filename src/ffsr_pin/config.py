@@ -13,6 +13,9 @@ definite or an array with the wrong number of joints raises
     [robot]                            # the TRUE plant; exactly one of urdf / example
     urdf = "two_link"                  # a shipped URDF ("two_link", "two_link_nominal")
                                        # or a path relative to this file
+    # package_dirs = ["meshes_root"]   # with urdf: folders where package:// meshes are looked
+                                       #   for (relative to this file), before the URDF's folder,
+                                       #   its parent and example-robot-data's share folder
     # example = "panda"                # an example-robot-data arm mounted on a base:
     # base_mass = 400.0                #   [kg]
     # base_inertia = [60.0, 70.0, 80.0]#   [kg m^2], (3,) principal moments or (3, 3)
@@ -65,13 +68,14 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from . import meshes
 from .controllers.base import Controller
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
 from .exceptions import ConfigurationError, FfsrPinError
@@ -94,7 +98,8 @@ DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 _REQUIRED = object()
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
              "initial", "simulation")
-_ROBOT_KEYS = ("urdf", "example", "base_mass", "base_inertia", "base_size", "mount", "lock_joints")
+_ROBOT_KEYS = ("urdf", "package_dirs", "example", "base_mass", "base_inertia", "base_size", "mount",
+               "lock_joints")
 _EXAMPLE_ONLY = ("base_mass", "base_inertia", "base_size", "mount", "lock_joints")
 
 
@@ -238,6 +243,14 @@ def _robot_spec(value: Any, key: str, ctx: _Context, *, nominal: bool) -> dict[s
     if urdf is None and example is None and not nominal:
         raise ctx.error(key, "missing 'urdf' (a file or a shipped name) or 'example' (an example-robot-data arm)")
     out["urdf"], out["example"] = urdf, example
+    if "package_dirs" in table:
+        if urdf is None:
+            raise ctx.error(f"{key}.package_dirs", "applies only to a URDF ('urdf')")
+        dirs = table["package_dirs"]
+        dirs = [dirs] if isinstance(dirs, str) else dirs
+        if not (isinstance(dirs, list) and all(isinstance(d, str) for d in dirs)):
+            raise ctx.error(f"{key}.package_dirs", f"expected an array of folder names, got {_type_name(dirs)}")
+        out["package_dirs"] = list(dirs)
     if example is None:
         for name in _EXAMPLE_ONLY:
             if name in table:
@@ -458,19 +471,27 @@ def _scaled(robot: SpaceRobot, scale: float) -> SpaceRobot:
 
 
 def robot_from_spec(robot_spec: Mapping[str, Any], *, base_dir: str | os.PathLike[str],
-                    like: SpaceRobot | None = None) -> SpaceRobot:
+                    like: SpaceRobot | None = None, package_dirs: Sequence[str] = ()) -> SpaceRobot:
     """Build a :class:`~ffsr_pin.SpaceRobot` from a validated ``[robot]`` or ``[nominal]`` table.
 
     Args:
         robot_spec: the table (from :func:`validate_spec`).
-        base_dir: the directory relative URDF paths are resolved in.
+        base_dir: the directory relative URDF paths and ``package_dirs`` are resolved in.
         like: the robot a ``[nominal]`` table without ``urdf``/``example`` is derived from.
+        package_dirs: folders searched for ``package://`` meshes before the table's own
+            ``package_dirs`` (e.g. ``--package-dir``; absolute, or relative to the working directory).
 
     Raises:
-        ConfigurationError, InvalidRobotError: missing file or unusable robot.
+        ConfigurationError, InvalidRobotError: missing file or folder, or unusable robot.
     """
     if robot_spec.get("urdf") is not None:
-        robot = SpaceRobot.from_urdf(resolve_urdf(robot_spec["urdf"], base_dir))
+        urdf = resolve_urdf(robot_spec["urdf"], base_dir)
+        try:
+            own = meshes.existing_dirs(robot_spec.get("package_dirs") or (), base_dir)
+        except ConfigurationError as error:
+            raise ConfigurationError(f"package_dirs: {error}") from None
+        dirs = meshes.package_search_dirs(urdf, [*meshes.existing_dirs(package_dirs), *own])
+        robot = SpaceRobot.from_urdf(urdf, package_dirs=dirs)
     elif robot_spec.get("example") is not None:
         mount = robot_spec.get("mount") or {"xyz": [0.0, 0.0, robot_spec["base_size"] / 2], "rpy": [0.0, 0.0, 0.0]}
         placement = pin.SE3(pin.rpy.rpyToMatrix(np.array(mount["rpy"], dtype=float)),
@@ -547,7 +568,8 @@ def _disturbance(parts: list[dict[str, Any]], n: int, ctx: _Context) -> Disturba
 
 
 def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[str] = ".",
-                       source: str | os.PathLike[str] | None = None) -> Scenario:
+                       source: str | os.PathLike[str] | None = None,
+                       package_dirs: Sequence[str] = ()) -> Scenario:
     """Build the :class:`~ffsr_pin.scenarios.Scenario` of a spec, checking dimensions against the robot.
 
     The controller is not built here (see :func:`controller_from_spec`): a
@@ -557,6 +579,7 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         spec: from :func:`load_spec` or :func:`validate_spec` (validated again here).
         base_dir: directory against which relative URDF paths are resolved.
         source: the file, named in messages.
+        package_dirs: folders searched first for ``package://`` meshes (see :func:`robot_from_spec`).
 
     Raises:
         ConfigurationError: ``"FILE: KEY: problem"``.
@@ -564,11 +587,11 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
     ctx = _Context(None if source is None else os.fspath(source))
     spec = validate_spec(spec, source=source)
     try:
-        robot = robot_from_spec(spec["robot"], base_dir=base_dir)
+        robot = robot_from_spec(spec["robot"], base_dir=base_dir, package_dirs=package_dirs)
     except FfsrPinError as error:
         raise ctx.error("robot", str(error)) from None
     try:
-        nominal = robot_from_spec(spec["nominal"] or {}, base_dir=base_dir, like=robot)
+        nominal = robot_from_spec(spec["nominal"] or {}, base_dir=base_dir, like=robot, package_dirs=package_dirs)
     except FfsrPinError as error:
         raise ctx.error("nominal", str(error)) from None
     n = robot.n
@@ -628,11 +651,13 @@ def run_options(spec: Mapping[str, Any]) -> dict[str, Any]:
     return {k: sim[k] for k in ("integrator", "substeps", "max_joint_velocity", "record_f")}
 
 
-def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+def load_scenario(path: str | os.PathLike[str], *, package_dirs: Sequence[str] = ()) -> Scenario:
     """Read, validate and build the scenario of a TOML file (relative URDF paths from its directory).
+
+    ``package_dirs`` are searched first for ``package://`` meshes (see :func:`robot_from_spec`).
 
     Raises:
         ConfigurationError: naming the file and the key.
     """
     spec = load_spec(path)
-    return scenario_from_spec(spec, base_dir=Path(path).resolve().parent, source=path)
+    return scenario_from_spec(spec, base_dir=Path(path).resolve().parent, source=path, package_dirs=package_dirs)
