@@ -322,10 +322,11 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     out = _Output(args.quiet)
     result = load(args.result)
+    robot = viz.robot_for_result(result, package_dirs=_package_dirs(args))  # embedded in the file
     if args.html is not None:
-        out.result(f"wrote {viz.export_html(result, args.html, robot=None)}")
+        out.result(f"wrote {viz.export_html(result, args.html, robot=robot)}")
         return EXIT_OK
-    viewer = viz.view_result(result, robot=None, speed=args.speed,
+    viewer = viz.view_result(result, robot=robot, speed=args.speed,
                              announce=lambda url: out.result(f"meshcat viewer at {url} (open it in a browser)"))
     try:
         if sys.stdin is not None and sys.stdin.isatty():

@@ -358,7 +358,7 @@ def simulate(
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
         meta.update(_momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
-        return SimulationResult(arrays, meta)
+        return SimulationResult(arrays, meta, robot=robot)  # save() embeds the robot's description
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)

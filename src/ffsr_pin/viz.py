@@ -118,31 +118,22 @@ def _import_meshcat() -> Any:
 
 
 # ---------------------------------------------------------------------------- configurations
-def robot_for_result(result: SimulationResult) -> SpaceRobot:
-    """Rebuild the robot a result was simulated with, from ``result.meta["robot_source"]``.
+def robot_for_result(result: SimulationResult, *, package_dirs: Sequence[str] = ()) -> SpaceRobot:
+    """The robot a result was simulated with (:meth:`SimulationResult.rebuild_robot
+    <ffsr_pin.results.SimulationResult.rebuild_robot>`: the robot in memory, the description embedded
+    in the file, or, for older files, ``meta["robot_source"]``).
 
-    ``"example-robot-data:NAME"`` is mounted again with
-    :meth:`SpaceRobot.from_example_robot` (its default base: pass the robot
-    itself when the run used other base parameters); anything else is read as
-    a URDF path with :meth:`SpaceRobot.from_urdf`.
+    Args:
+        package_dirs: folders searched first for ``package://`` meshes.
 
     Raises:
-        VisualizationError: no source recorded, or the source cannot be loaded
-            (the message names it and says to pass ``robot=``).
+        VisualizationError: nothing recorded, or the robot cannot be rebuilt
+            (the message says why and to pass ``robot=``).
     """
-    source = result.meta.get("robot_source")
-    if not source:
-        raise VisualizationError(
-            "the result records no robot (meta['robot_source'] is missing); pass robot=SpaceRobot(...)")
-    source = str(source)
     try:
-        if source.startswith("example-robot-data:"):
-            return SpaceRobot.from_example_robot(source.split(":", 1)[1])
-        return SpaceRobot.from_urdf(source)
+        return result.rebuild_robot(package_dirs=package_dirs)
     except FfsrPinError as error:
-        raise VisualizationError(
-            f"cannot rebuild the robot of this result from {source!r} ({error}); pass robot=SpaceRobot(...)"
-        ) from None
+        raise VisualizationError(f"{error}; pass robot=SpaceRobot(...)") from None
 
 
 def full_configurations(robot: SpaceRobot, coordinates: Any, base_position: Any = None,
@@ -717,8 +708,8 @@ def export_html(result: SimulationResult, path: str | os.PathLike[str], *, robot
             ``q (N, n)``, ``base_position (N, 3)``, ``base_quaternion (N, 4)``
             and (for the desired trail) ``q_ref (N, n)``.
         path: the ``.html`` file to write (atomically; parents created).
-        robot: the robot that was simulated; default: rebuilt from
-            ``result.meta["robot_source"]`` (:func:`robot_for_result`).
+        robot: the robot that was simulated; default: rebuilt from the
+            result (:func:`robot_for_result`).
         **options: ``fps`` (frames per second of simulated time, 25 to 60,
             default 30), ``frames`` (frame name(s) whose paths are drawn,
             default :func:`default_end_effector_frames`), ``trails`` (default
