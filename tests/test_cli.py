@@ -318,3 +318,27 @@ def test_example_robot_data_meshes_are_found_by_default(tmp_path: Path, capsys) 
     assert [Path(g.meshPath).name for g in visuals.geometryObjects] == ["base.dae", "shoulder.dae"]
     code, out, err = run(capsys, "check", str(urdf), "--states", "1", "--json")
     assert code == 0 and json.loads(out)["missing_meshes"] == [] and "warning" not in err
+
+
+def test_campaign_takes_package_dirs_to_its_scenario(tmp_path: Path, capsys, monkeypatch) -> None:
+    """campaign --package-dir: the scenario file is loaded with the folder first in its robot's search path."""
+    campaign = pytest.importorskip("ffsr_pin.campaign")
+    urdf, root = mesh_layout(tmp_path, [TRIANGLE, TRIANGLE])
+    scenario = tmp_path / "meshed.toml"
+    scenario.write_text(meshed_scenario(str(urdf), 1))
+    seen = []
+
+    def fake_run_campaign(scenario_or_path, **options):
+        seen.append(scenario_or_path)
+        raise ConfigurationError("stopped by the test")
+
+    monkeypatch.setattr(campaign, "run_campaign", fake_run_campaign)
+    code, _, err = run(capsys, "campaign", str(scenario), "--samples", "1", "--out", str(tmp_path / "store"),
+                       "--package-dir", str(root))
+    assert code == 2 and "stopped by the test" in err
+    assert seen[0].robot.package_dirs[0] == str(root)
+    assert mesh_paths_of(seen[0].robot) == [root / "mesh_pkg" / "meshes" / "triangle.stl"] * 2
+
+
+def mesh_paths_of(robot: ffsr_pin.SpaceRobot) -> list[Path]:
+    return [Path(g.meshPath) for g in robot.visual_model.geometryObjects]
