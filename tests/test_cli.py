@@ -277,9 +277,11 @@ def test_check_lists_the_missing_meshes_and_package_dir_finds_them(tmp_path: Pat
     assert len(warnings) == 1 and "2 of 2 visual meshes not found" in warnings[0]
     assert TRIANGLE in warnings[0] and GONE in warnings[0] and "--package-dir" in warnings[0]
     assert "meshes  2 visual meshes, 2 NOT FOUND" in out
-    code, out, err = run(capsys, "check", str(urdf), "--states", "1", "--json", "--package-dir", str(root))
+    code, out, err = run(capsys, "check", str(urdf), "--states", "1", "--json", "--package-dir", str(tmp_path),
+                         "--package-dir", str(root))  # repeatable, searched in the order given
     report = json.loads(out)
-    assert code == 0 and report["missing_meshes"] == [GONE] and report["package_dirs"][0] == str(root)
+    assert code == 0 and report["missing_meshes"] == [GONE] and report["package_dirs"][:2] == [str(tmp_path),
+                                                                                                str(root)]
     assert GONE in err and TRIANGLE not in err
     code, _, err = run(capsys, "check", str(urdf), "--package-dir", str(tmp_path / "nowhere"))
     assert code == 2 and err.startswith("ffsr-pin: error: --package-dir: no such directory") and "nowhere" in err

@@ -72,19 +72,19 @@ def test_a_result_is_viewable_after_its_urdf_is_gone(tmp_path: Path, capsys, cap
 
     # A loaded result saved again, or pickled (campaign series), still carries the robot.
     again = SimulationResult.load(result.save(tmp_path / "again.npz"))
-    assert_same_robot(again.rebuild_robot(), reference)
-    assert_same_robot(pickle.loads(pickle.dumps(simulate_two_link_like(rebuilt))).rebuild_robot(), reference)
+    assert_same_robot(viz.robot_for_result(again), reference)
+    assert_same_robot(viz.robot_for_result(pickle.loads(pickle.dumps(simulate_two_link_like(rebuilt)))), reference)
 
     # Another machine: the meshes are elsewhere. Without a hint the robot is drawn as shapes and a warning
     # names the missing meshes; --package-dir finds them (and simulate records its --package-dir).
     moved = tmp_path / "elsewhere"
     moved.mkdir()
     shutil.move(str(tmp_path / "mesh_pkg"), str(moved / "mesh_pkg"))
-    with caplog.at_level(logging.WARNING, logger="ffsr_pin.results"):
-        shapes_only = result.rebuild_robot()
+    with caplog.at_level(logging.WARNING, logger="ffsr_pin.description"):
+        shapes_only = viz.robot_for_result(result)
     assert shapes_only.visual_model.ngeoms == 0 and TRIANGLE in caplog.text
     assert_same_robot(shapes_only, reference)
-    found = result.rebuild_robot(package_dirs=[str(moved)])
+    found = viz.robot_for_result(result, package_dirs=[str(moved)])
     assert mesh_paths(found) == [moved / "mesh_pkg" / "meshes" / "triangle.stl"] * 3
     code = cli.main(["-q", "view", str(out / "pd.npz"), "--html", str(tmp_path / "moved.html"),
                      "--package-dir", str(moved)])
@@ -120,7 +120,7 @@ def test_files_without_an_embedded_robot_still_load_and_view(tmp_path: Path) -> 
     path = tmp_path / "old.npz"
     np.savez_compressed(path, **fresh.arrays, __meta__=np.array(json.dumps(fresh.meta)))
     old = SimulationResult.load(path)
-    assert getattr(old, "robot_description", None) is None and old.meta == fresh.meta
+    assert old.meta == fresh.meta
     assert_same_robot(viz.robot_for_result(old), robot)
     assert viz.export_html(old, tmp_path / "old.html").stat().st_size > 0
 
@@ -130,9 +130,13 @@ def test_the_embedded_description_is_plain_json(tmp_path: Path) -> None:
     robot = config.robot_from_spec({"urdf": "two_link"}, base_dir=tmp_path)
     path = simulate_two_link_like(robot).save(tmp_path / "run.npz")
     with np.load(path, allow_pickle=False) as archive:
-        description = json.loads(str(archive["__robot__"]))
-    assert description["kind"] == "urdf" and description["urdf"] == Path(ffsr_pin.TWO_LINK_URDF).read_text()
-    assert description["package_dirs"] == robot.package_dirs and all(Path(d).is_absolute()
-                                                                     for d in description["package_dirs"])
-    with pytest.raises(ffsr_pin.FfsrPinError, match="unknown kind"):
-        ffsr_pin.results.robot_from_description({"kind": "sdf"})
+        embedded = json.loads(str(archive["__robot__"]))
+    assert embedded["kind"] == "urdf" and embedded["urdf"] == Path(ffsr_pin.TWO_LINK_URDF).read_text()
+    assert embedded["package_dirs"] == robot.package_dirs and all(Path(d).is_absolute()
+                                                                     for d in embedded["package_dirs"])
+    from ffsr_pin import description
+
+    for bad, match in (({"kind": "sdf"}, "unknown kind"), ({"kind": "urdf"}, "no 'urdf'"),
+                       ({"kind": "urdf", "urdf": "<robot"}, "could not build")):
+        with pytest.raises(ffsr_pin.FfsrPinError, match=match):
+            description.robot_from_description(bad)

@@ -25,7 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import meshes, metrics
+from . import metrics
+from .description import existing_dirs, missing_meshes, package_search_dirs, read_urdf_text, visual_meshes
 from .exceptions import ConfigurationError, FfsrPinError, SimulationDiverged
 from .results import json_default
 
@@ -108,7 +109,7 @@ def format_report(report: Any) -> str:
 def _package_dirs(args: argparse.Namespace) -> list[str]:
     """The ``--package-dir`` folders, absolute and checked to exist."""
     try:
-        return meshes.existing_dirs(getattr(args, "package_dir", None) or ())
+        return existing_dirs(getattr(args, "package_dir", None) or ())
     except ConfigurationError as error:
         raise ConfigurationError(f"--package-dir: {error}") from None
 
@@ -123,10 +124,10 @@ class _MeshReport:
     """The visual meshes of a URDF-based robot: the folders searched and the meshes none of them resolves."""
 
     def __init__(self, urdf: str, package_dirs: list[str]) -> None:
-        text = meshes.read_urdf_text(urdf)
+        text = read_urdf_text(urdf)
         self.package_dirs = package_dirs
-        self.count = len(meshes.visual_meshes(text))
-        self.missing = meshes.missing_meshes(text, package_dirs)
+        self.count = len(visual_meshes(text))
+        self.missing = missing_meshes(text, package_dirs)
 
     def line(self) -> str:
         found = "all found" if not self.missing else f"{len(self.missing)} NOT FOUND"
@@ -167,7 +168,7 @@ def _check_target(args: argparse.Namespace) -> tuple[Any, _MeshReport | None]:
     if not path.exists() and target in config.SHIPPED_URDFS:
         target = config.SHIPPED_URDFS[target]
     report = check.check_urdf(target, **options)  # raises for a missing file
-    return report, _MeshReport(target, meshes.package_search_dirs(target, extra))
+    return report, _MeshReport(target, package_search_dirs(target, extra))
 
 
 def cmd_check(args: argparse.Namespace) -> int:

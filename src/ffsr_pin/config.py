@@ -75,8 +75,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from . import meshes
 from .controllers.base import Controller
+from .description import existing_dirs, package_search_dirs
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
 from .exceptions import ConfigurationError, FfsrPinError
 from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
@@ -487,10 +487,10 @@ def robot_from_spec(robot_spec: Mapping[str, Any], *, base_dir: str | os.PathLik
     if robot_spec.get("urdf") is not None:
         urdf = resolve_urdf(robot_spec["urdf"], base_dir)
         try:
-            own = meshes.existing_dirs(robot_spec.get("package_dirs") or (), base_dir)
+            own = existing_dirs(robot_spec.get("package_dirs") or (), base_dir)
         except ConfigurationError as error:
             raise ConfigurationError(f"package_dirs: {error}") from None
-        dirs = meshes.package_search_dirs(urdf, [*meshes.existing_dirs(package_dirs), *own])
+        dirs = package_search_dirs(urdf, [*existing_dirs(package_dirs), *own])
         robot = SpaceRobot.from_urdf(urdf, package_dirs=dirs)
     elif robot_spec.get("example") is not None:
         mount = robot_spec.get("mount") or {"xyz": [0.0, 0.0, robot_spec["base_size"] / 2], "rpy": [0.0, 0.0, 0.0]}

@@ -56,6 +56,7 @@ import pinocchio as pin
 
 from . import kernel as compiled
 from .controllers.base import Controller, tracking_errors
+from .description import describe_robot
 from .disturbances import Disturbance
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .reduction import full_velocity, generalized_inertia_and_coriolis
@@ -358,7 +359,7 @@ def simulate(
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
         meta.update(_momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
-        return SimulationResult(arrays, meta, robot=robot)  # save() embeds the robot's description
+        return SimulationResult(arrays, meta, robot_description=describe_robot(robot))  # save() embeds it
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)

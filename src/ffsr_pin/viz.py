@@ -62,6 +62,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from .description import package_search_dirs, robot_from_description
 from .exceptions import ConfigurationError, FfsrPinError, NonFiniteError, ShapeError
 from .results import SimulationResult, atomic_write_text
 from .robot import SpaceRobot
@@ -119,21 +120,40 @@ def _import_meshcat() -> Any:
 
 # ---------------------------------------------------------------------------- configurations
 def robot_for_result(result: SimulationResult, *, package_dirs: Sequence[str] = ()) -> SpaceRobot:
-    """The robot a result was simulated with (:meth:`SimulationResult.rebuild_robot
-    <ffsr_pin.results.SimulationResult.rebuild_robot>`: the robot in memory, the description embedded
-    in the file, or, for older files, ``meta["robot_source"]``).
+    """Rebuild the robot a result was simulated with.
+
+    From ``result.robot_description`` (embedded in a saved ``.npz``;
+    :func:`~ffsr_pin.description.robot_from_description`), which needs no
+    file of the original machine; for a file written before descriptions were
+    embedded, from ``result.meta["robot_source"]``: ``"example-robot-data:NAME"``
+    mounted with the default base, or a URDF path.
 
     Args:
         package_dirs: folders searched first for ``package://`` meshes.
 
     Raises:
         VisualizationError: nothing recorded, or the robot cannot be rebuilt
-            (the message says why and to pass ``robot=``).
+            (the message names the source and says to pass ``robot=``).
     """
+    if result.robot_description is not None:
+        try:
+            return robot_from_description(result.robot_description, package_dirs=package_dirs)
+        except FfsrPinError as error:
+            raise VisualizationError(f"cannot rebuild the robot embedded in this result ({error}); "
+                                     "pass robot=SpaceRobot(...)") from None
+    source = result.meta.get("robot_source")
+    if not source:
+        raise VisualizationError("the result records no robot (no embedded description, and "
+                                 "meta['robot_source'] is missing); pass robot=SpaceRobot(...)")
+    source = str(source)
     try:
-        return result.rebuild_robot(package_dirs=package_dirs)
+        if source.startswith("example-robot-data:"):
+            return SpaceRobot.from_example_robot(source.split(":", 1)[1])
+        return SpaceRobot.from_urdf(source, package_dirs=package_search_dirs(source, package_dirs))
     except FfsrPinError as error:
-        raise VisualizationError(f"{error}; pass robot=SpaceRobot(...)") from None
+        raise VisualizationError(
+            f"cannot rebuild the robot of this result from {source!r} ({error}); pass robot=SpaceRobot(...)"
+        ) from None
 
 
 def full_configurations(robot: SpaceRobot, coordinates: Any, base_position: Any = None,

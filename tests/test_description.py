@@ -1,4 +1,4 @@
-"""``ffsr_pin.meshes`` resolves mesh paths as Pinocchio does: checked against Pinocchio's own URDF loader."""
+"""``ffsr_pin.description`` resolves mesh paths as Pinocchio does: checked against Pinocchio's own URDF loader."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import pinocchio as pin
 import pytest
 
-from ffsr_pin import meshes
+from ffsr_pin import description
 from urdf_factory import TRIANGLE_STL, meshed_urdf
 
 
@@ -39,9 +39,9 @@ def test_resolution_agrees_with_pinocchio(tmp_path: Path, monkeypatch: pytest.Mo
              "package://pkg/missing.stl", "pkg/missing.stl", str(tmp_path / "missing.stl")]
     found = 0
     for name in names:
-        ours = meshes.resolve_mesh(name, dirs)
+        ours = description.resolve_mesh(name, dirs)
         assert (None if ours is None else str(Path(ours).resolve())) == pinocchio_path(name, dirs), name
         found += ours is not None
     assert found == 8  # every form resolves somewhere, and the missing ones do not
     text = meshed_urdf(names[:2] + names[-3:])
-    assert meshes.missing_meshes(text, dirs) == names[-3:]
+    assert description.missing_meshes(text, dirs) == names[-3:]
