@@ -8,6 +8,15 @@ origin; ``center_of_mass (N, 3)``; plus every internal the controller exposes
 (e.g. ``f_hat``, ``lambda_hat``, ``omega``) and, when recorded, the true
 ``f``. Arrays are reachable as attributes (``result.q``) and by key
 (``result["q"]``). ``tau[k]`` is the torque held over ``[t[k], t[k+1])``.
+
+A saved ``.npz`` is portable: besides the arrays and ``meta`` it embeds
+``robot_description``, the description of the robot that was simulated
+(:func:`ffsr_pin.description.describe_robot`: the URDF's text and the folders
+its meshes were found in, or the example-robot-data name with the base and
+mount options), so that :func:`ffsr_pin.viz.robot_for_result` (and
+``ffsr-pin view``) rebuilds it after the URDF moved or on another machine.
+Files written before this lack it; their robot is rebuilt from
+``meta["robot_source"]`` as before.
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ import numpy as np
 from .exceptions import FfsrPinError
 
 _META_KEY = "__meta__"
+_ROBOT_KEY = "__robot__"
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], write: Any, *, suffix: str = "") -> Path:
@@ -60,11 +70,19 @@ class SimulationResult:
         meta: diagnostics and settings (JSON-serializable): ``momentum_drift``
             (max relative change of the momentum), ``wall_time`` [s],
             ``steps``, ``dt``, ``integrator``, ``controller``, ``robot``...
+        robot_description: what the simulated robot can be rebuilt from
+            (JSON-serializable, set by :func:`~ffsr_pin.simulate`; see
+            :mod:`ffsr_pin.description`), or ``None`` (a robot built in Python,
+            or a file written before it was embedded).
     """
 
-    def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any] | None = None) -> None:
+    robot_description: dict[str, Any] | None = None  # class default: results pickled before it existed
+
+    def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any] | None = None, *,
+                 robot_description: dict[str, Any] | None = None) -> None:
         self.arrays = dict(arrays)
         self.meta = dict(meta or {})
+        self.robot_description = robot_description
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays", {})
@@ -96,18 +114,24 @@ class SimulationResult:
 
     def truncated(self, count: int) -> SimulationResult:
         """The first ``count`` samples (used for partial results)."""
-        return SimulationResult({k: v[:count] for k, v in self.arrays.items()}, dict(self.meta))
+        return SimulationResult({k: v[:count] for k, v in self.arrays.items()}, dict(self.meta),
+                                robot_description=self.robot_description)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write every array and the diagnostics to one ``.npz``, atomically (temp file + rename)."""
+        """Write every array, the diagnostics and the robot's description to one ``.npz``, atomically.
+
+        The file is written to a temporary file in the same folder, then renamed over ``path``.
+        """
         payload = dict(self.arrays)
         payload[_META_KEY] = np.array(json.dumps(self.meta, default=json_default))
+        if self.robot_description is not None:
+            payload[_ROBOT_KEY] = np.array(json.dumps(self.robot_description))
         return atomic_write_bytes(path, lambda handle: np.savez_compressed(handle, **payload),  # type: ignore[arg-type]
                                   suffix=".npz")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SimulationResult:
-        """Read a result written by :meth:`save`.
+        """Read a result written by :meth:`save` (also files without an embedded robot description).
 
         Raises:
             FfsrPinError: missing or unreadable file, or not a result.
@@ -115,12 +139,13 @@ class SimulationResult:
         try:
             with np.load(path, allow_pickle=False) as archive:
                 arrays = {k: archive[k] for k in archive.files}
+            meta = json.loads(str(arrays.pop(_META_KEY))) if _META_KEY in arrays else {}
+            description = json.loads(str(arrays.pop(_ROBOT_KEY))) if _ROBOT_KEY in arrays else None
         except (OSError, ValueError) as error:
             raise FfsrPinError(f"{os.fspath(path)}: cannot read a simulation result ({error})") from None
-        meta = json.loads(str(arrays.pop(_META_KEY))) if _META_KEY in arrays else {}
         if "t" not in arrays:
             raise FfsrPinError(f"{os.fspath(path)}: not a simulation result (no 't' array)")
-        return cls(arrays, meta)
+        return cls(arrays, meta, robot_description=description)
 
     def to_html(self, path: str | os.PathLike[str], robot: Any = None, **options: Any) -> Path:
         """Write a self-contained HTML playback (see :mod:`ffsr_pin.viz`)."""

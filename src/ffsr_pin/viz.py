@@ -62,6 +62,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from .description import package_search_dirs, robot_from_description
 from .exceptions import ConfigurationError, FfsrPinError, NonFiniteError, ShapeError
 from .results import SimulationResult, atomic_write_text
 from .robot import SpaceRobot
@@ -118,27 +119,37 @@ def _import_meshcat() -> Any:
 
 
 # ---------------------------------------------------------------------------- configurations
-def robot_for_result(result: SimulationResult) -> SpaceRobot:
-    """Rebuild the robot a result was simulated with, from ``result.meta["robot_source"]``.
+def robot_for_result(result: SimulationResult, *, package_dirs: Sequence[str] = ()) -> SpaceRobot:
+    """Rebuild the robot a result was simulated with.
 
-    ``"example-robot-data:NAME"`` is mounted again with
-    :meth:`SpaceRobot.from_example_robot` (its default base: pass the robot
-    itself when the run used other base parameters); anything else is read as
-    a URDF path with :meth:`SpaceRobot.from_urdf`.
+    From ``result.robot_description`` (embedded in a saved ``.npz``;
+    :func:`~ffsr_pin.description.robot_from_description`), which needs no
+    file of the original machine; for a file written before descriptions were
+    embedded, from ``result.meta["robot_source"]``: ``"example-robot-data:NAME"``
+    mounted with the default base, or a URDF path.
+
+    Args:
+        package_dirs: folders searched first for ``package://`` meshes.
 
     Raises:
-        VisualizationError: no source recorded, or the source cannot be loaded
-            (the message names it and says to pass ``robot=``).
+        VisualizationError: nothing recorded, or the robot cannot be rebuilt
+            (the message names the source and says to pass ``robot=``).
     """
+    if result.robot_description is not None:
+        try:
+            return robot_from_description(result.robot_description, package_dirs=package_dirs)
+        except FfsrPinError as error:
+            raise VisualizationError(f"cannot rebuild the robot embedded in this result ({error}); "
+                                     "pass robot=SpaceRobot(...)") from None
     source = result.meta.get("robot_source")
     if not source:
-        raise VisualizationError(
-            "the result records no robot (meta['robot_source'] is missing); pass robot=SpaceRobot(...)")
+        raise VisualizationError("the result records no robot (no embedded description, and "
+                                 "meta['robot_source'] is missing); pass robot=SpaceRobot(...)")
     source = str(source)
     try:
         if source.startswith("example-robot-data:"):
             return SpaceRobot.from_example_robot(source.split(":", 1)[1])
-        return SpaceRobot.from_urdf(source)
+        return SpaceRobot.from_urdf(source, package_dirs=package_search_dirs(source, package_dirs))
     except FfsrPinError as error:
         raise VisualizationError(
             f"cannot rebuild the robot of this result from {source!r} ({error}); pass robot=SpaceRobot(...)"
@@ -702,8 +713,8 @@ def export_html(result: SimulationResult, path: str | os.PathLike[str], *, robot
             ``q (N, n)``, ``base_position (N, 3)``, ``base_quaternion (N, 4)``
             and (for the desired trail) ``q_ref (N, n)``.
         path: the ``.html`` file to write (atomically; parents created).
-        robot: the robot that was simulated; default: rebuilt from
-            ``result.meta["robot_source"]`` (:func:`robot_for_result`).
+        robot: the robot that was simulated; default: rebuilt from the
+            result (:func:`robot_for_result`).
         **options: ``fps`` (frames per second of simulated time, 25 to 60,
             default 30), ``frames`` (frame name(s) whose paths are drawn,
             default :func:`default_end_effector_frames`), ``trails`` (default
