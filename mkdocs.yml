@@ -7,6 +7,7 @@ strict: true
 
 theme:
   name: material
+  font: false  # the system fonts: no Google Fonts request, the site works offline
   features:
     - navigation.sections
     - navigation.top
@@ -15,6 +16,7 @@ theme:
 
 exclude_docs: |
   griffe_rst.py
+  javascripts/mathjax/README.md
 
 nav:
   - Home: index.md
@@ -47,9 +49,11 @@ markdown_extensions:
   - pymdownx.inlinehilite
   - pymdownx.superfences
 
+# MathJax 3.2.2 is vendored (docs/javascripts/mathjax/: its tex-chtml component and CHTML fonts; see the README
+# there), so the formulas typeset offline; the configuration must come first.
 extra_javascript:
   - javascripts/mathjax.js
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax/tex-chtml.js
 
 plugins:
   - search

@@ -48,11 +48,18 @@ def _unavailable(reason: str) -> None:
     pytest.skip(f"{reason} (and CI is not set)")
 
 
-@pytest.fixture(scope="module")
-def browser_page(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, list[str]]]:
+def chromium_executable() -> str:
+    """Chromium's path (``FFSR_CHROMIUM``, ``/usr/bin/chromium`` or on PATH), or skip/fail (see the module doc)."""
     chromium = CHROMIUM if os.path.exists(CHROMIUM) else shutil.which("chromium")
     if not chromium:
         _unavailable(f"no Chromium at {CHROMIUM} nor on PATH")
+    assert chromium is not None
+    return chromium
+
+
+@pytest.fixture(scope="module")
+def browser_page(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, list[str]]]:
+    chromium = chromium_executable()
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:

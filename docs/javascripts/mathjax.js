@@ -1,4 +1,5 @@
 // MathJax configuration for pymdownx.arithmatex (generic mode): \( \) inline, \[ \] display.
+// Typesets the arithmatex spans and the navigation/table-of-contents entries (headings with formulas).
 window.MathJax = {
   tex: {
     inlineMath: [["\\(", "\\)"]],
@@ -8,7 +9,7 @@ window.MathJax = {
   },
   options: {
     ignoreHtmlClass: ".*|",
-    processHtmlClass: "arithmatex"
+    processHtmlClass: "arithmatex|md-ellipsis"
   }
 };
 
