@@ -21,6 +21,7 @@ from __future__ import annotations
 import io
 import os
 import shutil
+import signal
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ import pytest
 
 import ffsr_pin
 from ffsr_pin import viz
+from live_view import URL, ViewCommand, wait_gone
 
 CHROMIUM = os.environ.get("FFSR_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -58,31 +60,37 @@ def chromium_executable() -> str:
 
 
 @pytest.fixture(scope="module")
-def browser_page(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, list[str]]]:
-    chromium = chromium_executable()
+def playwright() -> Iterator[Any]:
+    """Playwright's sync API, one instance for the module (two cannot run at once in one thread)."""
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
         _unavailable("Playwright is not installed (pip install -e '.[test]')")
+    with sync_playwright() as instance:
+        yield instance
+
+
+@pytest.fixture(scope="module")
+def browser_page(playwright: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, list[str]]]:
+    chromium = chromium_executable()
     scenario = ffsr_pin.scenarios.paper_two_link()
     folder = tmp_path_factory.mktemp("browser")
     html = viz.export_html(scenario.run("computed_torque"), folder / "playback.html", robot=scenario.robot)
     errors: list[str] = []
-    with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            str(folder / "profile"), executable_path=chromium, headless=True, args=CHROMIUM_ARGS,
-            viewport=VIEWPORT, offline=True,
-        )
-        try:
-            page = context.new_page()
-            page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
-            page.on("pageerror", lambda error: errors.append(f"page error: {error}"))
-            page.goto(html.as_uri())
-            page.wait_for_function("window.viewer && viewer.animator && viewer.animator.actions.length > 0",
-                                   timeout=TIMEOUT_MS)
-            yield page, errors
-        finally:
-            context.close()
+    context = playwright.chromium.launch_persistent_context(
+        str(folder / "profile"), executable_path=chromium, headless=True, args=CHROMIUM_ARGS,
+        viewport=VIEWPORT, offline=True,
+    )
+    try:
+        page = context.new_page()
+        page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+        page.on("pageerror", lambda error: errors.append(f"page error: {error}"))
+        page.goto(html.as_uri())
+        page.wait_for_function("window.viewer && viewer.animator && viewer.animator.actions.length > 0",
+                               timeout=TIMEOUT_MS)
+        yield page, errors
+    finally:
+        context.close()
 
 
 def _canvas_at(page: Any, time_s: float) -> np.ndarray:
@@ -129,3 +137,66 @@ def test_playback_renders_and_moves_in_chromium(browser_page: tuple[Any, list[st
     # and the robot moves between t = 2 s and t = 7 s
     changed = int(np.sum(np.abs(early - late).max(axis=2) > 40))
     assert changed >= MIN_CHANGED_PIXELS, f"only {changed} pixels differ between t = 2 s and t = 7 s"
+
+
+# ---------------------------------------------------------------------------- the live viewer
+def _visual_positions(page: Any, names: list[str]) -> np.ndarray:
+    """World positions ``(len(names), 3)`` [m, meshcat's frame] of the robot's visuals in the browser's scene."""
+    script = """names => names.map(name => {
+        const node = viewer.scene_tree.find(["meshcat", "robot", "visuals", name]).object;
+        node.updateMatrixWorld(true);
+        return Array.from(node.matrixWorld.elements.slice(12, 15));
+    })"""
+    return np.array(page.evaluate(script, names), dtype=float)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="finds the server process through /proc")
+def test_live_view_command_moves_in_chromium(playwright: Any, tmp_path: Path) -> None:
+    """`ffsr-pin view RESULT.npz`: says it waits for a browser; once Chromium connects the robot moves on
+    screen (the visuals' world matrices in the three.js scene change, and so do the pixels); SIGTERM ends the
+    command and its meshcat server."""
+    from PIL import Image
+
+    chromium = chromium_executable()
+    scenario = ffsr_pin.scenarios.paper_two_link()
+    robot = scenario.robot
+    path = scenario.run("computed_torque").save(tmp_path / "paper.npz")  # 10 s: one pass outlasts the test
+    names = [g.name for g in robot.visual_model.geometryObjects]
+    command = ViewCommand(path)
+    try:
+        first = command.line()
+        url = URL.search(first)
+        server = command.server_pid()
+        assert url and "waiting for a browser" in first, first
+        browser = playwright.chromium.launch(executable_path=chromium, headless=True, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport=VIEWPORT)
+            errors: list[str] = []
+            page.on("pageerror", lambda error: errors.append(f"page error: {error}"))
+            page.goto(url.group(0))
+            assert "browser connected" in command.line(timeout=30)
+            page.wait_for_function("window.viewer && viewer.animator && viewer.animator.actions.length > 0",
+                                   timeout=TIMEOUT_MS)
+            page.add_style_tag(content=".dg.main { display: none !important; }")  # the scene's pixels only
+            before, shot_before = _visual_positions(page, names), page.screenshot()
+            page.wait_for_timeout(1500)
+            after, shot_after = _visual_positions(page, names), page.screenshot()
+        finally:
+            browser.close()
+        early = np.asarray(Image.open(io.BytesIO(shot_before)).convert("RGB")).astype(int)
+        late = np.asarray(Image.open(io.BytesIO(shot_after)).convert("RGB")).astype(int)
+        Image.fromarray(early.astype(np.uint8)).save(tmp_path / "live_before.png")  # kept for inspection
+        Image.fromarray(late.astype(np.uint8)).save(tmp_path / "live_after.png")
+        assert errors == [], errors
+        moved = float(np.abs(after - before).max())
+        assert moved > 1e-2, f"the robot did not move in 1.5 s (largest change {moved:.2e} m)"
+        for image in (early, late):
+            assert _orange_pixels(image) >= MIN_ROBOT_PIXELS, f"robot not visible ({_orange_pixels(image)} px)"
+        changed = int(np.sum(np.abs(early - late).max(axis=2) > 40))
+        assert changed >= MIN_CHANGED_PIXELS, f"only {changed} pixels differ 1.5 s apart"
+
+        command.process.send_signal(signal.SIGTERM)
+        command.process.wait(timeout=20)
+        assert wait_gone(server), "the meshcat server outlived `ffsr-pin view` after SIGTERM"
+    finally:
+        command.close()

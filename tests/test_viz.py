@@ -11,6 +11,7 @@ import base64
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -33,6 +34,7 @@ from ffsr_pin import (
     viz,
 )
 from ffsr_pin.simulation import FreeFloatingPlant
+from live_view import URL, ViewCommand, gone, wait_gone
 from urdf_factory import dual_arm_urdf, random_chain_urdf
 
 MAX_BYTES = 5_000_000  # the issue's bound for the paper's 10 s scenario
@@ -341,12 +343,88 @@ def test_live_play_paces_frames_in_simulated_time(paper: tuple[SpaceRobot, Simul
     assert np.allclose(slept, due, atol=0.2)
 
 
-def test_view_result_plays_live(paper: tuple[SpaceRobot, SimulationResult]) -> None:
+def test_view_result_sends_an_animation_the_browser_plays(paper: tuple[SpaceRobot, SimulationResult]) -> None:
     robot, result = paper
-    short = result.truncated(2001)
-    urls: list[str] = []
-    viewer = viz.view_result(short, robot=robot, speed=100.0, wait_for_browser=False, announce=urls.append)
+    short = result.truncated(2001)  # 2 s
+    messages: list[str] = []
+    viewer = viz.view_result(short, robot=robot, speed=4.0, wait_for_browser=False, announce=messages.append)
     try:
-        assert isinstance(viewer, viz.MeshcatViewer) and urls == [viewer.url]
+        assert isinstance(viewer, viz.MeshcatViewer) and len(messages) == 1 and viewer.url in messages[0]
+        assert viewer.animation_duration == pytest.approx(2.0 / 4.0)
+        assert viewer.browser_count() == 0
+        with pytest.raises(viz.VisualizationError, match="no browser"):
+            viewer.wait(timeout=0.3)
     finally:
         viewer.close()
+    with pytest.raises(ConfigurationError, match="colour"):
+        viz.view_result(short, robot=robot, wait_for_browser=False, colour="red")
+
+
+# ---------------------------------------------------------------------------- `ffsr-pin view` as a process
+@pytest.fixture(scope="module")
+def paper_npz(paper: tuple[SpaceRobot, SimulationResult], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return paper[1].save(tmp_path_factory.mktemp("view") / "paper.npz")
+
+
+needs_proc = pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="finds the server process through /proc")
+
+
+@needs_proc
+@pytest.mark.parametrize("signal_number", [signal.SIGTERM, signal.SIGKILL])
+def test_view_command_leaves_no_server_behind(paper_npz: Path, signal_number: int) -> None:
+    """Ending `ffsr-pin view` by SIGTERM (its handler stops the server) or SIGKILL (the server sees its
+    parent gone) stops its meshcat server too."""
+    command = ViewCommand(paper_npz)
+    try:
+        first = command.line()
+        assert URL.search(first), first
+        server = command.server_pid()
+        assert not gone(server)
+        command.process.send_signal(signal_number)
+        code = command.process.wait(timeout=20)
+        assert wait_gone(server), f"the meshcat server {server} outlived `ffsr-pin view` ({signal_number!r})"
+        # SIGTERM: a clean exit through the handler (128 + 15), not the default death (-15)
+        assert code == (128 + signal_number if signal_number == signal.SIGTERM else -signal_number)
+    finally:
+        command.close()
+
+
+@needs_proc
+def test_view_command_plays_to_a_client_and_ends(paper_npz: Path) -> None:
+    """Without a terminal, `ffsr-pin view` waits for a browser (here a websocket client speaking meshcat's
+    protocol), says so, serves one pass of the playback and ends, its server with it."""
+    import asyncio
+
+    import tornado.websocket
+
+    command = ViewCommand(paper_npz, "--speed", "5")
+    try:
+        first = command.line()
+        url = URL.search(first)
+        server = command.server_pid()
+        assert url and "waiting for a browser" in first, first
+        received: list[bytes] = []
+
+        async def connect() -> None:
+            socket = await tornado.websocket.websocket_connect(url.group(0).replace("http", "ws").replace(
+                "/static/", "/"))
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline:
+                message = await socket.read_message()
+                if message is None:
+                    break
+                received.append(bytes(message))
+                if umsgpack.unpackb(received[-1]).get("type") == "set_animation":
+                    break
+            socket.close()
+
+        asyncio.run(connect())
+        kinds = [umsgpack.unpackb(m)["type"] for m in received]
+        assert kinds and kinds[-1] == "set_animation" and "set_object" in kinds  # objects first, animation last
+        assert "browser connected" in command.line(timeout=20)
+        start = time.monotonic()
+        assert command.process.wait(timeout=30) == 0, command.stderr()
+        assert time.monotonic() - start > 1.0  # it served the 10 s / 5 pass (2 s), it did not quit at once
+        assert wait_gone(server)
+    finally:
+        command.close()

@@ -19,6 +19,7 @@ import argparse
 import importlib
 import json
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -275,14 +276,12 @@ def cmd_view(args: argparse.Namespace) -> int:
     if args.html is not None:
         out.result(f"wrote {viz.export_html(result, args.html, robot=None)}")
         return EXIT_OK
-    viewer = viz.view_result(result, robot=None, speed=args.speed,
-                             announce=lambda url: out.result(f"meshcat viewer at {url} (open it in a browser)"))
-    try:
+    with viz.exit_on_sigterm(), viz.view_result(result, robot=None, speed=args.speed, announce=out.result) as viewer:
         if sys.stdin is not None and sys.stdin.isatty():
-            input("playback done; press Enter to close the viewer ")
-    finally:
-        viewer.close()
-    return EXIT_OK
+            input("press Enter to close the viewer ")
+        else:  # no terminal to wait on: serve one pass of the playback (the browser keeps what it got)
+            time.sleep(viewer.animation_duration or 0.0)
+    return EXIT_OK  # leaving the block stopped the meshcat server (also on Ctrl-C and SIGTERM)
 
 
 # ---------------------------------------------------------------------------- parser
