@@ -13,9 +13,11 @@ and writes into --out DIR: <name>.npz for each (every simulation array, plus the
 true f, f_hat and lambda_hat where the controller has them); PNG figures
 equivalent to the paper's Figures 1-5 (f and f_hat; tracking of joints 1 and 2;
 torques of joints 1 and 2) plus tracking errors and base motion, one set per
-controller (<name>_fig1_model.png, ...); metrics.json (the comparison table and
+controller (<name>_fig1_model.png, ...); compare_errors.png and
+compare_torques.png (all controllers overlaid, one panel per joint); metrics.json (the comparison table and
 the six targets for "robust"); playback.html (HTML playback of "robust", if
-ffsr_pin.viz provides it). It prints the comparison table.
+ffsr_pin.viz provides it). It prints the comparison table (ffsr_pin.tables, the
+one `ffsr-pin compare` prints).
 
 Headless (matplotlib Agg backend); about 20-30 s on one core.
 
@@ -33,31 +35,9 @@ import numpy as np
 
 from ffsr_pin import metrics, plots, scenarios
 from ffsr_pin.results import SimulationResult, atomic_write_text
+from ffsr_pin.tables import comparison_table
 
 CONTROLLERS = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
-
-
-def table_rows(table: dict[str, dict[str, Any]]) -> list[str]:
-    """The printed comparison table (per-joint values as j1/j2)."""
-
-    def pair(values: Any, fmt: str) -> str:
-        if values is None:
-            return "-"
-        return "/".join(format(v, fmt) for v in values)
-
-    header = (f"{'controller':>16} | {'RMS e [mrad]':>13} | {'max e [mrad]':>13} | {'IAE [rad s]':>13} | "
-              f"{'max tau [N m]':>13} | {'int tau^2':>9} | {'TV tau [N m]':>13} | {'NN err':>11} | "
-              f"{'lambda':>7} | {'mom. drift':>9}")
-    rows = [header, "-" * len(header)]
-    for name, m in table.items():
-        lam = m["final_lambda_hat"]
-        rows.append(
-            f"{name:>16} | {pair(np.multiply(m['rms_error'], 1e3), '6.2f'):>13} | "
-            f"{pair(np.multiply(m['max_error'], 1e3), '6.2f'):>13} | {pair(m['iae'], '6.3f'):>13} | "
-            f"{pair(m['max_torque'], '6.1f'):>13} | {m['torque_energy']:9.3g} | "
-            f"{pair(m['torque_variation'], '6.0f'):>13} | {pair(m['model_error'], '5.3f'):>11} | "
-            f"{'-' if lam is None else format(lam, '7.2f'):>7} | {m['momentum_drift']:9.1e}")
-    return rows
 
 
 def export_playback(result: SimulationResult, path: Path, robot: Any, quiet: bool) -> None:
@@ -98,8 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     report = {"controllers": table, "targets_robust": robust_targets,
               "desired_torque_peak": np.abs(desired).max(axis=0).tolist()}
     atomic_write_text(out / "metrics.json", json.dumps(report, indent=2))
-    print("\n".join(table_rows(table)))
-    print("errors over [3, 10] s; NN err = relative RMS of f_hat vs f over [2, 10] s; TV over [3, 10] s")
+    plots.comparison_figures(results, out)  # every controller overlaid: compare_errors.png, compare_torques.png
+    print(comparison_table(table))  # the table `ffsr-pin compare` prints
     verdict = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in robust_targets["pass"].items())
     print(f"robust targets: {verdict}")
     if args.html:

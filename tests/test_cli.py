@@ -210,6 +210,7 @@ def test_view_calls_the_live_viewer_and_closes_it(tmp_path: Path, capsys, monkey
 
     class FakeViewer:
         closed = False
+        animation_duration = 0.0  # one pass of the playback [s]
 
         def close(self) -> None:
             FakeViewer.closed = True

@@ -20,9 +20,10 @@ def load_example(name: str):
     return module
 
 
-def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: Path) -> None:
+def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: Path, capsys) -> None:
     example = load_example("two_link")
     assert example.main(["--out", str(tmp_path), "--quiet"]) == 0
+    printed = capsys.readouterr().out
     controllers = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
     for name in controllers:
         result = ffsr_pin.load(tmp_path / f"{name}.npz")
@@ -36,3 +37,12 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     assert set(controllers) <= set(table["controllers"])
     assert all(table["targets_robust"]["pass"].values())  # the controller issue's six targets, from the arrays
     assert (tmp_path / "playback.html").stat().st_size > 100_000
+    # every controller overlaid in one figure per quantity
+    assert (tmp_path / "compare_errors.png").stat().st_size > 1000
+    assert (tmp_path / "compare_torques.png").stat().st_size > 1000
+    # the table `ffsr-pin compare` prints (ffsr_pin.tables), from the saved runs
+    from ffsr_pin import metrics
+    from ffsr_pin.tables import comparison_table
+
+    summaries = {name: metrics.summary(ffsr_pin.load(tmp_path / f"{name}.npz")) for name in controllers}
+    assert comparison_table(summaries) in printed

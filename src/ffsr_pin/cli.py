@@ -27,6 +27,7 @@ from typing import Any
 from . import metrics
 from .exceptions import FfsrPinError, SimulationDiverged
 from .results import json_default
+from .tables import comparison_table
 
 PROG = "ffsr-pin"
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_ERROR = 0, 1, 2
@@ -196,37 +197,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from . import viz
 
         out.result(f"wrote {viz.export_html(result, args.out / 'playback.html', robot=scenario.robot)}")
-    out.result(_table({label: summary}))
+    out.result(comparison_table({label: summary}))
     return EXIT_OK
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, list):
-        return "/".join(f"{v:.3g}" for v in value)
-    return f"{value:.3g}"
-
-
-#: (column header, summary key) of the comparison table.
-TABLE_COLUMNS = (
-    ("RMS e [rad]", "rms_error"), ("max |e| [rad]", "max_error"), ("IAE [rad s]", "iae"),
-    ("max |tau| [N m]", "max_torque"), ("int |tau|^2 dt", "torque_energy"), ("TV(tau) [N m]", "torque_variation"),
-    ("NN error", "model_error"), ("final lambda_hat", "final_lambda_hat"), ("momentum drift", "momentum_drift"),
-    ("wall [s]", "wall_time"),
-)
-
-
-def _table(summaries: dict[str, dict[str, Any]]) -> str:
-    """A Markdown table, one row per controller (per-joint figures joined by '/')."""
-    header = ["controller"] + [title for title, _ in TABLE_COLUMNS]
-    rows = [[name] + [_cell(summary.get(key)) for _, key in TABLE_COLUMNS] for name, summary in summaries.items()]
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-
-    def line(cells: list[str]) -> str:
-        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
-
-    return "\n".join([line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, rows)])
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -250,7 +222,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         label, result = _run(spec, scenario, name, args.scenario, args.out, args, out)
         result.save(args.out / f"{label}.npz")
         results[label], summaries[label] = result, metrics.summary(result)
-    table = _table(summaries)
+    table = comparison_table(summaries)
     from .results import atomic_write_text
 
     atomic_write_text(args.out / "comparison.md", f"# {scenario.name}\n\n{table}\n")
@@ -276,12 +248,16 @@ def cmd_view(args: argparse.Namespace) -> int:
     if args.html is not None:
         out.result(f"wrote {viz.export_html(result, args.html, robot=None)}")
         return EXIT_OK
-    with viz.exit_on_sigterm(), viz.view_result(result, robot=None, speed=args.speed, announce=out.result) as viewer:
-        if sys.stdin is not None and sys.stdin.isatty():
-            input("press Enter to close the viewer ")
-        else:  # no terminal to wait on: serve one pass of the playback (the browser keeps what it got)
-            time.sleep(viewer.animation_duration or 0.0)
-    return EXIT_OK  # leaving the block stopped the meshcat server (also on Ctrl-C and SIGTERM)
+    with viz.exit_on_sigterm():  # SIGTERM/SIGHUP unwind through the finally below: the server stops
+        viewer = viz.view_result(result, robot=None, speed=args.speed, announce=out.result)
+        try:
+            if sys.stdin is not None and sys.stdin.isatty():
+                input("press Enter to close the viewer ")
+            else:  # no terminal to wait on: serve one pass of the playback (the browser keeps what it got)
+                time.sleep(viewer.animation_duration or 0.0)
+        finally:
+            viewer.close()
+    return EXIT_OK
 
 
 # ---------------------------------------------------------------------------- parser

@@ -5,25 +5,46 @@ matplotlib is imported inside the functions with the headless ``Agg`` backend, s
 file, then rename) with :func:`ffsr_pin.results.atomic_write_bytes`.
 
 * :func:`plot_model_estimate` -- Figure 1: true :math:`f` and the estimate :math:`\hat f` per joint [N m].
-* :func:`plot_tracking` -- Figures 2-3: :math:`q_i` and :math:`q_{di}` for one joint [rad].
-* :func:`plot_torque` -- Figures 4-5: :math:`\tau_i` for one joint [N m].
-* :func:`plot_errors` -- tracking errors :math:`e = q_d - q` of every joint [rad] (log scale).
+* :func:`plot_tracking` -- Figures 2-3: :math:`q_i` and :math:`q_{di}` for one joint [rad];
+  :func:`plot_tracking_all` every joint.
+* :func:`plot_torque` -- Figures 4-5: :math:`\tau_i` for one joint [N m]; :func:`plot_torques_all` every joint.
+* :func:`plot_errors` -- tracking errors :math:`|e_i| = |q_{di} - q_i|` of every joint [rad] (log scale).
 * :func:`plot_base` -- base position [m] and attitude (rotation vector) [rad].
 * :func:`paper_figures` -- all of the above for one result into a directory.
 * :func:`comparison_figures` -- several controllers overlaid: tracking errors and torques per joint.
+
+How they are drawn, as a control paper prints them:
+
+* every axis is labelled with its quantity and unit, ``time t [s]`` below;
+* legends sit outside the axes (below them), never on the data;
+* one panel per joint, every joint, in a grid (two columns beyond three
+  joints); joint units assume revolute joints ([rad], [N m]);
+* error plots use a log axis whose range comes from the tracking window
+  (:data:`ffsr_pin.metrics.TRACKING_WINDOW` fitted to the run by
+  :func:`ffsr_pin.metrics.fit_window`): from half the 5th percentile of
+  :math:`|e|` over that window to twice the largest :math:`|e|` of the run.
+  So the plot spends its height on the error after the transient; the start,
+  where :math:`e(0) = 0`, and zero crossings run off the bottom edge.
 """
 
 from __future__ import annotations
 
 import io
+import math
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import metrics
 from .exceptions import ConfigurationError
 from .results import SimulationResult, atomic_write_bytes
+
+TIME_LABEL = "time t [s]"
+#: Percentile of |e| over the tracking window that sets the bottom of an error axis (see the module doc).
+ERROR_FLOOR_PERCENTILE = 5.0
 
 
 def _pyplot() -> Any:
@@ -43,41 +64,87 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     return atomic_write_bytes(path, lambda handle: handle.write(data), suffix=".png")
 
 
-def _save_single(fig: Any, ax: Any, path: str | os.PathLike[str], *, ylabel: str, title: str) -> Path:
-    """Label, legend and grid of a one-panel time plot, then write it."""
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return _save(fig, path)
-
-
 def _label(result: SimulationResult, label: str | None) -> str:
     return label if label is not None else str(result.meta.get("controller", "controller"))
 
 
+def _figure(panels: int, *, width: float = 7.0, panel_height: float = 2.1,
+            title: str | None = None) -> tuple[Any, list[Any]]:
+    """A figure with ``panels`` axes in a grid (one column up to three, else two), constrained layout.
+
+    Returns the figure and the ``panels`` axes in reading order (unused grid cells removed).
+    """
+    plt = _pyplot()
+    cols = 1 if panels <= 3 else 2
+    rows = math.ceil(panels / cols)
+    fig, grid = plt.subplots(rows, cols, sharex=True, squeeze=False, layout="constrained",
+                             figsize=(width if cols == 1 else 1.6 * width, panel_height * rows + 0.9))
+    axes = list(grid.ravel())
+    for ax in axes[panels:]:
+        ax.remove()
+    axes = axes[:panels]
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes[-cols:]:
+        ax.set_xlabel(TIME_LABEL)
+        ax.xaxis.set_tick_params(labelbottom=True)
+    if cols == 2 and panels % 2 == 1 and panels > 1:  # the last row is half empty: label the panel above it too
+        axes[-2].set_xlabel(TIME_LABEL)
+        axes[-2].xaxis.set_tick_params(labelbottom=True)
+    if title:
+        fig.suptitle(title)
+    return fig, axes
+
+
+def _legend(fig: Any, axes: Sequence[Any]) -> None:
+    """One legend for the figure, outside (below) the axes, with the labelled lines of all panels."""
+    seen: dict[str, Any] = {}
+    for ax in axes:
+        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(text, handle)
+    if seen:
+        fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=min(len(seen), 5), fontsize=8,
+                   frameon=False)
+
+
+def _error_limits(results: Sequence[SimulationResult], errors: Sequence[np.ndarray]) -> tuple[float, float]:
+    """``(bottom, top)`` [rad] of a log error axis: see the module doc."""
+    after, peak = [], 0.0
+    for result, e in zip(results, errors, strict=True):
+        t = np.asarray(result["t"], dtype=float)
+        start, end = metrics.fit_window(metrics.TRACKING_WINDOW, float(t[-1]))
+        window = (t >= start) & (t <= end)
+        values = e[window].ravel()
+        after.append(values[values > 0])
+        peak = max(peak, float(np.max(e)) if e.size else 0.0)
+    positive = np.concatenate(after) if after else np.empty(0)
+    if peak <= 0 or not positive.size:
+        return 1e-12, 1.0
+    bottom = 0.5 * float(np.percentile(positive, ERROR_FLOOR_PERCENTILE))
+    return bottom, max(2.0 * peak, 10.0 * bottom)
+
+
+def _check_joint(result: SimulationResult, joint: int) -> None:
+    if not 0 <= joint < result.n:
+        raise ConfigurationError(f"joint must be in [0, {result.n}), got {joint}")
+
+
+# ---------------------------------------------------------------------------- one run
 def plot_model_estimate(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
-    r"""Figure 1: true :math:`f = M^*\ddot q_r + C^*\dot q_r` and :math:`\hat f` per joint.
+    r"""Figure 1: true :math:`f = M^*\ddot q_r + C^*\dot q_r` and :math:`\hat f` per joint [N m], every joint.
 
     Raises:
         ConfigurationError: the result has no ``f`` (run with ``record_f=True``) or no ``f_hat``.
     """
     if "f" not in result or "f_hat" not in result:
         raise ConfigurationError("plot_model_estimate needs arrays 'f' (record_f=True) and 'f_hat'")
-    plt = _pyplot()
     t, f, f_hat = result["t"], result["f"], result["f_hat"]
-    fig, axes = plt.subplots(result.n, 1, sharex=True, figsize=(7, 2.2 * result.n), squeeze=False)
-    for i, ax in enumerate(axes[:, 0]):
-        ax.plot(t, f[:, i], "k-", lw=1.2, label=f"$f_{i + 1}$ (true)")
-        ax.plot(t, f_hat[:, i], "r--", lw=1.0, label=rf"$\hat f_{i + 1}$ ({_label(result, label)})")
-        ax.set_ylabel("N m")
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.suptitle("Model term f and its estimate")
-    fig.tight_layout()
+    fig, axes = _figure(result.n, title=f"Model term f and its estimate ({_label(result, label)})")
+    for i, ax in enumerate(axes):
+        ax.plot(t, f[:, i], "k-", lw=1.2, label="f (true)")
+        ax.plot(t, f_hat[:, i], "r--", lw=1.0, label=rf"$\hat f$ ({_label(result, label)})")
+        ax.set_ylabel(f"model term $f_{{{i + 1}}}$ [N m]")
+    _legend(fig, axes)
     return _save(fig, path)
 
 
@@ -85,67 +152,75 @@ def plot_tracking(result: SimulationResult, path: str | os.PathLike[str], joint:
                   label: str | None = None) -> Path:
     """Figures 2-3: position of ``joint`` (0-based) and its desired value [rad]."""
     _check_joint(result, joint)
-    plt = _pyplot()
     t = result["t"]
-    fig, ax = plt.subplots(figsize=(7, 3))
-    ax.plot(t, result["q_ref"][:, joint], "k-", lw=1.2, label=f"$q_{{d{joint + 1}}}$")
-    ax.plot(t, result["q"][:, joint], "r--", lw=1.0, label=f"$q_{joint + 1}$ ({_label(result, label)})")
-    return _save_single(fig, ax, path, ylabel="rad", title=f"Tracking of joint {joint + 1}")
+    fig, (ax,) = _figure(1, panel_height=2.6, title=f"Tracking of joint {joint + 1}")
+    ax.plot(t, result["q_ref"][:, joint], "k-", lw=1.2, label="desired $q_d$")
+    ax.plot(t, result["q"][:, joint], "r--", lw=1.0, label=f"actual $q$ ({_label(result, label)})")
+    ax.set_ylabel(f"joint position $q_{{{joint + 1}}}$ [rad]")
+    _legend(fig, [ax])
+    return _save(fig, path)
+
+
+def plot_tracking_all(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
+    """Position and desired position of every joint [rad], one panel per joint."""
+    t = result["t"]
+    fig, axes = _figure(result.n, title=f"Tracking ({_label(result, label)})")
+    for i, ax in enumerate(axes):
+        ax.plot(t, result["q_ref"][:, i], "k-", lw=1.2, label="desired $q_d$")
+        ax.plot(t, result["q"][:, i], "r--", lw=1.0, label=f"actual $q$ ({_label(result, label)})")
+        ax.set_ylabel(f"$q_{{{i + 1}}}$ [rad]")
+    _legend(fig, axes)
+    return _save(fig, path)
 
 
 def plot_torque(result: SimulationResult, path: str | os.PathLike[str], joint: int, *,
                 label: str | None = None) -> Path:
     """Figures 4-5: torque of ``joint`` (0-based) [N m]."""
     _check_joint(result, joint)
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 3))
-    ax.plot(result["t"], result["tau"][:, joint], "b-", lw=0.8, label=rf"$\tau_{joint + 1}$ ({_label(result, label)})")
-    return _save_single(fig, ax, path, ylabel="N m", title=f"Control torque of joint {joint + 1}")
+    fig, (ax,) = _figure(1, panel_height=2.6, title=f"Control torque of joint {joint + 1}")
+    ax.plot(result["t"], result["tau"][:, joint], "b-", lw=0.8, label=rf"$\tau$ ({_label(result, label)})")
+    ax.set_ylabel(rf"joint torque $\tau_{{{joint + 1}}}$ [N m]")
+    _legend(fig, [ax])
+    return _save(fig, path)
+
+
+def plot_torques_all(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
+    """Torque of every joint [N m], one panel per joint."""
+    fig, axes = _figure(result.n, title=f"Control torques ({_label(result, label)})")
+    for i, ax in enumerate(axes):
+        ax.plot(result["t"], result["tau"][:, i], "b-", lw=0.8, label=rf"$\tau$ ({_label(result, label)})")
+        ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
+    _legend(fig, axes)
+    return _save(fig, path)
 
 
 def plot_errors(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
-    """Tracking errors ``|e_i|`` of every joint on a log scale [rad]."""
-    plt = _pyplot()
-    t = result["t"]
-    e = np.abs(result["q_ref"] - result["q"])
-    fig, ax = plt.subplots(figsize=(7, 3))
-    for i in range(e.shape[1]):
-        ax.semilogy(t, np.maximum(e[:, i], 1e-12), lw=0.9, label=f"$|e_{i + 1}|$")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("rad")
-    ax.set_title(f"Tracking errors ({_label(result, label)})")
-    ax.legend(loc="upper right", fontsize=8, ncol=min(4, e.shape[1]))
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    return _save(fig, path)
+    """Tracking errors ``|e_i|`` [rad] of every joint, one log panel per joint (range: see the module doc)."""
+    return _error_figure({_label(result, label): result}, path,
+                         title=f"Tracking errors ({_label(result, label)})")
 
 
 def plot_base(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
     """Base position [m] and attitude as a rotation vector [rad] (reaction to the arm's motion)."""
     from scipy.spatial.transform import Rotation
 
-    plt = _pyplot()
     t = result["t"]
     rotvec = Rotation.from_quat(result["base_quaternion"]).as_rotvec()  # scipy uses [x, y, z, w]
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 4.4))
+    fig, (ax1, ax2) = _figure(2, title=f"Base motion ({_label(result, label)})")
     for k, axis in enumerate("xyz"):
-        ax1.plot(t, result["base_position"][:, k], lw=1.0, label=axis)
-        ax2.plot(t, rotvec[:, k], lw=1.0, label=axis)
-    ax1.set_ylabel("position [m]")
-    ax2.set_ylabel("rotation vector [rad]")
-    ax2.set_xlabel("t [s]")
-    ax1.set_title(f"Base motion ({_label(result, label)})")
-    for ax in (ax1, ax2):
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
+        ax1.plot(t, result["base_position"][:, k], lw=1.0, label=f"{axis} component")
+        ax2.plot(t, rotvec[:, k], lw=1.0, label=f"{axis} component")
+    ax1.set_ylabel("base position $p$ [m]")
+    ax2.set_ylabel(r"base attitude $\theta$ [rad]" "\n(rotation vector)")
+    _legend(fig, [ax1, ax2])
     return _save(fig, path)
 
 
 def paper_figures(result: SimulationResult, directory: str | os.PathLike[str], *, prefix: str = "",
                   label: str | None = None) -> list[Path]:
-    """Figures 1-5 (Figure 1 only if ``f`` and ``f_hat`` exist), errors and base motion for
-    joints 1 and 2, as ``<prefix>fig1_model.png``, ``fig2_tracking_joint1.png``, ... in ``directory``."""
+    """Figures 1-5 (Figure 1 only if ``f`` and ``f_hat`` exist) for joints 1 and 2, errors and base motion,
+    as ``<prefix>fig1_model.png``, ``fig2_tracking_joint1.png``, ..., ``errors.png``, ``base.png`` in
+    ``directory``; with more than two joints also ``tracking.png`` and ``torques.png`` (every joint)."""
     out = Path(directory)
     paths = []
     if "f" in result and "f_hat" in result:
@@ -154,38 +229,46 @@ def paper_figures(result: SimulationResult, directory: str | os.PathLike[str], *
         paths.append(plot_tracking(result, out / f"{prefix}fig{2 + j}_tracking_joint{j + 1}.png", j, label=label))
     for j in range(min(2, result.n)):
         paths.append(plot_torque(result, out / f"{prefix}fig{4 + j}_torque_joint{j + 1}.png", j, label=label))
+    if result.n > 2:
+        paths.append(plot_tracking_all(result, out / f"{prefix}tracking.png", label=label))
+        paths.append(plot_torques_all(result, out / f"{prefix}torques.png", label=label))
     paths.append(plot_errors(result, out / f"{prefix}errors.png", label=label))
     paths.append(plot_base(result, out / f"{prefix}base.png", label=label))
     return paths
 
 
+# ---------------------------------------------------------------------------- several runs
+def _error_figure(results: Mapping[str, SimulationResult], path: str | os.PathLike[str], *, title: str) -> Path:
+    runs = list(results.values())
+    n = runs[0].n
+    errors = [np.abs(np.asarray(r["q_ref"]) - np.asarray(r["q"])) for r in runs]
+    bottom, top = _error_limits(runs, errors)
+    fig, axes = _figure(n, title=title)
+    for (name, result), e in zip(results.items(), errors, strict=True):
+        for i, ax in enumerate(axes):
+            ax.semilogy(result["t"], np.maximum(e[:, i], 0.1 * bottom), lw=0.9, label=name)
+    for i, ax in enumerate(axes):
+        ax.set_ylim(bottom, top)
+        ax.set_ylabel(f"$|e_{{{i + 1}}}|$ [rad]")
+    _legend(fig, axes)
+    return _save(fig, path)
+
+
 def comparison_figures(results: dict[str, SimulationResult], directory: str | os.PathLike[str]) -> list[Path]:
-    """Overlay several runs of one scenario: ``compare_errors.png`` (``|e_i|`` [rad], log scale)
-    and ``compare_torques.png`` (``tau_i`` [N m]), one panel per joint (at most 7)."""
-    plt = _pyplot()
+    """Overlay several runs of one scenario (``label -> result``): ``compare_errors.png`` (``|e_i|`` [rad],
+    log scale, range as :func:`plot_errors`) and ``compare_torques.png`` (``tau_i`` [N m]), one panel per
+    joint, every joint."""
+    if not results:
+        raise ConfigurationError("comparison_figures needs at least one result")
     out = Path(directory)
-    n = min(7, next(iter(results.values())).n)
-    paths = []
-    for name, ylabel, log in (("errors", "|e| [rad]", True), ("torques", "tau [N m]", False)):
-        fig, axes = plt.subplots(n, 1, sharex=True, figsize=(7, 1.9 * n + 0.6), squeeze=False)
-        for label, result in results.items():
-            values = np.abs(result["q_ref"] - result["q"]) if log else result["tau"]
-            for i in range(n):
-                ax = axes[i, 0]
-                if log:
-                    ax.semilogy(result["t"], np.maximum(values[:, i], 1e-12), lw=0.9, label=label)
-                else:
-                    ax.plot(result["t"], values[:, i], lw=0.9, label=label)
-        for i in range(n):
-            axes[i, 0].set_ylabel(f"joint {i + 1}\n{ylabel}")
-            axes[i, 0].grid(alpha=0.3, which="both")
-        axes[0, 0].legend(loc="upper right", fontsize=8, ncol=min(5, len(results)))
-        axes[-1, 0].set_xlabel("t [s]")
-        fig.tight_layout()
-        paths.append(_save(fig, out / f"compare_{name}.png"))
+    paths = [_error_figure(results, out / "compare_errors.png", title="Tracking errors")]
+    n = next(iter(results.values())).n
+    fig, axes = _figure(n, title="Control torques")
+    for name, result in results.items():
+        for i, ax in enumerate(axes):
+            ax.plot(result["t"], result["tau"][:, i], lw=0.9, label=name)
+    for i, ax in enumerate(axes):
+        ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
+    _legend(fig, axes)
+    paths.append(_save(fig, out / "compare_torques.png"))
     return paths
-
-
-def _check_joint(result: SimulationResult, joint: int) -> None:
-    if not 0 <= joint < result.n:
-        raise ConfigurationError(f"joint must be in [0, {result.n}), got {joint}")
