@@ -505,6 +505,7 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     store = Path(store)
     manifest = json.loads((store / "campaign.json").read_text())
@@ -532,6 +533,7 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
     ax.axvline(np.log10(bound), color="k", linestyle="--", label=f"bound {bound:g} rad")
     ax.set_xlabel(r"$\log_{10}$ max$_j$ max$_t |e_j|$ over the tracking window [rad]")
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: no 0.5 runs
     ax.legend()
     save(fig, "max_error.png", "Distribution of the worst-joint tracking error (runs that did not diverge).")
 
@@ -550,6 +552,7 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
             ax.bar(names, counts, bottom=bottom, label=status)
         bottom += counts
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=8)
     save(fig, "outcomes.png", "Outcome of every run per controller.")
 
