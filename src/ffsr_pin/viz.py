@@ -904,6 +904,7 @@ class MeshcatViewer:
         self.url: str = self.viewer.url()
         self.zmq_url = zmq_url
         self.visualizer = _robot_visualizer(robot, self.viewer)
+        self._trail_nodes: list[str] = []
         self.animation_duration: float | None = None
         self.display(robot.full_configuration(robot.neutral()))
 
