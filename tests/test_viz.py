@@ -14,6 +14,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -404,6 +405,7 @@ def test_view_command_plays_to_a_client_and_ends(paper_npz: Path) -> None:
         server = command.server_pid()
         assert url and "waiting for a browser" in first, first
         received: list[bytes] = []
+        leave = threading.Event()
 
         async def connect() -> None:
             socket = await tornado.websocket.websocket_connect(url.group(0).replace("http", "ws").replace(
@@ -416,12 +418,19 @@ def test_view_command_plays_to_a_client_and_ends(paper_npz: Path) -> None:
                 received.append(bytes(message))
                 if umsgpack.unpackb(received[-1]).get("type") == "set_animation":
                     break
+            while not leave.is_set() and time.monotonic() < deadline:  # stay connected, as a browser does
+                await asyncio.sleep(0.05)
             socket.close()
 
-        asyncio.run(connect())
+        client = threading.Thread(target=lambda: asyncio.run(connect()), daemon=True)
+        client.start()
+        try:
+            assert "browser connected" in command.line(timeout=20)
+        finally:
+            leave.set()
+            client.join(timeout=20)
         kinds = [umsgpack.unpackb(m)["type"] for m in received]
         assert kinds and kinds[-1] == "set_animation" and "set_object" in kinds  # objects first, animation last
-        assert "browser connected" in command.line(timeout=20)
         start = time.monotonic()
         assert command.process.wait(timeout=30) == 0, command.stderr()
         assert time.monotonic() - start > 1.0  # it served the 10 s / 5 pass (2 s), it did not quit at once
