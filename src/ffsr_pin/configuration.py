@@ -56,8 +56,10 @@ def normalized_configuration(model: pin.Model, q_full: Any, argument: str = "q_f
     """``q_full`` ``(nq,)`` checked and with every unit-norm block normalized (a new array).
 
     Raises:
-        ShapeError: wrong size; ConfigurationError: a non-finite entry, or a block whose norm is
-        farther than :data:`UNIT_NORM_TOLERANCE` from 1 (the error names the joint and the norm).
+        ShapeError: wrong size.
+        NonFiniteError: a NaN or infinite entry.
+        ConfigurationError: a block whose norm is farther than :data:`UNIT_NORM_TOLERANCE` from 1
+            (the error names the joint and the norm).
     """
     q_full = as_vector(q_full, model.nq, argument)
     with np.errstate(invalid="ignore", divide="ignore"):
