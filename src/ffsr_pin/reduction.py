@@ -219,3 +219,62 @@ def generalized_jacobian(
     _, X = _inertia_blocks(model, data, q_full)
     J = pin.computeFrameJacobian(model, data, q_full, frame_id, reference_frame)
     return J[:, 6:] - J[:, :6] @ X
+
+
+def base_jacobian(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> np.ndarray:
+    r"""Base Jacobian at zero momentum :math:`J_b^* = -X = -H_b^{-1} H_{bm}` ``(6, n)``.
+
+    :math:`v_b = J_b^* \dot q` is the base twist ``[linear; angular]`` in the LOCAL base frame
+    along zero-momentum motion; its angular rows ``[3:6]`` are the base's angular coupling that
+    reaction-null-space motion annihilates.
+    """
+    return -_inertia_blocks(model, data, q_full)[1]
+
+
+class TaskSpaceTerms:
+    r"""The reduced quantities a task-space law needs at one state, from one ``crba`` and one ``rnea``.
+
+    Attributes:
+        M: :math:`M^*` ``(n, n)``.
+        bias: :math:`c^* = c_m - X^T c_b` ``(n,)`` [N m] at the given full velocity, so that
+            :math:`M^*\ddot q + c^* = \tau` (any momentum).
+        base_jacobian: :math:`J_b^* = -X` ``(6, n)`` (LOCAL base frame).
+        jacobians: per requested frame, :math:`J^*` ``(6, n)``.
+        drifts: per requested frame, the frame's classical acceleration ``(6,)`` when
+            :math:`\ddot q = 0`, i.e. :math:`\dot J^*\dot q` (plus the momentum's share), so that
+            :math:`\ddot x = J^*\ddot q + \text{drift}` exactly.
+    """
+
+    __slots__ = ("M", "base_jacobian", "bias", "drifts", "jacobians")
+
+    def __init__(self, M: np.ndarray, bias: np.ndarray, base_jacobian: np.ndarray,
+                 jacobians: list[np.ndarray], drifts: list[np.ndarray]) -> None:
+        self.M, self.bias, self.base_jacobian = M, bias, base_jacobian
+        self.jacobians, self.drifts = jacobians, drifts
+
+
+def task_space_terms(
+    model: pin.Model, data: pin.Data, q_full: np.ndarray, v: np.ndarray, frame_ids: list[int],
+    reference_frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED,
+) -> TaskSpaceTerms:
+    r""":math:`M^*`, :math:`c^*`, :math:`J_b^*` and each frame's :math:`J^*` and drift at ``(q_full, v)``.
+
+    The drift: with no force on the base the first six rows of :math:`H\dot v + c = [0; \tau]` give
+    :math:`\dot v_b = -X\ddot q - H_b^{-1} c_b`; at :math:`\ddot q = 0` the frame's classical
+    acceleration (Pinocchio's ``forwardKinematics`` with :math:`a = [-H_b^{-1}c_b; 0]`) is the drift.
+    """
+    H, L = _factor(model, data, q_full)
+    X = _coupling(L)
+    c = pin.rnea(model, data, q_full, v, np.zeros(model.nv))
+    _, base_acc, _ = dposv(H[:6, :6], -c[:6], lower=0)
+    a = np.zeros(model.nv)
+    a[:6] = base_acc
+    pin.computeJointJacobians(model, data, q_full)  # first: it runs a position-only forward pass
+    pin.forwardKinematics(model, data, q_full, v, a)
+    pin.updateFramePlacements(model, data)
+    jacobians, drifts = [], []
+    for frame_id in frame_ids:
+        J = pin.getFrameJacobian(model, data, frame_id, reference_frame)
+        jacobians.append(J[:, 6:] - J[:, :6] @ X)
+        drifts.append(pin.getFrameClassicalAcceleration(model, data, frame_id, reference_frame).vector.copy())
+    return TaskSpaceTerms(_reduced_inertia(L), c[6:] - X.T @ c[:6], -X, jacobians, drifts)

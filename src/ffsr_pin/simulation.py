@@ -62,6 +62,7 @@ from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .reduction import full_velocity, generalized_inertia_and_coriolis
 from .results import SimulationResult
 from .robot import SpaceRobot
+from .task_space.observation import ObservingController, observe
 from .trajectories import Trajectory
 from .validation import as_vector
 
@@ -387,6 +388,8 @@ def simulate(
     kernel_step = plant.kernel.step if plant.kernel is not None else None
     flat = plant._flat_joints
     coords = coords0
+    # A controller that observes more than (q, dq) gets its Observation of the TRUE plant (task_space.observation).
+    observing = controller if isinstance(controller, ObservingController) else None
     start = time.perf_counter()
     try:
         for k in range(steps + 1):
@@ -394,7 +397,11 @@ def simulate(
             coords = q_full[7:] if flat else plant.joint_coordinates(q_full, near=coords)
             dq = v[6:]
             ref = trajectory.sample(t)
-            tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
+            if observing is None:
+                tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
+            else:
+                obs = observe(robot, q_full, v, observing.observes.frames, t=t, q=coords)
+                tau = np.asarray(observing.compute_observed(t, obs, ref), dtype=float)
             if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
                 if tau.shape != (n,) or not np.isfinite(tau).all() or np.abs(tau).max() > max_torque:
                     raise SimulationDiverged(
