@@ -183,6 +183,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     label, result = _run(spec, scenario, args.controller, args.scenario, args.out, args, out)
     npz = result.save(args.out / f"{label}.npz")
     summary = metrics.summary(result)
+    if "ee_position" in result:  # a task-space run: end-effector and base figures (task_space.metrics)
+        from .task_space.metrics import task_summary
+
+        summary["task"] = task_summary(result)
     metrics_path = _write_json(args.out / "metrics.json", {
         "scenario": scenario.name, "file": str(args.scenario), "controller": label,
         "metrics": summary, "meta": result.meta})
@@ -191,6 +195,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from . import plots
 
         _notice_paths(plots.paper_figures(result, args.out, label=label), out)
+        if "ee_position" in result:
+            _notice_paths(plots.task_space_figures(result, args.out, label=label), out)
     if args.html:
         from . import viz
 
@@ -249,6 +255,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         label, result = _run(spec, scenario, name, args.scenario, args.out, args, out)
         result.save(args.out / f"{label}.npz")
         results[label], summaries[label] = result, metrics.summary(result)
+        if "ee_position" in result:
+            from .task_space.metrics import task_summary
+
+            summaries[label]["task"] = task_summary(result)
     table = _table(summaries)
     from .results import atomic_write_text
 
@@ -259,6 +269,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         from . import plots
 
         _notice_paths(plots.comparison_figures(results, args.out), out)
+        if all("ee_position" in r for r in results.values()):
+            _notice_paths([plots.plot_base_attitude(results, args.out / "compare_base_attitude.png")], out)
     out.result(table)
     out.notice(f"wrote {len(results)} results, comparison.md and metrics.json to {args.out}")
     return EXIT_OK

@@ -93,7 +93,7 @@ DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 
 _REQUIRED = object()
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
-             "initial", "simulation")
+             "initial", "simulation", "task")
 _ROBOT_KEYS = ("urdf", "example", "base_mass", "base_inertia", "base_size", "mount", "lock_joints")
 _EXAMPLE_ONLY = ("base_mass", "base_inertia", "base_size", "mount", "lock_joints")
 
@@ -368,8 +368,9 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     """
     ctx = _Context(None if source is None else os.fspath(source))
     top = _table(raw, "", ctx, _TOP_KEYS)
+    has_task = top.get("task") is not None  # a [task] table (task_space.config) replaces [trajectory]
     for key in ("robot", "controller", "trajectory", "simulation"):
-        if key not in top:
+        if key not in top and not (key == "trajectory" and has_task):
             raise ctx.error(key, f"missing [{key}] table (required)")
     stem = Path(ctx.source).stem if ctx.source else "scenario"
     spec: dict[str, Any] = {
@@ -378,8 +379,14 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
         "robot": _robot_spec(top["robot"], "robot", ctx, nominal=False),
         "nominal": None if top.get("nominal") is None else _robot_spec(top["nominal"], "nominal", ctx, nominal=True),
         "controller": _controller_spec(top["controller"], ctx),
-        "trajectory": _trajectory_spec(top["trajectory"], ctx),
+        "trajectory": None if has_task else _trajectory_spec(top["trajectory"], ctx),
     }
+    if has_task:
+        from .task_space.config import task_spec
+
+        if top.get("trajectory") is not None:
+            raise ctx.error("task", "give either [task] (a task-space reference) or [trajectory], not both")
+        spec["task"] = task_spec(top["task"], ctx)
     disturbance = top.get("disturbance", [])
     parts = disturbance if isinstance(disturbance, list) else [disturbance]
     spec["disturbance"] = [_disturbance_spec(part, f"disturbance[{i}]" if isinstance(disturbance, list)
@@ -588,7 +595,8 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
     scenario = Scenario(
         robot=robot,
         nominal=nominal,
-        trajectory=_trajectory(spec["trajectory"], n, q0, ctx),
+        trajectory=_trajectory(spec["trajectory"], n, q0, ctx) if spec.get("task") is None
+        else _task_trajectory(spec, robot, q0, ctx),
         disturbance=_disturbance(spec["disturbance"], n, ctx),
         t_final=spec["simulation"]["duration"],
         dt=spec["simulation"]["control_period"],
@@ -598,6 +606,12 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         name=spec["name"],
     )
     return scenario
+
+
+def _task_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context) -> Trajectory:
+    from .task_space.config import task_trajectory
+
+    return task_trajectory(spec["task"], robot, q0, spec["simulation"]["duration"], ctx)
 
 
 def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str | None = None, *,

@@ -189,3 +189,84 @@ def comparison_figures(results: dict[str, SimulationResult], directory: str | os
 def _check_joint(result: SimulationResult, joint: int) -> None:
     if not 0 <= joint < result.n:
         raise ConfigurationError(f"joint must be in [0, {result.n}), got {joint}")
+
+
+# ---------------------------------------------------------------------------- task space
+def _base_angle(result: SimulationResult) -> np.ndarray:
+    from .task_space.metrics import base_rotation_angle
+
+    return base_rotation_angle(result)
+
+
+def plot_ee_path(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
+    """End-effector path in 3D [m] (world), with the reference path (arrays ``ee_position``, ``ee_position_ref``).
+
+    Raises:
+        ConfigurationError: the result has no end-effector arrays (not a task-space run).
+    """
+    _check_task(result)
+    plt = _pyplot()
+    p, p_ref = result["ee_position"], result["ee_position_ref"]
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(p_ref[:, 0], p_ref[:, 1], p_ref[:, 2], "k-", lw=1.2, label="reference")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], "r--", lw=1.0, label=_label(result, label))
+    ax.scatter(*p[0], color="g", s=20, label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("End-effector path")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_ee_error(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
+    """End-effector position error ``|p_ref - p|`` [m] (log scale), and the orientation error [rad] when controlled."""
+    _check_task(result)
+    plt = _pyplot()
+    t = result["t"]
+    error = np.linalg.norm(result["ee_position_ref"] - result["ee_position"], axis=1)
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.semilogy(t, np.maximum(error, 1e-12), "b-", lw=0.9, label="position error [m]")
+    if "ee_rotation_ref" in result and np.isfinite(result["ee_rotation_ref"]).all():
+        import pinocchio as pin
+
+        angle = [np.linalg.norm(pin.log3(a @ b.T)) for a, b in zip(result["ee_rotation_ref"], result["ee_rotation"],
+                                                                    strict=True)]
+        ax.semilogy(t, np.maximum(angle, 1e-12), "m-", lw=0.9, label="orientation error [rad]")
+    ax.set_xlabel("t [s]")
+    ax.set_title(f"End-effector error ({_label(result, label)})")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_base_attitude(results: dict[str, SimulationResult], path: str | os.PathLike[str]) -> Path:
+    """Base attitude change ``|log(R_b(0)^T R_b(t))|`` [rad] over time, one curve per run (log scale)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3))
+    for name, result in results.items():
+        ax.semilogy(result["t"], np.maximum(_base_angle(result), 1e-12), lw=1.0, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("rad")
+    ax.set_title("Base attitude change")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def task_space_figures(result: SimulationResult, directory: str | os.PathLike[str], *, prefix: str = "",
+                       label: str | None = None) -> list[Path]:
+    """``<prefix>ee_path.png``, ``ee_error.png`` and ``base_attitude.png`` of a task-space run."""
+    out = Path(directory)
+    return [plot_ee_path(result, out / f"{prefix}ee_path.png", label=label),
+            plot_ee_error(result, out / f"{prefix}ee_error.png", label=label),
+            plot_base_attitude({_label(result, label): result}, out / f"{prefix}base_attitude.png")]
+
+
+def _check_task(result: SimulationResult) -> None:
+    if "ee_position" not in result or "ee_position_ref" not in result:
+        raise ConfigurationError("needs arrays 'ee_position' and 'ee_position_ref' (a task-space controller's run)")
