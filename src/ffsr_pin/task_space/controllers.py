@@ -184,8 +184,8 @@ class ReactionNullSpaceController(ResolvedRateController):
       :math:`P = I - J_\omega^+ J_\omega` the projector onto the reaction null space; the commanded
       rates give the base exactly :math:`u_\omega`, and the end effector follows as well as the
       remaining :math:`n - 3` DOF allow (damped where :math:`JP` loses rank).
-    * finite :math:`w`: weighted damped least squares
-      :math:`\min \lVert J\dot q - u_x\rVert^2 + w^2\lVert J_\omega\dot q - u_\omega\rVert^2 + \lambda^2\lVert\dot q\rVert^2`:
+    * finite :math:`w`: weighted damped least squares :math:`\min \lVert J\dot q - u_x\rVert^2 +
+      w^2\lVert J_\omega\dot q - u_\omega\rVert^2 + \lambda^2\lVert\dot q\rVert^2`:
       ``w = 0`` is plain RMRC (the base rotates freely); growing ``w`` trades end-effector tracking
       for base attitude.
 
@@ -211,6 +211,8 @@ class ReactionNullSpaceController(ResolvedRateController):
         self.base_attitude_error = math.nan
 
     def rate_command(self, obs: Observation, ref: TaskReference, J: np.ndarray, e: np.ndarray) -> np.ndarray:
+        if self.attitude_weight == 0.0:  # plain RMRC (no attitude rows: they would only add damping)
+            return super().rate_command(obs, ref, J, e)
         if self.base_attitude_ref is None:
             self.base_attitude_ref = obs.base_rotation.copy()
         attitude = np.array(pin.log3(obs.base_rotation.T @ self.base_attitude_ref))  # base frame
