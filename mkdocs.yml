@@ -21,6 +21,7 @@ nav:
   - Theory: theory.md
   - The control law: control-law.md
   - Controllers: controllers.md
+  - Task space: task-space.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
       - An arm on a satellite: tutorials/arm-on-satellite.md

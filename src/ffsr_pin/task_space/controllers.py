@@ -13,7 +13,7 @@ the singular-value threshold :math:`\epsilon`):
   :math:`\tau = M^*(\ddot q_{ff} + K_v(\dot q_c - \dot q)) + c^*` with
   :math:`\ddot q_{ff} = (\dot q_{c,k} - \dot q_{c,k-1})/dt` (backward difference of the command).
 * :class:`JacobianTransposeController` -- :math:`\tau = J^T(K_p e + K_d(\dot x_d - \dot x)) + c^* +
-  N^T(-D_0\dot q)` (joint damping restricted to the null space).
+  N^T(-D_0\dot q)` (joint damping restricted to the null space; separate linear and angular gains).
 * :class:`OperationalSpaceController` -- :math:`\Lambda^* = (J M^{*-1} J^T)^{-1}`,
   :math:`F = \Lambda^*(\ddot x_d + K_d(\dot x_d - \dot x) + K_p e - \dot J\dot q)`,
   :math:`\tau = J^T F + c^* + N_d^T M^*(k_0(q_0 - q) - d_0\dot q)` with the dynamically consistent
@@ -241,26 +241,38 @@ class JacobianTransposeController(TaskSpaceController):
     r"""Jacobian-transpose PD on :math:`J^*` with bias compensation and null-space joint damping.
 
     :math:`\tau = J^T(K_p e + K_d(\dot x_d - \dot x)) + c^* + (I - J^T J^{\#T})(-D_0\dot q + K_0(q_0 - q))`.
+    The gains act through :math:`J^T`, so the joint-space stiffness is :math:`J^T K_p J`: the angular rows
+    need much smaller gains than the linear ones on a light wrist (sampled-loop stability,
+    :math:`J^T K_d J\,dt / \lambda_{min}(M^*) < 2`).
 
     Args:
-        Kp: task stiffness, scalar or ``(m,)`` [N/m; N m/rad for the angular rows].
-        Kd: task damping [N s/m; N m s/rad].
+        Kp, Kd: linear rows [N/m, N s/m], scalar or ``(3,)``.
+        Kp_angular, Kd_angular: angular rows [N m/rad, N m s/rad], scalar or ``(3,)`` (pose task only).
         null_damping: :math:`D_0` [N m s/rad]; null_stiffness: :math:`K_0` [N m/rad].
         damping: :math:`\lambda` of the :math:`J^\#` of the null-space projector.
     """
 
     name = "jacobian_transpose"
 
-    def __init__(self, n: int, frame: str, *, Kp: Any = 2000.0, Kd: Any = 100.0, null_damping: float = 1.0,
-                 null_stiffness: float = 0.0, damping: float = 0.01, posture: Any = None) -> None:
-        self.Kp, self.Kd = Kp, Kd
+    def __init__(self, n: int, frame: str, *, Kp: Any = 2000.0, Kd: Any = 100.0, Kp_angular: Any = 20.0,
+                 Kd_angular: Any = 1.0, null_damping: float = 1.0, null_stiffness: float = 0.0,
+                 damping: float = 0.01, posture: Any = None) -> None:
+        self.Kp, self.Kd, self.Kp_angular, self.Kd_angular = Kp, Kd, Kp_angular, Kd_angular
         self.null_damping, self.null_stiffness, self.damping = float(null_damping), float(null_stiffness), damping
         super().__init__(n, frame, posture=posture, posture_gain=0.0)
 
+    def _gains(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        Kp, Kd = gain(self.Kp, 3, "Kp"), gain(self.Kd, 3, "Kd")
+        if m == 3:
+            return Kp, Kd
+        zero = np.zeros((3, 3))
+        Kpa, Kda = gain(self.Kp_angular, 3, "Kp_angular"), gain(self.Kd_angular, 3, "Kd_angular")
+        return np.block([[Kp, zero], [zero, Kpa]]), np.block([[Kd, zero], [zero, Kda]])
+
     def compute_observed(self, t: float, obs: Observation, ref: Reference) -> np.ndarray:
         task_ref, _, J, e, xdot = self._task(obs, ref)
-        m = len(e)
-        force = _task_gain(self.Kp, m, "Kp") @ e + _task_gain(self.Kd, m, "Kd") @ (task_ref.twist - xdot)
+        Kp, Kd = self._gains(len(e))
+        force = Kp @ e + Kd @ (task_ref.twist - xdot)
         assert self.posture is not None
         tau0 = self.null_stiffness * (self.posture - obs.q) - self.null_damping * obs.dq
         Jinv = damped_pseudo_inverse(J, self.damping)
@@ -367,13 +379,14 @@ SHARED_GAINS: dict[str, tuple[str, ...]] = {
     "resolved_rate": ("rate_gain", "velocity_gain", "damping", "threshold", "posture_gain"),
     "reaction_null_space": ("rate_gain", "velocity_gain", "damping", "threshold", "posture_gain",
                             "attitude_gain", "attitude_weight"),
-    "jacobian_transpose": ("jt_Kp", "jt_Kd", "null_damping"),
+    "jacobian_transpose": ("jt_Kp", "jt_Kd", "jt_Kp_angular", "jt_Kd_angular", "null_damping"),
     "operational_space": ("osc_Kp", "osc_Kd", "posture_gain", "posture_damping"),
 }
 
 
 def _shared(scenario: Any, preset: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    rename = {"jt_Kp": "Kp", "jt_Kd": "Kd", "osc_Kp": "Kp", "osc_Kd": "Kd"}
+    rename = {"jt_Kp": "Kp", "jt_Kd": "Kd", "jt_Kp_angular": "Kp_angular", "jt_Kd_angular": "Kd_angular",
+              "osc_Kp": "Kp", "osc_Kd": "Kd"}
     options = {rename.get(k, k): scenario.gains[k] for k in SHARED_GAINS[preset] if k in scenario.gains}
     options.update(overrides)
     return options
