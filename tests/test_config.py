@@ -203,3 +203,41 @@ def test_unknown_controller_is_named_with_the_available_ones(tmp_path: Path) -> 
         config.controller_from_spec(spec, scenario, source=path)
     assert str(info.value).startswith(f"{path}: controller.name: ")
     assert "'telepathy'" in str(info.value) and "pd" in str(info.value)
+
+
+def test_joint_friction_key_reaches_the_plant(tmp_path: Path) -> None:
+    """``[simulation] joint_friction = true`` applies the URDF's damping: a spinning rotor decays as exp(-b t / M*)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_simulation import M_STAR, rotor_urdf
+
+    b, dq0 = 0.7, 2.0
+    write(tmp_path, rotor_urdf(damping=b), "rotor.urdf")
+    text = f"""
+[robot]
+urdf = "rotor.urdf"
+[controller]
+name = "pd"
+Kp = 1e-9
+Kd = 1e-9
+[trajectory]
+kind = "sines"
+amplitudes = [0.0]
+frequencies = [1.0]
+[initial]
+dq = [{dq0}]
+[simulation]
+duration = 0.5
+control_period = 0.001
+joint_friction = true
+"""
+    path = write(tmp_path, text)
+    spec = config.load_spec(path)
+    assert config.run_options(spec)["joint_friction"] is True
+    scenario = config.load_scenario(path)
+    result = scenario.run(config.controller_from_spec(spec, scenario), **config.run_options(spec))
+    # the PD's 1e-9 gains add at most ~1e-9 N m: far below the damping torque b dq ~ 1 N m
+    np.testing.assert_allclose(result.dq[:, 0], dq0 * np.exp(-b * result.t / M_STAR), rtol=1e-6)
+    with pytest.raises(ConfigurationError, match="simulation.joint_friction"):
+        config.load_spec(write(tmp_path, text.replace("joint_friction = true", 'joint_friction = "yes"')))

@@ -57,6 +57,7 @@ definite, a value out of its declared bounds or an array with the wrong number o
     substeps = 1
     max_joint_velocity = 1000.0        # [rad/s], divergence bound
     record_f = false                   # also record the TRUE f (needs a controller with Lambda)
+    joint_friction = false             # apply the URDF's <dynamics damping friction> in the plant
 
 :func:`load_spec` parses and validates a file into a plain dictionary with
 every default filled in; :func:`scenario_from_spec` builds the robots and
@@ -423,15 +424,18 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
                        for k in ("q", "dq")}
     sim = _table(top["simulation"], "simulation", ctx,
-                 ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f"))
+                 ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f",
+                  "joint_friction"))
     duration = _number(sim, "duration", "simulation.duration", ctx, positive=True)
     dt = _number(sim, "control_period", "simulation.control_period", ctx, 1e-3, positive=True)
     steps = round(duration / dt)
     if abs(steps * dt - duration) > 1e-9 * max(1.0, duration):
         raise ctx.error("simulation.duration", f"{duration} s is not a whole number of control periods ({dt} s)")
-    record_f = sim.get("record_f", False)
-    if not isinstance(record_f, bool):
-        raise ctx.error("simulation.record_f", f"expected a boolean, got {_type_name(record_f)}")
+    flags = {}
+    for key in ("record_f", "joint_friction"):
+        flags[key] = sim.get(key, False)
+        if not isinstance(flags[key], bool):
+            raise ctx.error(f"simulation.{key}", f"expected a boolean, got {_type_name(flags[key])}")
     spec["simulation"] = {
         "duration": duration,
         "control_period": dt,
@@ -439,7 +443,7 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
         "substeps": _number(sim, "substeps", "simulation.substeps", ctx, 1, integer=True, positive=True),
         "max_joint_velocity": _number(sim, "max_joint_velocity", "simulation.max_joint_velocity", ctx, 1e3,
                                       positive=True),
-        "record_f": record_f,
+        **flags,
     }
     return spec
 
@@ -681,7 +685,7 @@ def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str 
 def run_options(spec: Mapping[str, Any]) -> dict[str, Any]:
     """Keyword options of :func:`~ffsr_pin.simulate` (beyond the scenario's own) from ``[simulation]``."""
     sim = spec["simulation"]
-    return {k: sim[k] for k in ("integrator", "substeps", "max_joint_velocity", "record_f")}
+    return {k: sim[k] for k in ("integrator", "substeps", "max_joint_velocity", "record_f", "joint_friction")}
 
 
 def load_scenario(path: str | os.PathLike[str], *, package_dirs: Sequence[str] = ()) -> Scenario:
