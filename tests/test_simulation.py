@@ -444,17 +444,26 @@ def test_unsimulated_urdf_dynamics_and_limits_are_warned_once(tmp_path, monkeypa
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
     messages = [str(w.message) for w in caught]
     assert any("spin (damping 0.7, friction 0.2)" in m and "joint_friction=True" in m for m in messages)
-    assert any("limits" in m and "spin" in m and "not enforced" in m for m in messages)
+    assert not any("limits" in m for m in messages)  # the run stayed inside them
     import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", simulation.JointDynamicsWarning)  # once: the second plant is silent
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
     monkeypatch.setattr(simulation, "_warned", set())
-    with pytest.warns(simulation.JointDynamicsWarning) as caught:  # honoured: only the limits are left
+    with warnings.catch_warnings():  # honoured, and inside the limits: nothing to say
+        warnings.simplefilter("error", simulation.JointDynamicsWarning)
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3, joint_friction=True)
-    assert [m for m in map(lambda w: str(w.message), caught) if "damping" in m] == []
     monkeypatch.setattr(simulation, "_warned", set())
     with warnings.catch_warnings():  # a continuous joint without dynamics: nothing to say
         warnings.simplefilter("error", simulation.JointDynamicsWarning)
         simulate(rotor(tmp_path, True), ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
+
+    monkeypatch.setattr(simulation, "_warned", set())
+    with pytest.warns(simulation.JointDynamicsWarning) as caught:  # 4 rad/s from 0.9 rad: leaves both limits
+        simulate(robot, ZeroTorque(1), rest, t_final=0.1, dt=1e-3, q0=[0.9], dq0=[4.0], joint_friction=True)
+    messages = [str(w.message) for w in caught if "limits" in str(w.message)]
+    assert len(messages) == 1 and "spin velocity (first at t = 0 s)" in messages[0]
+    first = 0.1 / 4.0  # q = 0.9 + 4 t (damping slows it a little) crosses 1 rad at t >= 0.025 s
+    found = float(messages[0].split("spin position (first at t = ")[1].split(" s)")[0])
+    assert first <= found < first + 0.005

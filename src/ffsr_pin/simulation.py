@@ -119,33 +119,54 @@ def urdf_joint_friction(robot: SpaceRobot) -> Friction | None:
     return Friction(viscous=viscous, coulomb=coulomb, smoothing_velocity=COULOMB_SMOOTHING_VELOCITY)
 
 
+def _warn_once(robot: SpaceRobot, message: str) -> None:
+    text = f"ffsr_pin: {robot.name}: {message}"
+    if text not in _warned:
+        _warned.add(text)
+        warnings.warn(text, JointDynamicsWarning, stacklevel=4)
+
+
 def _warn_unsimulated_joint_dynamics(robot: SpaceRobot, joint_friction: bool) -> None:
-    """Warn (once per robot and message) about URDF damping/friction left out and joint limits not enforced."""
+    """Warn (once per robot and message) about URDF damping/friction left out of the plant."""
     model = robot.model
-    unsimulated, limited = [], []
+    unsimulated = []
     for name, j in zip(robot.joint_names, range(2, model.njoints), strict=True):
         joint = model.joints[j]
-        q_range, v_range = slice(joint.idx_q, joint.idx_q + joint.nq), slice(joint.idx_v, joint.idx_v + joint.nv)
+        v_range = slice(joint.idx_v, joint.idx_v + joint.nv)
         damping, friction = model.damping[v_range], model.friction[v_range]
         if not joint_friction and (damping.any() or friction.any()):
             unsimulated.append(f"{name} (damping {damping.max():g}, friction {friction.max():g})")
-        bounds = [model.velocityLimit[v_range], model.effortLimit[v_range]]
-        if joint.nq == joint.nv:  # a continuous joint's (cos, sin) bounds are not limits
-            bounds += [model.lowerPositionLimit[q_range], model.upperPositionLimit[q_range]]
-        if any(np.any(np.abs(b) < 1e300) for b in bounds):  # Pinocchio marks "no limit" by +-max double or inf
-            limited.append(name)
-    messages = []
     if unsimulated:
-        messages.append(f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated; "
-                        "pass joint_friction=True to simulate() to apply them")
-    if limited:
-        messages.append(f"the joint limits (position, velocity, effort) of {', '.join(limited)} are not enforced "
-                        "by the simulation")
-    for message in messages:
-        text = f"ffsr_pin: {robot.name}: {message}"
-        if text not in _warned:
-            _warned.add(text)
-            warnings.warn(text, JointDynamicsWarning, stacklevel=4)
+        _warn_once(robot, f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated; "
+                          "pass joint_friction=True to simulate() to apply them")
+
+
+def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                           tau: np.ndarray) -> None:
+    """Warn (once per robot and message) when a run leaves the URDF's position, velocity or effort limits.
+
+    The plant does not enforce limits (a free-floating manipulator in a study, not a joint driver); a
+    run that stays inside them needs no word, one that leaves them is told which joint, which limit
+    and when first. ``t`` ``(T,)`` [s], ``q``, ``dq``, ``tau`` ``(T, n)``.
+    """
+    model = robot.model
+    left = []
+    for name, j in zip(robot.joint_names, range(2, model.njoints), strict=True):
+        joint = model.joints[j]
+        if joint.nv != 1:
+            continue  # multi-DOF joints: Pinocchio's bounds are on the configuration, not on coordinates
+        i, iq = joint.idx_v - 6, joint.idx_q
+        checks = [("effort", np.abs(tau[:, i]) > model.effortLimit[joint.idx_v] * (1 + 1e-12)),
+                  ("velocity", np.abs(dq[:, i]) > model.velocityLimit[joint.idx_v] * (1 + 1e-12))]
+        if joint.nq == 1:  # a continuous joint's (cos, sin) bounds are not limits
+            checks.append(("position", (q[:, i] < model.lowerPositionLimit[iq] - 1e-12)
+                           | (q[:, i] > model.upperPositionLimit[iq] + 1e-12)))
+        for kind, outside in checks:
+            if outside.any():
+                left.append(f"{name} {kind} (first at t = {t[np.argmax(outside)]:.4g} s)")
+    if left:
+        _warn_once(robot, f"the run left the URDF joint limits, which the simulation does not enforce: "
+                          f"{', '.join(left)}")
 
 
 class _JointLoad:
@@ -170,7 +191,8 @@ class FreeFloatingPlant:
     viscous damping ``b`` and Coulomb friction ``f_c`` (:func:`urdf_joint_friction`).
     Joint limits are never enforced. Building a plant warns once
     (:class:`JointDynamicsWarning`) about URDF damping or friction it leaves
-    out and about the joints whose limits it does not enforce.
+    out; :func:`simulate` warns once when a run leaves a joint's position,
+    velocity or effort limit (which joint, which limit, first when).
 
     Args:
         robot: the TRUE robot.
@@ -393,7 +415,7 @@ def simulate(
             :math:`\tau - d - b\dot q - f_c \tanh(\dot q / v_s)`, :math:`v_s` =
             :data:`COULOMB_SMOOTHING_VELOCITY` (see :class:`FreeFloatingPlant`). Default
             off: the plant warns once that the URDF's values are not simulated. Joint
-            limits are never enforced (also warned once).
+            limits are never enforced: a run that leaves one is warned about once.
         max_joint_velocity: divergence bound on ``|dq|`` [rad/s].
         max_torque: divergence bound on ``|tau|`` [N m].
         record_f: also record the TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r`
@@ -480,6 +502,7 @@ def simulate(
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
         meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
+        _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
         return SimulationResult(arrays, meta, robot_description=describe_robot(robot))  # save() embeds it
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
