@@ -347,3 +347,34 @@ def test_campaign_takes_package_dirs_to_its_scenario(tmp_path: Path, capsys, mon
 
 def mesh_paths_of(robot: ffsr_pin.SpaceRobot) -> list[Path]:
     return [Path(g.meshPath) for g in robot.visual_model.geometryObjects]
+
+
+def test_check_passes_a_robot_whose_reduced_inertia_is_constant(tmp_path: Path) -> None:
+    """A wheel spinning about its symmetry axis through the base's centre of mass: M* is constant, so
+    Mdot* = C* = 0 exactly and the P2 / bias residuals are round-off, which must not be judged relative to
+    zero (they were: 'FAIL P2' with a relative residual of about 1)."""
+    import sys
+
+    from ffsr_pin import check
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_simulation import rotor_urdf
+
+    path = tmp_path / "rotor.urdf"
+    tilted = rotor_urdf().replace('<origin xyz="0 0 0.3"/>', '<origin xyz="0.2 0.1 0.3" rpy="0.3 0.2 0.1"/>')
+    for text in (rotor_urdf(), tilted):  # tilted: M* constant but computed through rotations (round-off)
+        path.write_text(text)
+        report = check.check_urdf(path)
+        assert report.passed, [(c.name, c.detail) for c in report.failed]
+    # and the check still fails a wrong C*: the same scale against a Coriolis matrix off by 1 %
+    robot = ffsr_pin.SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    rng = np.random.default_rng(0)
+    states = [robot.random_state(rng) for _ in range(3)]
+    original = robot.generalized_inertia_and_coriolis
+
+    def wrong(q, dq, **kw):  # type: ignore[no-untyped-def]
+        M, C = original(q, dq, **kw)
+        return M, 1.01 * C
+
+    robot.generalized_inertia_and_coriolis = wrong  # type: ignore[method-assign]
+    assert check._check_p2(robot, states).status == check.FAIL

@@ -203,6 +203,12 @@ def _relative(deviation: np.ndarray, scale: float) -> float:
     return dev / scale if scale > 0.0 else float("inf")
 
 
+def _coriolis_scale(M: np.ndarray, dq: np.ndarray) -> float:
+    """The natural size of Mdot* and C* [kg m^2 rad/s]: ``|M*| |dq|``, so that a robot whose M* is constant
+    (Mdot* = C* = 0, residuals at round-off) is not judged relative to a zero."""
+    return _size(M) * float(np.abs(dq).max()) if dq.size else 0.0
+
+
 def default_frame(robot: SpaceRobot) -> str:
     """The frame checked by default: :attr:`SpaceRobot.end_effector_frame` (the one rule)."""
     return robot.end_effector_frame
@@ -235,8 +241,8 @@ def _check_p2(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) ->
     for q, dq in states:
         Mdot = (robot.generalized_inertia(_moved(robot, q, dq, STEP))
                 - robot.generalized_inertia(_moved(robot, q, dq, -STEP))) / (2 * STEP)
-        C = robot.reduced_coriolis(q, dq)
-        scale = _size(Mdot, C + C.T)
+        M, C = robot.generalized_inertia_and_coriolis(q, dq)
+        scale = max(_size(Mdot, C + C.T), _coriolis_scale(M, dq))
         worst_sum = max(worst_sum, _relative(C + C.T - Mdot, scale))
         N = Mdot - 2.0 * C
         worst_skew = max(worst_skew, _relative(N + N.T, scale))
@@ -251,11 +257,12 @@ def _check_p2(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) ->
 def _check_bias(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) -> CheckResult:
     worst = 0.0
     for q, dq in states:
-        C = robot.reduced_coriolis(q, dq)
+        M, C = robot.generalized_inertia_and_coriolis(q, dq)
         bias = robot.reduced_bias(q, dq)
-        worst = max(worst, _relative(C @ dq - bias, _size(C @ dq, bias)))
+        scale = _coriolis_scale(M, dq)
+        worst = max(worst, _relative(C @ dq - bias, max(_size(C @ dq, bias), scale * float(np.abs(dq).max()))))
         C0 = robot.reduced_coriolis(q, np.zeros(robot.n))
-        worst = max(worst, _relative(C0, _size(C)))
+        worst = max(worst, _relative(C0, max(_size(C), scale)))
     ok = worst <= EXACT
     return CheckResult("coriolis_bias", PASS if ok else FAIL,
                        "C* dq = reduced RNEA bias c*, C*(q, 0) = 0", worst, EXACT)
