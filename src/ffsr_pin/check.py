@@ -251,7 +251,8 @@ def _check_p2(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) ->
     return CheckResult("P2", PASS if ok else FAIL,
                        "Mdot* = C* + C*^T (central differences), Mdot* - 2 C* skew-symmetric",
                        worst, FINITE_DIFFERENCE,
-                       f"|C*+C*^T - Mdot*| {worst_sum:.2e}, |N + N^T| {worst_skew:.2e} (relative to max(|Mdot*|, |M*| |dq|))")
+                       f"|C*+C*^T - Mdot*| {worst_sum:.2e}, |N + N^T| {worst_skew:.2e} "
+                       "(relative to max(|Mdot*|, |M*| |dq|))")
 
 
 def _check_bias(robot: SpaceRobot, states: list[tuple[np.ndarray, np.ndarray]]) -> CheckResult:
