@@ -219,7 +219,7 @@ def test_operational_space_posture_term_does_not_disturb_the_task(name: str) -> 
     m = ref.dimension
     accelerations = []
     for gain in (0.0, 50.0):
-        controller = OperationalSpaceController(robot.n, frame, posture_gain=gain, posture=q + 0.3)
+        controller = OperationalSpaceController(robot.n, frame, posture_stiffness=gain, posture=q + 0.3)
         tau = controller.compute_observed(0.0, obs, ref)
         accelerations.append(_task_acceleration(robot, frame, q_full, v, tau)[:m])
         assert np.linalg.norm(accelerations[-1] - controller.task_acceleration_command[:m]) <= 1e-8 * np.linalg.norm(

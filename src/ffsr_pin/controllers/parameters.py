@@ -36,6 +36,7 @@ __all__ = [
     "KINDS",
     "PAPER_GAINS",
     "REQUIRED",
+    "FromPreset",
     "FromScenario",
     "Parameter",
     "ParameterError",
@@ -79,6 +80,18 @@ class FromScenario:
 
     def __str__(self) -> str:
         return f"scenario.{self.attribute}"
+
+
+@dataclass(frozen=True)
+class FromPreset:
+    """A default left to another preset: the parameter is passed on to the preset named by parameter
+    ``preset`` only when given (e.g. the inner joint law of ``task_adaptive_nn``), which then resolves
+    it by its own declaration (its default or ``scenario.gains``)."""
+
+    preset: str
+
+    def __str__(self) -> str:
+        return f"default of {self.preset}"
 
 
 @dataclass(frozen=True)
@@ -151,9 +164,9 @@ class Parameter:
             diagonal of entries > 0, or a matrix), ``"number"``, ``"integer"``, ``"boolean"``,
             ``"choice"`` (a string of ``choices``), ``"object"`` (an instance of ``cls``; Python
             only, not settable from a file).
-        default: the value when not given: a value, :data:`REQUIRED`, :class:`FromScenario` or
-            :class:`SameAs`. For a ``shared`` parameter, the default when ``scenario.gains``
-            lacks it.
+        default: the value when not given: a value, :data:`REQUIRED`, :class:`FromScenario`,
+            :class:`SameAs` or :class:`FromPreset`. For a ``shared`` parameter, the default when
+            ``scenario.gains`` lacks it.
         unit: SI unit, e.g. ``"N m s/rad"`` (empty: dimensionless or not a quantity).
         description: one line.
         shapes: accepted array shapes (symbolic, see the module docstring). For ``"number"`` the
@@ -352,7 +365,7 @@ class Parameter:
         default = self.default
         if default is REQUIRED:
             text = "required"
-        elif isinstance(default, (FromScenario, SameAs)):
+        elif isinstance(default, (FromScenario, SameAs, FromPreset)):
             text = f"`{default}`"
         elif default is None:
             text = "none"

@@ -54,18 +54,23 @@ def register_controller(name: str, parameters: tuple[Parameter, ...] | None = No
             them, checked and resolved (see :func:`build_controller`).
 
     Raises:
-        ValueError: a shared parameter declared differently by another preset (a shared gain has
-            one meaning in ``scenario.gains``).
+        ValueError: a parameter declared differently by another preset where one of them is shared
+            (a shared gain has one meaning in ``scenario.gains``, and no option reuses its name for
+            another).
     """
     if parameters is not None:
         names = [p.name for p in parameters]
         if len(set(names)) != len(names):
             raise ValueError(f"controller {name!r} declares a parameter twice: {names}")
         known = shared_gains()
+        declared = {q.name: q for other in PARAMETERS.values() for q in other or ()}
         for p in parameters:
-            other = known.get(p.name)
-            if p.shared and other is not None and any(getattr(p, f) != getattr(other, f) for f in _SHARED_FIELDS):
-                raise ValueError(f"controller {name!r}: shared gain {p.name!r} is declared differently elsewhere")
+            # A shared gain has one meaning: any preset declaring a parameter of that name (shared or its own
+            # option) declares the same kind, unit, shapes and bounds (the defaults may differ).
+            other = known.get(p.name) or (declared.get(p.name) if p.shared else None)
+            if other is not None and any(getattr(p, f) != getattr(other, f) for f in _SHARED_FIELDS):
+                raise ValueError(f"controller {name!r}: parameter {p.name!r} is declared differently by another "
+                                 f"preset, where it is a shared gain (one name, one meaning)")
 
     def decorate(factory: ControllerFactory) -> ControllerFactory:
         CONTROLLERS[name] = factory

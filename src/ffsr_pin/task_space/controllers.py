@@ -36,6 +36,7 @@ Every law logs ``ee_position``, ``ee_position_ref`` ``(3,)``, ``ee_rotation``, `
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -43,7 +44,8 @@ import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
 from ..controllers.base import Controller, gain
-from ..controllers.registry import build_controller, register_controller
+from ..controllers.parameters import FromPreset, Parameter, ParameterError
+from ..controllers.registry import PARAMETERS, build_controller, register_controller
 from ..exceptions import ConfigurationError
 from ..trajectories import Reference
 from ..validation import as_vector
@@ -246,23 +248,24 @@ class JacobianTransposeController(TaskSpaceController):
     :math:`J^T K_d J\,dt / \lambda_{min}(M^*) < 2`).
 
     Args:
-        Kp, Kd: linear rows [N/m, N s/m], scalar or ``(3,)``.
+        Kp_linear, Kd_linear: linear rows [N/m, N s/m], scalar or ``(3,)``.
         Kp_angular, Kd_angular: angular rows [N m/rad, N m s/rad], scalar or ``(3,)`` (pose task only).
         null_damping: :math:`D_0` [N m s/rad]; null_stiffness: :math:`K_0` [N m/rad].
-        damping: :math:`\lambda` of the :math:`J^\#` of the null-space projector.
+        projector_damping: constant :math:`\lambda` of the :math:`J^\#` of the null-space projector.
     """
 
     name = "jacobian_transpose"
 
-    def __init__(self, n: int, frame: str, *, Kp: Any = 2000.0, Kd: Any = 100.0, Kp_angular: Any = 20.0,
-                 Kd_angular: Any = 1.0, null_damping: float = 1.0, null_stiffness: float = 0.0,
-                 damping: float = 0.01, posture: Any = None) -> None:
-        self.Kp, self.Kd, self.Kp_angular, self.Kd_angular = Kp, Kd, Kp_angular, Kd_angular
-        self.null_damping, self.null_stiffness, self.damping = float(null_damping), float(null_stiffness), damping
+    def __init__(self, n: int, frame: str, *, Kp_linear: Any = 2000.0, Kd_linear: Any = 100.0,
+                 Kp_angular: Any = 20.0, Kd_angular: Any = 1.0, null_damping: float = 1.0, null_stiffness: float = 0.0,
+                 projector_damping: float = 0.01, posture: Any = None) -> None:
+        self.Kp_linear, self.Kd_linear, self.Kp_angular, self.Kd_angular = Kp_linear, Kd_linear, Kp_angular, Kd_angular
+        self.null_damping, self.null_stiffness = float(null_damping), float(null_stiffness)
+        self.projector_damping = float(projector_damping)
         super().__init__(n, frame, posture=posture, posture_gain=0.0)
 
     def _gains(self, m: int) -> tuple[np.ndarray, np.ndarray]:
-        Kp, Kd = gain(self.Kp, 3, "Kp"), gain(self.Kd, 3, "Kd")
+        Kp, Kd = gain(self.Kp_linear, 3, "Kp_linear"), gain(self.Kd_linear, 3, "Kd_linear")
         if m == 3:
             return Kp, Kd
         zero = np.zeros((3, 3))
@@ -275,7 +278,7 @@ class JacobianTransposeController(TaskSpaceController):
         force = Kp @ e + Kd @ (task_ref.twist - xdot)
         assert self.posture is not None
         tau0 = self.null_stiffness * (self.posture - obs.q) - self.null_damping * obs.dq
-        Jinv = damped_pseudo_inverse(J, self.damping)
+        Jinv = damped_pseudo_inverse(J, self.projector_damping)
         return J.T @ force + obs.bias + tau0 - J.T @ (Jinv.T @ tau0)
 
 
@@ -283,9 +286,9 @@ class OperationalSpaceController(TaskSpaceController):
     r"""Operational-space control with :math:`\Lambda^* = (J^* M^{*-1} J^{*T})^{-1}` (module doc).
 
     Args:
-        Kp: :math:`K_p` [1/s^2], scalar or ``(m,)``; Kd: :math:`K_d` [1/s].
-        posture_gain: :math:`k_0` [1/s^2]; posture_damping: :math:`d_0` [1/s] (null-space task).
-        damping: :math:`\lambda^2` added to :math:`J M^{*-1} J^T` before inverting (0: the exact
+        Kp_task: :math:`K_p` [1/s^2], scalar or ``(m,)``; Kd_task: :math:`K_d` [1/s].
+        posture_stiffness: :math:`k_0` [1/s^2]; posture_damping: :math:`d_0` [1/s] (null-space task).
+        regularization: :math:`\lambda^2` added to :math:`J M^{*-1} J^T` before inverting (0: the exact
             :math:`\Lambda^*`; > 0 bounds :math:`\Lambda^*` near singularities at the price of
             an acceleration error there).
     """
@@ -293,11 +296,13 @@ class OperationalSpaceController(TaskSpaceController):
     name = "operational_space"
     log_names: ClassVar[tuple[str, ...]] = TaskSpaceController.log_names + ("task_acceleration_command",)
 
-    def __init__(self, n: int, frame: str, *, Kp: Any = 400.0, Kd: Any = 40.0, posture_gain: float = 10.0,
-                 posture_damping: float = 5.0, damping: float = 0.0, posture: Any = None) -> None:
-        self.Kp, self.Kd = Kp, Kd
-        self.posture_damping, self.damping = float(posture_damping), float(damping)
-        super().__init__(n, frame, posture=posture, posture_gain=posture_gain)
+    def __init__(self, n: int, frame: str, *, Kp_task: Any = 400.0, Kd_task: Any = 40.0,
+                 posture_stiffness: float = 10.0, posture_damping: float = 5.0, regularization: float = 0.0,
+                 posture: Any = None) -> None:
+        self.Kp_task, self.Kd_task = Kp_task, Kd_task
+        self.posture_stiffness = float(posture_stiffness)
+        self.posture_damping, self.regularization = float(posture_damping), float(regularization)
+        super().__init__(n, frame, posture=posture, posture_gain=posture_stiffness)
 
     def reset(self) -> None:
         super().reset()
@@ -307,20 +312,20 @@ class OperationalSpaceController(TaskSpaceController):
         r"""``(Lambda* (m, m), M*^{-1} J^T (n, m))``."""
         MinvJT = cho_solve(cho_factor(M), J.T)
         A = J @ MinvJT
-        if self.damping:
-            A = A + self.damping * np.eye(len(A))
+        if self.regularization:
+            A = A + self.regularization * np.eye(len(A))
         return np.linalg.inv(A), MinvJT
 
     def compute_observed(self, t: float, obs: Observation, ref: Reference) -> np.ndarray:
         task_ref, frame, J, e, xdot = self._task(obs, ref)
         m = len(e)
-        a_cmd = (task_ref.task_acceleration + _task_gain(self.Kd, m, "Kd") @ (task_ref.twist - xdot)
-                 + _task_gain(self.Kp, m, "Kp") @ e)
+        a_cmd = (task_ref.task_acceleration + _task_gain(self.Kd_task, m, "Kd_task") @ (task_ref.twist - xdot)
+                 + _task_gain(self.Kp_task, m, "Kp_task") @ e)
         self.task_acceleration_command = np.concatenate([a_cmd, np.full(6 - m, np.nan)])
         Lam, MinvJT = self.task_inertia(obs.M, J)
         F = Lam @ (a_cmd - frame.drift[:m])
         assert self.posture is not None
-        tau0 = obs.M @ (self.posture_gain * (self.posture - obs.q) - self.posture_damping * obs.dq)
+        tau0 = obs.M @ (self.posture_stiffness * (self.posture - obs.q) - self.posture_damping * obs.dq)
         Jbar = MinvJT @ Lam  # dynamically consistent inverse (n, m)
         return J.T @ F + obs.bias + tau0 - J.T @ (Jbar.T @ tau0)
 
@@ -367,6 +372,98 @@ class TaskSpaceAdaptiveNN(TaskSpaceController):
 
 
 # ---------------------------------------------------------------------------- registry presets
+# Every preset declares its parameters (ffsr_pin.controllers.parameters): the names are the constructors'
+# keywords. The SHARED gains (a scenario file's [controller] keys, scenario.gains) are those with one meaning
+# across presets: the resolved-rate family's task gain, joint-rate loop, damped least squares and rate-level
+# posture task. The rest are each preset's options ([controller.options]); names that mean something else in
+# another preset differ (Kp_task of operational_space [1/s^2], Kp_linear of jacobian_transpose [N/m], the joint
+# Kp [N m/rad] of the joint-space presets).
+_NONNEGATIVE: dict[str, Any] = {"low": 0.0}
+_POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
+#: A task gain: a scalar, ``(3,)`` (position task) or ``(6,)`` ``[linear; angular]`` (a position task uses the
+#: first three).
+TASK_GAIN_SHAPES: tuple[tuple[int | str, ...], ...] = ((), (3,), (6,))
+
+RATE_GAIN = Parameter("rate_gain", "gain", 20.0, "1/s", "task-error gain K of the rate command "
+                      "J#(xdot_d + K e); (3,): position task, (6,): [linear; angular]", shapes=TASK_GAIN_SHAPES,
+                      shared=True)
+VELOCITY_GAIN = Parameter("velocity_gain", "number", 50.0, "1/s", "gain K_v of the joint-rate loop "
+                          "tau = M*(ddq_ff + K_v (dq_c - dq)) + c* (keep K_v dt << 1)", shared=True, **_POSITIVE)
+DAMPING = Parameter("damping", "number", 0.05, "units of J", "largest damping lambda_max of the damped "
+                    "least-squares inverse J#, reached at a singularity", shared=True, **_NONNEGATIVE)
+THRESHOLD = Parameter("threshold", "number", 0.05, "units of J", "smallest singular value epsilon of J below "
+                      "which the damping of J# starts (0: constant damping lambda_max)", shared=True, **_NONNEGATIVE)
+POSTURE_GAIN = Parameter("posture_gain", "number", 1.0, "1/s", "gain k_0 of the null-space posture rate "
+                         "N k_0 (q_0 - q)", shared=True, **_NONNEGATIVE)
+POSTURE = Parameter("posture", "number", None, "rad", "null-space posture q_0 (none: the first observed q)",
+                    shapes=(("n",),), optional=True)
+
+#: ``resolved_rate``: :class:`ResolvedRateController` (``frame`` and ``dt`` from the scenario).
+RESOLVED_RATE_PARAMETERS: tuple[Parameter, ...] = (
+    RATE_GAIN, VELOCITY_GAIN, DAMPING, THRESHOLD,
+    Parameter("feedforward", "boolean", True, "", "add the backward difference of the rate command as "
+              "acceleration feed-forward"),
+    POSTURE, POSTURE_GAIN,
+)
+
+#: ``reaction_null_space``: :class:`ReactionNullSpaceController`.
+REACTION_NULL_SPACE_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("attitude_weight", "number", math.inf, "", "weight w of the base-attitude task against the "
+              "end-effector task (m/s of EE per rad/s of base); inf: strict reaction null space, 0: plain RMRC",
+              low=0.0, finite=False),
+    Parameter("attitude_gain", "number", 5.0, "1/s", "gain K_a of the base attitude feedback "
+              "u_w = K_a log(R_b^T R_b0)", **_NONNEGATIVE),
+    *RESOLVED_RATE_PARAMETERS,
+)
+
+#: ``jacobian_transpose``: :class:`JacobianTransposeController`.
+JACOBIAN_TRANSPOSE_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("Kp_linear", "gain", 2000.0, "N/m", "stiffness of the linear rows", shapes=((), (3,))),
+    Parameter("Kd_linear", "gain", 100.0, "N s/m", "damping of the linear rows", shapes=((), (3,))),
+    Parameter("Kp_angular", "gain", 20.0, "N m/rad", "stiffness of the angular rows (pose task)", shapes=((), (3,))),
+    Parameter("Kd_angular", "gain", 1.0, "N m s/rad", "damping of the angular rows (pose task)", shapes=((), (3,))),
+    Parameter("null_damping", "number", 1.0, "N m s/rad", "joint damping D_0 in the null space of the task",
+              **_NONNEGATIVE),
+    Parameter("null_stiffness", "number", 0.0, "N m/rad", "joint stiffness K_0 towards the posture in the null "
+              "space", **_NONNEGATIVE),
+    Parameter("projector_damping", "number", 0.01, "units of J", "constant damping of the J# of the null-space "
+              "projector", **_NONNEGATIVE),
+    POSTURE,
+)
+
+#: ``operational_space``: :class:`OperationalSpaceController`.
+OPERATIONAL_SPACE_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("Kp_task", "gain", 400.0, "1/s^2", "task stiffness K_p of the commanded task acceleration",
+              shapes=TASK_GAIN_SHAPES),
+    Parameter("Kd_task", "gain", 40.0, "1/s", "task damping K_d (critical: 2 sqrt(K_p))", shapes=TASK_GAIN_SHAPES),
+    Parameter("posture_stiffness", "number", 10.0, "1/s^2", "stiffness k_0 of the null-space posture "
+              "acceleration", **_NONNEGATIVE),
+    Parameter("posture_damping", "number", 5.0, "1/s", "damping d_0 of the null-space posture acceleration",
+              **_NONNEGATIVE),
+    Parameter("regularization", "number", 0.0, "", "added to J M*^-1 J^T before inverting (0: the exact "
+              "Lambda*; > 0 bounds Lambda* near singularities)", **_NONNEGATIVE),
+    POSTURE,
+)
+
+#: The joint presets ``task_adaptive_nn`` can wrap: those declaring the parameters of ``robust`` (the adaptive
+#: NN presets), whose parameters it passes on (below).
+_INNER_TEMPLATE = "robust"
+_INNER_NAMES = [p.name for p in PARAMETERS[_INNER_TEMPLATE] or ()]
+INNER_PRESETS: tuple[str, ...] = tuple(name for name, declared in PARAMETERS.items()
+                                       if declared is not None and [p.name for p in declared] == _INNER_NAMES)
+
+#: ``task_adaptive_nn``: :class:`TaskSpaceAdaptiveNN` around a joint preset ``inner``. Its own parameters, then
+#: the inner preset's, each passed on only when given (checked again by the inner preset's declaration, which
+#: resolves the rest: its defaults and the shared joint gains Kp, Kd, Lambda, ... of ``scenario.gains``).
+TASK_ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("inner", "choice", _INNER_TEMPLATE, "", "the joint-space adaptive preset driven by the task error",
+              choices=INNER_PRESETS),
+    DAMPING, THRESHOLD, POSTURE, POSTURE_GAIN,
+    *(replace(p, default=FromPreset("inner"), shared=False, description=f"inner preset: {p.description}")
+      for p in PARAMETERS[_INNER_TEMPLATE] or ()),
+)
+
+
 def _task_frame(scenario: Any, name: str) -> str:
     trajectory = scenario.trajectory
     if not isinstance(trajectory, TaskTrajectory):
@@ -374,51 +471,43 @@ def _task_frame(scenario: Any, name: str) -> str:
     return trajectory.frame
 
 
-#: Shared parameters read from ``scenario.gains`` (the file's [controller] numbers), per preset.
-SHARED_GAINS: dict[str, tuple[str, ...]] = {
-    "resolved_rate": ("rate_gain", "velocity_gain", "damping", "threshold", "posture_gain"),
-    "reaction_null_space": ("rate_gain", "velocity_gain", "damping", "threshold", "posture_gain",
-                            "attitude_gain", "attitude_weight"),
-    "jacobian_transpose": ("jt_Kp", "jt_Kd", "jt_Kp_angular", "jt_Kd_angular", "null_damping"),
-    "operational_space": ("osc_Kp", "osc_Kd", "posture_gain", "posture_damping"),
-}
+def _task_sized(scenario: Any, **gains: Any) -> None:
+    """Refuse a ``(3,)`` task gain for a pose task (6 rows), under its name."""
+    for key, value in gains.items():
+        if np.shape(value) == (3,) and scenario.trajectory.dimension == 6:
+            raise ParameterError(key, "has 3 entries, the task is a 6-D pose task: give a scalar or 6 entries")
 
 
-def _shared(scenario: Any, preset: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    rename = {"jt_Kp": "Kp", "jt_Kd": "Kd", "jt_Kp_angular": "Kp_angular", "jt_Kd_angular": "Kd_angular",
-              "osc_Kp": "Kp", "osc_Kd": "Kd"}
-    options = {rename.get(k, k): scenario.gains[k] for k in SHARED_GAINS[preset] if k in scenario.gains}
-    options.update(overrides)
-    return options
+@register_controller("resolved_rate", RESOLVED_RATE_PARAMETERS)
+def _resolved_rate(scenario: Any, **params: Any) -> Controller:
+    frame = _task_frame(scenario, "resolved_rate")
+    _task_sized(scenario, rate_gain=params["rate_gain"])
+    return ResolvedRateController(scenario.robot.n, frame, dt=scenario.dt, **params)
 
 
-@register_controller("resolved_rate")
-def _resolved_rate(scenario: Any, **overrides: Any) -> Controller:
-    return ResolvedRateController(scenario.robot.n, _task_frame(scenario, "resolved_rate"), dt=scenario.dt,
-                                  **_shared(scenario, "resolved_rate", overrides))
+@register_controller("reaction_null_space", REACTION_NULL_SPACE_PARAMETERS)
+def _reaction_null_space(scenario: Any, **params: Any) -> Controller:
+    frame = _task_frame(scenario, "reaction_null_space")
+    _task_sized(scenario, rate_gain=params["rate_gain"])
+    return ReactionNullSpaceController(scenario.robot.n, frame, dt=scenario.dt, **params)
 
 
-@register_controller("reaction_null_space")
-def _reaction_null_space(scenario: Any, **overrides: Any) -> Controller:
-    return ReactionNullSpaceController(scenario.robot.n, _task_frame(scenario, "reaction_null_space"),
-                                       dt=scenario.dt, **_shared(scenario, "reaction_null_space", overrides))
+@register_controller("jacobian_transpose", JACOBIAN_TRANSPOSE_PARAMETERS)
+def _jacobian_transpose(scenario: Any, **params: Any) -> Controller:
+    return JacobianTransposeController(scenario.robot.n, _task_frame(scenario, "jacobian_transpose"), **params)
 
 
-@register_controller("jacobian_transpose")
-def _jacobian_transpose(scenario: Any, **overrides: Any) -> Controller:
-    return JacobianTransposeController(scenario.robot.n, _task_frame(scenario, "jacobian_transpose"),
-                                       **_shared(scenario, "jacobian_transpose", overrides))
+@register_controller("operational_space", OPERATIONAL_SPACE_PARAMETERS)
+def _operational_space(scenario: Any, **params: Any) -> Controller:
+    frame = _task_frame(scenario, "operational_space")
+    _task_sized(scenario, Kp_task=params["Kp_task"], Kd_task=params["Kd_task"])
+    return OperationalSpaceController(scenario.robot.n, frame, **params)
 
 
-@register_controller("operational_space")
-def _operational_space(scenario: Any, **overrides: Any) -> Controller:
-    return OperationalSpaceController(scenario.robot.n, _task_frame(scenario, "operational_space"),
-                                      **_shared(scenario, "operational_space", overrides))
-
-
-@register_controller("task_adaptive_nn")
-def _task_adaptive_nn(scenario: Any, *, inner: str = "robust", damping: float = 0.05, threshold: float = 0.05,
-                      posture_gain: float = 1.0, **inner_overrides: Any) -> Controller:
+@register_controller("task_adaptive_nn", TASK_ADAPTIVE_NN_PARAMETERS)
+def _task_adaptive_nn(scenario: Any, *, inner: str, damping: float, threshold: float, posture: Any,
+                      posture_gain: float, **inner_params: Any) -> Controller:
     frame = _task_frame(scenario, "task_adaptive_nn")
-    return TaskSpaceAdaptiveNN(build_controller(inner, scenario, **inner_overrides), frame, damping=damping,
-                               threshold=threshold, posture_gain=posture_gain)
+    given = {key: value for key, value in inner_params.items() if not isinstance(value, FromPreset)}
+    return TaskSpaceAdaptiveNN(build_controller(inner, scenario, **given), frame, damping=damping,
+                               threshold=threshold, posture=posture, posture_gain=posture_gain)
