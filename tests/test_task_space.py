@@ -379,6 +379,212 @@ def test_task_table_is_validated_by_name(tmp_path: Path) -> None:
         scenario_from_spec(bad)
 
 
+# ---------------------------------------------------------------------------- declared parameters
+TASK_PRESETS = ["resolved_rate", "reaction_null_space", "jacobian_transpose", "operational_space",
+                "task_adaptive_nn"]
+_SCENARIOS: dict[str, object] = {}
+
+
+def task_scenario(example: str = "reaction_null_space"):
+    """A shipped task-space scenario (cached: building it runs the IK of its path)."""
+    if example not in _SCENARIOS:
+        _SCENARIOS[example] = load_scenario(ROOT / "examples" / f"{example}.toml")
+    return _SCENARIOS[example]
+
+
+def task_file(tmp_path: Path, preset: str, gains: str = "", options: str = "") -> Path:
+    """``examples/reaction_null_space.toml`` with its controller table replaced."""
+    text = (ROOT / "examples" / "reaction_null_space.toml").read_text()
+    start, end = text.index("[controller]"), text.index("[task]")
+    table = f'[controller]\nname = "{preset}"\n{gains}' + (f"[controller.options]\n{options}" if options else "")
+    path = tmp_path / "task.toml"
+    path.write_text(text[:start] + table + "\n" + text[end:])
+    return path
+
+
+def read_refusal(path: Path) -> str:
+    with pytest.raises(ConfigurationError) as info:
+        load_spec(path)  # refused when the file is read, before any robot is built
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    return message
+
+
+def file_options(preset: str) -> list[str]:
+    from ffsr_pin.controllers.registry import PARAMETERS
+
+    return [p.name for p in PARAMETERS[preset] or () if p.kind != "object"]
+
+
+@pytest.mark.parametrize("preset", TASK_PRESETS)
+def test_unknown_option_of_a_task_preset_is_refused_with_the_key_file_and_allowed_names(tmp_path: Path,
+                                                                                        preset: str) -> None:
+    message = read_refusal(task_file(tmp_path, preset, options="foo = 1\n"))  # before: passed on unchecked
+    assert f": controller.options.foo: unknown option of controller {preset!r}; allowed: " in message
+    assert file_options(preset) and all(name in message for name in file_options(preset))
+
+
+def test_unknown_or_misplaced_task_gain_under_controller_is_refused(tmp_path: Path) -> None:
+    message = read_refusal(task_file(tmp_path, "resolved_rate", gains="rate_gian = 20.0\n"))
+    assert ": controller.rate_gian: unknown key under [controller]" in message and "did you mean 'rate_gain'" in message
+    for old in ("osc_Kp", "jt_Kp"):  # the renamed keys of before are gone (one mechanism)
+        assert f"controller.{old}: unknown key" in read_refusal(task_file(tmp_path, "operational_space",
+                                                                          gains=f"{old} = 400.0\n"))
+    message = read_refusal(task_file(tmp_path, "reaction_null_space", gains="attitude_gain = 5.0\n"))
+    assert "controller.attitude_gain: 'attitude_gain' is an option of controller 'reaction_null_space'" in message
+
+
+def _task_bad_values(p) -> list[object]:
+    if p.kind == "choice":
+        return ["no_such_choice"]
+    if p.kind == "boolean":
+        return ["yes"]
+    if p.kind == "integer":
+        return [p.low - 1, 1.5]
+    if p.kind == "gain":
+        return [0.0, -1.0, [1.0, 2.0]]  # two entries: neither a scalar, (3,) nor (6,)
+    bad: list[object] = ["text"]
+    if p.low is not None:
+        bad.append(p.low if p.strict else p.low - 1.0)
+    return bad
+
+
+def _own_parameters(preset: str):
+    from ffsr_pin.controllers.parameters import FromPreset
+    from ffsr_pin.controllers.registry import PARAMETERS
+
+    return [p for p in PARAMETERS[preset] or () if p.kind != "object" and not isinstance(p.default, FromPreset)]
+
+
+TASK_CASES = [(preset, p, value) for preset in TASK_PRESETS for p in _own_parameters(preset)
+              for value in _task_bad_values(p)]
+
+
+@pytest.mark.parametrize(("preset", "p", "value"), TASK_CASES,
+                         ids=[f"{c[0]}-{c[1].name}-{c[2]!r}" for c in TASK_CASES])
+def test_every_task_parameter_bound_is_checked_by_name_in_files_and_python(tmp_path: Path, preset, p, value) -> None:
+    literal = {str: lambda v: f'"{v}"', list: lambda v: str(v)}.get(type(value), str)(value)
+    where = "gains" if p.shared else "options"
+    message = read_refusal(task_file(tmp_path, preset, **{where: f"{p.name} = {literal}\n"}))
+    assert f": controller.{'' if p.shared else 'options.'}{p.name}: " in message
+    from ffsr_pin.controllers.parameters import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        task_scenario().controller(preset, **{p.name: value})
+    assert info.value.key == p.name
+    if p.name != "inner":  # the constructors check the same declarations
+        from ffsr_pin.task_space import JacobianTransposeController
+
+        n = task_scenario().robot.n
+        make = {"resolved_rate": lambda **kw: ResolvedRateController(n, "f", dt=1e-3, **kw),
+                "reaction_null_space": lambda **kw: ReactionNullSpaceController(n, "f", dt=1e-3, **kw),
+                "jacobian_transpose": lambda **kw: JacobianTransposeController(n, "f", **kw),
+                "operational_space": lambda **kw: OperationalSpaceController(n, "f", **kw),
+                "task_adaptive_nn": lambda **kw: TaskSpaceAdaptiveNN(PDController(n, Kp=1.0, Kd=1.0), "f", **kw)}
+        with pytest.raises(ParameterError) as info:
+            make[preset](**{p.name: value})
+        assert info.value.key == p.name
+
+
+@pytest.mark.parametrize("preset", TASK_PRESETS)
+def test_python_api_refuses_an_unknown_keyword_of_a_task_preset(preset: str) -> None:
+    from ffsr_pin.controllers.parameters import ParameterError
+    from ffsr_pin.controllers.registry import PARAMETERS
+
+    with pytest.raises(ParameterError) as info:
+        task_scenario().controller(preset, foo=1)
+    assert info.value.key == "foo" and all(p.name in str(info.value) for p in PARAMETERS[preset] or ())
+
+
+def test_task_declarations_are_the_constructors_signatures() -> None:
+    import inspect
+
+    from ffsr_pin.controllers.parameters import FromPreset
+    from ffsr_pin.controllers.registry import PARAMETERS
+    from ffsr_pin.task_space import JacobianTransposeController
+
+    classes = {"resolved_rate": ResolvedRateController, "jacobian_transpose": JacobianTransposeController,
+               "operational_space": OperationalSpaceController, "task_adaptive_nn": TaskSpaceAdaptiveNN}
+    for preset, cls in classes.items():
+        signature = inspect.signature(cls.__init__).parameters
+        keywords = {k: v.default for k, v in signature.items() if v.kind is inspect.Parameter.KEYWORD_ONLY
+                    and k != "dt"}
+        declared = {p.name: p.default for p in PARAMETERS[preset] or () if not isinstance(p.default, FromPreset)}
+        declared.pop("inner", None)  # the factory's: which preset to build (the constructor takes the controller)
+        assert declared == keywords, preset
+    signature = inspect.signature(ReactionNullSpaceController.__init__).parameters
+    own = {k: v.default for k, v in signature.items() if v.kind is inspect.Parameter.KEYWORD_ONLY and k != "dt"}
+    rns = {p.name: p.default for p in PARAMETERS["reaction_null_space"] or ()}
+    assert rns == {**own, **{p.name: p.default for p in PARAMETERS["resolved_rate"] or ()}}
+
+
+def test_shared_task_gains_reach_every_preset_that_declares_them_and_options_only_the_named_one(
+        tmp_path: Path) -> None:
+    from ffsr_pin.config import controller_from_spec, scenario_from_spec
+
+    gains = "rate_gain = 7.0\nvelocity_gain = 30.0\ndamping = 0.02\nthreshold = 0.01\nposture_gain = 2.0\n"
+    path = task_file(tmp_path, "reaction_null_space", gains=gains, options="attitude_gain = 3.0\n")
+    spec = load_spec(path)
+    scenario = scenario_from_spec(spec, base_dir=path.parent, source=path)
+    rns = controller_from_spec(spec, scenario, source=path)
+    plain = controller_from_spec(spec, scenario, "resolved_rate", source=path)
+    wrapped = controller_from_spec(spec, scenario, "task_adaptive_nn", source=path)
+    for controller in (rns, plain):
+        assert (controller.rate_gain, controller.velocity_gain) == (7.0, 30.0)
+    for controller in (rns, plain, wrapped):
+        assert (controller.damping, controller.threshold, controller.posture_gain) == (0.02, 0.01, 2.0)
+    assert rns.attitude_gain == 3.0
+    assert ReactionNullSpaceController(scenario.robot.n, "f", dt=1e-3).attitude_gain == 5.0  # the declared default
+
+
+def test_task_adaptive_nn_validates_its_inner_presets_parameters(tmp_path: Path) -> None:
+    from ffsr_pin.config import controller_from_spec, scenario_from_spec
+    from ffsr_pin.controllers.parameters import ParameterError
+
+    message = read_refusal(task_file(tmp_path, "task_adaptive_nn", options="nodes = 0\n"))
+    assert ": controller.options.nodes: must be >= 1" in message  # before: passed to the inner preset unchecked
+    message = read_refusal(task_file(tmp_path, "task_adaptive_nn", options='inner = "pd"\n'))
+    assert ": controller.options.inner: 'pd' is not one of paper, robust, nn_nominal" in message
+    scenario = task_scenario()
+    with pytest.raises(ParameterError) as info:
+        scenario.controller("task_adaptive_nn", nodez=16)
+    assert info.value.key == "nodez" and "did you mean 'nodes'" in str(info.value)
+    assert "lambda0" in str(info.value) and "posture_gain" in str(info.value)  # inner's and own names
+    # given inner parameters reach the inner law; the others are the inner preset's own resolution
+    wrapped = scenario.controller("task_adaptive_nn", nodes=16, lambda0=2.0)
+    assert wrapped.inner.network.centres.shape[1] == 16 and wrapped.inner.lambda0 == 2.0
+    for inner in ("robust", "paper"):
+        alone = scenario.controller(inner)
+        inside = scenario.controller("task_adaptive_nn", inner=inner).inner
+        assert inside.name == inner and inside.eta == alone.eta and inside.lambda0 == alone.lambda0
+    path = task_file(tmp_path, "task_adaptive_nn", options='inner = "paper"\nnodes = 8\n')
+    spec = load_spec(path)
+    built = controller_from_spec(spec, scenario_from_spec(spec, base_dir=path.parent, source=path), source=path)
+    assert built.inner.name == "paper" and built.inner.network.centres.shape[1] == 8
+
+
+def test_a_position_task_gain_is_refused_for_a_pose_task_under_its_name() -> None:
+    from ffsr_pin.controllers.parameters import ParameterError
+
+    scenario = task_scenario("panda_task_space")  # a 6-D pose task
+    for preset, key in (("resolved_rate", "rate_gain"), ("operational_space", "Kp_task")):
+        with pytest.raises(ParameterError, match=f"^{key}: has 3 entries, the task is a 6-D pose task"):
+            scenario.controller(preset, **{key: [1.0, 2.0, 3.0]})
+    assert np.allclose(task_scenario().controller("resolved_rate", rate_gain=[1.0, 2.0, 3.0]).rate_gain,
+                       [1.0, 2.0, 3.0])  # fine for the position task
+
+
+def test_an_option_may_not_reuse_a_shared_gains_name_with_another_meaning() -> None:
+    from ffsr_pin.controllers.parameters import Parameter
+    from ffsr_pin.controllers.registry import CONTROLLERS, register_controller
+
+    with pytest.raises(ValueError, match="'Kp' is declared differently"):
+        register_controller("_test_task_kp", (Parameter("Kp", "gain", 400.0, "1/s^2"),))
+    with pytest.raises(ValueError, match="'posture_gain' is declared differently"):  # the same the other way
+        register_controller("_test_task_posture", (Parameter("posture_gain", "number", 1.0, "1/s^2", shared=True),))
+    assert "_test_task_kp" not in CONTROLLERS and "_test_task_posture" not in CONTROLLERS
+
+
 @pytest.mark.slow
 def test_panda_task_space_scenario_floor(tmp_path: Path) -> None:
     from ffsr_pin.cli import main

@@ -44,7 +44,7 @@ import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve
 
 from ..controllers.base import Controller, gain
-from ..controllers.parameters import FromPreset, Parameter, ParameterError
+from ..controllers.parameters import FromPreset, Parameter, ParameterError, check_values
 from ..controllers.registry import PARAMETERS, build_controller, register_controller
 from ..exceptions import ConfigurationError
 from ..trajectories import Reference
@@ -67,6 +67,10 @@ def _task_gain(value: Any, m: int, name: str) -> np.ndarray:
 
 class TaskSpaceController(ObservingController):
     """Shared part of the task-space laws: the observed frame, the task error and the logged internals.
+
+    The subclasses check their keyword arguments against the declarations of their presets
+    (:data:`RESOLVED_RATE_PARAMETERS`, ...; a bad value raises
+    :class:`~ffsr_pin.controllers.parameters.ParameterError` naming it).
 
     Args:
         n: joints.
@@ -145,7 +149,10 @@ class ResolvedRateController(TaskSpaceController):
                  posture: Any = None, posture_gain: float = 1.0) -> None:
         if dt is None:
             raise ConfigurationError("dt: resolved-rate control needs its control period (feed-forward)")
-        self.rate_gain = rate_gain
+        checked = check_values(RESOLVED_RATE_PARAMETERS, {
+            "rate_gain": rate_gain, "velocity_gain": velocity_gain, "damping": damping, "threshold": threshold,
+            "feedforward": feedforward, "posture": posture, "posture_gain": posture_gain}, n)
+        self.rate_gain = checked["rate_gain"]
         self.velocity_gain = float(velocity_gain)
         self.damping, self.threshold, self.feedforward = float(damping), float(threshold), bool(feedforward)
         super().__init__(n, frame, dt=dt, posture=posture, posture_gain=posture_gain)
@@ -202,8 +209,8 @@ class ReactionNullSpaceController(ResolvedRateController):
 
     def __init__(self, n: int, frame: str, *, dt: float, attitude_weight: float = math.inf,
                  attitude_gain: float = 5.0, **options: Any) -> None:
-        if not attitude_weight >= 0:
-            raise ConfigurationError(f"attitude_weight must be >= 0 (or inf), got {attitude_weight}")
+        check_values(REACTION_NULL_SPACE_PARAMETERS, {"attitude_weight": attitude_weight,
+                                                      "attitude_gain": attitude_gain}, n)
         self.attitude_weight, self.attitude_gain = float(attitude_weight), float(attitude_gain)
         super().__init__(n, frame, dt=dt, **options)
 
@@ -259,6 +266,10 @@ class JacobianTransposeController(TaskSpaceController):
     def __init__(self, n: int, frame: str, *, Kp_linear: Any = 2000.0, Kd_linear: Any = 100.0,
                  Kp_angular: Any = 20.0, Kd_angular: Any = 1.0, null_damping: float = 1.0, null_stiffness: float = 0.0,
                  projector_damping: float = 0.01, posture: Any = None) -> None:
+        check_values(JACOBIAN_TRANSPOSE_PARAMETERS, {
+            "Kp_linear": Kp_linear, "Kd_linear": Kd_linear, "Kp_angular": Kp_angular, "Kd_angular": Kd_angular,
+            "null_damping": null_damping, "null_stiffness": null_stiffness, "projector_damping": projector_damping,
+            "posture": posture}, n)
         self.Kp_linear, self.Kd_linear, self.Kp_angular, self.Kd_angular = Kp_linear, Kd_linear, Kp_angular, Kd_angular
         self.null_damping, self.null_stiffness = float(null_damping), float(null_stiffness)
         self.projector_damping = float(projector_damping)
@@ -299,6 +310,9 @@ class OperationalSpaceController(TaskSpaceController):
     def __init__(self, n: int, frame: str, *, Kp_task: Any = 400.0, Kd_task: Any = 40.0,
                  posture_stiffness: float = 10.0, posture_damping: float = 5.0, regularization: float = 0.0,
                  posture: Any = None) -> None:
+        check_values(OPERATIONAL_SPACE_PARAMETERS, {
+            "Kp_task": Kp_task, "Kd_task": Kd_task, "posture_stiffness": posture_stiffness,
+            "posture_damping": posture_damping, "regularization": regularization, "posture": posture}, n)
         self.Kp_task, self.Kd_task = Kp_task, Kd_task
         self.posture_stiffness = float(posture_stiffness)
         self.posture_damping, self.regularization = float(posture_damping), float(regularization)
@@ -347,6 +361,8 @@ class TaskSpaceAdaptiveNN(TaskSpaceController):
                  posture: Any = None, posture_gain: float = 1.0) -> None:
         if isinstance(inner, ObservingController):
             raise ConfigurationError("TaskSpaceAdaptiveNN wraps a joint-space controller")
+        check_values(TASK_ADAPTIVE_NN_PARAMETERS, {"damping": damping, "threshold": threshold, "posture": posture,
+                                                   "posture_gain": posture_gain}, inner.n)
         self.inner = inner
         self.damping, self.threshold = float(damping), float(threshold)
         super().__init__(inner.n, frame, dt=inner.dt, posture=posture, posture_gain=posture_gain)
