@@ -137,7 +137,7 @@ def test_simulate_writes_result_and_metrics(tmp_path: Path, capsys) -> None:
     scenario.write_text(SHORT)
     code, out, err = run(capsys, "simulate", str(scenario), "--out", str(tmp_path / "out"))
     assert code == 0, err
-    result = ffsr_pin.load(tmp_path / "out" / "pd.npz")
+    result = ffsr_pin.SimulationResult.load(tmp_path / "out" / "pd.npz")
     np.testing.assert_allclose(result.t, np.arange(51) * 1e-3, atol=1e-12)
     assert result.meta["controller"] == "pd" and result.q.shape == (51, 2)
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())

@@ -26,7 +26,7 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     printed = capsys.readouterr().out
     controllers = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
     for name in controllers:
-        result = ffsr_pin.load(tmp_path / f"{name}.npz")
+        result = ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz")
         assert result["t"][-1] == 10.0 and np.isfinite(result["tau"]).all()
         model_based = name != "pd"  # PD has no model term and no Lambda to define f
         assert ("f" in result) == model_based and ("f_hat" in result) == model_based
@@ -44,5 +44,6 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     from ffsr_pin import metrics
     from ffsr_pin.tables import comparison_table
 
-    summaries = {name: metrics.summary(ffsr_pin.load(tmp_path / f"{name}.npz")) for name in controllers}
+    summaries = {name: metrics.summary(ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz"))
+                 for name in controllers}
     assert comparison_table(summaries) in printed

@@ -20,9 +20,10 @@ import pinocchio as pin
 import pytest
 
 import ffsr_pin
-from ffsr_pin import INTEGRATORS, FreeFloatingPlant, SpaceRobot, kernel, reduction, scenarios, simulate
+from ffsr_pin import FreeFloatingPlant, SpaceRobot, kernel, reduction, scenarios, simulate
 from ffsr_pin.exceptions import NonFiniteError, ShapeError
 from ffsr_pin.kernel import KernelUnavailableError, KernelUnavailableWarning
+from ffsr_pin.simulation import INTEGRATORS
 
 ROUNDING = 1e-13
 

@@ -50,7 +50,7 @@ def test_cli_prints_the_shared_table(tmp_path: Path, capsys) -> None:
     code, out, _ = run(capsys, "--quiet", "compare", str(scenario), "--controllers", "pd,computed_torque",
                        "--out", str(tmp_path / "cmp"))
     assert code == 0
-    summaries = {name: metrics.summary(ffsr_pin.load(tmp_path / "cmp" / f"{name}.npz"))
+    summaries = {name: metrics.summary(ffsr_pin.SimulationResult.load(tmp_path / "cmp" / f"{name}.npz"))
                  for name in ("pd", "computed_torque")}
     expected = tables.comparison_table(summaries)
     assert expected in out

@@ -64,7 +64,7 @@ def test_a_result_is_viewable_after_its_urdf_is_gone(tmp_path: Path, capsys, cap
     code = cli.main(["-q", "view", str(out / "pd.npz"), "--html", str(tmp_path / "playback.html")])
     assert code == 0, capsys.readouterr().err
     assert (tmp_path / "playback.html").stat().st_size > 0
-    result = ffsr_pin.load(out / "pd.npz")
+    result = ffsr_pin.SimulationResult.load(out / "pd.npz")
     rebuilt = viz.robot_for_result(result)
     assert_same_robot(rebuilt, reference)
     triangle = tmp_path / "mesh_pkg" / "meshes" / "triangle.stl"
@@ -93,7 +93,7 @@ def test_a_result_is_viewable_after_its_urdf_is_gone(tmp_path: Path, capsys, cap
     (tmp_path / "robots" / "meshed.urdf").write_text(meshed_urdf([TRIANGLE, TRIANGLE, TRIANGLE]))
     assert cli.main(["-q", "simulate", str(scenario), "--out", str(out), "--no-figures",
                      "--package-dir", str(moved)]) == 0
-    assert ffsr_pin.load(out / "pd.npz").robot_description["package_dirs"][0] == str(moved)
+    assert ffsr_pin.SimulationResult.load(out / "pd.npz").robot_description["package_dirs"][0] == str(moved)
 
 
 def simulate_two_link_like(robot: SpaceRobot) -> SimulationResult:
@@ -108,7 +108,7 @@ def test_an_example_robot_result_keeps_its_base_and_mount(tmp_path: Path) -> Non
     robot = SpaceRobot.from_example_robot("panda", base_mass=321.0, base_inertia=(40.0, 50.0, 60.0),
                                           base_size=0.8, mount=mount)
     path = simulate_two_link_like(robot).save(tmp_path / "panda.npz")
-    rebuilt = viz.robot_for_result(ffsr_pin.load(path))
+    rebuilt = viz.robot_for_result(ffsr_pin.SimulationResult.load(path))
     assert_same_robot(rebuilt, robot)
     np.testing.assert_allclose(rebuilt.model.inertias[1].inertia, robot.model.inertias[1].inertia, rtol=1e-14)
 

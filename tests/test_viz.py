@@ -170,7 +170,7 @@ def test_paper_trails_follow_actual_and_desired_end_effector(paper: tuple[SpaceR
 def test_rebuilds_robot_from_result_source(paper: tuple[SpaceRobot, SimulationResult], tmp_path: Path) -> None:
     _, result = paper
     short = result.truncated(1001)
-    out = short.to_html(tmp_path / "p.html", fps=50)
+    out = viz.export_html(short, tmp_path / "p.html", fps=50)
     meta = page_meta(out)
     assert meta["robot"] == "two_link_space_robot" and meta["fps"] == 50 and meta["frames"] == 51
 
@@ -288,7 +288,7 @@ def test_unrebuildable_robot_is_a_clear_error(paper: tuple[SpaceRobot, Simulatio
                           ("example-robot-data:no_such_arm", "no_such_arm")):
         meta = dict(short.meta, robot_source=source)
         with pytest.raises(FfsrPinError, match=match) as info:
-            SimulationResult(short.arrays, meta).to_html(tmp_path / "x.html")
+            viz.export_html(SimulationResult(short.arrays, meta), tmp_path / "x.html")
         assert "robot=" in str(info.value)
 
 

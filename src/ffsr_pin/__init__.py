@@ -2,10 +2,17 @@
 
 ``import ffsr_pin`` is light and headless: plotting, meshcat and Dask are
 imported only by the modules that need them (``plots``, ``viz``, ``campaign``).
+
+The public API: the robot (:class:`SpaceRobot`), the closed loop
+(:func:`simulate`, :class:`FreeFloatingPlant`), the controllers (the paper's
+:class:`AdaptiveNNRobustController`, and the PD and computed-torque
+baselines), references, the result (:class:`SimulationResult`; read one with
+:meth:`SimulationResult.load`) and the error tree. Everything else lives in
+its module (``ffsr_pin.metrics``, ``ffsr_pin.scenarios``, ``ffsr_pin.viz``...).
 """
 
 from . import controllers, disturbances, metrics, scenarios, trajectories
-from .controllers import ComputedTorqueController, Controller, PDController
+from .controllers import AdaptiveNNRobustController, ComputedTorqueController, Controller, PDController
 from .exceptions import (
     ConfigurationError,
     FfsrPinError,
@@ -15,15 +22,15 @@ from .exceptions import (
     SimulationDiverged,
     UnknownFrameError,
 )
-from .results import SimulationResult, load
+from .results import SimulationResult
 from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
-from .simulation import INTEGRATORS, FreeFloatingPlant, simulate
+from .simulation import FreeFloatingPlant, simulate
 from .trajectories import Reference, Trajectory
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "INTEGRATORS",
+    "AdaptiveNNRobustController",
     "TWO_LINK_NOMINAL_URDF",
     "TWO_LINK_URDF",
     "ComputedTorqueController",
@@ -44,7 +51,6 @@ __all__ = [
     "__version__",
     "controllers",
     "disturbances",
-    "load",
     "metrics",
     "scenarios",
     "simulate",

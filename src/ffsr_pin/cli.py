@@ -28,17 +28,21 @@ from typing import Any
 
 from . import metrics
 from .description import existing_dirs, missing_meshes, package_search_dirs, read_urdf_text, visual_meshes
-from .exceptions import ConfigurationError, FfsrPinError, SimulationDiverged
+from .exceptions import (
+    ConfigurationError,
+    FeatureUnavailable,
+    FfsrPinError,
+    InvalidRobotError,
+    SimulationDiverged,
+    UsageError,
+)
 from .results import json_default
+from .robot import DEFAULT_BASE_INERTIA, DEFAULT_BASE_MASS
 from .tables import comparison_table
 
 PROG = "ffsr-pin"
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_ERROR = 0, 1, 2
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports; 1 would read as "a check failed"
-
-
-class FeatureUnavailable(FfsrPinError):
-    """An optional part (plots, meshcat playback, campaign) is not available in this installation."""
 
 
 # ---------------------------------------------------------------------------- output helpers
@@ -150,20 +154,22 @@ def _check_target(args: argparse.Namespace) -> tuple[Any, _MeshReport | None]:
     extra = _package_dirs(args)
     if args.example_robot is not None:
         if args.robot is not None:
-            raise FfsrPinError("give either ROBOT.urdf or --example-robot, not both")
+            raise UsageError("give either ROBOT.urdf or --example-robot, not both")
         robot = SpaceRobot.from_example_robot(args.example_robot, base_mass=args.base_mass,
                                               base_inertia=args.base_inertia)
         return check.check_robot(robot, **options), None
     if args.robot is None:
-        raise FfsrPinError("give a URDF file (or a shipped name, or a scenario .toml) or --example-robot NAME")
+        raise UsageError("give a URDF file (or a shipped name, or a scenario .toml) or --example-robot NAME")
     target = args.robot
     path = Path(target)
     if path.suffix == ".toml":
         spec = config.load_spec(path)
         try:
             robot = config.robot_from_spec(spec["robot"], base_dir=path.resolve().parent, package_dirs=extra)
+        except InvalidRobotError as error:
+            raise InvalidRobotError(f"{path}: robot: {error}") from None
         except FfsrPinError as error:
-            raise FfsrPinError(f"{path}: robot: {error}") from None
+            raise ConfigurationError(f"{path}: robot: {error}") from None
         mesh_report = (_MeshReport(robot.source, robot.package_dirs)
                        if robot.source is not None and os.path.isfile(robot.source) else None)
         return check.check_robot(robot, **options), mesh_report
@@ -264,14 +270,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     spec, scenario = _load(args.scenario, args)
     names = [n.strip() for n in (args.controllers or spec["controller"]["name"]).split(",") if n.strip()]
     if not names:
-        raise FfsrPinError("--controllers: give at least one controller name")
+        raise UsageError("--controllers: give at least one controller name")
     from . import config
 
     for name in names:  # refuse an unknown name before running anything
         try:
             config.controller_from_spec(spec, scenario, name, source=args.scenario)
         except FfsrPinError as error:
-            raise FfsrPinError(f"--controllers: {error}") from None
+            raise ConfigurationError(f"--controllers: {error}") from None
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {}
     summaries: dict[str, dict[str, Any]] = {}
@@ -304,10 +310,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     """``ffsr-pin view``: live meshcat playback, or ``--html OUT`` for a self-contained page."""
     from . import viz
-    from .results import load
+    from .results import SimulationResult
 
     out = _Output(args.quiet)
-    result = load(args.result)
+    result = SimulationResult.load(args.result)
     robot = viz.robot_for_result(result, package_dirs=_package_dirs(args))  # embedded in the file
     if args.html is not None:
         out.result(f"wrote {viz.export_html(result, args.html, robot=robot)}")
@@ -386,8 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a URDF file whose root link is the base, a shipped name (two_link, two_link_nominal), "
                         "or a scenario .toml (its [robot])")
     p.add_argument("--example-robot", metavar="NAME", help="an example-robot-data arm mounted on a base, e.g. panda")
-    p.add_argument("--base-mass", type=float, default=500.0, metavar="KG", help="base mass for --example-robot [kg]")
-    p.add_argument("--base-inertia", type=float, nargs=3, default=(100.0, 100.0, 100.0),
+    p.add_argument("--base-mass", type=float, default=DEFAULT_BASE_MASS, metavar="KG",
+                   help="base mass for --example-robot [kg]")
+    p.add_argument("--base-inertia", type=float, nargs=3, default=DEFAULT_BASE_INERTIA,
                    metavar=("IXX", "IYY", "IZZ"), help="base principal moments for --example-robot [kg m^2]")
     p.add_argument("--frame", help="frame of the generalized-Jacobian check (default: the end effector)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")

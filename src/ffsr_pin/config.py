@@ -76,15 +76,24 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ._toml import _array, _Context, _number, _plain, _string, _table, _type_name, _vector_or_number
 from .controllers.base import Controller
 from .controllers.parameters import ParameterError, unknown_key_message
 from .controllers.registry import CONTROLLERS, PARAMETERS, shared_gains
 from .description import existing_dirs, package_search_dirs
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
 from .exceptions import ConfigurationError, FfsrPinError
-from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
+from .robot import (
+    DEFAULT_BASE_INERTIA,
+    DEFAULT_BASE_MASS,
+    DEFAULT_BASE_SIZE,
+    TWO_LINK_NOMINAL_URDF,
+    TWO_LINK_URDF,
+    SpaceRobot,
+)
+from .scaling import scaled_arm
 from .scenarios import PAPER_GAINS, Scenario
-from .simulation import INTEGRATORS
+from .simulation import INTEGRATORS, control_periods
 from .trajectories import QuinticPointToPoint, SumOfSines, Trajectory, paper_trajectory
 
 if sys.version_info >= (3, 11):
@@ -98,113 +107,11 @@ SHIPPED_URDFS: dict[str, str] = {"two_link": TWO_LINK_URDF, "two_link_nominal": 
 TRAJECTORY_KINDS = ("paper", "sines", "quintic")
 DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 
-_REQUIRED = object()
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
              "initial", "simulation", "task")
 _ROBOT_KEYS = ("urdf", "package_dirs", "example", "base_mass", "base_inertia", "base_size", "mount",
                "lock_joints")
 _EXAMPLE_ONLY = ("base_mass", "base_inertia", "base_size", "mount", "lock_joints")
-
-
-class _Context:
-    """Where a value comes from, for messages: ``FILE: KEY: problem``."""
-
-    def __init__(self, source: str | None) -> None:
-        self.source = source
-
-    def error(self, key: str, message: str) -> ConfigurationError:
-        prefix = f"{self.source}: " if self.source else ""
-        return ConfigurationError(f"{prefix}{key}: {message}")
-
-
-def _type_name(value: Any) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-            dict: "a table"}.get(type(value), type(value).__name__)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _table(value: Any, key: str, ctx: _Context, allowed: tuple[str, ...]) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise ctx.error(key, f"expected a table, got {_type_name(value)}")
-    for name in value:
-        if name not in allowed:
-            raise ctx.error(f"{key}.{name}" if key else name, unknown_key_message(name, allowed, "key"))
-    return dict(value)
-
-
-def _string(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = _REQUIRED,
-            choices: tuple[str, ...] | None = None) -> Any:
-    value = table.get(key, default)
-    if value is _REQUIRED:
-        raise ctx.error(path, "missing (required)")
-    if value is None:
-        return None
-    if not isinstance(value, str):
-        raise ctx.error(path, f"expected a string, got {_type_name(value)}")
-    if choices is not None and value not in choices:
-        raise ctx.error(path, f"{value!r} is not one of {', '.join(choices)}")
-    return value
-
-
-def _number(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = _REQUIRED, *,
-            positive: bool = False, nonnegative: bool = False, integer: bool = False) -> Any:
-    value = table.get(key, default)
-    if value is _REQUIRED:
-        raise ctx.error(path, "missing (required)")
-    if value is None:
-        return None
-    if integer and not (isinstance(value, int) and not isinstance(value, bool)):
-        raise ctx.error(path, f"expected an integer, got {_type_name(value)}")
-    if not _is_number(value):
-        raise ctx.error(path, f"expected a number, got {_type_name(value)}")
-    if not np.isfinite(value):
-        raise ctx.error(path, f"must be finite, got {value}")
-    if positive and not value > 0:
-        raise ctx.error(path, f"must be positive, got {value}")
-    if nonnegative and value < 0:
-        raise ctx.error(path, f"must not be negative, got {value}")
-    return int(value) if integer else float(value)
-
-
-def _array(value: Any, path: str, ctx: _Context, *, ndim: tuple[int, ...] = (1,)) -> np.ndarray:
-    """A finite float array from a TOML array (of arrays), checked for type and rectangularity."""
-    if not isinstance(value, list):
-        raise ctx.error(path, f"expected an array, got {_type_name(value)}")
-    rows = value if value and isinstance(value[0], list) else None
-    if rows is not None:
-        if 2 not in ndim:
-            raise ctx.error(path, "expected a flat array of numbers, got an array of arrays")
-        if not all(isinstance(r, list) and len(r) == len(rows[0]) for r in rows):
-            raise ctx.error(path, "rows must be arrays of equal length")
-        flat = [x for r in rows for x in r]
-    else:
-        if 1 not in ndim:
-            raise ctx.error(path, "expected an array of arrays (a matrix)")
-        flat = value
-    for x in flat:
-        if not _is_number(x):
-            raise ctx.error(path, f"expected numbers, found {_type_name(x)}")
-    array = np.array(value, dtype=float)
-    if not np.isfinite(array).all():
-        raise ctx.error(path, "must be finite")
-    return array
-
-
-def _vector_or_number(value: Any, path: str, ctx: _Context, *, nonnegative: bool = False) -> float | np.ndarray:
-    if _is_number(value):
-        return _number({"v": value}, "v", path, ctx, nonnegative=nonnegative)
-    array = _array(value, path, ctx)
-    if nonnegative and (array < 0).any():
-        raise ctx.error(path, f"must not be negative, got {array.tolist()}")
-    return array
-
-
-def _plain(value: Any) -> Any:
-    """A nested list for an array (what TOML gives), so that a validated spec validates again."""
-    return value.tolist() if isinstance(value, np.ndarray) else value
 
 
 # ---------------------------------------------------------------------------- validation of the file
@@ -232,13 +139,13 @@ def _robot_spec(value: Any, key: str, ctx: _Context, *, nominal: bool) -> dict[s
             if name in table:
                 raise ctx.error(f"{key}.{name}", "applies only to an example-robot-data arm ('example')")
     else:
-        out["base_mass"] = _number(table, "base_mass", f"{key}.base_mass", ctx, 500.0, positive=True)
-        inertia = table.get("base_inertia", [100.0, 100.0, 100.0])
+        out["base_mass"] = _number(table, "base_mass", f"{key}.base_mass", ctx, DEFAULT_BASE_MASS, positive=True)
+        inertia = table.get("base_inertia", list(DEFAULT_BASE_INERTIA))
         array = _array(inertia, f"{key}.base_inertia", ctx, ndim=(1, 2))
         if array.shape not in ((3,), (3, 3)):
             raise ctx.error(f"{key}.base_inertia", f"expected 3 principal moments or a 3x3 matrix, got {array.shape}")
         out["base_inertia"] = array.tolist()
-        out["base_size"] = _number(table, "base_size", f"{key}.base_size", ctx, 1.0, positive=True)
+        out["base_size"] = _number(table, "base_size", f"{key}.base_size", ctx, DEFAULT_BASE_SIZE, positive=True)
         mount = _table(table.get("mount", {}), f"{key}.mount", ctx, ("xyz", "rpy"))
         xyz = _array(mount.get("xyz", [0.0, 0.0, out["base_size"] / 2]), f"{key}.mount.xyz", ctx)
         rpy = _array(mount.get("rpy", [0.0, 0.0, 0.0]), f"{key}.mount.rpy", ctx)
@@ -426,9 +333,10 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
                  ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f"))
     duration = _number(sim, "duration", "simulation.duration", ctx, positive=True)
     dt = _number(sim, "control_period", "simulation.control_period", ctx, 1e-3, positive=True)
-    steps = round(duration / dt)
-    if abs(steps * dt - duration) > 1e-9 * max(1.0, duration):
-        raise ctx.error("simulation.duration", f"{duration} s is not a whole number of control periods ({dt} s)")
+    try:
+        control_periods(duration, dt)
+    except ConfigurationError as error:
+        raise ctx.error("simulation.duration", str(error)) from None
     record_f = sim.get("record_f", False)
     if not isinstance(record_f, bool):
         raise ctx.error("simulation.record_f", f"expected a boolean, got {_type_name(record_f)}")
@@ -482,16 +390,6 @@ def resolve_urdf(name: str, base_dir: str | os.PathLike[str]) -> str:
     return str(path)
 
 
-def _scaled(robot: SpaceRobot, scale: float) -> SpaceRobot:
-    """A copy of ``robot`` whose manipulator bodies have mass and inertia times ``scale`` (same centres)."""
-    model = pin.Model(robot.model)
-    for j in range(2, model.njoints):
-        body = model.inertias[j]
-        model.inertias[j] = pin.Inertia(scale * body.mass, body.lever.copy(), scale * body.inertia)
-    suffix = "" if scale == 1.0 else f"_mass_x{scale:g}"
-    return SpaceRobot(model, name=f"{robot.name}{suffix}", source=robot.source, package_dirs=robot.package_dirs)
-
-
 def robot_from_spec(robot_spec: Mapping[str, Any], *, base_dir: str | os.PathLike[str],
                     like: SpaceRobot | None = None, package_dirs: Sequence[str] = ()) -> SpaceRobot:
     """Build a :class:`~ffsr_pin.SpaceRobot` from a validated ``[robot]`` or ``[nominal]`` table.
@@ -528,7 +426,7 @@ def robot_from_spec(robot_spec: Mapping[str, Any], *, base_dir: str | os.PathLik
         raise ConfigurationError("a robot needs 'urdf' or 'example'")
     scale = float(robot_spec.get("mass_scale", 1.0))
     if robot is like or scale != 1.0:
-        robot = _scaled(robot, scale)  # a nominal model never shares the plant's object
+        robot = scaled_arm(robot, scale)  # a nominal model never shares the plant's object
     return robot
 
 

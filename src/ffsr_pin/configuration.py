@@ -129,16 +129,31 @@ def joint_configuration(model: pin.Model, q: np.ndarray) -> np.ndarray:
 
 
 def joint_coordinates(model: pin.Model, q_full: Any, near: Any = None, *, argument: str = "q_full") -> np.ndarray:
-    """Joint coordinates ``(n,)`` of a full configuration ``(nq,)`` (normalized first, see module doc).
+    r"""Joint coordinates ``(n,)`` of a full configuration ``(nq,)`` (normalized first, see module doc).
 
     Args:
         near: previous coordinates ``(n,)``: continuous angles are unwrapped to the nearest ones
-            (``near + difference(configuration(near), q_full)``); default: in :math:`(-\\pi, \\pi]`.
+            (``near + difference(configuration(near), q_full)``); default: in :math:`(-\pi, \pi]`.
     """
     q_full = normalized_configuration(model, q_full, argument)
+    if near is not None:
+        near = as_vector(near, model.nv - 6, "near")
+    return coordinates_of_normalized(model, q_full, near)
+
+
+def coordinates_of_normalized(model: pin.Model, q_full: np.ndarray, near: np.ndarray | None = None, *,
+                              neutral: np.ndarray | None = None) -> np.ndarray:
+    """:func:`joint_coordinates` of a configuration known to be valid and normalized (no checks).
+
+    For loops that produce their own configurations with ``pin.integrate``
+    (the simulator, each step); ``neutral`` is ``pin.neutral(model)`` if the
+    caller keeps it.
+    """
     if is_flat(model):
         return q_full[7:].copy()
+    neutral = pin.neutral(model) if neutral is None else neutral
     if near is None:
-        return pin.difference(model, pin.neutral(model), q_full)[6:]
-    near = as_vector(near, model.nv - 6, "near")
-    return near + pin.difference(model, full_configuration(model, near, q_full[:7]), q_full)[6:]
+        return pin.difference(model, neutral, q_full)[6:]
+    nearby = pin.integrate(model, neutral, np.concatenate((np.zeros(6), near)))
+    nearby[:7] = q_full[:7]
+    return near + pin.difference(model, nearby, q_full)[6:]

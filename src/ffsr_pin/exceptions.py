@@ -108,3 +108,50 @@ class SimulationDiverged(FfsrPinError):
         self.time = time
         self.quantity = quantity
         self.partial = partial
+
+
+class SingularInertiaError(FfsrPinError, ValueError):
+    """The joint-space inertia :math:`H` (or its base block :math:`H_b`) is not positive definite at a state.
+
+    Raised at run time by the momentum reduction (:mod:`ffsr_pin.reduction`):
+    the state, not the robot file, is named. A robot whose base inertia is
+    singular from the start is refused when it is built, with an
+    :class:`InvalidRobotError`.
+    """
+
+
+class ResultFileError(FfsrPinError):
+    """A file that should hold a simulation result is missing, unreadable or not a result."""
+
+
+class CampaignStoreError(FfsrPinError):
+    """A directory that should hold a campaign store is not one (no ``campaign.json``)."""
+
+
+class UsageError(FfsrPinError):
+    """Command-line arguments that contradict or miss each other (``ffsr-pin``)."""
+
+
+class FeatureUnavailable(FfsrPinError):
+    """An optional part (plots, meshcat playback, campaign) is not available in this installation."""
+
+
+class VisualizationError(FfsrPinError, ValueError):
+    """A result or option cannot be shown (missing array, bad frame rate, no robot...)."""
+
+
+class KernelUnavailableError(FfsrPinError):
+    """``FFSR_PIN_KERNEL=require`` and the compiled kernel cannot be built or used."""
+
+
+class KernelUnavailableWarning(UserWarning):
+    """The compiled kernel is not used; the (slower) pure-Python path runs instead."""
+
+
+class KernelError(FfsrPinError, ValueError):
+    """Input the compiled kernel refuses (a joint type it does not know, a singular inertia).
+
+    The compiled module raises its own ``_ffsr_kernel.KernelError`` (a
+    ``ValueError``); this is its place in the error tree, for the Python side
+    of :mod:`ffsr_pin.kernel` to raise.
+    """

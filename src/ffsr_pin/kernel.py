@@ -58,7 +58,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import FfsrPinError, ShapeError
+from .exceptions import KernelError as KernelError  # re-exported: the kernel's place in the error tree
+from .exceptions import KernelUnavailableError, KernelUnavailableWarning, ShapeError
 
 SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
 MODULE_NAME = "_ffsr_kernel"
@@ -71,14 +72,6 @@ _CHECK_TOLERANCE = 1e-10
 #: What the one warning of a failed build says to do about it.
 INSTALL_HINT = ("to get the fast path install a C++ compiler (e.g. `apt-get install g++`, or build-essential) "
                 "or point $CXX to one")
-
-
-class KernelUnavailableError(FfsrPinError):
-    """``FFSR_PIN_KERNEL=require`` and the compiled kernel cannot be built or used."""
-
-
-class KernelUnavailableWarning(UserWarning):
-    """The compiled kernel is not used; the (slower) pure-Python path runs instead."""
 
 
 Kernel = Any  # _ffsr_kernel.Kernel (compiled; no stubs)

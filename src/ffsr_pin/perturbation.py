@@ -52,6 +52,7 @@ from .controllers.base import Controller
 from .disturbances import Disturbance, SumOfDisturbances
 from .exceptions import ConfigurationError
 from .robot import SpaceRobot
+from .scaling import scaled_inertia as scaled_inertia  # the one home of mass scaling (re-exported)
 from .scenarios import Scenario
 from .trajectories import Reference
 
@@ -241,28 +242,6 @@ def draw_sample(robot: SpaceRobot, uncertainty: Uncertainty, seed: int, index: i
                   link_com_shift=com, base_mass_scale=float(base_mass), base_inertia_scale=base_inertia,
                   disturbance_scale=float(disturbance), q0_error=q0, dq0_error=dq0,
                   noise_q=u.noise_q, noise_dq=u.noise_dq, delay=delay)
-
-
-def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: np.ndarray,
-                   com_shift: np.ndarray) -> pin.Inertia:
-    r"""A body inertia with mass ``m * mass_scale``, lever ``c + com_shift`` and scaled second moments.
-
-    The principal second moments :math:`s` of the rotational inertia about the
-    centre of mass are multiplied by ``mass_scale * moment_scale`` ``(3,)``
-    (axes in ascending order of the principal moments), so a physical inertia
-    stays physical. Identity factors return ``body`` itself, unchanged to the bit.
-    """
-    moment_scale = np.asarray(moment_scale, dtype=float)
-    com_shift = np.asarray(com_shift, dtype=float)
-    if mass_scale == 1.0 and np.all(moment_scale == 1.0) and not com_shift.any():
-        return body
-    moments, axes = np.linalg.eigh(np.array(body.inertia))
-    second = 0.5 * (moments.sum() - 2.0 * moments)  # s_i = (l_j + l_k - l_i) / 2
-    second = np.maximum(second, 0.0) * mass_scale * moment_scale
-    new_moments = second.sum() - second  # l_i = s_j + s_k
-    rotational = axes @ np.diag(new_moments) @ axes.T
-    rotational = 0.5 * (rotational + rotational.T)
-    return pin.Inertia(float(body.mass) * mass_scale, np.array(body.lever) + com_shift, rotational)
 
 
 def perturbed_robot(robot: SpaceRobot, sample: Sample) -> SpaceRobot:

@@ -33,7 +33,7 @@ import pinocchio as pin
 from scipy.linalg.blas import dtrsm
 from scipy.linalg.lapack import dposv, dpotrf
 
-from .exceptions import InvalidRobotError
+from .exceptions import SingularInertiaError
 
 
 def _factor(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -48,8 +48,8 @@ def _factor(model: pin.Model, data: pin.Data, q_full: np.ndarray) -> tuple[np.nd
     L, info = dpotrf(H, lower=1)
     if info != 0:
         part = "base inertia H_b" if info <= 6 else "joint-space inertia H"
-        raise InvalidRobotError(
-            f"the {part} is singular or not positive definite (Cholesky failed at pivot {info}); "
+        raise SingularInertiaError(
+            f"the {part} is singular or not positive definite at this state (Cholesky failed at pivot {info}); "
             "the system has no well-defined momentum reduction"
         )
     return H, L
@@ -163,16 +163,6 @@ def generalized_inertia_and_coriolis(
     ST = _basis_transpose(L)
     C = pin.computeCoriolisMatrix(model, data, q_full, dq @ ST)
     return _reduced_inertia(L), ST @ C @ ST.T
-
-
-def reduced_coriolis(
-    model: pin.Model, data: pin.Data, q_full: np.ndarray, dq: np.ndarray
-) -> np.ndarray:
-    r"""Reduced Coriolis matrix :math:`C^*(q, \dot q) = S^T C(q, S\dot q) S` ``(n, n)``, zero momentum.
-
-    With this choice :math:`\dot M^* - 2 C^*` is skew-symmetric (property P2).
-    """
-    return generalized_inertia_and_coriolis(model, data, q_full, dq)[1]
 
 
 def reduced_bias(

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import FfsrPinError
+from .exceptions import ResultFileError
 
 _META_KEY = "__meta__"
 _ROBOT_KEY = "__robot__"
@@ -134,7 +134,7 @@ class SimulationResult:
         """Read a result written by :meth:`save` (also files without an embedded robot description).
 
         Raises:
-            FfsrPinError: missing or unreadable file, or not a result.
+            ResultFileError: missing or unreadable file, or not a result.
         """
         try:
             with np.load(path, allow_pickle=False) as archive:
@@ -142,25 +142,14 @@ class SimulationResult:
             meta = json.loads(str(arrays.pop(_META_KEY))) if _META_KEY in arrays else {}
             description = json.loads(str(arrays.pop(_ROBOT_KEY))) if _ROBOT_KEY in arrays else None
         except (OSError, ValueError) as error:
-            raise FfsrPinError(f"{os.fspath(path)}: cannot read a simulation result ({error})") from None
+            raise ResultFileError(f"{os.fspath(path)}: cannot read a simulation result ({error})") from None
         if "t" not in arrays:
-            raise FfsrPinError(f"{os.fspath(path)}: not a simulation result (no 't' array)")
+            raise ResultFileError(f"{os.fspath(path)}: not a simulation result (no 't' array)")
         return cls(arrays, meta, robot_description=description)
-
-    def to_html(self, path: str | os.PathLike[str], robot: Any = None, **options: Any) -> Path:
-        """Write a self-contained HTML playback (see :mod:`ffsr_pin.viz`)."""
-        from . import viz
-
-        return viz.export_html(self, path, robot=robot, **options)
 
     def __repr__(self) -> str:
         span = f"t in [0, {self.arrays['t'][-1]:.4g}] s" if len(self) else "empty"
         return f"SimulationResult({len(self)} samples, {span}, arrays={sorted(self.arrays)})"
-
-
-def load(path: str | os.PathLike[str]) -> SimulationResult:
-    """Read a :class:`SimulationResult` from ``path`` (``.npz``)."""
-    return SimulationResult.load(path)
 
 
 def json_default(value: Any) -> Any:

@@ -72,6 +72,13 @@ TWO_LINK_URDF: str = str(_URDF_DIR / "two_link.urdf")
 #: The paper's two-link robot with the paper's estimated (nominal) parameters.
 TWO_LINK_NOMINAL_URDF: str = str(_URDF_DIR / "two_link_nominal.urdf")
 
+#: The base an example-robot-data arm is mounted on by default (:meth:`SpaceRobot.from_example_robot`,
+#: a scenario file's ``[robot]`` table, ``ffsr-pin check --example-robot``): mass [kg], principal
+#: moments about its centre of mass [kg m^2], edge of the drawn cube [m].
+DEFAULT_BASE_MASS = 500.0
+DEFAULT_BASE_INERTIA = (100.0, 100.0, 100.0)
+DEFAULT_BASE_SIZE = 1.0
+
 #: Condition number of H_b above which the momentum reduction is refused.
 MAX_BASE_CONDITION = 1e12
 
@@ -345,9 +352,9 @@ class SpaceRobot:
         cls,
         name: str,
         *,
-        base_mass: float = 500.0,
-        base_inertia: Iterable[float] | np.ndarray = (100.0, 100.0, 100.0),
-        base_size: float = 1.0,
+        base_mass: float = DEFAULT_BASE_MASS,
+        base_inertia: Iterable[float] | np.ndarray = DEFAULT_BASE_INERTIA,
+        base_size: float = DEFAULT_BASE_SIZE,
         mount: pin.SE3 | None = None,
         lock_joints: Sequence[str] | None = None,
     ) -> SpaceRobot:

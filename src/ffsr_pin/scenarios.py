@@ -19,7 +19,8 @@ from .controllers.registry import CONTROLLERS, available_controllers, build_cont
 from .disturbances import Disturbance, PaperDisturbance
 from .exceptions import ConfigurationError
 from .results import SimulationResult
-from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
+from .robot import DEFAULT_BASE_MASS, TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
+from .scaling import scaled_arm
 from .trajectories import SumOfSines, Trajectory, paper_trajectory
 
 __all__ = [
@@ -103,28 +104,20 @@ def paper_two_link(*, disturbance_reading: str = "product") -> Scenario:
 
 def perturbed_copy(robot: SpaceRobot, *, mass_scale: float = 1.1, name: str | None = None) -> SpaceRobot:
     """A nominal model: ``robot`` with every manipulator body's mass and rotational inertia scaled
-    by ``mass_scale`` (centres of mass kept); the base is unchanged.
+    by ``mass_scale`` (centres of mass kept); the base is unchanged (:func:`ffsr_pin.scaling.scaled_arm`).
 
     Raises:
         ConfigurationError: ``mass_scale <= 0``.
     """
-    import pinocchio as pin
-
-    if not mass_scale > 0:
-        raise ConfigurationError(f"mass_scale must be positive, got {mass_scale}")
-    model = robot.model.copy()
-    for i in range(2, model.njoints):
-        inertia = model.inertias[i]
-        model.inertias[i] = pin.Inertia(mass_scale * inertia.mass, inertia.lever.copy(),
-                                        mass_scale * inertia.inertia.copy())
-    return SpaceRobot(model, name=name or f"{robot.name}_nominal", source=f"{robot.source} (x{mass_scale} arm)")
+    return scaled_arm(robot, mass_scale, name=name or f"{robot.name}_nominal",
+                      source=f"{robot.source} (x{mass_scale} arm)")
 
 
 #: A comfortable starting configuration of the Panda arm [rad].
 PANDA_Q0 = (0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8)
 
 
-def arm_on_base(name: str = "panda", *, base_mass: float = 500.0, amplitude: float = 0.3,
+def arm_on_base(name: str = "panda", *, base_mass: float = DEFAULT_BASE_MASS, amplitude: float = 0.3,
                 mass_scale: float = 1.1, q0: Any = None, t_final: float = 10.0, dt: float = 1e-3,
                 seed: int = 0) -> Scenario:
     r"""An ``example-robot-data`` arm on a free-floating base tracking smooth sums of sines.

@@ -222,31 +222,17 @@ class FreeFloatingPlant:
     def joint_coordinates(self, q_full: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
         """Joint coordinates ``(n,)`` of a (normalized) full configuration; ``near``: unwrap continuous angles.
 
-        The simulator's own states are normalized by ``pin.integrate``, so the unchecked form of
-        :func:`ffsr_pin.configuration.joint_coordinates` is used (one ``difference`` per call).
+        The simulator's own states are normalized by ``pin.integrate``, so the unchecked form
+        (:func:`ffsr_pin.configuration.coordinates_of_normalized`) is used.
         """
         if self._flat_joints:
             return q_full[7:]
-        if near is None:
-            return pin.difference(self.model, self._neutral, q_full)[6:]
-        return near + pin.difference(self.model, self.configuration(near, q_full[:7]), q_full)[6:]
+        return configuration.coordinates_of_normalized(self.model, q_full, near, neutral=self._neutral)
 
     def configuration(self, coordinates: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
-        """Full configuration ``(nq,)`` from joint coordinates ``(n,)`` and a base pose ``(7,)``."""
+        """Full configuration ``(nq,)`` from joint coordinates ``(n,)`` and a base pose ``(7,)``
+        (:func:`ffsr_pin.configuration.full_configuration`)."""
         return configuration.full_configuration(self.model, coordinates, base_pose, argument="coordinates")
-
-    def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """The generalized force ``[0_6; tau - load(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
-        if self.load is None:
-            self._u_joints[:] = tau
-        else:
-            d = _joint_disturbance(self.load, t, self.joint_coordinates(q_full), v[6:])
-            np.subtract(tau, d, out=self._u_joints)
-        return self._u
-
-    def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``pin.aba`` with generalized force ``[0; tau - load]``: ``(nv,)``."""
-        return pin.aba(self.model, self.data, q_full, v, self._force(t, q_full, v, tau))
 
     def _scheme(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(A (s, s), b (s,), split (s,))``: the tableau and the split of ``b`` into the two exponentials."""

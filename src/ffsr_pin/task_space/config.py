@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..config import _array, _Context, _number, _string, _table, _type_name
+from .._toml import _array, _Context, _number, _string, _table, _type_name
 from ..exceptions import FfsrPinError
 from ..robot import SpaceRobot
 from .paths import CartesianPath, CirclePath, LinePath, SlerpOrientation, TaskTrajectory
