@@ -9,7 +9,6 @@ module to unpickle it).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import signal
@@ -29,7 +28,7 @@ from ffsr_pin.validation import check_model_inertias
 distributed = pytest.importorskip("distributed")
 pa = pytest.importorskip("pyarrow")
 
-from ffsr_pin import campaign  # noqa: E402
+from ffsr_pin import campaign, cli  # noqa: E402
 from ffsr_pin.controllers import PDController  # noqa: E402
 from ffsr_pin.exceptions import ConfigurationError  # noqa: E402
 from ffsr_pin.perturbation import (  # noqa: E402
@@ -298,19 +297,15 @@ def test_interrupted_campaign_resumes_without_redoing_finished_runs(base_scenari
 
 
 def test_cli_runs_a_campaign_on_the_builtin_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    parser = argparse.ArgumentParser(prog="ffsr-pin")
-    campaign.add_cli(parser.add_subparsers())
     store = tmp_path / "cli"
-    args = parser.parse_args(["campaign", "paper_two_link", "--samples", "1", "--seed", "3", "--out", str(store),
-                              "--controllers", "pd", "--workers", "1", "--no-progress"])
-    assert args.func(args) == 0
+    assert cli.main(["campaign", "paper_two_link", "--samples", "1", "--seed", "3", "--out", str(store),
+                     "--controllers", "pd", "--workers", "1", "--no-progress"]) == 0
     assert "pd" in capsys.readouterr().out
     table = campaign.load_store(store)
     assert pairs(table) == [(0, "pd")] and table.column("status").to_pylist() == ["ok"]
     assert (store / "report" / "report.html").is_file()
-    bad = parser.parse_args(["campaign", "paper_two_link", "--samples", "1", "--out", str(tmp_path / "x"),
-                             "--controllers", "no_such_law"])
-    assert bad.func(bad) == 2
+    assert cli.main(["campaign", "paper_two_link", "--samples", "1", "--out", str(tmp_path / "x"),
+                     "--controllers", "no_such_law"]) == 2
     assert "no_such_law" in capsys.readouterr().err
 
 

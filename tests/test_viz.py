@@ -167,6 +167,52 @@ def test_paper_trails_follow_actual_and_desired_end_effector(paper: tuple[SpaceR
     assert len(objects(commands, "/meshcat/ffsr/markers/")) == 2
 
 
+def task_space_like(result: SimulationResult) -> SimulationResult:
+    """The paper run with a task-space reference path ``ee_position_ref`` (N, 3) [m]: a helix, unlike any trail."""
+    t = result.t
+    helix = np.column_stack([0.5 * np.cos(t), 0.5 * np.sin(t), 0.1 * t])
+    return SimulationResult({**result.arrays, "ee_position_ref": helix}, result.meta)
+
+
+def line_points(command: dict[str, Any]) -> np.ndarray:
+    array = command["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
+    return np.frombuffer(array.data, dtype=np.float32).astype(float).reshape(-1, 3)
+
+
+def test_sampled_task_space_reference_is_the_logged_path(paper: tuple[SpaceRobot, SimulationResult]) -> None:
+    """Playback.reference holds ee_position_ref at each frame's nearest sample; None for a joint-space run."""
+    robot, result = paper
+    short = task_space_like(result.truncated(1001))
+    playback = viz.sample_result(robot, short, fps=25)
+    nearest = np.abs(short.t[None, :] - playback.times[:, None]).argmin(axis=1)
+    np.testing.assert_array_equal(playback.reference, short["ee_position_ref"][nearest])
+    assert viz.sample_result(robot, result.truncated(1001), fps=25).reference is None
+
+
+def test_html_and_live_views_draw_the_task_space_reference(paper: tuple[SpaceRobot, SimulationResult],
+                                                           tmp_path: Path) -> None:
+    """A run with ee_position_ref: one reference line (HTML playback and live play), next to the trails."""
+    robot, result = paper
+    short = task_space_like(result.truncated(1001))
+    expected = viz.sample_result(robot, short, fps=25).reference
+    page = viz.export_html(short, tmp_path / "task.html", robot=robot, fps=25)
+    commands = decode(page)
+    (line,) = objects(commands, "/meshcat/ffsr/reference/").values()
+    np.testing.assert_allclose(line_points(line), expected, atol=1e-6)  # float32 in meshcat
+    assert objects(commands, "/meshcat/ffsr/trails/actual_")  # the end-effector trail is still drawn
+    assert page_meta(page)["reference_path"] is True and "task reference" in page.read_text()
+    plain = viz.export_html(result.truncated(1001), tmp_path / "joint.html", robot=robot, fps=25)
+    assert not objects(decode(plain), "/meshcat/ffsr/reference/") and page_meta(plain)["reference_path"] is False
+
+    with viz.MeshcatViewer(robot) as viewer:
+        recorder = viz._SceneRecorder()
+        viewer.viewer.window = recorder  # what play() sends, recorded instead of streamed
+        viewer.play(short, speed=50.0, fps=25)
+    live = [umsgpack.unpackb(c) for c in recorder.commands()]
+    (line,) = objects(live, "/meshcat/ffsr/reference/").values()
+    np.testing.assert_allclose(line_points(line), expected, atol=1e-6)
+
+
 def test_rebuilds_robot_from_result_source(paper: tuple[SpaceRobot, SimulationResult], tmp_path: Path) -> None:
     _, result = paper
     short = result.truncated(1001)

@@ -6,7 +6,7 @@ Commands:
   simulate  run a scenario file, write the result .npz, metrics, figures, playback
   compare   run one scenario with several controllers, print the side-by-side table
   view      play a result in meshcat, or export it as one self-contained HTML file
-  campaign  Monte-Carlo robustness campaigns (when ffsr_pin.campaign is installed)
+  campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
 
 Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
 simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
@@ -17,7 +17,6 @@ simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import sys
@@ -330,41 +329,65 @@ def cmd_view(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-# ---------------------------------------------------------------------------- parser
-def _add_campaign(subparsers: Any, common: argparse.ArgumentParser) -> None:
-    """The ``campaign`` subcommand from ``ffsr_pin.campaign.add_cli(subparsers)``, or a stub saying why not."""
+# ---------------------------------------------------------------------------- campaign
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """``ffsr-pin campaign``: a Monte-Carlo campaign into a Parquet store; exit 1 when runs are missing."""
+    from . import campaign
+
+    out = _Output(args.quiet)
+    scenario: Any = args.scenario
+    if args.package_dir and os.path.isfile(scenario):  # the scenario file's robot searches those folders first
+        from . import config
+
+        scenario = config.load_scenario(scenario, package_dirs=_package_dirs(args))
     try:
-        add_cli = importlib.import_module("ffsr_pin.campaign").add_cli
-    except (ImportError, AttributeError) as error:
-        reason = _one_line(error)
-    else:
-        _with_package_dirs(add_cli(subparsers))
-        return
-    stub = subparsers.add_parser("campaign", parents=[common], help="Monte-Carlo campaigns (not available)",
-                                 description=f"Not available in this installation: {reason}")
-    stub.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-
-    def unavailable(args: argparse.Namespace) -> int:
-        raise FeatureUnavailable(f"campaign is not available in this installation ({reason})")
-
-    stub.set_defaults(func=unavailable)
-
-
-def _with_package_dirs(parser: argparse.ArgumentParser) -> None:
-    """``--package-dir`` for ``campaign``: a scenario file is then loaded here with those folders."""
-    _add_package_dir(parser)
-    run = parser.get_default("func")
-
-    def campaign(args: argparse.Namespace) -> int:
-        if args.package_dir and os.path.isfile(args.scenario):
-            from . import config
-
-            args.scenario = config.load_scenario(args.scenario, package_dirs=_package_dirs(args))
-        return int(run(args))
-
-    parser.set_defaults(func=campaign)
+        summary = campaign.run_campaign(
+            scenario, samples=args.samples, seed=args.seed,
+            controllers=[c.strip() for c in args.controllers.split(",") if c.strip()], store=args.out,
+            scheduler=args.scheduler, resume=args.resume, workers=args.workers,
+            uncertainty=campaign.load_uncertainty(args.uncertainty),
+            progress=not (args.no_progress or args.quiet),
+            batch_size=args.batch_size, success_bound=args.success_bound, save_series=args.series)
+    except ImportError as error:  # Dask or pyarrow missing: the install hint
+        raise FeatureUnavailable(str(error)) from None
+    out.result(summary.table())
+    out.result(f"{summary.executed} runs executed ({summary.skipped} already stored), {summary.failures} failed, "
+               f"{summary.wall_time:.1f} s; store {summary.store}; report {summary.report}")
+    if not summary.complete:
+        print(f"{PROG}: campaign incomplete: {summary.expected - summary.stored} runs missing "
+              f"({summary.lost_batches} lost batches); rerun with --resume", file=sys.stderr)
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
 
 
+def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
+    from .campaign.options import DEFAULT_SUCCESS_BOUND
+
+    p = sub.add_parser(
+        "campaign", parents=[common], help="Monte-Carlo robustness campaign on Dask",
+        description="Sample the uncertainty of a scenario and run every sample for each controller "
+                    "(embedded LocalCluster, or --scheduler tcp://host:port). Results stream into a Parquet store.")
+    p.add_argument("scenario", help="scenario TOML file, or the built-in name paper_two_link")
+    p.add_argument("--samples", type=int, required=True, help="number of samples N")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--out", required=True, help="store directory")
+    p.add_argument("--controllers", default="pd,computed_torque",
+                   help="comma-separated registered controller names (default pd,computed_torque)")
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    p.add_argument("--resume", action="store_true", help="run only the pairs missing from the store")
+    p.add_argument("--workers", type=int, default=None, help="workers of the embedded cluster (default: cores)")
+    p.add_argument("--batch-size", type=int, default=None, help="samples per task")
+    p.add_argument("--uncertainty", default=None,
+                   help="TOML file with an [uncertainty] table (or top-level keys), or 'none'")
+    p.add_argument("--success-bound", type=float, default=DEFAULT_SUCCESS_BOUND,
+                   help=f"success bound on the worst tracking error [rad] (default {DEFAULT_SUCCESS_BOUND})")
+    p.add_argument("--series", action="store_true", help="also store every run's time series")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (as --quiet)")
+    _add_package_dir(p)
+    p.set_defaults(func=cmd_campaign)
+
+
+# ---------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The ``ffsr-pin`` argument parser (subcommands check, simulate, compare, view, campaign)."""
     from . import __version__

@@ -17,7 +17,6 @@ from .controllers.base import Controller
 from .controllers.parameters import PAPER_GAINS
 from .controllers.registry import CONTROLLERS, available_controllers, build_controller, register_controller
 from .disturbances import Disturbance, PaperDisturbance
-from .exceptions import ConfigurationError
 from .results import SimulationResult
 from .robot import DEFAULT_BASE_MASS, TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
 from .scaling import scaled_arm

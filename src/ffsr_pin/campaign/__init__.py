@@ -1,0 +1,82 @@
+r"""Monte-Carlo robustness campaigns on Dask: sample a scenario's uncertainty, run every sample per controller.
+
+:func:`run_campaign` draws samples ``0 .. N-1`` of an
+:class:`~ffsr_pin.perturbation.Uncertainty` (sample ``i`` depends only on
+``(seed, i)``), and runs the closed loop of each sample for each named
+controller on ``dask.distributed``: an embedded ``LocalCluster`` on this
+machine's cores (loopback only, one single-threaded worker process per
+core) or, with ``scheduler="tcp://host:port"``, an existing cluster.
+
+Work unit: one task runs a *batch* of samples; for each sample it builds the
+perturbed TRUE plant once and runs every requested controller on it. The
+scenario travels as pickled bytes and is unpickled once per worker process
+(cached by its hash), so a worker reuses its nominal Pinocchio model across
+tasks and no task depends on data held by another worker.
+
+Store (a directory)::
+
+    STORE/campaign.json            manifest: scenario, seed, uncertainty, options
+    STORE/runs/part-*.parquet      one part per finished batch, written atomically
+    STORE/series/<controller>/sample-NNNNNN.npz   (optional) full time series
+    STORE/report/                  index.md, report.html, PNG figures
+
+One row per run (see ``docs/campaign.md`` for every column): ``sample``,
+``controller``, ``status`` (``"ok"``, ``"diverged"``, ``"invalid_plant"``,
+``"error"``), ``reason``, ``success``, the sample's parameters, and the
+figures of :func:`ffsr_pin.metrics.summary` flattened per joint
+(``max_error_1``, ...). Rows stream to disk as batches finish; the client
+holds at most the rows of the batches in flight.
+
+Fault tolerance: a run that diverges is a row with its reason; a lost worker's
+batch is recomputed by Dask and written once, when it finishes; an
+interrupted campaign keeps every part written, and ``resume=True`` runs only
+the missing ``(sample, controller)`` pairs.
+"""
+
+from .batches import WARM_UP_TIME, _default_batch_size, _run_batch_task, _scenario_from_bytes, _warm_up, run_batch
+from .options import (
+    DEFAULT_SUCCESS_BOUND,
+    NONDETERMINISTIC_COLUMNS,
+    PER_JOINT_METRICS,
+    SCALAR_METRICS,
+    STATUSES,
+    RunOptions,
+    run_metrics,
+    run_succeeded,
+)
+from .orchestration import run_campaign
+from .report import write_report
+from .scenario import load_uncertainty, resolve_scenario
+from .statistics import CampaignSummary, ControllerSummary, summarize_store
+from .store import STORE_FORMAT, _manifest, _open_store, _write_part, load_store, part_files, store_schema
+
+__all__ = [
+    "DEFAULT_SUCCESS_BOUND",
+    "NONDETERMINISTIC_COLUMNS",
+    "PER_JOINT_METRICS",
+    "SCALAR_METRICS",
+    "STATUSES",
+    "STORE_FORMAT",
+    "WARM_UP_TIME",
+    "CampaignSummary",
+    "ControllerSummary",
+    "RunOptions",
+    "_default_batch_size",
+    "_manifest",
+    "_open_store",
+    "_run_batch_task",
+    "_scenario_from_bytes",
+    "_warm_up",
+    "_write_part",
+    "load_store",
+    "load_uncertainty",
+    "part_files",
+    "resolve_scenario",
+    "run_batch",
+    "run_campaign",
+    "run_metrics",
+    "run_succeeded",
+    "store_schema",
+    "summarize_store",
+    "write_report",
+]

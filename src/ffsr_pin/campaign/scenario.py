@@ -1,0 +1,46 @@
+"""What a campaign runs on: the scenario (an object, the built-in name or a TOML file) and the spreads."""
+
+from __future__ import annotations
+
+import os
+
+from ..exceptions import ConfigurationError
+from ..perturbation import Uncertainty
+from ..scenarios import Scenario
+
+
+def resolve_scenario(scenario_or_path: Scenario | str | os.PathLike[str]) -> Scenario:
+    """A :class:`Scenario` as is, the built-in name ``"paper_two_link"``, or a TOML file (``config.load_scenario``)."""
+    if isinstance(scenario_or_path, Scenario):
+        return scenario_or_path
+    text = os.fspath(scenario_or_path)
+    if text == "paper_two_link":
+        from ..scenarios import paper_two_link
+
+        return paper_two_link()
+    if not os.path.isfile(text):
+        raise ConfigurationError(f"no scenario file {text!r} (or use the built-in name 'paper_two_link')")
+    from ..config import load_scenario
+
+    return load_scenario(text)
+
+
+def load_uncertainty(option: str | None) -> Uncertainty | None:
+    """The spreads of ``--uncertainty``: ``None`` (the default spreads), ``"none"`` or a TOML file
+    with an ``[uncertainty]`` table (or top-level keys).
+
+    Raises:
+        ConfigurationError: the file cannot be read, or holds an unknown key or a bad value.
+    """
+    if option is None:
+        return None
+    if option == "none":
+        return Uncertainty.none()
+    import tomllib
+
+    try:
+        with open(option, "rb") as handle:
+            data = tomllib.load(handle)
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise ConfigurationError(f"{option}: cannot read the uncertainty file ({error})") from None
+    return Uncertainty.from_mapping(data.get("uncertainty", data))
