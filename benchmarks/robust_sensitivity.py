@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py, beside this script
 
 from ffsr_pin import metrics, scenarios
 from ffsr_pin.exceptions import SimulationDiverged
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     for overrides in points():
         try:
             result = scenario.run(scenario.controller("robust", **overrides), record_f=True, progress=False)
-            report = metrics.targets(result, desired, pd)
+            report = metrics.within_limits(metrics.relative_figures(result, desired, pd), PAPER_RUN_LIMITS)
             failed = [k for k, ok in report["pass"].items() if not ok]
             max_e = float(np.max(report["values"]["max_error"]))
             nn = float(np.max(report["values"]["model_error"]))

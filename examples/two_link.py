@@ -74,14 +74,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ran {name:>16} in {result.meta['wall_time']:.1f} s")
 
     desired = metrics.desired_torque(scenario.robot, scenario.trajectory, results["robust"]["t"])
-    robust_targets = metrics.targets(results["robust"], desired, results["pd"])
-    report = {"controllers": table, "targets_robust": robust_targets,
+    robust_figures = metrics.relative_figures(results["robust"], desired, results["pd"])
+    report = {"controllers": table, "figures_robust": robust_figures,
               "desired_torque_peak": np.abs(desired).max(axis=0).tolist()}
     atomic_write_text(out / "metrics.json", json.dumps(report, indent=2))
     plots.comparison_figures(results, out)  # every controller overlaid: compare_errors.png, compare_torques.png
     print(comparison_table(table))  # the table `ffsr-pin compare` prints
-    verdict = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in robust_targets["pass"].items())
-    print(f"robust targets: {verdict}")
+    shown = ", ".join(f"{k} {np.max(v):.3g}" for k, v in robust_figures.items() if v is not None)
+    print(f"robust, relative to the reference's torque and to PD (worst joint): {shown}")
     if args.html:
         export_playback(results["robust"], out / "playback.html", scenario.robot, args.quiet)
     return 0

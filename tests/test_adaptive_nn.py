@@ -6,6 +6,9 @@ naive loops for the RBF features, and the issue's targets for the closed loop.
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -13,6 +16,9 @@ from ffsr_pin import ConfigurationError, metrics, scenarios
 from ffsr_pin.controllers import AdaptiveNNRobustController, RBFNetwork
 from ffsr_pin.controllers.rbf import grid_centres, spacing_widths
 from ffsr_pin.trajectories import Reference, paper_trajectory
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from acceptance import PAPER_RUN_LIMITS  # noqa: E402  (our acceptance criteria, not the library's)
 
 GAINS = {"Lambda": 6.0, "Kp": 20.0, "Kd": 15.0, "epsilon_M": 0.9, "eta": 20.0, "gamma1": 8.0, "gamma2": 0.1}
 
@@ -226,7 +232,8 @@ def test_robust_tracks_the_paper_scenario(paper_runs: dict) -> None:
 
 
 def test_robust_meets_the_six_targets(paper_runs: dict) -> None:
-    report = metrics.targets(paper_runs["robust"], paper_runs["desired"], paper_runs["pd"])
+    figures = metrics.relative_figures(paper_runs["robust"], paper_runs["desired"], paper_runs["pd"])
+    report = metrics.within_limits(figures, PAPER_RUN_LIMITS)
     assert report["all"], report
 
 

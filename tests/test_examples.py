@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 import ffsr_pin
+from ffsr_pin import metrics
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from acceptance import PAPER_RUN_LIMITS  # noqa: E402  (our acceptance criteria, not the library's)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -35,13 +40,13 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
         assert (tmp_path / f"robust_{figure}.png").stat().st_size > 1000
     table = json.loads((tmp_path / "metrics.json").read_text())
     assert set(controllers) <= set(table["controllers"])
-    assert all(table["targets_robust"]["pass"].values())  # the controller issue's six targets, from the arrays
+    # the acceptance criteria (benchmarks/acceptance.py) on the figures the example saved
+    assert metrics.within_limits(table["figures_robust"], PAPER_RUN_LIMITS)["all"]
     assert (tmp_path / "playback.html").stat().st_size > 100_000
     # every controller overlaid in one figure per quantity
     assert (tmp_path / "compare_errors.png").stat().st_size > 1000
     assert (tmp_path / "compare_torques.png").stat().st_size > 1000
     # the table `ffsr-pin compare` prints (ffsr_pin.tables), from the saved runs
-    from ffsr_pin import metrics
     from ffsr_pin.tables import comparison_table
 
     summaries = {name: metrics.summary(ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz"))

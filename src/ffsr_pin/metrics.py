@@ -270,35 +270,35 @@ def lambda_change(result: SimulationResult, window: Window | tuple[float, float]
     return float(abs(lam[-1] - lam[0]) / max(abs(lam[0]), 1e-12))
 
 
-#: The six targets of the controller issue for the paper scenario (see :func:`targets`).
-TARGETS = {
-    "max_error": 5e-3,  # [rad] max |e_i| over TRACKING_WINDOW ([3, 10] s of the paper's run)
-    "model_error": 0.2,  # relative RMS of f_hat vs f over LEARNING_WINDOW ([2, 10] s)
-    "peak_after_1s": 1.25,  # x peak inverse-dynamics torque over PEAK_WINDOW (t >= 1 s)
-    "peak_overall": 2.0,  # x peak inverse-dynamics torque, whole run
-    "variation": 2.0,  # x total variation of the inverse-dynamics torque over TRACKING_WINDOW
-    "lambda_change": 0.05,  # relative change of lambda_hat over LAMBDA_WINDOW ([5, 10] s)
-    "pd_ratio": 10.0,  # PD RMS error / this RMS error over TRACKING_WINDOW, at least
-}
+#: Figures of :func:`relative_figures` that a limit bounds from BELOW (the others are bounded from above).
+LOWER_BOUNDED = frozenset({"pd_ratio"})
 
 
-def targets(result: SimulationResult, desired: np.ndarray, pd: SimulationResult | None = None) -> dict[str, Any]:
-    """The six targets of the controller issue, computed from saved arrays.
+def relative_figures(result: SimulationResult, desired: np.ndarray,
+                     pd: SimulationResult | None = None) -> dict[str, Any]:
+    """How a run compares with the ideal torque of its reference and with a PD run, from saved arrays.
 
     Args:
         result: a run with ``f`` and ``f_hat`` recorded and ``lambda_hat`` logged.
-        desired: :func:`desired_torque` at ``result["t"]`` ``(N, n)`` [N m].
-        pd: the PD run on the same scenario (same Kp, Kd), for target 6.
+        desired: :func:`desired_torque` at ``result["t"]`` ``(N, n)`` [N m], the inverse-dynamics
+            torque of the reference.
+        pd: the PD run on the same scenario (same Kp, Kd), for ``pd_ratio``.
 
     Returns:
-        ``{"values": {...}, "limits": {...}, "pass": {...}, "all": bool}``; per-joint values are
-        lists; ratios are value / reference (so each limit applies directly).
+        ``{figure: value}``, per-joint values as lists; ratios are value / reference:
+        ``max_error`` [rad] (max ``|e_j|`` over :data:`TRACKING_WINDOW`), ``model_error``
+        (relative RMS of ``f_hat`` vs ``f`` over :data:`LEARNING_WINDOW`; ``None`` without them),
+        ``peak_after_1s`` and ``peak_overall`` (peak ``|tau_j|`` over :data:`PEAK_WINDOW` and over
+        the run, per peak ``|desired_j|``), ``variation`` (total variation of ``tau_j`` over the
+        tracking window, per that of ``desired_j``), ``lambda_change`` (relative change of
+        ``lambda_hat`` over :data:`LAMBDA_WINDOW`; ``None`` if not logged) and ``pd_ratio``
+        (PD's RMS error per this run's, per joint; ``None`` without ``pd``).
     """
     track = window_mask(result, TRACKING_WINDOW, "tracking window")
     ref_peak = np.abs(desired).max(axis=0)
     ref_tv = total_variation(desired, track)
     nn = model_error(result)
-    values: dict[str, Any] = {
+    return {
         "max_error": max_error(result).tolist(),
         "model_error": None if nn is None else nn.tolist(),
         "peak_after_1s": (torque_peak(result, PEAK_WINDOW) / ref_peak).tolist(),
@@ -307,13 +307,28 @@ def targets(result: SimulationResult, desired: np.ndarray, pd: SimulationResult 
         "lambda_change": lambda_change(result),
         "pd_ratio": None if pd is None else (rms_error(pd) / rms_error(result)).tolist(),
     }
+
+
+def within_limits(figures: dict[str, Any], limits: dict[str, float]) -> dict[str, Any]:
+    """Compare :func:`relative_figures` with ``limits``: every joint's value at most its limit
+    (at least, for the figures in :data:`LOWER_BOUNDED`); a missing (``None``) figure fails.
+
+    Returns:
+        ``{"values": figures, "limits": limits, "pass": {figure: bool}, "all": bool}``.
+
+    Raises:
+        ConfigurationError: a limit names a figure that ``figures`` does not hold.
+    """
+    unknown = sorted(set(limits) - set(figures))
+    if unknown:
+        raise ConfigurationError(f"limits for unknown figure(s) {unknown}; figures: {', '.join(figures)}")
     ok: dict[str, bool] = {}
-    for key, limit in TARGETS.items():
-        value = values[key]
+    for key, limit in limits.items():
+        value = figures[key]
         if value is None:
             ok[key] = False
-        elif key == "pd_ratio":
+        elif key in LOWER_BOUNDED:
             ok[key] = bool(np.min(value) >= limit)
         else:
             ok[key] = bool(np.max(value) <= limit)
-    return {"values": values, "limits": dict(TARGETS), "pass": ok, "all": all(ok.values())}
+    return {"values": figures, "limits": dict(limits), "pass": ok, "all": all(ok.values())}
