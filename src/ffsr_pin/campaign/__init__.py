@@ -31,9 +31,24 @@ Fault tolerance: a run that diverges is a row with its reason; a lost worker's
 batch is recomputed by Dask and written once, when it finishes; an
 interrupted campaign keeps every part written, and ``resume=True`` runs only
 the missing ``(sample, controller)`` pairs.
+
+The package, by concept: :mod:`~ffsr_pin.campaign.options` (what a run
+computes, the success rule), :mod:`~ffsr_pin.campaign.batches` (a task's
+runs), :mod:`~ffsr_pin.campaign.store` (the Parquet store and resume),
+:mod:`~ffsr_pin.campaign.statistics`, :mod:`~ffsr_pin.campaign.report`
+(Markdown, rendered to HTML by Python-Markdown),
+:mod:`~ffsr_pin.campaign.scenario` (the scenario and the spreads) and
+:mod:`~ffsr_pin.campaign.orchestration` (Dask). The command line is
+``ffsr-pin campaign`` (:mod:`ffsr_pin.cli`).
 """
 
-from .batches import WARM_UP_TIME, _default_batch_size, _run_batch_task, _scenario_from_bytes, _warm_up, run_batch
+from .batches import WARM_UP_TIME, run_batch
+
+# used in-process by the benchmarks and tests (what a worker does, without Dask)
+from .batches import _default_batch_size as _default_batch_size
+from .batches import _run_batch_task as _run_batch_task
+from .batches import _scenario_from_bytes as _scenario_from_bytes
+from .batches import _warm_up as _warm_up
 from .options import (
     DEFAULT_SUCCESS_BOUND,
     NONDETERMINISTIC_COLUMNS,
@@ -48,7 +63,10 @@ from .orchestration import run_campaign
 from .report import write_report
 from .scenario import load_uncertainty, resolve_scenario
 from .statistics import CampaignSummary, ControllerSummary, summarize_store
-from .store import STORE_FORMAT, _manifest, _open_store, _write_part, load_store, part_files, store_schema
+from .store import STORE_FORMAT, load_store, part_files, store_schema
+from .store import _manifest as _manifest
+from .store import _open_store as _open_store
+from .store import _write_part as _write_part
 
 __all__ = [
     "DEFAULT_SUCCESS_BOUND",
@@ -61,13 +79,6 @@ __all__ = [
     "CampaignSummary",
     "ControllerSummary",
     "RunOptions",
-    "_default_batch_size",
-    "_manifest",
-    "_open_store",
-    "_run_batch_task",
-    "_scenario_from_bytes",
-    "_warm_up",
-    "_write_part",
     "load_store",
     "load_uncertainty",
     "part_files",

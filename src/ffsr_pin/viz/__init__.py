@@ -57,10 +57,11 @@ from ..exceptions import VisualizationError
 from .configurations import default_end_effector_frames, display_configuration, full_configurations, robot_for_result
 from .export import export_html, render_html
 from .geometry import fallback_visual_model
-from .live import SERVER_START_TIMEOUT, MeshcatViewer, _serve, exit_on_sigterm, view_result
-from .recorder import _SceneRecorder
+from .live import SERVER_START_TIMEOUT, MeshcatViewer, exit_on_sigterm, view_result
+from .live import _serve as _serve  # the server subprocess runs `from ffsr_pin.viz import _serve`
+from .recorder import _SceneRecorder as _SceneRecorder
 from .sampling import DEFAULT_FPS, FPS_RANGE, Playback, sample_result
-from .scene import _robot_visualizer
+from .scene import _robot_visualizer as _robot_visualizer
 
 __all__ = [
     "DEFAULT_FPS",
@@ -69,9 +70,6 @@ __all__ = [
     "MeshcatViewer",
     "Playback",
     "VisualizationError",
-    "_SceneRecorder",
-    "_robot_visualizer",
-    "_serve",
     "default_end_effector_frames",
     "display_configuration",
     "exit_on_sigterm",
