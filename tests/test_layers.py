@@ -26,7 +26,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("ground", ["exceptions", "validation", "trajectories", "disturbances", "results", "tables"]),
     ("compiled kernel", ["kernel"]),
     ("physics on a Pinocchio model", ["configuration", "reduction"]),
-    ("robot", ["urdf", "robot", "description", "scaling"]),
+    ("robot", ["urdf_reading", "robot", "description", "scaling"]),
     ("control", ["controllers"]),
     ("scenario-file values", ["_toml"]),
     ("task space", ["task_space"]),

@@ -48,7 +48,7 @@ from .exceptions import (
     InvalidRobotError,
     UnknownFrameError,
 )
-from .urdf import build_urdf_model, build_visuals, reduce_locked_joints
+from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
 from .validation import (
     as_vector,
     check_inertia,

@@ -102,7 +102,7 @@ def display_configuration(robot: SpaceRobot, q: Any, base_pose: Any = None) -> n
         VisualizationError: ``base_pose`` given with a full configuration.
         ShapeError, NonFiniteError, ConfigurationError: see :mod:`ffsr_pin.configuration`.
     """
-    if np.shape(q) == (robot.model.nq,) and robot.model.nq != robot.n:
+    if np.shape(q) == (robot.model.nq,):  # nq = 7 + nq_m > n: never mistaken for coordinates
         if base_pose is not None:
             raise VisualizationError("pass base_pose only with joint coordinates, not with a full configuration")
         return configuration.normalized_configuration(robot.model, q, "q")
