@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 import ffsr_pin
+from ffsr_pin import metrics
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from acceptance import PAPER_RUN_LIMITS  # noqa: E402  (our acceptance criteria, not the library's)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -26,7 +31,7 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     printed = capsys.readouterr().out
     controllers = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
     for name in controllers:
-        result = ffsr_pin.load(tmp_path / f"{name}.npz")
+        result = ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz")
         assert result["t"][-1] == 10.0 and np.isfinite(result["tau"]).all()
         model_based = name != "pd"  # PD has no model term and no Lambda to define f
         assert ("f" in result) == model_based and ("f_hat" in result) == model_based
@@ -35,14 +40,15 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
         assert (tmp_path / f"robust_{figure}.png").stat().st_size > 1000
     table = json.loads((tmp_path / "metrics.json").read_text())
     assert set(controllers) <= set(table["controllers"])
-    assert all(table["targets_robust"]["pass"].values())  # the controller issue's six targets, from the arrays
+    # the acceptance criteria (benchmarks/acceptance.py) on the figures the example saved
+    assert metrics.within_limits(table["figures_robust"], PAPER_RUN_LIMITS)["all"]
     assert (tmp_path / "playback.html").stat().st_size > 100_000
     # every controller overlaid in one figure per quantity
     assert (tmp_path / "compare_errors.png").stat().st_size > 1000
     assert (tmp_path / "compare_torques.png").stat().st_size > 1000
     # the table `ffsr-pin compare` prints (ffsr_pin.tables), from the saved runs
-    from ffsr_pin import metrics
     from ffsr_pin.tables import comparison_table
 
-    summaries = {name: metrics.summary(ffsr_pin.load(tmp_path / f"{name}.npz")) for name in controllers}
+    summaries = {name: metrics.summary(ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz"))
+                 for name in controllers}
     assert comparison_table(summaries) in printed

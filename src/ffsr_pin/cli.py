@@ -6,7 +6,7 @@ Commands:
   simulate  run a scenario file, write the result .npz, metrics, figures, playback
   compare   run one scenario with several controllers, print the side-by-side table
   view      play a result in meshcat, or export it as one self-contained HTML file
-  campaign  Monte-Carlo robustness campaigns (when ffsr_pin.campaign is installed)
+  campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
 
 Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
 simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
@@ -17,7 +17,6 @@ simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import sys
@@ -28,17 +27,21 @@ from typing import Any
 
 from . import metrics
 from .description import existing_dirs, missing_meshes, package_search_dirs, read_urdf_text, visual_meshes
-from .exceptions import ConfigurationError, FfsrPinError, SimulationDiverged
+from .exceptions import (
+    ConfigurationError,
+    FeatureUnavailable,
+    FfsrPinError,
+    InvalidRobotError,
+    SimulationDiverged,
+    UsageError,
+)
 from .results import json_default
+from .robot import DEFAULT_BASE_INERTIA, DEFAULT_BASE_MASS
 from .tables import comparison_table
 
 PROG = "ffsr-pin"
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_ERROR = 0, 1, 2
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports; 1 would read as "a check failed"
-
-
-class FeatureUnavailable(FfsrPinError):
-    """An optional part (plots, meshcat playback, campaign) is not available in this installation."""
 
 
 # ---------------------------------------------------------------------------- output helpers
@@ -150,20 +153,22 @@ def _check_target(args: argparse.Namespace) -> tuple[Any, _MeshReport | None]:
     extra = _package_dirs(args)
     if args.example_robot is not None:
         if args.robot is not None:
-            raise FfsrPinError("give either ROBOT.urdf or --example-robot, not both")
+            raise UsageError("give either ROBOT.urdf or --example-robot, not both")
         robot = SpaceRobot.from_example_robot(args.example_robot, base_mass=args.base_mass,
                                               base_inertia=args.base_inertia)
         return check.check_robot(robot, **options), None
     if args.robot is None:
-        raise FfsrPinError("give a URDF file (or a shipped name, or a scenario .toml) or --example-robot NAME")
+        raise UsageError("give a URDF file (or a shipped name, or a scenario .toml) or --example-robot NAME")
     target = args.robot
     path = Path(target)
     if path.suffix == ".toml":
         spec = config.load_spec(path)
         try:
             robot = config.robot_from_spec(spec["robot"], base_dir=path.resolve().parent, package_dirs=extra)
+        except InvalidRobotError as error:
+            raise InvalidRobotError(f"{path}: robot: {error}") from None
         except FfsrPinError as error:
-            raise FfsrPinError(f"{path}: robot: {error}") from None
+            raise ConfigurationError(f"{path}: robot: {error}") from None
         mesh_report = (_MeshReport(robot.source, robot.package_dirs)
                        if robot.source is not None and os.path.isfile(robot.source) else None)
         return check.check_robot(robot, **options), mesh_report
@@ -264,14 +269,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     spec, scenario = _load(args.scenario, args)
     names = [n.strip() for n in (args.controllers or spec["controller"]["name"]).split(",") if n.strip()]
     if not names:
-        raise FfsrPinError("--controllers: give at least one controller name")
+        raise UsageError("--controllers: give at least one controller name")
     from . import config
 
     for name in names:  # refuse an unknown name before running anything
         try:
             config.controller_from_spec(spec, scenario, name, source=args.scenario)
         except FfsrPinError as error:
-            raise FfsrPinError(f"--controllers: {error}") from None
+            raise ConfigurationError(f"--controllers: {error}") from None
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {}
     summaries: dict[str, dict[str, Any]] = {}
@@ -304,10 +309,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     """``ffsr-pin view``: live meshcat playback, or ``--html OUT`` for a self-contained page."""
     from . import viz
-    from .results import load
+    from .results import SimulationResult
 
     out = _Output(args.quiet)
-    result = load(args.result)
+    result = SimulationResult.load(args.result)
     robot = viz.robot_for_result(result, package_dirs=_package_dirs(args))  # embedded in the file
     if args.html is not None:
         out.result(f"wrote {viz.export_html(result, args.html, robot=robot)}")
@@ -324,41 +329,65 @@ def cmd_view(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-# ---------------------------------------------------------------------------- parser
-def _add_campaign(subparsers: Any, common: argparse.ArgumentParser) -> None:
-    """The ``campaign`` subcommand from ``ffsr_pin.campaign.add_cli(subparsers)``, or a stub saying why not."""
+# ---------------------------------------------------------------------------- campaign
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """``ffsr-pin campaign``: a Monte-Carlo campaign into a Parquet store; exit 1 when runs are missing."""
+    from . import campaign
+
+    out = _Output(args.quiet)
+    scenario: Any = args.scenario
+    if args.package_dir and os.path.isfile(scenario):  # the scenario file's robot searches those folders first
+        from . import config
+
+        scenario = config.load_scenario(scenario, package_dirs=_package_dirs(args))
     try:
-        add_cli = importlib.import_module("ffsr_pin.campaign").add_cli
-    except (ImportError, AttributeError) as error:
-        reason = _one_line(error)
-    else:
-        _with_package_dirs(add_cli(subparsers))
-        return
-    stub = subparsers.add_parser("campaign", parents=[common], help="Monte-Carlo campaigns (not available)",
-                                 description=f"Not available in this installation: {reason}")
-    stub.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-
-    def unavailable(args: argparse.Namespace) -> int:
-        raise FeatureUnavailable(f"campaign is not available in this installation ({reason})")
-
-    stub.set_defaults(func=unavailable)
-
-
-def _with_package_dirs(parser: argparse.ArgumentParser) -> None:
-    """``--package-dir`` for ``campaign``: a scenario file is then loaded here with those folders."""
-    _add_package_dir(parser)
-    run = parser.get_default("func")
-
-    def campaign(args: argparse.Namespace) -> int:
-        if args.package_dir and os.path.isfile(args.scenario):
-            from . import config
-
-            args.scenario = config.load_scenario(args.scenario, package_dirs=_package_dirs(args))
-        return int(run(args))
-
-    parser.set_defaults(func=campaign)
+        summary = campaign.run_campaign(
+            scenario, samples=args.samples, seed=args.seed,
+            controllers=[c.strip() for c in args.controllers.split(",") if c.strip()], store=args.out,
+            scheduler=args.scheduler, resume=args.resume, workers=args.workers,
+            uncertainty=campaign.load_uncertainty(args.uncertainty),
+            progress=not (args.no_progress or args.quiet),
+            batch_size=args.batch_size, success_bound=args.success_bound, save_series=args.series)
+    except ImportError as error:  # Dask or pyarrow missing: the install hint
+        raise FeatureUnavailable(str(error)) from None
+    out.result(summary.table())
+    out.result(f"{summary.executed} runs executed ({summary.skipped} already stored), {summary.failures} failed, "
+               f"{summary.wall_time:.1f} s; store {summary.store}; report {summary.report}")
+    if not summary.complete:
+        print(f"{PROG}: campaign incomplete: {summary.expected - summary.stored} runs missing "
+              f"({summary.lost_batches} lost batches); rerun with --resume", file=sys.stderr)
+        return EXIT_CHECK_FAILED
+    return EXIT_OK
 
 
+def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
+    from .campaign.options import DEFAULT_SUCCESS_BOUND
+
+    p = sub.add_parser(
+        "campaign", parents=[common], help="Monte-Carlo robustness campaign on Dask",
+        description="Sample the uncertainty of a scenario and run every sample for each controller "
+                    "(embedded LocalCluster, or --scheduler tcp://host:port). Results stream into a Parquet store.")
+    p.add_argument("scenario", help="scenario TOML file, or the built-in name paper_two_link")
+    p.add_argument("--samples", type=int, required=True, help="number of samples N")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--out", required=True, help="store directory")
+    p.add_argument("--controllers", default="pd,computed_torque",
+                   help="comma-separated registered controller names (default pd,computed_torque)")
+    p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    p.add_argument("--resume", action="store_true", help="run only the pairs missing from the store")
+    p.add_argument("--workers", type=int, default=None, help="workers of the embedded cluster (default: cores)")
+    p.add_argument("--batch-size", type=int, default=None, help="samples per task")
+    p.add_argument("--uncertainty", default=None,
+                   help="TOML file with an [uncertainty] table (or top-level keys), or 'none'")
+    p.add_argument("--success-bound", type=float, default=DEFAULT_SUCCESS_BOUND,
+                   help=f"success bound on the worst tracking error [rad] (default {DEFAULT_SUCCESS_BOUND})")
+    p.add_argument("--series", action="store_true", help="also store every run's time series")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (as --quiet)")
+    _add_package_dir(p)
+    p.set_defaults(func=cmd_campaign)
+
+
+# ---------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The ``ffsr-pin`` argument parser (subcommands check, simulate, compare, view, campaign)."""
     from . import __version__
@@ -386,8 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a URDF file whose root link is the base, a shipped name (two_link, two_link_nominal), "
                         "or a scenario .toml (its [robot])")
     p.add_argument("--example-robot", metavar="NAME", help="an example-robot-data arm mounted on a base, e.g. panda")
-    p.add_argument("--base-mass", type=float, default=500.0, metavar="KG", help="base mass for --example-robot [kg]")
-    p.add_argument("--base-inertia", type=float, nargs=3, default=(100.0, 100.0, 100.0),
+    p.add_argument("--base-mass", type=float, default=DEFAULT_BASE_MASS, metavar="KG",
+                   help="base mass for --example-robot [kg]")
+    p.add_argument("--base-inertia", type=float, nargs=3, default=DEFAULT_BASE_INERTIA,
                    metavar=("IXX", "IYY", "IZZ"), help="base principal moments for --example-robot [kg m^2]")
     p.add_argument("--frame", help="frame of the generalized-Jacobian check (default: the end effector)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random states (default 0)")
