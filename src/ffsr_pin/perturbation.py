@@ -23,6 +23,14 @@ What a sample changes, and what it leaves alone:
   does. Mass: :math:`m' = m (1 + u_m)`. Centre of mass:
   :math:`c' = c + \|c\|\,u_c`, :math:`u_c \in [-r, r]^3` (a body whose
   centre of mass is at its joint keeps it there).
+* The geometry of the TRUE plant (:func:`scaled_lengths`): link ``k``'s
+  length factor :math:`1 + u_\ell` multiplies the translations of the
+  placements of everything the link carries, its child joints
+  (``model.jointPlacements``) and its frames (``model.frames``, e.g. a tool
+  tip), so the distance from joint ``k`` to joint ``k + 1`` becomes
+  :math:`\ell' = \ell (1 + u_\ell)`; the base's factor does the same for the
+  base (where the arm is mounted). The centre of mass is perturbed by its own
+  draw (above), not dragged along.
 * The disturbance: a deep copy (sharing no state with the scenario's or
   another sample's) whose ``amplitude`` (where it has one, also inside sums)
   is scaled by :math:`1 + u_d`.
@@ -50,10 +58,11 @@ import pinocchio as pin
 
 from .controllers.base import Controller
 from .disturbances import Disturbance, SumOfDisturbances
-from .exceptions import ConfigurationError
+from .exceptions import ConfigurationError, InvalidRobotError
 from .robot import SpaceRobot
 from .scenarios import Scenario
 from .trajectories import Reference
+from .validation import body_names, check_inertia
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,8 @@ class Uncertainty:
         link_com: relative half-width of each link's centre-of-mass offset, ``c + |c| u``, ``u in [-r, r]^3``.
         base_mass: relative half-width of the base mass.
         base_inertia: relative half-width of the base's three principal second moments.
+        link_length: relative half-width of each link's length (its child joint and frame placements).
+        base_length: relative half-width of the base's geometry (the placement of the arm's first joint).
         disturbance_amplitude: relative half-width of the disturbance amplitude.
         q0_error: half-width of the initial joint-coordinate error, per joint [rad or m].
         dq0_error: half-width of the initial joint-rate error, per joint [rad/s or m/s].
@@ -88,10 +99,13 @@ class Uncertainty:
     noise_q: float = 1e-4  # [rad]
     noise_dq: float = 1e-3  # [rad/s]
     delay_periods: tuple[int, int] = (0, 1)
+    # Geometry: drawn after every other quantity, so adding them leaves the other draws of a sample unchanged.
+    link_length: float = 0.0
+    base_length: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("link_mass", "link_inertia", "link_com", "base_mass", "base_inertia",
-                     "disturbance_amplitude"):
+                     "disturbance_amplitude", "link_length", "base_length"):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0.0 <= value < 1.0):
                 raise ConfigurationError(f"uncertainty {name!r} is a relative spread in [0, 1), got {value!r}")
@@ -110,7 +124,7 @@ class Uncertainty:
         """No uncertainty at all: every sample is the nominal scenario."""
         return cls(link_mass=0.0, link_inertia=0.0, link_com=0.0, base_mass=0.0, base_inertia=0.0,
                    disturbance_amplitude=0.0, q0_error=0.0, dq0_error=0.0, noise_q=0.0, noise_dq=0.0,
-                   delay_periods=(0, 0))
+                   delay_periods=(0, 0), link_length=0.0, base_length=0.0)
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> Uncertainty:
@@ -152,6 +166,8 @@ class Sample:
         q0_error, dq0_error: ``(n,)`` initial-state errors.
         noise_q, noise_dq: sensor-noise standard deviations.
         delay: torque delay [control periods].
+        link_length_scale: ``(L,)`` factors of the links' lengths (``None``: all 1).
+        base_length_scale: factor of the base's geometry.
     """
 
     index: int
@@ -167,6 +183,8 @@ class Sample:
     noise_q: float
     noise_dq: float
     delay: int
+    link_length_scale: np.ndarray | None = None
+    base_length_scale: float = 1.0
 
     @property
     def noise_seed(self) -> list[int]:
@@ -197,6 +215,10 @@ class Sample:
         out["noise_q"] = float(self.noise_q)
         out["noise_dq"] = float(self.noise_dq)
         out["delay"] = int(self.delay)
+        lengths = np.ones(len(self.link_mass_scale)) if self.link_length_scale is None else self.link_length_scale
+        for k in range(len(lengths)):
+            out[f"link_length_scale_{k + 1}"] = float(lengths[k])
+        out["base_length_scale"] = float(self.base_length_scale)
         return out
 
 
@@ -237,20 +259,29 @@ def draw_sample(robot: SpaceRobot, uncertainty: Uncertainty, seed: int, index: i
     dq0 = _uniform(rng, u.dq0_error, n)
     k_min, k_max = u.delay_periods
     delay = int(rng.integers(k_min, k_max + 1)) if k_max > k_min else k_min
+    lengths = 1.0 + _uniform(rng, u.link_length, links)
+    base_length = 1.0 + _uniform(rng, u.base_length)
     return Sample(index=int(index), seed=int(seed), link_mass_scale=mass, link_inertia_scale=inertia,
                   link_com_shift=com, base_mass_scale=float(base_mass), base_inertia_scale=base_inertia,
                   disturbance_scale=float(disturbance), q0_error=q0, dq0_error=dq0,
-                  noise_q=u.noise_q, noise_dq=u.noise_dq, delay=delay)
+                  noise_q=u.noise_q, noise_dq=u.noise_dq, delay=delay,
+                  link_length_scale=np.asarray(lengths, dtype=float).reshape(links),
+                  base_length_scale=float(base_length))
 
 
 def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: np.ndarray,
-                   com_shift: np.ndarray) -> pin.Inertia:
+                   com_shift: np.ndarray, *, what: str = "body") -> pin.Inertia:
     r"""A body inertia with mass ``m * mass_scale``, lever ``c + com_shift`` and scaled second moments.
 
     The principal second moments :math:`s` of the rotational inertia about the
     centre of mass are multiplied by ``mass_scale * moment_scale`` ``(3,)``
     (axes in ascending order of the principal moments), so a physical inertia
     stays physical. Identity factors return ``body`` itself, unchanged to the bit.
+
+    Raises:
+        InvalidRobotError: factors that make the body unphysical (a mass or a second
+            moment factor <= 0), checked by :func:`~ffsr_pin.validation.check_inertia`
+            and naming ``what``, before Pinocchio would refuse it with a bare ``RuntimeError``.
     """
     moment_scale = np.asarray(moment_scale, dtype=float)
     com_shift = np.asarray(com_shift, dtype=float)
@@ -262,22 +293,77 @@ def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: np.ndarra
     new_moments = second.sum() - second  # l_i = s_j + s_k
     rotational = axes @ np.diag(new_moments) @ axes.T
     rotational = 0.5 * (rotational + rotational.T)
+    check_inertia(float(body.mass) * mass_scale, rotational, what=what)
     return pin.Inertia(float(body.mass) * mass_scale, np.array(body.lever) + com_shift, rotational)
+
+
+def scaled_lengths(model: pin.Model, scales: Any) -> pin.Model:
+    r"""A copy of ``model`` whose moving bodies are stretched: body ``j`` by ``scales[j]``.
+
+    Body ``j`` (``model.inertias[j]``, ``j = 1`` the base, ``j >= 2`` the links in
+    joint order) carries the joints whose parent it is and the frames attached
+    to it; the translations of their placements (``model.jointPlacements[c]``,
+    ``model.frames[f].placement``, in body ``j``'s joint frame) are multiplied by
+    ``scales[j]``, their rotations kept. For a serial arm this makes link ``k``'s
+    length (joint ``k`` to joint ``k + 1``) :math:`\ell' = s\,\ell`. Inertias are
+    not touched (see :func:`scaled_inertia`).
+
+    Args:
+        model: a free-floating Pinocchio model (not modified).
+        scales: ``(njoints,)`` factors; entry 0 (the universe) is ignored. Identity
+            factors leave the placements bitwise unchanged.
+
+    Raises:
+        InvalidRobotError: a factor that is not finite and positive (naming the body):
+            zero collapses a link, a negative one mirrors it.
+    """
+    scales = np.asarray(scales, dtype=float)
+    if scales.shape != (model.njoints,):
+        raise ConfigurationError(f"length scales must have shape ({model.njoints},) (one per joint), "
+                                 f"got {scales.shape}")
+    for j in range(1, model.njoints):
+        if not (np.isfinite(scales[j]) and scales[j] > 0.0):
+            raise InvalidRobotError(f"length factor {scales[j]!r} of body {model.names[j]!r} is not finite and "
+                                    "positive (a link cannot be collapsed or mirrored)", item=model.names[j])
+    out = pin.Model(model)
+    for c in range(2, model.njoints):
+        factor = scales[model.parents[c]]
+        if factor != 1.0:
+            placement = out.jointPlacements[c]
+            out.jointPlacements[c] = pin.SE3(placement.rotation, placement.translation * factor)
+    for f, frame in enumerate(model.frames):
+        factor = scales[frame.parentJoint] if frame.parentJoint >= 1 else 1.0
+        if factor != 1.0:
+            placement = frame.placement
+            out.frames[f].placement = pin.SE3(placement.rotation, placement.translation * factor)
+    return out
 
 
 def perturbed_robot(robot: SpaceRobot, sample: Sample) -> SpaceRobot:
     """The TRUE plant of ``sample``: a new :class:`SpaceRobot` on a copy of ``robot.model``.
 
+    Inertias by :func:`scaled_inertia`, geometry by :func:`scaled_lengths`; the
+    :class:`SpaceRobot` constructor then checks every body's inertia
+    (:func:`~ffsr_pin.validation.check_model_inertias`: positive mass, positive
+    definite, triangle inequality) and that the base inertia :math:`H_b` of the
+    reduction is well conditioned.
+
     Raises:
-        InvalidRobotError: the perturbed model fails the physical-validity
-            checks (cannot happen for relative spreads below 1 on a valid robot).
+        InvalidRobotError: the perturbed model fails these checks, or a length factor
+            is not positive (cannot happen for relative spreads below 1 on a valid robot).
     """
     model = pin.Model(robot.model)
+    lengths = sample.link_length_scale
+    if sample.base_length_scale != 1.0 or (lengths is not None and np.any(lengths != 1.0)):
+        links = np.ones(robot.model.njoints - 2) if lengths is None else np.asarray(lengths, dtype=float)
+        model = scaled_lengths(model, np.concatenate([[1.0, sample.base_length_scale], links]))
+    names = body_names(robot.model)
     model.inertias[1] = scaled_inertia(robot.model.inertias[1], sample.base_mass_scale,
-                                       sample.base_inertia_scale, np.zeros(3))
+                                       sample.base_inertia_scale, np.zeros(3), what=names[1])
     for k in range(robot.model.njoints - 2):
         model.inertias[k + 2] = scaled_inertia(robot.model.inertias[k + 2], float(sample.link_mass_scale[k]),
-                                               sample.link_inertia_scale[k], sample.link_com_shift[k])
+                                               sample.link_inertia_scale[k], sample.link_com_shift[k],
+                                               what=names[k + 2])
     perturbed = SpaceRobot(model, name=robot.name, source=robot.source, package_dirs=robot.package_dirs)
     return perturbed
 
@@ -405,4 +491,5 @@ __all__ = [
     "perturbed_scenario",
     "scaled_disturbance",
     "scaled_inertia",
+    "scaled_lengths",
 ]
