@@ -112,7 +112,8 @@ def test_scaling_every_length_and_com_by_s_scales_M_star_by_s_squared(robot: Spa
         body = model.inertias[j]
         scaled.inertias[j] = scaled_inertia(body, 1.0, np.full(3, s * s), (s - 1.0) * np.array(body.lever))
         expected = s * s * np.array(body.inertia)
-        np.testing.assert_allclose(scaled.inertias[j].inertia, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+        np.testing.assert_allclose(scaled.inertias[j].inertia, expected, rtol=1e-12,
+                                   atol=1e-12 * np.abs(expected).max())
     similar = SpaceRobot(scaled, name="similar")
     rng = np.random.default_rng(2)
     for _ in range(3):
