@@ -1,0 +1,95 @@
+"""benchmarks/study_generalization.py: a smoke test of ``--quick`` (default run) and checks of its parts (slow).
+
+The splice of the payload family is checked against an unspliced run: with the
+same plant on both sides, a memoryless controller must reproduce the straight
+run (the second half starts from the first's final state), and an adaptive one
+must carry its state over (no reset at the splice).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ffsr_pin import scenarios
+
+PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "study_generalization.py"
+
+
+@pytest.fixture(scope="module")
+def study():  # noqa: ANN201 - the module object
+    spec = importlib.util.spec_from_file_location("study_generalization", PATH)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["study_generalization"] = module  # the process pool pickles its functions by module name
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_quick_study_writes_its_table_and_raw_figures(study, tmp_path: Path) -> None:  # noqa: ANN001
+    pytest.importorskip("distributed")
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "study"
+    assert study.main(["--quick", "--out", str(out), "--families", "paper,payload,plant", "--presets", "pd,robust",
+                       "--workers", "1"]) == 0
+    data = json.loads((out / "study.json").read_text())
+    runs = data["runs"]
+    assert data["meta"]["mode"] == "quick" and data["meta"]["plant_samples"] == 2
+    counts = {f: sum(r["family"] == f for r in runs) for f in ("paper", "payload", "plant")}
+    assert counts == {"paper": 2, "payload": 2, "plant": 4}  # cases x presets
+    assert all(r["status"] == "ok" and set(r["passed"]) == set(study.TARGET_KEYS) for r in runs)
+    plant = [r for r in runs if r["family"] == "plant"]
+    assert {r["params"]["sample"] for r in plant} == {0, 1}
+    assert all(r["params"]["link_length_scale_1"] != 1.0 for r in plant)  # lengths are part of the family
+    text = (out / "table.md").read_text()
+    for family in ("paper", "payload", "plant"):
+        for preset in ("pd", "robust"):
+            assert f"| {family} | {preset} |" in text
+    assert (out / "raw" / "plant.json").exists()
+    assert not list((out / "plant_store").glob("*/series"))  # the series are scored, then removed
+
+
+@pytest.mark.slow
+def test_splice_with_the_same_plant_reproduces_the_straight_run(study) -> None:  # noqa: ANN001
+    scenario = dataclasses.replace(scenarios.paper_two_link(), t_final=0.4)
+    options = {"record_f": False, "progress": False}
+    straight = scenario.run(scenario.controller("pd"), **options)
+    spliced, status, _ = study.payload_run(scenario, scenario.controller("pd"), 0.2, options, heavy=scenario.robot)
+    assert status == "ok"
+    np.testing.assert_allclose(spliced["t"], straight["t"], rtol=0, atol=1e-12)
+    for key in ("q", "dq", "tau", "base_position"):
+        np.testing.assert_allclose(spliced[key], straight[key], rtol=0, atol=1e-9, err_msg=key)
+
+
+@pytest.mark.slow
+def test_splice_carries_the_adaptive_state_over(study) -> None:  # noqa: ANN001
+    scenario = dataclasses.replace(scenarios.paper_two_link(), t_final=0.4)
+    options = {"record_f": True, "progress": False}
+    straight = scenario.run(scenario.controller("robust"), **options)
+    spliced, _, _ = study.payload_run(scenario, scenario.controller("robust"), 0.2, options, heavy=scenario.robot)
+    lam, lam_spliced = straight["lambda_hat"], spliced["lambda_hat"]
+    k = int(round(0.2 / scenario.dt))
+    step = np.abs(np.diff(lam[k - 5:k + 5])).max()  # the largest one-period change of lambda-hat near the splice
+    # one extra adaptation step at the splice (compute is called twice at t = 0.2 s), never a reset to lambda0
+    assert abs(lam_spliced[k] - lam[k]) <= 2.0 * step + 1e-12
+    assert abs(lam_spliced[k] - lam[0]) > 10.0 * step
+
+
+@pytest.mark.slow
+def test_quintic_moves_rest_at_each_goal_and_have_exact_derivatives(study) -> None:  # noqa: ANN001
+    path = study.quintic_moves(2, 3, 10.0)
+    h = 1e-6
+    for t in np.linspace(0.0, 10.0, 401):
+        ref, before, after = path.sample(t), path.sample(t - h), path.sample(t + h)
+        np.testing.assert_allclose(ref.dq, (after.q - before.q) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(ref.ddq, (after.dq - before.dq) / (2 * h), atol=1e-4)
+    for move in path.moves:  # at rest at both ends of every move
+        for t in (move.t0, move.t0 + move.duration):
+            assert np.abs(path.sample(t).dq).max() < 1e-12
+    assert np.allclose(path.sample(0.0).q, 0.0) and path.moves[-1].t0 + path.moves[-1].duration < 10.0
