@@ -440,7 +440,7 @@ def table(rows: list[dict[str, Any]], families: Sequence[str], presets: Sequence
             errors = [r["max_error"] for r in group]
             diverged = sum(r["status"] != "ok" for r in group)
             worst = max(errors)
-            worst_text = f"{1e3 * worst:.1f}" if math.isfinite(worst) else f"div. ({diverged})"
+            worst_text = f"{1e3 * worst:.3g}" if math.isfinite(worst) else f"div. ({diverged})"
             extra = ""
             if family == "payload":
                 extra = "[6,10] s: " + "/".join(f"{1e3 * r.get('max_error_after_change', math.inf):.1f}"
@@ -451,7 +451,7 @@ def table(rows: list[dict[str, Any]], families: Sequence[str], presets: Sequence
             lines.append(
                 f"| {family} | {preset} | {len(group)} | {all_rate} | " + " | ".join(
                     _rate(group, k) for k in TARGET_KEYS)
-                + f" | {1e3 * float(np.median(errors)):.2f} / {worst_text}"
+                + f" | {1e3 * float(np.median(errors)):.3g} / {worst_text}"
                 + f" | {_median([r.get('peak_overall') for r in group])}"
                 + f" | {_median([r.get('variation') for r in group])}"
                 + f" | {_median([r.get('model_error') for r in group], '{:.3f}')}"
@@ -479,6 +479,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--presets", default=None, help="comma-separated presets (default: those of "
                                                         f"{PRESETS} registered today)")
     parser.add_argument("--keep-series", action="store_true", help="keep the plant campaign's time series")
+    parser.add_argument("--table-only", action="store_true",
+                        help="only rewrite OUT/table.md from OUT/raw (no run; study.json's meta kept)")
     args = parser.parse_args(argv)
     registered = set(available_controllers())
     presets = [p for p in (args.presets.split(",") if args.presets else PRESETS) if p in registered]
@@ -488,6 +490,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown families {unknown}; valid: {', '.join(FAMILIES)}")
     samples = args.samples or (2 if args.quick else 100)
     raw = args.out / "raw"
+    if args.table_only:
+        files = [raw / f"{f}.json" for f in FAMILIES if (raw / f"{f}.json").exists()]
+        rows = [r for path in files for r in json.loads(path.read_text())]
+        text = table(rows, [f for f in FAMILIES if any(r["family"] == f for r in rows)], presets)
+        atomic_write_text(args.out / "table.md", text)
+        print(text)
+        return 0
     raw.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     print(f"presets {presets}; families {families}; {'quick' if args.quick else 'full'}; "
