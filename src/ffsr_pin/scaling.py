@@ -19,10 +19,11 @@ import pinocchio as pin
 
 from .exceptions import ConfigurationError
 from .robot import SpaceRobot
+from .validation import check_inertia
 
 
 def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: Any = None,
-                   com_shift: Any = None) -> pin.Inertia:
+                   com_shift: Any = None, *, what: str = "body") -> pin.Inertia:
     r"""A body inertia with mass ``m * mass_scale``, lever ``c + com_shift`` and scaled second moments.
 
     The principal second moments :math:`s` of the rotational inertia about the
@@ -37,10 +38,17 @@ def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: Any = Non
         mass_scale: the mass factor :math:`k > 0`.
         moment_scale: ``(3,)`` factors of the principal second moments (mass factor excluded); default ones.
         com_shift: ``(3,)`` centre-of-mass shift in the joint frame [m]; default zero.
+        what: the body's name in error messages.
+
+    Raises:
+        InvalidRobotError: factors that make the body unphysical (a mass or second-moment factor
+            <= 0), checked by :func:`~ffsr_pin.validation.check_inertia` naming ``what``, before
+            Pinocchio would refuse it with a bare ``RuntimeError``.
     """
     if moment_scale is None and com_shift is None:
         if mass_scale == 1.0:
             return body
+        check_inertia(float(body.mass) * mass_scale, mass_scale * np.array(body.inertia), what=what)
         return pin.Inertia(float(body.mass) * mass_scale, np.array(body.lever),
                            mass_scale * np.array(body.inertia))
     moment_scale = np.ones(3) if moment_scale is None else np.asarray(moment_scale, dtype=float)
@@ -53,6 +61,7 @@ def scaled_inertia(body: pin.Inertia, mass_scale: float, moment_scale: Any = Non
     new_moments = second.sum() - second  # l_i = s_j + s_k
     rotational = axes @ np.diag(new_moments) @ axes.T
     rotational = 0.5 * (rotational + rotational.T)
+    check_inertia(float(body.mass) * mass_scale, rotational, what=what)
     return pin.Inertia(float(body.mass) * mass_scale, np.array(body.lever) + com_shift, rotational)
 
 
