@@ -42,3 +42,33 @@ def build_robot(name: str, robot_files: dict[str, Path]) -> SpaceRobot:
 @pytest.fixture(params=ROBOT_NAMES)
 def robot(request: pytest.FixtureRequest, robot_files: dict[str, Path]) -> SpaceRobot:
     return build_robot(request.param, robot_files)
+
+
+#: The dynamics backends every physics test runs over (tests/test_reduction.py, test_kernel.py,
+#: test_simulation.py request the ``backend`` fixture), as qpsolvers runs its problems over every solver.
+BACKENDS = ["python", "compiled"]
+_ON_BACKEND: dict[tuple[int, str], tuple[SpaceRobot, SpaceRobot]] = {}  # (id, backend) -> (robot, twin)
+
+
+def on_backend(robot: SpaceRobot, backend: str) -> SpaceRobot:
+    """``robot`` on the named backend: a twin of it (same model, copied) with the backend chosen.
+
+    The compiled backend where it cannot be built: a skip (a failure with ``FFSR_PIN_KERNEL=require``,
+    as CI runs, since building it raises there).
+    """
+    key = (id(robot), backend)
+    if key not in _ON_BACKEND:
+        twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source, validate=False)
+        if backend == "python":
+            twin.kernel = None
+        elif twin.kernel is None:
+            pytest.skip("the compiled backend cannot be built on this machine")
+        assert twin.backend.name == backend
+        _ON_BACKEND[key] = (robot, twin)  # holding robot keeps its id from being reused
+    return _ON_BACKEND[key][1]
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request: pytest.FixtureRequest) -> str:
+    """The name of a dynamics backend (``"python"``, ``"compiled"``)."""
+    return str(request.param)

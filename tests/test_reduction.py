@@ -12,12 +12,19 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import on_backend
 from ffsr_pin import TWO_LINK_URDF, SpaceRobot, reduction
 from urdf_factory import planar_one_link_urdf
 
 EXACT = 1e-9  # relative, two exact algorithms
 FD = 1e-6  # relative, central differences
 H = 1e-5  # central-difference step
+
+
+@pytest.fixture
+def robot(robot: SpaceRobot, backend: str) -> SpaceRobot:
+    """Every robot on every dynamics backend."""
+    return on_backend(robot, backend)
 
 
 def states(robot: SpaceRobot, seed: int, count: int = 4):
@@ -181,11 +188,11 @@ def _frame_position(robot: SpaceRobot, q_full: np.ndarray, fid: int) -> np.ndarr
 
 
 @pytest.mark.parametrize("q", [0.0, 0.7, 2.0, -2.5])
-def test_closed_form_planar_base_one_link(tmp_path, q: float) -> None:
+def test_closed_form_planar_base_one_link(tmp_path, q: float, backend: str) -> None:
     m0, I0, a0, m1, I1, a1 = 100.0, 10.0, 0.5, 10.0, 1.0, 0.5
     path = tmp_path / "one_link.urdf"
     path.write_text(planar_one_link_urdf(m0, I0, a0, m1, I1, a1))
-    robot = SpaceRobot.from_urdf(path)
+    robot = on_backend(SpaceRobot.from_urdf(path), backend)
     mu = m0 * m1 / (m0 + m1)
     D = mu * (a0**2 + a1**2 + 2 * a0 * a1 * np.cos(q)) + I0 + I1
     E = mu * (a1**2 + a0 * a1 * np.cos(q)) + I1
@@ -194,11 +201,11 @@ def test_closed_form_planar_base_one_link(tmp_path, q: float) -> None:
     np.testing.assert_allclose(M[0, 0], F - E**2 / D, rtol=1e-12)
 
 
-def test_closed_form_reference_values_of_the_design_notes(tmp_path) -> None:
+def test_closed_form_reference_values_of_the_design_notes(tmp_path, backend: str) -> None:
     """dynamics.md quotes M*(0), M*(0.7), M*(2.0) for the planar base + link; the formula must reproduce them."""
     path = tmp_path / "one_link.urdf"
     path.write_text(planar_one_link_urdf(100.0, 10.0, 0.5, 10.0, 1.0, 0.5))
-    robot = SpaceRobot.from_urdf(path)
+    robot = on_backend(SpaceRobot.from_urdf(path), backend)
     for q, value in [(0.0, 1.742081448), (0.7, 1.952668515), (2.0, 2.876162638)]:
         np.testing.assert_allclose(robot.generalized_inertia(np.array([q]))[0, 0], value, rtol=1e-9)
 

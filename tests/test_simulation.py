@@ -26,13 +26,26 @@ from ffsr_pin import (
     SpaceRobot,
     simulate,
 )
+from conftest import on_backend
 from ffsr_pin.disturbances import PaperDisturbance
 from ffsr_pin.trajectories import SumOfSines, paper_trajectory
 
 
 @pytest.fixture(scope="module")
-def two_link() -> SpaceRobot:
+def two_link_robot() -> SpaceRobot:
     return SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+
+
+@pytest.fixture
+def two_link(two_link_robot: SpaceRobot, backend: str) -> SpaceRobot:
+    """The paper's robot on every dynamics backend."""
+    return on_backend(two_link_robot, backend)
+
+
+@pytest.fixture
+def robot(robot: SpaceRobot, backend: str) -> SpaceRobot:
+    """Every robot on every dynamics backend."""
+    return on_backend(robot, backend)
 
 
 class OpenLoop(Controller):
@@ -72,13 +85,13 @@ def test_exact_computed_torque_obeys_the_closed_loop_energy_law(two_link: SpaceR
     assert residuals[0] / residuals[1] > 5.0  # first order in dt: the law is exact in the limit
 
 
-def test_exact_computed_torque_decays_like_the_scalar_law(tmp_path) -> None:
+def test_exact_computed_torque_decays_like_the_scalar_law(tmp_path, backend: str) -> None:
     # One joint with a huge base: M* is nearly constant, so s(t) = s(0) exp(-Kv t / M*).
     from urdf_factory import planar_one_link_urdf
 
     path = tmp_path / "one.urdf"
     path.write_text(planar_one_link_urdf(1e6, 1e6, 0.5, 2.0, 0.5, 0.4))
-    robot = SpaceRobot.from_urdf(path)
+    robot = on_backend(SpaceRobot.from_urdf(path), backend)
     traj = SumOfSines([[0.0]], [[1.0]], offset=[0.3])  # constant desired q = 0.3
     Kv = 2.0
     controller = ComputedTorqueController(robot, Lambda=1e-9, Kv=Kv)
@@ -170,11 +183,11 @@ def base_pose_reference(robot: SpaceRobot, result: SimulationResult) -> np.ndarr
 
 
 @pytest.mark.parametrize("integrator, order", [("rk4", 4), ("rk3", 3), ("rk2", 2)])
-def test_runge_kutta_order(robot_files, integrator: str, order: int) -> None:
+def test_runge_kutta_order(robot_files, integrator: str, order: int, backend: str) -> None:
     # A spatial chain so the base really rotates in 3-D (non-commuting rotations).
     from conftest import build_robot
 
-    robot = build_robot("random_chain12", robot_files)
+    robot = on_backend(build_robot("random_chain12", robot_files), backend)
     controller = OpenLoop(robot.n, 3.0)
     traj = SumOfSines(np.zeros((robot.n, 1)), np.ones((robot.n, 1)))
     period, t_final = 0.05, 0.2
@@ -364,23 +377,18 @@ class ZeroTorque(Controller):
 M_STAR = 0.5 * 4.0 / 4.5
 
 
-def rotor(tmp_path, python_path: bool, **urdf) -> SpaceRobot:
+def rotor(tmp_path, backend: str, **urdf) -> SpaceRobot:
     path = tmp_path / "rotor.urdf"
     path.write_text(rotor_urdf(**urdf))
-    robot = SpaceRobot.from_urdf(path)
-    if python_path:
-        robot.kernel = None
-    elif robot.kernel is None:
-        pytest.skip("compiled kernel unavailable")
+    robot = on_backend(SpaceRobot.from_urdf(path), backend)
     for angle in (0.0, 1.0, 2.5):  # the premise of the closed forms: M* is constant
         assert robot.generalized_inertia([angle])[0, 0] == pytest.approx(M_STAR, rel=1e-12)
     return robot
 
 
-@pytest.mark.parametrize("python_path", [True, False], ids=["python", "kernel"])
-def test_urdf_damping_decays_a_spinning_rotor_exponentially(tmp_path, python_path: bool) -> None:
+def test_urdf_damping_decays_a_spinning_rotor_exponentially(tmp_path, backend: str) -> None:
     b, dq0 = 0.7, 2.0
-    robot = rotor(tmp_path, python_path, damping=b)
+    robot = rotor(tmp_path, backend, damping=b)
     rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
     result = simulate(robot, ZeroTorque(1), rest, t_final=2.0, dt=1e-3, dq0=[dq0], joint_friction=True)
     np.testing.assert_allclose(result.dq[:, 0], dq0 * np.exp(-b * result.t / M_STAR), rtol=1e-9)
@@ -389,12 +397,11 @@ def test_urdf_damping_decays_a_spinning_rotor_exponentially(tmp_path, python_pat
     np.testing.assert_allclose(free.dq[:, 0], dq0, rtol=1e-12)
 
 
-@pytest.mark.parametrize("python_path", [True, False], ids=["python", "kernel"])
-def test_urdf_coulomb_friction_stops_a_rotor_linearly(tmp_path, python_path: bool) -> None:
+def test_urdf_coulomb_friction_stops_a_rotor_linearly(tmp_path, backend: str) -> None:
     from ffsr_pin.simulation import COULOMB_SMOOTHING_VELOCITY as v_s
 
     f, dq0 = 0.2, 1.0
-    robot = rotor(tmp_path, python_path, friction=f)
+    robot = rotor(tmp_path, backend, friction=f)
     rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
     result = simulate(robot, ZeroTorque(1), rest, t_final=3.0, dt=1e-3, dq0=[dq0], joint_friction=True)
     t, dq = result.t, result.dq[:, 0]
@@ -411,9 +418,9 @@ def test_urdf_coulomb_friction_stops_a_rotor_linearly(tmp_path, python_path: boo
 def test_joint_friction_composes_with_a_disturbance_on_both_paths(tmp_path) -> None:
     b = 0.7
     results = []
-    for python_path in (True, False):
+    for backend in ("python", "compiled"):
         try:
-            robot = rotor(tmp_path, python_path, damping=b)
+            robot = rotor(tmp_path, backend, damping=b)
         except pytest.skip.Exception:
             continue
         push = ffsr_pin.disturbances.Friction(viscous=-b)  # cancels the damping exactly: d = -b dq
@@ -426,7 +433,7 @@ def test_joint_friction_composes_with_a_disturbance_on_both_paths(tmp_path) -> N
 
 
 def test_a_bad_disturbance_shape_is_still_refused_with_joint_friction(tmp_path) -> None:
-    robot = rotor(tmp_path, True, damping=0.5)
+    robot = rotor(tmp_path, "python", damping=0.5)
     rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
     with pytest.raises(ShapeError, match="disturbance"):
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3, joint_friction=True,
@@ -438,7 +445,7 @@ def test_unsimulated_urdf_dynamics_and_limits_are_warned_once(tmp_path, monkeypa
 
     monkeypatch.setattr(simulation, "_warned", set())
     rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
-    robot = rotor(tmp_path, True, damping=0.7, friction=0.2,
+    robot = rotor(tmp_path, "python", damping=0.7, friction=0.2,
                   limit='<limit lower="-1" upper="1" effort="5" velocity="3"/>')
     with pytest.warns(simulation.JointDynamicsWarning) as caught:
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
@@ -457,4 +464,4 @@ def test_unsimulated_urdf_dynamics_and_limits_are_warned_once(tmp_path, monkeypa
     monkeypatch.setattr(simulation, "_warned", set())
     with warnings.catch_warnings():  # a continuous joint without dynamics: nothing to say
         warnings.simplefilter("error", simulation.JointDynamicsWarning)
-        simulate(rotor(tmp_path, True), ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
+        simulate(rotor(tmp_path, "python"), ZeroTorque(1), rest, t_final=0.01, dt=1e-3)

@@ -1,34 +1,38 @@
-r"""The compiled kernel: the reduction and the plant step in one C++ call each, over Pinocchio's C++.
+r"""The compiled dynamics backend: Pinocchio's C++ algorithms on the ``pin.Model`` itself, one call each.
 
-For small robots the cost of the pure-Python paths (:mod:`ffsr_pin.reduction`,
-:meth:`ffsr_pin.FreeFloatingPlant.step`) is the number of Python-level calls
+For small robots the cost of the pure-Python backend
+(:class:`ffsr_pin.backend.PythonBackend`) is the number of Python-level calls
 (about 0.4 us per Pinocchio call, 0.3-1 us per small NumPy call), not the
 arithmetic. ``_kernel/kernel.cpp`` runs the same sequence of Pinocchio
-algorithms (``crba``, ``computeCoriolisMatrix``, ``aba``, ``integrate``) in
-one call. It writes no dynamics of its own.
+algorithms (``crba``, ``computeCoriolisMatrix``, ``aba``, ``integrate``,
+``computeCentroidalMomentum``) in one C++ call per operation, with the
+reduction's linear algebra (a Cholesky factor, two triangular products) in
+Eigen and the plant step's coefficients handed over from Python
+(:class:`ffsr_pin.backend.StepCoefficients`).
 
-It is compiled on first use against the headers of the installed ``pin``
-wheel (and Eigen from ``cmeel-eigen``), linked to that wheel's
-``libpinocchio_default``, and cached in ``$FFSR_PIN_CACHE_DIR`` (default
+It is a Boost.Python extension, as the extensions of the stack-of-tasks
+ecosystem are: it takes the ``pin.Model`` object itself (Boost.Python
+extracts the ``pinocchio::Model`` it holds, so every joint type Pinocchio
+supports works) and NumPy arrays through eigenpy. It is built on first use
+with CMake from the package configs that the installed wheels ship
+(``find_package(pinocchio)``, ``find_package(eigenpy)`` under
+``site-packages/cmeel.prefix``), against exactly the installed ``pin``; see
+``docs/performance.md`` for why on first use rather than at install time.
+The build goes to ``$FFSR_PIN_CACHE_DIR`` (default
 ``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``, or a per-user folder
 in the temporary directory when the home is read-only) under a key of the
-source, the Pinocchio, NumPy and Python versions and the Pinocchio
-installation it links to. The first compile takes about
-15 s; processes that start together (Dask workers) wait on a file lock for
-one compile.
+sources, the Pinocchio, NumPy and Python versions and the Pinocchio
+installation; it takes about a minute, once. Processes that start together
+(Dask workers) wait on a file lock for one build.
 
-Each :class:`Kernel` rebuilds the Pinocchio model joint by joint in C++ and is
-used only after ``aba`` and ``crba`` agree with the Python model on random
-states (relative 1e-10). Whatever fails (no compiler, missing headers, a
-joint type the kernel does not know, a disagreement) leaves the pure-Python
-path in place, with one :class:`KernelUnavailableWarning` saying why.
-
-A failed build is remembered in the cache (``build-KEY.failed``, holding the
-reason and the compiler it was tried with), so that later processes fall
-back at once instead of trying (and announcing) the compile again. A new
-cache key (another pin, NumPy or Python version, a changed source) or another
-compiler (``$CXX``, or a ``c++`` installed since) tries again; so does
-deleting the file.
+Whatever fails (no compiler, no CMake, missing headers) leaves the
+pure-Python backend in place, with one :class:`KernelUnavailableWarning`
+saying why. A failed build is remembered in the cache
+(``build-KEY.failed``, holding the reason and the compiler it was tried with),
+so that later processes fall back at once instead of trying (and announcing)
+the build again. A new cache key (another pin, NumPy or Python version, a
+changed source) or another compiler (``$CXX``, or a ``c++`` installed since)
+tries again; so does deleting the file.
 
 Environment: ``FFSR_PIN_KERNEL=auto`` (default: use it when it builds),
 ``off`` (pure Python), ``require`` (raise :class:`KernelUnavailableError`
@@ -58,19 +62,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import FfsrPinError, ShapeError
+from .backend import StepCoefficients
+from .exceptions import FfsrPinError, InvalidRobotError, ShapeError
 
 SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
+CMAKE_LISTS = SOURCE.with_name("CMakeLists.txt")
 MODULE_NAME = "_ffsr_kernel"
-_DEFINES = ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "BOOST_MPL_LIMIT_LIST_SIZE=30",
-            "BOOST_MPL_LIMIT_VECTOR_SIZE=30", "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
-            "BOOST_FUSION_INVOKE_MAX_ARITY=12")  # as libpinocchio_default was built (its CMake targets)
-_FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-w")
-_CHECK_STATES = 3
-_CHECK_TOLERANCE = 1e-10
 #: What the one warning of a failed build says to do about it.
 INSTALL_HINT = ("to get the fast path install a C++ compiler (e.g. `apt-get install g++`, or build-essential) "
-                "or point $CXX to one")
+                "or point $CXX to one, and CMake >= 3.22 (`pip install cmake`)")
 
 
 class KernelUnavailableError(FfsrPinError):
@@ -81,7 +81,6 @@ class KernelUnavailableWarning(UserWarning):
     """The compiled kernel is not used; the (slower) pure-Python path runs instead."""
 
 
-Kernel = Any  # _ffsr_kernel.Kernel (compiled; no stubs)
 _log = logging.getLogger(__name__)
 _module: ModuleType | None = None
 _module_error: str | None = None
@@ -125,25 +124,18 @@ def _unavailable(reason: str) -> None:
                       KernelUnavailableWarning, stacklevel=3)
 
 
-def _include_dirs() -> tuple[list[str], Path]:
-    """Include directories (Pinocchio, Boost, Eigen, NumPy, Python) and the library directory."""
+def _prefix() -> Path:
+    """The installation prefix of the ``pin`` wheel (``site-packages/cmeel.prefix``): CMake configs, headers."""
     prefix = Path(pin.__file__).resolve().parents[4]  # <prefix>/lib/pythonX.Y/site-packages/pinocchio
-    include = prefix / "include"
-    if not (include / "pinocchio" / "config.hpp").is_file():
-        raise RuntimeError(f"the Pinocchio headers are not in {include} (pin not installed from the wheel?)")
-    eigen = [p for p in (include / "eigen3", Path(sys.prefix) / "include" / "eigen3", Path("/usr/include/eigen3"))
-             if (p / "Eigen" / "Core").is_file()]
-    if not eigen:
-        raise RuntimeError("the Eigen headers are missing (pip install cmeel-eigen)")
-    dirs = [str(include), str(eigen[0]), np.get_include(), sysconfig.get_paths()["include"]]
-    return dirs, prefix / "lib"
+    if not (prefix / "lib" / "cmake" / "pinocchio").is_dir():
+        raise RuntimeError(f"Pinocchio's CMake config is not in {prefix} (pin not installed from the wheel?)")
+    return prefix
 
 
 def _key() -> str:
-    """The cache key: source, versions, and the Pinocchio installation it links to (one per environment)."""
-    text = "|".join((SOURCE.read_text(), pin.__version__, np.__version__, sys.version,
-                     str(Path(pin.__file__).resolve()), str(sysconfig.get_config_var("EXT_SUFFIX")),
-                     " ".join(_DEFINES), " ".join(_FLAGS)))
+    """The cache key: sources, versions, and the Pinocchio installation it links to (one per environment)."""
+    text = "|".join((SOURCE.read_text(), CMAKE_LISTS.read_text(), pin.__version__, np.__version__, sys.version,
+                     str(Path(pin.__file__).resolve()), str(sysconfig.get_config_var("EXT_SUFFIX"))))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -201,37 +193,60 @@ def _remember_failure(marker: Path, reason: str) -> None:
         atomic_write_text(marker, json.dumps({"reason": reason, "identity": _compiler_identity()}) + "\n")
 
 
+def _cmake() -> str | None:
+    """The ``cmake`` executable: the ``cmake`` wheel's if installed, else the one on the ``PATH``."""
+    try:
+        import cmake  # type: ignore[import-not-found]  # the PyPI wheel: pip install cmake
+
+        found = Path(cmake.CMAKE_BIN_DIR) / "cmake"
+        if found.is_file():
+            return str(found)
+    except (ImportError, AttributeError):
+        pass
+    return shutil.which("cmake")
+
+
 def _compile(target: Path, log: Path) -> None:
-    """Compile ``kernel.cpp`` into ``target`` (atomically: temp file + rename); the output goes to ``log``.
+    """Configure and build ``_kernel/`` with CMake into ``target`` (atomically); the output goes to ``log``.
 
     Raises:
-        _BuildFailed: no compiler, missing headers, or the compiler failed (a lasting condition).
-        RuntimeError: the compiler timed out or could not be started for a passing reason.
+        _BuildFailed: no compiler, no CMake, no CMake config of pin, or the build failed (a lasting condition).
+        RuntimeError: a tool timed out or could not be started for a passing reason.
     """
     try:
-        includes, libdir = _include_dirs()
+        prefix = _prefix()
     except RuntimeError as error:
         raise _BuildFailed(str(error)) from None
     compiler = _compiler()
+    if shutil.which(compiler) is None:
+        raise _BuildFailed(f"no C++ compiler: {compiler!r} is not a program on the PATH; {INSTALL_HINT}")
+    cmake = _cmake()
+    if cmake is None:
+        raise _BuildFailed(f"no CMake (>= 3.22) to build it with; {INSTALL_HINT}")
+    build = log.with_suffix("")  # build-KEY/, next to build-KEY.log
+    shutil.rmtree(build, ignore_errors=True)
+    commands = [[cmake, "-S", str(SOURCE.parent), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
+                 f"-DCMAKE_PREFIX_PATH={prefix}", f"-DCMAKE_CXX_COMPILER={compiler}",
+                 f"-DPython_EXECUTABLE={sys.executable}"],
+                [cmake, "--build", str(build), "--config", "Release"]]
+    output = []
+    for command in commands:
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, timeout=1800)
+        except (OSError, subprocess.TimeoutExpired) as error:
+            raise RuntimeError(f"{command[0]!r} could not run: {error}") from error
+        output.append(" ".join(command) + "\n\n" + done.stdout + done.stderr)
+        log.write_text("\n".join(output))
+        if done.returncode != 0:
+            raise _BuildFailed(f"building the kernel failed; the compiler's output is in {log}; {INSTALL_HINT}")
+    built = [p for p in build.glob(f"{MODULE_NAME}*") if p.suffix in (".so", ".pyd", ".dylib")]
+    if not built:
+        raise _BuildFailed(f"building the kernel produced no module; the build log is in {log}")
     with tempfile.NamedTemporaryFile(dir=target.parent, suffix=".so", delete=False) as tmp:
         partial = Path(tmp.name)
-    command = [compiler, *_FLAGS, *(f"-D{d}" for d in _DEFINES), *(f"-I{d}" for d in includes), str(SOURCE),
-               "-o", str(partial), f"-L{libdir}", "-lpinocchio_default", f"-Wl,-rpath,{libdir}"]
-    if sys.platform == "darwin":  # Python's symbols resolve at load time, as for any extension module
-        command += ["-undefined", "dynamic_lookup"]
-    try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=900)
-    except (FileNotFoundError, PermissionError) as error:  # no such compiler, or not executable
-        partial.unlink(missing_ok=True)
-        raise _BuildFailed(f"no C++ compiler: {compiler!r} could not run ({error}); {INSTALL_HINT}") from None
-    except (OSError, subprocess.TimeoutExpired) as error:
-        partial.unlink(missing_ok=True)
-        raise RuntimeError(f"the C++ compiler {compiler!r} could not run: {error}") from error
-    log.write_text(" ".join(command) + "\n\n" + done.stdout + done.stderr)
-    if done.returncode != 0:
-        partial.unlink(missing_ok=True)
-        raise _BuildFailed(f"compiling the kernel failed; the compiler's output is in {log}; {INSTALL_HINT}")
+    shutil.copyfile(built[0], partial)
     os.replace(partial, target)
+    shutil.rmtree(build, ignore_errors=True)
 
 
 def load_module() -> ModuleType | None:
@@ -251,7 +266,7 @@ def load_module() -> ModuleType | None:
                     remembered = _remembered_failure(marker)  # or failed to, now or in an earlier run
                     if remembered is not None:
                         raise _BuildFailed(remembered)
-                    _log.warning("ffsr_pin: compiling the kernel (once, about 15 s; cached in %s)", directory)
+                    _log.warning("ffsr_pin: compiling the kernel (once, about a minute; cached in %s)", directory)
                     try:
                         _compile(target, directory / f"build-{key}.log")
                     except _BuildFailed as error:
@@ -262,7 +277,8 @@ def load_module() -> ModuleType | None:
         assert spec is not None
         module = importlib.util.module_from_spec(spec)
         loader.exec_module(module)
-        module.set_shape_error(ShapeError)  # a disturbance of the wrong shape raises the project's error
+        # What only C++ sees raises the errors of the Python backend: a singular H, a disturbance's shape.
+        module.set_errors(InvalidRobotError, ShapeError)
     except Exception as error:  # no compiler, no headers, a broken cache file: fall back
         _module_error = str(error)
         return None
@@ -270,44 +286,41 @@ def load_module() -> ModuleType | None:
     return module
 
 
-def describe(model: pin.Model) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The model as the kernel's constructor takes it.
+class CompiledStepper:
+    """A plant's step in one C++ call (:class:`ffsr_pin.backend.Stepper`); ``step`` is the C++ method."""
 
-    Returns ``(kinds, parents (nj,), placements (nj, 4, 4), dynamic parameters (nj, 10), axes (nj, 3),
-    armature (nv,))`` for joints ``1..njoints-1``; a joint's inertia is that of its whole body (fixed
-    links merged), as Pinocchio stores it.
-    """
-    joints = range(1, model.njoints)
-    kinds = [model.joints[j].shortname() for j in joints]
-    axes = np.zeros((len(kinds), 3))
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    for row, j in enumerate(joints):  # an unaligned joint's axis is its motion subspace (not bound for all)
-        if "Unaligned" in kinds[row]:
-            S = np.asarray(data.joints[j].S).reshape(6)
-            axes[row] = S[:3] if kinds[row].startswith("JointModelPrismatic") else S[3:]
-    return (kinds, np.array([model.parents[j] for j in joints], dtype=np.int64),
-            np.array([model.jointPlacements[j].homogeneous for j in joints]),
-            np.array([model.inertias[j].toDynamicParameters() for j in joints]), axes,
-            np.array(model.armature, dtype=float))
+    def __init__(self, native: Any) -> None:
+        self._native = native
+        self.step = native.step  # no Python frame per step
+
+    def set_coefficients(self, coefficients: StepCoefficients) -> None:
+        self._native.set_coefficients(coefficients.tangent, coefficients.velocity, coefficients.offsets,
+                                      coefficients.final)
 
 
-def _agrees(kernel: Kernel, model: pin.Model) -> bool:
-    """``aba`` and ``crba`` of the kernel's model against the Python model, on seeded random states."""
-    data = model.createData()
-    rng = np.random.default_rng(20261213)
-    for _ in range(_CHECK_STATES):
-        q = pin.integrate(model, pin.neutral(model), rng.standard_normal(model.nv))
-        v, u = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
-        for ours, reference in ((kernel.aba(q, v, u), pin.aba(model, data, q, v, u)),
-                                (kernel.crba(q), pin.crba(model, data, q))):
-            if not np.all(np.abs(ours - reference) <= _CHECK_TOLERANCE * (1.0 + np.abs(reference).max())):
-                return False
-    return True
+class CompiledBackend:
+    """:class:`ffsr_pin.backend.DynamicsBackend` over a C++ copy of the ``pin.Model``; the methods are the
+    C++ ones (no Python frame). One per robot; each plant gets its own :class:`CompiledStepper` over the
+    same model."""
+
+    name = "compiled"
+
+    def __init__(self, module: ModuleType, model: pin.Model) -> None:
+        self._module = module
+        self._native = module.Backend(model)
+        self.inertia = self._native.inertia
+        self.inertia_and_coriolis = self._native.inertia_and_coriolis
+
+    def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
+        # eigenpy returns a one-row matrix as a vector; the protocol's table is (N, 9)
+        return np.reshape(self._native.centroidal(q_table, v_table), (len(q_table), 9))
+
+    def stepper(self, load: Any) -> CompiledStepper:
+        return CompiledStepper(self._module.Stepper(self._native, load))
 
 
-def build(model: pin.Model) -> Kernel | None:
-    """A :class:`Kernel` for ``model`` (free-flyer root, zero gravity), or ``None`` to use pure Python."""
+def build(model: pin.Model) -> CompiledBackend | None:
+    """The compiled backend for ``model`` (free-flyer root, zero gravity), or ``None`` to use pure Python."""
     if mode() == "off":
         return None
     if np.any(model.gravity.vector != 0.0):
@@ -316,13 +329,4 @@ def build(model: pin.Model) -> Kernel | None:
     if module is None:
         _unavailable(str(_module_error))
         return None
-    try:
-        kernel = module.Kernel(*describe(model))
-    except module.KernelError as error:  # a joint type it does not know
-        _unavailable(str(error))
-        return None
-    if not _agrees(kernel, model):
-        _unavailable(f"its model of {model.name!r} disagrees with Pinocchio's (unsupported feature?)")
-        return None
-    return kernel
-
+    return CompiledBackend(module, model)

@@ -5,10 +5,10 @@ root joint is ``pin.JointModelFreeFlyer()``: the URDF root link is the
 spacecraft base. It is the checked public face of :mod:`ffsr_pin.reduction`:
 every method validates shapes and finiteness, builds the full configuration
 from the manipulator configuration and an optional base pose, and calls the
-reduction. :math:`M^*` and :math:`C^*` go through the compiled kernel
-(:mod:`ffsr_pin.kernel`: the same Pinocchio algorithms in one C++ call) when
-it is available; any input it refuses is passed to the Python path, which
-raises the error that names the problem.
+reduction. :math:`M^*` and :math:`C^*` go through the robot's dynamics backend
+(:attr:`SpaceRobot.backend`, chosen once: the compiled one of
+:mod:`ffsr_pin.kernel` when it is available, else the pure-Python one), after
+the inputs are checked here.
 
 Conventions (one for every public method; :mod:`ffsr_pin.configuration` converts):
 
@@ -46,8 +46,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import backend as backends
 from . import configuration, reduction
-from . import kernel as compiled
 from .exceptions import (
     ConfigurationError,
     InvalidRobotError,
@@ -228,7 +228,7 @@ class SpaceRobot:
 
     Attributes:
         model: the Pinocchio model (public; do not mutate after construction;
-            the compiled kernel holds its own copy).
+            the compiled backend holds its own copy).
         data: a Pinocchio data used by the methods (not thread-safe: use one
             ``SpaceRobot`` per thread or process).
         n: manipulator velocity dimension.
@@ -266,14 +266,14 @@ class SpaceRobot:
         self.package_dirs = list(package_dirs)
         self._visual_model = visual_model
         self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
-        self._kernel: compiled.Kernel | None | bool = False  # False: not built yet (built on first use)
+        self._backend: backends.DynamicsBackend | None = None  # chosen on first use
         self._check_base_inertia()
 
     def __getstate__(self) -> dict[str, Any]:
         # Pickle the model only: data is recreated, visuals (meshes: up to hundreds of MB) rebuilt on demand.
         state = dict(self.__dict__)
         del state["data"]
-        state["_kernel"] = False  # a C++ object: rebuilt on first use after unpickling
+        state["_backend"] = None  # may hold a C++ object: chosen again on first use after unpickling
         if self.source is not None and (os.path.isfile(self.source) or self._example_robot_args):
             state["_visual_model"] = None
         return state
@@ -283,20 +283,27 @@ class SpaceRobot:
         self.data = self.model.createData()
 
     @property
-    def kernel(self) -> compiled.Kernel | None:
-        """The compiled kernel of this robot (built on first use), or ``None`` for the pure-Python path.
+    def backend(self) -> backends.DynamicsBackend:
+        """The dynamics backend of this robot (:mod:`ffsr_pin.backend`), chosen once, on first use:
+        the compiled one when it can be built (``FFSR_PIN_KERNEL``), else the pure-Python one."""
+        if self._backend is None:
+            self._backend = backends.select(self.model, self.data)
+        return self._backend
 
-        ``robot.kernel = None`` switches this robot to the pure-Python path.
+    @property
+    def kernel(self) -> backends.DynamicsBackend | None:
+        """The compiled backend when this robot uses it, else ``None`` (pure Python).
+
+        ``robot.kernel = None`` switches this robot to the pure-Python backend.
         """
-        if self._kernel is False:
-            self._kernel = compiled.build(self.model)
-        return self._kernel
+        chosen = self.backend
+        return None if isinstance(chosen, backends.PythonBackend) else chosen
 
     @kernel.setter
     def kernel(self, value: None) -> None:
         if value is not None:
             raise ConfigurationError("SpaceRobot.kernel can only be set to None (the pure-Python path)")
-        self._kernel = None
+        self._backend = backends.PythonBackend(self.model, self.data)
 
     # ------------------------------------------------------------------ builders
     @classmethod
@@ -530,13 +537,6 @@ class SpaceRobot:
         """
         return configuration.joint_coordinates(self.model, q_full, near)
 
-    def _kernel_call(self, q: Any) -> tuple[compiled.Kernel, np.ndarray] | None:
-        """The kernel and checked ``q`` as it takes them (Pinocchio's ``(nq_m,)``), or ``None``: no kernel."""
-        kernel = self.kernel
-        if kernel is None:
-            return None
-        return kernel, configuration.joint_configuration(self.model, configuration.coordinates(self.model, q))
-
     def _momentum(self, momentum: Any) -> np.ndarray | None:
         return None if momentum is None else as_vector(momentum, 6, "momentum")
 
@@ -546,10 +546,7 @@ class SpaceRobot:
 
         :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
         """
-        if base_pose is None and (call := self._kernel_call(q)) is not None:
-            with contextlib.suppress(ValueError):  # a singular H: the Python path below names the problem
-                return call[0].inertia(call[1])
-        return reduction.generalized_inertia(self.model, self.data, self.full_configuration(q, base_pose))
+        return self.backend.inertia(self.full_configuration(q, base_pose))
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
         r"""Reduced Coriolis matrix :math:`C^*(q, \dot q)` ``(n, n)`` at ZERO momentum.
@@ -563,12 +560,8 @@ class SpaceRobot:
         self, q: Any, dq: Any, *, base_pose: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
-        if base_pose is None and (call := self._kernel_call(q)) is not None:
-            with contextlib.suppress(ValueError):  # a singular H: the Python path below names the problem
-                return call[0].inertia_and_coriolis(call[1], as_vector(dq, self.n, "dq"))
         q_full = self.full_configuration(q, base_pose)
-        dq = as_vector(dq, self.n, "dq")
-        return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
+        return self.backend.inertia_and_coriolis(q_full, as_vector(dq, self.n, "dq"))
 
     def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
         r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.

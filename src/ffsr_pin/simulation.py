@@ -35,11 +35,12 @@ simulator logs by appending references, deriving momentum and centre of mass
 in one pass at the end. Available: ``"euler"``, ``"rk2"``
 (midpoint), ``"rk3"`` (Kutta), ``"rk4"`` (classical, default).
 
-The same step runs in one C++ call when the compiled kernel is available
-(:mod:`ffsr_pin.kernel`; it calls Pinocchio's C++ ``aba`` and ``integrate``
-in the same sequence): :attr:`FreeFloatingPlant.kernel`. The two agree to
-rounding (tested); ``robot.kernel = None`` or ``FFSR_PIN_KERNEL=off`` selects
-the Python step.
+The scheme's coefficients are computed here, once per integrator and step
+size (:func:`step_coefficients`); the step itself runs in the robot's
+dynamics backend (:mod:`ffsr_pin.backend`): in Python, or in one C++ call
+(:mod:`ffsr_pin.kernel`, Pinocchio's C++ ``aba`` and ``integrate`` in the
+same sequence). The two agree to rounding (tested); ``robot.kernel = None``
+or ``FFSR_PIN_KERNEL=off`` selects the Python one.
 """
 
 from __future__ import annotations
@@ -56,13 +57,13 @@ import numpy as np
 import pinocchio as pin
 
 from . import configuration
-from . import kernel as compiled
+from .backend import StepCoefficients, checked_load
 from .controllers.base import Controller, tracking_errors
 from .description import describe_robot
 from .disturbances import Disturbance, Friction
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .metrics import momentum_drift
-from .reduction import full_velocity, generalized_inertia_and_coriolis
+from .reduction import full_velocity
 from .results import SimulationResult
 from .robot import SpaceRobot
 from .task_space.observation import ObservingController, observe
@@ -158,8 +159,37 @@ class _JointLoad:
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         load = self.friction(t, q, dq)
         if self.disturbance is not None:
-            load = load + _joint_disturbance(self.disturbance, t, q, dq)
+            load = load + checked_load(self.disturbance, t, q, dq)
         return load
+
+
+def step_coefficients(tableau: ButcherTableau, h: float) -> StepCoefficients:
+    r"""The plant step of ``tableau`` at step size ``h`` [s] as combinations of ``[v_k; a_1; ...; a_s]``.
+
+    Stage ``i`` (Runge-Kutta-Nystrom form): configuration increment
+    :math:`h c_i v_k + h^2 \sum_j (A^2)_{ij} a_j`, velocity :math:`v_k + h \sum_j a_{ij} a_j`, at
+    :math:`t + c_i h`. The base pose is advanced by two exponentials with weights
+    :math:`\beta, \gamma = (b \pm \text{split}) / 2` (the commutator-free update, see the module
+    docstring); the new velocity is :math:`v_k + h \sum_j b_j a_j`. Both backends run exactly these
+    numbers: nothing of the scheme is written elsewhere.
+    """
+    s = len(tableau.c)
+    A = np.zeros((s, s))
+    for i, row in enumerate(tableau.a):
+        A[i, :len(row)] = row
+    b, c = np.array(tableau.b, dtype=float), A.sum(axis=1)
+    split = np.zeros(s)
+    if tableau.order >= 3:  # reproduces the Magnus term h^3/12 [v_b, dv_b/dt]
+        split[0], split[-1] = 1.0 / (3.0 * c[-1]), -1.0 / (3.0 * c[-1])
+    A2 = A @ A
+    tangent, velocity = np.zeros((s, s + 1)), np.zeros((s, s + 1))
+    tangent[:, 0], tangent[:, 1:] = h * c, h * h * A2
+    velocity[:, 0], velocity[:, 1:] = 1.0, h * A
+    final = np.zeros((3, s + 1))
+    for r, weights in enumerate((0.5 * (b + split), 0.5 * (b - split))):  # the two exponentials
+        final[r, 0], final[r, 1:] = h * weights.sum(), h * h * (weights @ A)
+    final[2, 0], final[2, 1:] = 1.0, h * b  # new velocity
+    return StepCoefficients(tangent, velocity, h * c, final)
 
 
 class FreeFloatingPlant:
@@ -179,8 +209,9 @@ class FreeFloatingPlant:
         joint_friction: apply the URDF's joint damping and Coulomb friction (default off).
 
     Attributes:
-        kernel: the compiled kernel that runs :meth:`step` (its own copy of the
-            model, so plants do not share buffers), or ``None`` (Python step).
+        backend: the robot's dynamics backend (:attr:`SpaceRobot.backend`), which runs the step.
+        stepper: this plant's :class:`~ffsr_pin.backend.Stepper` (its own buffers, over the
+            backend's model).
         load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
             ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
     """
@@ -191,33 +222,19 @@ class FreeFloatingPlant:
             raise ConfigurationError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
         self.robot = robot
         self.model = robot.model
-        self.data = robot.model.createData()
+        if np.any(self.model.gravity.vector != 0.0):
+            raise ConfigurationError("FreeFloatingPlant assumes zero gravity (the base pose is frozen in the stages)")
         self.disturbance = disturbance
         friction = urdf_joint_friction(robot) if joint_friction else None
         self.load: Any = disturbance if friction is None else _JointLoad(disturbance, friction)
         _warn_unsimulated_joint_dynamics(robot, joint_friction)
         self.tableau = INTEGRATORS[integrator]
         self.integrator = integrator
-        self._u = np.zeros(self.model.nv)
-        self._u_joints = self._u[6:]
         self._neutral = pin.neutral(self.model)
         self._flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
-        if np.any(self.model.gravity.vector != 0.0):
-            raise ConfigurationError("FreeFloatingPlant assumes zero gravity (the base pose is frozen in the stages)")
-        s, nv = len(self.tableau.c), self.model.nv
-        self._rows = np.zeros((s + 1, nv))  # [v_k; a_1; ...; a_s] of the current step
-        self._stage = np.zeros((2, nv))  # [tangent increment; velocity] of the current stage
-        self._tangent, self._velocity = self._stage[0], self._stage[1]
-        # Stage configuration: base pose frozen at the identity (aba does not see it), joints moved flat.
-        self._q_stage = self._neutral.copy()
-        self._q_stage_joints, self._tangent_joints = self._q_stage[7:], self._tangent[6:]
-        self._dq_stage = self._velocity[6:]
+        self.backend = robot.backend
+        self.stepper = self.backend.stepper(self.load)
         self._h: float | None = None
-        self._stage_maps: list[tuple[np.ndarray, np.ndarray, int, float]] = []  # stages 2..s
-        self._final_map = np.zeros((3, s + 1))
-        self.kernel = compiled.build(self.model) if robot.kernel is not None else None
-        if self.kernel is not None:
-            self.kernel.set_tableau(*self._scheme())
 
     def joint_coordinates(self, q_full: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
         """Joint coordinates ``(n,)`` of a (normalized) full configuration; ``near``: unwrap continuous angles.
@@ -235,90 +252,18 @@ class FreeFloatingPlant:
         """Full configuration ``(nq,)`` from joint coordinates ``(n,)`` and a base pose ``(7,)``."""
         return configuration.full_configuration(self.model, coordinates, base_pose, argument="coordinates")
 
-    def _force(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """The generalized force ``[0_6; tau - load(t, q, dq)]`` ``(nv,)`` (a buffer, overwritten per call)."""
-        if self.load is None:
-            self._u_joints[:] = tau
-        else:
-            d = _joint_disturbance(self.load, t, self.joint_coordinates(q_full), v[6:])
-            np.subtract(tau, d, out=self._u_joints)
-        return self._u
-
-    def acceleration(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``pin.aba`` with generalized force ``[0; tau - load]``: ``(nv,)``."""
-        return pin.aba(self.model, self.data, q_full, v, self._force(t, q_full, v, tau))
-
-    def _scheme(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(A (s, s), b (s,), split (s,))``: the tableau and the split of ``b`` into the two exponentials."""
-        tab = self.tableau
-        s = len(tab.c)
-        A = np.zeros((s, s))
-        for i, row in enumerate(tab.a):
-            A[i, :len(row)] = row
-        c = A.sum(axis=1)
-        split = np.zeros(s)
-        if tab.order >= 3:
-            split[0], split[-1] = 1.0 / (3.0 * c[-1]), -1.0 / (3.0 * c[-1])
-        return A, np.array(tab.b), split
-
-    def _build_maps(self, h: float) -> None:
-        """Coefficients of the stage and final combinations of ``[v_k; a_1; ...; a_s]`` for step ``h``."""
-        A, b, split = self._scheme()
-        s = len(b)
-        c, A2 = A.sum(axis=1), A @ A
-        self._stage_maps = []
-        for i in range(1, s):  # stage i + 1 reads v_k and a_1..a_i only
-            G = np.zeros((2, i + 1))
-            G[0, 0], G[0, 1:] = h * c[i], h * h * A2[i, :i]  # tangent increment of the configuration
-            G[1, 0], G[1, 1:] = 1.0, h * A[i, :i]  # velocity
-            self._stage_maps.append((G, self._rows[:i + 1], i + 1, float(c[i]) * h))
-        F = self._final_map
-        for r, weights in enumerate((0.5 * (b + split), 0.5 * (b - split))):  # the two exponentials
-            F[r, 0], F[r, 1:] = h * weights.sum(), h * h * (weights @ A)
-        F[2, 0], F[2, 1:] = 1.0, h * b  # new velocity
-        self._h = h
+    def prepare(self, h: float) -> None:
+        """Give the stepper the coefficients of step size ``h`` [s] (when it changes)."""
+        if h != self._h:
+            self.stepper.set_coefficients(step_coefficients(self.tableau, h))
+            self._h = h
 
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
-        if self.kernel is not None:
-            return self.kernel.step(t, q_full, v, tau, h, self.load)
-        if h != self._h:
-            self._build_maps(h)
-        # Written for few Python-level calls: per stage one product, one configuration update,
-        # the disturbance (if any) and one aba; every buffer and view is prepared in __init__.
-        model, data, rows, stage, velocity = self.model, self.data, self._rows, self._stage, self._velocity
-        disturbance, u, u_joints = self.load, self._u, self._u_joints
-        if disturbance is None:
-            u_joints[:] = tau
-        else:
-            np.subtract(tau, _joint_disturbance(disturbance, t, self.joint_coordinates(q_full), v[6:]), out=u_joints)
-        rows[0] = v
-        rows[1] = pin.aba(model, data, q_full, v, u)
-        flat, q_stage, q_joints = self._flat_joints, self._q_stage, q_full[7:]
-        stage_joints, tangent_joints, dq_stage = self._q_stage_joints, self._tangent_joints, self._dq_stage
-        for G, known, row, dt_stage in self._stage_maps:
-            np.dot(G, known, out=stage)  # [tangent increment; velocity] of this stage
-            if flat:  # base frozen (aba does not see it), joints moved flat
-                np.add(q_joints, tangent_joints, out=stage_joints)
-            else:
-                q_stage = pin.integrate(model, q_full, self._tangent)
-            if disturbance is not None:
-                coords = stage_joints if flat else self.joint_coordinates(q_stage)
-                np.subtract(tau, _joint_disturbance(disturbance, t + dt_stage, coords, dq_stage), out=u_joints)
-            rows[row] = pin.aba(model, data, q_stage, velocity, u)
-        final = self._final_map @ rows  # [early exponent; late exponent; new velocity], a new array
-        return pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1]), final[2]
-
-
-def _joint_disturbance(disturbance: Disturbance, t: float, q: np.ndarray, dq: np.ndarray) -> Any:
-    """``d(t, q, dq)``, refused with a :class:`ShapeError` unless it is ``(n,)`` (no silent broadcast)."""
-    d = disturbance(t, q, dq)
-    if getattr(d, "shape", None) != dq.shape:
-        d = np.asarray(d, dtype=float)
-        if d.shape != dq.shape:
-            raise ShapeError("disturbance", dq.shape, d.shape)
-    return d
+        self.prepare(h)
+        q_new, v_new, _ = self.stepper.step(t, q_full, v, tau, math.inf)
+        return q_new, v_new
 
 
 def control_periods(t_final: Any, dt: Any) -> int:
@@ -427,7 +372,7 @@ def simulate(
 
     controller_name = getattr(controller, "name", type(controller).__name__)
     plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction)
-    model, data = plant.model, plant.data
+    model = plant.model
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
     dq = np.zeros(n) if dq0 is None else as_vector(dq0, n, "dq0")
     q_full = configuration.full_configuration(model, coords0, configuration.base_pose(base_pose0, "base_pose0"),
@@ -451,15 +396,7 @@ def simulate(
         v_table = np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv)
         tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
         coords_table = np.array(coord_rows, dtype=float).reshape(rows, n)
-        if plant.kernel is not None:  # one C++ call for the whole table
-            centroidal = plant.kernel.centroidal(q_table, v_table)
-        else:
-            hg_rows, com_rows, com_buffer = [], [], data.com
-            for q_, v_, _ in states:
-                hg_rows.append(pin.computeCentroidalMomentum(model, data, q_, v_).vector)
-                com_rows.append(com_buffer[0].copy())
-            centroidal = np.concatenate([np.array(hg_rows, dtype=float).reshape(rows, 6),
-                                         np.array(com_rows, dtype=float).reshape(rows, 3)], axis=1)
+        centroidal = plant.backend.centroidal(q_table, v_table)  # one call for the whole table
         reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
         linear, com = centroidal[:, :3], centroidal[:, 6:]
         arrays = {
@@ -492,17 +429,16 @@ def simulate(
                 logged[name].append(value.copy())
         if Lambda is not None:
             _, _, _, dq_r, ddq_r = tracking_errors(coords, dq_, ref, Lambda)
-            M, C = generalized_inertia_and_coriolis(model, robot.data, q_full, dq_)
+            M, C = plant.backend.inertia_and_coriolis(q_full, dq_)
             f_rows.append(M @ ddq_r + C @ dq_r)
 
-    # Cheap per-step guards: one dot product each; the exact checks run only when they fail.
+    # Cheap per-step guards (the torque here, the state in the step); the exact checks run only when they fail.
     torque_bound_sq = max_torque * max_torque
-    speed_bound_sq = max_joint_velocity * max_joint_velocity
     controller.reset()
     bar = _progress_bar(steps, progress)
     h = dt / substeps
-    kernel_step = plant.kernel.step if plant.kernel is not None else None
-    load = plant.load
+    plant.prepare(h)
+    plant_step = plant.stepper.step  # the backend's step (compiled: no Python frame); it evaluates the guard
     flat = plant._flat_joints
     coords = coords0
     # A controller that observes more than (q, dq) gets its Observation of the TRUE plant (task_space.observation).
@@ -530,14 +466,8 @@ def simulate(
             record(t, coords, dq, ref, tau)
             if k == steps:
                 break
-            if kernel_step is not None:  # the compiled step (no Python frame); it also evaluates the guard
-                for sub in range(substeps):
-                    q_full, v, healthy = kernel_step(t + sub * h, q_full, v, tau, h, load,
-                                                     max_joint_velocity)
-            else:
-                for sub in range(substeps):
-                    q_full, v = plant.step(t + sub * h, q_full, v, tau, h)
-                healthy = math.isfinite(q_full @ q_full) and v @ v <= speed_bound_sq
+            for sub in range(substeps):
+                q_full, v, healthy = plant_step(t + sub * h, q_full, v, tau, max_joint_velocity)
             if not healthy:
                 if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
                     raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,

@@ -1,0 +1,213 @@
+r"""The dynamics backend: one interface to the hot paths, a pure-Python and a compiled implementation.
+
+A :class:`DynamicsBackend` computes, for one robot (a Pinocchio model with a
+free-flyer root and zero gravity), the three things that run per control step
+or per logged sample:
+
+* the reduction :math:`M^*(q)` and :math:`(M^*, C^*)(q, \dot q)` at zero
+  momentum (:meth:`~DynamicsBackend.inertia`,
+  :meth:`~DynamicsBackend.inertia_and_coriolis`);
+* the plant step (:meth:`~DynamicsBackend.stepper`): a :class:`Stepper` per
+  plant, fed the step's coefficients (:class:`StepCoefficients`, computed once
+  in :mod:`ffsr_pin.simulation` from the integrator's Butcher tableau);
+* the momentum log (:meth:`~DynamicsBackend.centroidal`).
+
+:class:`PythonBackend` calls :mod:`ffsr_pin.reduction` and Pinocchio's Python
+bindings; :class:`ffsr_pin.kernel.CompiledBackend` runs the same Pinocchio
+algorithms in one C++ call each. :func:`select` picks one per robot, once
+(:attr:`ffsr_pin.SpaceRobot.backend`). Inputs are validated by the caller
+(:class:`ffsr_pin.SpaceRobot`, :func:`ffsr_pin.simulate`) before dispatch;
+both backends raise the same errors for what only they can see (a singular
+inertia: :class:`~ffsr_pin.exceptions.InvalidRobotError`; a disturbance of the
+wrong shape: :class:`~ffsr_pin.exceptions.ShapeError`).
+
+Arguments are Pinocchio's: ``q_full`` ``(nq,)`` (the reduction does not depend
+on the base pose), ``v`` ``(nv,)``, joint rates ``dq`` and torques ``tau``
+``(n,)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from . import reduction
+from .exceptions import ShapeError
+
+#: A joint load ``d(t, q, dq)`` ``(n,)`` [N m] subtracted from the torque, or ``None``.
+Load = Any
+
+
+@dataclass(frozen=True)
+class StepCoefficients:
+    r"""One explicit step of the plant as linear combinations of the rows ``[v_k; a_1; ...; a_s]``.
+
+    Attributes:
+        tangent: ``(s, s + 1)``: row ``i`` gives stage ``i``'s configuration increment
+            (row 0 unused: stage 0 is the state itself).
+        velocity: ``(s, s + 1)``: row ``i`` gives stage ``i``'s velocity.
+        offsets: ``(s,)`` [s]: stage ``i`` is evaluated at ``t + offsets[i]``.
+        final: ``(3, s + 1)``: the two base exponents (early, late) and the new velocity.
+    """
+
+    tangent: np.ndarray
+    velocity: np.ndarray
+    offsets: np.ndarray
+    final: np.ndarray
+
+
+class Stepper(Protocol):
+    """The plant step of one :class:`~ffsr_pin.FreeFloatingPlant` (its own buffers, its joint load)."""
+
+    def set_coefficients(self, coefficients: StepCoefficients) -> None:
+        """Use ``coefficients`` (one integrator at one step size ``h``) from now on."""
+
+    def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
+             max_joint_velocity: float) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``(q_full', v', healthy)`` after one step with ``tau`` held (new arrays).
+
+        ``healthy`` ``True`` guarantees a finite state with every ``|dq_i| <= max_joint_velocity``;
+        ``False`` asks the caller to run its exact checks.
+        """
+        ...
+
+
+class DynamicsBackend(Protocol):
+    """The hot paths of one robot (see the module docstring)."""
+
+    name: str
+
+    def inertia(self, q_full: np.ndarray) -> np.ndarray:
+        """:math:`M^*` ``(n, n)``."""
+        ...
+
+    def inertia_and_coriolis(self, q_full: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`(M^*, C^*)`, both ``(n, n)``, at zero momentum."""
+        ...
+
+    def stepper(self, load: Load) -> Stepper:
+        """A new :class:`Stepper` for a plant whose joints see ``tau - load(t, q, dq)``."""
+        ...
+
+    def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
+        """``(N, 9)``: per row of ``(N, nq)``, ``(N, nv)``, the centroidal momentum (linear, angular) and the
+        centre of mass [m] in the world."""
+        ...
+
+
+def checked_load(load: Load, t: float, q: np.ndarray, dq: np.ndarray) -> Any:
+    """``load(t, q, dq)``, refused with a :class:`ShapeError` unless it is ``(n,)`` (no silent broadcast)."""
+    d = load(t, q, dq)
+    if getattr(d, "shape", None) != dq.shape:
+        d = np.asarray(d, dtype=float)
+        if d.shape != dq.shape:
+            raise ShapeError("disturbance", dq.shape, d.shape)
+    return d
+
+
+class PythonBackend:
+    """:mod:`ffsr_pin.reduction` and Pinocchio's Python bindings (the reference path; no compiler needed)."""
+
+    name = "python"
+
+    def __init__(self, model: pin.Model, data: pin.Data | None = None) -> None:
+        self.model = model
+        self.data = model.createData() if data is None else data
+
+    def inertia(self, q_full: np.ndarray) -> np.ndarray:
+        return reduction.generalized_inertia(self.model, self.data, q_full)
+
+    def inertia_and_coriolis(self, q_full: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
+
+    def stepper(self, load: Load) -> PythonStepper:
+        return PythonStepper(self.model, load)
+
+    def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
+        model, data = self.model, self.data
+        hg_rows, com_rows, com = [], [], data.com
+        for q_, v_ in zip(q_table, v_table, strict=True):
+            hg_rows.append(pin.computeCentroidalMomentum(model, data, q_, v_).vector)
+            com_rows.append(com[0].copy())
+        rows = len(q_table)
+        return np.concatenate([np.array(hg_rows, dtype=float).reshape(rows, 6),
+                               np.array(com_rows, dtype=float).reshape(rows, 3)], axis=1)
+
+
+class PythonStepper:
+    """The plant step in Python: per stage one product, one configuration update, the load and one ``aba``.
+
+    Written for few Python-level calls (the cost of small systems): every buffer and view is prepared
+    once. The stage configurations keep the base frozen at the state's pose (``aba`` does not see it at
+    zero gravity) and move the joints flat, or by ``pin.integrate`` with a continuous or multi-DOF joint.
+    """
+
+    def __init__(self, model: pin.Model, load: Load) -> None:
+        self.model, self.data, self.load = model, model.createData(), load
+        nv = model.nv
+        self._u = np.zeros(nv)
+        self._u_joints = self._u[6:]
+        self._neutral = pin.neutral(model)
+        self._flat = model.nq - 7 == nv - 6
+        self._stage = np.zeros((2, nv))  # [tangent increment; velocity] of the current stage
+        self._tangent, self._velocity = self._stage[0], self._stage[1]
+        self._q_stage = self._neutral.copy()
+        self._q_stage_joints, self._tangent_joints = self._q_stage[7:], self._tangent[6:]
+        self._dq_stage = self._velocity[6:]
+        self._rows = np.zeros((1, nv))
+        self._stage_maps: list[tuple[np.ndarray, np.ndarray, int, float]] = []
+        self._final = np.zeros((3, 1))
+
+    def set_coefficients(self, coefficients: StepCoefficients) -> None:
+        s = len(coefficients.offsets)
+        self._rows = np.zeros((s + 1, self.model.nv))  # [v_k; a_1; ...; a_s] of the current step
+        self._stage_maps = []
+        for i in range(1, s):  # stage i reads v_k and a_1..a_i only
+            G = np.ascontiguousarray(np.stack([coefficients.tangent[i, :i + 1], coefficients.velocity[i, :i + 1]]))
+            self._stage_maps.append((G, self._rows[:i + 1], i + 1, float(coefficients.offsets[i])))
+        self._final = np.ascontiguousarray(coefficients.final)
+
+    def _coordinates(self, q_full: np.ndarray) -> np.ndarray:
+        return q_full[7:] if self._flat else pin.difference(self.model, self._neutral, q_full)[6:]
+
+    def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
+             max_joint_velocity: float) -> tuple[np.ndarray, np.ndarray, bool]:
+        model, data, rows, stage, velocity = self.model, self.data, self._rows, self._stage, self._velocity
+        load, u, u_joints = self.load, self._u, self._u_joints
+        if load is None:
+            u_joints[:] = tau
+        else:
+            np.subtract(tau, checked_load(load, t, self._coordinates(q_full), v[6:]), out=u_joints)
+        rows[0] = v
+        rows[1] = pin.aba(model, data, q_full, v, u)
+        flat, q_stage, q_joints = self._flat, self._q_stage, q_full[7:]
+        stage_joints, tangent_joints, dq_stage = self._q_stage_joints, self._tangent_joints, self._dq_stage
+        for G, known, row, offset in self._stage_maps:
+            np.dot(G, known, out=stage)  # [tangent increment; velocity] of this stage
+            if flat:  # base frozen (aba does not see it), joints moved flat
+                np.add(q_joints, tangent_joints, out=stage_joints)
+            else:
+                q_stage = pin.integrate(model, q_full, self._tangent)
+            if load is not None:
+                coords = stage_joints if flat else self._coordinates(q_stage)
+                np.subtract(tau, checked_load(load, t + offset, coords, dq_stage), out=u_joints)
+            rows[row] = pin.aba(model, data, q_stage, velocity, u)
+        final = self._final @ rows  # [early exponent; late exponent; new velocity], a new array
+        q_new = pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1])
+        v_new = final[2]
+        # A cheap sufficient bound (|v| <= bound implies every |dq_i| <= bound); NaN compares False.
+        healthy = math.isfinite(q_new @ q_new) and v_new @ v_new <= max_joint_velocity * max_joint_velocity
+        return q_new, v_new, healthy
+
+
+def select(model: pin.Model, data: pin.Data | None = None) -> DynamicsBackend:
+    """The compiled backend for ``model`` when it can be built and used (``FFSR_PIN_KERNEL``), else
+    :class:`PythonBackend` (see :func:`ffsr_pin.kernel.build` for the fall-back and its warning)."""
+    from . import kernel
+
+    compiled = kernel.build(model)
+    return compiled if compiled is not None else PythonBackend(model, data)
