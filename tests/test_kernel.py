@@ -1,9 +1,9 @@
-"""The compiled kernel against the pure-Python reference paths, and its fall-back behaviour.
+"""The compiled backend against the pure-Python one, and its build and fall-back behaviour.
 
-The kernel runs the same Pinocchio algorithms in C++; the physics tests
-(test_reduction, test_simulation) already exercise it through the public
-API. Here: agreement with the pure-Python paths to rounding, on every robot
-and integrator, and what happens when it cannot be built or used.
+The compiled backend runs the same Pinocchio algorithms in C++; the physics
+tests (test_reduction, test_simulation) run over both backends through the
+public API. Here: agreement of the two to rounding, on every robot,
+integrator and joint type, and what happens when it cannot be built or used.
 Tolerances are relative to the size of the compared quantity.
 """
 
@@ -20,9 +20,11 @@ import pinocchio as pin
 import pytest
 
 import ffsr_pin
+from conftest import on_backend
 from ffsr_pin import INTEGRATORS, FreeFloatingPlant, SpaceRobot, kernel, reduction, scenarios, simulate
-from ffsr_pin.exceptions import NonFiniteError, ShapeError
+from ffsr_pin.exceptions import InvalidRobotError, NonFiniteError, ShapeError
 from ffsr_pin.kernel import KernelUnavailableError, KernelUnavailableWarning
+from ffsr_pin.simulation import ButcherTableau, step_coefficients
 
 ROUNDING = 1e-13
 
@@ -33,6 +35,7 @@ def require_kernel(robot: SpaceRobot) -> None:
         if os.environ.get("CI"):
             pytest.fail("the compiled kernel is unavailable in CI")
         pytest.skip("compiled kernel unavailable on this machine")
+    assert robot.backend.name == "compiled"
 
 
 def python_twin(robot: SpaceRobot) -> SpaceRobot:
@@ -72,7 +75,8 @@ def test_plant_step_agrees_with_the_python_step(robot: SpaceRobot, integrator: s
     rng = np.random.default_rng(4)
     compiled = FreeFloatingPlant(robot, disturbance, integrator)
     reference = FreeFloatingPlant(python_twin(robot), disturbance, integrator)
-    assert compiled.kernel is not None and reference.kernel is None
+    assert compiled.backend.name == "compiled" and reference.backend.name == "python"
+    assert compiled.backend is robot.backend  # the plant uses the robot's backend, not a second one
     q_m, dq = robot.random_state(rng)
     pose = np.concatenate([rng.standard_normal(3), pin.Quaternion(pin.exp3(rng.standard_normal(3))).coeffs()])
     q_full = robot.full_configuration(q_m, pose)
@@ -101,14 +105,15 @@ def test_closed_loop_agrees_with_the_python_loop() -> None:
 
 def test_the_guard_flags_divergence() -> None:
     robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
-    plant = FreeFloatingPlant(robot)
     require_kernel(robot)
+    plant = FreeFloatingPlant(robot)
+    plant.prepare(1e-3)
     q_full, v, tau = robot.full_configuration(np.zeros(2)), np.zeros(8), np.zeros(2)
-    assert plant.kernel.step(0.0, q_full, v, tau, 1e-3, None, 10.0)[2] is True
+    assert plant.stepper.step(0.0, q_full, v, tau, 10.0)[2] is True
     v[6] = 20.0
-    assert plant.kernel.step(0.0, q_full, v, tau, 1e-3, None, 10.0)[2] is False
+    assert plant.stepper.step(0.0, q_full, v, tau, 10.0)[2] is False
     v[6] = np.nan
-    assert plant.kernel.step(0.0, q_full, v, tau, 1e-3, None, 1e9)[2] is False
+    assert plant.stepper.step(0.0, q_full, v, tau, 1e9)[2] is False
 
 
 def test_refused_input_still_gets_the_checked_error() -> None:
@@ -131,7 +136,7 @@ def test_pickled_robot_rebuilds_its_kernel() -> None:
 def test_kernel_can_be_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
     robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
     robot.kernel = None
-    assert robot.kernel is None and FreeFloatingPlant(robot).kernel is None
+    assert robot.kernel is None and FreeFloatingPlant(robot).backend.name == "python"
     monkeypatch.setenv("FFSR_PIN_KERNEL", "off")
     assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel is None
     monkeypatch.setenv("FFSR_PIN_KERNEL", "sometimes")
@@ -139,27 +144,96 @@ def test_kernel_can_be_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
         kernel.mode()
 
 
-def spherical_joint_robot() -> SpaceRobot:
-    """A base with one spherical joint: a joint type the kernel does not rebuild."""
+def spherical_and_planar_robot() -> SpaceRobot:
+    """A free flyer carrying a spherical joint, a planar joint on it and a revolute joint on an unaligned
+    axis, built with Pinocchio's API: joint types the earlier kernel could not rebuild."""
     model = pin.Model()
+    model.name = "ball_and_plane"
     base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
     model.appendBodyToJoint(base, pin.Inertia(100.0, np.zeros(3), np.diag([10.0, 11.0, 12.0])), pin.SE3.Identity())
     ball = model.addJoint(base, pin.JointModelSpherical(), pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.0])), "ball")
     model.appendBodyToJoint(ball, pin.Inertia(5.0, np.array([0.3, 0.0, 0.0]), np.diag([0.1, 0.2, 0.3])),
                             pin.SE3.Identity())
-    return SpaceRobot(model, name="ball")
+    plane = model.addJoint(ball, pin.JointModelPlanar(), pin.SE3(pin.exp3(np.array([0.3, -0.2, 0.1])),
+                                                                 np.array([0.6, 0.1, 0.0])), "plane")
+    model.appendBodyToJoint(plane, pin.Inertia(2.0, np.array([0.2, 0.1, 0.05]), np.diag([0.05, 0.06, 0.07])),
+                            pin.SE3.Identity())
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    hinge = model.addJoint(plane, pin.JointModelRevoluteUnaligned(axis), pin.SE3(np.eye(3), np.array([0.4, 0, 0])),
+                           "hinge")
+    model.appendBodyToJoint(hinge, pin.Inertia(1.0, np.array([0.2, 0.0, 0.0]), np.diag([0.01, 0.02, 0.03])),
+                            pin.SE3.Identity())
+    return SpaceRobot(model, name="ball_and_plane")
 
 
-def test_an_unsupported_joint_falls_back_with_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_spherical_and_planar_joints_take_the_compiled_path_and_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    """M*, C*, every integrator's step (with a state-dependent disturbance) and the momentum log, to 1e-12."""
     monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
-    robot = spherical_joint_robot()
-    with pytest.warns(KernelUnavailableWarning, match="JointModelSpherical"):
-        assert robot.kernel is None
-    reference = reduction.generalized_inertia(robot.model, robot.data, robot.full_configuration(robot.neutral()))
-    np.testing.assert_array_equal(robot.generalized_inertia(robot.neutral()), reference)
-    monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
-    with pytest.raises(KernelUnavailableError, match="JointModelSpherical"):
-        spherical_joint_robot().kernel  # noqa: B018 - the property builds the kernel
+    robot = spherical_and_planar_robot()
+    assert robot.n == 3 + 3 + 1 and robot.nq_joints == 4 + 4 + 1
+    require_kernel(robot)  # the compiled backend, no fall-back warning
+    twin = python_twin(robot)
+    rng = np.random.default_rng(16)
+    for _ in range(4):
+        q, dq = robot.random_state(rng)
+        for ours, reference in zip(robot.generalized_inertia_and_coriolis(q, dq),
+                                   twin.generalized_inertia_and_coriolis(q, dq), strict=True):
+            close(ours, reference, 1e-12)
+        close(robot.generalized_inertia(q), twin.generalized_inertia(q), 1e-12)
+
+    def disturbance(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return np.cos(2.0 * t) * q + 0.05 * dq
+
+    q, dq = robot.random_state(rng)
+    pose = np.concatenate([rng.standard_normal(3), pin.Quaternion(pin.exp3(rng.standard_normal(3))).coeffs()])
+    q_full = robot.full_configuration(q, pose)
+    v = np.concatenate([rng.standard_normal(6), dq])
+    tau = rng.standard_normal(robot.n)
+    for integrator in INTEGRATORS:
+        compiled = FreeFloatingPlant(robot, disturbance, integrator)
+        reference = FreeFloatingPlant(twin, disturbance, integrator)
+        q_a, v_a = compiled.step(0.2, q_full, v, tau, 2e-3)
+        q_b, v_b = reference.step(0.2, q_full, v, tau, 2e-3)
+        close(q_a, q_b, 1e-12)
+        close(v_a, v_b, 1e-12)
+    table_q = np.array([robot.full_configuration(robot.random_state(rng)[0], pose) for _ in range(3)])
+    table_v = rng.standard_normal((3, robot.model.nv))
+    close(robot.backend.centroidal(table_q, table_v), twin.backend.centroidal(table_q, table_v), 1e-12)
+
+
+def test_the_compiled_step_runs_the_coefficients_it_is_given() -> None:
+    """The scheme lives in Python only: a tableau the library does not ship (Ralston's third order) gives
+    the same step on both backends."""
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(robot)
+    ralston = ButcherTableau((0.0, 0.5, 0.75), ((), (0.5,), (0.0, 0.75)), (2 / 9, 1 / 3, 4 / 9), 3)
+    coefficients = step_coefficients(ralston, 1e-2)
+    rng = np.random.default_rng(5)
+    q_full = robot.full_configuration(rng.standard_normal(2))
+    v, tau = rng.standard_normal(8), rng.standard_normal(2)
+    steps = []
+    for backend in (robot.backend, python_twin(robot).backend):
+        stepper = backend.stepper(lambda t, q, dq: np.sin(t) * dq)
+        stepper.set_coefficients(coefficients)
+        steps.append(stepper.step(0.1, q_full, v, tau, np.inf))
+    close(steps[0][0], steps[1][0])
+    close(steps[0][1], steps[1][1])
+    assert steps[0][2] and steps[1][2]
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_singular_inertia_is_the_same_error_on_both_backends(backend: str) -> None:
+    """No fall-back from C++ to Python: the compiled backend raises what the Python one raises."""
+    model = pin.Model()
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.appendBodyToJoint(base, pin.Inertia(10.0, np.zeros(3), np.eye(3)), pin.SE3.Identity())
+    tip = model.addJoint(base, pin.JointModelRZ(), pin.SE3.Identity(), "tip")
+    model.appendBodyToJoint(tip, pin.Inertia.Zero(), pin.SE3.Identity())  # massless: H is singular
+    robot = on_backend(SpaceRobot(model, name="massless_tip", validate=False), backend)
+    with pytest.raises(InvalidRobotError, match="singular"):
+        robot.generalized_inertia(np.zeros(1))
+    with pytest.raises(InvalidRobotError, match="singular"):
+        robot.generalized_inertia_and_coriolis(np.zeros(1), np.zeros(1))
 
 
 def test_a_failed_compile_falls_back_and_keeps_the_log(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
@@ -174,7 +248,7 @@ def test_a_failed_compile_falls_back_and_keeps_the_log(monkeypatch: pytest.Monke
     with pytest.warns(KernelUnavailableWarning, match="compiler's output is in"):
         assert robot.kernel is None
     assert list(tmp_path.glob("build-*.log")) and not list(tmp_path.glob("_ffsr_kernel*"))
-    assert FreeFloatingPlant(robot).kernel is None
+    assert FreeFloatingPlant(robot).backend.name == "python"
     monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
     with pytest.raises(KernelUnavailableError, match="compiling the kernel failed"):
         SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel  # noqa: B018
@@ -210,22 +284,25 @@ def test_a_failed_build_is_remembered_per_cache_key(monkeypatch: pytest.MonkeyPa
     monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
     monkeypatch.setenv("CXX", fake_compiler("cc-a"))
     first = new_process()
-    assert compiler_calls() == ["cc-a"] and "compiling the kernel" in caplog.text
+    tried = compiler_calls()  # CMake runs the compiler a few times before it gives up
+    assert tried and set(tried) == {"cc-a"} and "compiling the kernel" in caplog.text
     assert len(first) == 1 and "apt-get install g++" in first[0] and "compiler's output is in" in first[0]
 
     second = new_process()
-    assert compiler_calls() == ["cc-a"], "the failed build was tried again"
+    assert compiler_calls() == tried, "the failed build was tried again"
     assert "compiling" not in caplog.text
     assert len(second) == 1 and "apt-get install g++" in second[0] and "remembered" in second[0]
 
     source = tmp_path / "kernel.cpp"  # a changed source is a new cache key
     source.write_text(kernel.SOURCE.read_text() + "\n// changed\n")
     monkeypatch.setattr(kernel, "SOURCE", source)
+    monkeypatch.setattr(kernel, "CMAKE_LISTS", kernel.CMAKE_LISTS)
     new_process()
-    assert compiler_calls() == ["cc-a", "cc-a"] and "compiling the kernel" in caplog.text
+    assert len(compiler_calls()) > len(tried) and "compiling the kernel" in caplog.text
+    tried = compiler_calls()
     monkeypatch.setenv("CXX", fake_compiler("cc-b"))  # another compiler (e.g. one installed since)
     new_process()
-    assert compiler_calls() == ["cc-a", "cc-a", "cc-b"]
+    assert compiler_calls()[:len(tried)] == tried and set(compiler_calls()[len(tried):]) == {"cc-b"}
 
 
 @pytest.mark.slow
@@ -260,7 +337,7 @@ def test_the_check_command_compares_the_kernel_and_can_fail() -> None:
             M, C = self.inner.inertia_and_coriolis(q, dq)
             return M * (1.0 + 1e-6), C
 
-    robot._kernel = Skewed(robot.kernel)
+    robot._backend = Skewed(robot.backend)  # type: ignore[assignment]
     failed = [c for c in check_robot(robot, states=2).checks if c.name == "kernel"]
     assert failed[0].status == "fail" and failed[0].residual > 1e-7
 

@@ -251,15 +251,15 @@ def test_the_simulator_sees_an_injected_momentum_drift(monkeypatch: pytest.Monke
     clean = simulate(robot, pd, paper_trajectory(), t_final=0.1, dt=1e-3)
     assert clean.meta["momentum_drift"] < 1e-9
     delta, steps = 1e-6, 100
-    step = ffsr_pin.simulation.FreeFloatingPlant.step
+    step = ffsr_pin.backend.PythonStepper.step
 
     def kicked(self: Any, *args: Any) -> Any:
-        q_full, v = step(self, *args)
+        q_full, v, healthy = step(self, *args)
         v = v.copy()
         v[2] += delta
-        return q_full, v
+        return q_full, v, healthy
 
-    monkeypatch.setattr(ffsr_pin.simulation.FreeFloatingPlant, "step", kicked)
+    monkeypatch.setattr(ffsr_pin.backend.PythonStepper, "step", kicked)
     drifted = simulate(robot, pd, paper_trajectory(), t_final=0.1, dt=1e-3)
     expected = steps * robot.total_mass * delta
     assert drifted.meta["momentum_drift_abs"] == pytest.approx(expected, rel=1e-6)

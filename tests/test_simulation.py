@@ -14,6 +14,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ffsr_pin
+from conftest import on_backend
 from ffsr_pin import (
     ComputedTorqueController,
     ConfigurationError,
@@ -26,7 +27,6 @@ from ffsr_pin import (
     SpaceRobot,
     simulate,
 )
-from conftest import on_backend
 from ffsr_pin.disturbances import PaperDisturbance
 from ffsr_pin.trajectories import SumOfSines, paper_trajectory
 

@@ -98,7 +98,6 @@ def test_observation_drift_gives_the_task_acceleration_of_the_true_plant(name: s
     ddq = robot.reduced_forward_dynamics(q, dq, tau)
     predicted = obs.frame(frame).jacobian @ ddq + obs.frame(frame).drift
     plant = FreeFloatingPlant(robot)
-    plant.kernel = None
     h = 2e-5  # O(h^2) difference error ~1e-8 relative (accelerations reach 1e3 rad/s^2 on light wrists)
     twists = []
     for step in (h, -h):

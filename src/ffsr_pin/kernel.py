@@ -164,14 +164,16 @@ def _compiler() -> str:
 
 
 def _compiler_identity() -> dict[str, Any]:
-    """The compiler a build is tried with: ``$CXX``, where it resolves, and that file's modification time."""
+    """The tools a build is tried with: ``$CXX``, where it resolves, that file's modification time, and
+    the CMake and Ninja found (installing one of them since is a reason to try again)."""
     compiler = _compiler()
     found = shutil.which(compiler)
     try:
         stamp = os.stat(found).st_mtime_ns if found else None
     except OSError:
         stamp = None
-    return {"compiler": compiler, "path": found, "mtime_ns": stamp}
+    return {"compiler": compiler, "path": found, "mtime_ns": stamp,
+            "cmake": _tool("cmake", "CMAKE_BIN_DIR", "cmake"), "ninja": _tool("ninja", "BIN_DIR", "ninja")}
 
 
 def _remembered_failure(marker: Path) -> str | None:
@@ -193,17 +195,26 @@ def _remember_failure(marker: Path, reason: str) -> None:
         atomic_write_text(marker, json.dumps({"reason": reason, "identity": _compiler_identity()}) + "\n")
 
 
-def _cmake() -> str | None:
-    """The ``cmake`` executable: the ``cmake`` wheel's if installed, else the one on the ``PATH``."""
+def _tool(module: str, directory: str, program: str) -> str | None:
+    """``program`` from the PyPI wheel ``module`` (a dependency) if installed, else from the ``PATH``."""
     try:
-        import cmake  # type: ignore[import-not-found]  # the PyPI wheel: pip install cmake
-
-        found = Path(cmake.CMAKE_BIN_DIR) / "cmake"
+        wheel = __import__(module)
+        found = Path(getattr(wheel, directory)) / program
         if found.is_file():
             return str(found)
     except (ImportError, AttributeError):
         pass
-    return shutil.which("cmake")
+    return shutil.which(program)
+
+
+def _generator() -> list[str]:
+    """CMake's generator arguments: Ninja (the ``ninja`` wheel or the ``PATH``), else Make, else none found."""
+    ninja = _tool("ninja", "BIN_DIR", "ninja")
+    if ninja is not None:
+        return ["-G", "Ninja", f"-DCMAKE_MAKE_PROGRAM={ninja}"]
+    if shutil.which("make") is not None:
+        return ["-G", "Unix Makefiles"]
+    raise _BuildFailed(f"no build tool for CMake (ninja or make; `pip install ninja`); {INSTALL_HINT}")
 
 
 def _compile(target: Path, log: Path) -> None:
@@ -220,15 +231,19 @@ def _compile(target: Path, log: Path) -> None:
     compiler = _compiler()
     if shutil.which(compiler) is None:
         raise _BuildFailed(f"no C++ compiler: {compiler!r} is not a program on the PATH; {INSTALL_HINT}")
-    cmake = _cmake()
+    cmake = _tool("cmake", "CMAKE_BIN_DIR", "cmake")
     if cmake is None:
         raise _BuildFailed(f"no CMake (>= 3.22) to build it with; {INSTALL_HINT}")
     build = log.with_suffix("")  # build-KEY/, next to build-KEY.log
     shutil.rmtree(build, ignore_errors=True)
-    commands = [[cmake, "-S", str(SOURCE.parent), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release",
+    sources = build / "src"  # exactly the files of the cache key
+    sources.mkdir(parents=True)
+    shutil.copyfile(SOURCE, sources / "kernel.cpp")
+    shutil.copyfile(CMAKE_LISTS, sources / "CMakeLists.txt")
+    commands = [[cmake, "-S", str(sources), "-B", str(build / "out"), *_generator(), "-DCMAKE_BUILD_TYPE=Release",
                  f"-DCMAKE_PREFIX_PATH={prefix}", f"-DCMAKE_CXX_COMPILER={compiler}",
                  f"-DPython_EXECUTABLE={sys.executable}"],
-                [cmake, "--build", str(build), "--config", "Release"]]
+                [cmake, "--build", str(build / "out"), "--config", "Release"]]
     output = []
     for command in commands:
         try:
@@ -238,8 +253,8 @@ def _compile(target: Path, log: Path) -> None:
         output.append(" ".join(command) + "\n\n" + done.stdout + done.stderr)
         log.write_text("\n".join(output))
         if done.returncode != 0:
-            raise _BuildFailed(f"building the kernel failed; the compiler's output is in {log}; {INSTALL_HINT}")
-    built = [p for p in build.glob(f"{MODULE_NAME}*") if p.suffix in (".so", ".pyd", ".dylib")]
+            raise _BuildFailed(f"compiling the kernel failed; the compiler's output is in {log}; {INSTALL_HINT}")
+    built = [p for p in (build / "out").glob(f"{MODULE_NAME}*") if p.suffix in (".so", ".pyd", ".dylib")]
     if not built:
         raise _BuildFailed(f"building the kernel produced no module; the build log is in {log}")
     with tempfile.NamedTemporaryFile(dir=target.parent, suffix=".so", delete=False) as tmp:
@@ -329,4 +344,8 @@ def build(model: pin.Model) -> CompiledBackend | None:
     if module is None:
         _unavailable(str(_module_error))
         return None
-    return CompiledBackend(module, model)
+    try:
+        return CompiledBackend(module, model)
+    except Exception as error:  # noqa: BLE001 - e.g. a pin.Model of another Pinocchio than the one built against
+        _unavailable(f"it cannot take the model {model.name!r}: {error}")
+        return None
