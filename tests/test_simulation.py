@@ -432,8 +432,9 @@ def test_joint_friction_composes_with_a_disturbance_on_both_paths(tmp_path) -> N
         np.testing.assert_allclose(results[0].q, results[1].q, rtol=0, atol=1e-12)
 
 
-def test_a_bad_disturbance_shape_is_still_refused_with_joint_friction(tmp_path) -> None:
-    robot = rotor(tmp_path, "python", damping=0.5)
+def test_a_bad_disturbance_shape_is_still_refused_with_joint_friction(tmp_path, backend: str) -> None:
+    """A scalar for a one-joint robot too: no silent broadcast on either backend."""
+    robot = rotor(tmp_path, backend, damping=0.5)
     rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
     with pytest.raises(ShapeError, match="disturbance"):
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3, joint_friction=True,

@@ -537,6 +537,12 @@ class SpaceRobot:
         """
         return configuration.joint_coordinates(self.model, q_full, near)
 
+    def _configuration(self, q: Any, base_pose: Any) -> np.ndarray:
+        """:meth:`full_configuration`, with a short path for the per-control-step calls (flat joints, no pose)."""
+        if base_pose is None and self.nq_joints == self.n:  # coordinates are the configuration
+            return np.concatenate((configuration.IDENTITY_POSE, as_vector(q, self.n, "q")))
+        return self.full_configuration(q, base_pose)
+
     def _momentum(self, momentum: Any) -> np.ndarray | None:
         return None if momentum is None else as_vector(momentum, 6, "momentum")
 
@@ -546,7 +552,7 @@ class SpaceRobot:
 
         :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
         """
-        return self.backend.inertia(self.full_configuration(q, base_pose))
+        return self.backend.inertia(self._configuration(q, base_pose))
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
         r"""Reduced Coriolis matrix :math:`C^*(q, \dot q)` ``(n, n)`` at ZERO momentum.
@@ -560,7 +566,7 @@ class SpaceRobot:
         self, q: Any, dq: Any, *, base_pose: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
-        q_full = self.full_configuration(q, base_pose)
+        q_full = self._configuration(q, base_pose)
         return self.backend.inertia_and_coriolis(q_full, as_vector(dq, self.n, "dq"))
 
     def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:

@@ -261,7 +261,8 @@ class FreeFloatingPlant:
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance ``(q_full, v)`` by ``h`` [s] with ``tau`` held; returns the new state (new arrays)."""
-        self.prepare(h)
+        if h != self._h:
+            self.prepare(h)
         q_new, v_new, _ = self.stepper.step(t, q_full, v, tau, math.inf)
         return q_new, v_new
 

@@ -196,33 +196,53 @@ class Stepper {
 
  private:
   // u[6:] = tau - load(t, coordinates(q_full), v[6:]); the load is a Python callable or None.
+  // NumPy's C API (through eigenpy's table) keeps the four callbacks per step cheap; bp::object owns
+  // every reference.
   void joint_force(double t, const CRef& q_full, const CRef& v, const CRef& tau) {
     if (load_.is_none()) {
       u_.tail(n_) = tau;
       return;
     }
-    Vector coords(n_);
+    bp::object coords = new_array(n_), rates = new_array(n_);
     if (flat_) {
-      coords = q_full.tail(n_);
+      data_of(coords) = q_full.tail(n_);
     } else {
-      Vector tangent(model_->nv);
-      pinocchio::difference(*model_, neutral_, q_full, tangent);
-      coords = tangent.tail(n_);
+      tangent_buffer_.resize(model_->nv);
+      pinocchio::difference(*model_, neutral_, q_full, tangent_buffer_);
+      data_of(coords) = tangent_buffer_.tail(n_);
     }
-    const Vector rates = v.tail(n_);
+    data_of(rates) = v.tail(n_);
     bp::object d = load_(t, coords, rates);
-    bp::object shape = bp::getattr(d, "shape", bp::object());
-    if (shape.is_none()) {  // a list or a scalar: as NumPy would take it
-      d = bp::import("numpy").attr("asarray")(d, "float64");
-      shape = d.attr("shape");
-    }
-    if (bp::len(shape) != 1 || bp::extract<long>(shape[0])() != n_) {
-      PyErr_SetObject(shape_error.ptr(), shape_error("disturbance", bp::make_tuple(n_), shape).ptr());
+    if (!is_contiguous_double(d)) d = as_contiguous_double(d);  // a list, another dtype: as NumPy takes it
+    auto* array = reinterpret_cast<PyArrayObject*>(d.ptr());
+    if (PyArray_NDIM(array) != 1 || PyArray_DIM(array, 0) != n_) {
+      PyErr_SetObject(shape_error.ptr(), shape_error("disturbance", bp::make_tuple(n_), bp::object(d.attr("shape"))).ptr());
       bp::throw_error_already_set();
     }
-    bp::extract<Vector> value(d);
-    if (!value.check()) d = bp::import("numpy").attr("asarray")(d, "float64");
-    u_.tail(n_) = tau - bp::extract<Vector>(d)();
+    u_.tail(n_) = tau - Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(array)), n_);
+  }
+
+  static bp::object new_array(int size) {
+    npy_intp dims[1] = {size};
+    return bp::object(bp::handle<>(PyArray_SimpleNew(1, dims, NPY_DOUBLE)));
+  }
+
+  static Eigen::Map<Vector> data_of(const bp::object& array) {
+    auto* a = reinterpret_cast<PyArrayObject*>(array.ptr());
+    return Eigen::Map<Vector>(static_cast<double*>(PyArray_DATA(a)), PyArray_SIZE(a));
+  }
+
+  static bool is_contiguous_double(const bp::object& obj) {
+    if (!PyArray_Check(obj.ptr())) return false;
+    auto* a = reinterpret_cast<PyArrayObject*>(obj.ptr());
+    return PyArray_TYPE(a) == NPY_DOUBLE && PyArray_IS_C_CONTIGUOUS(a);
+  }
+
+  // np.asarray(obj, float64) (a scalar stays 0-D, so its shape is refused), contiguous.
+  static bp::object as_contiguous_double(const bp::object& obj) {
+    static const bp::object* numpy = new bp::object(bp::import("numpy"));  // kept: no destructor after Python
+    bp::object array = numpy->attr("asarray")(obj, "float64");
+    return is_contiguous_double(array) ? array : numpy->attr("ascontiguousarray")(array);
   }
 
   std::shared_ptr<const pinocchio::Model> model_;
@@ -230,7 +250,7 @@ class Stepper {
   bp::object load_;
   int n_;
   bool flat_;
-  Vector u_, neutral_, offsets_;
+  Vector u_, neutral_, offsets_, tangent_buffer_;
   RowMatrix tangent_, velocity_, final_;
   Matrix rows_;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
 };
