@@ -133,7 +133,8 @@ def closed_loop(scenario: scenarios.Scenario, model: Any, t_final: float, repeat
 
 def plant_step(scenario: scenarios.Scenario, model: Any, repeats: int, number: int) -> dict[str, float]:
     plant = FreeFloatingPlant(scenario.robot, None, "rk4")
-    pmodel, pdata = plant.model, plant.data
+    pmodel = plant.model
+    pdata = pmodel.createData()  # for the floor of four bare pin.aba calls
     rng = np.random.default_rng(0)
     q = pin.integrate(pmodel, pin.neutral(pmodel), 0.3 * rng.standard_normal(pmodel.nv))
     v = 0.3 * rng.standard_normal(pmodel.nv)
