@@ -24,8 +24,9 @@ API_DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 #: Bottom to top. A name covers a module and, for a package, every module in it ("" is ``ffsr_pin`` itself).
 LAYERS: list[tuple[str, list[str]]] = [
     ("ground", ["exceptions", "validation", "trajectories", "disturbances", "results", "tables"]),
-    ("compiled kernel", ["kernel"]),
     ("physics on a Pinocchio model", ["configuration", "reduction"]),
+    ("dynamics backends: the protocol and the pure-Python one", ["backend"]),
+    ("compiled kernel (the compiled backend, and the choice between the two)", ["kernel"]),
     ("robot", ["urdf_reading", "robot", "description", "scaling"]),
     ("control", ["controllers"]),
     ("scenario-file values", ["_toml"]),
