@@ -41,12 +41,17 @@ from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
 from .base import Controller, gain, tracking_errors
 from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
-from .rbf import RBFNetwork, grid_centres, random_centres, spacing_widths
+from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw
+from .feedforward import ModelFeedforward
+from .rbf import RBFNetwork
+from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
 from .registry import register_controller
+from .robust_terms import RobustTerm, SlidingTerm, rho, sampled_gain_bound
+from .shaping import QuinticBlend
 
-NN_INPUTS = ("per_joint", "shared", "desired")
-CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
-THETA_MODIFICATIONS = ("none", "sigma", "e")
+#: The network inputs: the paper's three RBF readings (:class:`~ffsr_pin.controllers.regressors.RBFRegressor`)
+#: and the dynamics-structured one (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`).
+NN_INPUTS = ("per_joint", "shared", "desired", "structured")
 
 _POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
 _NONNEGATIVE: dict[str, Any] = {"low": 0.0}
@@ -68,7 +73,8 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("lambda0", "number", 0.0, "N m", "lambda-hat(0)", **_NONNEGATIVE),
     Parameter("omega0", "number", 1.0, "(N m rad/s)^(1/2)", "omega(0)", **_POSITIVE),
     Parameter("nn_input", "choice", "shared", "", "network input x: per_joint [e_i, de_i, q_di, dq_di, ddq_di] "
-              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]", choices=NN_INPUTS),
+              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]; structured psi(q) x [ddq_r, dq x dq_r, 1] "
+              "(the dynamics' structure on the actual state)", choices=NN_INPUTS),
     Parameter("centres", "choice", "random", "", "centre placement (random in random_range, grid over [-1, 1], "
               "along the desired path), or explicit centres in scaled units", choices=CENTRE_PLACEMENTS,
               shapes=(("m", "d"), ("p", "m", "d"))),
@@ -113,6 +119,14 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "bound", **_CAP),
     Parameter("nominal", "object", None, "", "a nominal model: adds the feedforward M*_nom ddq_r + C*_nom dq_r",
               cls=SpaceRobot, optional=True),
+    Parameter("structure_points", "integer", 5, "", "structured: centres of psi(q) per joint on a grid (if "
+              "points^n <= nodes, else nodes random centres in the box)", low=1),
+    Parameter("structure_margin", "number", 0.3, "rad", "structured: the box of psi(q) is the range of q_d "
+              "widened by this each side", **_NONNEGATIVE),
+    Parameter("weight_normalization", "number", 0.0, "", "nu of the normalized weight law eta / (1 + nu "
+              "|phi|^2 / p) (0: the paper's gradient)", **_NONNEGATIVE),
+    Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
+              "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
 )
 
 
@@ -265,6 +279,10 @@ class AdaptiveNNRobustController(Controller):
         gate_on_error: bool = True,
         adaptation_error_bound: float = np.inf,
         nominal: SpaceRobot | None = None,
+        structure_points: int = 5,
+        structure_margin: float = 0.3,
+        weight_normalization: float = 0.0,
+        blend_time: float = 0.0,
         name: str | None = None,
     ) -> None:
         arguments = dict(locals())  # the keyword arguments, checked against ADAPTIVE_NN_PARAMETERS
@@ -276,115 +294,54 @@ class AdaptiveNNRobustController(Controller):
         self.Lambda = gain(Lambda, n, "Lambda")
         self.Kp = gain(Kp, n, "Kp")
         self.Kd = gain(Kd, n, "Kd")
-        if nominal is not None and nominal.n != n:
-            raise ConfigurationError(f"nominal: model has {nominal.n} joints, controller {n}")
         tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
         if name is not None:
             self.name = name
         self.epsilon_M, self.eta, self.gamma1, self.gamma2 = float(epsilon_M), float(eta), float(gamma1), float(gamma2)
         self.lambda0, self.omega0 = float(lambda0), float(omega0)
         self.nn_input = nn_input
-        self.theta_modification, self.modification_gain = theta_modification, float(modification_gain)
-        self.theta_max, self.lambda_max = float(theta_max), float(lambda_max)
-        self.lambda_leakage = float(lambda_leakage)
-        self.lambda_dead_zone = float(lambda_dead_zone)
-        self.omega_min, self.robust_gain_max = float(omega_min), float(robust_gain_max)
         self.tau_max = tau_cap
         self._tau_min = -tau_cap
         self._saturated = bool(np.isfinite(tau_cap).any())
         self.adaptation_gate, self.gate_lambda = float(adaptation_gate), bool(gate_lambda)
         self.gate_on_error = bool(gate_on_error)
         self.adaptation_error_bound = float(adaptation_error_bound)
-        self.nominal = nominal
         self.initial_weights, self.seed = initial_weights, int(seed)
         self.random_range = (float(random_range[0]), float(random_range[1]))
-        self.network = self._build_network(centres, nodes, width, width_factor, bias, normalize, error_scale,
-                                           trajectory, horizon)
+        # The parts (each its own tested object; see the modules they come from).
+        self.nominal = nominal
+        self.feedforward = None if nominal is None else ModelFeedforward(nominal, n)
+        if nominal is not None:
+            self.log_names = (*type(self).log_names, "f_nominal")  # type: ignore[misc]
+        self.regressor: RBFRegressor | StructuredRegressor
+        if nn_input == "structured":
+            if trajectory is None:
+                raise ConfigurationError("trajectory: needed for nn_input='structured' (the box of q it covers)")
+            self.regressor = StructuredRegressor.for_trajectory(
+                n, trajectory, horizon, margin=float(structure_margin), points=int(structure_points),
+                max_nodes=int(nodes), width_factor=float(width_factor), seed=int(seed))
+        else:
+            self.regressor = RBFRegressor(n, nn_input, centres, nodes, width, width_factor, bias, normalize,
+                                          error_scale, trajectory, horizon, int(seed), self.random_range)
+        self.weight_law = WeightLaw(float(eta), theta_modification, float(modification_gain), float(theta_max),
+                                    float(weight_normalization))
+        self.lambda_law = LambdaLaw(float(gamma1), float(lambda_dead_zone), float(lambda_leakage), float(lambda_max))
+        self.omega_law = OmegaLaw(float(gamma2), float(omega_min))
+        self.robust = RobustTerm(float(robust_gain_max), float(omega_min))
+        self.sliding = SlidingTerm(float(epsilon_M))
+        self.shaper = QuinticBlend(float(blend_time))
         self.reset()
 
-    # ---------------------------------------------------------------- network
-    def _input_dim(self) -> tuple[int, int]:
-        """``(p, d)``: groups and input dimension for :attr:`nn_input`."""
-        n = self.n
-        return {"per_joint": (n, 5), "shared": (1, 4 * n), "desired": (1, 3 * n)}[self.nn_input]
-
-    def _desired_inputs(self, ref: Reference) -> np.ndarray:
-        """The network input ``(p, d)`` along the desired path (zero tracking error)."""
-        zero = np.zeros(self.n)
-        e_de = (zero, zero)
-        return self._inputs(ref.q, ref.dq, *e_de, ref.dq, ref.ddq, ref)
-
-    def _inputs(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray, dq_r: np.ndarray,
-                ddq_r: np.ndarray, ref: Reference) -> np.ndarray:
-        if self.nn_input == "per_joint":
-            return np.stack([e, de, ref.q, ref.dq, ref.ddq], axis=1)
-        if self.nn_input == "shared":
-            return np.concatenate([q, dq, dq_r, ddq_r])[None]
-        return np.concatenate([ref.q, ref.dq, ref.ddq])[None]
-
-    def _build_network(self, centres: str | np.ndarray, nodes: int, width: float | None, width_factor: float,
-                       bias: bool, normalize: bool | np.ndarray, error_scale: tuple[float, float],
-                       trajectory: Trajectory | None, horizon: float) -> RBFNetwork:
-        p, d = self._input_dim()
-        rng = np.random.default_rng(self.seed)
-        low, high = self.random_range  # nodes, widths, ranges and horizon: checked by the constructor
-        path = None
-        if (isinstance(centres, str) and centres == "trajectory") or (isinstance(normalize, bool) and normalize):
-            if trajectory is None:
-                raise ConfigurationError("trajectory: needed for centres='trajectory' and normalize=True")
-            if trajectory.n != self.n:
-                raise ConfigurationError(f"trajectory has {trajectory.n} joints, controller {self.n}")
-            path = np.stack([self._desired_inputs(trajectory.sample(t))
-                             for t in np.linspace(0.0, horizon, 2001)])  # (K, p, d)
-        # input scale
-        if isinstance(normalize, bool):
-            if normalize:
-                assert path is not None
-                scale = np.abs(path).max(axis=0)  # (p, d)
-                if self.nn_input == "per_joint":
-                    scale[:, 0], scale[:, 1] = error_scale
-                scale = np.where(scale > 1e-9, scale, 1.0)
-            else:
-                scale = np.ones((p, d))
-        else:
-            scale = np.asarray(normalize, dtype=float)
-            if scale.shape[-1] != d or scale.ndim == 2 and scale.shape[0] not in (1, p):
-                raise ConfigurationError(f"normalize: an explicit scale has shape {scale.shape}, expected ({d},) or "
-                                         f"({p}, {d}) for nn_input = {self.nn_input!r}")
-            scale = np.broadcast_to(scale, (p, d)).copy()
-        # centres
-        if isinstance(centres, str):
-            if centres == "random":
-                c = random_centres(rng, (p, nodes, d), low, high)
-            elif centres == "grid":
-                c = np.broadcast_to(grid_centres(-np.ones(d), np.ones(d), nodes), (p, nodes**d, d)).copy()
-            else:
-                assert path is not None
-                idx = np.linspace(0, path.shape[0] - 1, nodes, endpoint=nodes == 1).round().astype(int)
-                c = np.transpose(path[idx], (1, 0, 2)) / scale[:, None, :]
-        else:
-            c = np.asarray(centres, dtype=float)
-            c = c[None] if c.ndim == 2 else c
-            if c.shape[-1] != d or c.shape[0] not in (1, p):
-                raise ConfigurationError(f"centres: explicit centres have shape {np.shape(centres)}, expected "
-                                         f"(m, {d}) or ({p}, m, {d}) for nn_input = {self.nn_input!r}")
-            if c.shape[0] == 1 and p > 1:
-                c = np.broadcast_to(c, (p, *c.shape[1:])).copy()
-        # widths
-        if width is None:
-            if isinstance(centres, str) and centres == "random":
-                w = rng.uniform(low, high, size=c.shape[:2])
-                w = np.maximum(w, 1e-12)
-            else:
-                w = spacing_widths(c, width_factor)
-        else:
-            w = np.full(c.shape[:2], float(width))
-        return RBFNetwork(c, w, scale=scale, bias=bias)
+    # ------------------------------------------------------------------ parts
+    @property
+    def network(self) -> RBFNetwork:
+        """The RBF network of the regressor (for a structured regressor: :math:`\\psi(q)`)."""
+        return self.regressor.network
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`."""
-        F = self.network.features
+        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`, the shaper."""
+        F = self.regressor.features
         if self.initial_weights == "random":
             rng = np.random.default_rng([self.seed, 1])
             low, high = self.random_range
@@ -394,59 +351,52 @@ class AdaptiveNNRobustController(Controller):
         self.lambda_hat = self.lambda0
         self.omega = self.omega0
         self.f_hat = np.zeros(self.n)
+        self.f_nominal = np.zeros(self.n)
         self.weight_norm = float(np.linalg.norm(self.theta))
+        self.shaper.reset()
+
+    def state(self) -> dict[str, Any]:
+        """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``."""
+        return {"theta": self.theta.copy(), "lambda_hat": self.lambda_hat, "omega": self.omega}
 
     # ------------------------------------------------------------------ terms
-    @staticmethod
-    def rho(e: np.ndarray, de: np.ndarray) -> float:
-        r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms)."""
-        return math.sqrt(max(1.0, float(e @ e), float(de @ de)))  # sqrt of dots: 2 calls, not 2 norms
+    rho = staticmethod(rho)
 
     def robust_term(self, s: np.ndarray, rho: float) -> np.ndarray:
-        r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m], with the
-        ``omega_min`` floor and the ``robust_gain_max`` cap applied to :math:`\omega^2`."""
-        a = rho * self.lambda_hat
-        if a == 0.0:
-            return np.zeros(self.n)
-        w2 = max(self.omega**2, self.omega_min**2, a * a / self.robust_gain_max)
-        return (a * a / (a * math.sqrt(float(s @ s)) + w2)) * s
+        r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m]
+        (:class:`~ffsr_pin.controllers.robust_terms.RobustTerm`)."""
+        return self.robust(s, rho, self.lambda_hat, self.omega)
 
     def sliding_term(self, s: np.ndarray) -> np.ndarray:
         r""":math:`\tau_{SL} = \varepsilon_M \tanh(s)` (16) ``(n,)`` [N m]."""
-        return self.epsilon_M * np.tanh(s)
+        return self.sliding(s)
 
     def network_output(self, phi: np.ndarray) -> np.ndarray:
         r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)``."""
-        if phi.shape[0] == 1:
-            return phi[0] @ self.theta
-        return np.einsum("if,fi->i", phi, self.theta)
+        return network_output(phi, self.theta)
 
     def weight_rate(self, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
         r""":math:`\dot{\hat\theta}` ``(F, n)`` from (18) with the chosen modification (``s`` as used by the law)."""
-        rate = self.eta * (phi.T * s)  # shared: outer(phi, s); per joint: column i = phi_i s_i
-        if self.theta_modification == "sigma":
-            rate -= self.modification_gain * self.theta
-        elif self.theta_modification == "e":
-            rate -= self.eta * self.modification_gain * math.sqrt(float(s @ s)) * self.theta
-        return rate
+        return self.weight_law.rate(self.theta, phi, s)
 
     # ---------------------------------------------------------------- control
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        ref = self.shaper(t, q, dq, ref)
         e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
-        phi = self.network(self._inputs(q, dq, e, de, dq_r, ddq_r, ref))
+        phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
         f_hat = self.network_output(phi)
-        if self.nominal is not None:
-            M, C = self.nominal.generalized_inertia_and_coriolis(q, dq)
-            f_hat = f_hat + M @ ddq_r + C @ dq_r
-        rho = self.rho(e, de)
-        tau = f_hat + self.sliding_term(s) + self.Kp @ e + self.Kd @ de + self.robust_term(s, rho)
+        if self.feedforward is not None:
+            self.f_nominal = self.feedforward(q, dq, dq_r, ddq_r)
+            f_hat = f_hat + self.f_nominal
+        rho_ = rho(e, de)
+        tau = f_hat + self.sliding(s) + self.Kp @ e + self.Kd @ de + self.robust(s, rho_, self.lambda_hat, self.omega)
         if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
             tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
         self.f_hat = f_hat
         z = float(np.abs(s).max())
         if self.gate_on_error:
             z = max(z, float(np.abs(self.Lambda @ e).max()))
-        self._advance(phi, s, z, rho)
+        self._advance(phi, s, z, rho_)
         return tau
 
     def _advance(self, phi: np.ndarray, s: np.ndarray, z: float, rho: float) -> None:
@@ -458,18 +408,9 @@ class AdaptiveNNRobustController(Controller):
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
         if open_gate:
-            theta = self.theta + dt * self.weight_rate(phi, s_a)
-            norm = math.sqrt(float(np.vdot(theta, theta)))  # Frobenius norm
-            if norm > self.theta_max:
-                theta *= self.theta_max / norm
-                norm = self.theta_max
-            self.theta = theta
-            self.weight_norm = norm
-        rate = -self.lambda_leakage * self.lambda_hat
-        if open_gate or not self.gate_lambda:
-            rate += self.gamma1 * rho * max(0.0, math.sqrt(float(s_a @ s_a)) - self.lambda_dead_zone)
-        self.lambda_hat = min(self.lambda_max, max(0.0, self.lambda_hat + dt * rate))
-        self.omega = max(self.omega_min, self.omega * np.exp(-self.gamma2 * dt))
+            self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+        self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=open_gate or not self.gate_lambda)
+        self.omega = self.omega_law.step(self.omega, dt)
 
 
 # ------------------------------------------------------------------- presets
@@ -562,11 +503,7 @@ def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: floa
     for M in _path_inertias(robot, trajectory, horizon):
         m_min = min(m_min, float(np.linalg.eigvalsh(M)[0]))
         kd_rate = max(kd_rate, float(eigh(Kd, M, eigvals_only=True)[-1]))
-    k_max = m_min * (fraction / dt - kd_rate)
-    if k_max <= 0:
-        raise ConfigurationError(f"Kd: dt * lambda_max(M^-1 Kd) = {kd_rate * dt:.3g} leaves no room for the robust "
-                                 f"gain under robust_gain_fraction = {fraction}; lower Kd or dt")
-    return k_max
+    return sampled_gain_bound(m_min, kd_rate, fraction, dt)
 
 
 #: Parameters of the presets' factories beyond the constructor's (see :func:`robust_options`).

@@ -1,0 +1,106 @@
+r"""Adaptation laws of the adaptive states: the weights (18), :math:`\hat\lambda` (10) and :math:`\omega` (11).
+
+Each law is a small frozen object whose :meth:`step` maps the state at :math:`t_k` to the state at
+:math:`t_k + dt` (explicit Euler on the right-hand side at :math:`t_k`; the exact flow for
+:math:`\omega`). None is indexed by time or by position along a path: the right-hand sides depend
+only on the regressor :math:`\varphi`, the sliding variable :math:`s` and the state itself. The math
+works on arrays (a leading batch axis on ``phi``, ``s`` and ``theta`` broadcasts through the weight
+law's rate).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exceptions import ConfigurationError
+
+THETA_MODIFICATIONS = ("none", "sigma", "e")
+
+
+@dataclass(frozen=True)
+class WeightLaw:
+    r""":math:`\dot{\hat\theta} = \frac{\eta}{1 + \nu_n\lVert\varphi\rVert^2}\,\varphi\,s^\top - \mu(\hat\theta)`,
+    then projection :math:`\Pi` onto the Frobenius ball :math:`\lVert\hat\theta\rVert_F \le \theta_{max}`.
+
+    Attributes:
+        eta: :math:`\eta` [N m/(rad/s)/s per unit feature].
+        modification: ``"none"``; ``"sigma"``: :math:`\mu = \sigma\hat\theta`; ``"e"``:
+            :math:`\mu = \eta\nu\lVert s\rVert\hat\theta` (``gain`` is :math:`\sigma` [1/s] or :math:`\nu` [s/rad]).
+        gain: see ``modification``.
+        theta_max: the projection radius (``inf``: none).
+        normalization: :math:`\nu_n \ge 0` (``0``: the paper's unnormalized gradient). A normalized gradient
+            keeps one period's change of :math:`\hat f` at :math:`\le dt\,\eta\lVert s\rVert/\nu_n` whatever
+            the size of the features, without slowing learning when the error is large.
+    """
+
+    eta: float
+    modification: str = "none"
+    gain: float = 0.0
+    theta_max: float = math.inf
+    normalization: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.modification not in THETA_MODIFICATIONS:
+            raise ConfigurationError(f"theta_modification must be one of {THETA_MODIFICATIONS}, "
+                                     f"got {self.modification!r}")
+        if self.eta < 0 or self.gain < 0 or not self.theta_max > 0 or self.normalization < 0:
+            raise ConfigurationError("weight law: eta, gain, normalization must be >= 0 and theta_max > 0")
+
+    def rate(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
+        r""":math:`\dot{\hat\theta}` ``(F, n)`` for ``theta`` ``(F, n)``, features ``phi`` ``(p, F)`` (``p = 1``:
+        one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``) and ``s`` ``(n,)``."""
+        eta = self.eta
+        if self.normalization:
+            eta = eta / (1.0 + self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
+        rate = eta * (phi.T * s)  # shared: outer(phi, s); per joint: column i = phi_i s_i
+        if self.modification == "sigma":
+            rate -= self.gain * theta
+        elif self.modification == "e":
+            rate -= self.eta * self.gain * math.sqrt(float(s @ s)) * theta
+        return rate
+
+    def project(self, theta: np.ndarray) -> tuple[np.ndarray, float]:
+        """``(theta, norm)``: ``theta`` scaled onto the ball if outside, and its Frobenius norm."""
+        norm = math.sqrt(float(np.vdot(theta, theta)))
+        if norm > self.theta_max:
+            theta = theta * (self.theta_max / norm)
+            norm = self.theta_max
+        return theta, norm
+
+    def step(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
+        """``(theta_next, its norm)`` after one period ``dt`` [s]."""
+        return self.project(theta + dt * self.rate(theta, phi, s))
+
+
+@dataclass(frozen=True)
+class LambdaLaw:
+    r""":math:`\dot{\hat\lambda} = \gamma_1\rho\max(0, \lVert s\rVert - \delta) - \gamma_\ell\hat\lambda`, clipped
+    to :math:`[0, \lambda_{max}]` (10) with an optional dead zone :math:`\delta` [rad/s] and leakage
+    :math:`\gamma_\ell` [1/s]."""
+
+    gamma1: float
+    dead_zone: float = 0.0
+    leakage: float = 0.0
+    lambda_max: float = math.inf
+
+    def step(self, lambda_hat: float, rho_: float, s: np.ndarray, dt: float, grow: bool = True) -> float:
+        r""":math:`\hat\lambda` after one period ``dt`` [s]; ``grow=False`` keeps only the leakage."""
+        rate = -self.leakage * lambda_hat
+        if grow:
+            rate += self.gamma1 * rho_ * max(0.0, math.sqrt(float(s @ s)) - self.dead_zone)
+        return min(self.lambda_max, max(0.0, lambda_hat + dt * rate))
+
+
+@dataclass(frozen=True)
+class OmegaLaw:
+    r""":math:`\dot\omega = -\gamma_2\omega` (11), exact over a period, floored at :math:`\omega_{min}`."""
+
+    gamma2: float
+    omega_min: float = 0.0
+
+    def step(self, omega: float, dt: float) -> float:
+        """:math:`\\omega` after one period ``dt`` [s]."""
+        return max(self.omega_min, omega * math.exp(-self.gamma2 * dt))

@@ -1,0 +1,93 @@
+r"""The robust terms of the law (17): the bounded sliding term (16) and the robust compensator (9).
+
+:class:`RobustTerm` is eq. (9) with two sampled-data safeguards:
+
+.. math::
+
+    \tau_{rc} = \frac{a^2}{a\lVert s\rVert + w^2}\, s,\qquad a = \rho\hat\lambda,\qquad
+    w^2 = \max(\omega^2,\ \omega_{min}^2,\ a^2 / k_{max}).
+
+For large :math:`\lVert s\rVert` it tends to :math:`a\, s/\lVert s\rVert` (magnitude :math:`a` [N m],
+the stated bound on what the model leaves); for small :math:`s` it is the linear gain
+:math:`a^2/w^2 \le k_{max}` [N m s/rad]. With :math:`k_{max} < \infty` the gain stays finite
+however small :math:`\omega` gets, so the sampled loop keeps :math:`(K_d + k)\,dt/\lambda_{min}(M^*) < 2`
+(``docs/control-law.md`` (i)). ``k_max = inf`` and ``omega_min = 0`` are the paper's literal term.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exceptions import ConfigurationError
+
+
+def rho(e: np.ndarray, de: np.ndarray) -> float:
+    r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms), ``e, de`` ``(n,)``."""
+    return math.sqrt(max(1.0, float(e @ e), float(de @ de)))  # sqrt of dots: 2 calls, not 2 norms
+
+
+@dataclass(frozen=True)
+class SlidingTerm:
+    r""":math:`\tau_{SL} = \varepsilon_M\tanh(s)` (16), bounded by :math:`\varepsilon_M` [N m] per joint."""
+
+    epsilon_M: float
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        """``(n,)`` [N m] for ``s`` ``(n,)`` [rad/s]."""
+        return self.epsilon_M * np.tanh(s)
+
+
+@dataclass(frozen=True)
+class RobustTerm:
+    r"""Eq. (9) with a floor on :math:`\omega` and a cap :math:`k_{max}` on the small-``s`` gain (module doc).
+
+    Attributes:
+        gain_max: :math:`k_{max}` [N m s/rad] (``inf``: no cap).
+        omega_min: floor on :math:`\omega` [(N m rad/s)^{1/2}].
+    """
+
+    gain_max: float = math.inf
+    omega_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.gain_max > 0 or self.omega_min < 0:
+            raise ConfigurationError(f"robust term: gain_max must be > 0 and omega_min >= 0, got "
+                                     f"{self.gain_max!r}, {self.omega_min!r}")
+
+    def gain(self, s_norm: float, a: float, omega: float) -> float:
+        """The scalar gain :math:`a^2 / (a\\lVert s\\rVert + w^2)` [N m s/rad] (0 when ``a = 0``)."""
+        if a == 0.0:
+            return 0.0
+        w2 = max(omega * omega, self.omega_min * self.omega_min, a * a / self.gain_max)
+        return a * a / (a * s_norm + w2)
+
+    def __call__(self, s: np.ndarray, rho_: float, lambda_hat: float, omega: float) -> np.ndarray:
+        r""":math:`\tau_{rc}` ``(n,)`` [N m] for ``s`` ``(n,)``, :math:`\rho`, :math:`\hat\lambda` and :math:`\omega`."""
+        return self.gain(math.sqrt(float(s @ s)), rho_ * lambda_hat, omega) * s
+
+
+def sampled_gain_bound(inertia_min: float, kd_rate: float, fraction: float, dt: float) -> float:
+    r"""Cap on the small-``s`` robust gain [N m s/rad] from the sampled-data condition.
+
+    Over one held period the fast loop is :math:`s_{j+1} \approx (I - dt\,M^{*-1}(K_d + kI))s_j`, stable when
+    :math:`dt\,\lambda_{max}(M^{*-1}(K_d + kI)) < 2`. With :math:`\lambda_{max}(M^{-1}(K_d + kI)) \le
+    \lambda_{max}(M^{-1}K_d) + k/\lambda_{min}(M)`: :math:`k_{max} = m_{min}(\text{fraction}/dt - r_{K_d})`;
+    ``fraction = 1`` keeps a factor-2 margin.
+
+    Args:
+        inertia_min: :math:`m_{min}`, a lower bound of the eigenvalues of :math:`M^*` [kg m^2] (a number
+            given by the user, or the smallest along the path of a nominal model).
+        kd_rate: :math:`r_{K_d} = \max\lambda_{max}(M^{*-1}K_d)` [1/s] (an upper bound).
+        fraction, dt: as above; dt [s].
+
+    Raises:
+        ConfigurationError: ``K_d`` alone exceeds the bound.
+    """
+    k_max = inertia_min * (fraction / dt - kd_rate)
+    if k_max <= 0:
+        raise ConfigurationError(f"Kd: dt * lambda_max(M^-1 Kd) = {kd_rate * dt:.3g} leaves no room for the robust "
+                                 f"gain under robust_gain_fraction = {fraction}; lower Kd or dt")
+    return k_max
