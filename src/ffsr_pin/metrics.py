@@ -198,6 +198,21 @@ def model_error(result: SimulationResult,
     return np.sqrt(((f - f_hat) ** 2).sum(axis=0) / (f**2).sum(axis=0))
 
 
+def learning_ratio(result: SimulationResult,
+                   window: Window | tuple[float, float] = LEARNING_WINDOW) -> np.ndarray | None:
+    r"""What the network learned beyond the nominal model, per joint ``(n,)``:
+    :math:`\sqrt{\sum (f - \hat f)^2 / \sum (f - f_{nom})^2}` over the samples of ``window``, with the true
+    ``f``, the whole estimate ``f_hat`` (nominal term plus network) and the nominal term ``f_nominal`` alone
+    logged along the SAME run. Below 1 the network removed part of the model error; 1: nothing.
+    ``None`` unless the run has ``f``, ``f_hat`` and ``f_nominal`` (a model-assisted adaptive law run with
+    ``record_f``)."""
+    if "f" not in result or "f_hat" not in result or "f_nominal" not in result:
+        return None
+    mask = window_mask(result, window, "learning window")
+    f, f_hat, f_nom = result["f"][mask], result["f_hat"][mask], result["f_nominal"][mask]
+    return np.sqrt(((f - f_hat) ** 2).sum(axis=0) / np.maximum(((f - f_nom) ** 2).sum(axis=0), 1e-300))
+
+
 def momentum_drift(momentum: np.ndarray, base_momentum: np.ndarray) -> dict[str, float]:
     r"""Largest change of the world momentum over a run, absolute and relative.
 
@@ -243,6 +258,8 @@ def summary(result: SimulationResult, *, tracking_window: Window | tuple[float, 
     }
     nn = model_error(result, learning_window)
     out["model_error"] = None if nn is None else nn.tolist()
+    ratio = learning_ratio(result, learning_window)
+    out["learning_ratio"] = None if ratio is None else ratio.tolist()
     out["final_lambda_hat"] = float(result["lambda_hat"][-1]) if "lambda_hat" in result else None
     out["windows"] = {"tracking": list(window_bounds(result, tracking_window)),
                       "learning": list(window_bounds(result, learning_window))}

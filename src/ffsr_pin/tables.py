@@ -12,7 +12,8 @@ Columns (:data:`TABLE_COLUMNS`): the tracking error :math:`e = q_d - q` in
 mrad (RMS and max over the tracking window), IAE :math:`\int |e_i| dt` over
 the run [rad s], torque peak [N m] and :math:`\int \lVert\tau\rVert^2 dt`
 [N² m² s] over the run, total variation of :math:`\tau` over the tracking
-window [N m], the network's relative model error over the learning window,
+window [N m], the network's relative model error over the learning window, the learning ratio
+(:func:`ffsr_pin.metrics.learning_ratio`: f-hat's error over the nominal term's own, model-assisted laws),
 the final :math:`\hat\lambda`, the relative momentum drift and the wall time
 [s]. Joint units assume revolute joints (a prismatic joint's error is in mm
 and its force in N).
@@ -34,6 +35,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, float], ...] = (
     ("int tau^T tau dt [N^2 m^2 s]", "torque_energy", 1.0),
     ("TV(tau) [N m]", "torque_variation", 1.0),
     ("NN error [-]", "model_error", 1.0),
+    ("f_hat err / nominal err [-]", "learning_ratio", 1.0),
     ("final lambda_hat [-]", "final_lambda_hat", 1.0),
     ("momentum drift [-]", "momentum_drift", 1.0),
     ("wall [s]", "wall_time", 1.0),
@@ -71,6 +73,7 @@ def comparison_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
 
     note = (f"e = q_d - q, per joint j1/j2/...; RMS e, max abs(e) and TV(tau) over the tracking window "
             f"{_window(summaries, 'tracking')}; NN error (relative RMS of f_hat vs f) over the learning window "
-            f"{_window(summaries, 'learning')}; IAE, max abs(tau) and int tau^T tau dt over the whole run.")
+            f"{_window(summaries, 'learning')}; f_hat err / nominal err (< 1: the network learned beyond the nominal "
+            f"model) over the learning window; IAE, max abs(tau) and int tau^T tau dt over the whole run.")
     return "\n".join([line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, rows), "",
                       note])

@@ -421,30 +421,46 @@ def paper_options() -> dict[str, Any]:
             "initial_weights": "random", "random_range": (0.0, 0.01)}
 
 
+def _generalizing_options() -> dict[str, Any]:
+    """What ``robust`` and ``model_free`` share (see :func:`robust_options`)."""
+    return {
+        "nn_input": "structured", "nodes": 64, "structure_points": 5, "structure_margin": 0.3, "width_factor": 1.5,
+        "initial_weights": "zero", "learning_rate": 2000.0,
+        "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
+        "robust_gain_rate": 60.0, "blend_time": 1.5,
+    }
+
+
 def robust_options() -> dict[str, Any]:
     r"""The recommended design; every change from the paper is justified in docs/controllers.md.
 
     Kept from the paper: :math:`\Lambda, K_p, K_d, \varepsilon_M, \gamma_1, \gamma_2` (from the
-    scenario's gains). Changed or added: the nominal feedforward (``nominal`` is set by the
-    factory), a network on desired states with 128 centres along the desired path and a bias
-    node, :math:`\eta = 1000`, an adaptation gate at 0.2 rad/s on :math:`\max(|s|, |\Lambda e|)`
-    with the error signal bounded at 0.05 rad/s, :math:`\hat\lambda(0) = 30` N m with a 0.05 rad/s
-    dead zone, :math:`\omega(0) = 0.1`, the sampled-data cap on the robust gain
-    (``robust_gain_fraction`` of :math:`\lambda_{min}(M^*_{nom})/dt`, minus :math:`K_d`), and the
-    same condition on the PD gains (``feedback_gain_fraction``, see :func:`_sampled_feedback_gains`),
-    which leaves the paper's :math:`K_p, K_d` untouched on the paper's robot and scales them down
-    only on joints whose inertia is too small for them at the control rate.
+    scenario's gains). Changed or added:
+
+    * the nominal feedforward :math:`M^*_{nom}\ddot q_r + C^*_{nom}\dot q_r` (``nominal`` set by the factory);
+    * the network structured like the dynamics, on the ACTUAL state
+      (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`: RBFs of :math:`q` on a 5-per-joint
+      grid, at most 64 centres, over the range of :math:`q_d` widened by 0.3 rad, times
+      :math:`[\ddot q_r, \dot q\otimes\dot q_r, 1]`), zero initial weights;
+    * learning never gated or bounded: :math:`\eta = 2000\,m_{min}` with :math:`m_{min}` the smallest
+      eigenvalue of :math:`M^*_{nom}` along the path (a rate of 2000 1/s per unit feature, whatever the robot);
+    * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
+      and its small-``s`` gain capped at :math:`60\,m_{min}` [N m s/rad] (about 50 N m s/rad, 3.3x
+      :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the learned model, not from gain;
+    * the PD gains kept within the sampled-data condition (``feedback_gain_fraction``, see
+      :func:`_sampled_feedback_gains`; the paper's robot is untouched);
+    * a transient shaper (:class:`~ffsr_pin.controllers.shaping.QuinticBlend` over 1.5 s): the law tracks a
+      reference steered from the initial state onto the desired path.
     """
-    return {
-        "nn_input": "desired", "centres": "trajectory", "nodes": 128, "width": None, "width_factor": 2.0,
-        "bias": True, "normalize": True, "initial_weights": "zero",
-        "eta": 1000.0,
-        "adaptation_gate": 0.2, "gate_on_error": True, "adaptation_error_bound": 0.05, "gate_lambda": False,
-        "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
-        "robust_gain_fraction": 1.0,
-        "feedback_gain_fraction": 0.5,
-        "use_nominal": True,
-    }
+    return {**_generalizing_options(), "feedback_gain_fraction": 0.5, "use_nominal": True}
+
+
+def model_free_options() -> dict[str, Any]:
+    r"""``robust`` without any model: no feedforward, the network learns all of :math:`f`. The inertia bound
+    that sets :math:`\eta` and the robust-gain cap is a stated number, ``inertia_min`` = 0.5 kg m^2 (a rough
+    lower bound for the paper robot, whose :math:`M^*` has eigenvalues from about 0.8 kg m^2): give the
+    robot's own for another robot."""
+    return {**_generalizing_options(), "inertia_min": 0.5, "use_nominal": False}
 
 
 def nn_nominal_options() -> dict[str, Any]:
@@ -464,7 +480,7 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
                             Kd: np.ndarray, fraction: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     r"""``(Kp, Kd)`` scaled down where the control period cannot hold them: :math:`dt\,\lambda_{max}(M^{*-1}K_d)
     \le` ``fraction`` along the desired path (the damping part of the sampled-data condition of
-    :func:`_sampled_gain_bound`).
+    :func:`~ffsr_pin.controllers.robust_terms.sampled_gain_bound`).
 
     Joint :math:`i` is first scaled by :math:`\mu_i = \min(1, \text{fraction}\,\min_t M^*_{ii} / (dt\,K_{d,ii}))`
     (:math:`K_p` and :math:`K_d` alike, so the PD's corner frequency :math:`K_p/K_d` is kept), then all joints
@@ -484,26 +500,24 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
     return Kp, Kd
 
 
-def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: float, Kd: np.ndarray,
-                        fraction: float, dt: float) -> float:
-    r"""Cap on the small-``s`` robust gain ``k`` [N m s/rad] from the sampled-data condition.
+def _inertia_bounds(robot: SpaceRobot | None, inertia_min: float | None, trajectory: Trajectory, horizon: float,
+                    Kd: np.ndarray) -> tuple[float, float]:
+    r"""``(m_min, kd_rate)``: a lower bound of the eigenvalues of :math:`M^*` [kg m^2] and
+    :math:`\max\lambda_{max}(M^{*-1}K_d)` [1/s].
 
-    Over one held period the fast loop is :math:`s_{j+1} \approx (I - dt\,M^{*-1}(K_d + kI))s_j`;
-    it is stable when :math:`dt\,\lambda_{max}(M^{*-1}(K_d + kI)) < 2`. With
-    :math:`\lambda_{max}(M^{-1}(K_d + kI)) \le \lambda_{max}(M^{-1}K_d) + k/\lambda_{min}(M)` along the
-    desired path (41 samples over ``[0, horizon]``), :math:`k_{max} = m_{min}(\text{fraction}/dt -
-    \max \lambda_{max}(M^{-1}K_d))`; ``fraction = 1`` keeps a factor-2 margin.
-
-    Raises:
-        ConfigurationError: ``Kd`` alone exceeds the bound.
-    """
+    From a stated number ``inertia_min`` (then ``kd_rate`` :math:`= \lambda_{max}(K_d)/m_{min}`, an upper
+    bound), else from the model ``robot`` along the desired path (41 samples over ``[0, horizon]``)."""
     from scipy.linalg import eigh
 
+    if inertia_min is not None:
+        return float(inertia_min), float(np.linalg.eigvalsh(Kd)[-1]) / float(inertia_min)
+    if robot is None:
+        raise ConfigurationError("inertia_min: a model-free preset needs a stated lower bound of M*'s eigenvalues")
     m_min, kd_rate = np.inf, 0.0
     for M in _path_inertias(robot, trajectory, horizon):
         m_min = min(m_min, float(np.linalg.eigvalsh(M)[0]))
         kd_rate = max(kd_rate, float(eigh(Kd, M, eigvals_only=True)[-1]))
-    return sampled_gain_bound(m_min, kd_rate, fraction, dt)
+    return m_min, kd_rate
 
 
 #: Parameters of the presets' factories beyond the constructor's (see :func:`robust_options`).
@@ -513,6 +527,12 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
               "this along the path (none: keep them)", optional=True, **_POSITIVE),
     Parameter("robust_gain_fraction", "number", None, "", "robust_gain_max from the sampled-data bound with this "
               "fraction (none: no bound)", optional=True, **_POSITIVE),
+    Parameter("robust_gain_rate", "number", None, "1/s", "robust_gain_max = this x the inertia bound, at most the "
+              "sampled-data bound (fraction 1)", optional=True, **_POSITIVE),
+    Parameter("inertia_min", "number", None, "kg m^2", "a stated lower bound of the eigenvalues of M* (none: from "
+              "the nominal model along the path)", optional=True, **_POSITIVE),
+    Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound (none: eta as "
+              "given)", optional=True, **_POSITIVE),
 )
 
 
@@ -552,19 +572,33 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
         options["nominal"] = scenario.nominal
     n = scenario.robot.n
     feedback_fraction = options.pop("feedback_gain_fraction")
+    inertia_min = options.pop("inertia_min")
+    learning_rate = options.pop("learning_rate")
+    model = options["nominal"]
     if feedback_fraction is not None:
+        if model is None:
+            raise ConfigurationError("feedback_gain_fraction: needs the nominal model (use_nominal = true)")
         options["Kp"], options["Kd"] = _sampled_feedback_gains(
-            scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kp"], n, "Kp"),
+            model, scenario.trajectory, scenario.t_final, gain(options["Kp"], n, "Kp"),
             gain(options["Kd"], n, "Kd"), float(feedback_fraction), scenario.dt)
     fraction = options.pop("robust_gain_fraction")
+    robust_rate = options.pop("robust_gain_rate")
+    needs_bounds = learning_rate is not None or (options["robust_gain_max"] is None
+                                                 and (fraction is not None or robust_rate is not None))
+    if needs_bounds:
+        # From the NOMINAL model the controller uses, or from the stated number (model-free).
+        m_min, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
+                                         gain(options["Kd"], n, "Kd"))
+    if learning_rate is not None:
+        options["eta"] = float(learning_rate) * m_min
     if options["robust_gain_max"] is None:
         options["robust_gain_max"] = np.inf
-        if fraction is not None:
-            # Sampled-data bound (docs/control-law.md (i)) from the NOMINAL model's inertia.
-            options["robust_gain_max"] = _sampled_gain_bound(
-                scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kd"], scenario.robot.n, "Kd"),
-                float(fraction), scenario.dt)
-    return AdaptiveNNRobustController(scenario.robot.n, dt=scenario.dt, name=name, **options)
+        if fraction is not None:  # sampled-data bound, docs/control-law.md (i)
+            options["robust_gain_max"] = sampled_gain_bound(m_min, kd_rate, float(fraction), scenario.dt)
+        if robust_rate is not None:  # a stated bandwidth, never beyond the sampled-data bound
+            options["robust_gain_max"] = min(float(robust_rate) * m_min,
+                                             sampled_gain_bound(m_min, kd_rate, 1.0, scenario.dt))
+    return AdaptiveNNRobustController(n, dt=scenario.dt, name=name, **options)
 
 
 @register_controller("paper", preset_parameters(paper_options()))
@@ -575,6 +609,11 @@ def _paper(scenario: Any, **params: Any) -> Controller:
 @register_controller("robust", preset_parameters(robust_options()))
 def _robust(scenario: Any, **params: Any) -> Controller:
     return _build(scenario, params, name="robust")
+
+
+@register_controller("model_free", preset_parameters(model_free_options()))
+def _model_free(scenario: Any, **params: Any) -> Controller:
+    return _build(scenario, params, name="model_free")
 
 
 @register_controller("nn_nominal", preset_parameters(nn_nominal_options()))
