@@ -1,10 +1,12 @@
 """The paper's two-link free-floating space robot (Zhang, Fang and Ye, Section 5).
 
 Runs the paper scenario (10 s at 1 kHz, true plant, the paper's disturbance) in
-closed loop on the full free-floating plant with five controllers:
+closed loop on the full free-floating plant with six controllers:
 
   paper            the adaptive RBF-network robust law read literally, paper's gains
-  robust           the recommended design (nominal feedforward + network + safeguards)
+  robust           the recommended design (nominal feedforward + a network structured like the
+                   dynamics on the actual state + a bounded robust term + a transient shaper)
+  model_free       the same without any model (a stated inertia bound only)
   nn_nominal       the paper's law plus the nominal feedforward
   pd               PD alone, same Kp, Kd
   computed_torque  computed torque on the nominal model (the paper's estimates)
@@ -14,8 +16,8 @@ true f, f_hat and lambda_hat where the controller has them); PNG figures
 equivalent to the paper's Figures 1-5 (f and f_hat; tracking of joints 1 and 2;
 torques of joints 1 and 2) plus tracking errors and base motion, one set per
 controller (<name>_fig1_model.png, ...); compare_errors.png and
-compare_torques.png (all controllers overlaid, one panel per joint); metrics.json (the comparison table and
-the six targets for "robust"); playback.html (HTML playback of "robust", if
+compare_torques.png (all controllers overlaid, one panel per joint); metrics.json (the comparison table with the
+learning ratio of the model-assisted laws, and the six targets for "robust" and "model_free"); playback.html (HTML playback of "robust", if
 ffsr_pin.viz provides it). It prints the comparison table (ffsr_pin.tables, the
 one `ffsr-pin compare` prints).
 
@@ -37,7 +39,7 @@ from ffsr_pin import metrics, plots, scenarios
 from ffsr_pin.results import SimulationResult, atomic_write_text
 from ffsr_pin.tables import comparison_table
 
-CONTROLLERS = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
+CONTROLLERS = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
 
 
 def export_playback(result: SimulationResult, path: Path, robot: Any, quiet: bool) -> None:
@@ -75,13 +77,16 @@ def main(argv: list[str] | None = None) -> int:
 
     desired = metrics.desired_torque(scenario.robot, scenario.trajectory, results["robust"]["t"])
     robust_targets = metrics.targets(results["robust"], desired, results["pd"])
-    report = {"controllers": table, "targets_robust": robust_targets,
+    model_free_targets = metrics.targets(results["model_free"], desired, results["pd"])
+    report = {"controllers": table, "targets_robust": robust_targets, "targets_model_free": model_free_targets,
               "desired_torque_peak": np.abs(desired).max(axis=0).tolist()}
     atomic_write_text(out / "metrics.json", json.dumps(report, indent=2))
     plots.comparison_figures(results, out)  # every controller overlaid: compare_errors.png, compare_torques.png
     print(comparison_table(table))  # the table `ffsr-pin compare` prints
     verdict = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in robust_targets["pass"].items())
     print(f"robust targets: {verdict}")
+    verdict = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in model_free_targets["pass"].items())
+    print(f"model_free targets: {verdict}")
     if args.html:
         export_playback(results["robust"], out / "playback.html", scenario.robot, args.quiet)
     return 0

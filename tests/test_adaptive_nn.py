@@ -202,13 +202,16 @@ def test_seed_reproducibility() -> None:
 
 # ------------------------------------------------------------------ n-DOF and closed loop
 def test_seven_dof_arm_tracks() -> None:
-    """The same "robust" preset on a Panda on a base: generic n, tracking within 1e-2 rad on [3, 10] s."""
+    """The same "robust" preset on a Panda on a base: generic n, tracking within the issue's floor of 1e-3 rad
+    on [3, 10] s, and the overall torque peak <= 2x the required one + 1 % of the largest joint's required peak."""
     scenario = scenarios.arm_on_base("panda")
     controller = scenario.controller("robust")
-    assert controller.n == 7 and controller.theta.shape == (controller.network.features, 7)
+    assert controller.n == 7 and controller.theta.shape == (controller.regressor.features, 7)
     result = scenario.run(controller)
     assert np.isfinite(result["tau"]).all()
-    assert metrics.max_error(result).max() <= 1e-2
+    assert metrics.max_error(result).max() <= 1e-3
+    required = np.abs(metrics.desired_torque(scenario.robot, scenario.trajectory, result["t"])).max(axis=0)
+    assert (metrics.torque_peak(result) <= 2 * required + 0.01 * required.max()).all()
 
 
 @pytest.fixture(scope="module")

@@ -66,10 +66,13 @@ def test_weight_law_direction_and_magnitude_over_one_period() -> None:
     assert norm == pytest.approx(np.linalg.norm(new))
     # the step lowers the Lyapunov term s^T f_net error: f_hat moves along s
     assert (network_output(phi, new) - network_output(phi, theta)) @ s > 0
-    # normalized: same direction, magnitude divided by 1 + nu |phi|^2
+    # normalized: same direction, magnitude divided by max(1, nu |phi|^2); small features untouched
     nu = 0.5
+    assert nu * float(np.vdot(phi, phi)) > 1
     normed, _ = WeightLaw(eta, normalization=nu).step(theta, phi, s, dt)
-    np.testing.assert_allclose(normed - theta, (new - theta) / (1 + nu * float(np.vdot(phi, phi))), rtol=1e-12)
+    np.testing.assert_allclose(normed - theta, (new - theta) / (nu * float(np.vdot(phi, phi))), rtol=1e-12)
+    untouched, _ = WeightLaw(eta, normalization=1e-6).step(theta, phi, s, dt)
+    np.testing.assert_array_equal(untouched, new)
     # sigma-modification: pulls theta toward zero with s = 0
     shrunk, _ = WeightLaw(eta, "sigma", 2.0).step(theta, phi, np.zeros(n), dt)
     np.testing.assert_allclose(shrunk, theta * (1 - 2.0 * dt), rtol=1e-12)
@@ -225,10 +228,14 @@ def test_perturbed_plant_is_still_tracked() -> None:
         assert metrics.max_error(result).max() <= bound, preset
 
 
-def test_robust_on_a_seven_dof_arm_within_a_milliradian() -> None:
-    scenario = scenarios.arm_on_base("panda")
+def test_robust_on_an_arm_with_continuous_joints() -> None:
+    """Kinova (continuous joints: cos/sin in Pinocchio's configuration) on a base: the structured network works
+    in joint coordinates q (n,), and the arm tracks within 1e-3 rad over [3, 10] s."""
+    scenario = scenarios.arm_on_base("kinova")
+    controller = scenario.controller("robust")
+    assert controller.n == scenario.robot.n and scenario.robot.model.nq - 7 > scenario.robot.n
     result = _run(scenario, "robust")
-    assert metrics.max_error(result).max() <= 1e-3
+    assert np.isfinite(result["tau"]).all() and metrics.max_error(result).max() <= 1e-3
 
 
 def test_model_free_needs_no_model_but_a_stated_bound() -> None:
@@ -238,4 +245,4 @@ def test_model_free_needs_no_model_but_a_stated_bound() -> None:
     assert "f_nominal" not in controller.log_names
     # eta and the robust cap follow the stated inertia bound
     other = scenario.controller("model_free", inertia_min=1.0)
-    assert other.eta == pytest.approx(2 * controller.eta)
+    assert other.eta == pytest.approx(2 * controller.eta) and controller.eta == pytest.approx(6000.0 * 0.5)

@@ -24,7 +24,7 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     example = load_example("two_link")
     assert example.main(["--out", str(tmp_path), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    controllers = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
+    controllers = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
     for name in controllers:
         result = ffsr_pin.load(tmp_path / f"{name}.npz")
         assert result["t"][-1] == 10.0 and np.isfinite(result["tau"]).all()
@@ -36,6 +36,7 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     table = json.loads((tmp_path / "metrics.json").read_text())
     assert set(controllers) <= set(table["controllers"])
     assert all(table["targets_robust"]["pass"].values())  # the controller issue's six targets, from the arrays
+    assert all(table["targets_model_free"]["pass"].values())  # model_free: the six targets without any model
     assert (tmp_path / "playback.html").stat().st_size > 100_000
     # every controller overlaid in one figure per quantity
     assert (tmp_path / "compare_errors.png").stat().st_size > 1000

@@ -22,7 +22,7 @@ THETA_MODIFICATIONS = ("none", "sigma", "e")
 
 @dataclass(frozen=True)
 class WeightLaw:
-    r""":math:`\dot{\hat\theta} = \frac{\eta}{1 + \nu_n\lVert\varphi\rVert^2}\,\varphi\,s^\top - \mu(\hat\theta)`,
+    r""":math:`\dot{\hat\theta} = \frac{\eta}{\max(1, \nu_n\lVert\varphi\rVert^2)}\,\varphi\,s^\top - \mu(\hat\theta)`,
     then projection :math:`\Pi` onto the Frobenius ball :math:`\lVert\hat\theta\rVert_F \le \theta_{max}`.
 
     Attributes:
@@ -31,9 +31,12 @@ class WeightLaw:
             :math:`\mu = \eta\nu\lVert s\rVert\hat\theta` (``gain`` is :math:`\sigma` [1/s] or :math:`\nu` [s/rad]).
         gain: see ``modification``.
         theta_max: the projection radius (``inf``: none).
-        normalization: :math:`\nu_n \ge 0` (``0``: the paper's unnormalized gradient). A normalized gradient
-            keeps one period's change of :math:`\hat f` at :math:`\le dt\,\eta\lVert s\rVert/\nu_n` whatever
-            the size of the features, without slowing learning when the error is large.
+        normalization: :math:`\nu_n \ge 0` (``0``: the paper's gradient). The adaptation loop
+            (:math:`\hat f` integrating :math:`s` through the plant's inertia :math:`m`) has the natural frequency
+            :math:`\omega_a = (\eta\lVert\varphi\rVert^2/m)^{1/2}`; a sampled loop needs :math:`\omega_a dt`
+            well below 1. The normalization caps :math:`\eta\lVert\varphi\rVert^2` at :math:`\eta/\nu_n`
+            (with :math:`\eta = r\,m` and :math:`\nu_n = r\,dt^2/c^2`: :math:`\omega_a dt \le c`) and leaves
+            smaller features alone. It depends on the features only, never on the size of the error.
     """
 
     eta: float
@@ -54,7 +57,7 @@ class WeightLaw:
         one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``) and ``s`` ``(n,)``."""
         eta = self.eta
         if self.normalization:
-            eta = eta / (1.0 + self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
+            eta = eta / max(1.0, self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
         rate = eta * (phi.T * s)  # shared: outer(phi, s); per joint: column i = phi_i s_i
         if self.modification == "sigma":
             rate -= self.gain * theta

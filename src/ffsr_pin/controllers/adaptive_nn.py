@@ -425,7 +425,7 @@ def _generalizing_options() -> dict[str, Any]:
     """What ``robust`` and ``model_free`` share (see :func:`robust_options`)."""
     return {
         "nn_input": "structured", "nodes": 64, "structure_points": 5, "structure_margin": 0.3, "width_factor": 1.5,
-        "initial_weights": "zero", "learning_rate": 2000.0,
+        "initial_weights": "zero", "learning_rate": 2000.0, "weight_normalization": 0.05,
         "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
         "robust_gain_rate": 60.0, "blend_time": 1.5,
     }
@@ -442,8 +442,11 @@ def robust_options() -> dict[str, Any]:
       (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`: RBFs of :math:`q` on a 5-per-joint
       grid, at most 64 centres, over the range of :math:`q_d` widened by 0.3 rad, times
       :math:`[\ddot q_r, \dot q\otimes\dot q_r, 1]`), zero initial weights;
-    * learning never gated or bounded: :math:`\eta = 2000\,m_{min}` with :math:`m_{min}` the smallest
-      eigenvalue of :math:`M^*_{nom}` along the path (a rate of 2000 1/s per unit feature, whatever the robot);
+    * learning never gated or bounded by the error: :math:`\eta = 2000\,m_{min}` with :math:`m_{min}` the
+      smallest eigenvalue of :math:`M^*_{nom}` along the path (a rate of 2000 1/s per unit feature, whatever the
+      robot), normalized only where the features are large (``weight_normalization`` = 0.05: the sampled
+      adaptation loop's frequency times dt stays below about 0.2; on the paper robot it never acts, on the
+      Panda's 57 slots per node it does, see :class:`~ffsr_pin.controllers.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
       and its small-``s`` gain capped at :math:`60\,m_{min}` [N m s/rad] (about 50 N m s/rad, 3.3x
       :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the learned model, not from gain;
@@ -459,8 +462,10 @@ def model_free_options() -> dict[str, Any]:
     r"""``robust`` without any model: no feedforward, the network learns all of :math:`f`. The inertia bound
     that sets :math:`\eta` and the robust-gain cap is a stated number, ``inertia_min`` = 0.5 kg m^2 (a rough
     lower bound for the paper robot, whose :math:`M^*` has eigenvalues from about 0.8 kg m^2): give the
-    robot's own for another robot."""
-    return {**_generalizing_options(), "inertia_min": 0.5, "use_nominal": False}
+    robot's own for another robot. The learning rate is 6000 1/s (``robust``: 2000): the network learns all
+    of :math:`f`, not a residual (12000 chatters on the paper robot at 1 kHz: the sampled adaptation loop's
+    limit)."""
+    return {**_generalizing_options(), "inertia_min": 0.5, "learning_rate": 6000.0, "use_nominal": False}
 
 
 def nn_nominal_options() -> dict[str, Any]:
@@ -528,7 +533,7 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("robust_gain_fraction", "number", None, "", "robust_gain_max from the sampled-data bound with this "
               "fraction (none: no bound)", optional=True, **_POSITIVE),
     Parameter("robust_gain_rate", "number", None, "1/s", "robust_gain_max = this x the inertia bound, at most the "
-              "sampled-data bound (fraction 1)", optional=True, **_POSITIVE),
+              "sampled-data bound (fraction 1); epsilon_M is capped at the same value", optional=True, **_POSITIVE),
     Parameter("inertia_min", "number", None, "kg m^2", "a stated lower bound of the eigenvalues of M* (none: from "
               "the nominal model along the path)", optional=True, **_POSITIVE),
     Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound (none: eta as "
@@ -583,8 +588,8 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
             gain(options["Kd"], n, "Kd"), float(feedback_fraction), scenario.dt)
     fraction = options.pop("robust_gain_fraction")
     robust_rate = options.pop("robust_gain_rate")
-    needs_bounds = learning_rate is not None or (options["robust_gain_max"] is None
-                                                 and (fraction is not None or robust_rate is not None))
+    needs_bounds = learning_rate is not None or robust_rate is not None or (
+        options["robust_gain_max"] is None and fraction is not None)
     if needs_bounds:
         # From the NOMINAL model the controller uses, or from the stated number (model-free).
         m_min, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
@@ -598,6 +603,10 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
         if robust_rate is not None:  # a stated bandwidth, never beyond the sampled-data bound
             options["robust_gain_max"] = min(float(robust_rate) * m_min,
                                              sampled_gain_bound(m_min, kd_rate, 1.0, scenario.dt))
+    if robust_rate is not None:
+        # The sliding term's small-s gain epsilon_M [N m s/rad] counts against the same bandwidth: on a light
+        # joint (Kinova's wrist, lambda_min(M*) ~ 1e-4 kg m^2) epsilon_M = 0.9 alone breaks the 1 kHz loop.
+        options["epsilon_M"] = min(float(options["epsilon_M"]), float(robust_rate) * m_min)
     return AdaptiveNNRobustController(n, dt=scenario.dt, name=name, **options)
 
 
