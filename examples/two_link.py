@@ -17,7 +17,8 @@ equivalent to the paper's Figures 1-5 (f and f_hat; tracking of joints 1 and 2;
 torques of joints 1 and 2) plus tracking errors and base motion, one set per
 controller (<name>_fig1_model.png, ...); compare_errors.png and
 compare_torques.png (all controllers overlaid, one panel per joint); metrics.json (the comparison table with the
-learning ratio of the model-assisted laws, and the six targets for "robust" and "model_free"); playback.html (HTML playback of "robust", if
+learning ratio of the model-assisted laws, and the six targets for "robust" and "model_free");
+playback.html (HTML playback of "robust", if
 ffsr_pin.viz provides it). It prints the comparison table (ffsr_pin.tables, the
 one `ffsr-pin compare` prints).
 

@@ -21,7 +21,7 @@ from ffsr_pin.controllers.shaping import QuinticBlend
 from ffsr_pin.exceptions import ConfigurationError
 from ffsr_pin.results import SimulationResult
 from ffsr_pin.robot import SpaceRobot
-from ffsr_pin.trajectories import Reference, paper_trajectory
+from ffsr_pin.trajectories import paper_trajectory
 
 
 # ------------------------------------------------------------------ robust term

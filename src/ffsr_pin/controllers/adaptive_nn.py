@@ -30,7 +30,6 @@ Presets registered in :data:`ffsr_pin.controllers.registry.CONTROLLERS`:
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from typing import Any, ClassVar
 
@@ -39,13 +38,13 @@ import numpy as np
 from ..exceptions import ConfigurationError
 from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
-from .base import Controller, gain, tracking_errors
-from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
 from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw
+from .base import Controller, gain, tracking_errors
 from .feedforward import ModelFeedforward
+from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
 from .rbf import RBFNetwork
-from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
 from .registry import register_controller
+from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
 from .robust_terms import RobustTerm, SlidingTerm, rho, sampled_gain_bound
 from .shaping import QuinticBlend
 
@@ -73,7 +72,8 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("lambda0", "number", 0.0, "N m", "lambda-hat(0)", **_NONNEGATIVE),
     Parameter("omega0", "number", 1.0, "(N m rad/s)^(1/2)", "omega(0)", **_POSITIVE),
     Parameter("nn_input", "choice", "shared", "", "network input x: per_joint [e_i, de_i, q_di, dq_di, ddq_di] "
-              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]; structured psi(q) x [ddq_r, dq x dq_r, 1] "
+              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]; structured "
+              "psi(q) x [ddq_r, dq x dq_r, 1] "
               "(the dynamics' structure on the actual state)", choices=NN_INPUTS),
     Parameter("centres", "choice", "random", "", "centre placement (random in random_range, grid over [-1, 1], "
               "along the desired path), or explicit centres in scaled units", choices=CENTRE_PLACEMENTS,
@@ -216,6 +216,17 @@ class AdaptiveNNRobustController(Controller):
             to this bound [rad/s] instead of ``s`` (``inf``: none).
         nominal: a nominal model; if given, :math:`\hat f` includes the feedforward
             :math:`M^*_{nom}(q)\ddot q_r + C^*_{nom}(q,\dot q)\dot q_r` and the network learns the residual.
+
+    Parts added by issue 11 (off by default):
+
+    Args:
+        structure_points, structure_margin: for ``nn_input = "structured"``
+            (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`): grid points per joint of
+            :math:`\psi(q)` (``nodes`` random centres when ``points**n > nodes``) and the margin [rad]
+            around the range of :math:`q_d`.
+        weight_normalization: :math:`\nu_n` of :class:`~ffsr_pin.controllers.adaptation.WeightLaw`.
+        blend_time: duration [s] of the transient shaper
+            (:class:`~ffsr_pin.controllers.shaping.QuinticBlend`; ``0``: none).
 
     Discretization over one period :math:`[t_k, t_k + dt)`: the torque uses the states at
     :math:`t_k`; then, with every right-hand side evaluated at :math:`t_k` (explicit Euler),
@@ -449,7 +460,8 @@ def robust_options() -> dict[str, Any]:
       Panda's 57 slots per node it does, see :class:`~ffsr_pin.controllers.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
       and its small-``s`` gain capped at :math:`60\,m_{min}` [N m s/rad] (about 50 N m s/rad, 3.3x
-      :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the learned model, not from gain;
+      :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the
+      learned model, not from gain;
     * the PD gains kept within the sampled-data condition (``feedback_gain_fraction``, see
       :func:`_sampled_feedback_gains`; the paper's robot is untouched);
     * a transient shaper (:class:`~ffsr_pin.controllers.shaping.QuinticBlend` over 1.5 s): the law tracks a

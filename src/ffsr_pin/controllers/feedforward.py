@@ -26,6 +26,7 @@ class ModelFeedforward:
         self.model = model
 
     def __call__(self, q: np.ndarray, dq: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray) -> np.ndarray:
-        """``(n,)`` [N m] at joint coordinates ``q``, rates ``dq`` and reference rates ``dq_r, ddq_r`` (all ``(n,)``)."""
+        """``(n,)`` [N m] at joint coordinates ``q``, rates ``dq`` and reference rates ``dq_r, ddq_r``
+        (all ``(n,)``)."""
         M, C = self.model.generalized_inertia_and_coriolis(q, dq)
         return M @ ddq_r + C @ dq_r

@@ -27,7 +27,8 @@ CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
 
 
 def network_output(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)`` and weights ``theta`` ``(F, n)``."""
+    r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)`` and weights
+    ``theta`` ``(F, n)``."""
     if phi.shape[0] == 1:
         return phi[0] @ theta
     return np.einsum("if,fi->i", phi, theta)

@@ -65,7 +65,8 @@ class RobustTerm:
         return a * a / (a * s_norm + w2)
 
     def __call__(self, s: np.ndarray, rho_: float, lambda_hat: float, omega: float) -> np.ndarray:
-        r""":math:`\tau_{rc}` ``(n,)`` [N m] for ``s`` ``(n,)``, :math:`\rho`, :math:`\hat\lambda` and :math:`\omega`."""
+        r""":math:`\tau_{rc}` ``(n,)`` [N m] for ``s`` ``(n,)``, :math:`\rho`, :math:`\hat\lambda` and
+        :math:`\omega`."""
         return self.gain(math.sqrt(float(s @ s)), rho_ * lambda_hat, omega) * s
 
 
