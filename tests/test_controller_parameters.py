@@ -203,20 +203,22 @@ def test_resolution_override_then_scenario_gains_then_default() -> None:
     np.testing.assert_array_equal(scenario.controller("pd").Kd, 7.0 * np.eye(2))
     scenario.gains["eta"] = 55.0
     assert scenario.controller("paper").eta == 55.0  # a shared gain of paper
-    assert scenario.controller("robust").eta == 1000.0  # robust's own value (robust_options)
+    robust_default = scenario.controller("robust")  # robust's own value: learning_rate x m_min (robust_options)
+    assert robust_default.eta == pytest.approx(2000.0 * min(np.linalg.eigvalsh(scenario.nominal.generalized_inertia(
+        scenario.trajectory.sample(t).q))[0] for t in np.linspace(0.0, scenario.t_final, 41)))
     assert scenario.controller("robust", eta=300.0).eta == 300.0
-    robust = scenario.controller("robust", lambda0=12.0, nodes=32)
-    assert robust.lambda0 == 12.0 and robust.network.centres.shape[1] == 32 and robust.nominal is scenario.nominal
-    assert np.isfinite(robust.robust_gain_max)  # derived from robust_gain_fraction
+    robust = scenario.controller("robust", lambda0=12.0, nodes=16)  # 16 < 5^2 grid points: 16 random centres
+    assert robust.lambda0 == 12.0 and robust.network.centres.shape[1] == 16 and robust.nominal is scenario.nominal
+    assert np.isfinite(robust.robust_gain_max)  # derived from robust_gain_rate
     assert scenario.controller("robust", robust_gain_max=np.inf).robust_gain_max == np.inf
     assert scenario.controller("paper").nominal is None
 
 
 def test_file_options_reach_the_controller(tmp_path: Path) -> None:
-    path = scenario_file(tmp_path, "robust", options="nodes = 32\nlambda0 = 12.0\nrobust_gain_max = inf\n")
+    path = scenario_file(tmp_path, "robust", options="nodes = 16\nlambda0 = 12.0\nrobust_gain_max = inf\n")
     spec = config.load_spec(path)
     controller = config.controller_from_spec(spec, config.scenario_from_spec(spec, base_dir=tmp_path), source=path)
-    assert controller.lambda0 == 12.0 and controller.network.centres.shape[1] == 32
+    assert controller.lambda0 == 12.0 and controller.network.centres.shape[1] == 16
     assert controller.robust_gain_max == np.inf
     assert config.validate_spec(spec, source=path) == spec
 

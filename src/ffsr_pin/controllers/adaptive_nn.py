@@ -344,6 +344,16 @@ class AdaptiveNNRobustController(Controller):
         self.reset()
 
     # ------------------------------------------------------------------ parts
+    # The safeguards' values, read from the parts that own them (one home each).
+    robust_gain_max = property(lambda self: self.robust.gain_max, doc="k_max of the robust term [N m s/rad]")
+    omega_min = property(lambda self: self.omega_law.omega_min, doc="floor on omega")
+    theta_max = property(lambda self: self.weight_law.theta_max, doc="projection radius of theta-hat")
+    theta_modification = property(lambda self: self.weight_law.modification, doc="weight-law modification")
+    modification_gain = property(lambda self: self.weight_law.gain, doc="sigma or nu of the modification")
+    lambda_max = property(lambda self: self.lambda_law.lambda_max, doc="cap on lambda-hat [N m]")
+    lambda_leakage = property(lambda self: self.lambda_law.leakage, doc="leakage of lambda-hat [1/s]")
+    lambda_dead_zone = property(lambda self: self.lambda_law.dead_zone, doc="dead zone of (10) [rad/s]")
+
     @property
     def network(self) -> RBFNetwork:
         """The RBF network of the regressor (for a structured regressor: :math:`\\psi(q)`)."""
@@ -436,7 +446,7 @@ def _generalizing_options() -> dict[str, Any]:
     """What ``robust`` and ``model_free`` share (see :func:`robust_options`)."""
     return {
         "nn_input": "structured", "nodes": 64, "structure_points": 5, "structure_margin": 0.3, "width_factor": 1.5,
-        "initial_weights": "zero", "learning_rate": 2000.0, "weight_normalization": 0.05,
+        "initial_weights": "zero", "eta": None, "learning_rate": 2000.0, "weight_normalization": 0.05,
         "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
         "robust_gain_rate": 60.0, "blend_time": 1.5,
     }
@@ -548,8 +558,8 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
               "sampled-data bound (fraction 1); epsilon_M is capped at the same value", optional=True, **_POSITIVE),
     Parameter("inertia_min", "number", None, "kg m^2", "a stated lower bound of the eigenvalues of M* (none: from "
               "the nominal model along the path)", optional=True, **_POSITIVE),
-    Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound (none: eta as "
-              "given)", optional=True, **_POSITIVE),
+    Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound when eta is none",
+              optional=True, **_POSITIVE),
 )
 
 
@@ -567,7 +577,7 @@ def preset_parameters(options: dict[str, Any]) -> tuple[Parameter, ...]:
     declared = []
     for p in ADAPTIVE_NN_PARAMETERS + _FACTORY_PARAMETERS:
         if p.name in options:
-            p = replace(p, default=options[p.name])
+            p = replace(p, default=options[p.name], optional=p.optional or options[p.name] is None)
         elif p.name in PAPER_GAINS:
             p = replace(p, default=PAPER_GAINS[p.name], shared=True)
         elif p.name in scenario_defaults:
@@ -600,13 +610,15 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
             gain(options["Kd"], n, "Kd"), float(feedback_fraction), scenario.dt)
     fraction = options.pop("robust_gain_fraction")
     robust_rate = options.pop("robust_gain_rate")
-    needs_bounds = learning_rate is not None or robust_rate is not None or (
+    needs_bounds = (options["eta"] is None and learning_rate is not None) or robust_rate is not None or (
         options["robust_gain_max"] is None and fraction is not None)
     if needs_bounds:
         # From the NOMINAL model the controller uses, or from the stated number (model-free).
         m_min, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
                                          gain(options["Kd"], n, "Kd"))
-    if learning_rate is not None:
+    if options["eta"] is None:  # an explicit eta wins over the learning rate
+        if learning_rate is None:
+            raise ConfigurationError("eta: give eta or learning_rate")
         options["eta"] = float(learning_rate) * m_min
     if options["robust_gain_max"] is None:
         options["robust_gain_max"] = np.inf
