@@ -70,7 +70,8 @@ def test_weight_law_direction_and_magnitude_over_one_period() -> None:
     nu = 0.5
     assert nu * float(np.vdot(phi, phi)) > 1
     normed, _ = WeightLaw(eta, normalization=nu).step(theta, phi, s, dt)
-    np.testing.assert_allclose(normed - theta, (new - theta) / (nu * float(np.vdot(phi, phi))), rtol=1e-12)
+    np.testing.assert_allclose(normed - theta, (new - theta) / (nu * float(np.vdot(phi, phi))), rtol=1e-12,
+                               atol=1e-14)  # atol: the cancellation in new - theta
     untouched, _ = WeightLaw(eta, normalization=1e-6).step(theta, phi, s, dt)
     np.testing.assert_array_equal(untouched, new)
     # sigma-modification: pulls theta toward zero with s = 0
