@@ -1,6 +1,7 @@
 r"""Generalization study: the control presets over seeded families of cases (issue 11, item 5).
 
-Every run is scored by the six targets of :func:`ffsr_pin.metrics.targets`
+Every run is scored by the six targets (:func:`ffsr_pin.metrics.relative_figures` against
+``benchmarks/acceptance.py``'s limits)
 (with the PD run of the same case for the PD ratio) against the required
 torque :func:`ffsr_pin.metrics.desired_torque` of the TRUE robot of the case
 (the perturbed plant, the heavier payload after the change, the Panda). The

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
+
+# benchmarks/acceptance.py holds our process's acceptance criteria (not the library's): tests import it.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import ffsr_pin
 from ffsr_pin import SpaceRobot

@@ -29,7 +29,7 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     example = load_example("two_link")
     assert example.main(["--out", str(tmp_path), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    controllers = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
+    controllers = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
     for name in controllers:
         result = ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz")
         assert result["t"][-1] == 10.0 and np.isfinite(result["tau"]).all()
@@ -42,6 +42,7 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     assert set(controllers) <= set(table["controllers"])
     # the acceptance criteria (benchmarks/acceptance.py) on the figures the example saved
     assert metrics.within_limits(table["figures_robust"], PAPER_RUN_LIMITS)["all"]
+    assert metrics.within_limits(table["figures_model_free"], PAPER_RUN_LIMITS)["all"]  # without any model
     assert (tmp_path / "playback.html").stat().st_size > 100_000
     # every controller overlaid in one figure per quantity
     assert (tmp_path / "compare_errors.png").stat().st_size > 1000

@@ -543,7 +543,7 @@ def test_task_adaptive_nn_validates_its_inner_presets_parameters(tmp_path: Path)
     message = read_refusal(task_file(tmp_path, "task_adaptive_nn", options="nodes = 0\n"))
     assert ": controller.options.nodes: must be >= 1" in message  # before: passed to the inner preset unchecked
     message = read_refusal(task_file(tmp_path, "task_adaptive_nn", options='inner = "pd"\n'))
-    assert ": controller.options.inner: 'pd' is not one of paper, robust, nn_nominal" in message
+    assert ": controller.options.inner: 'pd' is not one of paper, robust, model_free, nn_nominal" in message
     scenario = task_scenario()
     with pytest.raises(ParameterError) as info:
         scenario.controller("task_adaptive_nn", nodez=16)

@@ -30,7 +30,6 @@ Presets registered in :data:`ffsr_pin.controllers.registry.CONTROLLERS`:
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from typing import Any, ClassVar
 
@@ -39,14 +38,19 @@ import numpy as np
 from ..exceptions import ConfigurationError
 from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
+from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw
 from .base import Controller, gain, tracking_errors
+from .feedforward import ModelFeedforward
 from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
-from .rbf import RBFNetwork, grid_centres, random_centres, spacing_widths
+from .rbf import RBFNetwork
 from .registry import register_controller
+from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
+from .robust_terms import RobustTerm, SlidingTerm, rho, sampled_gain_bound
+from .shaping import QuinticBlend
 
-NN_INPUTS = ("per_joint", "shared", "desired")
-CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
-THETA_MODIFICATIONS = ("none", "sigma", "e")
+#: The network inputs: the paper's three RBF readings (:class:`~ffsr_pin.controllers.regressors.RBFRegressor`)
+#: and the dynamics-structured one (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`).
+NN_INPUTS = ("per_joint", "shared", "desired", "structured")
 
 _POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
 _NONNEGATIVE: dict[str, Any] = {"low": 0.0}
@@ -68,7 +72,9 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("lambda0", "number", 0.0, "N m", "lambda-hat(0)", **_NONNEGATIVE),
     Parameter("omega0", "number", 1.0, "(N m rad/s)^(1/2)", "omega(0)", **_POSITIVE),
     Parameter("nn_input", "choice", "shared", "", "network input x: per_joint [e_i, de_i, q_di, dq_di, ddq_di] "
-              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]", choices=NN_INPUTS),
+              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]; structured "
+              "psi(q) x [ddq_r, dq x dq_r, 1] "
+              "(the dynamics' structure on the actual state)", choices=NN_INPUTS),
     Parameter("centres", "choice", "random", "", "centre placement (random in random_range, grid over [-1, 1], "
               "along the desired path), or explicit centres in scaled units", choices=CENTRE_PLACEMENTS,
               shapes=(("m", "d"), ("p", "m", "d"))),
@@ -113,6 +119,14 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "bound", **_CAP),
     Parameter("nominal", "object", None, "", "a nominal model: adds the feedforward M*_nom ddq_r + C*_nom dq_r",
               cls=SpaceRobot, optional=True),
+    Parameter("structure_points", "integer", 5, "", "structured: centres of psi(q) per joint on a grid (if "
+              "points^n <= nodes, else nodes random centres in the box)", low=1),
+    Parameter("structure_margin", "number", 0.3, "rad", "structured: the box of psi(q) is the range of q_d "
+              "widened by this each side", **_NONNEGATIVE),
+    Parameter("weight_normalization", "number", 0.0, "", "nu of the normalized weight law eta / (1 + nu "
+              "|phi|^2 / p) (0: the paper's gradient)", **_NONNEGATIVE),
+    Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
+              "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
 )
 
 
@@ -203,6 +217,17 @@ class AdaptiveNNRobustController(Controller):
         nominal: a nominal model; if given, :math:`\hat f` includes the feedforward
             :math:`M^*_{nom}(q)\ddot q_r + C^*_{nom}(q,\dot q)\dot q_r` and the network learns the residual.
 
+    Parts added by issue 11 (off by default):
+
+    Args:
+        structure_points, structure_margin: for ``nn_input = "structured"``
+            (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`): grid points per joint of
+            :math:`\psi(q)` (``nodes`` random centres when ``points**n > nodes``) and the margin [rad]
+            around the range of :math:`q_d`.
+        weight_normalization: :math:`\nu_n` of :class:`~ffsr_pin.controllers.adaptation.WeightLaw`.
+        blend_time: duration [s] of the transient shaper
+            (:class:`~ffsr_pin.controllers.shaping.QuinticBlend`; ``0``: none).
+
     Discretization over one period :math:`[t_k, t_k + dt)`: the torque uses the states at
     :math:`t_k`; then, with every right-hand side evaluated at :math:`t_k` (explicit Euler),
     :math:`\hat\theta_{k+1} = \Pi(\hat\theta_k + dt\,\dot{\hat\theta}_k)`,
@@ -265,6 +290,10 @@ class AdaptiveNNRobustController(Controller):
         gate_on_error: bool = True,
         adaptation_error_bound: float = np.inf,
         nominal: SpaceRobot | None = None,
+        structure_points: int = 5,
+        structure_margin: float = 0.3,
+        weight_normalization: float = 0.0,
+        blend_time: float = 0.0,
         name: str | None = None,
     ) -> None:
         arguments = dict(locals())  # the keyword arguments, checked against ADAPTIVE_NN_PARAMETERS
@@ -276,115 +305,64 @@ class AdaptiveNNRobustController(Controller):
         self.Lambda = gain(Lambda, n, "Lambda")
         self.Kp = gain(Kp, n, "Kp")
         self.Kd = gain(Kd, n, "Kd")
-        if nominal is not None and nominal.n != n:
-            raise ConfigurationError(f"nominal: model has {nominal.n} joints, controller {n}")
         tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
         if name is not None:
             self.name = name
         self.epsilon_M, self.eta, self.gamma1, self.gamma2 = float(epsilon_M), float(eta), float(gamma1), float(gamma2)
         self.lambda0, self.omega0 = float(lambda0), float(omega0)
         self.nn_input = nn_input
-        self.theta_modification, self.modification_gain = theta_modification, float(modification_gain)
-        self.theta_max, self.lambda_max = float(theta_max), float(lambda_max)
-        self.lambda_leakage = float(lambda_leakage)
-        self.lambda_dead_zone = float(lambda_dead_zone)
-        self.omega_min, self.robust_gain_max = float(omega_min), float(robust_gain_max)
         self.tau_max = tau_cap
         self._tau_min = -tau_cap
         self._saturated = bool(np.isfinite(tau_cap).any())
         self.adaptation_gate, self.gate_lambda = float(adaptation_gate), bool(gate_lambda)
         self.gate_on_error = bool(gate_on_error)
         self.adaptation_error_bound = float(adaptation_error_bound)
-        self.nominal = nominal
         self.initial_weights, self.seed = initial_weights, int(seed)
         self.random_range = (float(random_range[0]), float(random_range[1]))
-        self.network = self._build_network(centres, nodes, width, width_factor, bias, normalize, error_scale,
-                                           trajectory, horizon)
+        # The parts (each its own tested object; see the modules they come from).
+        self.nominal = nominal
+        self.feedforward = None if nominal is None else ModelFeedforward(nominal, n)
+        if nominal is not None:
+            self.log_names = (*type(self).log_names, "f_nominal")  # type: ignore[misc]
+        self.regressor: RBFRegressor | StructuredRegressor
+        if nn_input == "structured":
+            if trajectory is None:
+                raise ConfigurationError("trajectory: needed for nn_input='structured' (the box of q it covers)")
+            self.regressor = StructuredRegressor.for_trajectory(
+                n, trajectory, horizon, margin=float(structure_margin), points=int(structure_points),
+                max_nodes=int(nodes), width_factor=float(width_factor), seed=int(seed))
+        else:
+            self.regressor = RBFRegressor(n, nn_input, centres, nodes, width, width_factor, bias, normalize,
+                                          error_scale, trajectory, horizon, int(seed), self.random_range)
+        self.weight_law = WeightLaw(float(eta), theta_modification, float(modification_gain), float(theta_max),
+                                    float(weight_normalization))
+        self.lambda_law = LambdaLaw(float(gamma1), float(lambda_dead_zone), float(lambda_leakage), float(lambda_max))
+        self.omega_law = OmegaLaw(float(gamma2), float(omega_min))
+        self.robust = RobustTerm(float(robust_gain_max), float(omega_min))
+        self.sliding = SlidingTerm(float(epsilon_M))
+        self.shaper = QuinticBlend(float(blend_time))
         self.reset()
 
-    # ---------------------------------------------------------------- network
-    def _input_dim(self) -> tuple[int, int]:
-        """``(p, d)``: groups and input dimension for :attr:`nn_input`."""
-        n = self.n
-        return {"per_joint": (n, 5), "shared": (1, 4 * n), "desired": (1, 3 * n)}[self.nn_input]
+    # ------------------------------------------------------------------ parts
+    # The safeguards' values, read from the parts that own them (one home each).
+    robust_gain_max = property(lambda self: self.robust.gain_max, doc="k_max of the robust term [N m s/rad]")
+    omega_min = property(lambda self: self.omega_law.omega_min, doc="floor on omega")
+    theta_max = property(lambda self: self.weight_law.theta_max, doc="projection radius of theta-hat")
+    theta_modification = property(lambda self: self.weight_law.modification, doc="weight-law modification")
+    modification_gain = property(lambda self: self.weight_law.gain, doc="sigma or nu of the modification")
+    lambda_max = property(lambda self: self.lambda_law.lambda_max, doc="cap on lambda-hat [N m]")
+    lambda_leakage = property(lambda self: self.lambda_law.leakage, doc="leakage of lambda-hat [1/s]")
+    lambda_dead_zone = property(lambda self: self.lambda_law.dead_zone, doc="dead zone of (10) [rad/s]")
 
-    def _desired_inputs(self, ref: Reference) -> np.ndarray:
-        """The network input ``(p, d)`` along the desired path (zero tracking error)."""
-        zero = np.zeros(self.n)
-        e_de = (zero, zero)
-        return self._inputs(ref.q, ref.dq, *e_de, ref.dq, ref.ddq, ref)
-
-    def _inputs(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray, dq_r: np.ndarray,
-                ddq_r: np.ndarray, ref: Reference) -> np.ndarray:
-        if self.nn_input == "per_joint":
-            return np.stack([e, de, ref.q, ref.dq, ref.ddq], axis=1)
-        if self.nn_input == "shared":
-            return np.concatenate([q, dq, dq_r, ddq_r])[None]
-        return np.concatenate([ref.q, ref.dq, ref.ddq])[None]
-
-    def _build_network(self, centres: str | np.ndarray, nodes: int, width: float | None, width_factor: float,
-                       bias: bool, normalize: bool | np.ndarray, error_scale: tuple[float, float],
-                       trajectory: Trajectory | None, horizon: float) -> RBFNetwork:
-        p, d = self._input_dim()
-        rng = np.random.default_rng(self.seed)
-        low, high = self.random_range  # nodes, widths, ranges and horizon: checked by the constructor
-        path = None
-        if (isinstance(centres, str) and centres == "trajectory") or (isinstance(normalize, bool) and normalize):
-            if trajectory is None:
-                raise ConfigurationError("trajectory: needed for centres='trajectory' and normalize=True")
-            if trajectory.n != self.n:
-                raise ConfigurationError(f"trajectory has {trajectory.n} joints, controller {self.n}")
-            path = np.stack([self._desired_inputs(trajectory.sample(t))
-                             for t in np.linspace(0.0, horizon, 2001)])  # (K, p, d)
-        # input scale
-        if isinstance(normalize, bool):
-            if normalize:
-                assert path is not None
-                scale = np.abs(path).max(axis=0)  # (p, d)
-                if self.nn_input == "per_joint":
-                    scale[:, 0], scale[:, 1] = error_scale
-                scale = np.where(scale > 1e-9, scale, 1.0)
-            else:
-                scale = np.ones((p, d))
-        else:
-            scale = np.asarray(normalize, dtype=float)
-            if scale.shape[-1] != d or scale.ndim == 2 and scale.shape[0] not in (1, p):
-                raise ConfigurationError(f"normalize: an explicit scale has shape {scale.shape}, expected ({d},) or "
-                                         f"({p}, {d}) for nn_input = {self.nn_input!r}")
-            scale = np.broadcast_to(scale, (p, d)).copy()
-        # centres
-        if isinstance(centres, str):
-            if centres == "random":
-                c = random_centres(rng, (p, nodes, d), low, high)
-            elif centres == "grid":
-                c = np.broadcast_to(grid_centres(-np.ones(d), np.ones(d), nodes), (p, nodes**d, d)).copy()
-            else:
-                assert path is not None
-                idx = np.linspace(0, path.shape[0] - 1, nodes, endpoint=nodes == 1).round().astype(int)
-                c = np.transpose(path[idx], (1, 0, 2)) / scale[:, None, :]
-        else:
-            c = np.asarray(centres, dtype=float)
-            c = c[None] if c.ndim == 2 else c
-            if c.shape[-1] != d or c.shape[0] not in (1, p):
-                raise ConfigurationError(f"centres: explicit centres have shape {np.shape(centres)}, expected "
-                                         f"(m, {d}) or ({p}, m, {d}) for nn_input = {self.nn_input!r}")
-            if c.shape[0] == 1 and p > 1:
-                c = np.broadcast_to(c, (p, *c.shape[1:])).copy()
-        # widths
-        if width is None:
-            if isinstance(centres, str) and centres == "random":
-                w = rng.uniform(low, high, size=c.shape[:2])
-                w = np.maximum(w, 1e-12)
-            else:
-                w = spacing_widths(c, width_factor)
-        else:
-            w = np.full(c.shape[:2], float(width))
-        return RBFNetwork(c, w, scale=scale, bias=bias)
+    @property
+    def network(self) -> RBFNetwork:
+        """The RBF network of the regressor (for a structured regressor: :math:`\\psi(q)`)."""
+        return self.regressor.network
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`."""
-        F = self.network.features
+        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`, the shaper."""
+        F = self.regressor.features
         if self.initial_weights == "random":
             rng = np.random.default_rng([self.seed, 1])
             low, high = self.random_range
@@ -394,59 +372,52 @@ class AdaptiveNNRobustController(Controller):
         self.lambda_hat = self.lambda0
         self.omega = self.omega0
         self.f_hat = np.zeros(self.n)
+        self.f_nominal = np.zeros(self.n)
         self.weight_norm = float(np.linalg.norm(self.theta))
+        self.shaper.reset()
+
+    def state(self) -> dict[str, Any]:
+        """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``."""
+        return {"theta": self.theta.copy(), "lambda_hat": self.lambda_hat, "omega": self.omega}
 
     # ------------------------------------------------------------------ terms
-    @staticmethod
-    def rho(e: np.ndarray, de: np.ndarray) -> float:
-        r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms)."""
-        return math.sqrt(max(1.0, float(e @ e), float(de @ de)))  # sqrt of dots: 2 calls, not 2 norms
+    rho = staticmethod(rho)
 
     def robust_term(self, s: np.ndarray, rho: float) -> np.ndarray:
-        r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m], with the
-        ``omega_min`` floor and the ``robust_gain_max`` cap applied to :math:`\omega^2`."""
-        a = rho * self.lambda_hat
-        if a == 0.0:
-            return np.zeros(self.n)
-        w2 = max(self.omega**2, self.omega_min**2, a * a / self.robust_gain_max)
-        return (a * a / (a * math.sqrt(float(s @ s)) + w2)) * s
+        r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m]
+        (:class:`~ffsr_pin.controllers.robust_terms.RobustTerm`)."""
+        return self.robust(s, rho, self.lambda_hat, self.omega)
 
     def sliding_term(self, s: np.ndarray) -> np.ndarray:
         r""":math:`\tau_{SL} = \varepsilon_M \tanh(s)` (16) ``(n,)`` [N m]."""
-        return self.epsilon_M * np.tanh(s)
+        return self.sliding(s)
 
     def network_output(self, phi: np.ndarray) -> np.ndarray:
         r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)``."""
-        if phi.shape[0] == 1:
-            return phi[0] @ self.theta
-        return np.einsum("if,fi->i", phi, self.theta)
+        return network_output(phi, self.theta)
 
     def weight_rate(self, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
         r""":math:`\dot{\hat\theta}` ``(F, n)`` from (18) with the chosen modification (``s`` as used by the law)."""
-        rate = self.eta * (phi.T * s)  # shared: outer(phi, s); per joint: column i = phi_i s_i
-        if self.theta_modification == "sigma":
-            rate -= self.modification_gain * self.theta
-        elif self.theta_modification == "e":
-            rate -= self.eta * self.modification_gain * math.sqrt(float(s @ s)) * self.theta
-        return rate
+        return self.weight_law.rate(self.theta, phi, s)
 
     # ---------------------------------------------------------------- control
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        ref = self.shaper(t, q, dq, ref)
         e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
-        phi = self.network(self._inputs(q, dq, e, de, dq_r, ddq_r, ref))
+        phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
         f_hat = self.network_output(phi)
-        if self.nominal is not None:
-            M, C = self.nominal.generalized_inertia_and_coriolis(q, dq)
-            f_hat = f_hat + M @ ddq_r + C @ dq_r
-        rho = self.rho(e, de)
-        tau = f_hat + self.sliding_term(s) + self.Kp @ e + self.Kd @ de + self.robust_term(s, rho)
+        if self.feedforward is not None:
+            self.f_nominal = self.feedforward(q, dq, dq_r, ddq_r)
+            f_hat = f_hat + self.f_nominal
+        rho_ = rho(e, de)
+        tau = f_hat + self.sliding(s) + self.Kp @ e + self.Kd @ de + self.robust(s, rho_, self.lambda_hat, self.omega)
         if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
             tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
         self.f_hat = f_hat
         z = float(np.abs(s).max())
         if self.gate_on_error:
             z = max(z, float(np.abs(self.Lambda @ e).max()))
-        self._advance(phi, s, z, rho)
+        self._advance(phi, s, z, rho_)
         return tau
 
     def _advance(self, phi: np.ndarray, s: np.ndarray, z: float, rho: float) -> None:
@@ -458,18 +429,9 @@ class AdaptiveNNRobustController(Controller):
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
         if open_gate:
-            theta = self.theta + dt * self.weight_rate(phi, s_a)
-            norm = math.sqrt(float(np.vdot(theta, theta)))  # Frobenius norm
-            if norm > self.theta_max:
-                theta *= self.theta_max / norm
-                norm = self.theta_max
-            self.theta = theta
-            self.weight_norm = norm
-        rate = -self.lambda_leakage * self.lambda_hat
-        if open_gate or not self.gate_lambda:
-            rate += self.gamma1 * rho * max(0.0, math.sqrt(float(s_a @ s_a)) - self.lambda_dead_zone)
-        self.lambda_hat = min(self.lambda_max, max(0.0, self.lambda_hat + dt * rate))
-        self.omega = max(self.omega_min, self.omega * np.exp(-self.gamma2 * dt))
+            self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+        self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=open_gate or not self.gate_lambda)
+        self.omega = self.omega_law.step(self.omega, dt)
 
 
 # ------------------------------------------------------------------- presets
@@ -480,30 +442,52 @@ def paper_options() -> dict[str, Any]:
             "initial_weights": "random", "random_range": (0.0, 0.01)}
 
 
+def _generalizing_options() -> dict[str, Any]:
+    """What ``robust`` and ``model_free`` share (see :func:`robust_options`)."""
+    return {
+        "nn_input": "structured", "nodes": 64, "structure_points": 5, "structure_margin": 0.3, "width_factor": 1.5,
+        "initial_weights": "zero", "eta": None, "learning_rate": 2000.0, "weight_normalization": 0.05,
+        "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
+        "robust_gain_rate": 60.0, "blend_time": 1.5,
+    }
+
+
 def robust_options() -> dict[str, Any]:
     r"""The recommended design; every change from the paper is justified in docs/controllers.md.
 
     Kept from the paper: :math:`\Lambda, K_p, K_d, \varepsilon_M, \gamma_1, \gamma_2` (from the
-    scenario's gains). Changed or added: the nominal feedforward (``nominal`` is set by the
-    factory), a network on desired states with 128 centres along the desired path and a bias
-    node, :math:`\eta = 1000`, an adaptation gate at 0.2 rad/s on :math:`\max(|s|, |\Lambda e|)`
-    with the error signal bounded at 0.05 rad/s, :math:`\hat\lambda(0) = 30` N m with a 0.05 rad/s
-    dead zone, :math:`\omega(0) = 0.1`, the sampled-data cap on the robust gain
-    (``robust_gain_fraction`` of :math:`\lambda_{min}(M^*_{nom})/dt`, minus :math:`K_d`), and the
-    same condition on the PD gains (``feedback_gain_fraction``, see :func:`_sampled_feedback_gains`),
-    which leaves the paper's :math:`K_p, K_d` untouched on the paper's robot and scales them down
-    only on joints whose inertia is too small for them at the control rate.
+    scenario's gains). Changed or added:
+
+    * the nominal feedforward :math:`M^*_{nom}\ddot q_r + C^*_{nom}\dot q_r` (``nominal`` set by the factory);
+    * the network structured like the dynamics, on the ACTUAL state
+      (:class:`~ffsr_pin.controllers.regressors.StructuredRegressor`: RBFs of :math:`q` on a 5-per-joint
+      grid, at most 64 centres, over the range of :math:`q_d` widened by 0.3 rad, times
+      :math:`[\ddot q_r, \dot q\otimes\dot q_r, 1]`), zero initial weights;
+    * learning never gated or bounded by the error: :math:`\eta = 2000\,m_{min}` with :math:`m_{min}` the
+      smallest eigenvalue of :math:`M^*_{nom}` along the path (a rate of 2000 1/s per unit feature, whatever the
+      robot), normalized only where the features are large (``weight_normalization`` = 0.05: the sampled
+      adaptation loop's frequency times dt stays below about 0.2; on the paper robot it never acts, on the
+      Panda's 57 slots per node it does, see :class:`~ffsr_pin.controllers.adaptation.WeightLaw`);
+    * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
+      and its small-``s`` gain capped at :math:`60\,m_{min}` [N m s/rad] (about 50 N m s/rad, 3.3x
+      :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the
+      learned model, not from gain;
+    * the PD gains kept within the sampled-data condition (``feedback_gain_fraction``, see
+      :func:`_sampled_feedback_gains`; the paper's robot is untouched);
+    * a transient shaper (:class:`~ffsr_pin.controllers.shaping.QuinticBlend` over 1.5 s): the law tracks a
+      reference steered from the initial state onto the desired path.
     """
-    return {
-        "nn_input": "desired", "centres": "trajectory", "nodes": 128, "width": None, "width_factor": 2.0,
-        "bias": True, "normalize": True, "initial_weights": "zero",
-        "eta": 1000.0,
-        "adaptation_gate": 0.2, "gate_on_error": True, "adaptation_error_bound": 0.05, "gate_lambda": False,
-        "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
-        "robust_gain_fraction": 1.0,
-        "feedback_gain_fraction": 0.5,
-        "use_nominal": True,
-    }
+    return {**_generalizing_options(), "feedback_gain_fraction": 0.5, "use_nominal": True}
+
+
+def model_free_options() -> dict[str, Any]:
+    r"""``robust`` without any model: no feedforward, the network learns all of :math:`f`. The inertia bound
+    that sets :math:`\eta` and the robust-gain cap is a stated number, ``inertia_min`` = 0.5 kg m^2 (a rough
+    lower bound for the paper robot, whose :math:`M^*` has eigenvalues from about 0.8 kg m^2): give the
+    robot's own for another robot. The learning rate is 6000 1/s (``robust``: 2000): the network learns all
+    of :math:`f`, not a residual (12000 chatters on the paper robot at 1 kHz: the sampled adaptation loop's
+    limit)."""
+    return {**_generalizing_options(), "inertia_min": 0.5, "learning_rate": 6000.0, "use_nominal": False}
 
 
 def nn_nominal_options() -> dict[str, Any]:
@@ -523,7 +507,7 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
                             Kd: np.ndarray, fraction: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     r"""``(Kp, Kd)`` scaled down where the control period cannot hold them: :math:`dt\,\lambda_{max}(M^{*-1}K_d)
     \le` ``fraction`` along the desired path (the damping part of the sampled-data condition of
-    :func:`_sampled_gain_bound`).
+    :func:`~ffsr_pin.controllers.robust_terms.sampled_gain_bound`).
 
     Joint :math:`i` is first scaled by :math:`\mu_i = \min(1, \text{fraction}\,\min_t M^*_{ii} / (dt\,K_{d,ii}))`
     (:math:`K_p` and :math:`K_d` alike, so the PD's corner frequency :math:`K_p/K_d` is kept), then all joints
@@ -543,30 +527,24 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
     return Kp, Kd
 
 
-def _sampled_gain_bound(robot: SpaceRobot, trajectory: Trajectory, horizon: float, Kd: np.ndarray,
-                        fraction: float, dt: float) -> float:
-    r"""Cap on the small-``s`` robust gain ``k`` [N m s/rad] from the sampled-data condition.
+def _inertia_bounds(robot: SpaceRobot | None, inertia_min: float | None, trajectory: Trajectory, horizon: float,
+                    Kd: np.ndarray) -> tuple[float, float]:
+    r"""``(m_min, kd_rate)``: a lower bound of the eigenvalues of :math:`M^*` [kg m^2] and
+    :math:`\max\lambda_{max}(M^{*-1}K_d)` [1/s].
 
-    Over one held period the fast loop is :math:`s_{j+1} \approx (I - dt\,M^{*-1}(K_d + kI))s_j`;
-    it is stable when :math:`dt\,\lambda_{max}(M^{*-1}(K_d + kI)) < 2`. With
-    :math:`\lambda_{max}(M^{-1}(K_d + kI)) \le \lambda_{max}(M^{-1}K_d) + k/\lambda_{min}(M)` along the
-    desired path (41 samples over ``[0, horizon]``), :math:`k_{max} = m_{min}(\text{fraction}/dt -
-    \max \lambda_{max}(M^{-1}K_d))`; ``fraction = 1`` keeps a factor-2 margin.
-
-    Raises:
-        ConfigurationError: ``Kd`` alone exceeds the bound.
-    """
+    From a stated number ``inertia_min`` (then ``kd_rate`` :math:`= \lambda_{max}(K_d)/m_{min}`, an upper
+    bound), else from the model ``robot`` along the desired path (41 samples over ``[0, horizon]``)."""
     from scipy.linalg import eigh
 
+    if inertia_min is not None:
+        return float(inertia_min), float(np.linalg.eigvalsh(Kd)[-1]) / float(inertia_min)
+    if robot is None:
+        raise ConfigurationError("inertia_min: a model-free preset needs a stated lower bound of M*'s eigenvalues")
     m_min, kd_rate = np.inf, 0.0
     for M in _path_inertias(robot, trajectory, horizon):
         m_min = min(m_min, float(np.linalg.eigvalsh(M)[0]))
         kd_rate = max(kd_rate, float(eigh(Kd, M, eigvals_only=True)[-1]))
-    k_max = m_min * (fraction / dt - kd_rate)
-    if k_max <= 0:
-        raise ConfigurationError(f"Kd: dt * lambda_max(M^-1 Kd) = {kd_rate * dt:.3g} leaves no room for the robust "
-                                 f"gain under robust_gain_fraction = {fraction}; lower Kd or dt")
-    return k_max
+    return m_min, kd_rate
 
 
 #: Parameters of the presets' factories beyond the constructor's (see :func:`robust_options`).
@@ -576,6 +554,12 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
               "this along the path (none: keep them)", optional=True, **_POSITIVE),
     Parameter("robust_gain_fraction", "number", None, "", "robust_gain_max from the sampled-data bound with this "
               "fraction (none: no bound)", optional=True, **_POSITIVE),
+    Parameter("robust_gain_rate", "number", None, "1/s", "robust_gain_max = this x the inertia bound, at most the "
+              "sampled-data bound (fraction 1); epsilon_M is capped at the same value", optional=True, **_POSITIVE),
+    Parameter("inertia_min", "number", None, "kg m^2", "a stated lower bound of the eigenvalues of M* (none: from "
+              "the nominal model along the path)", optional=True, **_POSITIVE),
+    Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound when eta is none",
+              optional=True, **_POSITIVE),
 )
 
 
@@ -593,7 +577,7 @@ def preset_parameters(options: dict[str, Any]) -> tuple[Parameter, ...]:
     declared = []
     for p in ADAPTIVE_NN_PARAMETERS + _FACTORY_PARAMETERS:
         if p.name in options:
-            p = replace(p, default=options[p.name])
+            p = replace(p, default=options[p.name], optional=p.optional or options[p.name] is None)
         elif p.name in PAPER_GAINS:
             p = replace(p, default=PAPER_GAINS[p.name], shared=True)
         elif p.name in scenario_defaults:
@@ -615,19 +599,39 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
         options["nominal"] = scenario.nominal
     n = scenario.robot.n
     feedback_fraction = options.pop("feedback_gain_fraction")
+    inertia_min = options.pop("inertia_min")
+    learning_rate = options.pop("learning_rate")
+    model = options["nominal"]
     if feedback_fraction is not None:
+        if model is None:
+            raise ConfigurationError("feedback_gain_fraction: needs the nominal model (use_nominal = true)")
         options["Kp"], options["Kd"] = _sampled_feedback_gains(
-            scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kp"], n, "Kp"),
+            model, scenario.trajectory, scenario.t_final, gain(options["Kp"], n, "Kp"),
             gain(options["Kd"], n, "Kd"), float(feedback_fraction), scenario.dt)
     fraction = options.pop("robust_gain_fraction")
+    robust_rate = options.pop("robust_gain_rate")
+    needs_bounds = (options["eta"] is None and learning_rate is not None) or robust_rate is not None or (
+        options["robust_gain_max"] is None and fraction is not None)
+    if needs_bounds:
+        # From the NOMINAL model the controller uses, or from the stated number (model-free).
+        m_min, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
+                                         gain(options["Kd"], n, "Kd"))
+    if options["eta"] is None:  # an explicit eta wins over the learning rate
+        if learning_rate is None:
+            raise ConfigurationError("eta: give eta or learning_rate")
+        options["eta"] = float(learning_rate) * m_min
     if options["robust_gain_max"] is None:
         options["robust_gain_max"] = np.inf
-        if fraction is not None:
-            # Sampled-data bound (docs/control-law.md (i)) from the NOMINAL model's inertia.
-            options["robust_gain_max"] = _sampled_gain_bound(
-                scenario.nominal, scenario.trajectory, scenario.t_final, gain(options["Kd"], scenario.robot.n, "Kd"),
-                float(fraction), scenario.dt)
-    return AdaptiveNNRobustController(scenario.robot.n, dt=scenario.dt, name=name, **options)
+        if fraction is not None:  # sampled-data bound, docs/control-law.md (i)
+            options["robust_gain_max"] = sampled_gain_bound(m_min, kd_rate, float(fraction), scenario.dt)
+        if robust_rate is not None:  # a stated bandwidth, never beyond the sampled-data bound
+            options["robust_gain_max"] = min(float(robust_rate) * m_min,
+                                             sampled_gain_bound(m_min, kd_rate, 1.0, scenario.dt))
+    if robust_rate is not None:
+        # The sliding term's small-s gain epsilon_M [N m s/rad] counts against the same bandwidth: on a light
+        # joint (Kinova's wrist, lambda_min(M*) ~ 1e-4 kg m^2) epsilon_M = 0.9 alone breaks the 1 kHz loop.
+        options["epsilon_M"] = min(float(options["epsilon_M"]), float(robust_rate) * m_min)
+    return AdaptiveNNRobustController(n, dt=scenario.dt, name=name, **options)
 
 
 @register_controller("paper", preset_parameters(paper_options()))
@@ -638,6 +642,11 @@ def _paper(scenario: Any, **params: Any) -> Controller:
 @register_controller("robust", preset_parameters(robust_options()))
 def _robust(scenario: Any, **params: Any) -> Controller:
     return _build(scenario, params, name="robust")
+
+
+@register_controller("model_free", preset_parameters(model_free_options()))
+def _model_free(scenario: Any, **params: Any) -> Controller:
+    return _build(scenario, params, name="model_free")
 
 
 @register_controller("nn_nominal", preset_parameters(nn_nominal_options()))

@@ -41,7 +41,9 @@ CONTROLLERS: dict[str, ControllerFactory] = {}
 #: name -> the preset's declared parameters (``None``: undeclared, overrides passed unchecked)
 PARAMETERS: dict[str, tuple[Parameter, ...] | None] = {}
 
-_SHARED_FIELDS = ("kind", "unit", "shapes", "low", "high", "strict", "finite", "increasing", "optional", "choices")
+#: What "one meaning" of a shared gain fixes. Not the default, and not ``optional``: a preset may
+#: default a shared gain to none and derive it (``robust``'s eta from its learning_rate).
+_SHARED_FIELDS = ("kind", "unit", "shapes", "low", "high", "strict", "finite", "increasing", "choices")
 
 
 def register_controller(name: str, parameters: tuple[Parameter, ...] | None = None
