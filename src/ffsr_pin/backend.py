@@ -14,7 +14,7 @@ or per logged sample:
 
 :class:`PythonBackend` calls :mod:`ffsr_pin.reduction` and Pinocchio's Python
 bindings; :class:`ffsr_pin.kernel.CompiledBackend` runs the same Pinocchio
-algorithms in one C++ call each. :func:`select` picks one per robot, once
+algorithms in one C++ call each. :func:`ffsr_pin.kernel.select` picks one per robot, once
 (:attr:`ffsr_pin.SpaceRobot.backend`). Inputs are validated by the caller
 (:class:`ffsr_pin.SpaceRobot`, :func:`ffsr_pin.simulate`) before dispatch;
 both backends raise the same errors for what only they can see (a singular
