@@ -446,7 +446,8 @@ def _generalizing_options() -> dict[str, Any]:
     """What ``robust`` and ``model_free`` share (see :func:`robust_options`)."""
     return {
         "nn_input": "structured", "nodes": 64, "structure_points": 5, "structure_margin": 0.3, "width_factor": 1.5,
-        "initial_weights": "zero", "eta": None, "learning_rate": 2000.0, "weight_normalization": 0.05,
+        "initial_weights": "zero", "eta": None, "learning_rate": 2000.0,
+        "weight_normalization": None, "adaptation_step": 0.2,
         "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
         "robust_gain_rate": 60.0, "blend_time": 1.5,
     }
@@ -465,9 +466,10 @@ def robust_options() -> dict[str, Any]:
       :math:`[\ddot q_r, \dot q\otimes\dot q_r, 1]`), zero initial weights;
     * learning never gated or bounded by the error: :math:`\eta = 2000\,m_{min}` with :math:`m_{min}` the
       smallest eigenvalue of :math:`M^*_{nom}` along the path (a rate of 2000 1/s per unit feature, whatever the
-      robot), normalized only where the features are large (``weight_normalization`` = 0.05: the sampled
-      adaptation loop's frequency times dt stays below about 0.2; on the paper robot it never acts, on the
-      Panda's 57 slots per node it does, see :class:`~ffsr_pin.controllers.adaptation.WeightLaw`);
+      robot), normalized only where the features are large: ``weight_normalization`` :math:`= r\,dt^2/c^2`
+      with ``adaptation_step`` :math:`c = 0.2`, so the sampled adaptation loop's frequency times dt stays
+      below 0.2 at EVERY control rate (0.05 at 1 kHz, 1.25 at 200 Hz; on the paper robot at 1 kHz it never
+      acts, on the Panda's 57 slots per node it does, see :class:`~ffsr_pin.controllers.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
       and its small-``s`` gain capped at :math:`60\,m_{min}` [N m s/rad] (about 50 N m s/rad, 3.3x
       :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the
@@ -486,8 +488,9 @@ def model_free_options() -> dict[str, Any]:
     lower bound for the paper robot, whose :math:`M^*` has eigenvalues from about 0.8 kg m^2): give the
     robot's own for another robot. The learning rate is 6000 1/s (``robust``: 2000): the network learns all
     of :math:`f`, not a residual (12000 chatters on the paper robot at 1 kHz: the sampled adaptation loop's
-    limit)."""
-    return {**_generalizing_options(), "inertia_min": 0.5, "learning_rate": 6000.0, "use_nominal": False}
+    limit); ``adaptation_step`` 0.35 keeps its normalization at 1 kHz where it was tuned (0.049)."""
+    return {**_generalizing_options(), "inertia_min": 0.5, "learning_rate": 6000.0, "adaptation_step": 0.35,
+            "use_nominal": False}
 
 
 def nn_nominal_options() -> dict[str, Any]:
@@ -560,6 +563,9 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
               "the nominal model along the path)", optional=True, **_POSITIVE),
     Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound when eta is none",
               optional=True, **_POSITIVE),
+    Parameter("adaptation_step", "number", None, "", "c: weight_normalization = learning_rate dt^2 / c^2 when "
+              "weight_normalization is none, so the sampled adaptation loop's omega_a dt <= c at any control "
+              "rate", optional=True, **_POSITIVE),
 )
 
 
@@ -601,6 +607,12 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
     feedback_fraction = options.pop("feedback_gain_fraction")
     inertia_min = options.pop("inertia_min")
     learning_rate = options.pop("learning_rate")
+    adaptation_step = options.pop("adaptation_step")
+    if options["weight_normalization"] is None:
+        if adaptation_step is None or learning_rate is None:
+            raise ConfigurationError("weight_normalization: give it, or adaptation_step with learning_rate")
+        # nu = r dt^2 / c^2 caps omega_a dt at c (WeightLaw): one sampled-data margin at every control rate.
+        options["weight_normalization"] = float(learning_rate) * scenario.dt ** 2 / float(adaptation_step) ** 2
     model = options["nominal"]
     if feedback_fraction is not None:
         if model is None:
