@@ -72,7 +72,7 @@ import numpy as np
 from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py, beside this script
 
 from ffsr_pin import metrics, scenarios
-from ffsr_pin.controllers.base import Controller
+from ffsr_pin.controllers.base import Controller, ControllerWrapper
 from ffsr_pin.controllers.registry import available_controllers
 from ffsr_pin.disturbances import Disturbance
 from ffsr_pin.exceptions import SimulationDiverged
@@ -134,28 +134,18 @@ class ShiftedDisturbance(Disturbance):
         return self.inner(t + self.shift, q, dq)
 
 
-class Continued(Controller):
+class Continued(ControllerWrapper):
     """``inner`` continued after ``t_offset`` [s]: ``reset`` keeps its state, its clock is offset."""
 
     def __init__(self, inner: Controller, t_offset: float) -> None:
-        super().__init__(inner.n, dt=inner.dt)
-        self.inner, self.t_offset = inner, float(t_offset)
-        self.name = inner.name
-        self.log_names = inner.log_names  # type: ignore[misc]
+        super().__init__(inner)
+        self.t_offset = float(t_offset)
 
     def reset(self) -> None:  # the adaptive state carries over the splice
         pass
 
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
         return self.inner.compute(t + self.t_offset, q, dq, ref)
-
-    def internals(self) -> dict[str, np.ndarray]:
-        return self.inner.internals()
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("_") or "inner" not in self.__dict__:
-            raise AttributeError(name)
-        return getattr(self.__dict__["inner"], name)
 
 
 def scaled_trajectory(frequency: float, amplitude: float) -> SumOfSines:

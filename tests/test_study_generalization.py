@@ -73,8 +73,9 @@ def test_splice_with_the_same_plant_reproduces_the_straight_run(study) -> None: 
 def test_splice_carries_the_adaptive_state_over(study) -> None:  # noqa: ANN001
     scenario = dataclasses.replace(scenarios.paper_two_link(), t_final=0.4)
     options = {"record_f": True, "progress": False}
-    straight = scenario.run(scenario.controller("robust"), **options)
-    spliced, _, _ = study.payload_run(scenario, scenario.controller("robust"), 0.2, options, heavy=scenario.robot)
+    # "paper": its lambda-hat moves from the start ("robust"'s stays in its dead zone on this scenario)
+    straight = scenario.run(scenario.controller("paper"), **options)
+    spliced, _, _ = study.payload_run(scenario, scenario.controller("paper"), 0.2, options, heavy=scenario.robot)
     lam, lam_spliced = straight["lambda_hat"], spliced["lambda_hat"]
     k = int(round(0.2 / scenario.dt))
     step = np.abs(np.diff(lam[k - 5:k + 5])).max()  # the largest one-period change of lambda-hat near the splice

@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .controllers.base import Controller
+from .controllers.base import Controller, ControllerWrapper
 from .disturbances import Disturbance, SumOfDisturbances
 from .exceptions import ConfigurationError, InvalidRobotError
 from .robot import SpaceRobot
@@ -382,7 +382,7 @@ def perturbed_scenario(scenario: Scenario, sample: Sample) -> Scenario:
     )
 
 
-class PerturbedController(Controller):
+class PerturbedController(ControllerWrapper):
     r"""Wraps a controller with sensor noise on ``q``, ``dq`` and a torque delay of ``delay`` periods.
 
     Each call draws :math:`\nu_q \sim N(0, \sigma_q^2 I_n)`,
@@ -403,14 +403,11 @@ class PerturbedController(Controller):
 
     def __init__(self, inner: Controller, *, noise_q: float = 0.0, noise_dq: float = 0.0, delay: int = 0,
                  seed: int | list[int] = 0) -> None:
-        super().__init__(inner.n, dt=inner.dt)
+        super().__init__(inner)
         if noise_q < 0 or noise_dq < 0 or delay < 0 or int(delay) != delay:
             raise ConfigurationError(
                 f"noise standard deviations and delay must be >= 0 (delay an integer), "
                 f"got noise_q={noise_q}, noise_dq={noise_dq}, delay={delay}")
-        self.inner = inner
-        self.name = inner.name
-        self.log_names = inner.log_names  # type: ignore[misc]
         self.noise_q = float(noise_q)
         self.noise_dq = float(noise_dq)
         self.delay = int(delay)
@@ -435,15 +432,6 @@ class PerturbedController(Controller):
         if len(self._queue) > self.delay:
             return self._queue.popleft()
         return np.zeros(self.n)
-
-    def internals(self) -> dict[str, np.ndarray]:
-        return self.inner.internals()
-
-    def __getattr__(self, name: str) -> Any:
-        # Pass read-only attributes (e.g. ``Lambda`` for ``record_f``) through to the inner law.
-        if name.startswith("_") or "inner" not in self.__dict__:
-            raise AttributeError(name)
-        return getattr(self.__dict__["inner"], name)
 
 
 def perturbed_controller(controller: Controller, sample: Sample) -> Controller:

@@ -11,7 +11,7 @@ by the controller's own discretization over one period; the values listed in
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -53,6 +53,34 @@ class Controller(ABC):
         """Current values of the internals named in ``log_names``."""
         return {name: np.asarray(getattr(self, name), dtype=float) for name in self.log_names}
 
+
+
+class ControllerWrapper(Controller):
+    """A controller that wraps another (``inner``): its ``n``, ``dt``, ``name``, ``log_names`` and
+    internals, and read-only attributes such as ``Lambda`` (for ``record_f``), are the inner law's.
+
+    Subclasses override :meth:`compute` (and :meth:`reset`, which by default resets ``inner``).
+    """
+
+    def __init__(self, inner: Controller) -> None:
+        super().__init__(inner.n, dt=inner.dt)
+        self.inner = inner
+        self.name = getattr(inner, "name", type(inner).__name__)
+        self.log_names = inner.log_names  # type: ignore[misc]
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        return self.inner.compute(t, q, dq, ref)
+
+    def internals(self) -> dict[str, np.ndarray]:
+        return self.inner.internals()
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_") or "inner" not in self.__dict__:
+            raise AttributeError(name)
+        return getattr(self.__dict__["inner"], name)
 
 def tracking_errors(
     q: np.ndarray, dq: np.ndarray, ref: Reference, Lambda: np.ndarray
