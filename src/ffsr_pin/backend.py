@@ -89,6 +89,10 @@ class DynamicsBackend(Protocol):
         """:math:`(M^*, C^*)`, both ``(n, n)``, at zero momentum."""
         ...
 
+    def inertia_and_coriolis_batch(self, q_table: np.ndarray, dq_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`(M^*, C^*)` per row of ``q_table`` ``(B, nq)``, ``dq_table`` ``(B, n)``: two ``(B, n, n)``."""
+        ...
+
     def stepper(self, load: Load) -> Stepper:
         """A new :class:`Stepper` for a plant whose joints see ``tau - load(t, q, dq)``."""
         ...
@@ -123,6 +127,11 @@ class PythonBackend:
 
     def inertia_and_coriolis(self, q_full: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
+
+    def inertia_and_coriolis_batch(self, q_table: np.ndarray, dq_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pairs = [self.inertia_and_coriolis(q, dq) for q, dq in zip(q_table, dq_table, strict=True)]
+        n = dq_table.shape[1]
+        return (np.array([m for m, _ in pairs]).reshape(-1, n, n), np.array([c for _, c in pairs]).reshape(-1, n, n))
 
     def stepper(self, load: Load) -> PythonStepper:
         return PythonStepper(self.model, load)
@@ -203,3 +212,30 @@ class PythonStepper:
         healthy = math.isfinite(q_new @ q_new) and v_new @ v_new <= max_joint_velocity * max_joint_velocity
         return q_new, v_new, healthy
 
+
+
+class PythonBatchStepper:
+    """The plant step of ``B`` plants in Python: each run's own :class:`Stepper` (its load, its model), in turn.
+
+    The interface of the compiled ``BatchStepper`` (:func:`ffsr_pin.kernel.batch_stepper`): states as
+    ``(B, nq)``, ``(B, nv)`` tables, torques ``(B, n)``, and a per-run ``active`` flag (inactive runs are not
+    stepped). The step of each run IS its single-run step: nothing of the scheme is repeated here.
+    """
+
+    def __init__(self, steppers: list[Stepper]) -> None:
+        self.steppers = steppers
+
+    def set_coefficients(self, coefficients: StepCoefficients) -> None:
+        for stepper in self.steppers:
+            stepper.set_coefficients(coefficients)
+
+    def step(self, t: float, Q: np.ndarray, V: np.ndarray, TAU: np.ndarray, active: np.ndarray,
+             bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(Q', V', healthy (B,), all healthy)`` after one step (new arrays; see :meth:`Stepper.step`)."""
+        Q_new, V_new = Q.copy(), V.copy()
+        healthy = np.ones(len(Q))
+        for b, stepper in enumerate(self.steppers):
+            if active[b]:
+                Q_new[b], V_new[b], ok = stepper.step(t, Q[b], V[b], TAU[b], bound)
+                healthy[b] = float(ok)
+        return Q_new, V_new, healthy, bool(healthy.all())

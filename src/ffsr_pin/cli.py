@@ -347,12 +347,14 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             scheduler=args.scheduler, resume=args.resume, workers=args.workers,
             uncertainty=campaign.load_uncertainty(args.uncertainty),
             progress=not (args.no_progress or args.quiet),
-            batch_size=args.batch_size, success_bound=args.success_bound, save_series=args.series)
+            batch_size=args.batch_size, vectorize=args.vectorize, success_bound=args.success_bound,
+            save_series=args.series)
     except ImportError as error:  # Dask or pyarrow missing: the install hint
         raise FeatureUnavailable(str(error)) from None
     out.result(summary.table())
     out.result(f"{summary.executed} runs executed ({summary.skipped} already stored), {summary.failures} failed, "
-               f"{summary.wall_time:.1f} s; store {summary.store}; report {summary.report}")
+               f"{summary.wall_time:.1f} s ({summary.vectorize} runs stepped together); store {summary.store}; "
+               f"report {summary.report}")
     if not summary.complete:
         print(f"{PROG}: campaign incomplete: {summary.expected - summary.stored} runs missing "
               f"({summary.lost_batches} lost batches); rerun with --resume", file=sys.stderr)
@@ -376,7 +378,11 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--resume", action="store_true", help="run only the pairs missing from the store")
     p.add_argument("--workers", type=int, default=None, help="workers of the embedded cluster (default: cores)")
-    p.add_argument("--batch-size", type=int, default=None, help="samples per task")
+    p.add_argument("--batch-size", type=int, default=None, help="samples per task (default: --vectorize, or "
+                   "N / (4 workers) between 1 and 8 when runs go one at a time)")
+    p.add_argument("--vectorize", type=int, default=None, metavar="B",
+                   help="runs of a controller stepped together as one array computation inside a task "
+                        "(1: one at a time; default N / (2 workers), at most 64); results do not depend on it")
     p.add_argument("--uncertainty", default=None,
                    help="TOML file with an [uncertainty] table (or top-level keys), or 'none'")
     p.add_argument("--success-bound", type=float, default=DEFAULT_SUCCESS_BOUND,

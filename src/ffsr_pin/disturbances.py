@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +35,12 @@ class Disturbance(ABC):
     def __add__(self, other: Disturbance) -> Disturbance:
         return SumOfDisturbances([self, other])
 
+    @classmethod
+    def stack(cls, parts: Sequence[Any]) -> Any:
+        """One disturbance evaluating ``parts`` (one per run, all of this class) on ``(B, n)`` arrays at once,
+        row ``b`` equal to ``parts[b]``; ``None`` when the class has no array form (see :func:`stacked_load`)."""
+        return None
+
 
 class SumOfDisturbances(Disturbance):
     """The sum of several disturbances."""
@@ -45,6 +53,13 @@ class SumOfDisturbances(Disturbance):
         for part in self.parts[1:]:
             total = total + part(t, q, dq)
         return total
+
+    @classmethod
+    def stack(cls, parts: Sequence[Any]) -> Any:
+        if len({len(p.parts) for p in parts}) != 1:
+            return None
+        terms = [stacked_load([p.parts[i] for p in parts]) for i in range(len(parts[0].parts))]
+        return None if any(isinstance(term, RowwiseLoad) for term in terms) else SumOfDisturbances(terms)
 
 
 class PaperDisturbance(Disturbance):
@@ -73,6 +88,14 @@ class PaperDisturbance(Disturbance):
             return (self.amplitude * math.sin(t)) * q * dq  # math.sin: a scalar, no numpy call
         return q + dq + self.amplitude * np.sin(t)
 
+    @classmethod
+    def stack(cls, parts: Sequence[Any]) -> Any:
+        if len({p.reading for p in parts}) != 1:
+            return None
+        stacked = cls(1.0, parts[0].reading)
+        stacked.amplitude = np.array([[p.amplitude] for p in parts], dtype=float)  # type: ignore[assignment]  # (B, 1)
+        return stacked
+
 
 class Friction(Disturbance):
     r"""Smooth viscous plus Coulomb friction :math:`d = b \dot q + f_c \tanh(\dot q / v_s)`.
@@ -93,6 +116,16 @@ class Friction(Disturbance):
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         return self.viscous * dq + self.coulomb * np.tanh(dq / self.smoothing_velocity)
+
+    @classmethod
+    def stack(cls, parts: Sequence[Any]) -> Any:
+        if len({p.smoothing_velocity for p in parts}) != 1:
+            return None
+        n = max(max(np.size(p.viscous), np.size(p.coulomb)) for p in parts)
+        stacked = cls(0.0, 0.0, parts[0].smoothing_velocity)
+        stacked.viscous = np.array([np.broadcast_to(p.viscous, (n,)) for p in parts])  # (B, n)
+        stacked.coulomb = np.array([np.broadcast_to(p.coulomb, (n,)) for p in parts])
+        return stacked
 
 
 class BoundedRandom(Disturbance):
@@ -124,3 +157,51 @@ class BoundedRandom(Disturbance):
             unit.flags.writeable = False
             self._unit[key] = unit
         return self.amplitude * unit
+
+
+class RowwiseLoad:
+    """``B`` per-run loads evaluated row by row (the fall-back of :func:`stacked_load` for loads with no array
+    form): ``(t, q (B, n), dq (B, n)) -> (B, n)``."""
+
+    def __init__(self, parts: Sequence[Callable[..., Any] | None]) -> None:
+        self.parts = list(parts)
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        out = np.zeros(q.shape)
+        for b, part in enumerate(self.parts):
+            if part is not None:
+                value = np.asarray(part(t, q[b], dq[b]), dtype=float)
+                if value.shape != (q.shape[1],):
+                    from .exceptions import ShapeError
+
+                    raise ShapeError(f"disturbance of run {b}", (q.shape[1],), value.shape)
+                out[b] = value
+        return out
+
+
+class _Contiguous:
+    """A stacked load whose result is handed to the compiled step as a C-contiguous float64 ``(B, n)`` array."""
+
+    def __init__(self, load: Callable[..., Any]) -> None:
+        self.load = load
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.broadcast_to(self.load(t, q, dq), q.shape), dtype=float)
+
+
+def stacked_load(parts: Sequence[Any]) -> Any:
+    """One load ``(t, q (B, n), dq (B, n)) -> (B, n)`` for ``B`` per-run loads (``None``: no load for that run).
+
+    When every part is of one class whose :meth:`Disturbance.stack` gives an array form (the paper's
+    disturbance with per-run amplitudes, friction, sums of those), it is evaluated once for the batch, as
+    the same formula on arrays; otherwise row by row (:class:`RowwiseLoad`). ``None`` when no run has a load.
+    """
+    if all(part is None for part in parts):
+        return None
+    kinds = {type(part) for part in parts}
+    if len(kinds) == 1:
+        stack = getattr(kinds.pop(), "stack", None)
+        stacked = stack(list(parts)) if stack is not None else None
+        if stacked is not None:
+            return _Contiguous(stacked)
+    return RowwiseLoad(parts)

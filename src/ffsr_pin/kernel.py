@@ -54,7 +54,7 @@ import sys
 import sysconfig
 import tempfile
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .backend import DynamicsBackend, PythonBackend, StepCoefficients
+from .backend import DynamicsBackend, PythonBackend, PythonBatchStepper, StepCoefficients, Stepper
 from .exceptions import KernelError as KernelError  # re-exported: the kernel's place in the error tree
 from .exceptions import KernelUnavailableError, KernelUnavailableWarning, ShapeError, SingularInertiaError
 
@@ -323,8 +323,45 @@ class CompiledBackend:
         # eigenpy returns a one-row matrix as a vector; the protocol's table is (N, 9)
         return np.reshape(self._native.centroidal(q_table, v_table), (len(q_table), 9))
 
+    def inertia_and_coriolis_batch(self, q_table: np.ndarray, dq_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = dq_table.shape[1]
+        M, C = self._module.batch_inertia_and_coriolis(self._native, q_table, dq_table)
+        return np.reshape(M, (-1, n, n)), np.reshape(C, (-1, n, n))
+
     def stepper(self, load: Any) -> CompiledStepper:
         return CompiledStepper(self._module.Stepper(self._native, load))
+
+
+class CompiledBatchStepper:
+    """``B`` plants stepped in one C++ call (the interface of :class:`ffsr_pin.backend.PythonBatchStepper`); the
+    joint load is one call per stage with ``(B, n)`` arrays (a batched load, :func:`ffsr_pin.batch_loads.stack`)."""
+
+    def __init__(self, native: Any) -> None:
+        self._native = native
+
+    def set_coefficients(self, coefficients: StepCoefficients) -> None:
+        self._native.set_coefficients(coefficients.tangent, coefficients.velocity, coefficients.offsets,
+                                      coefficients.final)
+
+    def step(self, t: float, Q: np.ndarray, V: np.ndarray, TAU: np.ndarray, active: np.ndarray,
+             bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(Q', V', healthy (B,), all healthy)`` (see :class:`ffsr_pin.backend.PythonBatchStepper`)."""
+        Q_new, V_new, healthy, all_healthy = self._native.step(t, Q, V, TAU, active, bound)
+        # eigenpy returns a one-row matrix as a vector: the tables keep their (B, .) shape
+        return np.reshape(Q_new, Q.shape), np.reshape(V_new, V.shape), healthy, all_healthy
+
+
+def batch_stepper(backends: Sequence[DynamicsBackend], steppers: Callable[[], list[Stepper]],
+                  batched_load: Any) -> CompiledBatchStepper | PythonBatchStepper:
+    """The plant step of ``B`` runs: compiled when every run's backend is (one C++ loop over the runs, the load
+    ``batched_load(t, q (B, n), dq (B, n)) -> (B, n)`` once per stage), else the runs' own Python steppers
+    (``steppers()``) in turn."""
+    if all(isinstance(b, CompiledBackend) for b in backends):
+        first = backends[0]
+        assert isinstance(first, CompiledBackend)
+        natives = [b._native for b in backends if isinstance(b, CompiledBackend)]
+        return CompiledBatchStepper(first._module.BatchStepper(natives, batched_load))
+    return PythonBatchStepper(steppers())
 
 
 def build(model: pin.Model) -> CompiledBackend | None:

@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -391,7 +390,14 @@ class PerturbedController(ControllerWrapper):
     ``tau_{k - delay}`` (zero torque for the first ``delay`` periods, before
     any command has arrived). The inner controller is called every period,
     so its internal states advance as they would undelayed. ``reset``
-    restarts the noise sequence from ``seed``: a run is reproducible.
+    restarts the noise sequence from ``seed``: a run is reproducible. The
+    draws of period ``k`` are the ``k``-th ``2n`` (or ``n``) standard normals of
+    ``np.random.default_rng(seed)`` (``q`` first), drawn :data:`NOISE_CHUNK`
+    periods at a time.
+
+    A batched ``inner`` (:meth:`~ffsr_pin.controllers.base.Controller.batched`) takes one value per run:
+    ``noise_q``, ``noise_dq``, ``delay`` ``(B,)`` and ``seed`` a list of ``B`` seeds; run ``b`` then sees
+    exactly what it would alone.
 
     Args:
         inner: the real controller (its ``name``, ``dt``, ``log_names`` and internals are passed through).
@@ -401,37 +407,82 @@ class PerturbedController(ControllerWrapper):
         seed: seed sequence of the noise (e.g. :attr:`Sample.noise_seed`).
     """
 
-    def __init__(self, inner: Controller, *, noise_q: float = 0.0, noise_dq: float = 0.0, delay: int = 0,
-                 seed: int | list[int] = 0) -> None:
+    def __init__(self, inner: Controller, *, noise_q: Any = 0.0, noise_dq: Any = 0.0, delay: Any = 0,
+                 seed: Any = 0) -> None:
         super().__init__(inner)
-        if noise_q < 0 or noise_dq < 0 or delay < 0 or int(delay) != delay:
+        self.batch_size = inner.batch_size
+        runs = 1 if inner.batch_size is None else inner.batch_size
+        sigma_q = np.broadcast_to(np.asarray(noise_q, dtype=float), (runs,))
+        sigma_dq = np.broadcast_to(np.asarray(noise_dq, dtype=float), (runs,))
+        delays = np.broadcast_to(np.asarray(delay), (runs,))
+        seeds = [seed] if inner.batch_size is None else list(seed)
+        if len(seeds) != runs:
+            raise ConfigurationError(f"a batch of {runs} runs needs {runs} noise seeds, got {len(seeds)}")
+        if (sigma_q < 0).any() or (sigma_dq < 0).any() or (delays < 0).any() or (delays != np.round(delays)).any():
             raise ConfigurationError(
                 f"noise standard deviations and delay must be >= 0 (delay an integer), "
                 f"got noise_q={noise_q}, noise_dq={noise_dq}, delay={delay}")
-        self.noise_q = float(noise_q)
-        self.noise_dq = float(noise_dq)
-        self.delay = int(delay)
-        self.seed = seed
-        self._rng = np.random.default_rng(seed)
-        self._queue: deque[np.ndarray] = deque()
+        # the parameters as given: numbers for one run, (B,) arrays for a batch
+        self.noise_q: Any = float(sigma_q[0]) if inner.batch_size is None else sigma_q.copy()
+        self.noise_dq: Any = float(sigma_dq[0]) if inner.batch_size is None else sigma_dq.copy()
+        self.delay: Any = int(delays[0]) if inner.batch_size is None else delays.astype(int)
+        self.seed: Any = seed if inner.batch_size is None else seeds
+        self._sigma_q, self._sigma_dq = sigma_q.copy(), sigma_dq.copy()
+        self._delays, self._seeds = delays.astype(int), seeds
+        self._history_length = int(self._delays.max()) + 1
+        self._noisy = bool((sigma_q > 0).any() or (sigma_dq > 0).any())
+        self.reset()
 
     def reset(self) -> None:
         self.inner.reset()
-        self._rng = np.random.default_rng(self.seed)
-        self._queue.clear()
+        self._rngs = [np.random.default_rng(seed) for seed in self._seeds]
+        self._period = 0
+        shape = (self.n,) if self.batch_size is None else (self.batch_size, self.n)
+        self._history = np.zeros((self._history_length, *shape))
+
+    def _refill(self) -> None:
+        """The standard normals of the next NOISE_CHUNK periods, per run ``(runs, chunk, 2n)``: ``[q | dq]``."""
+        n = self.n
+        block = np.zeros((len(self._rngs), NOISE_CHUNK, 2 * n))
+        for b, rng in enumerate(self._rngs):
+            on_q, on_dq = self._sigma_q[b] > 0.0, self._sigma_dq[b] > 0.0
+            if on_q and on_dq:
+                block[b] = rng.standard_normal((NOISE_CHUNK, 2 * n))
+            elif on_q:
+                block[b, :, :n] = rng.standard_normal((NOISE_CHUNK, n))
+            elif on_dq:
+                block[b, :, n:] = rng.standard_normal((NOISE_CHUNK, n))
+        self._block = block if self.batch_size is not None else block[0]
 
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
-        if self.noise_q > 0.0:
-            q = q + self.noise_q * self._rng.standard_normal(self.n)
-        if self.noise_dq > 0.0:
-            dq = dq + self.noise_dq * self._rng.standard_normal(self.n)
+        k, n = self._period, self.n
+        if self._noisy:
+            if k % NOISE_CHUNK == 0:
+                self._refill()
+            draws = self._block[..., k % NOISE_CHUNK, :]
+            if self.batch_size is None:
+                if self.noise_q > 0.0:
+                    q = q + self.noise_q * draws[:n]
+                if self.noise_dq > 0.0:
+                    dq = dq + self.noise_dq * draws[n:]
+            else:  # a run without noise adds exactly 0.0
+                q = q + self._sigma_q[:, None] * draws[:, :n]
+                dq = dq + self._sigma_dq[:, None] * draws[:, n:]
         tau = np.asarray(self.inner.compute(t, q, dq, ref), dtype=float)
-        if self.delay == 0:
+        self._period = k + 1
+        if self._history_length == 1:
             return tau
-        self._queue.append(tau.copy())
-        if len(self._queue) > self.delay:
-            return self._queue.popleft()
-        return np.zeros(self.n)
+        slots = self._history_length
+        self._history[k % slots] = tau
+        if self.batch_size is None:
+            return self._history[(k - self.delay) % slots].copy() if k >= self.delay else np.zeros(n)
+        delayed = self._history[(k - self._delays) % slots, np.arange(self.batch_size)]
+        delayed[k < self._delays] = 0.0  # no command has arrived yet
+        return delayed
+
+
+#: Periods of sensor noise drawn at once by :class:`PerturbedController` (the values do not depend on it).
+NOISE_CHUNK = 256
 
 
 def perturbed_controller(controller: Controller, sample: Sample) -> Controller:
@@ -442,11 +493,26 @@ def perturbed_controller(controller: Controller, sample: Sample) -> Controller:
                                delay=sample.delay, seed=sample.noise_seed)
 
 
+def perturbed_batch_controller(controller: Controller, samples: list[Sample]) -> Controller:
+    """``controller.batched(len(samples))`` with run ``b`` given sample ``b``'s noise and delay (the batched
+    form of :func:`perturbed_controller`).
+
+    Raises:
+        FeatureUnavailable: the law has no batched form.
+    """
+    batch = controller.batched(len(samples))
+    if all(s.noise_q == 0.0 and s.noise_dq == 0.0 and s.delay == 0 for s in samples):
+        return batch
+    return PerturbedController(batch, noise_q=[s.noise_q for s in samples], noise_dq=[s.noise_dq for s in samples],
+                               delay=[s.delay for s in samples], seed=[s.noise_seed for s in samples])
+
+
 __all__ = [
     "PerturbedController",
     "Sample",
     "Uncertainty",
     "draw_sample",
+    "perturbed_batch_controller",
     "perturbed_controller",
     "perturbed_robot",
     "perturbed_scenario",

@@ -47,6 +47,7 @@ from . import kernel as compiled
 from .exceptions import (
     ConfigurationError,
     InvalidRobotError,
+    ShapeError,
     UnknownFrameError,
 )
 from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
@@ -460,6 +461,21 @@ class SpaceRobot:
         if not _is_checked_vector(dq, self.n):
             dq = as_vector(dq, self.n, "dq")
         return self.backend.inertia_and_coriolis(q_full, dq)
+
+    def generalized_inertia_and_coriolis_batch(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M*, C*)``, each ``(B, n, n)``, at zero momentum for ``B`` joint states ``q, dq`` ``(B, n)``
+        (row ``b`` equals :meth:`generalized_inertia_and_coriolis` of row ``b``; one backend call)."""
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.n or dq.shape != q.shape:
+            raise ShapeError("q, dq of a batch (each (B, n))", (-1, self.n),
+                             q.shape if q.shape != dq.shape else dq.shape)
+        if self._flat:
+            q_table = np.empty((len(q), self.model.nq))
+            q_table[:, :7] = configuration.IDENTITY_POSE
+            q_table[:, 7:] = q
+        else:
+            q_table = np.array([self.full_configuration(row) for row in q]).reshape(len(q), self.model.nq)
+        return self.backend.inertia_and_coriolis_batch(q_table, np.ascontiguousarray(dq))
 
     def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
         r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.

@@ -60,7 +60,7 @@ from . import configuration
 from .backend import StepCoefficients, checked_load
 from .controllers.base import Controller, tracking_errors
 from .description import describe_robot
-from .disturbances import Disturbance, Friction
+from .disturbances import Disturbance, Friction, RowwiseLoad, stacked_load
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .metrics import momentum_drift
 from .reduction import full_velocity
@@ -182,6 +182,17 @@ class _JointLoad:
         if self.disturbance is not None:
             load = load + checked_load(self.disturbance, t, q, dq)
         return load
+
+    @classmethod
+    def stack(cls, parts: list[_JointLoad]) -> Any:
+        """The batched form (:func:`ffsr_pin.disturbances.stacked_load`) when the parts' terms have one."""
+        friction = stacked_load([p.friction for p in parts])
+        disturbance = stacked_load([p.disturbance for p in parts])
+        if isinstance(friction, RowwiseLoad) or isinstance(disturbance, RowwiseLoad):
+            return None
+        stacked = cls.__new__(cls)
+        stacked.friction, stacked.disturbance = friction, disturbance
+        return stacked
 
 
 def step_coefficients(tableau: ButcherTableau, h: float) -> StepCoefficients:
@@ -319,6 +330,40 @@ def _progress_bar(total: int, enabled: bool | None) -> Any:
     return tqdm(total=total, unit="step", desc="simulate", leave=False, mininterval=0.5)
 
 
+def assemble_result(robot: SpaceRobot, backend: Any, *, t: np.ndarray, q_table: np.ndarray, v_table: np.ndarray,
+                    tau: np.ndarray, coordinates: np.ndarray, reference: np.ndarray, logged: dict[str, np.ndarray],
+                    f: np.ndarray | None, meta: dict[str, Any]) -> SimulationResult:
+    """The :class:`~ffsr_pin.results.SimulationResult` of one run from its logged tables (the one place that
+    derives the momentum, centre of mass and drift; :func:`simulate` and :func:`ffsr_pin.batch.simulate_batch`).
+
+    Args:
+        robot: the TRUE plant; ``backend``: its dynamics backend (the momentum log in one call).
+        t: ``(T,)`` [s]; ``q_table`` ``(T, nq)``, ``v_table`` ``(T, nv)``: the plant's states;
+        tau: ``(T, n)`` [N m]; ``coordinates``: joint coordinates ``(T, n)`` (continuous angles unwrapped);
+        reference: ``(T, 3, n)``: ``q_ref, dq_ref, ddq_ref``; logged: the controller's internals ``(T, ...)``;
+        f: the recorded true ``f`` ``(T, n)`` or ``None``; meta: the run's options (``dt``, ``t_final``, ...).
+    """
+    centroidal = backend.centroidal(q_table, v_table)  # one call for the whole table
+    linear, com = centroidal[:, :3], centroidal[:, 6:]
+    arrays = {
+        "t": t, "q": coordinates, "dq": v_table[:, 6:],
+        "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": tau,
+        "base_position": q_table[:, :3], "base_quaternion": q_table[:, 3:7],
+        # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
+        "momentum": np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1),
+        "center_of_mass": com,
+    }
+    arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
+    arrays.update(logged)
+    if f is not None:
+        arrays["f"] = f
+    meta = {**meta, "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints}
+    base_inertia = robot.model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
+    meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
+    _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
+    return SimulationResult(arrays, meta, robot_description=describe_robot(robot))  # save() embeds it
+
+
 def simulate(
     robot: SpaceRobot,
     controller: Controller,
@@ -401,7 +446,6 @@ def simulate(
                                               argument="q0")
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
-    base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
 
     # Per sample, the loop only appends references to arrays it does not mutate (the plant returns
     # new arrays); finish() converts once and derives the momentum and centre of mass in one batch.
@@ -414,33 +458,17 @@ def simulate(
 
     def finish(count: int, wall: float) -> SimulationResult:
         rows = len(states)
-        q_table = np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq)
-        v_table = np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv)
-        tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
-        coords_table = np.array(coord_rows, dtype=float).reshape(rows, n)
-        centroidal = plant.backend.centroidal(q_table, v_table)  # one call for the whole table
         reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
-        linear, com = centroidal[:, :3], centroidal[:, 6:]
-        arrays = {
-            "t": np.array(times, dtype=float), "q": coords_table, "dq": v_table[:, 6:],
-            "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": tau_table,
-            "base_position": q_table[:, :3], "base_quaternion": q_table[:, 3:7],
-            # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
-            "momentum": np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1),
-            "center_of_mass": com,
-        }
-        arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
-        arrays.update({k: np.asarray(v_, dtype=float) for k, v_ in logged.items()})
-        if record_f:
-            arrays["f"] = np.asarray(f_rows, dtype=float)
-        meta = {
-            "dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps,
-            "steps": count, "wall_time": wall, "controller": controller_name,
-            "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
-        }
-        meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
-        _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
-        return SimulationResult(arrays, meta, robot_description=describe_robot(robot))  # save() embeds it
+        return assemble_result(
+            robot, plant.backend, t=np.array(times, dtype=float),
+            q_table=np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq),
+            v_table=np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv),
+            tau=np.array([s[2] for s in states], dtype=float).reshape(rows, n),
+            coordinates=np.array(coord_rows, dtype=float).reshape(rows, n), reference=reference,
+            logged={k: np.asarray(v_, dtype=float) for k, v_ in logged.items()},
+            f=np.asarray(f_rows, dtype=float) if record_f else None,
+            meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": count,
+                  "wall_time": wall, "controller": controller_name})
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)

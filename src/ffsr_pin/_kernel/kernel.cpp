@@ -34,6 +34,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace bp = boost::python;
 
@@ -77,14 +78,22 @@ class Backend {
   }
 
   bp::tuple inertia_and_coriolis(const CRef& q_full, const CRef& dq) {
+    Matrix M_star, C_star;
+    reduced_pair(q_full, dq, M_star, C_star);
+    return bp::make_tuple(M_star, C_star);
+  }
+
+  // (M*, C*) at zero momentum into M_star, C_star (n, n): the one implementation of the pair.
+  void reduced_pair(const CRef& q_full, const CRef& dq, Matrix& M_star, Matrix& C_star) {
     require(dq.size() == n_, "dq has the wrong size");
-    Matrix ST, M_star;
+    Matrix ST;
     reduce(q_full, ST, &M_star);
     const Vector v = ST.transpose() * dq;
     const Matrix& C = pinocchio::computeCoriolisMatrix(*model_, data_, q_full, CRef(v));
-    const Matrix C_star = ST * C * ST.transpose();
-    return bp::make_tuple(M_star, C_star);
+    C_star.noalias() = ST * C * ST.transpose();
   }
+
+  int joints() const { return n_; }
 
   // (N, 9): [centroidal momentum (linear, angular) | centre of mass] per row of the tables.
   Matrix centroidal(const CRowRef& q_table, const CRowRef& v_table) {
@@ -255,6 +264,186 @@ class Stepper {
   Matrix rows_;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
 };
 
+
+// B plants of one robot family (a campaign's perturbed models: same topology, one Backend each) stepped
+// together, stage by stage, so that the joint load is ONE Python call per stage for the whole batch,
+// load(t, coordinates (B, n), rates (B, n)) -> (B, n), and the rest is a C++ loop over the runs. Per run it
+// is the sequence of Stepper::step (same coefficients, same Pinocchio calls in the same order).
+class BatchStepper {
+ public:
+  BatchStepper(bp::list backends, bp::object load) : load_(load) {
+    const auto count = bp::len(backends);
+    require(count >= 1, "BatchStepper: at least one backend");
+    for (bp::ssize_t b = 0; b < count; ++b) {
+      const Backend& backend = bp::extract<const Backend&>(backends[b]);
+      runs_.emplace_back(backend.model());
+    }
+    const pinocchio::Model& first = *runs_.front().model;
+    nq_ = first.nq;
+    nv_ = first.nv;
+    n_ = nv_ - 6;
+    for (const Run& run : runs_) {
+      require(run.model->nq == nq_ && run.model->nv == nv_, "BatchStepper: the models differ in size");
+    }
+    flat_ = nq_ - 7 == nv_ - 6;
+  }
+
+  void set_coefficients(const CRowRef& tangent, const CRowRef& velocity, const CRef& offsets,
+                        const CRowRef& final_map) {
+    const Eigen::Index s = offsets.size();
+    require(s >= 1 && tangent.rows() == s && tangent.cols() == s + 1 && velocity.rows() == s &&
+                velocity.cols() == s + 1 && final_map.rows() == 3 && final_map.cols() == s + 1,
+            "inconsistent step coefficients");
+    tangent_ = tangent;
+    velocity_ = velocity;
+    offsets_ = offsets;
+    final_ = final_map;
+    for (Run& run : runs_) run.rows.resize(nv_, s + 1);
+  }
+
+  // step(t, Q (B, nq), V (B, nv), TAU (B, n), active (B,), bound) -> (Q', V', healthy (B,), all_healthy):
+  // runs with active[b] == 0 are not stepped (their rows are returned unchanged, healthy).
+  bp::tuple step(double t, const CRowRef& Q, const CRowRef& V, const CRowRef& TAU, const CRef& active,
+                 double bound) {
+    const Eigen::Index B = static_cast<Eigen::Index>(runs_.size()), s = offsets_.size();
+    require(s >= 1, "set_coefficients was not called");
+    require(Q.rows() == B && Q.cols() == nq_ && V.rows() == B && V.cols() == nv_ && TAU.rows() == B &&
+                TAU.cols() == n_ && active.size() == B,
+            "step: wrong argument sizes");
+    RowMatrix Q_new = Q, V_new = V;
+    Vector healthy = Vector::Ones(B);
+    // stage 0: the state itself, base frozen at the identity (aba does not see the base pose)
+    for (Eigen::Index b = 0; b < B; ++b) {
+      Run& run = runs_[b];
+      run.q_frozen = run.neutral;
+      run.q_frozen.tail(nq_ - 7) = Q.row(b).tail(nq_ - 7).transpose();
+      run.q_stage = run.q_frozen;
+      run.velocity = V.row(b).transpose();
+    }
+    joint_forces(t, active, TAU);
+    for (Eigen::Index b = 0; b < B; ++b) {
+      if (active[b] == 0.0) continue;
+      Run& run = runs_[b];
+      run.rows.col(0) = run.velocity;
+      run.rows.col(1) = pinocchio::aba(*run.model, run.data, CRef(run.q_frozen), CRef(run.velocity), CRef(run.u));
+    }
+    for (Eigen::Index i = 1; i < s; ++i) {
+      for (Eigen::Index b = 0; b < B; ++b) {
+        if (active[b] == 0.0) continue;
+        Run& run = runs_[b];
+        run.increment.noalias() = run.rows.leftCols(i + 1) * tangent_.row(i).head(i + 1).transpose();
+        run.velocity.noalias() = run.rows.leftCols(i + 1) * velocity_.row(i).head(i + 1).transpose();
+        if (flat_) {
+          run.q_stage.tail(n_) = run.q_frozen.tail(n_) + run.increment.tail(n_);
+        } else {
+          run.increment.head<6>().setZero();
+          pinocchio::integrate(*run.model, run.q_frozen, run.increment, run.q_stage);
+        }
+      }
+      joint_forces(t + offsets_[i], active, TAU);
+      for (Eigen::Index b = 0; b < B; ++b) {
+        if (active[b] == 0.0) continue;
+        Run& run = runs_[b];
+        run.rows.col(i + 1) =
+            pinocchio::aba(*run.model, run.data, CRef(run.q_stage), CRef(run.velocity), CRef(run.u));
+      }
+    }
+    bool all_healthy = true;
+    Vector q(nq_), q_mid(nq_), q_next(nq_);
+    for (Eigen::Index b = 0; b < B; ++b) {
+      if (active[b] == 0.0) continue;
+      Run& run = runs_[b];
+      const Matrix combined = run.rows * final_.transpose();  // (nv, 3): early and late exponents, new velocity
+      q = Q.row(b).transpose();
+      pinocchio::integrate(*run.model, q, combined.col(0), q_mid);
+      pinocchio::integrate(*run.model, q_mid, combined.col(1), q_next);
+      Q_new.row(b) = q_next.transpose();
+      V_new.row(b) = combined.col(2).transpose();
+      const bool ok = q_next.allFinite() && combined.col(2).allFinite() &&
+                      combined.col(2).tail(n_).cwiseAbs().maxCoeff() <= bound;
+      healthy[b] = ok ? 1.0 : 0.0;
+      all_healthy = all_healthy && ok;
+    }
+    return bp::make_tuple(Q_new, V_new, healthy, all_healthy);
+  }
+
+ private:
+  struct Run {
+    explicit Run(const std::shared_ptr<const pinocchio::Model>& m)
+        : model(m), data(*m), u(Vector::Zero(m->nv)), neutral(m->nq), q_frozen(m->nq), q_stage(m->nq),
+          increment(m->nv), velocity(m->nv), tangent(m->nv) {
+      pinocchio::neutral(*model, neutral);
+    }
+    std::shared_ptr<const pinocchio::Model> model;
+    pinocchio::Data data;
+    Vector u, neutral, q_frozen, q_stage, increment, velocity, tangent;
+    Matrix rows;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+  };
+
+  // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call; the
+  // stage configuration and velocity of each run are in run.q_stage and run.velocity.
+  void joint_forces(double t, const CRef& active, const CRowRef& TAU) {
+    const Eigen::Index B = static_cast<Eigen::Index>(runs_.size());
+    if (load_.is_none()) {
+      for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = TAU.row(b).transpose();
+      return;
+    }
+    npy_intp dims[2] = {static_cast<npy_intp>(B), static_cast<npy_intp>(n_)};
+    bp::object coords(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
+    bp::object rates(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
+    Eigen::Map<RowMatrix> C(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(coords.ptr()))), B, n_);
+    Eigen::Map<RowMatrix> R(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(rates.ptr()))), B, n_);
+    for (Eigen::Index b = 0; b < B; ++b) {
+      Run& run = runs_[b];
+      if (flat_) {
+        C.row(b) = run.q_stage.tail(n_).transpose();
+      } else {
+        pinocchio::difference(*run.model, run.neutral, run.q_stage, run.tangent);
+        C.row(b) = run.tangent.tail(n_).transpose();
+      }
+      R.row(b) = run.velocity.tail(n_).transpose();
+    }
+    (void)active;  // inactive runs get the load of their frozen state (finite), then are not stepped
+    bp::object d = load_(t, coords, rates);
+    auto* array = reinterpret_cast<PyArrayObject*>(d.ptr());
+    if (!PyArray_Check(d.ptr()) || PyArray_TYPE(array) != NPY_DOUBLE || !PyArray_IS_C_CONTIGUOUS(array) ||
+        PyArray_NDIM(array) != 2 || PyArray_DIM(array, 0) != B || PyArray_DIM(array, 1) != n_) {
+      bp::object shape = PyArray_Check(d.ptr()) ? bp::object(d.attr("shape")) : bp::object(bp::str("not an array"));
+      PyErr_SetObject(shape_error.ptr(),
+                      shape_error("batched disturbance (a C-contiguous float64 array)", bp::make_tuple(B, n_), shape).ptr());
+      bp::throw_error_already_set();
+    }
+    Eigen::Map<const RowMatrix> D(static_cast<const double*>(PyArray_DATA(array)), B, n_);
+    for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = (TAU.row(b) - D.row(b)).transpose();
+  }
+
+  std::vector<Run> runs_;
+  bp::object load_;
+  Eigen::Index nq_ = 0, nv_ = 0, n_ = 0;
+  bool flat_ = true;
+  Vector offsets_;
+  RowMatrix tangent_, velocity_, final_;
+};
+
+// (M*, C*) of B states of one robot: ((B, n * n), (B, n * n)), rows the row-major (n, n) matrices.
+bp::tuple batch_inertia_and_coriolis(Backend& backend, const CRowRef& Q, const CRowRef& DQ) {
+  const Eigen::Index B = Q.rows(), n = backend.joints();
+  require(DQ.rows() == B && DQ.cols() == n, "batch_inertia_and_coriolis: DQ must be (B, n)");
+  RowMatrix M_out(B, n * n), C_out(B, n * n);
+  Matrix M, C;
+  Vector q, dq;
+  for (Eigen::Index b = 0; b < B; ++b) {
+    q = Q.row(b).transpose();
+    dq = DQ.row(b).transpose();
+    backend.reduced_pair(CRef(q), CRef(dq), M, C);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      M_out.row(b).segment(i * n, n) = M.row(i);
+      C_out.row(b).segment(i * n, n) = C.row(i);
+    }
+  }
+  return bp::make_tuple(M_out, C_out);
+}
+
 void set_errors(bp::object singular, bp::object shape) {
   singular_error = singular;
   shape_error = shape;
@@ -287,4 +476,15 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
            "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
       .def("step", &Stepper::step, (bp::arg("t"), bp::arg("q_full"), bp::arg("v"), bp::arg("tau"), bp::arg("bound")),
            "step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy)");
+  bp::class_<BatchStepper, boost::noncopyable>(
+      "BatchStepper", "The plant step of B plants (one Backend each) together; the load is one call per stage.",
+      bp::init<bp::list, bp::object>((bp::arg("backends"), bp::arg("load"))))
+      .def("set_coefficients", &BatchStepper::set_coefficients,
+           (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
+           "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
+      .def("step", &BatchStepper::step,
+           (bp::arg("t"), bp::arg("Q"), bp::arg("V"), bp::arg("TAU"), bp::arg("active"), bp::arg("bound")),
+           "step(t, Q, V, TAU, active, bound) -> (Q', V', healthy, all_healthy)");
+  bp::def("batch_inertia_and_coriolis", &batch_inertia_and_coriolis,
+          (bp::arg("backend"), bp::arg("Q"), bp::arg("DQ")), "((B, n n), (B, n n)): M*, C* per row");
 }

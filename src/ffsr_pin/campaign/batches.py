@@ -12,13 +12,24 @@ import pickle
 import socket
 import time
 import traceback
+import warnings
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import InvalidRobotError, SimulationDiverged
-from ..perturbation import Uncertainty, draw_sample, perturbed_controller, perturbed_scenario
+import numpy as np
+
+from ..batch import simulate_batch
+from ..exceptions import FeatureUnavailable, InvalidRobotError, SimulationDiverged
+from ..perturbation import (
+    Sample,
+    Uncertainty,
+    draw_sample,
+    perturbed_batch_controller,
+    perturbed_controller,
+    perturbed_scenario,
+)
 from ..results import SimulationResult
 from ..scenarios import Scenario
 from .options import RunOptions, run_metrics, run_succeeded
@@ -37,59 +48,127 @@ def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
     return scenario
 
 
-def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int,
-              work: Sequence[tuple[int, Sequence[str]]], options: RunOptions) -> list[dict[str, Any]]:
+#: The :func:`~ffsr_pin.simulation.simulate` options that the batched loop (:func:`ffsr_pin.batch.simulate_batch`)
+#: also takes; a campaign with any other option runs one at a time.
+BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque"})
+
+
+def _new_row(index: int, name: str, seed: int, params: dict[str, Any], worker: str) -> dict[str, Any]:
+    return {"sample": int(index), "controller": name, "seed": int(seed), **params, "worker": worker,
+            "diverged_time": None, "reason": None}
+
+
+def _finish_row(row: dict[str, Any], outcome: SimulationResult | Exception | None, options: RunOptions, n: int,
+                wall: float, cpu: float) -> dict[str, Any]:
+    """Status, metrics, times and the success rule of a run from its outcome (the one rule of both loops)."""
+    result: SimulationResult | None = None
+    if isinstance(outcome, SimulationResult):
+        row.update(status="ok", **run_metrics(outcome, options.tracking, options.learning))
+        result = outcome
+    elif isinstance(outcome, SimulationDiverged):
+        row.update(status="diverged", reason=f"{outcome.quantity}: {outcome}", diverged_time=outcome.time)
+        result = outcome.partial
+    elif isinstance(outcome, Exception):
+        last = traceback.extract_tb(outcome.__traceback__)[-1] if outcome.__traceback__ else None
+        where = f" ({Path(last.filename).name}:{last.lineno})" if last is not None else ""
+        row.update(status="error", reason=f"{type(outcome).__name__}: {outcome}{where}")
+    row["wall_time"] = wall
+    row["cpu_time"] = cpu
+    row["success"] = run_succeeded(row["status"], [row.get(f"max_error_{j + 1}") for j in range(n)],
+                                   options.success_bound)
+    if options.save_series and result is not None:
+        row["_series"] = result
+    return row
+
+
+def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Sequence[tuple[int, Sequence[str]]],
+              options: RunOptions, vectorize: int = 1) -> list[dict[str, Any]]:
     """Run a batch: for each ``(sample, controllers)`` build the sample's plant once, run each controller.
+
+    With ``vectorize > 1`` the runs of one controller are stepped together, ``vectorize`` at a time
+    (:func:`ffsr_pin.batch.simulate_batch`); a controller with no batched form, or simulate options the
+    batched loop does not take (:data:`BATCH_OPTIONS`), run one at a time. Both give the same rows (to
+    rounding; tested).
 
     Never raises for a bad run: a divergence, an invalid perturbed plant or
     any other exception becomes a row with ``status`` and ``reason``. A row
-    depends only on ``(seed, sample, controller)``, not on the batch or the
-    order: every run gets its own deep copy of the sample's disturbance.
+    depends only on ``(seed, sample, controller)``, not on the batch, the
+    order or ``vectorize``: every run gets its own deep copy of the sample's disturbance.
 
     Returns:
-        One row (``column -> value``) per run; with ``options.save_series``
-        a row also carries its result under the key ``"_series"``.
+        One row (``column -> value``) per run, ordered by ``(sample, controller)`` as in ``work``; with
+        ``options.save_series`` a row also carries its result under the key ``"_series"``.
     """
     worker = f"{socket.gethostname()}:{os.getpid()}"
-    tracking, learning = options.tracking, options.learning
-    rows = []
-    for index, controllers in work:
+    n = scenario.robot.n
+    samples: dict[int, tuple[Sample, Scenario | None, str | None]] = {}
+    for index, _ in work:
         sample = draw_sample(scenario.robot, uncertainty, seed, index)
-        params = sample.parameters()
-        plant_error: str | None = None
         try:
-            perturbed = perturbed_scenario(scenario, sample)
+            samples[index] = (sample, perturbed_scenario(scenario, sample), None)
         except InvalidRobotError as error:
-            plant_error = str(error)
+            samples[index] = (sample, None, str(error))
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    if vectorize > 1 and set(options.simulate_options) <= BATCH_OPTIONS:
+        by_controller: dict[str, list[int]] = {}
+        for index, controllers in work:
+            for name in controllers:
+                if samples[index][1] is not None:
+                    by_controller.setdefault(name, []).append(index)
+        for name, indices in by_controller.items():
+            for k in range(0, len(indices), vectorize):
+                rows.update(_run_vectorized(scenario, seed, name, indices[k:k + vectorize], samples, options,
+                                            worker, n))
+    for index, controllers in work:
+        sample, perturbed, plant_error = samples[index]
         for name in controllers:
-            row: dict[str, Any] = {"sample": int(index), "controller": name, "seed": int(seed), **params,
-                                   "worker": worker, "diverged_time": None, "reason": None}
+            if (index, name) in rows:
+                continue
+            row = _new_row(index, name, seed, sample.parameters(), worker)
             start, cpu_start = time.perf_counter(), time.process_time()
-            result: SimulationResult | None = None
-            if plant_error is not None:
+            outcome: SimulationResult | Exception | None = None
+            if perturbed is None:
                 row.update(status="invalid_plant", reason=plant_error)
             else:
                 try:
                     controller = perturbed_controller(scenario.controller(name), sample)
                     # each run its own copy of the disturbance: no run sees state left by another
                     fresh = replace(perturbed, disturbance=copy.deepcopy(perturbed.disturbance))
-                    result = fresh.run(controller, **options.simulate_options)
-                    row.update(status="ok", **run_metrics(result, tracking, learning))
-                except SimulationDiverged as error:
-                    row.update(status="diverged", reason=f"{error.quantity}: {error}", diverged_time=error.time)
-                    result = error.partial
+                    outcome = fresh.run(controller, **options.simulate_options)
                 except Exception as error:  # noqa: BLE001 - a campaign records, never dies of, one bad run
-                    last = traceback.extract_tb(error.__traceback__)[-1]
-                    row.update(status="error", reason=f"{type(error).__name__}: {error} "
-                                                      f"({Path(last.filename).name}:{last.lineno})")
-            row["wall_time"] = time.perf_counter() - start
-            row["cpu_time"] = time.process_time() - cpu_start
-            row["success"] = run_succeeded(row["status"], [row.get(f"max_error_{j + 1}")
-                                                           for j in range(scenario.robot.n)], options.success_bound)
-            if options.save_series and result is not None:
-                row["_series"] = result
-            rows.append(row)
-    return rows
+                    outcome = error
+            rows[(index, name)] = _finish_row(row, outcome, options, n, time.perf_counter() - start,
+                                              time.process_time() - cpu_start)
+    return [rows[(index, name)] for index, controllers in work for name in controllers]
+
+
+def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int],
+                    samples: dict[int, tuple[Sample, Scenario | None, str | None]], options: RunOptions,
+                    worker: str, n: int) -> dict[tuple[int, str], dict[str, Any]]:
+    """The rows of controller ``name`` on ``indices`` stepped together; ``{}`` when the law has no batched form or
+    the batch fails as a whole (then the caller runs them one at a time, each with its own row)."""
+    chosen = [samples[i] for i in indices]
+    plants = [perturbed for _, perturbed, _ in chosen if perturbed is not None]  # indices hold valid plants only
+    start, cpu_start = time.perf_counter(), time.process_time()
+    try:
+        controller = perturbed_batch_controller(scenario.controller(name), [sample for sample, _, _ in chosen])
+        outcomes = simulate_batch(
+            [p.robot for p in plants], controller, scenario.trajectory, t_final=scenario.t_final, dt=scenario.dt,
+            disturbances=[copy.deepcopy(p.disturbance) for p in plants], q0=np.array([p.q0 for p in plants]),
+            dq0=np.array([p.dq0 for p in plants]), **options.simulate_options)
+    except FeatureUnavailable:
+        return {}
+    except Exception as error:  # noqa: BLE001 - e.g. one run's bad disturbance: run them alone, each gets its reason
+        warnings.warn(f"ffsr_pin: the {len(indices)} runs of {name!r} stepped together failed as a whole "
+                      f"({type(error).__name__}: {error}); running them one at a time", RuntimeWarning, stacklevel=2)
+        return {}
+    share = len(indices)
+    wall, cpu = (time.perf_counter() - start) / share, (time.process_time() - cpu_start) / share
+    out = {}
+    for index, (sample, _, _), outcome in zip(indices, chosen, outcomes, strict=True):
+        row = _new_row(index, name, seed, sample.parameters(), worker)
+        out[(index, name)] = _finish_row(row, outcome, options, n, wall, cpu)
+    return out
 
 
 #: Simulated time [s] of each controller's warm-up run on a fresh worker (see :func:`_warm_up`).
@@ -98,7 +177,7 @@ _WARMED: set[str] = set()
 
 
 def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, controllers: list[str],
-             options: RunOptions) -> float:
+             options: RunOptions, vectorize: int = 1) -> float:
     """Warm a worker before the campaign's clock starts; returns the seconds it took (0 if already warm).
 
     Imports the simulator and the control laws, caches the scenario, then runs
@@ -118,15 +197,15 @@ def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, co
     _WARMED.add(token)
     short = replace(scenario, t_final=min(scenario.t_final, WARM_UP_TIME))
     # the default (fractional) windows: a campaign's windows in seconds may not fit the short run
-    run_batch(short, uncertainty, seed, [(0, list(controllers))],
-              replace(options, tracking_window=None, learning_window=None, save_series=False))
+    run_batch(short, uncertainty, seed, [(0, list(controllers)), (1, list(controllers))],
+              replace(options, tracking_window=None, learning_window=None, save_series=False), min(vectorize, 2))
     return time.perf_counter() - start
 
 
 def _run_batch_task(token: str, payload: bytes, uncertainty: Uncertainty, seed: int,
-                    work: list[tuple[int, list[str]]], options: RunOptions) -> list[dict[str, Any]]:
+                    work: list[tuple[int, list[str]]], options: RunOptions, vectorize: int = 1) -> list[dict[str, Any]]:
     """The Dask task: :func:`run_batch` on the worker's cached scenario."""
-    return run_batch(_scenario_from_bytes(token, payload), uncertainty, seed, work, options)
+    return run_batch(_scenario_from_bytes(token, payload), uncertainty, seed, work, options, vectorize)
 
 
 def _batches(todo: dict[int, list[str]], batch_size: int) -> list[list[tuple[int, list[str]]]]:
@@ -137,3 +216,14 @@ def _batches(todo: dict[int, list[str]], batch_size: int) -> list[list[tuple[int
 def _default_batch_size(samples: int, workers: int) -> int:
     # Enough tasks for balance (>= 4 per worker) and for losing little to a killed worker, at most 8 samples each.
     return max(1, min(8, samples // max(1, 4 * workers)))
+
+
+#: Largest default number of runs stepped together (``--vectorize``): past it the per-run cost grows again
+#: (the batch's arrays leave the caches; docs/performance.md).
+MAX_DEFAULT_VECTORIZE = 64
+
+
+def _default_vectorize(samples: int, workers: int) -> int:
+    # Runs stepped together: as many as keep >= 2 tasks per worker (balance, little lost to a killed worker),
+    # at most MAX_DEFAULT_VECTORIZE.
+    return max(1, min(MAX_DEFAULT_VECTORIZE, samples // max(1, 2 * workers)))

@@ -16,7 +16,7 @@ from .. import metrics
 from ..exceptions import ConfigurationError
 from ..perturbation import Uncertainty
 from ..scenarios import Scenario
-from .batches import _batches, _default_batch_size, _run_batch_task, _warm_up
+from .batches import _batches, _default_batch_size, _default_vectorize, _run_batch_task, _warm_up
 from .options import DEFAULT_SUCCESS_BOUND, RunOptions
 from .report import write_report
 from .scenario import resolve_scenario
@@ -46,6 +46,7 @@ def run_campaign(
     uncertainty: Uncertainty | None = None,
     progress: bool = True,
     batch_size: int | None = None,
+    vectorize: int | None = None,
     success_bound: float = DEFAULT_SUCCESS_BOUND,
     tracking_window: metrics.Window | tuple[float, float] | None = None,
     save_series: bool = False,
@@ -67,7 +68,12 @@ def run_campaign(
         workers: worker processes of the embedded cluster (default: the CPU count).
         uncertainty: the spreads (default :class:`Uncertainty()`).
         progress: a tqdm bar with runs done, failures and rate.
-        batch_size: samples per task (default: ``N / (4 workers)``, between 1 and 8).
+        batch_size: samples per task (default: ``vectorize`` when runs are stepped together, else
+            ``N / (4 workers)`` between 1 and 8).
+        vectorize: runs of one controller stepped together inside a task (:func:`ffsr_pin.batch.simulate_batch`);
+            ``1``: one at a time; default: ``N / (2 workers)`` between 1 and
+            :data:`~ffsr_pin.campaign.batches.MAX_DEFAULT_VECTORIZE`. The stored figures do not depend on it
+            (to rounding), so a store may be resumed with another value.
         success_bound: [rad], see :class:`RunOptions`.
         tracking_window: a :class:`~ffsr_pin.metrics.Window` or ``(t_start, t_end)`` [s], see :class:`RunOptions`.
         save_series: also store every run's time series.
@@ -91,6 +97,8 @@ def run_campaign(
         raise ConfigurationError(f"workers must be >= 1, got {workers}")
     if batch_size is not None and batch_size < 1:
         raise ConfigurationError(f"batch_size must be >= 1, got {batch_size}")
+    if vectorize is not None and (isinstance(vectorize, bool) or int(vectorize) != vectorize or vectorize < 1):
+        raise ConfigurationError(f"vectorize must be an integer >= 1 (runs stepped together), got {vectorize!r}")
     if not success_bound > 0:
         raise ConfigurationError(f"success_bound must be positive [rad], got {success_bound}")
     controllers = list(dict.fromkeys(controllers))
@@ -128,7 +136,7 @@ def run_campaign(
     executed = failures = lost = 0
     cluster = None
     n_workers = 0
-    size = 0
+    size = lanes = 0
     t_run = time.perf_counter()
     run_time = warm_up_time = 0.0
     bar = None
@@ -146,17 +154,18 @@ def run_campaign(
             n_workers = len(client.scheduler_info().get("workers", {})) or n_workers
             # Warm every worker (imports, the scenario, a short run per controller) off the clock of the runs,
             # in its task thread: one pinned task per worker.
-            warm = [client.submit(_warm_up, token, payload, uncertainty, int(seed), controllers, options,
+            lanes = int(vectorize) if vectorize is not None else _default_vectorize(len(todo), max(1, n_workers))
+            warm = [client.submit(_warm_up, token, payload, uncertainty, int(seed), controllers, options, lanes,
                                   workers=[address], allow_other_workers=False, pure=False,
                                   key=f"ffsr-warm-up-{uuid.uuid4().hex[:8]}")
                     for address in client.scheduler_info().get("workers", {})]
             warm_up_time = max((f.result() for f in warm), default=0.0)
             for f in warm:
                 f.release()
-            size = batch_size or _default_batch_size(len(todo), max(1, n_workers))
+            size = batch_size or (lanes if lanes > 1 else _default_batch_size(len(todo), max(1, n_workers)))
             t_run = time.perf_counter()
             futures = [client.submit(_run_batch_task, token, payload, uncertainty, int(seed),
-                                     [(i, list(c)) for i, c in batch], options, pure=False,
+                                     [(i, list(c)) for i, c in batch], options, lanes, pure=False,
                                      key=f"ffsr-campaign-{batch[0][0]:06d}-{uuid.uuid4().hex[:8]}")
                        for batch in _batches(todo, size)]
             if progress:
@@ -194,4 +203,4 @@ def run_campaign(
         expected=samples * len(controllers), stored=stored, executed=executed, skipped=skipped, failures=failures,
         lost_batches=lost, wall_time=time.perf_counter() - t0, startup_time=t_run - t0 if total_runs else 0.0,
         run_time=run_time, workers=n_workers, batch_size=size, per_controller=per_controller,
-        report=page, warm_up_time=warm_up_time)
+        report=page, warm_up_time=warm_up_time, vectorize=lanes)

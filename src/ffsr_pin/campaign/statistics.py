@@ -54,6 +54,7 @@ class CampaignSummary:
             run_time: from the first submission to the last part written [s].
         warm_up_time: the slowest worker's warm-up (part of ``startup_time``) [s].
         workers: worker processes of the cluster; batch_size: samples per task.
+        vectorize: runs stepped together inside a task (1: one at a time).
         per_controller: ``name -> ControllerSummary`` over the whole store.
         report: the report page, if written.
     """
@@ -76,6 +77,7 @@ class CampaignSummary:
     per_controller: dict[str, ControllerSummary]
     report: Path | None = None
     warm_up_time: float = 0.0
+    vectorize: int = 1
 
     @property
     def complete(self) -> bool:

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..exceptions import ConfigurationError
+from .batching import norm, per_run
 
 THETA_MODIFICATIONS = ("none", "sigma", "e")
 
@@ -54,26 +56,39 @@ class WeightLaw:
 
     def rate(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
         r""":math:`\dot{\hat\theta}` ``(F, n)`` for ``theta`` ``(F, n)``, features ``phi`` ``(p, F)`` (``p = 1``:
-        one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``) and ``s`` ``(n,)``."""
-        eta = self.eta
+        one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``) and ``s`` ``(n,)``; a batch
+        of runs adds a leading axis ``B`` to all three."""
+        eta: Any = self.eta
         if self.normalization:
-            eta = eta / max(1.0, self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
-        rate = eta * (phi.T * s)  # shared: outer(phi, s); per joint: column i = phi_i s_i
+            if phi.ndim == 2:
+                eta = eta / max(1.0, self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
+            else:
+                power = np.einsum("...pf,...pf->...", phi, phi)
+                eta = per_run(eta / np.maximum(1.0, self.normalization * power / phi.shape[-2]), 2)
+        # shared: outer(phi, s); per joint: column i = phi_i s_i
+        rate = eta * (phi.T * s if phi.ndim == 2 else np.swapaxes(phi, -1, -2) * s[..., None, :])
         if self.modification == "sigma":
             rate -= self.gain * theta
         elif self.modification == "e":
-            rate -= self.eta * self.gain * math.sqrt(float(s @ s)) * theta
+            rate -= per_run(self.eta * self.gain * norm(s), 2) * theta
         return rate
 
-    def project(self, theta: np.ndarray) -> tuple[np.ndarray, float]:
-        """``(theta, norm)``: ``theta`` scaled onto the ball if outside, and its Frobenius norm."""
-        norm = math.sqrt(float(np.vdot(theta, theta)))
-        if norm > self.theta_max:
-            theta = theta * (self.theta_max / norm)
-            norm = self.theta_max
-        return theta, norm
+    def project(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
+        """``(theta, norm)``: ``theta`` scaled onto the ball if outside, and its Frobenius norm (per run)."""
+        if theta.ndim == 2:
+            size = math.sqrt(float(np.vdot(theta, theta)))
+            if size > self.theta_max:
+                theta = theta * (self.theta_max / size)
+                size = self.theta_max
+            return theta, size
+        size = np.sqrt(np.einsum("...fn,...fn->...", theta, theta))
+        if self.theta_max < math.inf:
+            factor = np.minimum(1.0, self.theta_max / np.maximum(size, 1e-300))
+            theta = theta * per_run(factor, 2)
+            size = np.minimum(size, self.theta_max)
+        return theta, size
 
-    def step(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
+    def step(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray, dt: float) -> tuple[np.ndarray, Any]:
         """``(theta_next, its norm)`` after one period ``dt`` [s]."""
         return self.project(theta + dt * self.rate(theta, phi, s))
 
@@ -89,12 +104,17 @@ class LambdaLaw:
     leakage: float = 0.0
     lambda_max: float = math.inf
 
-    def step(self, lambda_hat: float, rho_: float, s: np.ndarray, dt: float, grow: bool = True) -> float:
-        r""":math:`\hat\lambda` after one period ``dt`` [s]; ``grow=False`` keeps only the leakage."""
+    def step(self, lambda_hat: Any, rho_: Any, s: np.ndarray, dt: float, grow: Any = True) -> Any:
+        r""":math:`\hat\lambda` after one period ``dt`` [s]; ``grow=False`` keeps only the leakage (per run for a
+        batch: ``lambda_hat``, ``rho_``, ``grow`` ``(B,)``, ``s`` ``(B, n)``)."""
         rate = -self.leakage * lambda_hat
-        if grow:
-            rate += self.gamma1 * rho_ * max(0.0, math.sqrt(float(s @ s)) - self.dead_zone)
-        return min(self.lambda_max, max(0.0, lambda_hat + dt * rate))
+        if np.ndim(lambda_hat) == 0:
+            if grow:
+                rate += self.gamma1 * rho_ * max(0.0, math.sqrt(float(s @ s)) - self.dead_zone)
+            return min(self.lambda_max, max(0.0, lambda_hat + dt * rate))
+        growth = self.gamma1 * rho_ * np.maximum(0.0, norm(s) - self.dead_zone)
+        rate = rate + np.where(grow, growth, 0.0)
+        return np.minimum(self.lambda_max, np.maximum(0.0, lambda_hat + dt * rate))
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ Presets registered in :data:`ffsr_pin.controllers.registry.CONTROLLERS`:
 
 from __future__ import annotations
 
+import copy
 from dataclasses import replace
 from typing import Any, ClassVar
 
@@ -40,6 +41,7 @@ from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
 from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw
 from .base import Controller, gain, tracking_errors
+from .batching import apply_gain, choose, max_abs, maximum
 from .feedforward import ModelFeedforward
 from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
 from .rbf import RBFNetwork
@@ -248,6 +250,7 @@ class AdaptiveNNRobustController(Controller):
 
     name = "adaptive_nn"
     log_names: ClassVar[tuple[str, ...]] = ("f_hat", "lambda_hat", "omega", "weight_norm")
+    batchable = True
 
     def __init__(
         self,
@@ -361,20 +364,27 @@ class AdaptiveNNRobustController(Controller):
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`, the shaper."""
+        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`, the shaper
+        (for a batch: the same initial state for every run)."""
         F = self.regressor.features
         if self.initial_weights == "random":
             rng = np.random.default_rng([self.seed, 1])
             low, high = self.random_range
-            self.theta = rng.uniform(low, high, size=(F, self.n))
+            theta = rng.uniform(low, high, size=(F, self.n))
         else:
-            self.theta = np.zeros((F, self.n))
-        self.lambda_hat = self.lambda0
-        self.omega = self.omega0
-        self.f_hat = np.zeros(self.n)
-        self.f_nominal = np.zeros(self.n)
-        self.weight_norm = float(np.linalg.norm(self.theta))
+            theta = np.zeros((F, self.n))
+        batch = () if self.batch_size is None else (self.batch_size,)
+        self.theta = np.broadcast_to(theta, (*batch, F, self.n)).copy() if batch else theta
+        self.lambda_hat = np.full(batch, self.lambda0) if batch else self.lambda0
+        self.omega = self.omega0  # the same for every run: its law sees no signal
+        self.f_hat = np.zeros((*batch, self.n))
+        self.f_nominal = np.zeros((*batch, self.n))
+        norm = float(np.linalg.norm(theta))
+        self.weight_norm = np.full(batch, norm) if batch else norm
         self.shaper.reset()
+
+    def _own_parts(self) -> None:
+        self.shaper = copy.copy(self.shaper)  # its offset is per run (fixed at the first call)
 
     def state(self) -> dict[str, Any]:
         """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``."""
@@ -402,6 +412,7 @@ class AdaptiveNNRobustController(Controller):
 
     # ---------------------------------------------------------------- control
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        # One implementation for one run (q, dq (n,)) and a batch (B, n): see controllers.batching.
         ref = self.shaper(t, q, dq, ref)
         e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
         phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
@@ -410,27 +421,34 @@ class AdaptiveNNRobustController(Controller):
             self.f_nominal = self.feedforward(q, dq, dq_r, ddq_r)
             f_hat = f_hat + self.f_nominal
         rho_ = rho(e, de)
-        tau = f_hat + self.sliding(s) + self.Kp @ e + self.Kd @ de + self.robust(s, rho_, self.lambda_hat, self.omega)
+        tau = (f_hat + self.sliding(s) + apply_gain(self.Kp, e) + apply_gain(self.Kd, de)
+               + self.robust(s, rho_, self.lambda_hat, self.omega))
         if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
             tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
         self.f_hat = f_hat
-        z = float(np.abs(s).max())
+        z = max_abs(s)
         if self.gate_on_error:
-            z = max(z, float(np.abs(self.Lambda @ e).max()))
+            z = maximum(z, max_abs(apply_gain(self.Lambda, e)))
         self._advance(phi, s, z, rho_)
         return tau
 
-    def _advance(self, phi: np.ndarray, s: np.ndarray, z: float, rho: float) -> None:
+    def _advance(self, phi: np.ndarray, s: np.ndarray, z: Any, rho: Any) -> None:
         """Advance theta, lambda_hat, omega over one period (explicit Euler; exact flow for omega).
 
-        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)``."""
+        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch)."""
         dt = float(self.dt)  # type: ignore[arg-type]
         open_gate = z <= self.adaptation_gate
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
-        if open_gate:
-            self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
-        self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=open_gate or not self.gate_lambda)
+        if np.ndim(open_gate) == 0:
+            if open_gate:
+                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+        else:  # a batch: the closed gates keep their runs' weights
+            theta, weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+            self.theta = choose(open_gate, theta, self.theta)
+            self.weight_norm = np.where(open_gate, weight_norm, self.weight_norm)
+        grow = open_gate | (not self.gate_lambda) if np.ndim(open_gate) else (open_gate or not self.gate_lambda)
+        self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=grow)
         self.omega = self.omega_law.step(self.omega, dt)
 
 

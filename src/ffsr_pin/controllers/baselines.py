@@ -12,6 +12,8 @@ import numpy as np
 from ..robot import SpaceRobot
 from ..trajectories import Reference
 from .base import Controller, gain, tracking_errors
+from .batching import apply_gain
+from .feedforward import model_force
 
 
 class PDController(Controller):
@@ -24,6 +26,7 @@ class PDController(Controller):
     """
 
     name = "pd"
+    batchable = True
 
     def __init__(self, n: int, *, Kp: object, Kd: object) -> None:
         super().__init__(n)
@@ -31,7 +34,7 @@ class PDController(Controller):
         self.Kd = gain(Kd, n, "Kd")
 
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
-        return self.Kp @ (ref.q - q) + self.Kd @ (ref.dq - dq)
+        return apply_gain(self.Kp, ref.q - q) + apply_gain(self.Kd, ref.dq - dq)
 
 
 class ComputedTorqueController(Controller):
@@ -47,6 +50,7 @@ class ComputedTorqueController(Controller):
     """
 
     name = "computed_torque"
+    batchable = True
     log_names: ClassVar[tuple[str, ...]] = ("f_hat",)
 
     def __init__(self, nominal: SpaceRobot, *, Lambda: object, Kv: object) -> None:
@@ -57,10 +61,9 @@ class ComputedTorqueController(Controller):
         self.f_hat = np.zeros(self.n)
 
     def reset(self) -> None:
-        self.f_hat = np.zeros(self.n)
+        self.f_hat = np.zeros(self.n if self.batch_size is None else (self.batch_size, self.n))
 
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
         _, _, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
-        M, C = self.nominal.generalized_inertia_and_coriolis(q, dq)
-        self.f_hat = M @ ddq_r + C @ dq_r
-        return self.f_hat + self.Kv @ s
+        self.f_hat = model_force(self.nominal, q, dq, dq_r, ddq_r)
+        return self.f_hat + apply_gain(self.Kv, s)

@@ -10,6 +10,17 @@ import numpy as np
 
 from ..exceptions import ConfigurationError
 from ..robot import SpaceRobot
+from .batching import matvec
+
+
+def model_force(model: SpaceRobot, q: np.ndarray, dq: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray) -> np.ndarray:
+    r""":math:`M^*(q)\ddot q_r + C^*(q,\dot q)\dot q_r` of ``model`` ``(n,)`` [N m]; for a batch of runs every
+    argument is ``(B, n)`` and so is the result (one backend call for the ``B`` states)."""
+    if q.ndim == 1:
+        M, C = model.generalized_inertia_and_coriolis(q, dq)
+        return M @ ddq_r + C @ dq_r
+    M, C = model.generalized_inertia_and_coriolis_batch(q, dq)
+    return matvec(M, ddq_r) + matvec(C, dq_r)
 
 
 class ModelFeedforward:
@@ -27,6 +38,5 @@ class ModelFeedforward:
 
     def __call__(self, q: np.ndarray, dq: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray) -> np.ndarray:
         """``(n,)`` [N m] at joint coordinates ``q``, rates ``dq`` and reference rates ``dq_r, ddq_r``
-        (all ``(n,)``)."""
-        M, C = self.model.generalized_inertia_and_coriolis(q, dq)
-        return M @ ddq_r + C @ dq_r
+        (all ``(n,)``, or ``(B, n)`` for a batch of runs)."""
+        return model_force(self.model, q, dq, dq_r, ddq_r)

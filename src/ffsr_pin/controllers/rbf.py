@@ -87,11 +87,20 @@ class RBFNetwork:
         self._out = np.ones((p, self.features))
 
     def __call__(self, x: ArrayLike) -> np.ndarray:
-        r"""Features :math:`\varphi` ``(p, features)`` for inputs ``x`` ``(p, d)`` (or ``(d,)`` when ``p = 1``)."""
-        xs = np.asarray(x, dtype=float).reshape(self.groups, 1, self.dim) * self._inv_scale
-        diff = xs - self.centres
-        out = self._out.copy()
-        np.exp(-np.einsum("pmd,pmd->pm", diff, diff) * self._inv_w2, out=out[:, : self.nodes])
+        r"""Features :math:`\varphi` ``(p, features)`` for inputs ``x`` ``(p, d)`` (or ``(d,)`` when ``p = 1``);
+        a batch of runs, ``x`` ``(B, p, d)``, gives ``(B, p, features)``."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim <= 2:
+            xs = x.reshape(self.groups, 1, self.dim) * self._inv_scale
+            diff = xs - self.centres
+            out = self._out.copy()
+            np.exp(-np.einsum("pmd,pmd->pm", diff, diff) * self._inv_w2, out=out[:, : self.nodes])
+            return out
+        if x.shape[-2:] != (self.groups, self.dim):
+            raise ShapeError("RBF input of a batch", (-1, self.groups, self.dim), x.shape)
+        diff = x[..., :, None, :] * self._inv_scale - self.centres
+        out = np.ones((*x.shape[:-2], self.groups, self.features))
+        np.exp(-np.einsum("...pmd,...pmd->...pm", diff, diff) * self._inv_w2, out=out[..., : self.nodes])
         return out
 
     def __repr__(self) -> str:

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..exceptions import ConfigurationError
 from ..trajectories import Reference, Trajectory
+from .batching import broadcast_rows
 from .rbf import MAX_NODES, RBFNetwork, grid_centres, random_centres, spacing_widths
 
 NN_INPUTS = ("per_joint", "shared", "desired")
@@ -28,10 +29,14 @@ CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
 
 def network_output(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
     r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)`` and weights
-    ``theta`` ``(F, n)``."""
-    if phi.shape[0] == 1:
-        return phi[0] @ theta
-    return np.einsum("if,fi->i", phi, theta)
+    ``theta`` ``(F, n)``; per run for a batch (``(B, p, F)``, ``(B, F, n)`` -> ``(B, n)``)."""
+    if phi.ndim == 2:
+        if phi.shape[0] == 1:
+            return phi[0] @ theta
+        return np.einsum("if,fi->i", phi, theta)
+    if phi.shape[-2] == 1:  # a batch: phi (B, p, F), theta (B, F, n)
+        return np.matmul(phi, theta)[..., 0, :]
+    return np.einsum("...if,...fi->...i", phi, theta)
 
 
 def _path_samples(trajectory: Trajectory, horizon: float, count: int = 2001) -> list[Reference]:
@@ -60,16 +65,17 @@ class RBFRegressor:
 
     def inputs(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray, dq_r: np.ndarray,
                ddq_r: np.ndarray, ref: Reference) -> np.ndarray:
-        """The network input ``(p, d)``."""
+        """The network input ``(p, d)`` (a batch: ``(B, p, d)``)."""
         if self.nn_input == "per_joint":
-            return np.stack([e, de, ref.q, ref.dq, ref.ddq], axis=1)
+            rows = [broadcast_rows(x, e) for x in (ref.q, ref.dq, ref.ddq)]
+            return np.stack([e, de, *rows], axis=-1)
         if self.nn_input == "shared":
-            return np.concatenate([q, dq, dq_r, ddq_r])[None]
-        return np.concatenate([ref.q, ref.dq, ref.ddq])[None]
+            return np.concatenate([q, dq, dq_r, ddq_r], axis=-1)[..., None, :]
+        return np.concatenate([broadcast_rows(x, q) for x in (ref.q, ref.dq, ref.ddq)], axis=-1)[..., None, :]
 
     def __call__(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray, dq_r: np.ndarray,
                  ddq_r: np.ndarray, ref: Reference) -> np.ndarray:
-        """Features ``(p, F)``."""
+        """Features ``(p, F)`` (a batch: ``(B, p, F)``)."""
         return self.network(self.inputs(q, dq, e, de, dq_r, ddq_r, ref))
 
     def _desired_inputs(self, ref: Reference) -> np.ndarray:
@@ -179,15 +185,25 @@ class StructuredRegressor:
         self._inv_v = 1.0 / self.velocity_scale
 
     def signals(self, dq: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray) -> np.ndarray:
-        r"""The slot vector :math:`[\ddot q_r/a,\ (\dot q\otimes\dot q_r)/v^2,\ 1]` ``(n + n^2 + 1,)``."""
+        r"""The slot vector :math:`[\ddot q_r/a,\ (\dot q\otimes\dot q_r)/v^2,\ 1]` ``(n + n^2 + 1,)`` (a batch:
+        ``(B, n + n^2 + 1)``)."""
         v = dq * self._inv_v
-        return np.concatenate([ddq_r * self._inv_a, np.outer(v, dq_r * self._inv_v).ravel(), (1.0,)])
+        if v.ndim == 1:
+            return np.concatenate([ddq_r * self._inv_a, np.outer(v, dq_r * self._inv_v).ravel(), (1.0,)])
+        batch = v.shape[:-1]
+        products = (v[..., :, None] * (dq_r * self._inv_v)[..., None, :]).reshape(*batch, self.n * self.n)
+        return np.concatenate([ddq_r * self._inv_a, products, np.ones((*batch, 1))], axis=-1)
 
     def __call__(self, q: np.ndarray, dq: np.ndarray, e: np.ndarray, de: np.ndarray, dq_r: np.ndarray,
                  ddq_r: np.ndarray, ref: Reference) -> np.ndarray:
-        """Features ``(1, F)`` (``e, de, ref`` unused: the input is the actual state and the reference rates)."""
-        psi = self.network(q)[0]
-        return np.multiply.outer(psi, self.signals(dq, dq_r, ddq_r)).reshape(1, -1)
+        """Features ``(1, F)`` (a batch: ``(B, 1, F)``; ``e, de, ref`` unused: the input is the actual state and
+        the reference rates)."""
+        if q.ndim == 1:
+            psi = self.network(q)[0]
+            return np.multiply.outer(psi, self.signals(dq, dq_r, ddq_r)).reshape(1, -1)
+        psi = self.network(q[:, None, :])[:, 0]  # (B, m + 1)
+        slots = self.signals(dq, dq_r, ddq_r)  # (B, S)
+        return (psi[:, :, None] * slots[:, None, :]).reshape(len(q), 1, -1)
 
     @classmethod
     def for_trajectory(cls, n: int, trajectory: Trajectory, horizon: float, *, margin: float = 0.3,

@@ -18,15 +18,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..exceptions import ConfigurationError
+from .batching import norm, per_run, squared_norm
 
 
-def rho(e: np.ndarray, de: np.ndarray) -> float:
-    r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms), ``e, de`` ``(n,)``."""
-    return math.sqrt(max(1.0, float(e @ e), float(de @ de)))  # sqrt of dots: 2 calls, not 2 norms
+def rho(e: np.ndarray, de: np.ndarray) -> Any:
+    r""":math:`\rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)` (Euclidean norms), ``e, de`` ``(n,)``
+    (a float), or ``(B, n)`` (``(B,)``)."""
+    if e.ndim == 1:
+        return math.sqrt(max(1.0, float(e @ e), float(de @ de)))  # sqrt of dots: 2 calls, not 2 norms
+    return np.sqrt(np.maximum(1.0, np.maximum(squared_norm(e), squared_norm(de))))
 
 
 @dataclass(frozen=True)
@@ -57,17 +62,22 @@ class RobustTerm:
             raise ConfigurationError(f"robust term: gain_max must be > 0 and omega_min >= 0, got "
                                      f"{self.gain_max!r}, {self.omega_min!r}")
 
-    def gain(self, s_norm: float, a: float, omega: float) -> float:
-        """The scalar gain :math:`a^2 / (a\\lVert s\\rVert + w^2)` [N m s/rad] (0 when ``a = 0``)."""
-        if a == 0.0:
-            return 0.0
-        w2 = max(omega * omega, self.omega_min * self.omega_min, a * a / self.gain_max)
-        return a * a / (a * s_norm + w2)
+    def gain(self, s_norm: Any, a: Any, omega: float) -> Any:
+        """The scalar gain :math:`a^2 / (a\\lVert s\\rVert + w^2)` [N m s/rad] (0 when ``a = 0``); per run for
+        ``(B,)`` arrays ``s_norm``, ``a``."""
+        if np.ndim(a) == 0:
+            if a == 0.0:
+                return 0.0
+            w2 = max(omega * omega, self.omega_min * self.omega_min, a * a / self.gain_max)
+            return a * a / (a * s_norm + w2)
+        w2 = np.maximum(max(omega * omega, self.omega_min * self.omega_min), a * a / self.gain_max)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(a == 0.0, 0.0, a * a / (a * s_norm + w2))
 
-    def __call__(self, s: np.ndarray, rho_: float, lambda_hat: float, omega: float) -> np.ndarray:
+    def __call__(self, s: np.ndarray, rho_: Any, lambda_hat: Any, omega: float) -> np.ndarray:
         r""":math:`\tau_{rc}` ``(n,)`` [N m] for ``s`` ``(n,)``, :math:`\rho`, :math:`\hat\lambda` and
-        :math:`\omega`."""
-        return self.gain(math.sqrt(float(s @ s)), rho_ * lambda_hat, omega) * s
+        :math:`\omega` (a batch: ``s`` ``(B, n)``, :math:`\rho, \hat\lambda` ``(B,)``)."""
+        return per_run(self.gain(norm(s), rho_ * lambda_hat, omega), 1) * s
 
 
 def sampled_gain_bound(inertia_min: float, kd_rate: float, fraction: float, dt: float) -> float:

@@ -19,10 +19,15 @@ from ..trajectories import Reference
 
 def quintic_to_rest(d0: np.ndarray, v0: np.ndarray, a0: np.ndarray, T: float) -> np.ndarray:
     r"""Coefficients ``(6, n)`` of :math:`\delta(\tau) = \sum_k c_k\tau^k` with :math:`\delta(0) = d_0`,
-    :math:`\dot\delta(0) = v_0`, :math:`\ddot\delta(0) = a_0` and zero value, rate and acceleration at ``T``."""
+    :math:`\dot\delta(0) = v_0`, :math:`\ddot\delta(0) = a_0` and zero value, rate and acceleration at ``T``
+    (a batch of runs: ``d0, v0`` ``(B, n)`` give ``(6, B, n)``)."""
     A = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    a0 = np.broadcast_to(a0, d0.shape)
     rhs = -np.stack([d0 + v0 * T + 0.5 * a0 * T**2, v0 + a0 * T, a0])
-    return np.vstack([d0, v0, 0.5 * a0, np.linalg.solve(A, rhs)])
+    if d0.ndim == 1:
+        return np.vstack([d0, v0, 0.5 * a0, np.linalg.solve(A, rhs)])
+    high = np.linalg.solve(A, rhs.reshape(3, -1)).reshape(rhs.shape)  # a batch: (3, B, n)
+    return np.concatenate([d0[None], v0[None], 0.5 * a0[None], high])
 
 
 class QuinticBlend:
@@ -53,7 +58,12 @@ class QuinticBlend:
         c = self.coefficients
         assert c is not None
         powers = tau ** np.arange(6)
-        d = powers @ c
-        v = (np.arange(1, 6) * powers[:5]) @ c[1:]
-        a = (np.arange(2, 6) * np.arange(1, 5) * powers[:4]) @ c[2:]
+        if c.ndim == 2:
+            d = powers @ c
+            v = (np.arange(1, 6) * powers[:5]) @ c[1:]
+            a = (np.arange(2, 6) * np.arange(1, 5) * powers[:4]) @ c[2:]
+        else:  # a batch: coefficients (6, B, n)
+            d = np.tensordot(powers, c, axes=1)
+            v = np.tensordot(np.arange(1, 6) * powers[:5], c[1:], axes=1)
+            a = np.tensordot(np.arange(2, 6) * np.arange(1, 5) * powers[:4], c[2:], axes=1)
         return Reference(ref.q - d, ref.dq - v, ref.ddq - a)
