@@ -160,17 +160,21 @@ def simulate_batch(
                 coords = np.array([p.joint_coordinates(q, near=c) for p, q, c in zip(plants, Q, coords, strict=True)])
             dq = V[:, 6:]
             ref = trajectory.sample(t)
-            with np.errstate(all="ignore"):  # a stopped run's frozen state may make its (unused) numbers overflow
+            if failures:  # a stopped run's frozen state may make its (unused) numbers overflow
+                with np.errstate(all="ignore"):
+                    tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
+            else:
                 tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
             if tau.shape != (runs, n):
                 raise ShapeError(f"tau returned by controller {controller_name}.compute at t = {t:.6g} s",
                                  (runs, n), tau.shape)
-            with np.errstate(invalid="ignore"):
-                bad = ~(np.isfinite(tau).all(axis=1) & (np.abs(tau).max(axis=1) <= torque_bound)) & (active > 0)
-            for b in np.flatnonzero(bad).tolist():
-                stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
+            if not np.abs(tau).max() <= torque_bound:  # the cheap guard (NaN fails it); then per run
+                with np.errstate(invalid="ignore"):
+                    bad = ~(np.isfinite(tau).all(axis=1) & (np.abs(tau).max(axis=1) <= torque_bound)) & (active > 0)
+                for b in np.flatnonzero(bad).tolist():
+                    stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
             log_q[k], log_v[k], log_tau[k], log_coords[k] = Q, V, tau, coords
-            log_ref[k] = (ref.q, ref.dq, ref.ddq)
+            log_ref[k, 0], log_ref[k, 1], log_ref[k, 2] = ref.q, ref.dq, ref.ddq
             for name, value in controller.internals().items():
                 table = logged.get(name)
                 if table is None:
@@ -178,7 +182,7 @@ def simulate_batch(
                 table[k] = value
             if k == steps:
                 break
-            tau_held = np.where(active[:, None] > 0, tau, 0.0)  # a stopped run's torque may be non-finite
+            tau_held = np.where(active[:, None] > 0, tau, 0.0) if failures else tau  # a stopped run's may be NaN
             for sub in range(substeps):
                 Q, V, healthy, all_healthy = stepper.step(t + sub * h, Q, V, tau_held, active, max_joint_velocity)
             if not all_healthy:

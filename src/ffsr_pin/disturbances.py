@@ -186,7 +186,10 @@ class _Contiguous:
         self.load = load
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.broadcast_to(self.load(t, q, dq), q.shape), dtype=float)
+        value = self.load(t, q, dq)
+        if getattr(value, "shape", None) == q.shape and value.dtype == float and value.flags.c_contiguous:
+            return value
+        return np.ascontiguousarray(np.broadcast_to(value, q.shape), dtype=float)
 
 
 def stacked_load(parts: Sequence[Any]) -> Any:

@@ -430,6 +430,8 @@ class PerturbedController(ControllerWrapper):
         self._sigma_q, self._sigma_dq = sigma_q.copy(), sigma_dq.copy()
         self._delays, self._seeds = delays.astype(int), seeds
         self._history_length = int(self._delays.max()) + 1
+        self._runs = np.arange(runs)
+        self._sigma_q_rows, self._sigma_dq_rows = sigma_q[:, None].copy(), sigma_dq[:, None].copy()
         self._noisy = bool((sigma_q > 0).any() or (sigma_dq > 0).any())
         self.reset()
 
@@ -466,8 +468,8 @@ class PerturbedController(ControllerWrapper):
                 if self.noise_dq > 0.0:
                     dq = dq + self.noise_dq * draws[n:]
             else:  # a run without noise adds exactly 0.0
-                q = q + self._sigma_q[:, None] * draws[:, :n]
-                dq = dq + self._sigma_dq[:, None] * draws[:, n:]
+                q = q + self._sigma_q_rows * draws[:, :n]
+                dq = dq + self._sigma_dq_rows * draws[:, n:]
         tau = np.asarray(self.inner.compute(t, q, dq, ref), dtype=float)
         self._period = k + 1
         if self._history_length == 1:
@@ -476,8 +478,9 @@ class PerturbedController(ControllerWrapper):
         self._history[k % slots] = tau
         if self.batch_size is None:
             return self._history[(k - self.delay) % slots].copy() if k >= self.delay else np.zeros(n)
-        delayed = self._history[(k - self._delays) % slots, np.arange(self.batch_size)]
-        delayed[k < self._delays] = 0.0  # no command has arrived yet
+        delayed = self._history[(k - self._delays) % slots, self._runs]
+        if k < slots - 1:
+            delayed[k < self._delays] = 0.0  # no command has arrived yet
         return delayed
 
 

@@ -268,7 +268,9 @@ class Stepper {
 // B plants of one robot family (a campaign's perturbed models: same topology, one Backend each) stepped
 // together, stage by stage, so that the joint load is ONE Python call per stage for the whole batch,
 // load(t, coordinates (B, n), rates (B, n)) -> (B, n), and the rest is a C++ loop over the runs. Per run it
-// is the sequence of Stepper::step (same coefficients, same Pinocchio calls in the same order).
+// is the sequence of Stepper::step (same coefficients, same Pinocchio calls in the same order). The runs
+// share one pinocchio::Data (aba recomputes everything it reads; the topology, which Data is sized and
+// indexed by, is the same): one scratch space stays in cache instead of B.
 class BatchStepper {
  public:
   BatchStepper(bp::list backends, bp::object load) : load_(load) {
@@ -283,9 +285,15 @@ class BatchStepper {
     nv_ = first.nv;
     n_ = nv_ - 6;
     for (const Run& run : runs_) {
-      require(run.model->nq == nq_ && run.model->nv == nv_, "BatchStepper: the models differ in size");
+      const pinocchio::Model& model = *run.model;
+      bool same = model.nq == nq_ && model.nv == nv_ && model.njoints == first.njoints;
+      for (int j = 1; same && j < model.njoints; ++j) {
+        same = model.parents[j] == first.parents[j] && model.joints[j].shortname() == first.joints[j].shortname();
+      }
+      require(same, "BatchStepper: the models differ in topology (joints, parents)");
     }
     flat_ = nq_ - 7 == nv_ - 6;
+    data_ = std::make_unique<pinocchio::Data>(first);
   }
 
   void set_coefficients(const CRowRef& tangent, const CRowRef& velocity, const CRef& offsets,
@@ -325,7 +333,7 @@ class BatchStepper {
       if (active[b] == 0.0) continue;
       Run& run = runs_[b];
       run.rows.col(0) = run.velocity;
-      run.rows.col(1) = pinocchio::aba(*run.model, run.data, CRef(run.q_frozen), CRef(run.velocity), CRef(run.u));
+      run.rows.col(1) = pinocchio::aba(*run.model, *data_, CRef(run.q_frozen), CRef(run.velocity), CRef(run.u));
     }
     for (Eigen::Index i = 1; i < s; ++i) {
       for (Eigen::Index b = 0; b < B; ++b) {
@@ -345,7 +353,7 @@ class BatchStepper {
         if (active[b] == 0.0) continue;
         Run& run = runs_[b];
         run.rows.col(i + 1) =
-            pinocchio::aba(*run.model, run.data, CRef(run.q_stage), CRef(run.velocity), CRef(run.u));
+            pinocchio::aba(*run.model, *data_, CRef(run.q_stage), CRef(run.velocity), CRef(run.u));
       }
     }
     bool all_healthy = true;
@@ -353,7 +361,8 @@ class BatchStepper {
     for (Eigen::Index b = 0; b < B; ++b) {
       if (active[b] == 0.0) continue;
       Run& run = runs_[b];
-      const Matrix combined = run.rows * final_.transpose();  // (nv, 3): early and late exponents, new velocity
+      Matrix& combined = run.combined;
+      combined.noalias() = run.rows * final_.transpose();  // (nv, 3): early and late exponents, new velocity
       q = Q.row(b).transpose();
       pinocchio::integrate(*run.model, q, combined.col(0), q_mid);
       pinocchio::integrate(*run.model, q_mid, combined.col(1), q_next);
@@ -370,14 +379,14 @@ class BatchStepper {
  private:
   struct Run {
     explicit Run(const std::shared_ptr<const pinocchio::Model>& m)
-        : model(m), data(*m), u(Vector::Zero(m->nv)), neutral(m->nq), q_frozen(m->nq), q_stage(m->nq),
+        : model(m), u(Vector::Zero(m->nv)), neutral(m->nq), q_frozen(m->nq), q_stage(m->nq),
           increment(m->nv), velocity(m->nv), tangent(m->nv) {
       pinocchio::neutral(*model, neutral);
     }
     std::shared_ptr<const pinocchio::Model> model;
-    pinocchio::Data data;
     Vector u, neutral, q_frozen, q_stage, increment, velocity, tangent;
-    Matrix rows;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+    Matrix rows;      // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+    Matrix combined;  // (nv, 3): the two base exponents and the new velocity
   };
 
   // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call; the
@@ -418,6 +427,7 @@ class BatchStepper {
   }
 
   std::vector<Run> runs_;
+  std::unique_ptr<pinocchio::Data> data_;  // shared by the runs (see the class comment)
   bp::object load_;
   Eigen::Index nq_ = 0, nv_ = 0, n_ = 0;
   bool flat_ = true;

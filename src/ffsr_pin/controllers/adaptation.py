@@ -64,9 +64,10 @@ class WeightLaw:
                 eta = eta / max(1.0, self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
             else:
                 power = np.einsum("...pf,...pf->...", phi, phi)
-                eta = per_run(eta / np.maximum(1.0, self.normalization * power / phi.shape[-2]), 2)
-        # shared: outer(phi, s); per joint: column i = phi_i s_i
-        rate = eta * (phi.T * s if phi.ndim == 2 else np.swapaxes(phi, -1, -2) * s[..., None, :])
+                eta = eta / np.maximum(1.0, self.normalization * power / phi.shape[-2])
+        # shared: outer(phi, s); per joint: column i = phi_i s_i. The gain scales the short s, not the (F, n) product.
+        eta_s = eta * s if phi.ndim == 2 else per_run(eta, 1) * s
+        rate = phi.T * eta_s if phi.ndim == 2 else np.swapaxes(phi, -1, -2) * eta_s[..., None, :]
         if self.modification == "sigma":
             rate -= self.gain * theta
         elif self.modification == "e":

@@ -437,7 +437,7 @@ class AdaptiveNNRobustController(Controller):
 
         ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch)."""
         dt = float(self.dt)  # type: ignore[arg-type]
-        open_gate = z <= self.adaptation_gate
+        open_gate = True if self.adaptation_gate == np.inf else z <= self.adaptation_gate
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
         if np.ndim(open_gate) == 0:
