@@ -15,7 +15,12 @@ same seeded samples everywhere):
   as a long campaign amortizes it; the warm-up is reported with the start-up;
 * repetitions are interleaved (plain, 1 worker, 2 workers, plain, ...) and each
   figure is the best of ``--repeat`` (default 2);
-* with ``--batching``, 1 worker with one sample per task vs the default batch.
+* with ``--batching``, 1 worker with one sample per task vs the default batch;
+* with ``--vectorized``, runs/s of "robust" and "pd" stepped one at a time vs ``--vectorize B`` for
+  B in ``--lanes`` (default 8, 32, 128, 512) on one core (``run_batch`` in this process, warmed, no
+  Dask), then the Dask path with 1 and 2 workers at ``--vectorize 128``; each B runs ``max(B,
+  --samples)`` samples, the one-at-a-time rate ``--samples`` (a per-run rate: it does not depend on
+  the count). Interleaved and best of ``--repeat`` like the rest.
 
 ``--full`` then runs the 1 000-sample campaign of the full 10 s paper scenario
 for "robust" and "pd" ("computed_torque" if "robust" is not registered) and
@@ -24,7 +29,8 @@ diverge and ``max_j max_{t in [3, 10] s} |e_j| <= bound``; rates are given
 for several bounds. The machine's load average is printed with every figure
 (other processes share the cores).
 
-    python benchmarks/bench_campaign.py [--samples 48] [--t-final 2] [--batching] [--full] [--out DIR]
+    python benchmarks/bench_campaign.py [--samples 48] [--t-final 2] [--batching] [--vectorized] [--full]
+                                        [--vectorize B] [--out DIR]
 """
 
 from __future__ import annotations
@@ -77,8 +83,9 @@ def plain_loop(scenario: Scenario, samples: int, controllers: list[str], store: 
 
 def dask_run(scenario: Scenario, samples: int, controllers: list[str], store: Path, workers: int,
              batch: int | None) -> campaign.CampaignSummary:
+    # one run at a time, as the plain loop: this part measures what Dask costs, not the vectorized loop
     return campaign.run_campaign(scenario, samples=samples, seed=0, controllers=controllers, store=store,
-                                 workers=workers, batch_size=batch, progress=False, report=False)
+                                 workers=workers, batch_size=batch, vectorize=1, progress=False, report=False)
 
 
 def utilisation(summary: campaign.CampaignSummary) -> tuple[float, float]:
@@ -144,6 +151,51 @@ def throughput(args: argparse.Namespace, root: Path) -> dict[str, Any]:
     return out
 
 
+def in_process_rate(scenario: Scenario, samples: int, name: str, vectorize: int) -> float:
+    """Runs/s of ``run_batch`` in this process (one core, warmed, no Dask, no store) for one controller."""
+    uncertainty, options = Uncertainty(), campaign.RunOptions()
+    campaign.run_batch(dataclasses.replace(scenario, t_final=min(scenario.t_final, 0.2)), uncertainty, 0,
+                       [(0, [name]), (1, [name])], options, min(vectorize, 2))  # warm-up
+    work = [(i, [name]) for i in range(samples)]
+    start = time.process_time()
+    rows = campaign.run_batch(scenario, uncertainty, 0, work, options, vectorize)
+    seconds = time.process_time() - start
+    failed = sum(r["status"] != "ok" for r in rows)
+    if failed:
+        print(f"    ({failed} of {samples} runs did not finish)")
+    return samples / seconds
+
+
+def vectorized(args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    scenario = dataclasses.replace(paper_two_link(), t_final=args.t_final)
+    scenario.controller("pd")  # registers the presets
+    out: dict[str, Any] = {"t_final": args.t_final, "lanes": args.lanes, "clock": "process CPU time"}
+    print(f"vectorized: runs of {args.t_final} s, one core, CPU time of this process; {load()}")
+    for name in ("robust", "pd"):
+        rates: dict[int, list[float]] = {}
+        for _ in range(args.repeat):
+            rates.setdefault(1, []).append(in_process_rate(scenario, args.samples, name, 1))
+            print(f"  {name:<7} one at a time : {rates[1][-1]:8.2f} runs/s  {load()}")
+            for lanes in args.lanes:
+                rates.setdefault(lanes, []).append(in_process_rate(scenario, max(lanes, args.samples), name, lanes))
+                print(f"  {name:<7} --vectorize {lanes:<4}: {rates[lanes][-1]:8.2f} runs/s "
+                      f"(x{rates[lanes][-1] / rates[1][-1]:.1f})  {load()}")
+        best = {lanes: max(r) for lanes, r in rates.items()}
+        out[name] = {str(lanes): {"runs_per_s": rate, "speedup": rate / best[1]} for lanes, rate in best.items()}
+        print(f"  {name} best of {args.repeat}: " + ", ".join(
+            f"B={lanes}: {rate:.1f} runs/s (x{rate / best[1]:.1f})" for lanes, rate in best.items()))
+    samples = max(128, args.samples)
+    for workers in (1, 2):
+        s = campaign.run_campaign(scenario, samples=samples, seed=0, controllers=["robust", "pd"],
+                                  store=root / f"vectorized-dask{workers}", workers=workers, vectorize=128,
+                                  progress=False, report=False)
+        out[f"dask{workers}"] = {"runs_per_s": s.runs_per_second, "run_time": s.run_time, "runs": s.executed,
+                                 "vectorize": s.vectorize, "load": load()}
+        print(f"  dask, {workers} worker(s), --vectorize 128: {s.runs_per_second:8.2f} runs/s "
+              f"({s.executed} runs of robust and pd in {s.run_time:.1f} s)  {load()}")
+    return out
+
+
 def full(args: argparse.Namespace, root: Path) -> dict[str, Any]:
     scenario = paper_two_link()
     scenario.controller("pd")  # loads the registered control laws
@@ -152,14 +204,17 @@ def full(args: argparse.Namespace, root: Path) -> dict[str, Any]:
         print('  "robust" is not registered: using "computed_torque" instead')
     controllers = [main, "pd"]
     store = Path(args.out) if args.out else root / "full"
-    print(f"full: {args.full_samples} samples x {controllers} of the 10 s paper scenario into {store}; {load()}")
+    print(f"full: {args.full_samples} samples x {controllers} of the 10 s paper scenario into {store} "
+          f"(--vectorize {args.vectorize or 'default'}); {load()}")
     s = campaign.run_campaign(scenario, samples=args.full_samples, seed=args.seed, controllers=controllers,
-                              store=store, workers=args.workers, resume=args.resume, progress=True)
+                              store=store, workers=args.workers, resume=args.resume, progress=True,
+                              vectorize=args.vectorize)
     out: dict[str, Any] = {"samples": args.full_samples, "controllers": controllers, "wall_time": s.wall_time,
+                           "vectorize": s.vectorize,
                            "run_time": s.run_time, "executed": s.executed, "runs_per_s": s.runs_per_second,
                            "workers": s.workers, "store": str(store), "report": str(s.report), "load": load()}
-    print(f"  {s.executed} runs executed in {s.wall_time:.1f} s ({s.runs_per_second:.2f} runs/s, "
-          f"{s.workers} workers); {load()}")
+    print(f"  {s.executed} runs executed in {s.wall_time:.1f} s end to end ({s.runs_per_second:.2f} runs/s, "
+          f"{s.workers} workers, {s.vectorize} runs stepped together); {load()}")
     print(s.table())
     rates: dict[str, dict[str, float]] = {}
     for bound in BOUNDS:
@@ -177,6 +232,9 @@ def main() -> None:
     parser.add_argument("--t-final", type=float, default=2.0, help="duration of the throughput runs [s]")
     parser.add_argument("--repeat", type=int, default=2, help="repetitions of each measurement (best kept)")
     parser.add_argument("--batching", action="store_true", help="also measure one sample per task")
+    parser.add_argument("--vectorized", action="store_true", help="runs/s one at a time vs --vectorize B")
+    parser.add_argument("--lanes", type=int, nargs="+", default=[8, 32, 128, 512], help="the B of --vectorized")
+    parser.add_argument("--vectorize", type=int, default=None, help="--vectorize of the --full campaign")
     parser.add_argument("--full", action="store_true", help="run the 1 000-sample paper campaign")
     parser.add_argument("--full-only", action="store_true", help="skip the throughput part")
     parser.add_argument("--full-samples", type=int, default=1000)
@@ -191,6 +249,8 @@ def main() -> None:
     try:
         if not args.full_only:
             figures["throughput"] = throughput(args, root)
+        if args.vectorized:
+            figures["vectorized"] = vectorized(args, root)
         if args.full or args.full_only:
             figures["full"] = full(args, root)
     finally:

@@ -382,7 +382,7 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
                    "N / (4 workers) between 1 and 8 when runs go one at a time)")
     p.add_argument("--vectorize", type=int, default=None, metavar="B",
                    help="runs of a controller stepped together as one array computation inside a task "
-                        "(1: one at a time; default N / (2 workers), at most 64); results do not depend on it")
+                        "(1: one at a time; default N / (2 workers), at most 128); results do not depend on it")
     p.add_argument("--uncertainty", default=None,
                    help="TOML file with an [uncertainty] table (or top-level keys), or 'none'")
     p.add_argument("--success-bound", type=float, default=DEFAULT_SUCCESS_BOUND,

@@ -220,7 +220,7 @@ def _default_batch_size(samples: int, workers: int) -> int:
 
 #: Largest default number of runs stepped together (``--vectorize``): past it the per-run cost grows again
 #: (the batch's arrays leave the caches; docs/performance.md).
-MAX_DEFAULT_VECTORIZE = 64
+MAX_DEFAULT_VECTORIZE = 128
 
 
 def _default_vectorize(samples: int, workers: int) -> int:

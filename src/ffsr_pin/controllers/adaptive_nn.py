@@ -39,7 +39,7 @@ import numpy as np
 from ..exceptions import ConfigurationError
 from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
-from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw
+from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw, batched_weights
 from .base import Controller, gain, tracking_errors
 from .batching import apply_gain, choose, max_abs, maximum
 from .feedforward import ModelFeedforward
@@ -374,7 +374,7 @@ class AdaptiveNNRobustController(Controller):
         else:
             theta = np.zeros((F, self.n))
         batch = () if self.batch_size is None else (self.batch_size,)
-        self.theta = np.broadcast_to(theta, (*batch, F, self.n)).copy() if batch else theta
+        self.theta = batched_weights(theta, self.batch_size) if self.batch_size is not None else theta
         self.lambda_hat = np.full(batch, self.lambda0) if batch else self.lambda0
         self.omega = self.omega0  # the same for every run: its law sees no signal
         self.f_hat = np.zeros((*batch, self.n))
