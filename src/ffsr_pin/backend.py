@@ -37,6 +37,7 @@ import pinocchio as pin
 
 from . import reduction
 from .exceptions import ShapeError
+from .wrenches import WrenchSet
 
 #: A joint load ``d(t, q, dq)`` ``(n,)`` [N m] subtracted from the torque, or ``None``.
 Load = Any
@@ -89,8 +90,9 @@ class DynamicsBackend(Protocol):
         """:math:`(M^*, C^*)`, both ``(n, n)``, at zero momentum."""
         ...
 
-    def stepper(self, load: Load) -> Stepper:
-        """A new :class:`Stepper` for a plant whose joints see ``tau - load(t, q, dq)``."""
+    def stepper(self, load: Load, wrenches: WrenchSet | None = None) -> Stepper:
+        """A new :class:`Stepper` for a plant whose joints see ``tau - load(t, q, dq)`` and whose frames
+        carry ``wrenches`` (:class:`ffsr_pin.wrenches.WrenchSet`, bound to this backend's model, or ``None``)."""
         ...
 
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
@@ -124,8 +126,8 @@ class PythonBackend:
     def inertia_and_coriolis(self, q_full: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
 
-    def stepper(self, load: Load) -> PythonStepper:
-        return PythonStepper(self.model, load)
+    def stepper(self, load: Load, wrenches: WrenchSet | None = None) -> PythonStepper:
+        return PythonStepper(self.model, load, wrenches)
 
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
         model, data = self.model, self.data
@@ -142,12 +144,22 @@ class PythonStepper:
     """The plant step in Python: per stage one product, one configuration update, the load and one ``aba``.
 
     Written for few Python-level calls (the cost of small systems): every buffer and view is prepared
-    once. The stage configurations keep the base frozen at the state's pose (``aba`` does not see it at
-    zero gravity) and move the joints flat, or by ``pin.integrate`` with a continuous or multi-DOF joint.
+    once. The stage configurations keep the base frozen at the identity (``aba`` does not see the base
+    pose at zero gravity) and move the joints flat, or by ``pin.integrate`` with a continuous or
+    multi-DOF joint.
+
+    External ``wrenches`` (:class:`ffsr_pin.wrenches.WrenchSet`) are evaluated per stage at the
+    stage's time and velocity and at its TRUE configuration ``pin.integrate(q_k, increment_i)`` (the
+    stage's increment including the base part: the base pose of the Runge-Kutta stage,
+    :math:`g_i = g_k \exp(\Theta_i)`), which a world-expressed wrench depends on; ``aba`` takes
+    them as one force per joint in the joint's local frame (invariant under the base pose). At a
+    pulse edge a stage takes the value from inside its step (``side``: ``+1`` for a stage in the
+    first half of the step, ``-1`` after).
     """
 
-    def __init__(self, model: pin.Model, load: Load) -> None:
+    def __init__(self, model: pin.Model, load: Load, wrenches: WrenchSet | None = None) -> None:
         self.model, self.data, self.load = model, model.createData(), load
+        self.wrenches = wrenches
         nv = model.nv
         self._u = np.zeros(nv)
         self._u_joints = self._u[6:]
@@ -170,6 +182,8 @@ class PythonStepper:
             G = np.ascontiguousarray(np.stack([coefficients.tangent[i, :i + 1], coefficients.velocity[i, :i + 1]]))
             self._stage_maps.append((G, self._rows[:i + 1], i + 1, float(coefficients.offsets[i])))
         self._final = np.ascontiguousarray(coefficients.final)
+        h = float(coefficients.final[2, 1:].sum())  # the new velocity is v_k + h sum_j b_j a_j
+        self._sides = [1.0 if 2.0 * offset <= h else -1.0 for _, _, _, offset in self._stage_maps]
 
     def _coordinates(self, q_full: np.ndarray) -> np.ndarray:
         return q_full[7:] if self._flat else pin.difference(self.model, self._neutral, q_full)[6:]
@@ -183,10 +197,14 @@ class PythonStepper:
         else:
             np.subtract(tau, checked_load(load, t, self._coordinates(q_full), v[6:]), out=u_joints)
         rows[0] = v
-        rows[1] = pin.aba(model, data, q_full, v, u)
+        wrenches = self.wrenches
+        if wrenches is None:
+            rows[1] = pin.aba(model, data, q_full, v, u)
+        else:
+            rows[1] = pin.aba(model, data, q_full, v, u, wrenches.joint_forces(t, 1.0, q_full, v.copy()))
         flat, q_stage, q_joints = self._flat, self._q_stage, q_full[7:]
         stage_joints, tangent_joints, dq_stage = self._q_stage_joints, self._tangent_joints, self._dq_stage
-        for G, known, row, offset in self._stage_maps:
+        for (G, known, row, offset), side in zip(self._stage_maps, self._sides, strict=True):
             np.dot(G, known, out=stage)  # [tangent increment; velocity] of this stage
             if flat:  # base frozen (aba does not see it), joints moved flat
                 np.add(q_joints, tangent_joints, out=stage_joints)
@@ -195,7 +213,12 @@ class PythonStepper:
             if load is not None:
                 coords = stage_joints if flat else self._coordinates(q_stage)
                 np.subtract(tau, checked_load(load, t + offset, coords, dq_stage), out=u_joints)
-            rows[row] = pin.aba(model, data, q_stage, velocity, u)
+            if wrenches is None:
+                rows[row] = pin.aba(model, data, q_stage, velocity, u)
+            else:  # the stage's true configuration: its increment including the base part
+                q_true = pin.integrate(model, q_full, self._tangent) if flat and wrenches.needs_pose else q_stage
+                fext = wrenches.joint_forces(t + offset, side, q_true, velocity.copy())
+                rows[row] = pin.aba(model, data, q_stage, velocity, u, fext)
         final = self._final @ rows  # [early exponent; late exponent; new velocity], a new array
         q_new = pin.integrate(model, pin.integrate(model, q_full, final[0]), final[1])
         v_new = final[2]

@@ -65,6 +65,7 @@ import pinocchio as pin
 from .backend import DynamicsBackend, PythonBackend, StepCoefficients
 from .exceptions import KernelError as KernelError  # re-exported: the kernel's place in the error tree
 from .exceptions import KernelUnavailableError, KernelUnavailableWarning, ShapeError, SingularInertiaError
+from .wrenches import WrenchSet
 
 SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
 CMAKE_LISTS = SOURCE.with_name("CMakeLists.txt")
@@ -295,10 +296,22 @@ def load_module() -> ModuleType | None:
 
 
 class CompiledStepper:
-    """A plant's step in one C++ call (:class:`ffsr_pin.backend.Stepper`); ``step`` is the C++ method."""
+    """A plant's step in one C++ call (:class:`ffsr_pin.backend.Stepper`); ``step`` is the C++ method.
 
-    def __init__(self, native: Any) -> None:
+    ``wrenches`` (:class:`ffsr_pin.wrenches.WrenchSet`): the C++ step transforms them into Pinocchio's
+    ``fext`` at each stage's true configuration; their values come from ``WrenchSet.values`` (one
+    callback per stage), or once when they are all constant.
+    """
+
+    def __init__(self, native: Any, wrenches: WrenchSet | None = None) -> None:
         self._native = native
+        self.wrenches = wrenches
+        if wrenches is not None:
+            # the values once when constant (evaluated at binding), else per stage by the callback
+            constant = np.array(wrenches.values(0.0, 1.0, np.zeros(0), np.zeros(0)) if wrenches.constant
+                                else np.zeros((len(wrenches), 6)), dtype=float, order="C")
+            native.set_wrenches(list(wrenches.frames), list(wrenches.world),
+                                None if wrenches.constant else wrenches.values, constant)
         self.step = native.step  # no Python frame per step
 
     def set_coefficients(self, coefficients: StepCoefficients) -> None:
@@ -323,8 +336,8 @@ class CompiledBackend:
         # eigenpy returns a one-row matrix as a vector; the protocol's table is (N, 9)
         return np.reshape(self._native.centroidal(q_table, v_table), (len(q_table), 9))
 
-    def stepper(self, load: Any) -> CompiledStepper:
-        return CompiledStepper(self._module.Stepper(self._native, load))
+    def stepper(self, load: Any, wrenches: WrenchSet | None = None) -> CompiledStepper:
+        return CompiledStepper(self._module.Stepper(self._native, load), wrenches)
 
 
 def build(model: pin.Model) -> CompiledBackend | None:

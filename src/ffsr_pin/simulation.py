@@ -49,7 +49,7 @@ import math
 import sys
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +69,8 @@ from .robot import SpaceRobot
 from .task_space.observation import ObservingController, observe
 from .trajectories import Trajectory
 from .validation import as_vector
+from .wrenches import FrameWrench, pulse_edge_problems
+from .wrenches import bind as bind_wrenches
 
 
 @dataclass(frozen=True)
@@ -170,6 +172,10 @@ def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: 
                           f"{', '.join(left)}")
 
 
+class WrenchEdgeWarning(UserWarning):
+    """A pulse wrench jumps inside a plant step (its impulse is then only first-order accurate)."""
+
+
 class _JointLoad:
     """``d(t, q, dq) + friction(dq)``: the user's disturbance (shape-checked) plus the URDF's joint friction."""
 
@@ -229,6 +235,8 @@ class FreeFloatingPlant:
         disturbance: ``d(t, q, dq)`` ``(n,)`` [N m] or ``None``.
         integrator: a name of :data:`INTEGRATORS`.
         joint_friction: apply the URDF's joint damping and Coulomb friction (default off).
+        wrenches: external wrenches on frames (:mod:`ffsr_pin.wrenches`), evaluated at every
+            integrator stage at its time and true configuration (default none).
 
     Attributes:
         backend: the robot's dynamics backend (:attr:`SpaceRobot.backend`), which runs the step.
@@ -236,10 +244,12 @@ class FreeFloatingPlant:
             backend's model).
         load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
             ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
+        wrenches: the :class:`~ffsr_pin.wrenches.WrenchSet` bound to the model, or ``None``.
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
-                 integrator: str = "rk4", *, joint_friction: bool = False) -> None:
+                 integrator: str = "rk4", *, joint_friction: bool = False,
+                 wrenches: Sequence[FrameWrench] = ()) -> None:
         if integrator not in INTEGRATORS:
             raise ConfigurationError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
         self.robot = robot
@@ -254,8 +264,9 @@ class FreeFloatingPlant:
         self.integrator = integrator
         self._neutral = pin.neutral(self.model)
         self._flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
+        self.wrenches = bind_wrenches(self.model, wrenches)
         self.backend = robot.backend
-        self.stepper = self.backend.stepper(self.load)
+        self.stepper = self.backend.stepper(self.load, self.wrenches)
         self._h: float | None = None
 
     def joint_coordinates(self, q_full: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
@@ -278,6 +289,11 @@ class FreeFloatingPlant:
         if h != self._h:
             self.stepper.set_coefficients(step_coefficients(self.tableau, h))
             self._h = h
+            off = pulse_edge_problems(self.wrenches, h)
+            if off:
+                warnings.warn(f"ffsr_pin: pulse edges at t = {', '.join(f'{e:g}' for e in off)} s are not on the "
+                              f"plant's step grid (h = {h:g} s): the impulse is in error by up to |w| h per edge; "
+                              "choose edges at multiples of dt / substeps", WrenchEdgeWarning, stacklevel=2)
 
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -339,6 +355,7 @@ def simulate(
     record_f: bool = False,
     progress: bool | None = None,
     callback: Callable[[int, float], None] | None = None,
+    wrenches: Sequence[FrameWrench] = (),
 ) -> SimulationResult:
     r"""Run ``controller`` on the full free-floating plant of ``robot`` along ``trajectory``.
 
@@ -367,6 +384,8 @@ def simulate(
             (needs ``controller.Lambda``) as array ``f``.
         progress: a progress bar (default: on for long runs on a terminal).
         callback: called as ``callback(k, t)`` after each control period.
+        wrenches: external wrenches on frames of the robot (:mod:`ffsr_pin.wrenches`: constant,
+            pulse, sum of sines, a callable), applied by the plant at every integrator stage.
 
     Returns:
         A :class:`~ffsr_pin.results.SimulationResult`.
@@ -393,7 +412,7 @@ def simulate(
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
     controller_name = getattr(controller, "name", type(controller).__name__)
-    plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction)
+    plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction, wrenches=wrenches)
     model = plant.model
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
     dq = np.zeros(n) if dq0 is None else as_vector(dq0, n, "dq0")

@@ -12,7 +12,10 @@
 //   * Stepper(backend, load): the plant step. Its coefficients (which combination of [v_k, a_1..a_s]
 //     gives each stage's configuration increment and velocity, and the two base exponentials and new
 //     velocity) are computed in Python (ffsr_pin.simulation.StepCoefficients) and handed over with
-//     set_coefficients; nothing of the Runge-Kutta scheme is written here.
+//     set_coefficients; nothing of the Runge-Kutta scheme is written here. Stepper.set_wrenches adds
+//     external wrenches on frames (ffsr_pin.wrenches.WrenchSet): their values come from Python (once
+//     when constant, else one callback per stage); their transformation into Pinocchio's fext (one
+//     force per joint, LOCAL frame) at the stage's TRUE configuration is done here.
 // Arguments are validated in Python before dispatch; the size checks below only guard memory.
 #include <boost/python.hpp>
 #include <eigenpy/eigenpy.hpp>
@@ -21,6 +24,7 @@
 #include <pinocchio/algorithm/centroidal.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #if __has_include(<pinocchio/multibody.hpp>)  // Pinocchio 4
 #include <pinocchio/multibody.hpp>
@@ -34,6 +38,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace bp = boost::python;
 
@@ -156,6 +161,32 @@ class Stepper {
     offsets_ = offsets;
     final_ = final_map;
     rows_.resize(model_->nv, s + 1);
+    h_ = final_.row(2).tail(s).sum();  // the new velocity is v_k + h sum_j b_j a_j
+  }
+
+  // frames (m,) frame indices, world (m,) bools (world-expressed, else local), values: a callable
+  // values(t, side, q_full, v) -> (m, 6) [f; tau] per wrench in its own axes, or None to use constant (m, 6).
+  void set_wrenches(bp::object frames, bp::object world, bp::object values, const CRowRef& constant) {
+    const pinocchio::Model& model = *model_;
+    const long m = bp::len(frames);
+    require(bp::len(world) == m && constant.rows() == m && constant.cols() == 6, "set_wrenches: inconsistent sizes");
+    wrench_joints_.clear();
+    wrench_placements_.clear();
+    wrench_world_.clear();
+    needs_kinematics_ = false;
+    for (long i = 0; i < m; ++i) {
+      const int frame = bp::extract<int>(frames[i]);
+      require(frame >= 0 && frame < static_cast<int>(model.nframes), "set_wrenches: frame index out of range");
+      wrench_joints_.push_back(static_cast<int>(model.frames[frame].parentJoint));
+      wrench_placements_.push_back(model.frames[frame].placement);
+      const bool in_world = bp::extract<bool>(world[i]);
+      wrench_world_.push_back(in_world);
+      needs_kinematics_ = needs_kinematics_ || in_world;
+    }
+    wrench_values_ = values;
+    wrench_constant_ = constant;
+    fext_.assign(model.njoints, pinocchio::Force::Zero());
+    has_wrenches_ = m > 0;
   }
 
   // step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy): healthy is false when the
@@ -167,15 +198,28 @@ class Stepper {
     require(q.size() == model.nq && v.size() == nv && tau.size() == n_, "step: wrong argument sizes");
     // Stage configurations keep the base at the identity (aba does not see the base pose at zero
     // gravity) and move the joints: flat coordinates, or pinocchio::integrate otherwise.
+    // With wrenches, each stage's TRUE configuration (its increment including the base part, i.e. the
+    // stage's base pose g_k exp(Theta_i)) gives the frames' placements; fext is local to the joints, so
+    // aba still runs on the frozen base.
     Vector q_frozen = neutral_;
     q_frozen.tail(model.nq - 7) = q.tail(model.nq - 7);
     Vector q_stage = q_frozen, increment(nv), velocity(nv);
     joint_force(t, q, v, tau);
     rows_.col(0) = v;
-    rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_));
+    if (has_wrenches_) {
+      q_true_ = q;
+      external_forces(t, 1.0, v);
+      rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_), fext_);
+    } else {
+      rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_));
+    }
     for (Eigen::Index i = 1; i < s; ++i) {
       increment.noalias() = rows_.leftCols(i + 1) * tangent_.row(i).head(i + 1).transpose();
       velocity.noalias() = rows_.leftCols(i + 1) * velocity_.row(i).head(i + 1).transpose();
+      if (has_wrenches_) {
+        q_true_.resize(model.nq);
+        pinocchio::integrate(model, q, increment, q_true_);
+      }
       if (flat_) {
         q_stage.tail(n_) = q_frozen.tail(n_) + increment.tail(n_);
       } else {
@@ -183,7 +227,13 @@ class Stepper {
         pinocchio::integrate(model, q_frozen, increment, q_stage);
       }
       joint_force(t + offsets_[i], q_stage, velocity, tau);
-      rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_));
+      if (has_wrenches_) {
+        // at a pulse edge, the value from inside the step: after the stage time in the first half
+        external_forces(t + offsets_[i], 2.0 * offsets_[i] <= h_ ? 1.0 : -1.0, velocity);
+        rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_), fext_);
+      } else {
+        rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_));
+      }
     }
     const Matrix combined = rows_ * final_.transpose();  // (nv, 3): early and late exponents, new velocity
     Vector q_mid(model.nq), q_new(model.nq);
@@ -195,6 +245,42 @@ class Stepper {
   }
 
  private:
+  // fext_ (one force per joint, in the joint's LOCAL frame) from the wrenches at time t, the stage's true
+  // configuration q_true_ and velocity v. World-expressed [f; tau] at the frame origin p: [f; tau + p x f]
+  // about the world origin, then oMi^-1; local-expressed: jMf.act(w).
+  void external_forces(double t, double side, const CRef& v) {
+    const Eigen::Index m = static_cast<Eigen::Index>(wrench_joints_.size());
+    bp::object held;  // keeps the callback's array alive while mapped
+    const double* values = wrench_constant_.data();
+    if (!wrench_values_.is_none()) {
+      bp::object q_arr = new_array(static_cast<int>(model_->nq)), v_arr = new_array(static_cast<int>(model_->nv));
+      data_of(q_arr) = q_true_;
+      data_of(v_arr) = v;
+      held = wrench_values_(t, side, q_arr, v_arr);
+      if (!is_contiguous_double(held)) held = as_contiguous_double(held);
+      auto* array = reinterpret_cast<PyArrayObject*>(held.ptr());
+      if (PyArray_NDIM(array) != 2 || PyArray_DIM(array, 0) != m || PyArray_DIM(array, 1) != 6) {
+        PyErr_SetObject(shape_error.ptr(),
+                        shape_error("wrench values", bp::make_tuple(m, 6), bp::object(held.attr("shape"))).ptr());
+        bp::throw_error_already_set();
+      }
+      values = static_cast<const double*>(PyArray_DATA(array));
+    }
+    if (needs_kinematics_) pinocchio::forwardKinematics(*model_, data_, CRef(q_true_));
+    for (const int j : wrench_joints_) fext_[j].setZero();
+    for (Eigen::Index i = 0; i < m; ++i) {
+      const Eigen::Map<const Eigen::Vector3d> f(values + 6 * i), tau(values + 6 * i + 3);
+      const int j = wrench_joints_[i];
+      if (wrench_world_[i]) {
+        const pinocchio::SE3& oMi = data_.oMi[j];
+        const Eigen::Vector3d p = oMi.act(wrench_placements_[i].translation());
+        fext_[j] += oMi.actInv(pinocchio::Force(f, tau + p.cross(f)));
+      } else {
+        fext_[j] += wrench_placements_[i].act(pinocchio::Force(f, tau));
+      }
+    }
+  }
+
   // u[6:] = tau - load(t, coordinates(q_full), v[6:]); the load is a Python callable or None.
   // NumPy's C API (through eigenpy's table) keeps the four callbacks per step cheap; bp::object owns
   // every reference.
@@ -253,6 +339,16 @@ class Stepper {
   Vector u_, neutral_, offsets_, tangent_buffer_;
   RowMatrix tangent_, velocity_, final_;
   Matrix rows_;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+  double h_ = 0.0;  // the step size of the coefficients [s]
+  // External wrenches (set_wrenches): parent joint, frame placement in it, world-expressed or local.
+  bool has_wrenches_ = false, needs_kinematics_ = false;
+  std::vector<int> wrench_joints_;
+  std::vector<bool> wrench_world_;
+  pinocchio::container::aligned_vector<pinocchio::SE3> wrench_placements_;
+  pinocchio::container::aligned_vector<pinocchio::Force> fext_;
+  bp::object wrench_values_;  // values(t, side, q_full, v) -> (m, 6), or None: wrench_constant_
+  RowMatrix wrench_constant_;
+  Vector q_true_;
 };
 
 void set_errors(bp::object singular, bp::object shape) {
@@ -285,6 +381,9 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("set_coefficients", &Stepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
            "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
+      .def("set_wrenches", &Stepper::set_wrenches,
+           (bp::arg("frames"), bp::arg("world"), bp::arg("values"), bp::arg("constant")),
+           "external wrenches on frames: values(t, side, q_full, v) -> (m, 6) per stage, or None and constant (m, 6)")
       .def("step", &Stepper::step, (bp::arg("t"), bp::arg("q_full"), bp::arg("v"), bp::arg("tau"), bp::arg("bound")),
            "step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy)");
 }
