@@ -141,7 +141,7 @@ class PythonBackend:
 
 
 class PythonStepper:
-    """The plant step in Python: per stage one product, one configuration update, the load and one ``aba``.
+    r"""The plant step in Python: per stage one product, one configuration update, the load and one ``aba``.
 
     Written for few Python-level calls (the cost of small systems): every buffer and view is prepared
     once. The stage configurations keep the base frozen at the identity (``aba`` does not see the base

@@ -1,0 +1,293 @@
+"""External wrenches on frames (ffsr_pin.wrenches) against independent references.
+
+* Pinocchio's ``fext`` built by the plant equals the Jacobian-transpose route ``aba(tau + J^T w)``.
+* Impulse-momentum theorem: the change of the total momentum about the world origin over a run equals
+  the integrated wrench transported to the world origin, computed here from the logged states with
+  the test's own kinematics and the wrench laws written out here (composite Simpson on each smooth
+  piece between pulse edges), to <= 1e-9 relative, both backends.
+* A constant local wrench on a free body (a base with a decoupled wheel): closed form.
+* A constant world force: the centre of mass moves as c0 + c0' t + f t^2 / (2 m).
+* The compiled and Python plant paths agree to rounding with every kind, a state-dependent one included.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import simpson
+
+from conftest import build_robot, on_backend
+from ffsr_pin import SpaceRobot, configuration, simulate
+from ffsr_pin.controllers.base import Controller
+from ffsr_pin.exceptions import ConfigurationError, NonFiniteError, ShapeError, UnknownFrameError
+from ffsr_pin.simulation import FreeFloatingPlant, WrenchEdgeWarning
+from ffsr_pin.trajectories import Reference, paper_trajectory
+from ffsr_pin.wrenches import ConstantWrench, FunctionWrench, PulseWrench, SineWrench, WrenchSet
+from test_simulation import rotor_urdf
+
+IMPULSE_MOMENTUM = 1e-9  # the issue's floor (relative)
+BACKEND_AGREEMENT = 1e-12  # relative to the size of the compared array
+
+
+class ZeroTorque(Controller):
+    """No joint torque: the motion is smooth, so the logged wrench is integrated to quadrature accuracy."""
+
+    name = "zero"
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        return np.zeros(self.n)
+
+
+@pytest.fixture
+def two_link_robot(robot_files) -> SpaceRobot:
+    return build_robot("two_link", robot_files)
+
+
+@pytest.fixture(params=["two_link", "panda_on_base"])
+def robot_name(request: pytest.FixtureRequest) -> str:
+    return str(request.param)
+
+
+def base_frame(robot: SpaceRobot) -> str:
+    """The frame of the base body (a BODY frame on the free flyer, joint 1)."""
+    return next(f.name for f in robot.model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
+
+
+def start_state(robot: SpaceRobot, seed: int) -> dict[str, np.ndarray]:
+    """A moving, rotated start: joint rates, a non-identity base pose and a non-zero momentum."""
+    rng = np.random.default_rng(seed)
+    quat = rng.standard_normal(4)
+    return {"q0": 0.3 * rng.standard_normal(robot.n), "dq0": 0.4 * rng.standard_normal(robot.n),
+            "base_pose0": np.concatenate([rng.standard_normal(3), quat / np.linalg.norm(quat)]),
+            "momentum0": rng.standard_normal(6)}
+
+
+# The wrench laws written out independently of ffsr_pin.wrenches: (kind, frame role, expression, parameters).
+CASES = {
+    "pulse_world_on_base+sines_local_on_ee": [
+        ("pulse", "base", "world", {"w": [30.0, -10.0, 20.0, 4.0, -6.0, 5.0], "t0": 0.2, "t1": 0.6}),
+        ("sines", "ee", "local", {"a": [[2.0, -1.0, 3.0, 0.3, 0.2, -0.4], [0.5, 1.5, -1.0, 0.0, 0.1, 0.2]],
+                                  "nu": [1.3, 4.0], "phi": [0.4, -1.0]})],
+    "pulse_local_on_ee+sines_world_on_base": [
+        ("pulse", "ee", "local", {"w": [-3.0, 2.0, 1.0, 0.2, -0.5, 0.3], "t0": 0.1, "t1": 0.7}),
+        ("sines", "base", "world", {"a": [[20.0, 5.0, -10.0, 3.0, 2.0, -4.0]], "nu": [2.0], "phi": [0.3]})],
+    "constant_world_on_ee+constant_local_on_base": [
+        ("constant", "ee", "world", {"w": [1.0, -2.0, 0.5, 0.1, 0.2, -0.3]}),
+        ("constant", "base", "local", {"w": [10.0, 0.0, -5.0, 0.0, 3.0, 1.0]})],
+}
+
+
+def make_wrenches(robot: SpaceRobot, case: list) -> list:
+    frames = {"base": base_frame(robot), "ee": robot.end_effector_frame}
+    out = []
+    for kind, role, expressed, p in case:
+        frame = frames[role]
+        if kind == "pulse":
+            out.append(PulseWrench(frame, p["w"], p["t0"], p["t1"], frame_of_expression=expressed))
+        elif kind == "sines":
+            out.append(SineWrench(frame, p["a"], p["nu"], p["phi"], frame_of_expression=expressed))
+        else:
+            out.append(ConstantWrench(frame, p["w"], frame_of_expression=expressed))
+    return out
+
+
+def law(kind: str, p: dict, t: float, inside_after: bool) -> np.ndarray:
+    """The wrench's value at ``t``; at a pulse edge the limit from after (``inside_after``) or before."""
+    if kind == "constant":
+        return np.asarray(p["w"], float)
+    if kind == "pulse":
+        lo, hi = p["t0"], p["t1"]
+        on = lo < t < hi or (np.isclose(t, lo, atol=1e-12) and inside_after) or \
+            (np.isclose(t, hi, atol=1e-12) and not inside_after)
+        return np.asarray(p["w"], float) * on
+    a, nu, phi = (np.asarray(p[k], float) for k in ("a", "nu", "phi"))
+    return np.sin(2 * np.pi * nu * t + phi) @ a
+
+
+def world_origin_wrench(robot: SpaceRobot, case: list, t: float, q_full: np.ndarray, after: bool) -> np.ndarray:
+    """sum of [f_w; tau_w + p x f_w] in world axes, from the frame placements of pin.framesForwardKinematics."""
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, q_full)
+    frames = {"base": base_frame(robot), "ee": robot.end_effector_frame}
+    total = np.zeros(6)
+    for kind, role, expressed, p in case:
+        oMf = data.oMf[model.getFrameId(frames[role])]
+        w = law(kind, p, t, after)
+        f, tau = w[:3], w[3:]
+        if expressed == "local":
+            f, tau = oMf.rotation @ f, oMf.rotation @ tau
+        total += np.concatenate([f, tau + np.cross(oMf.translation, f)])
+    return total
+
+
+def integrated_wrench(robot: SpaceRobot, case: list, t: np.ndarray, q_table: np.ndarray) -> np.ndarray:
+    """Composite Simpson of the world-origin wrench over each smooth piece between pulse edges."""
+    dt = t[1] - t[0]
+    edges = sorted({0.0, float(t[-1])} | {p[k] for kind, _, _, p in case if kind == "pulse" for k in ("t0", "t1")})
+    total = np.zeros(6)
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        i0, i1 = round(lo / dt), round(hi / dt)
+        assert (i1 - i0) % 2 == 0, "Simpson needs an even number of intervals per piece"
+        rows = [world_origin_wrench(robot, case, t[i], q_table[i], after=(i < i1)) for i in range(i0, i1 + 1)]
+        total += simpson(np.array(rows), x=t[i0:i1 + 1], axis=0)
+    return total
+
+
+def full_configurations(result) -> np.ndarray:
+    a = result.arrays
+    return np.concatenate([a["base_position"], a["base_quaternion"], a["q"]], axis=1)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_impulse_momentum_theorem(robot_name: str, case: str, backend: str, robot_files) -> None:
+    robot = on_backend(build_robot(robot_name, robot_files), backend)
+    spec = CASES[case]
+    dt = 5e-4  # the arm of the panda whips to ~30 rad/s: RK4 and Simpson at 5e-4 s are both well inside 1e-9
+    result = simulate(robot, ZeroTorque(robot.n), paper_trajectory() if robot.n == 2 else _rest(robot.n),
+                      t_final=1.0, dt=dt, wrenches=make_wrenches(robot, spec), **start_state(robot, seed=3))
+    momentum = result.arrays["momentum"]
+    change = momentum[-1] - momentum[0]
+    impulse = integrated_wrench(robot, spec, result.t, full_configurations(result))
+    assert np.linalg.norm(impulse) > 1.0  # a run in which the wrench matters
+    error = np.linalg.norm(change - impulse) / np.linalg.norm(impulse)
+    assert error <= IMPULSE_MOMENTUM, f"relative impulse-momentum error {error:.3g}"
+    for part in (slice(0, 3), slice(3, 6)):  # linear and angular each, against its own size
+        assert np.linalg.norm(change[part] - impulse[part]) <= IMPULSE_MOMENTUM * np.linalg.norm(impulse[part])
+
+
+def _rest(n: int):
+    from ffsr_pin.trajectories import SumOfSines
+
+    return SumOfSines(np.zeros((n, 1)), np.ones((n, 1)))
+
+
+def test_the_frozen_base_pose_would_break_the_theorem(robot_files, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The theorem test can fail: world wrenches evaluated at the identity base pose miss it by far."""
+    robot = on_backend(build_robot("two_link", robot_files), "python")
+    spec = CASES["pulse_local_on_ee+sines_world_on_base"]
+    original = WrenchSet.joint_forces
+
+    def frozen(self, t, side, q_full, v):  # the stage configuration with the base at the identity
+        q = q_full.copy()
+        q[:7] = [0, 0, 0, 0, 0, 0, 1]
+        return original(self, t, side, q, v)
+
+    monkeypatch.setattr(WrenchSet, "joint_forces", frozen)
+    result = simulate(robot, ZeroTorque(2), _rest(2), t_final=1.0, dt=2e-3, wrenches=make_wrenches(robot, spec),
+                      **start_state(robot, seed=3))
+    momentum = result.arrays["momentum"]
+    impulse = integrated_wrench(robot, spec, result.t, full_configurations(result))
+    assert np.linalg.norm(momentum[-1] - momentum[0] - impulse) > 1e-3 * np.linalg.norm(impulse)
+
+
+@pytest.mark.parametrize("expressed", ["world", "local"])
+@pytest.mark.parametrize("role", ["base", "ee"])
+def test_joint_forces_are_the_jacobian_transpose(robot_name: str, role: str, expressed: str, robot_files) -> None:
+    """aba(q, v, tau, fext) == aba(q, v, tau + J^T w) with the frame Jacobian of the expression
+    (LOCAL_WORLD_ALIGNED: force at the frame origin in world axes; LOCAL), at a rotated base."""
+    robot = build_robot(robot_name, robot_files)
+    model = robot.model
+    state = start_state(robot, seed=5)
+    q_full = configuration.full_configuration(model, state["q0"], state["base_pose0"])
+    rng = np.random.default_rng(1)
+    v, tau, w = rng.standard_normal(model.nv), rng.standard_normal(model.nv), rng.standard_normal(6)
+    frame = base_frame(robot) if role == "base" else robot.end_effector_frame
+    wrenches = WrenchSet(model, [ConstantWrench(frame, w, frame_of_expression=expressed)])
+    data = model.createData()
+    ours = pin.aba(model, data, q_full, v, tau, wrenches.joint_forces(0.0, 1.0, q_full, v)).copy()
+    reference_frame = pin.LOCAL_WORLD_ALIGNED if expressed == "world" else pin.LOCAL
+    J = pin.computeFrameJacobian(model, data, q_full, model.getFrameId(frame), reference_frame)
+    reference = pin.aba(model, data, q_full, v, tau + J.T @ w)
+    np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-11 * max(1.0, np.abs(reference).max()))
+
+
+def test_a_constant_local_wrench_on_a_free_body_matches_the_closed_form(tmp_path, backend: str) -> None:
+    """A base (m = 50 kg, I_zz = 4) carrying a wheel (5 kg, axisymmetric about z through the base's centre
+    of mass) on a frictionless joint: a local [0, 0, f, 0, 0, tau] on the base spins the base alone,
+    theta = tau t^2 / (2 I_zz), the wheel stays still in space (dq = -tau t / I_zz), and the whole system
+    rises z = f t^2 / (2 m_total)."""
+    path = tmp_path / "rotor.urdf"
+    path.write_text(rotor_urdf())
+    robot = on_backend(SpaceRobot.from_urdf(path), backend)
+    f, tau, I_zz, mass = 11.0, 0.8, 4.0, 55.0
+    wrench = ConstantWrench("base", [0.0, 0.0, f, 0.0, 0.0, tau], frame_of_expression="local")
+    result = simulate(robot, ZeroTorque(1), _rest(1), t_final=2.0, dt=1e-2, wrenches=[wrench])
+    t = result.t
+    theta = tau * t**2 / (2 * I_zz)
+    quaternion = np.stack([0 * t, 0 * t, np.sin(theta / 2), np.cos(theta / 2)], axis=1)  # (x, y, z, w)
+    np.testing.assert_allclose(result.arrays["base_quaternion"], quaternion, rtol=0, atol=1e-12)
+    position = np.stack([0 * t, 0 * t, f * t**2 / (2 * mass)], axis=1)
+    np.testing.assert_allclose(result.arrays["base_position"], position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result.dq[:, 0], -tau * t / I_zz, rtol=0, atol=1e-12)
+
+
+def test_a_constant_world_force_accelerates_the_centre_of_mass_uniformly(robot_name: str, backend: str,
+                                                                          robot_files) -> None:
+    """c(t) = c0 + c0' t + f t^2 / (2 m), whatever the arm does (a world force on the end effector)."""
+    robot = on_backend(build_robot(robot_name, robot_files), backend)
+    force = np.array([3.0, -1.0, 2.0])
+    state = start_state(robot, seed=7)
+    result = simulate(robot, ZeroTorque(robot.n), _rest(robot.n), t_final=1.0, dt=2e-3,
+                      wrenches=[ConstantWrench(robot.end_effector_frame, [*force, 0.0, 0.0, 0.0])], **state)
+    mass = robot.total_mass
+    com, t = result.arrays["center_of_mass"], result.t[:, None]
+    expected = com[0] + state["momentum0"][:3] / mass * t + force / mass * t**2 / 2
+    np.testing.assert_allclose(com, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+
+
+def test_compiled_and_python_paths_agree(robot_name: str, robot_files) -> None:
+    robot = build_robot(robot_name, robot_files)
+    compiled = on_backend(robot, "compiled")
+    python = on_backend(robot, "python")
+    ee, base = robot.end_effector_frame, base_frame(robot)
+    model, data = robot.model, robot.model.createData()
+    anchor = np.array([0.5, 0.2, -0.1])
+
+    def spring(t: float, q_full: np.ndarray, v: np.ndarray) -> np.ndarray:  # a contact spring on the ee
+        pin.framesForwardKinematics(model, data, q_full)
+        return np.concatenate([-40.0 * (data.oMf[model.getFrameId(ee)].translation - anchor), 0.1 * v[3:6]])
+
+    wrenches = make_wrenches(robot, CASES["pulse_world_on_base+sines_local_on_ee"]) + [
+        FunctionWrench(ee, spring), ConstantWrench(base, [1, 2, 3, 0.1, 0.2, 0.3], frame_of_expression="local")]
+    runs = [simulate(r, ZeroTorque(robot.n), _rest(robot.n), t_final=0.5, dt=2e-3, wrenches=wrenches,
+                     **start_state(robot, seed=9)) for r in (compiled, python)]
+    for name in ("q", "dq", "base_position", "base_quaternion", "momentum"):
+        a, b = (r.arrays[name] for r in runs)
+        np.testing.assert_allclose(a, b, rtol=0, atol=BACKEND_AGREEMENT * max(1.0, np.abs(b).max()), err_msg=name)
+
+
+# ------------------------------------------------------------------------------------------------ bad input
+def test_an_unknown_frame_names_the_close_matches(two_link_robot: SpaceRobot) -> None:
+    with pytest.raises(UnknownFrameError, match="did you mean 'end_effector'") as info:
+        FreeFloatingPlant(two_link_robot, wrenches=[ConstantWrench("end_efector", np.zeros(6))])
+    assert info.value.name == "end_efector" and "end_effector" in info.value.close
+
+
+@pytest.mark.parametrize("make, error", [
+    (lambda: ConstantWrench("base", np.zeros(3)), ShapeError),
+    (lambda: ConstantWrench("base", [0, 0, np.nan, 0, 0, 0]), NonFiniteError),
+    (lambda: ConstantWrench("base", np.zeros(6), frame_of_expression="body"), ConfigurationError),
+    (lambda: PulseWrench("base", np.ones(6), 0.5, 0.2), ConfigurationError),
+    (lambda: SineWrench("base", np.ones((2, 6)), [1.0]), ShapeError),
+    (lambda: SineWrench("base", np.ones((1, 5)), [1.0]), ShapeError),
+    (lambda: FunctionWrench("base", "not callable"), ConfigurationError),
+])
+def test_bad_wrenches_are_refused_by_name(make, error) -> None:
+    with pytest.raises(error):
+        make()
+
+
+@pytest.mark.parametrize("returned, error", [(np.zeros(3), ShapeError), (np.full(6, np.inf), NonFiniteError)])
+def test_a_function_returning_a_bad_wrench_is_refused_on_both_backends(two_link_robot: SpaceRobot, backend: str,
+                                                                        returned, error) -> None:
+    robot = on_backend(two_link_robot, backend)
+    wrench = FunctionWrench("end_effector", lambda t, q, v: returned)
+    with pytest.raises(error, match="end_effector"):
+        simulate(robot, ZeroTorque(2), _rest(2), t_final=0.01, dt=1e-3, wrenches=[wrench])
+
+
+def test_a_pulse_edge_inside_a_step_is_warned_about(two_link_robot: SpaceRobot) -> None:
+    wrench = PulseWrench("base", np.ones(6), 0.0105, 0.02)
+    with pytest.warns(WrenchEdgeWarning, match="0.0105"):
+        simulate(two_link_robot, ZeroTorque(2), _rest(2), t_final=0.03, dt=1e-3, wrenches=[wrench])
