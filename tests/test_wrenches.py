@@ -291,3 +291,75 @@ def test_a_pulse_edge_inside_a_step_is_warned_about(two_link_robot: SpaceRobot) 
     wrench = PulseWrench("base", np.ones(6), 0.0105, 0.02)
     with pytest.warns(WrenchEdgeWarning, match="0.0105"):
         simulate(two_link_robot, ZeroTorque(2), _rest(2), t_final=0.03, dt=1e-3, wrenches=[wrench])
+
+
+# ------------------------------------------------------------------------------------------------ scenario files
+SCENARIO = """
+[robot]
+urdf = "two_link"
+[controller]
+name = "pd"
+Kp = 20.0
+Kd = 15.0
+[trajectory]
+kind = "paper"
+[simulation]
+duration = 0.5
+control_period = 0.001
+"""
+
+WRENCH_TABLES = """
+[[wrench]]
+frame = "base"
+frame_of_expression = "world"
+kind = "pulse"
+value = [40.0, -20.0, 10.0, 0.0, 0.0, 5.0]
+t0 = 0.1
+t1 = 0.3
+[[wrench]]
+frame = "end_effector"
+frame_of_expression = "local"
+kind = "sines"
+amplitudes = [[1.0, 0.0, 0.5, 0.0, 0.1, 0.0]]
+frequencies = [2.0]
+"""
+
+
+def test_wrench_tables_of_a_scenario_file_reach_the_plant(tmp_path) -> None:
+    """The file's wrenches give exactly the run of the API with the same wrenches."""
+    from ffsr_pin import config
+
+    path = tmp_path / "scenario.toml"
+    path.write_text(SCENARIO + WRENCH_TABLES)
+    spec = config.load_spec(path)
+    assert config.validate_spec(spec) == spec  # a validated spec validates again to itself
+    scenario = config.load_scenario(path)
+    options = config.run_options(spec)
+    from_file = scenario.run("pd", **options)
+    api = [PulseWrench("base", [40.0, -20.0, 10.0, 0.0, 0.0, 5.0], 0.1, 0.3),
+           SineWrench("end_effector", [1.0, 0.0, 0.5, 0.0, 0.1, 0.0], [2.0], frame_of_expression="local")]
+    by_hand = scenario.run("pd", **{**options, "wrenches": api})
+    for name in ("q", "dq", "momentum", "base_position"):
+        np.testing.assert_array_equal(from_file.arrays[name], by_hand.arrays[name])
+    without = scenario.run("pd", **{**options, "wrenches": ()})
+    assert np.abs(from_file.arrays["momentum"][-1] - without.arrays["momentum"][-1]).max() > 1.0  # they act
+
+
+@pytest.mark.parametrize("table, key, phrase", [
+    ('frame = "base"\nkind = "pulse"\nvalue = [1, 0, 0, 0, 0, 0]\nt0 = 0.1\nt1 = 0.2\namplitude = 3.0',
+     "wrench[0].amplitude", "unknown key"),
+    ('frame = "base"\nkind = "constant"\nvalue = [1, 0, 0]', "wrench[0]", "shape"),
+    ('frame = "base"\nkind = "thrust"', "wrench[0].kind", "not one of"),
+    ('frame = "base"\nkind = "constant"\nvalue = [1, 0, 0, 0, 0, 0]\nframe_of_expression = "body"',
+     "wrench[0].frame_of_expression", "not one of"),
+    ('frame = "bsae"\nkind = "constant"\nvalue = [1, 0, 0, 0, 0, 0]', "wrench[0].frame", "did you mean 'base'"),
+    ('frame = "base"\nkind = "pulse"\nvalue = [1, 0, 0, 0, 0, 0]\nt0 = 0.3\nt1 = 0.2', "wrench[0]", "t0 < t1"),
+])
+def test_a_bad_wrench_table_names_the_file_and_the_key(tmp_path, table: str, key: str, phrase: str) -> None:
+    from ffsr_pin import config
+
+    path = tmp_path / "scenario.toml"
+    path.write_text(SCENARIO + "[[wrench]]\n" + table + "\n")
+    with pytest.raises(ConfigurationError) as info:
+        config.load_scenario(path)
+    assert str(info.value).startswith(f"{path}: {key}: ") and phrase in str(info.value)

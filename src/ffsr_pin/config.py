@@ -46,6 +46,15 @@ definite, a value out of its declared bounds or an array with the wrong number o
     # friction: viscous [N m s/rad], coulomb [N m], smoothing_velocity [rad/s]
     # random:   amplitude [N m], seed, hold [s]
 
+    [[wrench]]                         # optional, any number: a wrench [f; tau] (N, N m) on a frame
+    frame = "end_effector"             # a frame of the robot's model (its origin is the point)
+    frame_of_expression = "world"      # "world" (world axes) or "local" (the frame's axes)
+    kind = "pulse"                     # "constant" | "pulse" | "sines"
+    value = [0.0, 0.0, 5.0, 0.0, 0.0, 0.0]   # constant, pulse: [fx, fy, fz, tx, ty, tz]
+    t0 = 0.2                           # pulse: on for t0 < t < t1 [s]
+    t1 = 0.4
+    # sines: amplitudes (6,) or (K, 6), frequencies (K,) [Hz], phases (K,) [rad] (default 0)
+
     [initial]                          # optional, default zeros
     q = [0.0, 0.0]                     # joint coordinates (n,) [rad or m]
     dq = [0.0, 0.0]                    # joint rates (n,)
@@ -83,7 +92,7 @@ from .controllers.parameters import ParameterError, unknown_key_message
 from .controllers.registry import CONTROLLERS, PARAMETERS, shared_gains
 from .description import existing_dirs, package_search_dirs
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
-from .exceptions import ConfigurationError, FfsrPinError
+from .exceptions import ConfigurationError, FfsrPinError, UnknownFrameError
 from .robot import (
     DEFAULT_BASE_INERTIA,
     DEFAULT_BASE_MASS,
@@ -96,6 +105,7 @@ from .scaling import scaled_arm
 from .scenarios import PAPER_GAINS, Scenario
 from .simulation import INTEGRATORS, control_periods
 from .trajectories import QuinticPointToPoint, SumOfSines, Trajectory, paper_trajectory
+from .wrenches import FRAMES_OF_EXPRESSION, ConstantWrench, FrameWrench, PulseWrench, SineWrench, frame_index
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -109,7 +119,8 @@ TRAJECTORY_KINDS = ("paper", "sines", "quintic")
 DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
-             "initial", "simulation", "task")
+             "initial", "simulation", "task", "wrench")
+WRENCH_KINDS = ("constant", "pulse", "sines")
 _ROBOT_KEYS = ("urdf", "package_dirs", "example", "base_mass", "base_inertia", "base_size", "mount",
                "lock_joints")
 _EXAMPLE_ONLY = ("base_mass", "base_inertia", "base_size", "mount", "lock_joints")
@@ -285,6 +296,48 @@ def _disturbance_spec(value: Any, key: str, ctx: _Context) -> dict[str, Any]:
     return out
 
 
+def _wrench_spec(value: Any, key: str, ctx: _Context) -> dict[str, Any]:
+    """One ``[[wrench]]`` table (see :mod:`ffsr_pin.wrenches`); the frame is checked against the robot later."""
+    if not isinstance(value, Mapping):
+        raise ctx.error(key, f"expected a table, got {_type_name(value)}")
+    kind = _string(value, "kind", f"{key}.kind", ctx, choices=WRENCH_KINDS)
+    common = ("frame", "frame_of_expression", "kind")
+    allowed = {"constant": ("value",), "pulse": ("value", "t0", "t1"),
+               "sines": ("amplitudes", "frequencies", "phases")}
+    table = _table(value, key, ctx, common + allowed[kind])
+    out: dict[str, Any] = {
+        "frame": _string(table, "frame", f"{key}.frame", ctx),
+        "frame_of_expression": _string(table, "frame_of_expression", f"{key}.frame_of_expression", ctx, "world",
+                                       choices=FRAMES_OF_EXPRESSION),
+        "kind": kind,
+    }
+    for name in allowed[kind]:
+        path = f"{key}.{name}"
+        if name in ("t0", "t1"):
+            out[name] = _number(table, name, path, ctx)
+        elif name == "phases" and table.get(name) is None:
+            out[name] = None
+        elif name not in table:
+            raise ctx.error(path, f"missing (required for kind = {kind!r})")
+        else:
+            out[name] = _array(table[name], path, ctx, ndim=(1, 2) if name == "amplitudes" else (1,)).tolist()
+    try:
+        wrench_from_spec(out)  # shapes (6,), (K, 6), (K,), t0 < t1: the library's own checks
+    except FfsrPinError as error:
+        raise ctx.error(key, str(error)) from None
+    return out
+
+
+def wrench_from_spec(spec: Mapping[str, Any]) -> FrameWrench:
+    """The :class:`~ffsr_pin.wrenches.FrameWrench` of one validated ``[[wrench]]`` table."""
+    frame, expressed, kind = spec["frame"], spec["frame_of_expression"], spec["kind"]
+    if kind == "constant":
+        return ConstantWrench(frame, spec["value"], frame_of_expression=expressed)
+    if kind == "pulse":
+        return PulseWrench(frame, spec["value"], spec["t0"], spec["t1"], frame_of_expression=expressed)
+    return SineWrench(frame, spec["amplitudes"], spec["frequencies"], spec["phases"], frame_of_expression=expressed)
+
+
 def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """Validate a parsed scenario (e.g. from :mod:`tomllib`) and fill in the defaults.
 
@@ -327,6 +380,10 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     parts = disturbance if isinstance(disturbance, list) else [disturbance]
     spec["disturbance"] = [_disturbance_spec(part, f"disturbance[{i}]" if isinstance(disturbance, list)
                                              else "disturbance", ctx) for i, part in enumerate(parts)]
+    wrenches = top.get("wrench", [])
+    wrench_parts = wrenches if isinstance(wrenches, list) else [wrenches]
+    spec["wrench"] = [_wrench_spec(part, f"wrench[{i}]" if isinstance(wrenches, list) else "wrench", ctx)
+                      for i, part in enumerate(wrench_parts)]
     initial = _table(top.get("initial", {}), "initial", ctx, ("q", "dq"))
     spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
                        for k in ("q", "dq")}
@@ -521,6 +578,11 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
     n = robot.n
     if nominal.n != n:
         raise ctx.error("nominal", f"has {nominal.n} joints, the robot has {n}")
+    for i, part in enumerate(spec["wrench"]):  # the frames exist on this robot (close names suggested)
+        try:
+            frame_index(robot.model, part["frame"])
+        except UnknownFrameError as error:
+            raise ctx.error(f"wrench[{i}].frame", str(error)) from None
     q0 = np.zeros(n) if spec["initial"]["q"] is None else _sized(spec["initial"]["q"], n, "initial.q", ctx)
     dq0 = np.zeros(n) if spec["initial"]["dq"] is None else _sized(spec["initial"]["dq"], n, "initial.dq", ctx)
     controller = spec["controller"]
@@ -583,7 +645,10 @@ def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str 
 def run_options(spec: Mapping[str, Any]) -> dict[str, Any]:
     """Keyword options of :func:`~ffsr_pin.simulate` (beyond the scenario's own) from ``[simulation]``."""
     sim = spec["simulation"]
-    return {k: sim[k] for k in ("integrator", "substeps", "max_joint_velocity", "record_f", "joint_friction")}
+    options = {k: sim[k] for k in ("integrator", "substeps", "max_joint_velocity", "record_f", "joint_friction")}
+    if spec.get("wrench"):
+        options["wrenches"] = [wrench_from_spec(part) for part in spec["wrench"]]
+    return options
 
 
 def load_scenario(path: str | os.PathLike[str], *, package_dirs: Sequence[str] = ()) -> Scenario:

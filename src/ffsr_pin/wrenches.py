@@ -170,8 +170,8 @@ class SineWrench(FrameWrench):
         self.amplitudes = a
         self.frequencies = as_vector(np.atleast_1d(np.asarray(frequencies, dtype=float)), k,
                                      f"frequencies of the wrench on {frame!r}")
-        self.phases = (np.zeros(k) if phases is None else
-                       as_vector(np.atleast_1d(np.asarray(phases, dtype=float)), k, f"phases of the wrench on {frame!r}"))
+        self.phases = np.zeros(k) if phases is None else as_vector(
+            np.atleast_1d(np.asarray(phases, dtype=float)), k, f"phases of the wrench on {frame!r}")
         self._omega = 2.0 * np.pi * self.frequencies
 
     def value(self, t: float, q_full: np.ndarray, v: np.ndarray, side: float = 1.0) -> np.ndarray:
