@@ -17,6 +17,7 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import simpson
 
+import ffsr_pin
 from conftest import build_robot, on_backend
 from ffsr_pin import SpaceRobot, configuration, simulate
 from ffsr_pin.controllers.base import Controller
@@ -363,3 +364,17 @@ def test_a_bad_wrench_table_names_the_file_and_the_key(tmp_path, table: str, key
     with pytest.raises(ConfigurationError) as info:
         config.load_scenario(path)
     assert str(info.value).startswith(f"{path}: {key}: ") and phrase in str(info.value)
+
+
+# ------------------------------------------------------------------------------------------------ MuJoCo
+def test_mujoco_xfrc_applied_agrees(backend: str) -> None:
+    """benchmarks/bench_wrench_mujoco.py, shortened: accelerations at random states (no integrator) and a
+    0.05 s trajectory with MuJoCo setting xfrc_applied at every RK4 stage (the full 1 s run is the benchmark)."""
+    pytest.importorskip("mujoco")
+    import bench_wrench_mujoco as bench
+
+    robot = on_backend(SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF), backend)
+    assert bench.acceleration_comparison(robot, 5) <= 1e-12
+    figures = bench.trajectory_comparison(robot, 0.05, 1e-4)
+    assert max(figures[k] for k in ("joint_angle_rad", "joint_rate_rad_s", "base_position_m",
+                                    "base_quaternion")) <= 1e-10
