@@ -24,7 +24,7 @@ API_DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 #: Bottom to top. A name covers a module and, for a package, every module in it ("" is ``ffsr_pin`` itself).
 LAYERS: list[tuple[str, list[str]]] = [
     ("ground", ["exceptions", "validation", "trajectories", "disturbances", "results", "tables"]),
-    ("physics on a Pinocchio model", ["configuration", "reduction"]),
+    ("physics on a Pinocchio model", ["configuration", "reduction", "wrenches"]),
     ("dynamics backends: the protocol and the pure-Python one", ["backend"]),
     ("compiled kernel (the compiled backend, and the choice between the two)", ["kernel"]),
     ("robot", ["urdf_reading", "robot", "description", "scaling"]),
