@@ -27,6 +27,8 @@ from ffsr_pin.trajectories import Reference, paper_trajectory
 from ffsr_pin.wrenches import ConstantWrench, FunctionWrench, PulseWrench, SineWrench, WrenchSet
 from test_simulation import rotor_urdf
 
+pytestmark = pytest.mark.filterwarnings("ignore::ffsr_pin.simulation.JointDynamicsWarning")  # URDF damping, limits
+
 IMPULSE_MOMENTUM = 1e-9  # the issue's floor (relative)
 BACKEND_AGREEMENT = 1e-12  # relative to the size of the compared array
 
@@ -76,7 +78,22 @@ CASES = {
     "constant_world_on_ee+constant_local_on_base": [
         ("constant", "ee", "world", {"w": [1.0, -2.0, 0.5, 0.1, 0.2, -0.3]}),
         ("constant", "base", "local", {"w": [10.0, 0.0, -5.0, 0.0, 3.0, 1.0]})],
+    # a state-dependent callable: a spring pulling the end effector to a point fixed in the world; the
+    # plant must hand it the stage's TRUE configuration (base pose included)
+    "function_world_on_ee": [("function", "ee", "world", {"k": 30.0, "anchor": [1.0, 0.5, -0.3]})],
 }
+
+
+def spring(robot: SpaceRobot, k: float, anchor: list[float]):
+    """f = -k (p_ee - anchor) in the world, no torque: f(t, q_full, v) -> (6,)."""
+    model, data, frame = robot.model, robot.model.createData(), robot.model.getFrameId(robot.end_effector_frame)
+    target = np.asarray(anchor, float)
+
+    def f(t: float, q_full: np.ndarray, v: np.ndarray) -> np.ndarray:
+        pin.framesForwardKinematics(model, data, q_full)
+        return np.concatenate([-k * (data.oMf[frame].translation - target), np.zeros(3)])
+
+    return f
 
 
 def make_wrenches(robot: SpaceRobot, case: list) -> list:
@@ -88,13 +105,18 @@ def make_wrenches(robot: SpaceRobot, case: list) -> list:
             out.append(PulseWrench(frame, p["w"], p["t0"], p["t1"], frame_of_expression=expressed))
         elif kind == "sines":
             out.append(SineWrench(frame, p["a"], p["nu"], p["phi"], frame_of_expression=expressed))
+        elif kind == "function":
+            out.append(FunctionWrench(frame, spring(robot, p["k"], p["anchor"]), frame_of_expression=expressed))
         else:
             out.append(ConstantWrench(frame, p["w"], frame_of_expression=expressed))
     return out
 
 
-def law(kind: str, p: dict, t: float, inside_after: bool) -> np.ndarray:
-    """The wrench's value at ``t``; at a pulse edge the limit from after (``inside_after``) or before."""
+def law(kind: str, p: dict, t: float, inside_after: bool, position: np.ndarray) -> np.ndarray:
+    """The wrench's value at ``t``; at a pulse edge the limit from after (``inside_after``) or before;
+    the spring's at the frame's world ``position``."""
+    if kind == "function":
+        return np.concatenate([-p["k"] * (position - np.asarray(p["anchor"], float)), np.zeros(3)])
     if kind == "constant":
         return np.asarray(p["w"], float)
     if kind == "pulse":
@@ -114,7 +136,7 @@ def world_origin_wrench(robot: SpaceRobot, case: list, t: float, q_full: np.ndar
     total = np.zeros(6)
     for kind, role, expressed, p in case:
         oMf = data.oMf[model.getFrameId(frames[role])]
-        w = law(kind, p, t, after)
+        w = law(kind, p, t, after, oMf.translation)
         f, tau = w[:3], w[3:]
         if expressed == "local":
             f, tau = oMf.rotation @ f, oMf.rotation @ tau
@@ -163,10 +185,12 @@ def _rest(n: int):
     return SumOfSines(np.zeros((n, 1)), np.ones((n, 1)))
 
 
-def test_the_frozen_base_pose_would_break_the_theorem(robot_files, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The theorem test can fail: world wrenches evaluated at the identity base pose miss it by far."""
+@pytest.mark.parametrize("case", ["pulse_local_on_ee+sines_world_on_base", "function_world_on_ee"])
+def test_the_frozen_base_pose_would_break_the_theorem(case: str, robot_files, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The theorem test can fail: wrenches evaluated at the identity base pose (the stages' frozen base)
+    instead of the true one miss it by far."""
     robot = on_backend(build_robot("two_link", robot_files), "python")
-    spec = CASES["pulse_local_on_ee+sines_world_on_base"]
+    spec = CASES[case]
     original = WrenchSet.joint_forces
 
     def frozen(self, t, side, q_full, v):  # the stage configuration with the base at the identity
