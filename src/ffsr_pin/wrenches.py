@@ -241,8 +241,10 @@ class WrenchSet:
         self.joints = [int(model.frames[f].parentJoint) for f in self.frames]
         self.world = [w.frame_of_expression == "world" for w in wrenches]
         self.placements = [model.frames[f].placement.copy() for f in self.frames]
-        # local: the force in the parent joint's frame is jMf.act(w), a constant 6x6 map
+        # local: the force in the parent joint's frame is jMf.act(w), a constant 6x6 map; world: the
+        # force rotated into the joint's axes, then moved from the frame origin to the joint's
         self._dual = [p.toDualActionMatrix() for p in self.placements]
+        self._shift = [pin.SE3(np.eye(3), p.translation).toDualActionMatrix() for p in self.placements]
         self.constant = all(w.constant for w in wrenches)
         self.needs_pose = any(self.world) or any(isinstance(w, FunctionWrench) for w in wrenches)
         self._values = np.zeros((len(wrenches), 6))
@@ -276,11 +278,9 @@ class WrenchSet:
             pin.forwardKinematics(self.model, data, q_full)
         total = np.zeros((self.model.njoints, 6))
         for i, j in enumerate(self.joints):
-            if self.world[i]:  # [f; tau + p x f] about the world origin, then into the joint's frame
-                oMi = data.oMi[j]
-                f, tau = values[i, :3], values[i, 3:]
-                p = oMi.act(self.placements[i].translation)
-                total[j] += oMi.actInv(pin.Force(f, tau + np.cross(p, f))).vector
+            if self.world[i]:  # [R_j^T f; R_j^T tau] at the frame origin, then moved to the joint origin
+                rotated = (values[i].reshape(2, 3) @ data.oMi[j].rotation).reshape(6)
+                total[j] += self._shift[i] @ rotated
             else:
                 total[j] += self._dual[i] @ values[i]
         fext = self._fext
