@@ -6,12 +6,13 @@ imported only by the modules that need them (``plots``, ``viz``, ``campaign``).
 The public API: the robot (:class:`SpaceRobot`), the closed loop
 (:func:`simulate`, :class:`FreeFloatingPlant`), the controllers (the paper's
 :class:`AdaptiveNNRobustController`, and the PD and computed-torque
-baselines), references, the result (:class:`SimulationResult`; read one with
+baselines), references, external wrenches on frames (``ffsr_pin.wrenches``),
+the result (:class:`SimulationResult`; read one with
 :meth:`SimulationResult.load`) and the error tree. Everything else lives in
 its module (``ffsr_pin.metrics``, ``ffsr_pin.scenarios``, ``ffsr_pin.viz``...).
 """
 
-from . import controllers, disturbances, metrics, scenarios, trajectories
+from . import controllers, disturbances, metrics, scenarios, trajectories, wrenches
 from .controllers import AdaptiveNNRobustController, ComputedTorqueController, Controller, PDController
 from .exceptions import (
     ConfigurationError,
@@ -55,4 +56,5 @@ __all__ = [
     "scenarios",
     "simulate",
     "trajectories",
+    "wrenches",
 ]
