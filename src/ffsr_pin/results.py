@@ -17,6 +17,11 @@ mount options), so that :func:`ffsr_pin.viz.robot_for_result` (and
 ``ffsr-pin view``) rebuilds it after the URDF moved or on another machine.
 Files written before this lack it; their robot is rebuilt from
 ``meta["robot_source"]`` as before.
+
+A run with events (:mod:`ffsr_pin.events`) also carries ``events``: one record per event, in the
+order they fired, ``{"time": t [s], "kind": "payload" | "capture" | "release" | "switch",
+"details": {...}}`` (JSON-serializable; saved in the ``.npz``). Files without events load with
+``events == []``.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from .exceptions import ResultFileError
 
 _META_KEY = "__meta__"
 _ROBOT_KEY = "__robot__"
+_EVENTS_KEY = "__events__"
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], write: Any, *, suffix: str = "") -> Path:
@@ -74,15 +80,24 @@ class SimulationResult:
             (JSON-serializable, set by :func:`~ffsr_pin.simulate`; see
             :mod:`ffsr_pin.description`), or ``None`` (a robot built in Python,
             or a file written before it was embedded).
+        events: the events of the run, in the order they fired: ``{"time", "kind", "details"}``
+            dictionaries (see the module docstring); ``[]`` for a run without events.
     """
 
     robot_description: dict[str, Any] | None = None  # class default: results pickled before it existed
+    events: list[dict[str, Any]] = []  # class default: results pickled before events existed (never mutated)
 
     def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any] | None = None, *,
-                 robot_description: dict[str, Any] | None = None) -> None:
+                 robot_description: dict[str, Any] | None = None,
+                 events: list[dict[str, Any]] | None = None) -> None:
         self.arrays = dict(arrays)
         self.meta = dict(meta or {})
         self.robot_description = robot_description
+        self.events = list(events or [])
+
+    def event_times(self, kind: str | None = None) -> list[float]:
+        """Times [s] of the events (of ``kind`` only, when given), in the order they fired."""
+        return [float(e["time"]) for e in self.events if kind is None or e["kind"] == kind]
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays", {})
@@ -114,8 +129,10 @@ class SimulationResult:
 
     def truncated(self, count: int) -> SimulationResult:
         """The first ``count`` samples (used for partial results)."""
+        last = float(self.arrays["t"][count - 1]) if count > 0 and "t" in self.arrays else -np.inf
         return SimulationResult({k: v[:count] for k, v in self.arrays.items()}, dict(self.meta),
-                                robot_description=self.robot_description)
+                                robot_description=self.robot_description,
+                                events=[e for e in self.events if e["time"] <= last])
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write every array, the diagnostics and the robot's description to one ``.npz``, atomically.
@@ -126,6 +143,8 @@ class SimulationResult:
         payload[_META_KEY] = np.array(json.dumps(self.meta, default=json_default))
         if self.robot_description is not None:
             payload[_ROBOT_KEY] = np.array(json.dumps(self.robot_description))
+        if self.events:
+            payload[_EVENTS_KEY] = np.array(json.dumps(self.events, default=json_default))
         return atomic_write_bytes(path, lambda handle: np.savez_compressed(handle, **payload),  # type: ignore[arg-type]
                                   suffix=".npz")
 
@@ -141,11 +160,12 @@ class SimulationResult:
                 arrays = {k: archive[k] for k in archive.files}
             meta = json.loads(str(arrays.pop(_META_KEY))) if _META_KEY in arrays else {}
             description = json.loads(str(arrays.pop(_ROBOT_KEY))) if _ROBOT_KEY in arrays else None
+            events = json.loads(str(arrays.pop(_EVENTS_KEY))) if _EVENTS_KEY in arrays else []
         except (OSError, ValueError) as error:
             raise ResultFileError(f"{os.fspath(path)}: cannot read a simulation result ({error})") from None
         if "t" not in arrays:
             raise ResultFileError(f"{os.fspath(path)}: not a simulation result (no 't' array)")
-        return cls(arrays, meta, robot_description=description)
+        return cls(arrays, meta, robot_description=description, events=events)
 
     def __repr__(self) -> str:
         span = f"t in [0, {self.arrays['t'][-1]:.4g}] s" if len(self) else "empty"

@@ -90,3 +90,42 @@ def scaled_arm(robot: SpaceRobot, mass_scale: float, *, name: str | None = None,
         name = robot.name if mass_scale == 1.0 else f"{robot.name}_mass_x{mass_scale:g}"
     return SpaceRobot(model, name=name, source=robot.source if source is None else source,
                       package_dirs=robot.package_dirs)
+
+
+def with_payload(robot: SpaceRobot, frame: str | int, payload: pin.Inertia, *, remove: bool = False,
+                 name: str | None = None) -> SpaceRobot:
+    r"""A new :class:`SpaceRobot` with ``payload`` rigidly added to (or removed from) the body carrying ``frame``.
+
+    Same topology (joints, frames, ``nq``, ``nv``) as ``robot``: only the inertia of the frame's parent
+    joint changes. The payload's inertia is given in ``frame`` (mass [kg], centre of mass ``(3,)`` [m]
+    and rotational inertia about it ``(3, 3)`` [kg m^2], in the frame's axes) and transported to the
+    joint with Pinocchio: :math:`I_j' = I_j \pm {}^jX_f^{*} I_p` (``frame.placement.act``; the sum or
+    difference of the dynamic parameters, which are linear in the inertia). The copy never shares the
+    model of ``robot``; its visuals are those of ``robot``.
+
+    Args:
+        robot: the robot.
+        frame: a frame name or index of ``robot``.
+        payload: the payload's inertia in ``frame``.
+        remove: subtract instead of add (a payload dropped).
+        name: the copy's name (default ``robot.name``).
+
+    Raises:
+        UnknownFrameError: ``frame`` is not a frame of ``robot``.
+        InvalidRobotError: the body's new inertia is unphysical (e.g. more removed than was there),
+            named by :func:`~ffsr_pin.validation.check_inertia`.
+    """
+    frame_id = robot.frame_id(frame)
+    model = pin.Model(robot.model)
+    placed = model.frames[frame_id].placement.act(payload)  # the payload in its parent joint's frame
+    joint = int(model.frames[frame_id].parentJoint)
+    params = model.inertias[joint].toDynamicParameters()
+    params = params - placed.toDynamicParameters() if remove else params + placed.toDynamicParameters()
+    body = pin.Inertia.FromDynamicParameters(params)
+    check_inertia(float(body.mass), np.array(body.inertia),
+                  what=f"{model.names[joint]} with the payload {'removed' if remove else 'added'}")
+    model.inertias[joint] = body
+    copy = SpaceRobot(model, visual_model=robot._visual_model, name=name or robot.name, source=robot.source,
+                      package_dirs=robot.package_dirs)
+    copy._example_robot_args = robot._example_robot_args
+    return copy

@@ -49,7 +49,7 @@ import math
 import sys
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,11 +61,13 @@ from .backend import StepCoefficients, checked_load
 from .controllers.base import Controller, tracking_errors
 from .description import describe_robot
 from .disturbances import Disturbance, Friction
+from .events import Event, Phases, check_events
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .metrics import momentum_drift
 from .reduction import full_velocity
 from .results import SimulationResult
 from .robot import SpaceRobot
+from .target import Target
 from .task_space.observation import ObservingController, observe
 from .trajectories import Trajectory
 from .validation import as_vector
@@ -339,6 +341,8 @@ def simulate(
     record_f: bool = False,
     progress: bool | None = None,
     callback: Callable[[int, float], None] | None = None,
+    events: Sequence[Event] = (),
+    target: Target | None = None,
 ) -> SimulationResult:
     r"""Run ``controller`` on the full free-floating plant of ``robot`` along ``trajectory``.
 
@@ -367,6 +371,13 @@ def simulate(
             (needs ``controller.Lambda``) as array ``f``.
         progress: a progress bar (default: on for long runs on a terminal).
         callback: called as ``callback(k, t)`` after each control period.
+        events: the run's events (:mod:`ffsr_pin.events`: payload change, capture, release, switch),
+            armed in order; each fires at a control sample, before the controller is sampled. The
+            plant is rebuilt for a new robot; the controller is never told.
+        target: a free-floating :class:`~ffsr_pin.target.Target` (torque-free until a
+            :class:`~ffsr_pin.events.Capture`). With a target, ``momentum`` and ``center_of_mass``
+            are those of robot plus target and the result has ``target_pose`` ``(N, 7)`` and
+            ``target_attached`` ``(N,)`` (1 while held).
 
     Returns:
         A :class:`~ffsr_pin.results.SimulationResult`.
@@ -374,7 +385,8 @@ def simulate(
     Raises:
         SimulationDiverged: a non-finite or out-of-bound state or torque;
             ``error.partial`` holds the result up to the last good sample.
-        ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named).
+        ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named),
+            or an event that cannot run (named ``events[i]``).
         ShapeError: inconsistent dimensions, or a controller that returns other than ``n`` torques
             (raised at the first such period, naming the controller).
     """
@@ -393,6 +405,9 @@ def simulate(
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
     controller_name = getattr(controller, "name", type(controller).__name__)
+    events = check_events(events, robot, controller, trajectory, target, t_final)
+    if target is not None and not isinstance(target, Target):
+        raise ConfigurationError(f"target must be an ffsr_pin.target.Target, got {type(target).__name__}")
     plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction)
     model = plant.model
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
@@ -401,7 +416,16 @@ def simulate(
                                               argument="q0")
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
-    base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
+    h = dt / substeps
+
+    def make_plant(new_robot: SpaceRobot) -> FreeFloatingPlant:
+        new = FreeFloatingPlant(new_robot, disturbance, integrator, joint_friction=joint_friction)
+        new.prepare(h)
+        return new
+
+    # Events or a target: the phases (events.Phases); without them the loop below is unchanged.
+    phases = None if not events and target is None else Phases(events, target, robot, plant, controller,
+                                                                 trajectory, make_plant)
 
     # Per sample, the loop only appends references to arrays it does not mutate (the plant returns
     # new arrays); finish() converts once and derives the momentum and centre of mass in one batch.
@@ -418,16 +442,35 @@ def simulate(
         v_table = np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv)
         tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
         coords_table = np.array(coord_rows, dtype=float).reshape(rows, n)
-        centroidal = plant.backend.centroidal(q_table, v_table)  # one call for the whole table
+        segments = [(0, plant)] if phases is None else phases.segments  # (first row, plant) per phase
+        centroidal = np.empty((rows, 9))
+        base_momentum = np.empty((rows, 6))
+        masses = np.empty(rows)
+        for i, (first, phase_plant) in enumerate(segments):  # one call per phase for its table
+            last = segments[i + 1][0] if i + 1 < len(segments) else rows
+            if last > first:
+                centroidal[first:last] = phase_plant.backend.centroidal(q_table[first:last], v_table[first:last])
+                # base momentum I_b v_b (base frame), the scale of the drift figure
+                base_momentum[first:last] = v_table[first:last, :6] @ phase_plant.model.inertias[1].matrix().T
+                masses[first:last] = phase_plant.robot.total_mass
         reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
         linear, com = centroidal[:, :3], centroidal[:, 6:]
+        # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
+        momentum_table = np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1)
+        extra: dict[str, np.ndarray] = {}
+        if phases is not None and target is not None:  # robot plus the target while it is free
+            table = np.array(phases.target_rows, dtype=float).reshape(rows, 17)
+            free = table[:, 16] == 0.0
+            momentum_table = momentum_table + table[:, 7:13]
+            m_t = float(target.inertia.mass)
+            com = np.where(free[:, None], (masses[:, None] * com + m_t * table[:, 13:16]) / (masses[:, None] + m_t),
+                           com)
+            extra = {"target_pose": table[:, :7], "target_attached": table[:, 16]}
         arrays = {
             "t": np.array(times, dtype=float), "q": coords_table, "dq": v_table[:, 6:],
             "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": tau_table,
             "base_position": q_table[:, :3], "base_quaternion": q_table[:, 3:7],
-            # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
-            "momentum": np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1),
-            "center_of_mass": com,
+            "momentum": momentum_table, "center_of_mass": com, **extra,
         }
         arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
         arrays.update({k: np.asarray(v_, dtype=float) for k, v_ in logged.items()})
@@ -438,9 +481,12 @@ def simulate(
             "steps": count, "wall_time": wall, "controller": controller_name,
             "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
         }
-        meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
+        meta.update(momentum_drift(arrays["momentum"], base_momentum))
+        if target is not None:
+            meta["target"] = target.describe()
         _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
-        return SimulationResult(arrays, meta, robot_description=describe_robot(robot))  # save() embeds it
+        return SimulationResult(arrays, meta, robot_description=describe_robot(robot),  # save() embeds it
+                                events=None if phases is None else list(phases.records))
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)
@@ -454,29 +500,39 @@ def simulate(
             _, _, _, dq_r, ddq_r = tracking_errors(coords, dq_, ref, Lambda)
             M, C = plant.backend.inertia_and_coriolis(q_full, dq_)
             f_rows.append(M @ ddq_r + C @ dq_r)
+        if phases is not None:
+            phases.record(q_full)
 
     # Cheap per-step guards (the torque here, the state in the step); the exact checks run only when they fail.
     torque_bound_sq = max_torque * max_torque
     controller.reset()
     bar = _progress_bar(steps, progress)
-    h = dt / substeps
     plant.prepare(h)
+    if phases is not None:
+        phases.prepare(step_coefficients(plant.tableau, h), h)
     plant_step = plant.stepper.step  # the backend's step (compiled: no Python frame); it evaluates the guard
     flat = plant._flat_joints
     coords = coords0
     # A controller that observes more than (q, dq) gets its Observation of the TRUE plant (task_space.observation).
     observing = controller if isinstance(controller, ObservingController) else None
+    true_robot = robot  # the plant's robot of the current phase (robot: the one the run starts with)
     start = time.perf_counter()
     try:
         for k in range(steps + 1):
             t = k * dt
+            if phases is not None and phases.check(k, t, dt, q_full, v, len(states)):
+                # a new phase: the plant of the new robot, the state after the event, a switched law
+                q_full, v, plant = phases.q_full, phases.v, phases.plant
+                plant_step, controller, trajectory = plant.stepper.step, phases.controller, phases.trajectory
+                true_robot = phases.robot
+                observing = controller if isinstance(controller, ObservingController) else None
             coords = q_full[7:] if flat else plant.joint_coordinates(q_full, near=coords)
             dq = v[6:]
             ref = trajectory.sample(t)
             if observing is None:
                 tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
             else:
-                obs = observe(robot, q_full, v, observing.observes.frames, t=t, q=coords)
+                obs = observe(true_robot, q_full, v, observing.observes.frames, t=t, q=coords)
                 tau = np.asarray(observing.compute_observed(t, obs, ref), dtype=float)
             if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
                 if tau.shape != (n,):  # a programming error of the controller, not a divergence
@@ -491,6 +547,8 @@ def simulate(
                 break
             for sub in range(substeps):
                 q_full, v, healthy = plant_step(t + sub * h, q_full, v, tau, max_joint_velocity)
+            if phases is not None:
+                phases.step_target(t, h, substeps)
             if not healthy:
                 if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
                     raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,
