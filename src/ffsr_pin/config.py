@@ -59,6 +59,9 @@ definite, a value out of its declared bounds or an array with the wrong number o
     record_f = false                   # also record the TRUE f (needs a controller with Lambda)
     joint_friction = false             # apply the URDF's <dynamics damping friction> in the plant
 
+    [target]                           # optional: a free-floating target (ffsr_pin.event_config)
+    [[event]]                          # optional: events during the run (ffsr_pin.event_config)
+
 :func:`load_spec` parses and validates a file into a plain dictionary with
 every default filled in; :func:`scenario_from_spec` builds the robots and
 checks every dimension against the robot's ``n``; :func:`load_scenario` does
@@ -109,7 +112,7 @@ TRAJECTORY_KINDS = ("paper", "sines", "quintic")
 DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
-             "initial", "simulation", "task")
+             "initial", "simulation", "task", "target", "event")
 _ROBOT_KEYS = ("urdf", "package_dirs", "example", "base_mass", "base_inertia", "base_size", "mount",
                "lock_joints")
 _EXAMPLE_ONLY = ("base_mass", "base_inertia", "base_size", "mount", "lock_joints")
@@ -330,6 +333,10 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     initial = _table(top.get("initial", {}), "initial", ctx, ("q", "dq"))
     spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
                        for k in ("q", "dq")}
+    from .event_config import event_specs, target_spec
+
+    spec["target"] = None if top.get("target") is None else target_spec(top["target"], ctx)
+    spec["event"] = event_specs(top["event"], ctx) if top.get("event") is not None else []
     sim = _table(top["simulation"], "simulation", ctx,
                  ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f",
                   "joint_friction"))
@@ -542,6 +549,14 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         gains=gains,
         name=spec["name"],
     )
+    if spec.get("target") is not None or spec.get("event"):
+        from .event_config import build_events, build_target
+
+        scenario.target = None if spec.get("target") is None else build_target(spec["target"], base_dir, ctx)
+        scenario.events = build_events(spec.get("event") or [], robot, q0, ctx)
+        if scenario.target is None and any(e["kind"] == "capture" or e["distance"] is not None
+                                           for e in spec["event"]):
+            raise ctx.error("event", "a capture or a 'distance' trigger needs a [target] table")
     return scenario
 
 

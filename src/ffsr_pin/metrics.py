@@ -263,7 +263,71 @@ def summary(result: SimulationResult, *, tracking_window: Window | tuple[float, 
     out["final_lambda_hat"] = float(result["lambda_hat"][-1]) if "lambda_hat" in result else None
     out["windows"] = {"tracking": list(window_bounds(result, tracking_window)),
                       "learning": list(window_bounds(result, learning_window))}
+    if result.events:  # a run with events: when and what, and the capture's figures
+        out["events"] = [{"time": e["time"], "kind": e["kind"]} for e in result.events]
+        captured = capture_summary(result)
+        if captured is not None:
+            out["capture"] = captured
     return out
+
+
+#: The error bound of the recovery time after a capture [rad] (issue 14: back under 5 mrad).
+RECOVERY_THRESHOLD = 5e-3
+
+
+def event_time(result: SimulationResult, kind: str | None = None, index: int = 0) -> float:
+    """The time [s] of the ``index``-th event (of ``kind``, when given) of ``result`` (``result.events``).
+
+    Raises:
+        ConfigurationError: the run has no such event.
+    """
+    times = result.event_times(kind)
+    if not -len(times) <= index < len(times):
+        what = "events" if kind is None else f"{kind!r} events"
+        raise ConfigurationError(f"the run has {len(times)} {what}, no event number {index}")
+    return times[index]
+
+
+def event_window(result: SimulationResult, kind: str | None = None, index: int = 0, *, offset: float = 0.0,
+                 duration: float = math.inf) -> Window:
+    """The window :meth:`Window.seconds` ``[t_e + offset, t_e + offset + duration]`` from an event at ``t_e``
+    (:func:`event_time`), e.g. the run after a capture: ``event_window(result, "capture")``."""
+    start = max(0.0, event_time(result, kind, index) + offset)
+    return Window.seconds(start, start + duration)
+
+
+def recovery_time(result: SimulationResult, kind: str = "capture", index: int = 0, *,
+                  threshold: float = RECOVERY_THRESHOLD) -> float | None:
+    r"""Time [s] from an event (:func:`event_time`) until :math:`\max_i |e_i| \le` ``threshold`` [rad] for good.
+
+    ``0`` when the error never exceeds ``threshold`` after the event; ``None`` when it exceeds it at
+    the last sample (not recovered within the run).
+    """
+    t_event = event_time(result, kind, index)
+    t = np.asarray(result["t"], dtype=float)
+    error = np.abs(tracking_error(result)).max(axis=1)
+    after = t >= t_event - 1e-12
+    above = np.nonzero(after & (error > threshold))[0]
+    if not len(above):
+        return 0.0
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1] - t_event)
+
+
+def capture_summary(result: SimulationResult, *, threshold: float = RECOVERY_THRESHOLD) -> dict[str, Any] | None:
+    """The figures of the first capture of a run (``None`` without one): time [s], the 6-D impulse at the
+    grasp ``(6,)`` and its linear and angular norms [N s, N m s], the kinetic energy lost [J], the relative
+    momentum error across the impact, and the :func:`recovery_time` [s] to ``threshold``."""
+    captures = [e for e in result.events if e["kind"] == "capture"]
+    if not captures:
+        return None
+    details = captures[0]["details"]
+    impulse = np.asarray(details["grasp_impulse"], dtype=float)
+    return {"time": float(captures[0]["time"]), "grasp_impulse": impulse.tolist(),
+            "impulse_linear": float(np.linalg.norm(impulse[:3])), "impulse_angular": float(np.linalg.norm(impulse[3:])),
+            "energy_lost": float(details["energy_lost"]), "momentum_error": float(details["momentum_error"]),
+            "recovery_threshold": threshold, "recovery_time": recovery_time(result, "capture", threshold=threshold)}
 
 
 def desired_torque(robot: Any, trajectory: Any, times: np.ndarray) -> np.ndarray:

@@ -23,7 +23,9 @@ How they are drawn, as a control paper prints them:
   (:data:`ffsr_pin.metrics.TRACKING_WINDOW` of the run): from half the 5th percentile of
   :math:`|e|` over that window to twice the largest :math:`|e|` of the run.
   So the plot spends its height on the error after the transient; the start,
-  where :math:`e(0) = 0`, and zero crossings run off the bottom edge.
+  where :math:`e(0) = 0`, and zero crossings run off the bottom edge;
+* a run with events (:attr:`ffsr_pin.SimulationResult.events`: payload change, capture, release,
+  switch) has a dotted vertical line at each, labelled ``event: KIND`` in the legend.
 """
 
 from __future__ import annotations
@@ -95,6 +97,17 @@ def _figure(panels: int, *, width: float = 7.0, panel_height: float = 2.1,
     return fig, axes
 
 
+def _mark_events(results: Sequence[SimulationResult], axes: Sequence[Any]) -> None:
+    """A dotted vertical line at every event of ``results`` (``result.events``) on each axis, labelled by kind."""
+    seen: set[tuple[float, str]] = set()
+    for result in results:
+        for event in getattr(result, "events", []):
+            seen.add((float(event["time"]), str(event["kind"])))
+    for t_event, kind in sorted(seen):
+        for ax in axes:
+            ax.axvline(t_event, color="0.35", ls=":", lw=1.0, label=f"event: {kind}")
+
+
 def _legend(fig: Any, axes: Sequence[Any]) -> None:
     """One legend for the figure, outside (below) the axes, with the labelled lines of all panels."""
     seen: dict[str, Any] = {}
@@ -141,6 +154,7 @@ def plot_model_estimate(result: SimulationResult, path: str | os.PathLike[str], 
         ax.plot(t, f[:, i], "k-", lw=1.2, label="f (true)")
         ax.plot(t, f_hat[:, i], "r--", lw=1.0, label=rf"$\hat f$ ({_label(result, label)})")
         ax.set_ylabel(f"model term $f_{{{i + 1}}}$ [N m]")
+    _mark_events([result], axes)
     _legend(fig, axes)
     return _save(fig, path)
 
@@ -154,6 +168,7 @@ def plot_tracking(result: SimulationResult, path: str | os.PathLike[str], joint:
     ax.plot(t, result["q_ref"][:, joint], "k-", lw=1.2, label="desired $q_d$")
     ax.plot(t, result["q"][:, joint], "r--", lw=1.0, label=f"actual $q$ ({_label(result, label)})")
     ax.set_ylabel(f"joint position $q_{{{joint + 1}}}$ [rad]")
+    _mark_events([result], [ax])
     _legend(fig, [ax])
     return _save(fig, path)
 
@@ -166,6 +181,7 @@ def plot_tracking_all(result: SimulationResult, path: str | os.PathLike[str], *,
         ax.plot(t, result["q_ref"][:, i], "k-", lw=1.2, label="desired $q_d$")
         ax.plot(t, result["q"][:, i], "r--", lw=1.0, label=f"actual $q$ ({_label(result, label)})")
         ax.set_ylabel(f"$q_{{{i + 1}}}$ [rad]")
+    _mark_events([result], axes)
     _legend(fig, axes)
     return _save(fig, path)
 
@@ -177,6 +193,7 @@ def plot_torque(result: SimulationResult, path: str | os.PathLike[str], joint: i
     fig, (ax,) = _figure(1, panel_height=2.6, title=f"Control torque of joint {joint + 1}")
     ax.plot(result["t"], result["tau"][:, joint], "b-", lw=0.8, label=rf"$\tau$ ({_label(result, label)})")
     ax.set_ylabel(rf"joint torque $\tau_{{{joint + 1}}}$ [N m]")
+    _mark_events([result], [ax])
     _legend(fig, [ax])
     return _save(fig, path)
 
@@ -187,6 +204,7 @@ def plot_torques_all(result: SimulationResult, path: str | os.PathLike[str], *, 
     for i, ax in enumerate(axes):
         ax.plot(result["t"], result["tau"][:, i], "b-", lw=0.8, label=rf"$\tau$ ({_label(result, label)})")
         ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
+    _mark_events([result], axes)
     _legend(fig, axes)
     return _save(fig, path)
 
@@ -209,6 +227,7 @@ def plot_base(result: SimulationResult, path: str | os.PathLike[str], *, label: 
         ax2.plot(t, rotvec[:, k], lw=1.0, label=f"{axis} component")
     ax1.set_ylabel("base position $p$ [m]")
     ax2.set_ylabel(r"base attitude $\theta$ [rad]" "\n(rotation vector)")
+    _mark_events([result], [ax1, ax2])
     _legend(fig, [ax1, ax2])
     return _save(fig, path)
 
@@ -247,6 +266,7 @@ def _error_figure(results: Mapping[str, SimulationResult], path: str | os.PathLi
     for i, ax in enumerate(axes):
         ax.set_ylim(bottom, top)
         ax.set_ylabel(f"$|e_{{{i + 1}}}|$ [rad]")
+    _mark_events(runs, axes)
     _legend(fig, axes)
     return _save(fig, path)
 
@@ -266,6 +286,7 @@ def comparison_figures(results: dict[str, SimulationResult], directory: str | os
             ax.plot(result["t"], result["tau"][:, i], lw=0.9, label=name)
     for i, ax in enumerate(axes):
         ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
+    _mark_events(list(results.values()), axes)
     _legend(fig, axes)
     paths.append(_save(fig, out / "compare_torques.png"))
     return paths
@@ -319,6 +340,7 @@ def plot_ee_error(result: SimulationResult, path: str | os.PathLike[str], *, lab
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("position error [m], orientation error [rad]")
     ax.set_title(f"End-effector error ({_label(result, label)})")
+    _mark_events([result], [ax])
     _legend(fig, [ax])
     ax.grid(alpha=0.3, which="both")
     return _save(fig, path)
@@ -333,6 +355,7 @@ def plot_base_attitude(results: dict[str, SimulationResult], path: str | os.Path
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("base rotation angle [rad]")
     ax.set_title("Base attitude change")
+    _mark_events(list(results.values()), [ax])
     _legend(fig, [ax])
     ax.grid(alpha=0.3, which="both")
     return _save(fig, path)

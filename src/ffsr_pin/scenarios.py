@@ -17,9 +17,11 @@ from .controllers.base import Controller
 from .controllers.parameters import PAPER_GAINS
 from .controllers.registry import CONTROLLERS, available_controllers, build_controller, register_controller
 from .disturbances import Disturbance, PaperDisturbance
+from .events import Event
 from .results import SimulationResult
 from .robot import DEFAULT_BASE_MASS, TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
 from .scaling import scaled_arm
+from .target import Target
 from .trajectories import SumOfSines, Trajectory, paper_trajectory
 
 __all__ = [
@@ -45,6 +47,8 @@ class Scenario:
         q0, dq0: initial joint coordinates and rates ``(n,)``.
         gains: named controller parameters shared by the presets.
         name: a label.
+        target: a free-floating :class:`~ffsr_pin.target.Target`, or ``None``.
+        events: the run's :mod:`ffsr_pin.events`, in order (default none).
     """
 
     robot: SpaceRobot
@@ -57,6 +61,8 @@ class Scenario:
     dq0: np.ndarray
     gains: dict[str, Any] = field(default_factory=lambda: dict(PAPER_GAINS))
     name: str = "scenario"
+    target: Target | None = None
+    events: list[Event] = field(default_factory=list)
 
     def controller(self, name: str, **overrides: Any) -> Controller:
         """A fresh controller built by the factory registered as ``name``.
@@ -76,6 +82,10 @@ class Scenario:
 
         if isinstance(controller, str):
             controller = self.controller(controller)
+        if self.target is not None:
+            options.setdefault("target", self.target)
+        if self.events:
+            options.setdefault("events", self.events)
         return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
                         disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
 
