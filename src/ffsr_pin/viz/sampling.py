@@ -36,6 +36,10 @@ class Playback:
         fps: frames per second of simulated time.
         reference: ``(K, 3)`` the task-space reference path ``ee_position_ref``
             [m] (world) at the frames' samples; ``None`` for a run without one.
+        target: ``(K, 7)`` the free-floating target's pose (``target_pose``), ``None`` without a target.
+        target_sides: ``(3,)`` [m] the box drawn for the target: the uniform box of its mass and
+            principal moments (``meta["target"]``), centred on its centre of mass.
+        target_com: ``(3,)`` [m] the target's centre of mass in its frame (where the box is centred).
     """
 
     times: np.ndarray
@@ -44,6 +48,9 @@ class Playback:
     desired: dict[str, np.ndarray]
     fps: float
     reference: np.ndarray | None = None
+    target: np.ndarray | None = None
+    target_sides: np.ndarray | None = None
+    target_com: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -109,7 +116,26 @@ def sample_result(robot: SpaceRobot, result: SimulationResult, *, fps: float = D
         reference = np.asarray(result["ee_position_ref"], dtype=float)[index]
         if reference.shape != (len(index), 3):
             raise ShapeError("ee_position_ref", (len(t), 3), np.shape(result["ee_position_ref"]))
-    return Playback(times=times, q_full=q_full, actual=actual, desired=desired, fps=float(fps), reference=reference)
+    target, sides, com = _target(result, index)
+    return Playback(times=times, q_full=q_full, actual=actual, desired=desired, fps=float(fps), reference=reference,
+                    target=target, target_sides=sides, target_com=com)
+
+
+def _target(result: SimulationResult, index: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None,
+                                                                  np.ndarray | None]:
+    """The target's poses at the frames' samples and the box drawn for it (``None`` without a target)."""
+    if "target_pose" not in result:
+        return None, None, None
+    poses = np.asarray(result["target_pose"], dtype=float)
+    if poses.shape != (len(result.t), 7) or not np.isfinite(poses).all():
+        raise ShapeError("target_pose", (len(result.t), 7), poses.shape)
+    described = result.meta.get("target") or {}
+    mass = float(described.get("mass", 1.0))
+    inertia = np.asarray(described.get("inertia", np.eye(3) * mass * 0.02), dtype=float)
+    from .geometry import _equivalent_box
+
+    sides = _equivalent_box(mass, inertia, 0.01, 10.0)
+    return poses[index], sides, np.asarray(described.get("com", np.zeros(3)), dtype=float)
 
 
 def _frame_positions(robot: SpaceRobot, q_full: np.ndarray, ids: dict[str, int]) -> dict[str, np.ndarray]:

@@ -20,6 +20,7 @@ log = logging.getLogger("ffsr_pin.viz")
 ACTUAL_COLOR = 0xD62728  # red: actual end-effector path
 DESIRED_COLOR = 0x2CA02C  # green: desired end-effector path
 REFERENCE_COLOR = 0x1F77B4  # blue: the task-space reference path (ee_position_ref)
+TARGET_COLOR = 0xE0B000  # gold: the free-floating target (target_pose)
 _TRAIL_CHUNKS = 120  # at most this many line pieces per trail (each made visible at its time)
 ROOT = "ffsr"  # meshcat node of this package's own objects (trails, markers, reference path)
 _REPEAT_FOREVER = 1_000_000  # meshcat/three.js repetitions for a looping animation
@@ -122,6 +123,21 @@ def _translation(p: np.ndarray) -> np.ndarray:
     return T
 
 
+def _target_box(viewer: meshcat.Visualizer, playback: Playback) -> tuple[str | None, list[np.ndarray]]:
+    """The free-floating target as a box (``playback.target_sides``) centred on its centre of mass; its
+    transforms ``(4, 4)`` per frame. ``(None, [])`` without a target."""
+    if playback.target is None or playback.target_sides is None:
+        return None, []
+    import meshcat.geometry as mg
+
+    node = f"{ROOT}/target"
+    viewer[node].set_object(mg.Box(playback.target_sides.tolist()), mg.MeshLambertMaterial(color=TARGET_COLOR))
+    com = pin.SE3(np.eye(3), np.zeros(3) if playback.target_com is None else playback.target_com)
+    transforms = [(pin.XYZQUATToSE3(pose) * com).homogeneous for pose in playback.target]
+    viewer[node].set_transform(transforms[0])
+    return node, transforms
+
+
 def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playback, *, trails: bool,
                  loop: bool, speed: float = 1.0) -> Any:
     """Robot, trails and markers into ``viewer``, plus the meshcat animation of ``playback``.
@@ -144,6 +160,7 @@ def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playba
 
     pieces: list[tuple[str, int]] = []
     markers: list[tuple[str, np.ndarray]] = []
+    target_node, target_transforms = _target_box(viewer, playback)
     if trails and playback.reference is not None:
         _reference_line(viewer, playback.reference)
     if trails:
@@ -165,6 +182,8 @@ def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playba
             vis.display(q)
             for node, points in markers:
                 frame[node].set_transform(_translation(points[k]))
+            if target_node is not None:
+                frame[target_node].set_transform(target_transforms[k])
     finally:
         vis.viewer = root_visualizer
     for node, first in pieces:
