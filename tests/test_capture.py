@@ -54,8 +54,8 @@ def augmented_model(robot: SpaceRobot, q_full: np.ndarray, frame: str, inertia: 
 
 def random_capture(robot: SpaceRobot, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, pin.Inertia,
                                                                           np.ndarray, np.ndarray]:
-    q_full = robot.full_configuration(rng.uniform(-1, 1, robot.n),
-                                      np.concatenate((rng.normal(size=3), pin.Quaternion(pin.SE3.Random().rotation).coeffs())))
+    orientation = pin.Quaternion(pin.SE3.Random().rotation).coeffs()
+    q_full = robot.full_configuration(rng.uniform(-1, 1, robot.n), np.concatenate((rng.normal(size=3), orientation)))
     v = rng.normal(size=robot.model.nv)
     mass = rng.uniform(1.0, 50.0)
     sides = rng.uniform(0.1, 1.0, 3)  # a uniform box: physical moments
@@ -86,7 +86,8 @@ def test_capture_conserves_the_momentum_of_robot_plus_target(robot: SpaceRobot) 
                            rtol=0, atol=1e-10 * np.linalg.norm(before))
         # the impulse on the robot: J^T iota = H (v+ - v-), and iota is what the target lost
         J = pin.computeFrameJacobian(robot.model, data, q_full, robot.frame_id(frame), pin.LOCAL)
-        assert np.allclose(J.T @ out.grasp_impulse, out.generalized_impulse, atol=1e-9 * np.abs(out.generalized_impulse).max())
+        assert np.allclose(J.T @ out.grasp_impulse, out.generalized_impulse,
+                           rtol=0, atol=1e-9 * np.abs(out.generalized_impulse).max())
         assert out.details()["momentum_error"] <= 1e-10
 
 
@@ -154,7 +155,8 @@ def test_a_single_body_base_capturing_a_point_mass_matches_the_closed_form(offse
     r_p = c_b + R @ d_local
     v_p = rng.normal(size=3)
     point = pin.Inertia(m_p, np.zeros(3), np.zeros((3, 3)))
-    out = capture(robot, q_full, v, "grasp", point, np.concatenate((r_p, [0, 0, 0, 1])), np.concatenate((v_p, [0, 0, 0])))
+    out = capture(robot, q_full, v, "grasp", point, np.concatenate((r_p, [0, 0, 0, 1])),
+                  np.concatenate((v_p, [0, 0, 0])))
 
     z = R[:, 2]
     d = r_p - c_b
@@ -273,8 +275,9 @@ def test_release_lets_the_target_go_with_the_frame_twist_and_keeps_the_momentum(
 def test_capture_target_example_recovers_under_5_mrad_within_3_s(tmp_path: Path) -> None:
     """examples/capture_target.toml with the CLI: the .npz holds the momentum of robot plus target and the
     events; after the capture `robust` (on its nominal, pre-capture model) is back under 5 mrad within 3 s."""
-    completed = subprocess.run([sys.executable, "-m", "ffsr_pin.cli", "simulate", str(ROOT / "examples" / "capture_target.toml"),
-                                "--out", str(tmp_path), "--quiet", "--no-figures"], capture_output=True, text=True)
+    example = ROOT / "examples" / "capture_target.toml"
+    completed = subprocess.run([sys.executable, "-m", "ffsr_pin.cli", "simulate", str(example), "--out", str(tmp_path),
+                                "--quiet", "--no-figures"], capture_output=True, text=True)
     assert completed.returncode == 0, completed.stderr
     result = ffsr_pin.SimulationResult.load(tmp_path / "robust.npz")
     assert result.momentum.shape == (len(result.t), 6)

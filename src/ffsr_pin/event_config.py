@@ -162,7 +162,8 @@ def build_target(spec: Mapping[str, Any], base_dir: Any, ctx: _Context) -> Targe
     """The :class:`~ffsr_pin.target.Target` of a validated ``[target]`` table (world velocities to LOCAL)."""
     rotation = pin.rpy.rpyToMatrix(np.array(spec["rpy"], dtype=float))
     pose = pin.SE3ToXYZQUAT(pin.SE3(rotation, np.array(spec["position"], dtype=float)))
-    twist = np.concatenate((rotation.T @ np.array(spec["linear_velocity"]), rotation.T @ np.array(spec["angular_velocity"])))
+    twist = np.concatenate((rotation.T @ np.array(spec["linear_velocity"]),  # world axes -> LOCAL
+                            rotation.T @ np.array(spec["angular_velocity"])))
     try:
         if spec["urdf"] is not None:
             from .config import resolve_urdf

@@ -169,7 +169,8 @@ def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Control
         if not isinstance(event, Event):
             raise ConfigurationError(f"{name}: expected an ffsr_pin.events event, got {type(event).__name__}")
         if (event.at is None) == (event.when is None):
-            raise ConfigurationError(f"{name} ({event.kind}): give exactly one of 'at' (a time) or 'when' (a condition)")
+            raise ConfigurationError(f"{name} ({event.kind}): give exactly one of 'at' (a time) or 'when' "
+                                     "(a condition)")
         if event.at is not None and not (isinstance(event.at, (int, float)) and math.isfinite(event.at)
                                          and 0.0 <= event.at <= t_final):
             raise ConfigurationError(f"{name} ({event.kind}): 'at' must be a time in [0, t_final={t_final:g}] s, "
