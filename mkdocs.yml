@@ -24,6 +24,7 @@ nav:
   - The control law: control-law.md
   - Controllers: controllers.md
   - Task space: task-space.md
+  - Events and capture: capture.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
       - An arm on a satellite: tutorials/arm-on-satellite.md
