@@ -9,6 +9,7 @@ principal axis (a constant twist: ``exp``).
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -294,3 +295,23 @@ def test_capture_target_example_recovers_under_5_mrad_within_3_s(tmp_path: Path)
     assert error[late].max() < 5e-3
     recovery = metrics.recovery_time(result, "capture")
     assert recovery is not None and recovery <= 3.0
+    written = json.loads((tmp_path / "metrics.json").read_text())["metrics"]["capture"]
+    assert written["recovery_time"] == recovery and written["time"] == t_capture
+    assert written["energy_lost"] == result.events[0]["details"]["energy_lost"] > 0
+
+
+def test_the_playback_draws_the_target_as_its_box(tmp_path: Path) -> None:
+    """The box drawn is the uniform box of the target's mass and moments: a box target gives back its sides."""
+    from ffsr_pin import viz
+    from ffsr_pin.viz.sampling import sample_result
+
+    scenario, target = approach_scenario()
+    result = ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=1.0,
+                               dt=1e-3, target=target, events=[Capture(at=0.5)])
+    loaded = ffsr_pin.SimulationResult.load(result.save(tmp_path / "run.npz"))
+    playback = sample_result(scenario.robot, loaded)
+    assert playback.target is not None and playback.target.shape == (len(playback.times), 7)
+    assert np.allclose(playback.target_sides, [0.4, 0.4, 0.4], rtol=1e-12)
+    frames = np.round(playback.times * 1000).astype(int)
+    assert np.array_equal(playback.target, loaded.target_pose[frames])
+    assert viz.export_html(loaded, tmp_path / "play.html", robot=scenario.robot).stat().st_size > 100_000
