@@ -31,7 +31,9 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("control", ["controllers"]),
     ("scenario-file values", ["_toml"]),
     ("task space", ["task_space"]),
-    ("simulation and analysis", ["simulation", "metrics", "scenarios", "perturbation", "config", "check"]),
+    ("events: the target, its capture, phases of a run", ["target", "capture", "events"]),
+    ("simulation and analysis", ["simulation", "metrics", "scenarios", "perturbation", "config", "event_config",
+                                 "check"]),
     ("faces", ["viz", "plots", "campaign", "cli", ""]),
 ]
 

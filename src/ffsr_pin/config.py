@@ -86,6 +86,7 @@ from .controllers.parameters import ParameterError, unknown_key_message
 from .controllers.registry import CONTROLLERS, PARAMETERS, shared_gains
 from .description import existing_dirs, package_search_dirs
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
+from .event_config import build_events, build_target, event_specs, target_spec
 from .exceptions import ConfigurationError, FfsrPinError
 from .robot import (
     DEFAULT_BASE_INERTIA,
@@ -333,10 +334,8 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     initial = _table(top.get("initial", {}), "initial", ctx, ("q", "dq"))
     spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
                        for k in ("q", "dq")}
-    from .event_config import event_specs, target_spec
-
     spec["target"] = None if top.get("target") is None else target_spec(top["target"], ctx)
-    spec["event"] = event_specs(top["event"], ctx) if top.get("event") is not None else []
+    spec["event"] = [] if top.get("event") is None else event_specs(top["event"], ctx, _trajectory_spec)
     sim = _table(top["simulation"], "simulation", ctx,
                  ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f",
                   "joint_friction"))
@@ -550,10 +549,10 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         name=spec["name"],
     )
     if spec.get("target") is not None or spec.get("event"):
-        from .event_config import build_events, build_target
-
-        scenario.target = None if spec.get("target") is None else build_target(spec["target"], base_dir, ctx)
-        scenario.events = build_events(spec.get("event") or [], robot, q0, ctx)
+        if spec.get("target") is not None:
+            scenario.target = build_target(spec["target"], ctx, lambda name: resolve_urdf(name, base_dir))
+        scenario.events = build_events(spec.get("event") or [], robot, ctx,
+                                       lambda part, where: _trajectory(part, n, q0, where))
         if scenario.target is None and any(e["kind"] == "capture" or e["distance"] is not None
                                            for e in spec["event"]):
             raise ctx.error("event", "a capture or a 'distance' trigger needs a [target] table")

@@ -41,7 +41,7 @@ checked against the robot when the scenario is built, naming ``event[i].KEY``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -52,6 +52,7 @@ from .events import Capture, Event, PayloadChange, Release, Switch, TargetWithin
 from .exceptions import FfsrPinError
 from .robot import SpaceRobot
 from .target import Target
+from .trajectories import Trajectory
 from .validation import inertia_problem
 
 EVENT_KINDS = ("capture", "release", "payload", "switch")
@@ -107,10 +108,10 @@ def target_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     return out
 
 
-def event_specs(value: Any, ctx: _Context) -> list[dict[str, Any]]:
-    """The validated ``[[event]]`` tables (an array of tables), in order."""
-    from .config import _trajectory_spec
-
+def event_specs(value: Any, ctx: _Context, trajectory_spec: Callable[[Any, _Context], dict[str, Any]]
+                ) -> list[dict[str, Any]]:
+    """The validated ``[[event]]`` tables (an array of tables), in order; a switch's ``trajectory`` table is
+    validated by ``trajectory_spec`` (the ``[trajectory]`` check of :mod:`ffsr_pin.config`)."""
     tables = value if isinstance(value, list) else [value]
     out = []
     for i, raw in enumerate(tables):
@@ -142,7 +143,7 @@ def event_specs(value: Any, ctx: _Context) -> list[dict[str, Any]]:
         if kind == "switch":
             if "trajectory" not in table:
                 raise ctx.error(f"{key}.trajectory", "missing (required: the reference from this event on)")
-            spec["trajectory"] = _trajectory_spec(table["trajectory"], _Prefixed(ctx, f"{key}."))
+            spec["trajectory"] = trajectory_spec(table["trajectory"], _Prefixed(ctx, f"{key}."))
         out.append(spec)
     return out
 
@@ -158,17 +159,16 @@ class _Prefixed(_Context):
         return super().error(self.prefix + key, message)
 
 
-def build_target(spec: Mapping[str, Any], base_dir: Any, ctx: _Context) -> Target:
-    """The :class:`~ffsr_pin.target.Target` of a validated ``[target]`` table (world velocities to LOCAL)."""
+def build_target(spec: Mapping[str, Any], ctx: _Context, resolve_urdf: Callable[[str], str]) -> Target:
+    """The :class:`~ffsr_pin.target.Target` of a validated ``[target]`` table (world velocities to LOCAL);
+    ``resolve_urdf(name)`` finds its URDF file."""
     rotation = pin.rpy.rpyToMatrix(np.array(spec["rpy"], dtype=float))
     pose = pin.SE3ToXYZQUAT(pin.SE3(rotation, np.array(spec["position"], dtype=float)))
     twist = np.concatenate((rotation.T @ np.array(spec["linear_velocity"]),  # world axes -> LOCAL
                             rotation.T @ np.array(spec["angular_velocity"])))
     try:
         if spec["urdf"] is not None:
-            from .config import resolve_urdf
-
-            return Target.from_urdf(resolve_urdf(spec["urdf"], base_dir), pose=pose, twist=twist,
+            return Target.from_urdf(resolve_urdf(spec["urdf"]), pose=pose, twist=twist,
                                     grasp_point=spec["grasp_point"], name=spec["name"])
         if spec["box"] is not None:
             return Target.box(spec["mass"], spec["box"], pose=pose, twist=twist, com=spec["com"],
@@ -179,10 +179,10 @@ def build_target(spec: Mapping[str, Any], base_dir: Any, ctx: _Context) -> Targe
         raise ctx.error("target", str(error)) from None
 
 
-def build_events(specs: list[dict[str, Any]], robot: SpaceRobot, q0: np.ndarray, ctx: _Context) -> list[Event]:
-    """The :mod:`ffsr_pin.events` of validated ``[[event]]`` tables, frames and sizes checked against ``robot``."""
-    from .config import _trajectory
-
+def build_events(specs: list[dict[str, Any]], robot: SpaceRobot, ctx: _Context,
+                 trajectory: Callable[[dict[str, Any], _Context], Trajectory]) -> list[Event]:
+    """The :mod:`ffsr_pin.events` of validated ``[[event]]`` tables, frames and sizes checked against ``robot``;
+    ``trajectory(spec, ctx)`` builds a switch's reference."""
     events: list[Event] = []
     for i, spec in enumerate(specs):
         key = f"event[{i}]"
@@ -209,6 +209,5 @@ def build_events(specs: list[dict[str, Any]], robot: SpaceRobot, q0: np.ndarray,
             payload = pin.Inertia(spec["mass"], np.array(spec["com"], dtype=float), inertia)
             events.append(PayloadChange(frame=spec["frame"], payload=payload, remove=spec["remove"], **trigger))
         else:
-            events.append(Switch(trajectory=_trajectory(spec["trajectory"], robot.n, q0, _Prefixed(ctx, f"{key}.")),
-                                 **trigger))
+            events.append(Switch(trajectory=trajectory(spec["trajectory"], _Prefixed(ctx, f"{key}.")), **trigger))
     return events
