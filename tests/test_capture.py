@@ -21,7 +21,7 @@ import pytest
 import ffsr_pin
 from ffsr_pin import SpaceRobot, config, metrics, scenarios
 from ffsr_pin.capture import capture
-from ffsr_pin.events import Capture, Release, TargetWithin
+from ffsr_pin.events import Capture, PayloadChange, Release, TargetWithin
 from ffsr_pin.simulation import INTEGRATORS, step_coefficients
 from ffsr_pin.target import Target, TargetMotion
 from ffsr_pin.trajectories import QuinticPointToPoint
@@ -315,3 +315,28 @@ def test_the_playback_draws_the_target_as_its_box(tmp_path: Path) -> None:
     frames = np.round(playback.times * 1000).astype(int)
     assert np.array_equal(playback.target, loaded.target_pose[frames])
     assert viz.export_html(loaded, tmp_path / "play.html", robot=scenario.robot).stat().st_size > 100_000
+
+
+def test_a_release_after_a_payload_change_takes_off_the_target_only() -> None:
+    """Capture, a payload on link1, release: after the release the robot is the initial one plus the payload
+    (built here), and its momentum plus the released target's is the run's momentum."""
+    scenario, target = approach_scenario()
+    payload = pin.Inertia(4.0, np.array([0.2, 0.0, 0.0]), np.diag([0.05, 0.06, 0.07]))
+    result = ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=1.2,
+                               dt=1e-3, target=target,
+                               events=[Capture(at=0.3), PayloadChange(at=0.6, frame="link1", payload=payload),
+                                       Release(at=0.9)])
+    assert [e["kind"] for e in result.events] == ["capture", "payload", "release"]
+    release = result.events[2]["details"]
+    k = int(np.searchsorted(result.t, result.events[2]["time"]))
+    robot = scenario.robot
+    model = pin.Model(robot.model)
+    link1 = model.getFrameId("link1")
+    joint = model.frames[link1].parentJoint
+    model.inertias[joint] = model.inertias[joint] + model.frames[link1].placement.act(payload)
+    q_full = robot.full_configuration(result.q[k], np.concatenate((result.base_position[k], result.base_quaternion[k])))
+    total = (world_momentum(model, q_full, np.array(release["velocity"]))
+             + target_momentum(target.inertia, np.array(release["target_pose"]), np.array(release["target_twist"])))
+    h0 = result.momentum[0]
+    assert np.linalg.norm(total - h0) <= 1e-9 * np.linalg.norm(h0)
+    assert np.abs(result.momentum - h0).max() <= 1e-9 * np.linalg.norm(h0)

@@ -22,7 +22,8 @@ Kinds:
   conserved; the impulse, the velocity jump and the kinetic energy lost are in the record).
 * :class:`Release`: the captured target is let go, with no impulse: the robot's velocity ``v`` is
   unchanged (so the momentum of robot plus target is), the target leaves with the twist of the
-  frame that held it and the robot gets back the inertia it had before the capture.
+  frame that held it and its inertia is taken off the body that held it (payload changes made
+  since the capture stay).
 * :class:`Switch`: another controller (same ``n``, ``dt`` and logged internals; reset when it takes
   over) or another reference trajectory from this sample on.
 
@@ -242,7 +243,7 @@ class Phases:
     target_rows: list[np.ndarray] = field(default_factory=list)  # per sample: [pose (7); momentum (6); com (3)]
     _next: int = 0
     _motion: TargetMotion | None = None
-    _held: tuple[str, pin.SE3, SpaceRobot] | None = None  # (frame, placement fMt, robot before the capture)
+    _held: tuple[str, pin.SE3] | None = None  # (grasp frame, target placement fMt) while captured
 
     def __post_init__(self) -> None:
         self.segments.append((0, self.plant))
@@ -309,13 +310,15 @@ class Phases:
             outcome = capture(self.robot, q_full, v, frame, motion.target.inertia, motion.pose, motion.twist)
             details.update(frame=frame, target_pose=motion.pose.tolist(), target_twist=motion.twist.tolist(),
                            **outcome.details())
-            self._held = (frame, outcome.placement, self.robot)
+            self._held = (frame, outcome.placement)
             self._new_phase(outcome.robot, rows)
             v = outcome.v
         elif isinstance(event, Release):
             motion, held = self._motion, self._held
             assert motion is not None and held is not None  # checked before the run
-            frame, fMt, robot = held
+            frame, fMt = held
+            # the robot without the target (payload changes since the capture kept)
+            robot = with_payload(self.robot, frame, fMt.act(motion.target.inertia), remove=True)
             frame_id = robot.frame_id(frame)
             pin.forwardKinematics(robot.model, robot.data, q_full)
             oMt = pin.updateFramePlacement(robot.model, robot.data, frame_id) * fMt
@@ -324,7 +327,8 @@ class Phases:
             motion.twist = fMt.actInv(V_f).vector
             before = robot_momentum(self.robot, q_full, v)
             after = robot_momentum(robot, q_full, v) + motion.momentum()
-            details.update(frame=frame, target_pose=motion.pose.tolist(), target_twist=motion.twist.tolist(),
+            details.update(frame=frame, velocity=v.tolist(), target_pose=motion.pose.tolist(),
+                           target_twist=motion.twist.tolist(),
                            target_kinetic_energy=kinetic_energy(motion.target.inertia, motion.twist),
                            momentum_before=before.tolist(), momentum_after=after.tolist(),
                            momentum_error=_relative(before, after))
@@ -355,7 +359,7 @@ class Phases:
         if self._held is None:
             pose, momentum = motion.pose, motion.momentum()
         else:  # attached: the pose follows the frame; its momentum is in the (augmented) robot's
-            frame, fMt, _ = self._held
+            frame, fMt = self._held
             robot = self.robot
             pin.forwardKinematics(robot.model, robot.data, q_full)
             pose = pin.SE3ToXYZQUAT(pin.updateFramePlacement(robot.model, robot.data, robot.frame_id(frame)) * fMt)
