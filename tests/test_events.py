@@ -216,7 +216,9 @@ def scenario_text(extra: str) -> str:
      r"event\[0\]\.inertia: the payload has principal moments"),
     ('[[event]]\nkind = "capture"\nframe = "wrist"\ntime = 0.5\n', r"event\[0\]\.frame: unknown frame 'wrist'"),
     ('[[event]]\nkind = "release"\ntime = 0.5\ncolour = 1\n', r"event\[0\]\.colour: unknown key"),
-    ('[[event]]\nkind = "switch"\ntime = 0.5\n', r"event\[0\]\.trajectory: missing"),
+    ('[[event]]\nkind = "switch"\ntime = 0.5\n', r"event\[0\]: give 'trajectory' .* 'gains'"),
+    ('[[event]]\nkind = "switch"\ntime = 0.5\ngains = { Kq = 1.0 }\n', r"event\[0\]\.gains\.Kq: unknown shared gain"),
+    ('[[event]]\nkind = "switch"\ntime = 0.5\ngains = { Kp = -1.0 }\n', r"event\[0\]\.gains\.Kp: "),
     ('[[event]]\nkind = "switch"\ntime = 0.5\ntrajectory = { kind = "quintic", goal = [1.0] , duration = 1.0 }\n',
      r"event\[0\]\.trajectory\.goal: has 1 entries"),
     ('[[event]]\nkind = "release"\ntime = 0.5\n', r"events\[0\] \(release\): nothing is captured"),
@@ -268,3 +270,21 @@ def test_a_validated_spec_validates_again_and_builds_the_same_events() -> None:
     assert isinstance(event, Capture) and event.when == TargetWithin("end_effector", 0.02)
     # world velocities of the file are the target's LOCAL twist (the identity orientation here)
     assert np.allclose(scenario.target.twist, [0.0, 0.10, 0.0, 0.0, 0.0, 1.0])
+
+
+def test_a_gains_switch_in_a_file_rebuilds_the_running_preset_with_those_gains(tmp_path: Path) -> None:
+    path = tmp_path / "scenario.toml"
+    path.write_text(scenario_text('[[event]]\nkind = "switch"\ntime = 0.4\ngains = { Kp = 200.0, Kd = 40.0 }\n'))
+    spec = config.load_spec(path)
+    assert config.validate_spec(spec)["event"] == spec["event"]
+    scenario = config.scenario_from_spec(spec, base_dir=ROOT / "examples", source=path)
+    result = scenario.run("pd", **config.run_options(spec))
+    [event] = result.events
+    assert event["details"]["controller"] == "pd" and event["details"]["gains"] == {"Kp": 200.0, "Kd": 40.0}
+    for k in (399, 400, 700):
+        e, de = result.q_ref[k] - result.q[k], result.dq_ref[k] - result.dq[k]
+        Kp, Kd = (200.0, 40.0) if k >= 400 else (scenario.gains["Kp"], scenario.gains["Kd"])
+        assert np.allclose(result.tau[k], Kp * e + Kd * de, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ConfigurationError, match=r"events\[0\] \(switch\): a switch of gains is built by"):
+        ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=1.0, dt=1e-3,
+                          events=scenario.events, target=scenario.target)

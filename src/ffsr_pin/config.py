@@ -188,6 +188,17 @@ def _controller_gain(key: str, value: Any, path: str, ctx: _Context, name: str, 
         raise ctx.error(path, error.problem) from None
 
 
+def _switch_gain(key: str, value: Any, path: str, ctx: _Context) -> Any:
+    """A shared gain of a switch event's ``gains`` table (``event[i].gains.KEY``), checked by its declaration."""
+    gains = shared_gains()
+    if key not in gains:
+        raise ctx.error(path, unknown_key_message(key, list(gains), "shared gain"))
+    try:
+        return gains[key].check(value, None)
+    except ParameterError as error:
+        raise ctx.error(path, error.problem) from None
+
+
 def _controller_option(key: str, value: Any, ctx: _Context, name: str, n: int | None = None) -> Any:
     """An option of ``[controller.options]``, checked by the declaration of the named preset (unchecked for a
     preset registered without declarations or an unknown name, which fails when the controller is built)."""
@@ -335,7 +346,8 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
                        for k in ("q", "dq")}
     spec["target"] = None if top.get("target") is None else target_spec(top["target"], ctx)
-    spec["event"] = [] if top.get("event") is None else event_specs(top["event"], ctx, _trajectory_spec)
+    spec["event"] = [] if top.get("event") is None else event_specs(top["event"], ctx, _trajectory_spec,
+                                                                      _switch_gain)
     sim = _table(top["simulation"], "simulation", ctx,
                  ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f",
                   "joint_friction"))

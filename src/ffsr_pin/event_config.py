@@ -31,9 +31,10 @@ r"""The ``[target]`` table and the ``[[event]]`` tables of a scenario file (:mod
     time = 6.0
 
     [[event]]
-    kind = "switch"                    # a new reference from this event on: a [trajectory] table
-    time = 8.0
+    kind = "switch"                    # a new reference from this event on: a [trajectory] table,
+    time = 8.0                         #   and/or the preset rebuilt with other shared gains
     trajectory = { kind = "quintic", goal = [0.0, 0.0], duration = 1.5, t0 = 8.0 }
+    gains = { Kp = 40.0, Kd = 20.0 }   #   (a fresh controller: adaptive estimates start again)
 
 Every key is checked (unknown keys, types, signs, exactly one trigger); the frames and dimensions are
 checked against the robot when the scenario is built, naming ``event[i].KEY``.
@@ -47,7 +48,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ._toml import _array, _Context, _number, _string, _table, _type_name
+from ._toml import _array, _Context, _number, _plain, _string, _table, _type_name
 from .events import Capture, Event, PayloadChange, Release, Switch, TargetWithin
 from .exceptions import FfsrPinError
 from .robot import SpaceRobot
@@ -61,7 +62,7 @@ _EVENT_KEYS: dict[str, tuple[str, ...]] = {
     "capture": ("kind", "frame", *_TRIGGER_KEYS),
     "release": ("kind", *_TRIGGER_KEYS),
     "payload": ("kind", "frame", "mass", "com", "inertia", "remove", *_TRIGGER_KEYS),
-    "switch": ("kind", "trajectory", *_TRIGGER_KEYS),
+    "switch": ("kind", "trajectory", "gains", *_TRIGGER_KEYS),
 }
 _TARGET_KEYS = ("mass", "inertia", "box", "urdf", "com", "position", "rpy", "linear_velocity", "angular_velocity",
                 "grasp_point", "name")
@@ -108,10 +109,11 @@ def target_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     return out
 
 
-def event_specs(value: Any, ctx: _Context, trajectory_spec: Callable[[Any, _Context], dict[str, Any]]
-                ) -> list[dict[str, Any]]:
+def event_specs(value: Any, ctx: _Context, trajectory_spec: Callable[[Any, _Context], dict[str, Any]],
+                gain_check: Callable[[str, Any, str, _Context], Any]) -> list[dict[str, Any]]:
     """The validated ``[[event]]`` tables (an array of tables), in order; a switch's ``trajectory`` table is
-    validated by ``trajectory_spec`` (the ``[trajectory]`` check of :mod:`ffsr_pin.config`)."""
+    validated by ``trajectory_spec`` (the ``[trajectory]`` check of :mod:`ffsr_pin.config`), each of its
+    ``gains`` by ``gain_check(name, value, path, ctx)`` (a shared gain of ``[controller]``)."""
     tables = value if isinstance(value, list) else [value]
     out = []
     for i, raw in enumerate(tables):
@@ -141,9 +143,16 @@ def event_specs(value: Any, ctx: _Context, trajectory_spec: Callable[[Any, _Cont
             if not isinstance(spec["remove"], bool):
                 raise ctx.error(f"{key}.remove", f"expected a boolean, got {_type_name(spec['remove'])}")
         if kind == "switch":
-            if "trajectory" not in table:
-                raise ctx.error(f"{key}.trajectory", "missing (required: the reference from this event on)")
-            spec["trajectory"] = trajectory_spec(table["trajectory"], _Prefixed(ctx, f"{key}."))
+            if "trajectory" not in table and "gains" not in table:
+                raise ctx.error(key, "give 'trajectory' (the reference from this event on), 'gains' (the preset "
+                                     "rebuilt with these shared gains) or both")
+            spec["trajectory"] = (None if "trajectory" not in table
+                                  else trajectory_spec(table["trajectory"], _Prefixed(ctx, f"{key}.")))
+            gains = table.get("gains")
+            if gains is not None and not isinstance(gains, Mapping):
+                raise ctx.error(f"{key}.gains", f"expected a table of shared gains, got {_type_name(gains)}")
+            spec["gains"] = None if gains is None else {
+                name: _plain(gain_check(name, item, f"{key}.gains.{name}", ctx)) for name, item in gains.items()}
         out.append(spec)
     return out
 
@@ -209,5 +218,6 @@ def build_events(specs: list[dict[str, Any]], robot: SpaceRobot, ctx: _Context,
             payload = pin.Inertia(spec["mass"], np.array(spec["com"], dtype=float), inertia)
             events.append(PayloadChange(frame=spec["frame"], payload=payload, remove=spec["remove"], **trigger))
         else:
-            events.append(Switch(trajectory=trajectory(spec["trajectory"], _Prefixed(ctx, f"{key}.")), **trigger))
+            switched = None if spec["trajectory"] is None else trajectory(spec["trajectory"], _Prefixed(ctx, f"{key}."))
+            events.append(Switch(trajectory=switched, gains=spec.get("gains"), **trigger))
     return events

@@ -35,7 +35,7 @@ keeps its nominal, pre-capture model).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -149,10 +149,16 @@ class Release(Event):
 
 @dataclass(frozen=True, kw_only=True)
 class Switch(Event):
-    """From this sample on, run ``controller`` and/or track ``trajectory``."""
+    """From this sample on, run ``controller`` and/or track ``trajectory``.
+
+    ``gains`` (a scenario file's ``gains = {...}``): the running preset rebuilt with these shared gains
+    overriding the scenario's (:meth:`ffsr_pin.scenarios.Scenario.run` builds it, as
+    ``scenario.controller(name, **gains)``: a fresh controller, its adaptive estimates start again).
+    """
 
     controller: Controller | None = None
     trajectory: Trajectory | None = None
+    gains: Mapping[str, Any] | None = None
     kind = "switch"
 
 
@@ -200,6 +206,9 @@ def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Control
                 raise ConfigurationError(f"{name} (release): nothing is captured at this point of the sequence")
             holding = False
         elif isinstance(event, Switch):
+            if event.gains is not None and event.controller is None:
+                raise ConfigurationError(f"{name} (switch): a switch of gains is built by Scenario.run (the preset "
+                                         "rebuilt with them); with simulate, give the new controller")
             if event.controller is None and event.trajectory is None:
                 raise ConfigurationError(f"{name} (switch): give a controller, a trajectory or both")
             new = event.controller
@@ -339,6 +348,8 @@ class Phases:
                 self.controller = event.controller
                 self.controller.reset()
                 details["controller"] = getattr(event.controller, "name", type(event.controller).__name__)
+            if event.gains is not None:
+                details["gains"] = {key: np.asarray(value).tolist() for key, value in event.gains.items()}
             if event.trajectory is not None:
                 self.trajectory = event.trajectory
                 details["trajectory"] = type(event.trajectory).__name__

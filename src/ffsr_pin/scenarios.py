@@ -8,7 +8,7 @@ and :func:`register_controller`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,7 +17,7 @@ from .controllers.base import Controller
 from .controllers.parameters import PAPER_GAINS
 from .controllers.registry import CONTROLLERS, available_controllers, build_controller, register_controller
 from .disturbances import Disturbance, PaperDisturbance
-from .events import Event
+from .events import Event, Switch
 from .results import SimulationResult
 from .robot import DEFAULT_BASE_MASS, TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
 from .scaling import scaled_arm
@@ -85,9 +85,19 @@ class Scenario:
         if self.target is not None:
             options.setdefault("target", self.target)
         if self.events:
-            options.setdefault("events", self.events)
+            options.setdefault("events", self._resolved(self.events, controller))
         return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
                         disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
+
+
+    def _resolved(self, events: list[Event], controller: Controller) -> list[Event]:
+        """``events`` with each switch of gains given the running preset rebuilt with those gains."""
+        out: list[Event] = []
+        for event in events:
+            if isinstance(event, Switch) and event.gains is not None and event.controller is None:
+                event = replace(event, controller=self.controller(controller.name, **dict(event.gains)))
+            out.append(event)
+        return out
 
 
 def paper_two_link(*, disturbance_reading: str = "product") -> Scenario:
