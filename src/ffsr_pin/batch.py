@@ -204,7 +204,7 @@ def simulate_batch(
     for b, robot in enumerate(robots):
         rows = int(ends[b])
         result = assemble_result(
-            robot, plants[b].backend, t=np.arange(rows) * dt, q_table=log_q[:rows, b], v_table=log_v[:rows, b],
+            robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[:rows, b], v_table=log_v[:rows, b],
             tau=log_tau[:rows, b], coordinates=log_coords[:rows, b], reference=log_ref[:rows],
             logged={name: table[:rows, b] for name, table in logged.items()}, f=None,
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,

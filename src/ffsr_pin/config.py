@@ -68,6 +68,9 @@ definite, a value out of its declared bounds or an array with the wrong number o
     record_f = false                   # also record the TRUE f (needs a controller with Lambda)
     joint_friction = false             # apply the URDF's <dynamics damping friction> in the plant
 
+    [target]                           # optional: a free-floating target (ffsr_pin.event_config)
+    [[event]]                          # optional: events during the run (ffsr_pin.event_config)
+
 :func:`load_spec` parses and validates a file into a plain dictionary with
 every default filled in; :func:`scenario_from_spec` builds the robots and
 checks every dimension against the robot's ``n``; :func:`load_scenario` does
@@ -92,6 +95,7 @@ from .controllers.parameters import ParameterError, unknown_key_message
 from .controllers.registry import CONTROLLERS, PARAMETERS, shared_gains
 from .description import existing_dirs, package_search_dirs
 from .disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
+from .event_config import build_events, build_target, event_specs, target_spec
 from .exceptions import ConfigurationError, FfsrPinError, UnknownFrameError
 from .robot import (
     DEFAULT_BASE_INERTIA,
@@ -119,7 +123,7 @@ TRAJECTORY_KINDS = ("paper", "sines", "quintic")
 DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
-             "initial", "simulation", "task", "wrench")
+             "initial", "simulation", "task", "wrench", "target", "event")
 WRENCH_KINDS = ("constant", "pulse", "sines")
 _ROBOT_KEYS = ("urdf", "package_dirs", "example", "base_mass", "base_inertia", "base_size", "mount",
                "lock_joints")
@@ -191,6 +195,17 @@ def _controller_gain(key: str, value: Any, path: str, ctx: _Context, name: str, 
         raise ctx.error(path, unknown_key_message(key, ["name", "options", *gains], "key under [controller]"))
     try:
         return gains[key].check(value, n)
+    except ParameterError as error:
+        raise ctx.error(path, error.problem) from None
+
+
+def _switch_gain(key: str, value: Any, path: str, ctx: _Context) -> Any:
+    """A shared gain of a switch event's ``gains`` table (``event[i].gains.KEY``), checked by its declaration."""
+    gains = shared_gains()
+    if key not in gains:
+        raise ctx.error(path, unknown_key_message(key, list(gains), "shared gain"))
+    try:
+        return gains[key].check(value, None)
     except ParameterError as error:
         raise ctx.error(path, error.problem) from None
 
@@ -387,6 +402,9 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     initial = _table(top.get("initial", {}), "initial", ctx, ("q", "dq"))
     spec["initial"] = {k: (None if initial.get(k) is None else _array(initial[k], f"initial.{k}", ctx).tolist())
                        for k in ("q", "dq")}
+    spec["target"] = None if top.get("target") is None else target_spec(top["target"], ctx)
+    spec["event"] = [] if top.get("event") is None else event_specs(top["event"], ctx, _trajectory_spec,
+                                                                      _switch_gain)
     sim = _table(top["simulation"], "simulation", ctx,
                  ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f",
                   "joint_friction"))
@@ -604,6 +622,14 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         gains=gains,
         name=spec["name"],
     )
+    if spec.get("target") is not None or spec.get("event"):
+        if spec.get("target") is not None:
+            scenario.target = build_target(spec["target"], ctx, lambda name: resolve_urdf(name, base_dir))
+        scenario.events = build_events(spec.get("event") or [], robot, ctx,
+                                       lambda part, where: _trajectory(part, n, q0, where))
+        if scenario.target is None and any(e["kind"] == "capture" or e["distance"] is not None
+                                           for e in spec["event"]):
+            raise ctx.error("event", "a capture or a 'distance' trigger needs a [target] table")
     return scenario
 
 

@@ -347,7 +347,7 @@ class CompiledBackend:
 
 class CompiledBatchStepper:
     """``B`` plants stepped in one C++ call (the interface of :class:`ffsr_pin.backend.PythonBatchStepper`); the
-    joint load is one call per stage with ``(B, n)`` arrays (a batched load, :func:`ffsr_pin.disturbances.stacked_load`)."""
+    joint load is one call per stage with ``(B, n)`` arrays (:func:`ffsr_pin.disturbances.stacked_load`)."""
 
     def __init__(self, native: Any) -> None:
         self._native = native
