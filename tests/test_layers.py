@@ -32,8 +32,8 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("scenario-file values", ["_toml"]),
     ("task space", ["task_space"]),
     ("events: the target, its capture, phases of a run", ["target", "capture", "events"]),
-    ("simulation and analysis", ["simulation", "metrics", "scenarios", "perturbation", "config", "event_config",
-                                 "check"]),
+    ("simulation and analysis", ["simulation", "batch", "metrics", "scenarios", "perturbation", "config",
+                                 "event_config", "check"]),
     ("faces", ["viz", "plots", "campaign", "cli", ""]),
 ]
 
