@@ -7,7 +7,7 @@ period the reference is sampled once, the law is evaluated once over ``(B, n)`` 
 controller's :meth:`~ffsr_pin.controllers.base.Controller.batched` copy: the same code as one run),
 and the plants are stepped in one call (:func:`ffsr_pin.kernel.batch_stepper`: a C++ loop over the
 runs with the joint load evaluated once per stage for the batch, or each run's own Python step).
-Everything is logged into preallocated ``(T, B, ...)`` tables.
+Everything is logged into preallocated ``(B, T, ...)`` tables.
 
 Run ``b`` computes what :func:`ffsr_pin.simulation.simulate` computes for it alone, to rounding (the
 same plant scheme, :func:`~ffsr_pin.simulation.step_coefficients`, the same law, the same result
@@ -133,8 +133,9 @@ def simulate_batch(
     flat = all(p._flat_joints for p in plants)
 
     T = steps + 1
-    log_q, log_v = np.empty((T, runs, nq)), np.empty((T, runs, nv))
-    log_tau, log_coords = np.empty((T, runs, n)), np.empty((T, runs, n))
+    # (runs, T, ...): a run's rows are contiguous, so its result is built without gathering
+    log_q, log_v = np.empty((runs, T, nq)), np.empty((runs, T, nv))
+    log_tau, log_coords = np.empty((runs, T, n)), np.empty((runs, T, n))
     log_ref = np.empty((T, 3, n))
     logged: dict[str, np.ndarray] = {}
     active = np.ones(runs)  # 1.0: still running (the compiled step reads it as doubles)
@@ -173,13 +174,14 @@ def simulate_batch(
                     bad = ~(np.isfinite(tau).all(axis=1) & (np.abs(tau).max(axis=1) <= torque_bound)) & (active > 0)
                 for b in np.flatnonzero(bad).tolist():
                     stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
-            log_q[k], log_v[k], log_tau[k], log_coords[k] = Q, V, tau, coords
+            log_q[:, k], log_v[:, k], log_tau[:, k], log_coords[:, k] = Q, V, tau, coords
             log_ref[k, 0], log_ref[k, 1], log_ref[k, 2] = ref.q, ref.dq, ref.ddq
             for name, value in controller.internals().items():
                 table = logged.get(name)
                 if table is None:
-                    table = logged[name] = np.empty((T, *np.shape(value)))
-                table[k] = value
+                    shape = np.shape(value)
+                    table = logged[name] = np.empty((shape[0], T, *shape[1:]))
+                table[:, k] = value
             if k == steps:
                 break
             tau_held = np.where(active[:, None] > 0, tau, 0.0) if failures else tau  # a stopped run's may be NaN
@@ -192,7 +194,7 @@ def simulate_batch(
                     else:
                         stop(b, k + 1, f"joint velocity |dq| = {np.abs(V[b, 6:]).max():.3g} exceeded "
                                        f"{max_joint_velocity:g} rad/s at t = {t + dt:.6g} s", t + dt, "dq")
-                    Q[b], V[b] = log_q[k, b], log_v[k, b]  # frozen at its last good state
+                    Q[b], V[b] = log_q[b, k], log_v[b, k]  # frozen at its last good state
             if bar is not None:
                 bar.update(1)
     finally:
@@ -204,9 +206,9 @@ def simulate_batch(
     for b, robot in enumerate(robots):
         rows = int(ends[b])
         result = assemble_result(
-            robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[:rows, b], v_table=log_v[:rows, b],
-            tau=log_tau[:rows, b], coordinates=log_coords[:rows, b], reference=log_ref[:rows],
-            logged={name: table[:rows, b] for name, table in logged.items()}, f=None,
+            robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[b, :rows], v_table=log_v[b, :rows],
+            tau=log_tau[b, :rows], coordinates=log_coords[b, :rows], reference=log_ref[:rows],
+            logged={name: table[b, :rows] for name, table in logged.items()}, f=None,
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
                   "wall_time": wall, "controller": controller_name})
         if b in failures:
