@@ -261,6 +261,17 @@ def test_a_constant_world_force_accelerates_the_centre_of_mass_uniformly(robot_n
     np.testing.assert_allclose(com, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
 
 
+def test_a_run_with_wrenches_reports_no_momentum_drift(two_link_robot: SpaceRobot) -> None:
+    """Momentum is not conserved under an external wrench: no drift figure (None, shown as '-'), and the flag."""
+    n = two_link_robot.n
+    pushed = simulate(two_link_robot, ZeroTorque(n), _rest(n), t_final=0.1, dt=1e-3,
+                      wrenches=[ConstantWrench(two_link_robot.end_effector_frame, [1.0, 0, 0, 0, 0, 0])])
+    assert pushed.meta["momentum_drift"] is None and pushed.meta["external_wrenches"] is True
+    assert abs(pushed.arrays["momentum"][-1, 0] - pushed.arrays["momentum"][0, 0] - 0.1) < 1e-9  # 1 N for 0.1 s
+    free = simulate(two_link_robot, ZeroTorque(n), _rest(n), t_final=0.1, dt=1e-3)
+    assert free.meta["momentum_drift"] < 1e-12 and "external_wrenches" not in free.meta
+
+
 def test_compiled_and_python_paths_agree(robot_name: str, robot_files) -> None:
     robot = build_robot(robot_name, robot_files)
     compiled = on_backend(robot, "compiled")

@@ -352,7 +352,7 @@ def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloa
                     q_table: np.ndarray, v_table: np.ndarray, tau: np.ndarray, coordinates: np.ndarray,
                     reference: np.ndarray, logged: dict[str, np.ndarray], f: np.ndarray | None, meta: dict[str, Any],
                     target: Target | None = None, target_table: np.ndarray | None = None,
-                    events: list[dict[str, Any]] | None = None) -> SimulationResult:
+                    events: list[dict[str, Any]] | None = None, external_wrenches: bool = False) -> SimulationResult:
     """The :class:`~ffsr_pin.results.SimulationResult` of one run from its logged tables (the one place that
     derives the momentum, centre of mass and drift; :func:`simulate` and :func:`ffsr_pin.batch.simulate_batch`).
 
@@ -368,6 +368,9 @@ def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloa
             momentum at the world origin, centre of mass, attached flag; momentum and centre of mass are then
             those of robot plus target.
         events: the run's event records.
+        external_wrenches: wrenches acted on the robot: its momentum is not conserved, so there is no
+            drift figure (``momentum_drift`` and ``momentum_drift_abs`` are ``None``; the impulse-momentum
+            theorem is the check then, ``tests/test_wrenches.py``).
     """
     rows = len(t)
     centroidal = np.empty((rows, 9))
@@ -402,7 +405,10 @@ def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloa
     if f is not None:
         arrays["f"] = f
     meta = {**meta, "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints}
-    meta.update(momentum_drift(arrays["momentum"], base_momentum))
+    if external_wrenches:
+        meta.update(momentum_drift=None, momentum_drift_abs=None, external_wrenches=True)
+    else:
+        meta.update(momentum_drift(arrays["momentum"], base_momentum))
     if target is not None:
         meta["target"] = target.describe()
     _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
@@ -543,7 +549,7 @@ def simulate(
                   "wall_time": wall, "controller": controller_name},
             target=target, target_table=None if phases is None or target is None else
             np.array(phases.target_rows, dtype=float).reshape(rows, 17),
-            events=None if phases is None else list(phases.records))
+            events=None if phases is None else list(phases.records), external_wrenches=bool(wrenches))
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)
