@@ -213,11 +213,13 @@ def comparable(store: Path) -> dict[str, list[Any]]:
 
 def test_same_seed_one_or_two_workers_gives_identical_stores(base_scenario: Scenario, tmp_path: Path) -> None:
     scenario = short(base_scenario)
+    # one worker with the 6 runs of each controller stepped together; two workers, one run at a time
     one = campaign.run_campaign(scenario, samples=6, seed=11, controllers=CONTROLLERS, store=tmp_path / "one",
-                                workers=1, batch_size=6, progress=False, report=False)
+                                workers=1, batch_size=6, vectorize=6, progress=False, report=False)
     two = campaign.run_campaign(scenario, samples=6, seed=11, controllers=CONTROLLERS, store=tmp_path / "two",
-                                workers=2, batch_size=1, progress=False)
+                                workers=2, batch_size=1, vectorize=1, progress=False)
     assert one.complete and two.complete and one.executed == two.executed == 12
+    assert (one.vectorize, two.vectorize) == (6, 1)
     assert len(campaign.part_files(tmp_path / "one")) == 1 and len(campaign.part_files(tmp_path / "two")) == 6
     assert comparable(tmp_path / "one") == comparable(tmp_path / "two")
     workers = set(campaign.load_store(tmp_path / "two").column("worker").to_pylist())
@@ -299,14 +301,18 @@ def test_interrupted_campaign_resumes_without_redoing_finished_runs(base_scenari
 def test_cli_runs_a_campaign_on_the_builtin_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     store = tmp_path / "cli"
     assert cli.main(["campaign", "paper_two_link", "--samples", "1", "--seed", "3", "--out", str(store),
-                     "--controllers", "pd", "--workers", "1", "--no-progress"]) == 0
-    assert "pd" in capsys.readouterr().out
+                     "--controllers", "pd", "--workers", "1", "--vectorize", "2", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "pd" in out and "(--vectorize 2)" in out
     table = campaign.load_store(store)
     assert pairs(table) == [(0, "pd")] and table.column("status").to_pylist() == ["ok"]
     assert (store / "report" / "report.html").is_file()
     assert cli.main(["campaign", "paper_two_link", "--samples", "1", "--out", str(tmp_path / "x"),
                      "--controllers", "no_such_law"]) == 2
     assert "no_such_law" in capsys.readouterr().err
+    assert cli.main(["campaign", "paper_two_link", "--samples", "1", "--out", str(tmp_path / "y"),
+                     "--controllers", "pd", "--vectorize", "0"]) == 2
+    assert "vectorize" in capsys.readouterr().err
 
 
 def test_perturbed_scenario_keeps_the_nominal_model(base_scenario: Scenario) -> None:
