@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ConfigurationError
-from .batching import norm, per_run
+from .batching import is_scalar, norm, per_run
 
 THETA_MODIFICATIONS = ("none", "sigma", "e")
 
@@ -122,7 +122,7 @@ class LambdaLaw:
         r""":math:`\hat\lambda` after one period ``dt`` [s]; ``grow=False`` keeps only the leakage (per run for a
         batch: ``lambda_hat``, ``rho_``, ``grow`` ``(B,)``, ``s`` ``(B, n)``)."""
         rate = -self.leakage * lambda_hat
-        if np.ndim(lambda_hat) == 0:
+        if is_scalar(lambda_hat):
             if grow:
                 rate += self.gamma1 * rho_ * max(0.0, math.sqrt(float(s @ s)) - self.dead_zone)
             return min(self.lambda_max, max(0.0, lambda_hat + dt * rate))

@@ -41,7 +41,7 @@ from ..robot import SpaceRobot
 from ..trajectories import Reference, Trajectory
 from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw, batched_weights
 from .base import Controller, gain, tracking_errors
-from .batching import apply_gain, choose, max_abs, maximum
+from .batching import apply_gain, choose, is_scalar, max_abs, maximum
 from .feedforward import ModelFeedforward
 from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
 from .rbf import RBFNetwork
@@ -426,28 +426,30 @@ class AdaptiveNNRobustController(Controller):
         if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
             tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
         self.f_hat = f_hat
-        z = max_abs(s)
-        if self.gate_on_error:
-            z = maximum(z, max_abs(apply_gain(self.Lambda, e)))
+        z: Any = None  # the gate variable, only when there is a gate
+        if self.adaptation_gate != np.inf:
+            z = max_abs(s)
+            if self.gate_on_error:
+                z = maximum(z, max_abs(apply_gain(self.Lambda, e)))
         self._advance(phi, s, z, rho_)
         return tau
 
     def _advance(self, phi: np.ndarray, s: np.ndarray, z: Any, rho: Any) -> None:
         """Advance theta, lambda_hat, omega over one period (explicit Euler; exact flow for omega).
 
-        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch)."""
+        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch; ``None``: no gate)."""
         dt = float(self.dt)  # type: ignore[arg-type]
-        open_gate = True if self.adaptation_gate == np.inf else z <= self.adaptation_gate
+        open_gate = True if z is None else z <= self.adaptation_gate
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
-        if np.ndim(open_gate) == 0:
+        if is_scalar(open_gate):
             if open_gate:
                 self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
         else:  # a batch: the closed gates keep their runs' weights
             theta, weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
             self.theta = choose(open_gate, theta, self.theta)
             self.weight_norm = np.where(open_gate, weight_norm, self.weight_norm)
-        grow = open_gate | (not self.gate_lambda) if np.ndim(open_gate) else (open_gate or not self.gate_lambda)
+        grow = (open_gate or not self.gate_lambda) if is_scalar(open_gate) else open_gate | (not self.gate_lambda)
         self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=grow)
         self.omega = self.omega_law.step(self.omega, dt)
 

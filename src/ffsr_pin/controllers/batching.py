@@ -16,6 +16,11 @@ from typing import Any
 import numpy as np
 
 
+def is_scalar(value: Any) -> bool:
+    """A per-run value of ONE run (a number, a 0-d array), not one per run of a batch (cheaper than ``np.ndim``)."""
+    return not isinstance(value, np.ndarray) or value.ndim == 0
+
+
 def squared_norm(x: np.ndarray) -> Any:
     r""":math:`\lVert x\rVert^2` over the last axis: a float for ``(n,)``, ``(B,)`` for ``(B, n)``."""
     if x.ndim == 1:
@@ -53,28 +58,28 @@ def matvec(M: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def per_run(value: Any, trailing: int) -> Any:
     """A per-run scalar (float, or ``(B,)``) shaped to broadcast against arrays with ``trailing`` more axes."""
-    if np.ndim(value) == 0:
+    if is_scalar(value):
         return value
     return np.reshape(value, np.shape(value) + (1,) * trailing)
 
 
 def maximum(a: Any, b: Any) -> Any:
     """The larger of per-run scalars (floats stay floats)."""
-    if np.ndim(a) == 0 and np.ndim(b) == 0:
+    if is_scalar(a) and is_scalar(b):
         return max(float(a), float(b))
     return np.maximum(a, b)
 
 
 def minimum(a: Any, b: Any) -> Any:
     """The smaller of per-run scalars (floats stay floats)."""
-    if np.ndim(a) == 0 and np.ndim(b) == 0:
+    if is_scalar(a) and is_scalar(b):
         return min(float(a), float(b))
     return np.minimum(a, b)
 
 
 def choose(condition: Any, if_true: Any, if_false: Any) -> Any:
     """``if_true`` where the per-run ``condition`` holds, else ``if_false`` (a plain branch for one run)."""
-    if np.ndim(condition) == 0:
+    if is_scalar(condition):
         return if_true if condition else if_false
     trailing = max(np.ndim(if_true), np.ndim(if_false)) - np.ndim(condition)
     return np.where(per_run(condition, trailing), if_true, if_false)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ConfigurationError
-from .batching import norm, per_run, squared_norm
+from .batching import is_scalar, norm, per_run, squared_norm
 
 
 def rho(e: np.ndarray, de: np.ndarray) -> Any:
@@ -65,7 +65,7 @@ class RobustTerm:
     def gain(self, s_norm: Any, a: Any, omega: float) -> Any:
         """The scalar gain :math:`a^2 / (a\\lVert s\\rVert + w^2)` [N m s/rad] (0 when ``a = 0``); per run for
         ``(B,)`` arrays ``s_norm``, ``a``."""
-        if np.ndim(a) == 0:
+        if is_scalar(a):
             if a == 0.0:
                 return 0.0
             w2 = max(omega * omega, self.omega_min * self.omega_min, a * a / self.gain_max)
