@@ -12,7 +12,11 @@
 //   * Stepper(backend, load): the plant step. Its coefficients (which combination of [v_k, a_1..a_s]
 //     gives each stage's configuration increment and velocity, and the two base exponentials and new
 //     velocity) are computed in Python (ffsr_pin.simulation.StepCoefficients) and handed over with
-//     set_coefficients; nothing of the Runge-Kutta scheme is written here. Stepper.set_wrenches adds
+//     set_coefficients; nothing of the Runge-Kutta scheme is written here. RunStep is the step's
+//     sequence of Pinocchio calls for one plant, the one C++ copy of it;
+//   * BatchStepper(backends, load): B plants (a campaign's perturbed models) stepped together, each by
+//     its RunStep, stage by stage, so that the joint load is one Python call per stage for the batch;
+//   * batch_inertia_and_coriolis(backend, Q, DQ): (M*, C*) of B states (a batched controller's nominal model). Stepper.set_wrenches adds
 //     external wrenches on frames (ffsr_pin.wrenches.WrenchSet): their values come from Python (once
 //     when constant, else one callback per stage); their transformation into Pinocchio's fext (one
 //     force per joint, LOCAL frame) at the stage's TRUE configuration is done here.
@@ -146,30 +150,113 @@ class Backend {
   int n_;
 };
 
+// The plant scheme's coefficients (ffsr_pin.simulation.StepCoefficients, computed in Python): row i of
+// tangent, velocity (s, s + 1) combines [v_k, a_1..a_s] into stage i's configuration increment and velocity
+// (row 0 unused: stage 0 is the state itself); offsets (s,): stage times after t; final (3, s + 1): the two
+// base exponentials and the new velocity.
+struct Coefficients {
+  void set(const CRowRef& tangent_in, const CRowRef& velocity_in, const CRef& offsets_in, const CRowRef& final_in) {
+    const Eigen::Index s = offsets_in.size();
+    require(s >= 1 && tangent_in.rows() == s && tangent_in.cols() == s + 1 && velocity_in.rows() == s &&
+                velocity_in.cols() == s + 1 && final_in.rows() == 3 && final_in.cols() == s + 1,
+            "inconsistent step coefficients");
+    tangent = tangent_in;
+    velocity = velocity_in;
+    offsets = offsets_in;
+    final_map = final_in;
+    h = final_map.row(2).tail(s).sum();  // the new velocity is v_k + h sum_j b_j a_j
+  }
+  Eigen::Index stages() const { return offsets.size(); }
+  RowMatrix tangent, velocity, final_map;
+  Vector offsets;
+  double h = 0.0;  // the step size [s]
+};
+
+// One explicit step of ONE plant, stage by stage: the only C++ home of the step's sequence, used by Stepper
+// (one plant) and BatchStepper (B plants, stage-synchronous). The caller sets the stage's generalized force
+// u (and external forces) between stage() and accelerate(). Stage configurations keep the base at the
+// identity (aba does not see the base pose at zero gravity) and move the joints: flat coordinates, or
+// pinocchio::integrate otherwise; with true_configuration, q_true is the stage's TRUE configuration (its
+// increment including the base part: the base pose g_k exp(Theta_i)), for the wrenches.
+class RunStep {
+ public:
+  explicit RunStep(const pinocchio::Model& model)
+      : n_(model.nv - 6), flat_(model.nq - 7 == model.nv - 6), u(Vector::Zero(model.nv)), neutral(model.nq),
+        q_frozen(model.nq), q_stage(model.nq), q_true(model.nq), increment(model.nv), velocity(model.nv) {
+    pinocchio::neutral(model, neutral);
+  }
+
+  void resize(Eigen::Index stages, Eigen::Index nv) { rows_.resize(nv, stages + 1); }
+
+  // stage 0: the state (q, v) itself
+  void begin(const CRef& q, const CRef& v) {
+    q_start_ = q;
+    q_frozen = neutral;
+    q_frozen.tail(q.size() - 7) = q.tail(q.size() - 7);
+    q_stage = q_frozen;
+    velocity = v;
+    rows_.col(0) = v;
+  }
+
+  // stage i >= 1: increment and velocity from [v_k, a_1..a_i]
+  void stage(const pinocchio::Model& model, const Coefficients& c, Eigen::Index i, bool true_configuration) {
+    increment.noalias() = rows_.leftCols(i + 1) * c.tangent.row(i).head(i + 1).transpose();
+    velocity.noalias() = rows_.leftCols(i + 1) * c.velocity.row(i).head(i + 1).transpose();
+    if (true_configuration) pinocchio::integrate(model, q_start_, increment, q_true);
+    if (flat_) {
+      q_stage.tail(n_) = q_frozen.tail(n_) + increment.tail(n_);
+    } else {
+      increment.head<6>().setZero();
+      pinocchio::integrate(model, q_frozen, increment, q_stage);
+    }
+  }
+
+  // a_{i+1} = aba at stage i with the force u (and the joints' external forces, when given)
+  void accelerate(const pinocchio::Model& model, pinocchio::Data& data, Eigen::Index i,
+                  const pinocchio::container::aligned_vector<pinocchio::Force>* fext) {
+    if (fext != nullptr) {
+      rows_.col(i + 1) = pinocchio::aba(model, data, CRef(q_stage), CRef(velocity), CRef(u), *fext);
+    } else {
+      rows_.col(i + 1) = pinocchio::aba(model, data, CRef(q_stage), CRef(velocity), CRef(u));
+    }
+  }
+
+  // the new state; false when it is not finite or some |dq_i| exceeds the bound (the divergence guard)
+  bool finish(const pinocchio::Model& model, const Coefficients& c, double bound, Vector& q_new, Vector& v_new) {
+    combined_.noalias() = rows_ * c.final_map.transpose();  // (nv, 3): early and late exponents, new velocity
+    q_mid_.resize(model.nq);
+    q_new.resize(model.nq);
+    pinocchio::integrate(model, q_start_, combined_.col(0), q_mid_);
+    pinocchio::integrate(model, q_mid_, combined_.col(1), q_new);
+    v_new = combined_.col(2);
+    return q_new.allFinite() && v_new.allFinite() && v_new.tail(n_).cwiseAbs().maxCoeff() <= bound;
+  }
+
+ private:
+  Eigen::Index n_;
+  bool flat_;
+
+ public:
+  Vector u, neutral, q_frozen, q_stage, q_true, increment, velocity;
+
+ private:
+  Vector q_start_, q_mid_;
+  Matrix rows_;      // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+  Matrix combined_;  // (nv, 3)
+};
+
 // One plant of a robot: the backend's model (shared, not copied), its own data and buffers.
 class Stepper {
  public:
   Stepper(const Backend& backend, bp::object load)
       : model_(backend.model()), data_(*model_), load_(load), n_(model_->nv - 6),
-        flat_(model_->nq - 7 == model_->nv - 6), u_(Vector::Zero(model_->nv)), neutral_(model_->nq) {
-    pinocchio::neutral(*model_, neutral_);
-  }
+        flat_(model_->nq - 7 == model_->nv - 6), run_(*model_) {}
 
-  // tangent, velocity (s, s + 1): row i combines [v_k, a_1..a_s] into stage i's configuration increment
-  // and velocity (row 0 unused: stage 1 is the state itself); offsets (s,): stage times after t;
-  // final (3, s + 1): the two base exponentials and the new velocity.
+  // the step's coefficients (see Coefficients)
   void set_coefficients(const CRowRef& tangent, const CRowRef& velocity, const CRef& offsets,
                         const CRowRef& final_map) {
-    const Eigen::Index s = offsets.size();
-    require(s >= 1 && tangent.rows() == s && tangent.cols() == s + 1 && velocity.rows() == s &&
-                velocity.cols() == s + 1 && final_map.rows() == 3 && final_map.cols() == s + 1,
-            "inconsistent step coefficients");
-    tangent_ = tangent;
-    velocity_ = velocity;
-    offsets_ = offsets;
-    final_ = final_map;
-    rows_.resize(model_->nv, s + 1);
-    h_ = final_.row(2).tail(s).sum();  // the new velocity is v_k + h sum_j b_j a_j
+    coefficients_.set(tangent, velocity, offsets, final_map);
+    run_.resize(coefficients_.stages(), model_->nv);
   }
 
   // frames (m,) frame indices, world (m,) bools (world-expressed, else local), values: a callable
@@ -199,62 +286,38 @@ class Stepper {
 
   // step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy): healthy is false when the
   // new state is not finite or some |dq_i| exceeds the bound (the simulator's divergence guard).
+  // With wrenches, each stage's TRUE configuration gives the frames' placements; fext is local to the
+  // joints, so aba still runs on the frozen base.
   bp::tuple step(double t, const CRef& q, const CRef& v, const CRef& tau, double bound) {
     const pinocchio::Model& model = *model_;
-    const Eigen::Index nv = model.nv, s = offsets_.size();
+    const Eigen::Index s = coefficients_.stages();
     require(s >= 1, "set_coefficients was not called");
-    require(q.size() == model.nq && v.size() == nv && tau.size() == n_, "step: wrong argument sizes");
-    // Stage configurations keep the base at the identity (aba does not see the base pose at zero
-    // gravity) and move the joints: flat coordinates, or pinocchio::integrate otherwise.
-    // With wrenches, each stage's TRUE configuration (its increment including the base part, i.e. the
-    // stage's base pose g_k exp(Theta_i)) gives the frames' placements; fext is local to the joints, so
-    // aba still runs on the frozen base.
-    Vector q_frozen = neutral_;
-    q_frozen.tail(model.nq - 7) = q.tail(model.nq - 7);
-    Vector q_stage = q_frozen, increment(nv), velocity(nv);
-    joint_force(t, q, v, tau);
-    rows_.col(0) = v;
+    require(q.size() == model.nq && v.size() == model.nv && tau.size() == n_, "step: wrong argument sizes");
+    const auto* fext = has_wrenches_ ? &fext_ : nullptr;
+    run_.begin(q, v);
+    joint_force(t, run_.q_stage, run_.velocity, tau);
     if (has_wrenches_) {
-      q_true_ = q;
-      external_forces(t, 1.0, v);
-      rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_), fext_);
-    } else {
-      rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_));
+      run_.q_true = q;
+      external_forces(t, 1.0, run_.velocity);
     }
+    run_.accelerate(model, data_, 0, fext);
     for (Eigen::Index i = 1; i < s; ++i) {
-      increment.noalias() = rows_.leftCols(i + 1) * tangent_.row(i).head(i + 1).transpose();
-      velocity.noalias() = rows_.leftCols(i + 1) * velocity_.row(i).head(i + 1).transpose();
-      if (has_wrenches_) {
-        q_true_.resize(model.nq);
-        pinocchio::integrate(model, q, increment, q_true_);
-      }
-      if (flat_) {
-        q_stage.tail(n_) = q_frozen.tail(n_) + increment.tail(n_);
-      } else {
-        increment.head<6>().setZero();
-        pinocchio::integrate(model, q_frozen, increment, q_stage);
-      }
-      joint_force(t + offsets_[i], q_stage, velocity, tau);
-      if (has_wrenches_) {
-        // at a pulse edge, the value from inside the step: after the stage time in the first half
-        external_forces(t + offsets_[i], 2.0 * offsets_[i] <= h_ ? 1.0 : -1.0, velocity);
-        rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_), fext_);
-      } else {
-        rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_));
-      }
+      const double t_i = t + coefficients_.offsets[i];
+      run_.stage(model, coefficients_, i, has_wrenches_);
+      joint_force(t_i, run_.q_stage, run_.velocity, tau);
+      // at a pulse edge, the value from inside the step: after the stage time in the first half
+      if (has_wrenches_) external_forces(t_i, 2.0 * coefficients_.offsets[i] <= coefficients_.h ? 1.0 : -1.0,
+                                         run_.velocity);
+      run_.accelerate(model, data_, i, fext);
     }
-    const Matrix combined = rows_ * final_.transpose();  // (nv, 3): early and late exponents, new velocity
-    Vector q_mid(model.nq), q_new(model.nq);
-    pinocchio::integrate(model, q, combined.col(0), q_mid);
-    pinocchio::integrate(model, q_mid, combined.col(1), q_new);
-    const Vector v_new = combined.col(2);
-    const bool healthy = q_new.allFinite() && v_new.allFinite() && v_new.tail(n_).cwiseAbs().maxCoeff() <= bound;
+    Vector q_new, v_new;
+    const bool healthy = run_.finish(model, coefficients_, bound, q_new, v_new);
     return bp::make_tuple(q_new, v_new, healthy);
   }
 
  private:
   // fext_ (one force per joint, in the joint's LOCAL frame) from the wrenches at time t, the stage's true
-  // configuration q_true_ and velocity v. World-expressed [f; tau] at the frame origin p: [f; tau + p x f]
+  // configuration run_.q_true and velocity v. World-expressed [f; tau] at the frame origin p: [f; tau + p x f]
   // about the world origin, then oMi^-1; local-expressed: jMf.act(w).
   void external_forces(double t, double side, const CRef& v) {
     const Eigen::Index m = static_cast<Eigen::Index>(wrench_joints_.size());
@@ -262,7 +325,7 @@ class Stepper {
     const double* values = wrench_constant_.data();
     if (!wrench_values_.is_none()) {
       bp::object q_arr = new_array(static_cast<int>(model_->nq)), v_arr = new_array(static_cast<int>(model_->nv));
-      data_of(q_arr) = q_true_;
+      data_of(q_arr) = run_.q_true;
       data_of(v_arr) = v;
       held = wrench_values_(t, side, q_arr, v_arr);
       if (!is_contiguous_double(held)) held = as_contiguous_double(held);
@@ -274,7 +337,7 @@ class Stepper {
       }
       values = static_cast<const double*>(PyArray_DATA(array));
     }
-    if (needs_kinematics_) pinocchio::forwardKinematics(*model_, data_, CRef(q_true_));
+    if (needs_kinematics_) pinocchio::forwardKinematics(*model_, data_, CRef(run_.q_true));
     for (const int j : wrench_joints_) fext_[j].setZero();
     for (Eigen::Index i = 0; i < m; ++i) {
       const Eigen::Map<const Eigen::Vector3d> f(values + 6 * i), tau(values + 6 * i + 3);
@@ -294,7 +357,7 @@ class Stepper {
   // every reference.
   void joint_force(double t, const CRef& q_full, const CRef& v, const CRef& tau) {
     if (load_.is_none()) {
-      u_.tail(n_) = tau;
+      run_.u.tail(n_) = tau;
       return;
     }
     bp::object coords = new_array(n_), rates = new_array(n_);
@@ -302,7 +365,7 @@ class Stepper {
       data_of(coords) = q_full.tail(n_);
     } else {
       tangent_buffer_.resize(model_->nv);
-      pinocchio::difference(*model_, neutral_, q_full, tangent_buffer_);
+      pinocchio::difference(*model_, run_.neutral, q_full, tangent_buffer_);
       data_of(coords) = tangent_buffer_.tail(n_);
     }
     data_of(rates) = v.tail(n_);
@@ -313,7 +376,7 @@ class Stepper {
       PyErr_SetObject(shape_error.ptr(), shape_error("disturbance", bp::make_tuple(n_), bp::object(d.attr("shape"))).ptr());
       bp::throw_error_already_set();
     }
-    u_.tail(n_) = tau - Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(array)), n_);
+    run_.u.tail(n_) = tau - Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(array)), n_);
   }
 
   static bp::object new_array(int size) {
@@ -344,10 +407,9 @@ class Stepper {
   bp::object load_;
   int n_;
   bool flat_;
-  Vector u_, neutral_, offsets_, tangent_buffer_;
-  RowMatrix tangent_, velocity_, final_;
-  Matrix rows_;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
-  double h_ = 0.0;  // the step size of the coefficients [s]
+  RunStep run_;
+  Coefficients coefficients_;
+  Vector tangent_buffer_;
   // External wrenches (set_wrenches): parent joint, frame placement in it, world-expressed or local.
   bool has_wrenches_ = false, needs_kinematics_ = false;
   std::vector<int> wrench_joints_;
@@ -356,7 +418,6 @@ class Stepper {
   pinocchio::container::aligned_vector<pinocchio::Force> fext_;
   bp::object wrench_values_;  // values(t, side, q_full, v) -> (m, 6), or None: wrench_constant_
   RowMatrix wrench_constant_;
-  Vector q_true_;
 };
 
 
@@ -373,14 +434,15 @@ class BatchStepper {
     require(count >= 1, "BatchStepper: at least one backend");
     for (bp::ssize_t b = 0; b < count; ++b) {
       const Backend& backend = bp::extract<const Backend&>(backends[b]);
-      runs_.emplace_back(backend.model());
+      models_.push_back(backend.model());
+      runs_.emplace_back(*models_.back());
     }
-    const pinocchio::Model& first = *runs_.front().model;
+    const pinocchio::Model& first = *models_.front();
     nq_ = first.nq;
     nv_ = first.nv;
     n_ = nv_ - 6;
-    for (const Run& run : runs_) {
-      const pinocchio::Model& model = *run.model;
+    for (const auto& pointer : models_) {
+      const pinocchio::Model& model = *pointer;
       bool same = model.nq == nq_ && model.nv == nv_ && model.njoints == first.njoints;
       for (int j = 1; same && j < model.njoints; ++j) {
         same = model.parents[j] == first.parents[j] && model.joints[j].shortname() == first.joints[j].shortname();
@@ -393,78 +455,46 @@ class BatchStepper {
 
   void set_coefficients(const CRowRef& tangent, const CRowRef& velocity, const CRef& offsets,
                         const CRowRef& final_map) {
-    const Eigen::Index s = offsets.size();
-    require(s >= 1 && tangent.rows() == s && tangent.cols() == s + 1 && velocity.rows() == s &&
-                velocity.cols() == s + 1 && final_map.rows() == 3 && final_map.cols() == s + 1,
-            "inconsistent step coefficients");
-    tangent_ = tangent;
-    velocity_ = velocity;
-    offsets_ = offsets;
-    final_ = final_map;
-    for (Run& run : runs_) run.rows.resize(nv_, s + 1);
+    coefficients_.set(tangent, velocity, offsets, final_map);
+    for (RunStep& run : runs_) run.resize(coefficients_.stages(), nv_);
   }
 
   // step(t, Q (B, nq), V (B, nv), TAU (B, n), active (B,), bound) -> (Q', V', healthy (B,), all_healthy):
-  // runs with active[b] == 0 are not stepped (their rows are returned unchanged, healthy).
+  // runs with active[b] == 0 are not stepped (their rows are returned unchanged, healthy). Per run the
+  // sequence of Stepper::step (RunStep), stage by stage across the runs.
   bp::tuple step(double t, const CRowRef& Q, const CRowRef& V, const CRowRef& TAU, const CRef& active,
                  double bound) {
-    const Eigen::Index B = static_cast<Eigen::Index>(runs_.size()), s = offsets_.size();
+    const Eigen::Index B = static_cast<Eigen::Index>(runs_.size()), s = coefficients_.stages();
     require(s >= 1, "set_coefficients was not called");
     require(Q.rows() == B && Q.cols() == nq_ && V.rows() == B && V.cols() == nv_ && TAU.rows() == B &&
                 TAU.cols() == n_ && active.size() == B,
             "step: wrong argument sizes");
     RowMatrix Q_new = Q, V_new = V;
-    Vector healthy = Vector::Ones(B);
-    // stage 0: the state itself, base frozen at the identity (aba does not see the base pose)
+    Vector healthy = Vector::Ones(B), q(nq_), v(nv_), q_next, v_next;
     for (Eigen::Index b = 0; b < B; ++b) {
-      Run& run = runs_[b];
-      run.q_frozen = run.neutral;
-      run.q_frozen.tail(nq_ - 7) = Q.row(b).tail(nq_ - 7).transpose();
-      run.q_stage = run.q_frozen;
-      run.velocity = V.row(b).transpose();
+      q = Q.row(b).transpose();
+      v = V.row(b).transpose();
+      runs_[b].begin(q, v);
     }
-    joint_forces(t, active, TAU);
+    joint_forces(t, TAU);
     for (Eigen::Index b = 0; b < B; ++b) {
-      if (active[b] == 0.0) continue;
-      Run& run = runs_[b];
-      run.rows.col(0) = run.velocity;
-      run.rows.col(1) = pinocchio::aba(*run.model, *data_, CRef(run.q_frozen), CRef(run.velocity), CRef(run.u));
+      if (active[b] != 0.0) runs_[b].accelerate(*models_[b], *data_, 0, nullptr);
     }
     for (Eigen::Index i = 1; i < s; ++i) {
       for (Eigen::Index b = 0; b < B; ++b) {
-        if (active[b] == 0.0) continue;
-        Run& run = runs_[b];
-        run.increment.noalias() = run.rows.leftCols(i + 1) * tangent_.row(i).head(i + 1).transpose();
-        run.velocity.noalias() = run.rows.leftCols(i + 1) * velocity_.row(i).head(i + 1).transpose();
-        if (flat_) {
-          run.q_stage.tail(n_) = run.q_frozen.tail(n_) + run.increment.tail(n_);
-        } else {
-          run.increment.head<6>().setZero();
-          pinocchio::integrate(*run.model, run.q_frozen, run.increment, run.q_stage);
-        }
+        if (active[b] != 0.0) runs_[b].stage(*models_[b], coefficients_, i, false);
       }
-      joint_forces(t + offsets_[i], active, TAU);
+      joint_forces(t + coefficients_.offsets[i], TAU);
       for (Eigen::Index b = 0; b < B; ++b) {
-        if (active[b] == 0.0) continue;
-        Run& run = runs_[b];
-        run.rows.col(i + 1) =
-            pinocchio::aba(*run.model, *data_, CRef(run.q_stage), CRef(run.velocity), CRef(run.u));
+        if (active[b] != 0.0) runs_[b].accelerate(*models_[b], *data_, i, nullptr);
       }
     }
     bool all_healthy = true;
-    Vector q(nq_), q_mid(nq_), q_next(nq_);
     for (Eigen::Index b = 0; b < B; ++b) {
       if (active[b] == 0.0) continue;
-      Run& run = runs_[b];
-      Matrix& combined = run.combined;
-      combined.noalias() = run.rows * final_.transpose();  // (nv, 3): early and late exponents, new velocity
-      q = Q.row(b).transpose();
-      pinocchio::integrate(*run.model, q, combined.col(0), q_mid);
-      pinocchio::integrate(*run.model, q_mid, combined.col(1), q_next);
+      const bool ok = runs_[b].finish(*models_[b], coefficients_, bound, q_next, v_next);
       Q_new.row(b) = q_next.transpose();
-      V_new.row(b) = combined.col(2).transpose();
-      const bool ok = q_next.allFinite() && combined.col(2).allFinite() &&
-                      combined.col(2).tail(n_).cwiseAbs().maxCoeff() <= bound;
+      V_new.row(b) = v_next.transpose();
       healthy[b] = ok ? 1.0 : 0.0;
       all_healthy = all_healthy && ok;
     }
@@ -472,21 +502,9 @@ class BatchStepper {
   }
 
  private:
-  struct Run {
-    explicit Run(const std::shared_ptr<const pinocchio::Model>& m)
-        : model(m), u(Vector::Zero(m->nv)), neutral(m->nq), q_frozen(m->nq), q_stage(m->nq),
-          increment(m->nv), velocity(m->nv), tangent(m->nv) {
-      pinocchio::neutral(*model, neutral);
-    }
-    std::shared_ptr<const pinocchio::Model> model;
-    Vector u, neutral, q_frozen, q_stage, increment, velocity, tangent;
-    Matrix rows;      // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
-    Matrix combined;  // (nv, 3): the two base exponents and the new velocity
-  };
-
-  // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call; the
-  // stage configuration and velocity of each run are in run.q_stage and run.velocity.
-  void joint_forces(double t, const CRef& active, const CRowRef& TAU) {
+  // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call, at each
+  // run's stage configuration and velocity (an inactive run's are its frozen state: finite, unused).
+  void joint_forces(double t, const CRowRef& TAU) {
     const Eigen::Index B = static_cast<Eigen::Index>(runs_.size());
     if (load_.is_none()) {
       for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = TAU.row(b).transpose();
@@ -498,16 +516,16 @@ class BatchStepper {
     Eigen::Map<RowMatrix> C(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(coords.ptr()))), B, n_);
     Eigen::Map<RowMatrix> R(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(rates.ptr()))), B, n_);
     for (Eigen::Index b = 0; b < B; ++b) {
-      Run& run = runs_[b];
+      RunStep& run = runs_[b];
       if (flat_) {
         C.row(b) = run.q_stage.tail(n_).transpose();
       } else {
-        pinocchio::difference(*run.model, run.neutral, run.q_stage, run.tangent);
-        C.row(b) = run.tangent.tail(n_).transpose();
+        tangent_.resize(nv_);
+        pinocchio::difference(*models_[b], run.neutral, run.q_stage, tangent_);
+        C.row(b) = tangent_.tail(n_).transpose();
       }
       R.row(b) = run.velocity.tail(n_).transpose();
     }
-    (void)active;  // inactive runs get the load of their frozen state (finite), then are not stepped
     bp::object d = load_(t, coords, rates);
     auto* array = reinterpret_cast<PyArrayObject*>(d.ptr());
     if (!PyArray_Check(d.ptr()) || PyArray_TYPE(array) != NPY_DOUBLE || !PyArray_IS_C_CONTIGUOUS(array) ||
@@ -521,13 +539,14 @@ class BatchStepper {
     for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = (TAU.row(b) - D.row(b)).transpose();
   }
 
-  std::vector<Run> runs_;
+  std::vector<std::shared_ptr<const pinocchio::Model>> models_;
+  std::vector<RunStep> runs_;
   std::unique_ptr<pinocchio::Data> data_;  // shared by the runs (see the class comment)
   bp::object load_;
   Eigen::Index nq_ = 0, nv_ = 0, n_ = 0;
   bool flat_ = true;
-  Vector offsets_;
-  RowMatrix tangent_, velocity_, final_;
+  Coefficients coefficients_;
+  Vector tangent_;
 };
 
 // (M*, C*) of B states of one robot: ((B, n * n), (B, n * n)), rows the row-major (n, n) matrices.
