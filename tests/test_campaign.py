@@ -315,6 +315,38 @@ def test_cli_runs_a_campaign_on_the_builtin_scenario(tmp_path: Path, capsys: pyt
     assert "vectorize" in capsys.readouterr().err
 
 
+def test_a_scenario_files_simulation_options_and_wrenches_reach_every_run(tmp_path: Path, cluster: Any) -> None:
+    """A file's [simulation] integrator and [[wrench]] tables are not dropped by a campaign (nor by --vectorize)."""
+    text = (Path(__file__).resolve().parents[1] / "examples" / "paper_two_link.toml").read_text()
+    text = text.replace("duration = 10.0", "duration = 0.2").replace('integrator = "rk4"', 'integrator = "rk2"')
+    text += '\n[[wrench]]\nframe = "base"\nframe_of_expression = "world"\nkind = "constant"\n' \
+            'value = [0.0, 0.0, 0.0, 0.0, 0.0, 50.0]\n'
+    path = tmp_path / "pushed.toml"
+    path.write_text(text)
+    from ffsr_pin import config, simulate
+
+    spec = config.load_spec(path)
+    scenario = config.scenario_from_spec(spec, base_dir=tmp_path, source=path)
+    options = config.run_options(spec)
+    assert options["integrator"] == "rk2" and len(options["wrenches"]) == 1
+    store = tmp_path / "store"
+    campaign.run_campaign(path, samples=2, seed=0, controllers=["pd"], store=store, scheduler=cluster.scheduler_address,
+                          uncertainty=Uncertainty.none(), tracking_window=(0.0, 0.2), vectorize=2, progress=False,
+                          report=False)
+    table = campaign.load_store(store)
+    direct = simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=0.2, dt=scenario.dt,
+                      disturbance=scenario.disturbance, q0=scenario.q0, dq0=scenario.dq0, **options)
+    plain = simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=0.2, dt=scenario.dt,
+                     disturbance=scenario.disturbance, q0=scenario.q0, dq0=scenario.dq0)
+    from ffsr_pin.campaign.options import run_metrics
+
+    window = (0.0, 0.2)
+    expected = run_metrics(direct, window, window)["max_error_1"]
+    without = run_metrics(plain, window, window)["max_error_1"]
+    assert expected is not None and without is not None and abs(expected - without) > 1e-6 * abs(without)
+    assert table.column("max_error_1").to_pylist() == pytest.approx([expected] * 2, rel=1e-12)
+
+
 def test_perturbed_scenario_keeps_the_nominal_model(base_scenario: Scenario) -> None:
     sample = draw_sample(base_scenario.robot, Uncertainty(), 0, 1)
     perturbed = perturbed_scenario(base_scenario, sample)

@@ -336,10 +336,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     out = _Output(args.quiet)
     scenario: Any = args.scenario
+    file_options: dict[str, Any] = {}
     if args.package_dir and os.path.isfile(scenario):  # the scenario file's robot searches those folders first
-        from . import config
-
-        scenario = config.load_scenario(scenario, package_dirs=_package_dirs(args))
+        scenario, file_options = campaign.resolve_scenario_and_options(scenario, package_dirs=_package_dirs(args))
     try:
         summary = campaign.run_campaign(
             scenario, samples=args.samples, seed=args.seed,
@@ -348,7 +347,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             uncertainty=campaign.load_uncertainty(args.uncertainty),
             progress=not (args.no_progress or args.quiet),
             batch_size=args.batch_size, vectorize=args.vectorize, success_bound=args.success_bound,
-            save_series=args.series)
+            save_series=args.series, simulate_options=file_options)
     except ImportError as error:  # Dask or pyarrow missing: the install hint
         raise FeatureUnavailable(str(error)) from None
     out.result(summary.table())

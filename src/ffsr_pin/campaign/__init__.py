@@ -61,7 +61,7 @@ from .options import (
 )
 from .orchestration import run_campaign
 from .report import write_report
-from .scenario import load_uncertainty, resolve_scenario
+from .scenario import load_uncertainty, resolve_scenario, resolve_scenario_and_options
 from .statistics import CampaignSummary, ControllerSummary, summarize_store
 from .store import STORE_FORMAT, load_store, part_files, store_schema
 from .store import _manifest as _manifest
@@ -83,6 +83,7 @@ __all__ = [
     "load_uncertainty",
     "part_files",
     "resolve_scenario",
+    "resolve_scenario_and_options",
     "run_batch",
     "run_campaign",
     "run_metrics",

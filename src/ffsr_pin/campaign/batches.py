@@ -86,9 +86,9 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
     """Run a batch: for each ``(sample, controllers)`` build the sample's plant once, run each controller.
 
     With ``vectorize > 1`` the runs of one controller are stepped together, ``vectorize`` at a time
-    (:func:`ffsr_pin.batch.simulate_batch`); a controller with no batched form, or simulate options the
-    batched loop does not take (:data:`BATCH_OPTIONS`), run one at a time. Both give the same rows (to
-    rounding; tested).
+    (:func:`ffsr_pin.batch.simulate_batch`); a controller with no batched form, simulate options the
+    batched loop does not take (:data:`BATCH_OPTIONS`: e.g. wrenches, ``record_f``) or a scenario with
+    events or a target run one at a time. Both give the same rows (to rounding; tested).
 
     Never raises for a bad run: a divergence, an invalid perturbed plant or
     any other exception becomes a row with ``status`` and ``reason``. A row
@@ -109,7 +109,9 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
         except InvalidRobotError as error:
             samples[index] = (sample, None, str(error))
     rows: dict[tuple[int, str], dict[str, Any]] = {}
-    if vectorize > 1 and set(options.simulate_options) <= BATCH_OPTIONS:
+    # the batched loop takes neither events nor a target (a scenario file's), nor other options (wrenches, record_f)
+    batchable = set(options.simulate_options) <= BATCH_OPTIONS and not scenario.events and scenario.target is None
+    if vectorize > 1 and batchable:
         by_controller: dict[str, list[int]] = {}
         for index, controllers in work:
             for name in controllers:

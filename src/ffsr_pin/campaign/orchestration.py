@@ -19,7 +19,7 @@ from ..scenarios import Scenario
 from .batches import _batches, _default_batch_size, _default_vectorize, _run_batch_task, _warm_up
 from .options import DEFAULT_SUCCESS_BOUND, RunOptions
 from .report import write_report
-from .scenario import resolve_scenario
+from .scenario import resolve_scenario_and_options
 from .statistics import CampaignSummary, summarize_store
 from .store import INSTALL_HINT, _finished_pairs, _manifest, _open_store, _require_pyarrow, _write_part, store_schema
 
@@ -78,7 +78,8 @@ def run_campaign(
         tracking_window: a :class:`~ffsr_pin.metrics.Window` or ``(t_start, t_end)`` [s], see :class:`RunOptions`.
         save_series: also store every run's time series.
         report: write the report page at the end.
-        simulate_options: passed to :func:`~ffsr_pin.simulation.simulate`.
+        simulate_options: passed to :func:`~ffsr_pin.simulation.simulate` (over a scenario file's own
+            ``[simulation]`` and ``[[wrench]]`` options).
         on_batch: called on the client as ``on_batch(runs_done, runs_total)`` after each part is written.
 
     Returns:
@@ -104,12 +105,12 @@ def run_campaign(
     controllers = list(dict.fromkeys(controllers))
     if not controllers:
         raise ConfigurationError("a campaign needs at least one controller name")
-    scenario = resolve_scenario(scenario_or_path)
+    scenario, file_options = resolve_scenario_and_options(scenario_or_path)  # a file's [simulation], [[wrench]]
     for name in controllers:
         scenario.controller(name)  # refuses an unknown name, listing the registered ones
     uncertainty = Uncertainty() if uncertainty is None else uncertainty
     options = RunOptions(tracking_window=tracking_window, success_bound=float(success_bound),
-                         save_series=save_series, simulate_options=dict(simulate_options or {}))
+                         save_series=save_series, simulate_options={**file_options, **(simulate_options or {})})
     options.check(scenario.t_final, scenario.dt)  # a window too short for the runs: refused before any run
     _require_pyarrow()
     try:
