@@ -14,6 +14,7 @@ import os
 import pickle
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -21,10 +22,11 @@ import pytest
 
 import ffsr_pin
 from conftest import on_backend
-from ffsr_pin import FreeFloatingPlant, SpaceRobot, kernel, reduction, scenarios, simulate
-from ffsr_pin.exceptions import NonFiniteError, ShapeError, SingularInertiaError
+from ffsr_pin import FreeFloatingPlant, SpaceRobot, configuration, kernel, reduction, scenarios, simulate
+from ffsr_pin.exceptions import FfsrPinError, NonFiniteError, ShapeError, SingularInertiaError
 from ffsr_pin.kernel import KernelUnavailableError, KernelUnavailableWarning
 from ffsr_pin.simulation import INTEGRATORS, ButcherTableau, step_coefficients
+from ffsr_pin.validation import as_vector
 
 ROUNDING = 1e-13
 
@@ -123,6 +125,106 @@ def test_refused_input_still_gets_the_checked_error() -> None:
         robot.generalized_inertia(np.zeros(3))
     with pytest.raises(NonFiniteError, match="'dq'"):
         robot.generalized_inertia_and_coriolis(np.zeros(2), np.array([0.0, np.inf]))
+
+
+@pytest.fixture(scope="module")
+def reduction_robots() -> dict[str, SpaceRobot]:
+    """A robot with flat joints and one whose coordinates are not its configuration (spherical, planar)."""
+    return {"two_link": SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF), "ball_and_plane": spherical_and_planar_robot()}
+
+
+def python_error(check: Any, *args: Any) -> FfsrPinError:
+    """The error the library's Python check raises for ``args``: the reference type and message."""
+    with pytest.raises(FfsrPinError) as info:
+        check(*args)
+    return info.value
+
+
+BAD_VECTORS = {"too long": np.zeros(8), "nan": [0.0, np.nan], "inf in an array": np.array([np.inf, 0.0]),
+               "text": "ab", "column": np.zeros((2, 1)), "none": None, "scalar": 0.5}
+
+
+@pytest.mark.parametrize("name", ["two_link", "ball_and_plane"])
+@pytest.mark.parametrize("bad", list(BAD_VECTORS.values()), ids=list(BAD_VECTORS))
+def test_the_reduction_refuses_bad_input_with_the_python_checks_error(
+        backend: str, name: str, bad: Any, reduction_robots: dict[str, SpaceRobot]) -> None:
+    """Both backends, through the backend and the public methods: the exact error of the Python checks."""
+    robot = on_backend(reduction_robots[name], backend)
+    good = np.full(robot.n, 0.1)
+    value = np.concatenate([np.asarray(bad, dtype=float), good[2:]]) if np.shape(bad) == (2,) else bad
+    expected = python_error(configuration.coordinates, robot.model, value, "q")
+    for method, args in ((robot.backend.inertia, (value,)), (robot.backend.inertia_and_coriolis, (value, good)),
+                         (robot.generalized_inertia, (value,)), (robot.reduced_coriolis, (value, good))):
+        with pytest.raises(type(expected)) as info:
+            method(*args)
+        assert str(info.value) == str(expected)
+    expected = python_error(as_vector, value, robot.n, "dq")
+    for method, args in ((robot.backend.inertia_and_coriolis, (good, value)),
+                         (robot.generalized_inertia_and_coriolis, (good, value))):
+        with pytest.raises(type(expected)) as info:
+            method(*args)
+        assert str(info.value) == str(expected)
+
+
+def test_a_configuration_passed_as_coordinates_gets_the_hint_on_both_backends(
+        backend: str, reduction_robots: dict[str, SpaceRobot]) -> None:
+    robot = on_backend(reduction_robots["ball_and_plane"], backend)
+    q_full = robot.full_configuration(np.full(robot.n, 0.1))
+    for method in (robot.backend.inertia, robot.generalized_inertia):
+        with pytest.raises(ShapeError, match="joint coordinates .* SpaceRobot.joint_coordinates"):
+            method(q_full[7:])
+
+
+def test_the_reduction_reads_every_input_the_python_check_accepts(
+        backend: str, reduction_robots: dict[str, SpaceRobot]) -> None:
+    """Lists, tuples, other dtypes and byte orders, strided and read-only arrays: the result of the checked
+    array, against the pure-Python reduction at Pinocchio's configuration; results are new arrays."""
+    rng = np.random.default_rng(5)
+    for original in reduction_robots.values():
+        robot = on_backend(original, backend)
+        data = robot.model.createData()
+
+        def variants(x: np.ndarray) -> list[Any]:
+            frozen = x.copy()
+            frozen.flags.writeable = False
+            return [x, list(x), tuple(x), x.astype(">f8"), np.repeat(x, 2)[::2], frozen, np.round(x).astype(int)]
+
+        q, dq = robot.random_state(rng)
+        results = []
+        for q_in, dq_in in zip(variants(q), variants(dq), strict=True):
+            q_ref, dq_ref = np.asarray(q_in, dtype=float), np.asarray(dq_in, dtype=float)
+            q_full = configuration.full_configuration(robot.model, q_ref)
+            M_ref, C_ref = reduction.generalized_inertia_and_coriolis(robot.model, data, q_full, dq_ref)
+            M, C = robot.backend.inertia_and_coriolis(q_in, dq_in)
+            close(M, M_ref, 1e-12)
+            close(C, C_ref, 1e-12)
+            close(robot.backend.inertia(q_in), M_ref, 1e-12)
+            results.append((M, M_ref, C, C_ref))
+        for M, M_ref, C, C_ref in results:  # not overwritten by later calls
+            close(M, M_ref, 1e-12)
+            close(C, C_ref, 1e-12)
+
+
+def test_the_reduction_checks_its_input_once(backend: str, monkeypatch: pytest.MonkeyPatch,
+                                             reduction_robots: dict[str, SpaceRobot]) -> None:
+    """A checked array is read as it is (no Python check); anything else is checked exactly once."""
+    robot = on_backend(reduction_robots["two_link"], backend)
+    checks: list[str] = []
+    coordinates = configuration.coordinates
+
+    def counted(model: pin.Model, q: Any, argument: str = "q") -> np.ndarray:
+        checks.append(argument)
+        return coordinates(model, q, argument)
+
+    monkeypatch.setattr(configuration, "coordinates", counted)
+    q = np.array([0.3, -0.2])
+    robot.generalized_inertia(q)
+    robot.generalized_inertia_and_coriolis(q, q)
+    assert checks == []
+    robot.generalized_inertia([0.3, -0.2])
+    assert checks == ["q"]
+    robot.generalized_inertia_and_coriolis([0.3, -0.2], q, base_pose=[0, 0, 0, 0, 0, 0, 1])
+    assert checks == ["q", "q"]
 
 
 def test_pickled_robot_rebuilds_its_kernel() -> None:

@@ -15,15 +15,20 @@ or per logged sample:
 :class:`PythonBackend` calls :mod:`ffsr_pin.reduction` and Pinocchio's Python
 bindings; :class:`ffsr_pin.kernel.CompiledBackend` runs the same Pinocchio
 algorithms in one C++ call each. :func:`ffsr_pin.kernel.select` picks one per robot, once
-(:attr:`ffsr_pin.SpaceRobot.backend`). Inputs are validated by the caller
-(:class:`ffsr_pin.SpaceRobot`, :func:`ffsr_pin.simulate`) before dispatch;
-both backends raise the same errors for what only they can see (a singular
-inertia: :class:`~ffsr_pin.exceptions.InvalidRobotError`; a disturbance of the
-wrong shape: :class:`~ffsr_pin.exceptions.ShapeError`).
+(:attr:`ffsr_pin.SpaceRobot.backend`). The step's inputs are validated by the
+caller (:func:`ffsr_pin.simulate`) before dispatch; the reduction's ``q``,
+``dq`` are checked once, by the backend, with the same Python checks on both
+(:func:`~ffsr_pin.configuration.coordinates`,
+:func:`~ffsr_pin.validation.as_vector`: the same messages); the compiled one
+reads an array that is already what they return (finite float64 ``(n,)``)
+without calling them. Both backends raise the same errors for what only they
+can see (a singular inertia: :class:`~ffsr_pin.exceptions.InvalidRobotError`;
+a disturbance of the wrong shape: :class:`~ffsr_pin.exceptions.ShapeError`).
 
-Arguments are Pinocchio's: ``q_full`` ``(nq,)`` (the reduction does not depend
-on the base pose), ``v`` ``(nv,)``, joint rates ``dq`` and torques ``tau``
-``(n,)``.
+Arguments: the reduction takes joint coordinates ``q`` and rates ``dq``
+``(n,)`` (the library's convention; it does not depend on the base pose); the
+step and the log take Pinocchio's ``q_full`` ``(nq,)``, ``v`` ``(nv,)`` and
+torques ``tau`` ``(n,)``.
 """
 
 from __future__ import annotations
@@ -35,8 +40,9 @@ from typing import Any, Protocol
 import numpy as np
 import pinocchio as pin
 
-from . import reduction
+from . import configuration, reduction
 from .exceptions import ShapeError
+from .validation import as_vector, is_checked_vector
 
 #: A joint load ``d(t, q, dq)`` ``(n,)`` [N m] subtracted from the torque, or ``None``.
 Load = Any
@@ -81,12 +87,12 @@ class DynamicsBackend(Protocol):
 
     name: str
 
-    def inertia(self, q_full: np.ndarray) -> np.ndarray:
-        """:math:`M^*` ``(n, n)``."""
+    def inertia(self, q: Any) -> np.ndarray:
+        """:math:`M^*` ``(n, n)`` at joint coordinates ``q`` ``(n,)`` (checked: ``ShapeError``, ``NonFiniteError``)."""
         ...
 
-    def inertia_and_coriolis(self, q_full: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:math:`(M^*, C^*)`, both ``(n, n)``, at zero momentum."""
+    def inertia_and_coriolis(self, q: Any, dq: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`(M^*, C^*)`, both ``(n, n)``, at zero momentum, at ``q``, ``dq`` ``(n,)`` (checked)."""
         ...
 
     def stepper(self, load: Load) -> Stepper:
@@ -117,11 +123,26 @@ class PythonBackend:
     def __init__(self, model: pin.Model, data: pin.Data | None = None) -> None:
         self.model = model
         self.data = model.createData() if data is None else data
+        self._n = model.nv - 6
+        # The per-control-step path (flat joints): q written into a reused full configuration, base at the identity.
+        self._flat = configuration.is_flat(model)
+        self._q_full = pin.neutral(model)
 
-    def inertia(self, q_full: np.ndarray) -> np.ndarray:
-        return reduction.generalized_inertia(self.model, self.data, q_full)
+    def _configuration(self, q: Any) -> np.ndarray:
+        """The full configuration of checked ``q``; with flat joints and an already-checked ``q``, a buffer of
+        this backend (overwritten by the next call, read only by the reduction)."""
+        if self._flat and is_checked_vector(q, self._n):
+            self._q_full[7:] = q
+            return self._q_full
+        return configuration.full_configuration(self.model, q)
 
-    def inertia_and_coriolis(self, q_full: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def inertia(self, q: Any) -> np.ndarray:
+        return reduction.generalized_inertia(self.model, self.data, self._configuration(q))
+
+    def inertia_and_coriolis(self, q: Any, dq: Any) -> tuple[np.ndarray, np.ndarray]:
+        q_full = self._configuration(q)
+        if not is_checked_vector(dq, self._n):
+            dq = as_vector(dq, self._n, "dq")
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
 
     def stepper(self, load: Load) -> PythonStepper:

@@ -62,9 +62,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import configuration
 from .backend import DynamicsBackend, PythonBackend, StepCoefficients
 from .exceptions import KernelError as KernelError  # re-exported: the kernel's place in the error tree
 from .exceptions import KernelUnavailableError, KernelUnavailableWarning, ShapeError, SingularInertiaError
+from .validation import as_vector
 
 SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
 CMAKE_LISTS = SOURCE.with_name("CMakeLists.txt")
@@ -315,7 +317,17 @@ class CompiledBackend:
 
     def __init__(self, module: ModuleType, model: pin.Model) -> None:
         self._module = module
-        self._native = module.Backend(model)
+        n = model.nv - 6
+
+        # The checks of the Python backend, called by C++ only for what is not already a finite float64
+        # (n,) array (that it reads as it is): they raise the library's errors or return such an array.
+        def coordinates(q: Any) -> np.ndarray:
+            return np.ascontiguousarray(configuration.coordinates(model, q))
+
+        def rates(dq: Any) -> np.ndarray:
+            return np.ascontiguousarray(as_vector(dq, n, "dq"))
+
+        self._native = module.Backend(model, coordinates, rates)
         self.inertia = self._native.inertia
         self.inertia_and_coriolis = self._native.inertia_and_coriolis
 

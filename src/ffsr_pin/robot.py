@@ -7,8 +7,10 @@ every method validates shapes and finiteness, builds the full configuration
 from the manipulator configuration and an optional base pose, and calls the
 reduction. :math:`M^*` and :math:`C^*` go through the robot's dynamics backend
 (:attr:`SpaceRobot.backend`, chosen once: the compiled one of
-:mod:`ffsr_pin.kernel` when it is available, else the pure-Python one), after
-the inputs are checked here.
+:mod:`ffsr_pin.kernel` when it is available, else the pure-Python one), which
+checks ``q`` and ``dq`` once with the library's checks (the same errors and
+messages on both; the compiled one reads a finite float64 ``(n,)`` array
+without calling Python).
 
 Conventions (one for every public method; :mod:`ffsr_pin.configuration` converts):
 
@@ -31,7 +33,6 @@ Conventions (one for every public method; :mod:`ffsr_pin.configuration` converts
 
 from __future__ import annotations
 
-import math
 import os
 import re
 from collections.abc import Iterable, Sequence
@@ -82,15 +83,6 @@ GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
 #: Name tokens that mark an end-effector frame among those on the longest chain's tip (whole tokens:
 #: "ee" matches ``ee_link`` but not ``wheel_left_link`` or ``screen``).
 END_EFFECTOR_TOKENS = ("end", "effector", "ee", "tcp", "tool", "tool0", "hand", "gripper", "grasp")
-
-def _is_checked_vector(value: Any, size: int) -> bool:
-    """``True`` when ``value`` is already what :func:`~ffsr_pin.validation.as_vector` returns: a finite
-    float64 array of shape ``(size,)``. About 0.5 us against 1.5 us for the full check, which runs
-    (and names the problem) whenever this says ``False``; a huge finite vector whose ``v . v``
-    overflows just takes the full check."""
-    return (type(value) is np.ndarray and value.dtype.char == "d" and value.shape == (size,)
-            and math.isfinite(value.dot(value)))
-
 
 class SpaceRobot:
     """A free-floating space robot: base (free flyer) plus an n-DOF manipulator tree.
@@ -147,9 +139,6 @@ class SpaceRobot:
         self._visual_model = visual_model
         self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
         self._backend: backends.DynamicsBackend | None = None  # chosen on first use
-        # The per-control-step path (flat joints, no base pose): q written into a reused full configuration.
-        self._flat = configuration.is_flat(model)
-        self._q_full = np.concatenate((configuration.IDENTITY_POSE, np.zeros(self.n)))
         self._check_base_inertia()
 
     def __getstate__(self) -> dict[str, Any]:
@@ -420,18 +409,12 @@ class SpaceRobot:
         """
         return configuration.joint_coordinates(self.model, q_full, near)
 
-    def _configuration(self, q: Any, base_pose: Any) -> np.ndarray:
-        """:meth:`full_configuration`, with a short path for the per-control-step calls (flat joints, no pose).
-
-        The short path returns a buffer of this robot, overwritten by the next call: for the backend's
-        input only (a backend copies what it reads), never handed to a user.
-        """
-        if base_pose is None and self._flat and _is_checked_vector(q, self.n):
-            self._q_full[7:] = q
-            return self._q_full
-        if base_pose is None and self._flat:  # the full checks, naming the problem
-            return np.concatenate((configuration.IDENTITY_POSE, as_vector(q, self.n, "q")))
-        return self.full_configuration(q, base_pose)
+    def _reduction_input(self, q: Any, base_pose: Any) -> Any:
+        """``q`` for the backend's reduction, which checks it; a ``base_pose`` (not used by M*, C*) is checked
+        here, after ``q`` as in :meth:`full_configuration`."""
+        q = configuration.coordinates(self.model, q)
+        configuration.base_pose(base_pose)
+        return q
 
     def _momentum(self, momentum: Any) -> np.ndarray | None:
         return None if momentum is None else as_vector(momentum, 6, "momentum")
@@ -442,7 +425,9 @@ class SpaceRobot:
 
         :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
         """
-        return self.backend.inertia(self._configuration(q, base_pose))
+        if base_pose is not None:
+            q = self._reduction_input(q, base_pose)
+        return (self._backend or self.backend).inertia(q)  # the backend checks q (once)
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
         r"""Reduced Coriolis matrix :math:`C^*(q, \dot q)` ``(n, n)`` at ZERO momentum.
@@ -456,10 +441,9 @@ class SpaceRobot:
         self, q: Any, dq: Any, *, base_pose: Any = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
-        q_full = self._configuration(q, base_pose)
-        if not _is_checked_vector(dq, self.n):
-            dq = as_vector(dq, self.n, "dq")
-        return self.backend.inertia_and_coriolis(q_full, dq)
+        if base_pose is not None:
+            q = self._reduction_input(q, base_pose)
+        return (self._backend or self.backend).inertia_and_coriolis(q, dq)  # the backend checks q, dq (once)
 
     def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
         r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.

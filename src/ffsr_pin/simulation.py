@@ -452,7 +452,7 @@ def simulate(
                 logged[name].append(value.copy())
         if Lambda is not None:
             _, _, _, dq_r, ddq_r = tracking_errors(coords, dq_, ref, Lambda)
-            M, C = plant.backend.inertia_and_coriolis(q_full, dq_)
+            M, C = plant.backend.inertia_and_coriolis(coords, dq_)
             f_rows.append(M @ ddq_r + C @ dq_r)
 
     # Cheap per-step guards (the torque here, the state in the step); the exact checks run only when they fail.

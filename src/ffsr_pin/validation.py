@@ -427,6 +427,15 @@ def as_vector(value: object, size: int, argument: str) -> np.ndarray:
     return array
 
 
+def is_checked_vector(value: Any, size: int) -> bool:
+    """``True`` when ``value`` is already what :func:`as_vector` returns unchanged: a finite float64 array
+    of shape ``(size,)`` (a short path for per-step calls: about 0.5 us against 1.5 us for the full check,
+    which runs, and names the problem, whenever this says ``False``; a huge finite vector whose ``v . v``
+    overflows just takes the full check)."""
+    return (type(value) is np.ndarray and value.dtype.char == "d" and value.shape == (size,)
+            and math.isfinite(value.dot(value)))
+
+
 def as_matrix_gain(value: object, size: int, argument: str) -> np.ndarray:
     """Return a gain given as a scalar, a ``(size,)`` diagonal or a ``(size, size)`` matrix.
 

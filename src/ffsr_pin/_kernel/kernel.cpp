@@ -5,15 +5,18 @@
 // Pinocchio calls of the pure-Python backend (ffsr_pin.backend.PythonBackend) in one call each:
 //   * Backend(model): a copy of the pinocchio::Model held by the Python pin.Model (Boost.Python extracts
 //     it, so every joint type Pinocchio has works), with its own pinocchio::Data;
-//   * Backend.inertia(q_full), Backend.inertia_and_coriolis(q_full, dq): pinocchio::crba, a Cholesky
-//     factor of H, pinocchio::computeCoriolisMatrix at the zero-momentum velocity, C* = S^T C S;
+//   * Backend.inertia(q), Backend.inertia_and_coriolis(q, dq) at joint coordinates q (n,): the full
+//     configuration with the base at the identity, pinocchio::crba, a Cholesky factor of H,
+//     pinocchio::computeCoriolisMatrix at the zero-momentum velocity, C* = S^T C S;
 //   * Backend.centroidal(q_table, v_table) -> (N, 9): pinocchio::computeCentroidalMomentum and the centre
 //     of mass per logged sample;
 //   * Stepper(backend, load): the plant step. Its coefficients (which combination of [v_k, a_1..a_s]
 //     gives each stage's configuration increment and velocity, and the two base exponentials and new
 //     velocity) are computed in Python (ffsr_pin.simulation.StepCoefficients) and handed over with
 //     set_coefficients; nothing of the Runge-Kutta scheme is written here.
-// Arguments are validated in Python before dispatch; the size checks below only guard memory.
+// Arguments are validated in Python before dispatch; the size checks below only guard memory. The
+// reduction's q, dq are checked once: what is already a finite float64 (n,) array is read as it is, anything
+// else goes to the Python check handed to Backend (the library's messages and exceptions).
 #include <boost/python.hpp>
 #include <eigenpy/eigenpy.hpp>
 
@@ -65,24 +68,41 @@ void require(bool condition, const char* message) {
 
 class Backend {
  public:
-  explicit Backend(const pinocchio::Model& model)
-      : model_(std::make_shared<const pinocchio::Model>(model)), data_(*model_), n_(model.nv - 6) {
+  // coordinates(q), rates(dq): the library's Python checks (ffsr_pin.kernel), called only for what is not
+  // already a finite float64 (n,) array; they raise its ShapeError / NonFiniteError or return such an array.
+  Backend(const pinocchio::Model& model, bp::object coordinates, bp::object rates)
+      : model_(std::make_shared<const pinocchio::Model>(model)), data_(*model_), n_(model.nv - 6),
+        flat_(model.nq - 7 == model.nv - 6), coordinates_(coordinates), rates_(rates) {
     require(model.nv > 6 && model.nq >= 7, "the model needs a free-flyer base and manipulator joints");
+    q_full_.resize(model.nq);
+    pinocchio::neutral(*model_, q_full_);  // the base stays at the identity: M*, C* do not depend on its pose
+    neutral_ = q_full_;
+    tangent_ = Vector::Zero(model.nv);
   }
 
-  Matrix inertia(const CRef& q_full) {
-    Matrix ST, M_star;
-    reduce(q_full, ST, &M_star);
+  // M* (n, n) at joint coordinates q (n,).
+  bp::object inertia(const bp::object& q) {
+    bp::object q_checked;
+    configure(checked(q, coordinates_, q_checked));
+    reduce(false);
+    bp::object M_star = new_matrix();
+    write_inertia(matrix_of(M_star));
     return M_star;
   }
 
-  bp::tuple inertia_and_coriolis(const CRef& q_full, const CRef& dq) {
-    require(dq.size() == n_, "dq has the wrong size");
-    Matrix ST, M_star;
-    reduce(q_full, ST, &M_star);
-    const Vector v = ST.transpose() * dq;
-    const Matrix& C = pinocchio::computeCoriolisMatrix(*model_, data_, q_full, CRef(v));
-    const Matrix C_star = ST * C * ST.transpose();
+  // (M*, C*) (n, n) each at zero momentum, at joint coordinates q (n,) and rates dq (n,).
+  bp::tuple inertia_and_coriolis(const bp::object& q, const bp::object& dq) {
+    bp::object q_checked, dq_checked;
+    const double* q_data = checked(q, coordinates_, q_checked);
+    const Eigen::Map<const Vector> rates(checked(dq, rates_, dq_checked), n_);
+    configure(q_data);
+    reduce(true);
+    bp::object M_star = new_matrix(), C_star = new_matrix();
+    write_inertia(matrix_of(M_star));
+    v_.noalias() = ST_.transpose() * rates;
+    const Matrix& C = pinocchio::computeCoriolisMatrix(*model_, data_, CRef(q_full_), CRef(v_));
+    STC_.noalias() = ST_ * C;
+    matrix_of(C_star).noalias() = STC_ * ST_.transpose();
     return bp::make_tuple(M_star, C_star);
   }
 
@@ -105,10 +125,44 @@ class Backend {
   const std::shared_ptr<const pinocchio::Model>& model() const { return model_; }
 
  private:
-  // crba, H = L L^T in place (base rows first); M* = L_m L_m^T; S^T = [-L_mb L_b^{-1}, I].
-  void reduce(const CRef& q_full, Matrix& ST, Matrix* M_star) {
-    require(q_full.size() == model_->nq, "q_full has the wrong size");
-    pinocchio::crba(*model_, data_, q_full);
+  // The n doubles of `value` when it is what the Python check returns unchanged (an aligned, contiguous,
+  // native-order float64 array of shape (n,), every entry finite); else nullptr.
+  const double* accepted(const bp::object& value) const {
+    if (!PyArray_Check(value.ptr())) return nullptr;
+    auto* a = reinterpret_cast<PyArrayObject*>(value.ptr());
+    if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 || PyArray_DIM(a, 0) != n_ ||
+        !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a)) {
+      return nullptr;
+    }
+    const auto* data = static_cast<const double*>(PyArray_DATA(a));
+    return Eigen::Map<const Vector>(data, n_).allFinite() ? data : nullptr;
+  }
+
+  // Input checked once: accepted() here, or else the Python check (which names the problem and raises, or
+  // returns the converted array, kept alive in `holder`).
+  const double* checked(const bp::object& value, const bp::object& check, bp::object& holder) const {
+    if (const double* data = accepted(value)) return data;
+    holder = check(value);
+    const double* data = accepted(holder);
+    require(data != nullptr, "the input check returned no finite contiguous float64 vector");
+    return data;
+  }
+
+  // q_full_ = [identity base; configuration of q]: q itself (flat joints) or integrate(neutral, [0_6; q]).
+  void configure(const double* q) {
+    const Eigen::Map<const Vector> coordinates(q, n_);
+    if (flat_) {
+      q_full_.tail(n_) = coordinates;
+    } else {
+      tangent_.tail(n_) = coordinates;
+      pinocchio::integrate(*model_, neutral_, tangent_, q_full_);
+    }
+  }
+
+  // crba at q_full_, H = L L^T in place (base rows first), L_m_ = the trailing factor (M* = L_m L_m^T);
+  // with_selection: ST_ = S^T = [-L_mb L_b^{-1}, I].
+  void reduce(bool with_selection) {
+    pinocchio::crba(*model_, data_, CRef(q_full_));
     data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose();
     Eigen::LLT<Eigen::Ref<Matrix>, Eigen::Lower> llt(data_.M);  // in place: data_.M holds L
     if (llt.info() != Eigen::Success) {
@@ -116,21 +170,40 @@ class Backend {
                             "the system has no well-defined momentum reduction");
     }
     const Eigen::Index n = n_;
-    ST.resize(n, 6 + n);
-    ST.leftCols<6>() = -data_.M.bottomLeftCorner(n, 6);
-    data_.M.topLeftCorner<6, 6>().triangularView<Eigen::Lower>().solveInPlace<Eigen::OnTheRight>(ST.leftCols<6>());
-    ST.rightCols(n).setIdentity();
-    if (M_star != nullptr) {  // L_m L_m^T as a rank update: exactly symmetric
-      const Matrix L_m = data_.M.bottomRightCorner(n, n).triangularView<Eigen::Lower>();
-      M_star->setZero(n, n);
-      M_star->selfadjointView<Eigen::Lower>().rankUpdate(L_m);
-      M_star->triangularView<Eigen::StrictlyUpper>() = M_star->transpose();
+    L_m_ = data_.M.bottomRightCorner(n, n).triangularView<Eigen::Lower>();
+    if (with_selection) {
+      ST_.resize(n, 6 + n);
+      ST_.leftCols<6>() = -data_.M.bottomLeftCorner(n, 6);
+      data_.M.topLeftCorner<6, 6>().triangularView<Eigen::Lower>().solveInPlace<Eigen::OnTheRight>(ST_.leftCols<6>());
+      ST_.rightCols(n).setIdentity();
     }
+  }
+
+  // M* = L_m L_m^T as a rank update: exactly symmetric.
+  void write_inertia(Eigen::Map<RowMatrix> M_star) const {
+    M_star.setZero();
+    M_star.selfadjointView<Eigen::Lower>().rankUpdate(L_m_);
+    M_star.triangularView<Eigen::StrictlyUpper>() = M_star.transpose();
+  }
+
+  // A new NumPy array (n, n), written in place through matrix_of.
+  bp::object new_matrix() const {
+    npy_intp dims[2] = {n_, n_};
+    return bp::object(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
+  }
+
+  Eigen::Map<RowMatrix> matrix_of(const bp::object& array) const {
+    return Eigen::Map<RowMatrix>(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(array.ptr()))),
+                                 n_, n_);
   }
 
   std::shared_ptr<const pinocchio::Model> model_;
   pinocchio::Data data_;
   int n_;
+  bool flat_;
+  bp::object coordinates_, rates_;
+  Vector q_full_, neutral_, tangent_, v_;
+  Matrix L_m_, ST_, STC_;
 };
 
 // One plant of a robot: the backend's model (shared, not copied), its own data and buffers.
@@ -273,10 +346,11 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
           "The Python classes raised for a singular inertia and a disturbance of the wrong shape.");
   bp::class_<Backend, boost::noncopyable>(
       "Backend", "Reduced dynamics and the momentum log of a copy of a pin.Model (free flyer, zero gravity).",
-      bp::init<const pinocchio::Model&>(bp::arg("model")))
-      .def("inertia", &Backend::inertia, bp::arg("q_full"), "M* (n, n) at q_full (nq,)")
-      .def("inertia_and_coriolis", &Backend::inertia_and_coriolis, (bp::arg("q_full"), bp::arg("dq")),
-           "(M*, C*) at zero momentum")
+      bp::init<const pinocchio::Model&, bp::object, bp::object>(
+          (bp::arg("model"), bp::arg("coordinates"), bp::arg("rates"))))
+      .def("inertia", &Backend::inertia, bp::arg("q"), "M* (n, n) at joint coordinates q (n,)")
+      .def("inertia_and_coriolis", &Backend::inertia_and_coriolis, (bp::arg("q"), bp::arg("dq")),
+           "(M*, C*) at zero momentum, joint coordinates q (n,) and rates dq (n,)")
       .def("centroidal", &Backend::centroidal, (bp::arg("q_table"), bp::arg("v_table")),
            "(N, 9): [h_G linear, angular | com] per row");
   bp::class_<Stepper, boost::noncopyable>(
