@@ -427,7 +427,7 @@ class SpaceRobot:
         """
         if base_pose is not None:
             q = self._reduction_input(q, base_pose)
-        return (self._backend or self.backend).inertia(q)  # the backend checks q (once)
+        return (self._backend or self.backend).inertia(q)  # chosen backend without a property call; it checks q
 
     def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
         r"""Reduced Coriolis matrix :math:`C^*(q, \dot q)` ``(n, n)`` at ZERO momentum.
@@ -443,7 +443,7 @@ class SpaceRobot:
         """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
         if base_pose is not None:
             q = self._reduction_input(q, base_pose)
-        return (self._backend or self.backend).inertia_and_coriolis(q, dq)  # the backend checks q, dq (once)
+        return (self._backend or self.backend).inertia_and_coriolis(q, dq)  # it checks q and dq, once
 
     def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
         r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.
