@@ -409,9 +409,9 @@ class SpaceRobot:
         """
         return configuration.joint_coordinates(self.model, q_full, near)
 
-    def _reduction_input(self, q: Any, base_pose: Any) -> Any:
-        """``q`` for the backend's reduction, which checks it; a ``base_pose`` (not used by M*, C*) is checked
-        here, after ``q`` as in :meth:`full_configuration`."""
+    def _reduction_input(self, q: Any, base_pose: Any) -> np.ndarray:
+        """``q`` checked, then ``base_pose`` (which M*, C* do not use), in the order of :meth:`full_configuration`;
+        the backend reads the checked ``q`` without checking it again."""
         q = configuration.coordinates(self.model, q)
         configuration.base_pose(base_pose)
         return q
