@@ -24,14 +24,16 @@ API_DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 #: Bottom to top. A name covers a module and, for a package, every module in it ("" is ``ffsr_pin`` itself).
 LAYERS: list[tuple[str, list[str]]] = [
     ("ground", ["exceptions", "validation", "trajectories", "disturbances", "results", "tables"]),
-    ("physics on a Pinocchio model", ["configuration", "reduction"]),
+    ("physics on a Pinocchio model", ["configuration", "reduction", "wrenches"]),
     ("dynamics backends: the protocol and the pure-Python one", ["backend"]),
     ("compiled kernel (the compiled backend, and the choice between the two)", ["kernel"]),
     ("robot", ["urdf_reading", "robot", "description", "scaling"]),
     ("control", ["controllers"]),
     ("scenario-file values", ["_toml"]),
     ("task space", ["task_space"]),
-    ("simulation and analysis", ["simulation", "metrics", "scenarios", "perturbation", "config", "check"]),
+    ("events: the target, its capture, phases of a run", ["target", "capture", "events"]),
+    ("simulation and analysis", ["simulation", "batch", "metrics", "scenarios", "perturbation", "config",
+                                 "event_config", "check"]),
     ("faces", ["viz", "plots", "campaign", "cli", ""]),
 ]
 

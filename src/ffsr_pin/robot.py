@@ -48,6 +48,7 @@ from . import kernel as compiled
 from .exceptions import (
     ConfigurationError,
     InvalidRobotError,
+    ShapeError,
     UnknownFrameError,
 )
 from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
@@ -444,6 +445,15 @@ class SpaceRobot:
         if base_pose is not None:
             q = self._reduction_input(q, base_pose)
         return (self._backend or self.backend).inertia_and_coriolis(q, dq)  # it checks q and dq, once
+
+    def generalized_inertia_and_coriolis_batch(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M*, C*)``, each ``(B, n, n)``, at zero momentum for ``B`` joint states ``q, dq`` ``(B, n)``
+        (row ``b`` equals :meth:`generalized_inertia_and_coriolis` of row ``b``; one backend call)."""
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.n or dq.shape != q.shape:
+            raise ShapeError("q, dq of a batch (each (B, n))", (-1, self.n),
+                             q.shape if q.shape != dq.shape else dq.shape)
+        return self.backend.inertia_and_coriolis_batch(np.ascontiguousarray(q), np.ascontiguousarray(dq))
 
     def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
         r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.

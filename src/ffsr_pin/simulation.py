@@ -49,7 +49,7 @@ import math
 import sys
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,15 +60,19 @@ from . import configuration
 from .backend import StepCoefficients, checked_load
 from .controllers.base import Controller, tracking_errors
 from .description import describe_robot
-from .disturbances import Disturbance, Friction
+from .disturbances import Disturbance, Friction, RowwiseLoad, stacked_load
+from .events import Event, Phases, check_events
 from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .metrics import momentum_drift
 from .reduction import full_velocity
 from .results import SimulationResult
 from .robot import SpaceRobot
+from .target import Target
 from .task_space.observation import ObservingController, observe
 from .trajectories import Trajectory
 from .validation import as_vector
+from .wrenches import FrameWrench, pulse_edge_problems
+from .wrenches import bind as bind_wrenches
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,10 @@ def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: 
                           f"{', '.join(left)}")
 
 
+class WrenchEdgeWarning(UserWarning):
+    """A pulse wrench jumps inside a plant step (its impulse is then only first-order accurate)."""
+
+
 class _JointLoad:
     """``d(t, q, dq) + friction(dq)``: the user's disturbance (shape-checked) plus the URDF's joint friction."""
 
@@ -182,6 +190,17 @@ class _JointLoad:
         if self.disturbance is not None:
             load = load + checked_load(self.disturbance, t, q, dq)
         return load
+
+    @classmethod
+    def stack(cls, parts: list[_JointLoad]) -> Any:
+        """The batched form (:func:`ffsr_pin.disturbances.stacked_load`) when the parts' terms have one."""
+        friction = stacked_load([p.friction for p in parts])
+        disturbance = stacked_load([p.disturbance for p in parts])
+        if isinstance(friction, RowwiseLoad) or isinstance(disturbance, RowwiseLoad):
+            return None
+        stacked = cls.__new__(cls)
+        stacked.friction, stacked.disturbance = friction, disturbance
+        return stacked
 
 
 def step_coefficients(tableau: ButcherTableau, h: float) -> StepCoefficients:
@@ -229,6 +248,8 @@ class FreeFloatingPlant:
         disturbance: ``d(t, q, dq)`` ``(n,)`` [N m] or ``None``.
         integrator: a name of :data:`INTEGRATORS`.
         joint_friction: apply the URDF's joint damping and Coulomb friction (default off).
+        wrenches: external wrenches on frames (:mod:`ffsr_pin.wrenches`), evaluated at every
+            integrator stage at its time and true configuration (default none).
 
     Attributes:
         backend: the robot's dynamics backend (:attr:`SpaceRobot.backend`), which runs the step.
@@ -236,10 +257,12 @@ class FreeFloatingPlant:
             backend's model).
         load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
             ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
+        wrenches: the :class:`~ffsr_pin.wrenches.WrenchSet` bound to the model, or ``None``.
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
-                 integrator: str = "rk4", *, joint_friction: bool = False) -> None:
+                 integrator: str = "rk4", *, joint_friction: bool = False,
+                 wrenches: Sequence[FrameWrench] = ()) -> None:
         if integrator not in INTEGRATORS:
             raise ConfigurationError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
         self.robot = robot
@@ -254,8 +277,9 @@ class FreeFloatingPlant:
         self.integrator = integrator
         self._neutral = pin.neutral(self.model)
         self._flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
+        self.wrenches = bind_wrenches(self.model, wrenches)
         self.backend = robot.backend
-        self.stepper = self.backend.stepper(self.load)
+        self.stepper = self.backend.stepper(self.load, self.wrenches)
         self._h: float | None = None
 
     def joint_coordinates(self, q_full: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
@@ -278,6 +302,11 @@ class FreeFloatingPlant:
         if h != self._h:
             self.stepper.set_coefficients(step_coefficients(self.tableau, h))
             self._h = h
+            off = pulse_edge_problems(self.wrenches, h)
+            if off:
+                warnings.warn(f"ffsr_pin: pulse edges at t = {', '.join(f'{e:g}' for e in off)} s are not on the "
+                              f"plant's step grid (h = {h:g} s): the impulse is in error by up to |w| h per edge; "
+                              "choose edges at multiples of dt / substeps", WrenchEdgeWarning, stacklevel=2)
 
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -319,6 +348,67 @@ def _progress_bar(total: int, enabled: bool | None) -> Any:
     return tqdm(total=total, unit="step", desc="simulate", leave=False, mininterval=0.5)
 
 
+def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloatingPlant]], t: np.ndarray,
+                    q_table: np.ndarray, v_table: np.ndarray, tau: np.ndarray, coordinates: np.ndarray,
+                    reference: np.ndarray, logged: dict[str, np.ndarray], f: np.ndarray | None, meta: dict[str, Any],
+                    target: Target | None = None, target_table: np.ndarray | None = None,
+                    events: list[dict[str, Any]] | None = None) -> SimulationResult:
+    """The :class:`~ffsr_pin.results.SimulationResult` of one run from its logged tables (the one place that
+    derives the momentum, centre of mass and drift; :func:`simulate` and :func:`ffsr_pin.batch.simulate_batch`).
+
+    Args:
+        robot: the TRUE plant at the start of the run.
+        segments: ``(first row, plant)`` per phase of the run (one: ``[(0, plant)]``); each phase's momentum
+            log is one call of its plant's backend.
+        t: ``(T,)`` [s]; ``q_table`` ``(T, nq)``, ``v_table`` ``(T, nv)``: the plant's states;
+        tau: ``(T, n)`` [N m]; ``coordinates``: joint coordinates ``(T, n)`` (continuous angles unwrapped);
+        reference: ``(T, 3, n)``: ``q_ref, dq_ref, ddq_ref``; logged: the controller's internals ``(T, ...)``;
+        f: the recorded true ``f`` ``(T, n)`` or ``None``; meta: the run's options (``dt``, ``t_final``, ...).
+        target, target_table: a free target and its ``(T, 17)`` log (:class:`ffsr_pin.events.Phases`): pose,
+            momentum at the world origin, centre of mass, attached flag; momentum and centre of mass are then
+            those of robot plus target.
+        events: the run's event records.
+    """
+    rows = len(t)
+    centroidal = np.empty((rows, 9))
+    base_momentum = np.empty((rows, 6))
+    masses = np.empty(rows)
+    for i, (first, phase_plant) in enumerate(segments):  # one call per phase for its table
+        last = segments[i + 1][0] if i + 1 < len(segments) else rows
+        if last > first:
+            centroidal[first:last] = phase_plant.backend.centroidal(q_table[first:last], v_table[first:last])
+            # base momentum I_b v_b (base frame), the scale of the drift figure
+            base_momentum[first:last] = v_table[first:last, :6] @ phase_plant.model.inertias[1].matrix().T
+            masses[first:last] = phase_plant.robot.total_mass
+    linear, com = centroidal[:, :3], centroidal[:, 6:]
+    # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
+    momentum = np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1)
+    extra: dict[str, np.ndarray] = {}
+    if target is not None and target_table is not None:  # robot plus the target while it is free
+        free = target_table[:, 16] == 0.0
+        momentum = momentum + target_table[:, 7:13]
+        m_t = float(target.inertia.mass)
+        com = np.where(free[:, None], (masses[:, None] * com + m_t * target_table[:, 13:16]) / (masses[:, None] + m_t),
+                       com)
+        extra = {"target_pose": target_table[:, :7], "target_attached": target_table[:, 16]}
+    arrays = {
+        "t": t, "q": coordinates, "dq": v_table[:, 6:],
+        "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": tau,
+        "base_position": q_table[:, :3], "base_quaternion": q_table[:, 3:7],
+        "momentum": momentum, "center_of_mass": com, **extra,
+    }
+    arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
+    arrays.update(logged)
+    if f is not None:
+        arrays["f"] = f
+    meta = {**meta, "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints}
+    meta.update(momentum_drift(arrays["momentum"], base_momentum))
+    if target is not None:
+        meta["target"] = target.describe()
+    _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
+    return SimulationResult(arrays, meta, robot_description=describe_robot(robot),  # save() embeds it
+                            events=events)
+
 def simulate(
     robot: SpaceRobot,
     controller: Controller,
@@ -339,6 +429,9 @@ def simulate(
     record_f: bool = False,
     progress: bool | None = None,
     callback: Callable[[int, float], None] | None = None,
+    wrenches: Sequence[FrameWrench] = (),
+    events: Sequence[Event] = (),
+    target: Target | None = None,
 ) -> SimulationResult:
     r"""Run ``controller`` on the full free-floating plant of ``robot`` along ``trajectory``.
 
@@ -367,6 +460,15 @@ def simulate(
             (needs ``controller.Lambda``) as array ``f``.
         progress: a progress bar (default: on for long runs on a terminal).
         callback: called as ``callback(k, t)`` after each control period.
+        wrenches: external wrenches on frames of the robot (:mod:`ffsr_pin.wrenches`: constant,
+            pulse, sum of sines, a callable), applied by the plant at every integrator stage.
+        events: the run's events (:mod:`ffsr_pin.events`: payload change, capture, release, switch),
+            armed in order; each fires at a control sample, before the controller is sampled. The
+            plant is rebuilt for a new robot; the controller is never told.
+        target: a free-floating :class:`~ffsr_pin.target.Target` (torque-free until a
+            :class:`~ffsr_pin.events.Capture`). With a target, ``momentum`` and ``center_of_mass``
+            are those of robot plus target and the result has ``target_pose`` ``(N, 7)`` and
+            ``target_attached`` ``(N,)`` (1 while held).
 
     Returns:
         A :class:`~ffsr_pin.results.SimulationResult`.
@@ -374,7 +476,8 @@ def simulate(
     Raises:
         SimulationDiverged: a non-finite or out-of-bound state or torque;
             ``error.partial`` holds the result up to the last good sample.
-        ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named).
+        ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named),
+            or an event that cannot run (named ``events[i]``).
         ShapeError: inconsistent dimensions, or a controller that returns other than ``n`` torques
             (raised at the first such period, naming the controller).
     """
@@ -393,7 +496,10 @@ def simulate(
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
     controller_name = getattr(controller, "name", type(controller).__name__)
-    plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction)
+    events = check_events(events, robot, controller, trajectory, target, t_final)
+    if target is not None and not isinstance(target, Target):
+        raise ConfigurationError(f"target must be an ffsr_pin.target.Target, got {type(target).__name__}")
+    plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction, wrenches=wrenches)
     model = plant.model
     coords0 = np.zeros(n) if q0 is None else as_vector(q0, n, "q0")
     dq = np.zeros(n) if dq0 is None else as_vector(dq0, n, "dq0")
@@ -401,7 +507,17 @@ def simulate(
                                               argument="q0")
     momentum = None if momentum0 is None else as_vector(momentum0, 6, "momentum0")
     v = full_velocity(model, robot.data, q_full, dq, momentum)
-    base_inertia = model.inertias[1].matrix()  # (6, 6): base momentum = I_b v_b (base frame)
+    h = dt / substeps
+
+    def make_plant(new_robot: SpaceRobot) -> FreeFloatingPlant:
+        new = FreeFloatingPlant(new_robot, disturbance, integrator, joint_friction=joint_friction,
+                                wrenches=wrenches)
+        new.prepare(h)
+        return new
+
+    # Events or a target: the phases (events.Phases); without them the loop below is unchanged.
+    phases = None if not events and target is None else Phases(events, target, robot, plant, controller,
+                                                                 trajectory, make_plant)
 
     # Per sample, the loop only appends references to arrays it does not mutate (the plant returns
     # new arrays); finish() converts once and derives the momentum and centre of mass in one batch.
@@ -414,33 +530,20 @@ def simulate(
 
     def finish(count: int, wall: float) -> SimulationResult:
         rows = len(states)
-        q_table = np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq)
-        v_table = np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv)
-        tau_table = np.array([s[2] for s in states], dtype=float).reshape(rows, n)
-        coords_table = np.array(coord_rows, dtype=float).reshape(rows, n)
-        centroidal = plant.backend.centroidal(q_table, v_table)  # one call for the whole table
         reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
-        linear, com = centroidal[:, :3], centroidal[:, 6:]
-        arrays = {
-            "t": np.array(times, dtype=float), "q": coords_table, "dq": v_table[:, 6:],
-            "q_ref": reference[:, 0], "dq_ref": reference[:, 1], "ddq_ref": reference[:, 2], "tau": tau_table,
-            "base_position": q_table[:, :3], "base_quaternion": q_table[:, 3:7],
-            # world momentum about the world origin from the centroidal one: [p; L_G + c x p]
-            "momentum": np.concatenate([linear, centroidal[:, 3:6] + np.cross(com, linear)], axis=1),
-            "center_of_mass": com,
-        }
-        arrays = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
-        arrays.update({k: np.asarray(v_, dtype=float) for k, v_ in logged.items()})
-        if record_f:
-            arrays["f"] = np.asarray(f_rows, dtype=float)
-        meta = {
-            "dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps,
-            "steps": count, "wall_time": wall, "controller": controller_name,
-            "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints,
-        }
-        meta.update(momentum_drift(arrays["momentum"], v_table[:, :6] @ base_inertia.T))
-        _warn_limit_violations(robot, arrays["t"], arrays["q"], arrays["dq"], arrays["tau"])
-        return SimulationResult(arrays, meta, robot_description=describe_robot(robot))  # save() embeds it
+        return assemble_result(
+            robot, segments=[(0, plant)] if phases is None else phases.segments, t=np.array(times, dtype=float),
+            q_table=np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq),
+            v_table=np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv),
+            tau=np.array([s[2] for s in states], dtype=float).reshape(rows, n),
+            coordinates=np.array(coord_rows, dtype=float).reshape(rows, n), reference=reference,
+            logged={k: np.asarray(v_, dtype=float) for k, v_ in logged.items()},
+            f=np.asarray(f_rows, dtype=float) if record_f else None,
+            meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": count,
+                  "wall_time": wall, "controller": controller_name},
+            target=target, target_table=None if phases is None or target is None else
+            np.array(phases.target_rows, dtype=float).reshape(rows, 17),
+            events=None if phases is None else list(phases.records))
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         times.append(t)
@@ -454,29 +557,39 @@ def simulate(
             _, _, _, dq_r, ddq_r = tracking_errors(coords, dq_, ref, Lambda)
             M, C = plant.backend.inertia_and_coriolis(coords, dq_)
             f_rows.append(M @ ddq_r + C @ dq_r)
+        if phases is not None:
+            phases.record(q_full)
 
     # Cheap per-step guards (the torque here, the state in the step); the exact checks run only when they fail.
     torque_bound_sq = max_torque * max_torque
     controller.reset()
     bar = _progress_bar(steps, progress)
-    h = dt / substeps
     plant.prepare(h)
+    if phases is not None:
+        phases.prepare(step_coefficients(plant.tableau, h), h)
     plant_step = plant.stepper.step  # the backend's step (compiled: no Python frame); it evaluates the guard
     flat = plant._flat_joints
     coords = coords0
     # A controller that observes more than (q, dq) gets its Observation of the TRUE plant (task_space.observation).
     observing = controller if isinstance(controller, ObservingController) else None
+    true_robot = robot  # the plant's robot of the current phase (robot: the one the run starts with)
     start = time.perf_counter()
     try:
         for k in range(steps + 1):
             t = k * dt
+            if phases is not None and phases.check(k, t, dt, q_full, v, len(states)):
+                # a new phase: the plant of the new robot, the state after the event, a switched law
+                q_full, v, plant = phases.q_full, phases.v, phases.plant
+                plant_step, controller, trajectory = plant.stepper.step, phases.controller, phases.trajectory
+                true_robot = phases.robot
+                observing = controller if isinstance(controller, ObservingController) else None
             coords = q_full[7:] if flat else plant.joint_coordinates(q_full, near=coords)
             dq = v[6:]
             ref = trajectory.sample(t)
             if observing is None:
                 tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
             else:
-                obs = observe(robot, q_full, v, observing.observes.frames, t=t, q=coords)
+                obs = observe(true_robot, q_full, v, observing.observes.frames, t=t, q=coords)
                 tau = np.asarray(observing.compute_observed(t, obs, ref), dtype=float)
             if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
                 if tau.shape != (n,):  # a programming error of the controller, not a divergence
@@ -491,6 +604,8 @@ def simulate(
                 break
             for sub in range(substeps):
                 q_full, v, healthy = plant_step(t + sub * h, q_full, v, tau, max_joint_velocity)
+            if phases is not None:
+                phases.step_target(t, h, substeps)
             if not healthy:
                 if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
                     raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,

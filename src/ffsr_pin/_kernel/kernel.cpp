@@ -13,7 +13,10 @@
 //   * Stepper(backend, load): the plant step. Its coefficients (which combination of [v_k, a_1..a_s]
 //     gives each stage's configuration increment and velocity, and the two base exponentials and new
 //     velocity) are computed in Python (ffsr_pin.simulation.StepCoefficients) and handed over with
-//     set_coefficients; nothing of the Runge-Kutta scheme is written here.
+//     set_coefficients; nothing of the Runge-Kutta scheme is written here. Stepper.set_wrenches adds
+//     external wrenches on frames (ffsr_pin.wrenches.WrenchSet): their values come from Python (once
+//     when constant, else one callback per stage); their transformation into Pinocchio's fext (one
+//     force per joint, LOCAL frame) at the stage's TRUE configuration is done here.
 // Arguments are validated in Python before dispatch; the size checks below only guard memory. The
 // reduction's q, dq are checked once: what is already a finite float64 (n,) array is read as it is, anything
 // else goes to the Python check handed to Backend (the library's messages and exceptions).
@@ -24,6 +27,7 @@
 #include <pinocchio/algorithm/centroidal.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #if __has_include(<pinocchio/multibody.hpp>)  // Pinocchio 4
 #include <pinocchio/multibody.hpp>
@@ -37,6 +41,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace bp = boost::python;
 
@@ -84,7 +89,7 @@ class Backend {
   bp::object inertia(const bp::object& q) {
     bp::object q_checked;
     configure(checked(q, coordinates_, q_checked));
-    reduce(false);
+    reduce(CRef(q_full_), false);
     bp::object M_star = new_matrix();
     write_inertia(matrix_of(M_star));
     return M_star;
@@ -96,15 +101,22 @@ class Backend {
     const double* q_data = checked(q, coordinates_, q_checked);
     const Eigen::Map<const Vector> rates(checked(dq, rates_, dq_checked), n_);
     configure(q_data);
-    reduce(true);
     bp::object M_star = new_matrix(), C_star = new_matrix();
-    write_inertia(matrix_of(M_star));
-    v_.noalias() = ST_.transpose() * rates;
-    const Matrix& C = pinocchio::computeCoriolisMatrix(*model_, data_, CRef(q_full_), CRef(v_));
-    STC_.noalias() = ST_ * C;
-    matrix_of(C_star).noalias() = STC_ * ST_.transpose();
+    pair(CRef(q_full_), CRef(rates), matrix_of(M_star), matrix_of(C_star));
     return bp::make_tuple(M_star, C_star);
   }
+
+  // (M*, C*) at zero momentum at joint coordinates q (n,) and rates dq (n,), into M_star, C_star (n, n): the
+  // path of batch_inertia_and_coriolis, whose tables are checked in Python.
+  void reduced_pair(const CRef& q, const CRef& dq, Matrix& M_star, Matrix& C_star) {
+    require(q.size() == n_ && dq.size() == n_, "reduced_pair: q (n,) and dq (n,) expected");
+    configure(q.data());
+    M_star.resize(n_, n_);
+    C_star.resize(n_, n_);
+    pair(CRef(q_full_), dq, Eigen::Ref<Matrix>(M_star), Eigen::Ref<Matrix>(C_star));
+  }
+
+  int joints() const { return n_; }
 
   // (N, 9): [centroidal momentum (linear, angular) | centre of mass] per row of the tables.
   Matrix centroidal(const CRowRef& q_table, const CRowRef& v_table) {
@@ -159,10 +171,10 @@ class Backend {
     }
   }
 
-  // crba at q_full_, H = L L^T in place (base rows first), L_m_ = the trailing factor (M* = L_m L_m^T);
+  // crba at q_full, H = L L^T in place (base rows first), L_m_ = the trailing factor (M* = L_m L_m^T);
   // with_selection: ST_ = S^T = [-L_mb L_b^{-1}, I].
-  void reduce(bool with_selection) {
-    pinocchio::crba(*model_, data_, CRef(q_full_));
+  void reduce(const CRef& q_full, bool with_selection) {
+    pinocchio::crba(*model_, data_, q_full);
     data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose();
     Eigen::LLT<Eigen::Ref<Matrix>, Eigen::Lower> llt(data_.M);  // in place: data_.M holds L
     if (llt.info() != Eigen::Success) {
@@ -179,11 +191,23 @@ class Backend {
     }
   }
 
-  // M* = L_m L_m^T as a rank update: exactly symmetric.
-  void write_inertia(Eigen::Map<RowMatrix> M_star) const {
+  // M* = L_m L_m^T as a rank update: exactly symmetric. Out: an (n, n) Eigen::Map or Eigen::Ref.
+  template <typename Out>
+  void write_inertia(Out M_star) const {
     M_star.setZero();
-    M_star.selfadjointView<Eigen::Lower>().rankUpdate(L_m_);
-    M_star.triangularView<Eigen::StrictlyUpper>() = M_star.transpose();
+    M_star.template selfadjointView<Eigen::Lower>().rankUpdate(L_m_);
+    M_star.template triangularView<Eigen::StrictlyUpper>() = M_star.transpose();
+  }
+
+  // The one implementation of the pair: M* and C* = S^T C(q, S dq) S at q_full (nq,), dq (n,).
+  template <typename MOut, typename COut>
+  void pair(const CRef& q_full, const CRef& dq, MOut M_star, COut C_star) {
+    reduce(q_full, true);
+    write_inertia(M_star);
+    v_.noalias() = ST_.transpose() * dq;
+    const Matrix& C = pinocchio::computeCoriolisMatrix(*model_, data_, q_full, CRef(v_));
+    STC_.noalias() = ST_ * C;
+    C_star.noalias() = STC_ * ST_.transpose();
   }
 
   // A new NumPy array (n, n), written in place through matrix_of.
@@ -229,6 +253,32 @@ class Stepper {
     offsets_ = offsets;
     final_ = final_map;
     rows_.resize(model_->nv, s + 1);
+    h_ = final_.row(2).tail(s).sum();  // the new velocity is v_k + h sum_j b_j a_j
+  }
+
+  // frames (m,) frame indices, world (m,) bools (world-expressed, else local), values: a callable
+  // values(t, side, q_full, v) -> (m, 6) [f; tau] per wrench in its own axes, or None to use constant (m, 6).
+  void set_wrenches(bp::object frames, bp::object world, bp::object values, const CRowRef& constant) {
+    const pinocchio::Model& model = *model_;
+    const long m = bp::len(frames);
+    require(bp::len(world) == m && constant.rows() == m && constant.cols() == 6, "set_wrenches: inconsistent sizes");
+    wrench_joints_.clear();
+    wrench_placements_.clear();
+    wrench_world_.clear();
+    needs_kinematics_ = false;
+    for (long i = 0; i < m; ++i) {
+      const int frame = bp::extract<int>(frames[i]);
+      require(frame >= 0 && frame < static_cast<int>(model.nframes), "set_wrenches: frame index out of range");
+      wrench_joints_.push_back(static_cast<int>(model.frames[frame].parentJoint));
+      wrench_placements_.push_back(model.frames[frame].placement);
+      const bool in_world = bp::extract<bool>(world[i]);
+      wrench_world_.push_back(in_world);
+      needs_kinematics_ = needs_kinematics_ || in_world;
+    }
+    wrench_values_ = values;
+    wrench_constant_ = constant;
+    fext_.assign(model.njoints, pinocchio::Force::Zero());
+    has_wrenches_ = m > 0;
   }
 
   // step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy): healthy is false when the
@@ -240,15 +290,28 @@ class Stepper {
     require(q.size() == model.nq && v.size() == nv && tau.size() == n_, "step: wrong argument sizes");
     // Stage configurations keep the base at the identity (aba does not see the base pose at zero
     // gravity) and move the joints: flat coordinates, or pinocchio::integrate otherwise.
+    // With wrenches, each stage's TRUE configuration (its increment including the base part, i.e. the
+    // stage's base pose g_k exp(Theta_i)) gives the frames' placements; fext is local to the joints, so
+    // aba still runs on the frozen base.
     Vector q_frozen = neutral_;
     q_frozen.tail(model.nq - 7) = q.tail(model.nq - 7);
     Vector q_stage = q_frozen, increment(nv), velocity(nv);
     joint_force(t, q, v, tau);
     rows_.col(0) = v;
-    rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_));
+    if (has_wrenches_) {
+      q_true_ = q;
+      external_forces(t, 1.0, v);
+      rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_), fext_);
+    } else {
+      rows_.col(1) = pinocchio::aba(model, data_, CRef(q_frozen), v, CRef(u_));
+    }
     for (Eigen::Index i = 1; i < s; ++i) {
       increment.noalias() = rows_.leftCols(i + 1) * tangent_.row(i).head(i + 1).transpose();
       velocity.noalias() = rows_.leftCols(i + 1) * velocity_.row(i).head(i + 1).transpose();
+      if (has_wrenches_) {
+        q_true_.resize(model.nq);
+        pinocchio::integrate(model, q, increment, q_true_);
+      }
       if (flat_) {
         q_stage.tail(n_) = q_frozen.tail(n_) + increment.tail(n_);
       } else {
@@ -256,7 +319,13 @@ class Stepper {
         pinocchio::integrate(model, q_frozen, increment, q_stage);
       }
       joint_force(t + offsets_[i], q_stage, velocity, tau);
-      rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_));
+      if (has_wrenches_) {
+        // at a pulse edge, the value from inside the step: after the stage time in the first half
+        external_forces(t + offsets_[i], 2.0 * offsets_[i] <= h_ ? 1.0 : -1.0, velocity);
+        rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_), fext_);
+      } else {
+        rows_.col(i + 1) = pinocchio::aba(model, data_, CRef(q_stage), CRef(velocity), CRef(u_));
+      }
     }
     const Matrix combined = rows_ * final_.transpose();  // (nv, 3): early and late exponents, new velocity
     Vector q_mid(model.nq), q_new(model.nq);
@@ -268,6 +337,42 @@ class Stepper {
   }
 
  private:
+  // fext_ (one force per joint, in the joint's LOCAL frame) from the wrenches at time t, the stage's true
+  // configuration q_true_ and velocity v. World-expressed [f; tau] at the frame origin p: [f; tau + p x f]
+  // about the world origin, then oMi^-1; local-expressed: jMf.act(w).
+  void external_forces(double t, double side, const CRef& v) {
+    const Eigen::Index m = static_cast<Eigen::Index>(wrench_joints_.size());
+    bp::object held;  // keeps the callback's array alive while mapped
+    const double* values = wrench_constant_.data();
+    if (!wrench_values_.is_none()) {
+      bp::object q_arr = new_array(static_cast<int>(model_->nq)), v_arr = new_array(static_cast<int>(model_->nv));
+      data_of(q_arr) = q_true_;
+      data_of(v_arr) = v;
+      held = wrench_values_(t, side, q_arr, v_arr);
+      if (!is_contiguous_double(held)) held = as_contiguous_double(held);
+      auto* array = reinterpret_cast<PyArrayObject*>(held.ptr());
+      if (PyArray_NDIM(array) != 2 || PyArray_DIM(array, 0) != m || PyArray_DIM(array, 1) != 6) {
+        PyErr_SetObject(shape_error.ptr(),
+                        shape_error("wrench values", bp::make_tuple(m, 6), bp::object(held.attr("shape"))).ptr());
+        bp::throw_error_already_set();
+      }
+      values = static_cast<const double*>(PyArray_DATA(array));
+    }
+    if (needs_kinematics_) pinocchio::forwardKinematics(*model_, data_, CRef(q_true_));
+    for (const int j : wrench_joints_) fext_[j].setZero();
+    for (Eigen::Index i = 0; i < m; ++i) {
+      const Eigen::Map<const Eigen::Vector3d> f(values + 6 * i), tau(values + 6 * i + 3);
+      const int j = wrench_joints_[i];
+      if (wrench_world_[i]) {
+        const pinocchio::SE3& oMi = data_.oMi[j];
+        const Eigen::Vector3d p = oMi.act(wrench_placements_[i].translation());
+        fext_[j] += oMi.actInv(pinocchio::Force(f, tau + p.cross(f)));
+      } else {
+        fext_[j] += wrench_placements_[i].act(pinocchio::Force(f, tau));
+      }
+    }
+  }
+
   // u[6:] = tau - load(t, coordinates(q_full), v[6:]); the load is a Python callable or None.
   // NumPy's C API (through eigenpy's table) keeps the four callbacks per step cheap; bp::object owns
   // every reference.
@@ -326,7 +431,207 @@ class Stepper {
   Vector u_, neutral_, offsets_, tangent_buffer_;
   RowMatrix tangent_, velocity_, final_;
   Matrix rows_;  // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+  double h_ = 0.0;  // the step size of the coefficients [s]
+  // External wrenches (set_wrenches): parent joint, frame placement in it, world-expressed or local.
+  bool has_wrenches_ = false, needs_kinematics_ = false;
+  std::vector<int> wrench_joints_;
+  std::vector<bool> wrench_world_;
+  pinocchio::container::aligned_vector<pinocchio::SE3> wrench_placements_;
+  pinocchio::container::aligned_vector<pinocchio::Force> fext_;
+  bp::object wrench_values_;  // values(t, side, q_full, v) -> (m, 6), or None: wrench_constant_
+  RowMatrix wrench_constant_;
+  Vector q_true_;
 };
+
+
+// B plants of one robot family (a campaign's perturbed models: same topology, one Backend each) stepped
+// together, stage by stage, so that the joint load is ONE Python call per stage for the whole batch,
+// load(t, coordinates (B, n), rates (B, n)) -> (B, n), and the rest is a C++ loop over the runs. Per run it
+// is the sequence of Stepper::step (same coefficients, same Pinocchio calls in the same order). The runs
+// share one pinocchio::Data (aba recomputes everything it reads; the topology, which Data is sized and
+// indexed by, is the same): one scratch space stays in cache instead of B.
+class BatchStepper {
+ public:
+  BatchStepper(bp::list backends, bp::object load) : load_(load) {
+    const auto count = bp::len(backends);
+    require(count >= 1, "BatchStepper: at least one backend");
+    for (bp::ssize_t b = 0; b < count; ++b) {
+      const Backend& backend = bp::extract<const Backend&>(backends[b]);
+      runs_.emplace_back(backend.model());
+    }
+    const pinocchio::Model& first = *runs_.front().model;
+    nq_ = first.nq;
+    nv_ = first.nv;
+    n_ = nv_ - 6;
+    for (const Run& run : runs_) {
+      const pinocchio::Model& model = *run.model;
+      bool same = model.nq == nq_ && model.nv == nv_ && model.njoints == first.njoints;
+      for (int j = 1; same && j < model.njoints; ++j) {
+        same = model.parents[j] == first.parents[j] && model.joints[j].shortname() == first.joints[j].shortname();
+      }
+      require(same, "BatchStepper: the models differ in topology (joints, parents)");
+    }
+    flat_ = nq_ - 7 == nv_ - 6;
+    data_ = std::make_unique<pinocchio::Data>(first);
+  }
+
+  void set_coefficients(const CRowRef& tangent, const CRowRef& velocity, const CRef& offsets,
+                        const CRowRef& final_map) {
+    const Eigen::Index s = offsets.size();
+    require(s >= 1 && tangent.rows() == s && tangent.cols() == s + 1 && velocity.rows() == s &&
+                velocity.cols() == s + 1 && final_map.rows() == 3 && final_map.cols() == s + 1,
+            "inconsistent step coefficients");
+    tangent_ = tangent;
+    velocity_ = velocity;
+    offsets_ = offsets;
+    final_ = final_map;
+    for (Run& run : runs_) run.rows.resize(nv_, s + 1);
+  }
+
+  // step(t, Q (B, nq), V (B, nv), TAU (B, n), active (B,), bound) -> (Q', V', healthy (B,), all_healthy):
+  // runs with active[b] == 0 are not stepped (their rows are returned unchanged, healthy).
+  bp::tuple step(double t, const CRowRef& Q, const CRowRef& V, const CRowRef& TAU, const CRef& active,
+                 double bound) {
+    const Eigen::Index B = static_cast<Eigen::Index>(runs_.size()), s = offsets_.size();
+    require(s >= 1, "set_coefficients was not called");
+    require(Q.rows() == B && Q.cols() == nq_ && V.rows() == B && V.cols() == nv_ && TAU.rows() == B &&
+                TAU.cols() == n_ && active.size() == B,
+            "step: wrong argument sizes");
+    RowMatrix Q_new = Q, V_new = V;
+    Vector healthy = Vector::Ones(B);
+    // stage 0: the state itself, base frozen at the identity (aba does not see the base pose)
+    for (Eigen::Index b = 0; b < B; ++b) {
+      Run& run = runs_[b];
+      run.q_frozen = run.neutral;
+      run.q_frozen.tail(nq_ - 7) = Q.row(b).tail(nq_ - 7).transpose();
+      run.q_stage = run.q_frozen;
+      run.velocity = V.row(b).transpose();
+    }
+    joint_forces(t, active, TAU);
+    for (Eigen::Index b = 0; b < B; ++b) {
+      if (active[b] == 0.0) continue;
+      Run& run = runs_[b];
+      run.rows.col(0) = run.velocity;
+      run.rows.col(1) = pinocchio::aba(*run.model, *data_, CRef(run.q_frozen), CRef(run.velocity), CRef(run.u));
+    }
+    for (Eigen::Index i = 1; i < s; ++i) {
+      for (Eigen::Index b = 0; b < B; ++b) {
+        if (active[b] == 0.0) continue;
+        Run& run = runs_[b];
+        run.increment.noalias() = run.rows.leftCols(i + 1) * tangent_.row(i).head(i + 1).transpose();
+        run.velocity.noalias() = run.rows.leftCols(i + 1) * velocity_.row(i).head(i + 1).transpose();
+        if (flat_) {
+          run.q_stage.tail(n_) = run.q_frozen.tail(n_) + run.increment.tail(n_);
+        } else {
+          run.increment.head<6>().setZero();
+          pinocchio::integrate(*run.model, run.q_frozen, run.increment, run.q_stage);
+        }
+      }
+      joint_forces(t + offsets_[i], active, TAU);
+      for (Eigen::Index b = 0; b < B; ++b) {
+        if (active[b] == 0.0) continue;
+        Run& run = runs_[b];
+        run.rows.col(i + 1) =
+            pinocchio::aba(*run.model, *data_, CRef(run.q_stage), CRef(run.velocity), CRef(run.u));
+      }
+    }
+    bool all_healthy = true;
+    Vector q(nq_), q_mid(nq_), q_next(nq_);
+    for (Eigen::Index b = 0; b < B; ++b) {
+      if (active[b] == 0.0) continue;
+      Run& run = runs_[b];
+      Matrix& combined = run.combined;
+      combined.noalias() = run.rows * final_.transpose();  // (nv, 3): early and late exponents, new velocity
+      q = Q.row(b).transpose();
+      pinocchio::integrate(*run.model, q, combined.col(0), q_mid);
+      pinocchio::integrate(*run.model, q_mid, combined.col(1), q_next);
+      Q_new.row(b) = q_next.transpose();
+      V_new.row(b) = combined.col(2).transpose();
+      const bool ok = q_next.allFinite() && combined.col(2).allFinite() &&
+                      combined.col(2).tail(n_).cwiseAbs().maxCoeff() <= bound;
+      healthy[b] = ok ? 1.0 : 0.0;
+      all_healthy = all_healthy && ok;
+    }
+    return bp::make_tuple(Q_new, V_new, healthy, all_healthy);
+  }
+
+ private:
+  struct Run {
+    explicit Run(const std::shared_ptr<const pinocchio::Model>& m)
+        : model(m), u(Vector::Zero(m->nv)), neutral(m->nq), q_frozen(m->nq), q_stage(m->nq),
+          increment(m->nv), velocity(m->nv), tangent(m->nv) {
+      pinocchio::neutral(*model, neutral);
+    }
+    std::shared_ptr<const pinocchio::Model> model;
+    Vector u, neutral, q_frozen, q_stage, increment, velocity, tangent;
+    Matrix rows;      // (nv, s + 1): [v_k, a_1, ..., a_s] as columns
+    Matrix combined;  // (nv, 3): the two base exponents and the new velocity
+  };
+
+  // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call; the
+  // stage configuration and velocity of each run are in run.q_stage and run.velocity.
+  void joint_forces(double t, const CRef& active, const CRowRef& TAU) {
+    const Eigen::Index B = static_cast<Eigen::Index>(runs_.size());
+    if (load_.is_none()) {
+      for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = TAU.row(b).transpose();
+      return;
+    }
+    npy_intp dims[2] = {static_cast<npy_intp>(B), static_cast<npy_intp>(n_)};
+    bp::object coords(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
+    bp::object rates(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
+    Eigen::Map<RowMatrix> C(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(coords.ptr()))), B, n_);
+    Eigen::Map<RowMatrix> R(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(rates.ptr()))), B, n_);
+    for (Eigen::Index b = 0; b < B; ++b) {
+      Run& run = runs_[b];
+      if (flat_) {
+        C.row(b) = run.q_stage.tail(n_).transpose();
+      } else {
+        pinocchio::difference(*run.model, run.neutral, run.q_stage, run.tangent);
+        C.row(b) = run.tangent.tail(n_).transpose();
+      }
+      R.row(b) = run.velocity.tail(n_).transpose();
+    }
+    (void)active;  // inactive runs get the load of their frozen state (finite), then are not stepped
+    bp::object d = load_(t, coords, rates);
+    auto* array = reinterpret_cast<PyArrayObject*>(d.ptr());
+    if (!PyArray_Check(d.ptr()) || PyArray_TYPE(array) != NPY_DOUBLE || !PyArray_IS_C_CONTIGUOUS(array) ||
+        PyArray_NDIM(array) != 2 || PyArray_DIM(array, 0) != B || PyArray_DIM(array, 1) != n_) {
+      bp::object shape = PyArray_Check(d.ptr()) ? bp::object(d.attr("shape")) : bp::object(bp::str("not an array"));
+      PyErr_SetObject(shape_error.ptr(),
+                      shape_error("batched disturbance (a C-contiguous float64 array)", bp::make_tuple(B, n_), shape).ptr());
+      bp::throw_error_already_set();
+    }
+    Eigen::Map<const RowMatrix> D(static_cast<const double*>(PyArray_DATA(array)), B, n_);
+    for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = (TAU.row(b) - D.row(b)).transpose();
+  }
+
+  std::vector<Run> runs_;
+  std::unique_ptr<pinocchio::Data> data_;  // shared by the runs (see the class comment)
+  bp::object load_;
+  Eigen::Index nq_ = 0, nv_ = 0, n_ = 0;
+  bool flat_ = true;
+  Vector offsets_;
+  RowMatrix tangent_, velocity_, final_;
+};
+
+// (M*, C*) of B states of one robot: ((B, n * n), (B, n * n)), rows the row-major (n, n) matrices.
+bp::tuple batch_inertia_and_coriolis(Backend& backend, const CRowRef& Q, const CRowRef& DQ) {
+  const Eigen::Index B = Q.rows(), n = backend.joints();
+  require(DQ.rows() == B && DQ.cols() == n, "batch_inertia_and_coriolis: DQ must be (B, n)");
+  RowMatrix M_out(B, n * n), C_out(B, n * n);
+  Matrix M, C;
+  Vector q, dq;
+  for (Eigen::Index b = 0; b < B; ++b) {
+    q = Q.row(b).transpose();
+    dq = DQ.row(b).transpose();
+    backend.reduced_pair(CRef(q), CRef(dq), M, C);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      M_out.row(b).segment(i * n, n) = M.row(i);
+      C_out.row(b).segment(i * n, n) = C.row(i);
+    }
+  }
+  return bp::make_tuple(M_out, C_out);
+}
 
 void set_errors(bp::object singular, bp::object shape) {
   singular_error = singular;
@@ -359,6 +664,20 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("set_coefficients", &Stepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
            "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
+      .def("set_wrenches", &Stepper::set_wrenches,
+           (bp::arg("frames"), bp::arg("world"), bp::arg("values"), bp::arg("constant")),
+           "external wrenches on frames: values(t, side, q_full, v) -> (m, 6) per stage, or None and constant (m, 6)")
       .def("step", &Stepper::step, (bp::arg("t"), bp::arg("q_full"), bp::arg("v"), bp::arg("tau"), bp::arg("bound")),
            "step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy)");
+  bp::class_<BatchStepper, boost::noncopyable>(
+      "BatchStepper", "The plant step of B plants (one Backend each) together; the load is one call per stage.",
+      bp::init<bp::list, bp::object>((bp::arg("backends"), bp::arg("load"))))
+      .def("set_coefficients", &BatchStepper::set_coefficients,
+           (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
+           "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
+      .def("step", &BatchStepper::step,
+           (bp::arg("t"), bp::arg("Q"), bp::arg("V"), bp::arg("TAU"), bp::arg("active"), bp::arg("bound")),
+           "step(t, Q, V, TAU, active, bound) -> (Q', V', healthy, all_healthy)");
+  bp::def("batch_inertia_and_coriolis", &batch_inertia_and_coriolis,
+          (bp::arg("backend"), bp::arg("Q"), bp::arg("DQ")), "((B, n n), (B, n n)): M*, C* per row");
 }
