@@ -527,9 +527,8 @@ def simulate(
 
     # Per sample, the loop only appends references to arrays it does not mutate (the plant returns
     # new arrays); finish() converts once and derives the momentum and centre of mass in one batch.
-    times: list[float] = []
     states: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (q_full, v, tau)
-    coord_rows: list[np.ndarray] = []  # joint coordinates, continuous angles unwrapped along the run
+    coord_rows: list[np.ndarray] = []  # with continuous joints: coordinates unwrapped along the run (else q_full[7:])
     refs: list[Any] = []
     logged: dict[str, list[np.ndarray]] = {name: [] for name in controller.log_names}
     f_rows: list[np.ndarray] = []
@@ -537,12 +536,14 @@ def simulate(
     def finish(count: int, wall: float) -> SimulationResult:
         rows = len(states)
         reference = np.array([(r.q, r.dq, r.ddq) for r in refs], dtype=float).reshape(len(refs), 3, n)
+        q_table = np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq)
         return assemble_result(
-            robot, segments=[(0, plant)] if phases is None else phases.segments, t=np.array(times, dtype=float),
-            q_table=np.array([s[0] for s in states], dtype=float).reshape(rows, model.nq),
+            robot, segments=[(0, plant)] if phases is None else phases.segments, t=np.arange(rows) * dt,
+            q_table=q_table,
             v_table=np.array([s[1] for s in states], dtype=float).reshape(rows, model.nv),
             tau=np.array([s[2] for s in states], dtype=float).reshape(rows, n),
-            coordinates=np.array(coord_rows, dtype=float).reshape(rows, n), reference=reference,
+            coordinates=q_table[:, 7:] if flat else np.array(coord_rows, dtype=float).reshape(rows, n),
+            reference=reference,
             logged={k: np.asarray(v_, dtype=float) for k, v_ in logged.items()},
             f=np.asarray(f_rows, dtype=float) if record_f else None,
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": count,
@@ -552,8 +553,8 @@ def simulate(
             events=None if phases is None else list(phases.records), external_wrenches=bool(wrenches))
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
-        times.append(t)
-        coord_rows.append(coords)
+        if not flat:
+            coord_rows.append(coords)
         states.append((q_full, v, tau.copy()))  # tau copied: a controller may reuse its output buffer
         refs.append(ref)
         if logged:

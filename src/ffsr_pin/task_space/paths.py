@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.interpolate import CubicSpline
 
 from .. import reduction
 from ..exceptions import ConfigurationError
@@ -294,6 +293,8 @@ class TaskTrajectory(Trajectory):
         self.frame, self.position, self.orientation = frame, position, orientation
         self.times, self.q_table = inverse_kinematics(robot, frame, position, orientation, q0, t_final=t_final,
                                                       base_pose0=base_pose0, **ik_options)
+        from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs 0.2 s at `import ffsr_pin`
+
         self._spline = CubicSpline(self.times, self.q_table, axis=0, bc_type="clamped")
         self._d1, self._d2 = self._spline.derivative(1), self._spline.derivative(2)
 
