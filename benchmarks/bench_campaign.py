@@ -18,7 +18,7 @@ same seeded samples everywhere):
 * with ``--batching``, 1 worker with one sample per task vs the default batch;
 * with ``--vectorized``, runs/s of "robust" and "pd" stepped one at a time vs ``--vectorize B`` for
   B in ``--lanes`` (default 8, 32, 128, 512) on one core (``run_batch`` in this process, warmed, no
-  Dask), then the Dask path with 1 and 2 workers at ``--vectorize 128``; each B runs ``max(B,
+  Dask), then the Dask path with 1 and 2 workers at ``--vectorize 64`` (256 samples: 4 tasks); each B runs ``max(B,
   --samples)`` samples, the one-at-a-time rate ``--samples`` (a per-run rate: it does not depend on
   the count). Interleaved and best of ``--repeat`` like the rest.
 
@@ -184,14 +184,14 @@ def vectorized(args: argparse.Namespace, root: Path) -> dict[str, Any]:
         out[name] = {str(lanes): {"runs_per_s": rate, "speedup": rate / best[1]} for lanes, rate in best.items()}
         print(f"  {name} best of {args.repeat}: " + ", ".join(
             f"B={lanes}: {rate:.1f} runs/s (x{rate / best[1]:.1f})" for lanes, rate in best.items()))
-    samples = max(128, args.samples)
+    samples = max(256, args.samples)  # 4 tasks of 64 samples: 2 per worker with 2 workers
     for workers in (1, 2):
         s = campaign.run_campaign(scenario, samples=samples, seed=0, controllers=["robust", "pd"],
-                                  store=root / f"vectorized-dask{workers}", workers=workers, vectorize=128,
+                                  store=root / f"vectorized-dask{workers}", workers=workers, vectorize=64,
                                   progress=False, report=False)
         out[f"dask{workers}"] = {"runs_per_s": s.runs_per_second, "run_time": s.run_time, "runs": s.executed,
                                  "vectorize": s.vectorize, "load": load()}
-        print(f"  dask, {workers} worker(s), --vectorize 128: {s.runs_per_second:8.2f} runs/s "
+        print(f"  dask, {workers} worker(s), --vectorize 64: {s.runs_per_second:8.2f} runs/s "
               f"({s.executed} runs of robust and pd in {s.run_time:.1f} s)  {load()}")
     return out
 
