@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import os
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -405,7 +406,8 @@ def test_a_bad_wrench_table_names_the_file_and_the_key(tmp_path, table: str, key
 def test_mujoco_xfrc_applied_agrees(backend: str) -> None:
     """benchmarks/bench_wrench_mujoco.py, shortened: accelerations at random states (no integrator) and a
     0.05 s trajectory with MuJoCo setting xfrc_applied at every RK4 stage (the full 1 s run is the benchmark)."""
-    pytest.importorskip("mujoco")
+    if not os.environ.get("CI"):  # in CI (the test extra installs it) a missing MuJoCo fails the test
+        pytest.importorskip("mujoco")
     import bench_wrench_mujoco as bench
 
     robot = on_backend(SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF), backend)
