@@ -32,7 +32,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("scenario-file values", ["_toml"]),
     ("task space", ["task_space"]),
     ("events: the target, its capture, phases of a run", ["target", "capture", "events"]),
-    ("simulation and analysis", ["simulation", "batch", "metrics", "scenarios", "perturbation", "config",
+    ("simulation and analysis", ["plant", "simulation", "batch", "metrics", "scenarios", "perturbation", "config",
                                  "event_config", "check"]),
     ("faces", ["viz", "plots", "campaign", "cli", ""]),
 ]

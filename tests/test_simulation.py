@@ -442,9 +442,9 @@ def test_a_bad_disturbance_shape_is_still_refused_with_joint_friction(tmp_path, 
 
 
 def test_unsimulated_urdf_dynamics_and_limits_are_warned_once(tmp_path, monkeypatch) -> None:
-    from ffsr_pin import simulation
+    from ffsr_pin import plant, simulation
 
-    monkeypatch.setattr(simulation, "_warned", set())
+    monkeypatch.setattr(plant, "_warned", set())
     rest = SumOfSines(np.zeros((1, 1)), np.ones((1, 1)))
     robot = rotor(tmp_path, "python", damping=0.7, friction=0.2,
                   limit='<limit lower="-1" upper="1" effort="5" velocity="3"/>')
@@ -458,16 +458,16 @@ def test_unsimulated_urdf_dynamics_and_limits_are_warned_once(tmp_path, monkeypa
     with warnings.catch_warnings():
         warnings.simplefilter("error", simulation.JointDynamicsWarning)  # once: the second plant is silent
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
-    monkeypatch.setattr(simulation, "_warned", set())
+    monkeypatch.setattr(plant, "_warned", set())
     with warnings.catch_warnings():  # honoured, and inside the limits: nothing to say
         warnings.simplefilter("error", simulation.JointDynamicsWarning)
         simulate(robot, ZeroTorque(1), rest, t_final=0.01, dt=1e-3, joint_friction=True)
-    monkeypatch.setattr(simulation, "_warned", set())
+    monkeypatch.setattr(plant, "_warned", set())
     with warnings.catch_warnings():  # a continuous joint without dynamics: nothing to say
         warnings.simplefilter("error", simulation.JointDynamicsWarning)
         simulate(rotor(tmp_path, "python"), ZeroTorque(1), rest, t_final=0.01, dt=1e-3)
 
-    monkeypatch.setattr(simulation, "_warned", set())
+    monkeypatch.setattr(plant, "_warned", set())
     with pytest.warns(simulation.JointDynamicsWarning) as caught:  # 4 rad/s from 0.9 rad: leaves both limits
         simulate(robot, ZeroTorque(1), rest, t_final=0.1, dt=1e-3, q0=[0.9], dq0=[4.0], joint_friction=True)
     messages = [str(w.message) for w in caught if "limits" in str(w.message)]
