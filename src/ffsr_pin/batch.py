@@ -120,9 +120,7 @@ def simulate_batch(
     stepper = compiled.batch_stepper([p.backend for p in plants], lambda: [p.stepper for p in plants],
                                      stacked_load([p.load for p in plants]))
     h = dt / substeps
-    stepper.set_coefficients(step_coefficients(plants[0].tableau, h))
-    for plant in plants:  # the per-run Python steppers (used by the Python batch step) share the coefficients
-        plant._h = h
+    stepper.set_coefficients(step_coefficients(plants[0].tableau, h))  # the Python batch: each run's stepper
 
     coords = _rows(q0, runs, n, "q0")
     rates = _rows(dq0, runs, n, "dq0")
