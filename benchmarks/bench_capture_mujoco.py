@@ -40,6 +40,7 @@ from ffsr_pin.target import Target, spatial_momentum
 
 try:
     import mujoco
+    from bench_simulation import mujoco_spec
 except ImportError:  # pragma: no cover - optional benchmark dependency
     sys.exit("bench_capture_mujoco needs MuJoCo: pip install -e '.[bench]'  (or: pip install mujoco)")
 
@@ -52,14 +53,7 @@ def mujoco_models(urdf: str, target: Target, link: str, placement: pin.SE3) -> t
     merged into ``link`` at ``placement`` (target frame in the link frame)."""
     models = []
     for merged in (False, True):
-        spec = mujoco.MjSpec.from_file(urdf)
-        spec.worldbody.first_body().add_freejoint()
-        for joint in spec.joints:
-            joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-        spec.option.gravity = [0.0, 0.0, 0.0]
-        spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-        spec.option.timestep = DT
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
+        spec = mujoco_spec(urdf, DT)
         if merged:
             body = spec.body(link).add_body(name="target")
             body.pos = placement.translation

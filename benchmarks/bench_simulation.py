@@ -53,6 +53,11 @@ except ImportError:  # pragma: no cover - optional benchmark dependency
 
 def mujoco_model(urdf: str, dt: float) -> Any:
     """The URDF as a MuJoCo model: root body on a free joint, zero gravity, RK4, no contacts or limits."""
+    return mujoco_spec(urdf, dt).compile()
+
+
+def mujoco_spec(urdf: str, dt: float) -> Any:
+    """The ``mujoco.MjSpec`` of :func:`mujoco_model`, before compiling (to add bodies to it)."""
     spec = mujoco.MjSpec.from_file(urdf)
     spec.worldbody.first_body().add_freejoint()
     for joint in spec.joints:
@@ -61,7 +66,7 @@ def mujoco_model(urdf: str, dt: float) -> Any:
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
     spec.option.timestep = dt
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
-    return spec.compile()
+    return spec
 
 
 def mujoco_loop(scenario: scenarios.Scenario, controller: Any, model: Any, *, t_final: float,

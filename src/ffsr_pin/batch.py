@@ -32,7 +32,7 @@ from .exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from .reduction import full_velocity
 from .results import SimulationResult
 from .robot import SpaceRobot
-from .simulation import FreeFloatingPlant, _progress_bar, assemble_result, control_periods, step_coefficients
+from .simulation import FreeFloatingPlant, _progress_bar, assemble_result, checked_timing, step_coefficients
 from .trajectories import Trajectory
 from .validation import as_vector
 
@@ -104,13 +104,7 @@ def simulate_batch(
     if controller.batch_size != runs:
         raise ConfigurationError(f"controller {controller.name!r} must be a batch of {runs} runs "
                                  f"(controller.batched({runs})), got batch_size={controller.batch_size}")
-    if trajectory.n != n or controller.n != n:
-        raise ShapeError("trajectory/controller", (n,), (trajectory.n if trajectory.n != n else controller.n,))
-    steps = control_periods(t_final, dt)
-    if controller.dt is not None and abs(controller.dt - dt) > 1e-12 * dt:
-        raise ConfigurationError(f"controller was built for dt={controller.dt}, simulation uses dt={dt}")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
+    steps = checked_timing(n, controller, trajectory, t_final, dt, substeps)
     disturbances = [None] * runs if disturbances is None else list(disturbances)
     if len(disturbances) != runs:
         raise ConfigurationError(f"{runs} runs need {runs} disturbances (or None), got {len(disturbances)}")

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import ConfigurationError
+from .exceptions import ConfigurationError, ShapeError
 
 
 class Disturbance(ABC):
@@ -172,8 +172,6 @@ class RowwiseLoad:
             if part is not None:
                 value = np.asarray(part(t, q[b], dq[b]), dtype=float)
                 if value.shape != (q.shape[1],):
-                    from .exceptions import ShapeError
-
                     raise ShapeError(f"disturbance of run {b}", (q.shape[1],), value.shape)
                 out[b] = value
         return out

@@ -95,6 +95,27 @@ def control_periods(t_final: Any, dt: Any) -> int:
     return steps
 
 
+def checked_timing(n: int, controller: Controller, trajectory: Trajectory, t_final: Any, dt: Any,
+                   substeps: Any) -> int:
+    """The number of control periods of a run of ``n`` joints, after refusing a controller or trajectory of
+    another size, bad timing (:func:`control_periods`), a controller built for another ``dt`` or a bad
+    ``substeps`` (the checks of :func:`simulate` and :func:`ffsr_pin.batch.simulate_batch`).
+
+    Raises:
+        ShapeError, ConfigurationError: naming the argument.
+    """
+    if trajectory.n != n:
+        raise ShapeError("trajectory", (n,), (trajectory.n,))
+    if controller.n != n:
+        raise ShapeError("controller", (n,), (controller.n,))
+    steps = control_periods(t_final, dt)
+    if controller.dt is not None and abs(controller.dt - dt) > 1e-12 * dt:
+        raise ConfigurationError(f"controller was built for dt={controller.dt}, simulation uses dt={dt}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
+    return steps
+
+
 def _progress_bar(total: int, enabled: bool | None) -> Any:
     if enabled is None:
         enabled = total >= 2000 and sys.stderr.isatty()
@@ -245,15 +266,7 @@ def simulate(
             (raised at the first such period, naming the controller).
     """
     n = robot.n
-    if trajectory.n != n:
-        raise ShapeError("trajectory", (n,), (trajectory.n,))
-    if controller.n != n:
-        raise ShapeError("controller", (n,), (controller.n,))
-    steps = control_periods(t_final, dt)
-    if controller.dt is not None and abs(controller.dt - dt) > 1e-12 * dt:
-        raise ConfigurationError(f"controller was built for dt={controller.dt}, simulation uses dt={dt}")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise ConfigurationError(f"substeps must be an integer >= 1, got {substeps!r}")
+    steps = checked_timing(n, controller, trajectory, t_final, dt, substeps)
     Lambda = getattr(controller, "Lambda", None) if record_f else None
     if record_f and Lambda is None:
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
