@@ -48,8 +48,8 @@ from pathlib import Path
 from typing import Any
 
 from ffsr_pin import campaign
-from ffsr_pin.perturbation import Uncertainty
-from ffsr_pin.scenarios import CONTROLLERS, Scenario, paper_two_link
+from ffsr_pin.scenario.perturbation import Uncertainty
+from ffsr_pin.scenario.presets import CONTROLLERS, Scenario, paper_two_link
 
 BOUNDS = (0.005, 0.05, 0.1)  # [rad] success bounds reported by --full
 

@@ -3,7 +3,7 @@
 Two independent computations of the same capture of a free-floating target by the two-link robot's
 end effector:
 
-1. **The impact.** ffsr_pin (:func:`ffsr_pin.capture.capture`: Pinocchio's CRBA and frame Jacobian)
+1. **The impact.** ffsr_pin (:func:`ffsr_pin.sim.capture.capture`: Pinocchio's CRBA and frame Jacobian)
    against the same law written with MuJoCo's own quantities: two MuJoCo models from the URDF, the
    robot and the robot with the target **merged** into ``link2`` (a child body welded at the placement
    the target has at the capture instant), ``mj_fullM`` of each and ``mj_jac`` at the target's centre
@@ -34,9 +34,9 @@ import numpy as np
 import pinocchio as pin
 
 import ffsr_pin
-from ffsr_pin.capture import capture
-from ffsr_pin.simulation import FreeFloatingPlant
-from ffsr_pin.target import Target, spatial_momentum
+from ffsr_pin.sim.capture import capture
+from ffsr_pin.sim.loop import FreeFloatingPlant
+from ffsr_pin.sim.target import Target, spatial_momentum
 
 try:
     import mujoco
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         worst["base_quaternion"] = max(worst["base_quaternion"], float(np.abs(quat - data.qpos[3:7]).max()))
 
     before = out.momentum_before
-    after_run = ffsr_pin.capture.robot_momentum(out.robot, q_ours, v_ours)
+    after_run = ffsr_pin.sim.capture.robot_momentum(out.robot, q_ours, v_ours)
     figures = {
         "impact_velocity_diff": impact_diff,
         "after_1s_max_diff": worst,

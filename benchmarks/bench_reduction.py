@@ -8,7 +8,7 @@ configuration: microseconds per call of
 * the public ``SpaceRobot.generalized_inertia_and_coriolis`` (M*, C*) against
   ``pin.crba`` + ``pin.computeCoriolisMatrix`` (the bare Pinocchio calls the
   reduction needs, called from Python),
-* the same two through the pure-Python path (``ffsr_pin.reduction``), which
+* the same two through the pure-Python path (``ffsr_pin.dynamics.reduction``), which
   the public methods use when the compiled kernel is unavailable.
 
 All calls are interleaved round-robin in one process and the best of many

@@ -43,7 +43,7 @@ import pinocchio as pin
 
 import ffsr_pin
 from ffsr_pin import scenarios
-from ffsr_pin.simulation import FreeFloatingPlant, simulate
+from ffsr_pin.sim.loop import FreeFloatingPlant, simulate
 
 try:
     import mujoco

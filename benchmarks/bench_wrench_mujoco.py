@@ -37,9 +37,9 @@ import pinocchio as pin
 
 import ffsr_pin
 from ffsr_pin import SpaceRobot, simulate
-from ffsr_pin.controllers.base import Controller
+from ffsr_pin.control.base import Controller
+from ffsr_pin.dynamics.wrenches import ConstantWrench, FrameWrench, PulseWrench, SineWrench, WrenchSet
 from ffsr_pin.trajectories import Reference, SumOfSines
-from ffsr_pin.wrenches import ConstantWrench, FrameWrench, PulseWrench, SineWrench, WrenchSet
 
 try:
     import mujoco
@@ -118,7 +118,7 @@ def trajectory_comparison(robot: SpaceRobot, t_final: float, h: float) -> dict[s
     model = mujoco_model(ffsr_pin.TWO_LINK_URDF, h)
     data = mujoco.MjData(model)
     q_full = np.concatenate([ours.base_position[0], ours.base_quaternion[0], ours.q[0]])
-    v0 = ffsr_pin.reduction.full_velocity(robot.model, robot.data, q_full, dq0, momentum0)
+    v0 = ffsr_pin.dynamics.reduction.full_velocity(robot.model, robot.data, q_full, dq0, momentum0)
     data.qpos[:], data.qvel[:] = to_mujoco(q_full, v0)
     callback = MujocoWrenches(robot, model, items)
     mujoco.set_mjcb_control(callback)

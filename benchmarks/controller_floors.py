@@ -26,11 +26,11 @@ import pinocchio as pin
 from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py, beside this script
 
 from ffsr_pin import metrics, scenarios
-from ffsr_pin.controllers.base import Controller
-from ffsr_pin.perturbation import PerturbedController
+from ffsr_pin.control.base import Controller
+from ffsr_pin.model.robot import SpaceRobot
 from ffsr_pin.results import SimulationResult
-from ffsr_pin.robot import SpaceRobot
-from ffsr_pin.simulation import simulate
+from ffsr_pin.scenario.perturbation import PerturbedController
+from ffsr_pin.sim.loop import simulate
 from ffsr_pin.trajectories import CallableTrajectory, SumOfSines, paper_trajectory
 
 

@@ -10,7 +10,7 @@ states, prints the largest relative residual of each identity:
 * ABA: ``M* ddq + C* dq - tau`` with ``ddq`` from ``pin.aba`` at the zero-momentum twist;
 * centroidal: ``H_b^{-1} H_bm`` against ``A_b^{-1} A_m`` of ``computeCentroidalMap``;
 * base pose: ``M*`` at a random base pose against the neutral one (both by the
-  pure-Python route, ``ffsr_pin.reduction``, so that only the pose differs);
+  pure-Python route, ``ffsr_pin.dynamics.reduction``, so that only the pose differs);
 * kernel: the public ``M*, C*`` (the compiled kernel, when it is in use) against
   the pure-Python route (0 when the kernel is off).
 

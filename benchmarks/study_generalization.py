@@ -1,9 +1,9 @@
 r"""Generalization study: the control presets over seeded families of cases (issue 11, item 5).
 
-Every run is scored by the six targets (:func:`ffsr_pin.metrics.relative_figures` against
+Every run is scored by the six targets (:func:`ffsr_pin.analysis.metrics.relative_figures` against
 ``benchmarks/acceptance.py``'s limits)
 (with the PD run of the same case for the PD ratio) against the required
-torque :func:`ffsr_pin.metrics.desired_torque` of the TRUE robot of the case
+torque :func:`ffsr_pin.analysis.metrics.desired_torque` of the TRUE robot of the case
 (the perturbed plant, the heavier payload after the change, the Panda). The
 nominal model handed to the controllers is always the scenario's own.
 
@@ -12,7 +12,7 @@ Families (``--quick``: one small case each, 1 s runs, 2 plant samples):
 * ``paper``: the paper scenario as it is.
 * ``plant``: the TRUE plant perturbed +/-30 % uniform on link masses, principal
   second moments, centre-of-mass offsets and link lengths
-  (:class:`ffsr_pin.perturbation.Uncertainty`, ``link_length=0.3``), nothing else
+  (:class:`ffsr_pin.scenario.perturbation.Uncertainty`, ``link_length=0.3``), nothing else
   (no base, disturbance, initial-state, noise or delay spread), ``--samples``
   samples (default 100) through :func:`ffsr_pin.campaign.run_campaign` with the
   time series stored, then scored here.
@@ -25,7 +25,7 @@ Families (``--quick``: one small case each, 1 s runs, 2 plant samples):
   ``t_s`` in [1, 4] s late (``q_d(t + t_s)``, moving at the start) from rest at
   seeded ``q0`` in [-0.5, 0.5] rad.
 * ``noise``: the paper scenario with Gaussian sensor noise on the ``q`` and ``dq``
-  the controller sees (:class:`ffsr_pin.perturbation.PerturbedController`, seeded
+  the controller sees (:class:`ffsr_pin.scenario.perturbation.PerturbedController`, seeded
   per case; every preset of a case sees the same sequence): 1e-4 rad and 1e-3
   rad/s (cases 0-2), 1e-3 rad and 1e-2 rad/s (case 3).
 * ``rate_1kHz``, ``rate_500Hz``, ``rate_200Hz``: the paper path and quintic case 0
@@ -37,7 +37,7 @@ Families (``--quick``: one small case each, 1 s runs, 2 plant samples):
   the same controller object, not reset, so its adaptive state carries over (its
   ``compute`` is called twice at t = 5 s: one extra adaptation step).
   Also reported: max |e| over [6, 10] s.
-* ``panda``: the 7-DOF Panda on a 500 kg base, :func:`ffsr_pin.scenarios.arm_on_base`
+* ``panda``: the 7-DOF Panda on a 500 kg base, :func:`ffsr_pin.scenario.presets.arm_on_base`
   with seeds 0 and 1 (its own sums of sines). Also reported: the overall peak
   torque against 2x required + 1 % of the largest joint's required peak.
 
@@ -72,20 +72,20 @@ import numpy as np
 from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py, beside this script
 
 from ffsr_pin import metrics, scenarios
-from ffsr_pin.controllers.base import Controller, ControllerWrapper
-from ffsr_pin.controllers.registry import available_controllers
+from ffsr_pin.control.base import Controller, ControllerWrapper
+from ffsr_pin.control.registry import available_controllers
 from ffsr_pin.disturbances import Disturbance
 from ffsr_pin.exceptions import SimulationDiverged
-from ffsr_pin.perturbation import (
+from ffsr_pin.model.robot import SpaceRobot
+from ffsr_pin.results import SimulationResult, atomic_write_text
+from ffsr_pin.scenario.perturbation import (
     PerturbedController,
     Sample,
     Uncertainty,
     draw_sample,
     perturbed_robot,
 )
-from ffsr_pin.results import SimulationResult, atomic_write_text
-from ffsr_pin.robot import SpaceRobot
-from ffsr_pin.simulation import simulate
+from ffsr_pin.sim.loop import simulate
 from ffsr_pin.trajectories import QuinticPointToPoint, Reference, SumOfSines, Trajectory, paper_trajectory
 
 #: The presets of issue 11 the study runs (those registered today).

@@ -19,7 +19,7 @@ controller (<name>_fig1_model.png, ...); compare_errors.png and
 compare_torques.png (all controllers overlaid, one panel per joint); metrics.json (the comparison table with the
 learning ratio of the model-assisted laws, and the six targets for "robust" and "model_free");
 playback.html (HTML playback of "robust", if
-ffsr_pin.viz provides it). It prints the comparison table (ffsr_pin.tables, the
+ffsr_pin.viz provides it). It prints the comparison table (ffsr_pin.analysis.tables, the
 one `ffsr-pin compare` prints).
 
 Headless (matplotlib Agg backend); about 20-30 s on one core.
@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 
 from ffsr_pin import metrics, plots, scenarios
+from ffsr_pin.analysis.tables import comparison_table
 from ffsr_pin.results import SimulationResult, atomic_write_text
-from ffsr_pin.tables import comparison_table
 
 CONTROLLERS = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from ffsr_pin import ConfigurationError, metrics, scenarios
-from ffsr_pin.controllers import AdaptiveNNRobustController, RBFNetwork
-from ffsr_pin.controllers.rbf import grid_centres, spacing_widths
+from ffsr_pin.control import AdaptiveNNRobustController, RBFNetwork
+from ffsr_pin.control.rbf import grid_centres, spacing_widths
 from ffsr_pin.trajectories import Reference, paper_trajectory
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))

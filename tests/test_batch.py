@@ -1,4 +1,4 @@
-"""Runs stepped together (ffsr_pin.batch) against the same runs one at a time (ffsr_pin.simulation).
+"""Runs stepped together (ffsr_pin.sim.batch) against the same runs one at a time (ffsr_pin.sim.loop).
 
 The reference is the single-run simulator: every run of a batch must equal its own single run to
 rounding (rtol 1e-9), on both dynamics backends, for every batchable preset, with the campaign's
@@ -17,13 +17,12 @@ import pytest
 
 from conftest import on_backend
 from ffsr_pin import SpaceRobot, simulate
-from ffsr_pin.batch import simulate_batch
 from ffsr_pin.campaign import batches
 from ffsr_pin.campaign.options import RunOptions
-from ffsr_pin.controllers import adaptation, rbf, regressors, robust_terms, shaping
+from ffsr_pin.control import adaptation, rbf, regressors, robust_terms, shaping
 from ffsr_pin.disturbances import BoundedRandom, Friction, PaperDisturbance, RowwiseLoad, stacked_load
 from ffsr_pin.exceptions import ConfigurationError, FeatureUnavailable, SimulationDiverged
-from ffsr_pin.perturbation import (
+from ffsr_pin.scenario.perturbation import (
     NOISE_CHUNK,
     PerturbedController,
     Uncertainty,
@@ -32,7 +31,8 @@ from ffsr_pin.perturbation import (
     perturbed_controller,
     perturbed_scenario,
 )
-from ffsr_pin.scenarios import Scenario, paper_two_link
+from ffsr_pin.scenario.presets import Scenario, paper_two_link
+from ffsr_pin.sim.batch import simulate_batch
 from ffsr_pin.trajectories import Reference
 from urdf_factory import random_chain_urdf
 
@@ -128,7 +128,7 @@ def test_a_run_that_diverges_stops_alone(scenario: Scenario, backend: str) -> No
 def test_continuous_joints_are_unwrapped_per_run() -> None:
     # Kinova has continuous joints: coordinates are unwrapped per run along the run
     robot = SpaceRobot.from_example_robot("kinova")
-    from ffsr_pin.controllers.baselines import PDController
+    from ffsr_pin.control.baselines import PDController
     from ffsr_pin.trajectories import SumOfSines
 
     n = robot.n
@@ -163,7 +163,7 @@ def test_a_controller_must_be_a_batch_of_the_right_size(scenario: Scenario) -> N
 
 
 def test_a_law_without_array_form_says_so() -> None:
-    from ffsr_pin.controllers.base import Controller
+    from ffsr_pin.control.base import Controller
 
     class Custom(Controller):
         def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
@@ -291,7 +291,7 @@ def test_vectorized_campaign_rows_equal_one_at_a_time(scenario: Scenario) -> Non
 
 def test_a_campaign_with_an_unbatchable_law_runs_it_one_at_a_time(scenario: Scenario,
                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    from ffsr_pin.controllers.baselines import PDController
+    from ffsr_pin.control.baselines import PDController
 
     work = [(0, ["pd"]), (1, ["pd"])]
     options = RunOptions(tracking_window=(0.1, 0.3), learning_window=(0.1, 0.3))

@@ -73,7 +73,7 @@ def playwright() -> Iterator[Any]:
 @pytest.fixture(scope="module")
 def browser_page(playwright: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, list[str]]]:
     chromium = chromium_executable()
-    scenario = ffsr_pin.scenarios.paper_two_link()
+    scenario = ffsr_pin.scenario.presets.paper_two_link()
     folder = tmp_path_factory.mktemp("browser")
     html = viz.export_html(scenario.run("computed_torque"), folder / "playback.html", robot=scenario.robot)
     errors: list[str] = []
@@ -158,7 +158,7 @@ def test_live_view_command_moves_in_chromium(playwright: Any, tmp_path: Path) ->
     from PIL import Image
 
     chromium = chromium_executable()
-    scenario = ffsr_pin.scenarios.paper_two_link()
+    scenario = ffsr_pin.scenario.presets.paper_two_link()
     robot = scenario.robot
     path = scenario.run("computed_torque").save(tmp_path / "paper.npz")  # 10 s: one pass outlasts the test
     names = [g.name for g in robot.visual_model.geometryObjects]

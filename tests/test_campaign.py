@@ -21,7 +21,7 @@ import pinocchio as pin
 import pytest
 
 from ffsr_pin.disturbances import Disturbance, PaperDisturbance
-from ffsr_pin.scenarios import Scenario, paper_two_link
+from ffsr_pin.scenario.presets import Scenario, paper_two_link
 from ffsr_pin.trajectories import Reference
 from ffsr_pin.validation import check_model_inertias
 
@@ -29,9 +29,9 @@ distributed = pytest.importorskip("distributed")
 pa = pytest.importorskip("pyarrow")
 
 from ffsr_pin import campaign, cli  # noqa: E402
-from ffsr_pin.controllers import PDController  # noqa: E402
+from ffsr_pin.control import PDController  # noqa: E402
 from ffsr_pin.exceptions import ConfigurationError  # noqa: E402
-from ffsr_pin.perturbation import (  # noqa: E402
+from ffsr_pin.scenario.perturbation import (  # noqa: E402
     PerturbedController,
     Uncertainty,
     draw_sample,

@@ -20,10 +20,10 @@ import pytest
 
 import ffsr_pin
 from ffsr_pin import SpaceRobot, config, metrics, scenarios
-from ffsr_pin.capture import capture
-from ffsr_pin.events import Capture, PayloadChange, Release, TargetWithin
-from ffsr_pin.simulation import INTEGRATORS, step_coefficients
-from ffsr_pin.target import Target, TargetMotion
+from ffsr_pin.sim.capture import capture
+from ffsr_pin.sim.events import Capture, PayloadChange, Release, TargetWithin
+from ffsr_pin.sim.loop import INTEGRATORS, step_coefficients
+from ffsr_pin.sim.target import Target, TargetMotion
 from ffsr_pin.trajectories import QuinticPointToPoint
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,7 +1,7 @@
 """Scenario files: the shipped examples build what they claim, and every bad file is refused by name.
 
 References are independent of the loader: the paper example is compared with
-the hand-built :func:`ffsr_pin.scenarios.paper_two_link` (trajectory and
+the hand-built :func:`ffsr_pin.scenario.presets.paper_two_link` (trajectory and
 disturbance sampled at seeded random times and states), a scaled nominal
 against the masses of the true robot.
 """
@@ -64,7 +64,7 @@ def test_paper_example_is_the_papers_section_5() -> None:
 
 
 def test_paper_example_builds_its_own_controller() -> None:
-    pytest.importorskip("ffsr_pin.controllers.adaptive_nn")
+    pytest.importorskip("ffsr_pin.control.adaptive_nn")
     spec = config.load_spec(PAPER)
     controller = config.controller_from_spec(spec, config.load_scenario(PAPER))
     assert controller.n == 2

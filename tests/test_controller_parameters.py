@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from ffsr_pin import ConfigurationError, config, scenarios
-from ffsr_pin.controllers import registry
-from ffsr_pin.controllers.adaptive_nn import ADAPTIVE_NN_PARAMETERS, AdaptiveNNRobustController
-from ffsr_pin.controllers.parameters import REQUIRED, ParameterError
+from ffsr_pin.control import registry
+from ffsr_pin.control.adaptive_nn import ADAPTIVE_NN_PARAMETERS, AdaptiveNNRobustController
+from ffsr_pin.control.parameters import REQUIRED, ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "ffsr_pin"
@@ -229,7 +229,7 @@ def test_docs_tables_are_generated_from_the_declarations() -> None:
         text = (ROOT / name).read_text(encoding="utf-8")
         assert registry.generated_block(marker, make()) in text, (
             f"{name}: the {marker} table is stale; run "
-            "python -c \"from ffsr_pin.controllers.registry import update_docs; update_docs('.')\"")
+            "python -c \"from ffsr_pin.control.registry import update_docs; update_docs('.')\"")
 
 
 def test_every_declared_parameter_is_documented_in_its_presets_table() -> None:

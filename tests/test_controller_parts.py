@@ -15,13 +15,13 @@ import pytest
 from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py (conftest puts benchmarks/ on the path)
 
 from ffsr_pin import metrics, scenarios
-from ffsr_pin.controllers.adaptation import LambdaLaw, OmegaLaw, WeightLaw
-from ffsr_pin.controllers.regressors import StructuredRegressor, network_output
-from ffsr_pin.controllers.robust_terms import RobustTerm, sampled_gain_bound
-from ffsr_pin.controllers.shaping import QuinticBlend
+from ffsr_pin.control.adaptation import LambdaLaw, OmegaLaw, WeightLaw
+from ffsr_pin.control.regressors import StructuredRegressor, network_output
+from ffsr_pin.control.robust_terms import RobustTerm, sampled_gain_bound
+from ffsr_pin.control.shaping import QuinticBlend
 from ffsr_pin.exceptions import ConfigurationError
+from ffsr_pin.model.robot import SpaceRobot
 from ffsr_pin.results import SimulationResult
-from ffsr_pin.robot import SpaceRobot
 from ffsr_pin.trajectories import paper_trajectory
 
 

@@ -17,8 +17,8 @@ import pinocchio as pin
 import pytest
 
 from ffsr_pin import SpaceRobot, metrics, reduction, scenarios
-from ffsr_pin.configuration import UNIT_NORM_TOLERANCE
-from ffsr_pin.controllers.base import tracking_errors
+from ffsr_pin.control.base import tracking_errors
+from ffsr_pin.dynamics.configuration import UNIT_NORM_TOLERANCE
 from ffsr_pin.exceptions import ConfigurationError, ShapeError
 from urdf_factory import dual_arm_urdf
 
@@ -123,7 +123,7 @@ def test_desired_torque_on_continuous_joints(kinova: SpaceRobot) -> None:
 def test_simulation_unwraps_a_continuous_joint_past_pi(kinova: SpaceRobot) -> None:
     """Start a continuous joint at 3.1 rad moving at +2 rad/s: its recorded coordinate passes pi smoothly."""
     from ffsr_pin import simulate
-    from ffsr_pin.controllers.base import Controller
+    from ffsr_pin.control.base import Controller
     from ffsr_pin.trajectories import SumOfSines
 
     class Zero(Controller):

@@ -1,4 +1,4 @@
-"""``ffsr_pin.description`` resolves mesh paths as Pinocchio does: checked against Pinocchio's own URDF loader."""
+"""``ffsr_pin.model.description`` resolves mesh paths as Pinocchio does: checked against Pinocchio's own URDF loader."""
 
 from __future__ import annotations
 

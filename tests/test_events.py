@@ -2,7 +2,7 @@
 
 References: a robot with the payload added here by ``pin.Inertia`` arithmetic and its centroidal momentum
 (``pin.computeCentroidalMomentum``); the joint-space inertia identity ``H' = H + J^T I_p J``; the sample
-rule stated in :mod:`ffsr_pin.events`.
+rule stated in :mod:`ffsr_pin.sim.events`.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import pytest
 
 import ffsr_pin
 from ffsr_pin import SpaceRobot, config, metrics, plots, scenarios
-from ffsr_pin.events import Capture, PayloadChange, Release, Switch, TargetWithin, When
 from ffsr_pin.exceptions import ConfigurationError, ShapeError, UnknownFrameError
-from ffsr_pin.scaling import with_payload
-from ffsr_pin.target import Target
+from ffsr_pin.model.scaling import with_payload
+from ffsr_pin.sim.events import Capture, PayloadChange, Release, Switch, TargetWithin, When
+from ffsr_pin.sim.target import Target
 from ffsr_pin.trajectories import QuinticPointToPoint, SumOfSines
 
 ROOT = Path(__file__).resolve().parents[1]

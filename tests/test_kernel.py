@@ -23,9 +23,9 @@ import pytest
 import ffsr_pin
 from conftest import on_backend
 from ffsr_pin import FreeFloatingPlant, SpaceRobot, configuration, kernel, reduction, scenarios, simulate
+from ffsr_pin.dynamics.kernel import KernelUnavailableError, KernelUnavailableWarning
 from ffsr_pin.exceptions import FfsrPinError, NonFiniteError, ShapeError, SingularInertiaError
-from ffsr_pin.kernel import KernelUnavailableError, KernelUnavailableWarning
-from ffsr_pin.simulation import INTEGRATORS, ButcherTableau, step_coefficients
+from ffsr_pin.sim.loop import INTEGRATORS, ButcherTableau, step_coefficients
 from ffsr_pin.validation import as_vector
 
 ROUNDING = 1e-13
@@ -374,7 +374,7 @@ def test_a_failed_build_is_remembered_per_cache_key(monkeypatch: pytest.MonkeyPa
         monkeypatch.setattr(kernel, "_module_error", None)
         monkeypatch.setattr(kernel, "_warned", set())
         caplog.clear()
-        with caplog.at_level(logging.WARNING, logger="ffsr_pin.kernel"), \
+        with caplog.at_level(logging.WARNING, logger="ffsr_pin.dynamics.kernel"), \
                 pytest.warns(KernelUnavailableWarning) as caught:
             assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel is None
         return [str(w.message) for w in caught if issubclass(w.category, KernelUnavailableWarning)]
@@ -420,7 +420,7 @@ def test_concurrent_first_use_compiles_once(tmp_path) -> None:
 
 
 def test_the_check_command_compares_the_kernel_and_can_fail() -> None:
-    from ffsr_pin.check import check_robot
+    from ffsr_pin.model.check import check_robot
 
     robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
     require_kernel(robot)

@@ -21,20 +21,17 @@ import ffsr_pin
 PACKAGE = Path(ffsr_pin.__file__).resolve().parent
 API_DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 
-#: Bottom to top. A name covers a module and, for a package, every module in it ("" is ``ffsr_pin`` itself).
+#: Bottom to top: one line per folder (the ground modules sit at the package root). A name covers a module
+#: and, for a package, every module in it ("" is ``ffsr_pin`` itself).
 LAYERS: list[tuple[str, list[str]]] = [
-    ("ground", ["exceptions", "validation", "trajectories", "disturbances", "results", "tables"]),
-    ("physics on a Pinocchio model", ["configuration", "reduction", "wrenches"]),
-    ("dynamics backends: the protocol and the pure-Python one", ["backend"]),
-    ("compiled kernel (the compiled backend, and the choice between the two)", ["kernel"]),
-    ("robot", ["urdf_reading", "robot", "description", "scaling"]),
-    ("control", ["controllers"]),
-    ("scenario-file values", ["_toml"]),
-    ("task space", ["task_space"]),
-    ("events: the target, its capture, phases of a run", ["target", "capture", "events"]),
-    ("simulation and analysis", ["plant", "simulation", "batch", "metrics", "scenarios", "perturbation", "config",
-                                 "event_config", "check"]),
-    ("faces", ["viz", "plots", "campaign", "cli", ""]),
+    ("ground", ["exceptions", "validation", "trajectories", "disturbances", "results", "_moved"]),
+    ("dynamics", ["dynamics"]),
+    ("model", ["model"]),
+    ("control", ["control"]),
+    ("analysis", ["analysis"]),
+    ("sim", ["sim"]),
+    ("scenario", ["scenario"]),
+    ("faces", ["viz", "campaign", "cli", ""]),
 ]
 
 
@@ -140,9 +137,9 @@ def test_the_circle_finder_finds_circles(graph: dict[str, set[str]], circle: boo
 def test_the_graph_sees_lazy_and_absolute_imports() -> None:
     """The reader is not blind: imports inside functions and ``ffsr_pin.``-absolute ones are edges."""
     graph = import_graph()
-    assert "config" in graph["campaign.scenario"]  # inside resolve_scenario
-    assert "simulation" in graph["scenarios"]  # inside Scenario.run
-    assert "task_space.config" in graph["config"]
+    assert "scenario.files.reader" in graph["campaign.scenario"]  # inside resolve_scenario
+    assert "sim.loop" in graph["scenario.presets"]  # inside Scenario.run
+    assert "scenario.files.task" in graph["scenario.files.reader"]
 
 
 def test_api_doc_lists_the_modules_in_layer_order() -> None:

@@ -251,7 +251,7 @@ def test_the_simulator_sees_an_injected_momentum_drift(monkeypatch: pytest.Monke
     clean = simulate(robot, pd, paper_trajectory(), t_final=0.1, dt=1e-3)
     assert clean.meta["momentum_drift"] < 1e-9
     delta, steps = 1e-6, 100
-    step = ffsr_pin.backend.PythonStepper.step
+    step = ffsr_pin.dynamics.backend.PythonStepper.step
 
     def kicked(self: Any, *args: Any) -> Any:
         q_full, v, healthy = step(self, *args)
@@ -259,7 +259,7 @@ def test_the_simulator_sees_an_injected_momentum_drift(monkeypatch: pytest.Monke
         v[2] += delta
         return q_full, v, healthy
 
-    monkeypatch.setattr(ffsr_pin.backend.PythonStepper, "step", kicked)
+    monkeypatch.setattr(ffsr_pin.dynamics.backend.PythonStepper, "step", kicked)
     drifted = simulate(robot, pd, paper_trajectory(), t_final=0.1, dt=1e-3)
     expected = steps * robot.total_mass * delta
     assert drifted.meta["momentum_drift_abs"] == pytest.approx(expected, rel=1e-6)
@@ -286,9 +286,9 @@ def test_success_rule_at_the_bound() -> None:
 def test_campaign_success_just_inside_and_just_outside_the_bound(tmp_path: Path) -> None:
     pytest.importorskip("pyarrow")
     from ffsr_pin import campaign
-    from ffsr_pin.perturbation import Uncertainty
+    from ffsr_pin.scenario.perturbation import Uncertainty
 
-    scenario = ffsr_pin.scenarios.paper_two_link()
+    scenario = ffsr_pin.scenario.presets.paper_two_link()
     scenario.t_final = 0.2
     options = campaign.RunOptions()
     (row,) = campaign.run_batch(scenario, Uncertainty(), 3, [(0, ["pd"])], options)
@@ -314,10 +314,10 @@ def test_a_campaign_run_with_zero_error_succeeds() -> None:
     import dataclasses
 
     from ffsr_pin import campaign
-    from ffsr_pin.perturbation import Uncertainty
+    from ffsr_pin.scenario.perturbation import Uncertainty
     from ffsr_pin.trajectories import SumOfSines
 
-    scenario = dataclasses.replace(ffsr_pin.scenarios.paper_two_link(), t_final=0.1, disturbance=None,
+    scenario = dataclasses.replace(ffsr_pin.scenario.presets.paper_two_link(), t_final=0.1, disturbance=None,
                                    trajectory=SumOfSines(np.zeros((2, 1)), np.ones((2, 1))))
     (row,) = campaign.run_batch(scenario, Uncertainty.none(), 0, [(0, ["pd"])], campaign.RunOptions())
     assert row["status"] == "ok" and row["max_error_1"] == 0.0 and row["max_error_2"] == 0.0

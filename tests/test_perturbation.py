@@ -17,14 +17,14 @@ import pytest
 
 from ffsr_pin import SpaceRobot
 from ffsr_pin.exceptions import ConfigurationError, InvalidRobotError
-from ffsr_pin.perturbation import (
+from ffsr_pin.scenario.perturbation import (
     Uncertainty,
     draw_sample,
     perturbed_robot,
     scaled_inertia,
     scaled_lengths,
 )
-from ffsr_pin.scenarios import paper_two_link
+from ffsr_pin.scenario.presets import paper_two_link
 
 GEOMETRY = Uncertainty(link_mass=0.3, link_inertia=0.3, link_com=0.3, link_length=0.3, base_length=0.3)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ffsr_pin import campaign
-from ffsr_pin.scenarios import paper_two_link
+from ffsr_pin.scenario.presets import paper_two_link
 
 
 def test_campaign_histograms_have_integer_counts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -34,7 +34,7 @@ def test_campaign_histograms_have_integer_counts(tmp_path: Path, monkeypatch: py
 def test_campaign_report_page_is_rendered_markdown(tmp_path: Path) -> None:
     """report.html is the Markdown of index.md rendered: header cells, emphasis, escaped reasons, inline figures."""
     pytest.importorskip("pyarrow")
-    from ffsr_pin.perturbation import Uncertainty
+    from ffsr_pin.scenario.perturbation import Uncertainty
 
     scenario = dataclasses.replace(paper_two_link(), t_final=0.2)
     options = campaign.RunOptions()

@@ -1,4 +1,4 @@
-"""The comparison table: one formatter (ffsr_pin.tables) for `ffsr-pin simulate/compare` and the examples.
+"""The comparison table: one formatter (ffsr_pin.analysis.tables) for `ffsr-pin simulate/compare` and the examples.
 
 The table states the unit of every column and the windows its figures come
 from; its numbers are the summaries' (errors scaled to mrad), checked

@@ -80,7 +80,7 @@ def test_a_result_is_viewable_after_its_urdf_is_gone(tmp_path: Path, capsys, cap
     moved = tmp_path / "elsewhere"
     moved.mkdir()
     shutil.move(str(tmp_path / "mesh_pkg"), str(moved / "mesh_pkg"))
-    with caplog.at_level(logging.WARNING, logger="ffsr_pin.description"):
+    with caplog.at_level(logging.WARNING, logger="ffsr_pin.model.description"):
         shapes_only = viz.robot_for_result(result)
     assert shapes_only.visual_model.ngeoms == 0 and TRIANGLE in caplog.text
     assert_same_robot(shapes_only, reference)

@@ -1,4 +1,4 @@
-"""One home for scaling a robot's masses and inertias (ffsr_pin.scaling), used by scenarios, config and campaigns."""
+"""One home for scaling a robot's masses and inertias (ffsr_pin.model.scaling): scenarios, config, campaigns."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 import ffsr_pin
 from ffsr_pin import cli, config, perturbation, scaling, scenarios
 from ffsr_pin.exceptions import ConfigurationError
-from ffsr_pin.robot import DEFAULT_BASE_INERTIA, DEFAULT_BASE_MASS, DEFAULT_BASE_SIZE, SpaceRobot
+from ffsr_pin.model.robot import DEFAULT_BASE_INERTIA, DEFAULT_BASE_MASS, DEFAULT_BASE_SIZE, SpaceRobot
 
 
 def test_scaled_arm_scales_every_arm_body_and_keeps_the_base() -> None:

@@ -291,7 +291,7 @@ def test_bad_setups_are_refused(two_link: SpaceRobot) -> None:
 
 
 def test_paper_scenario_object() -> None:
-    scenario = ffsr_pin.scenarios.paper_two_link()
+    scenario = ffsr_pin.scenario.presets.paper_two_link()
     assert scenario.t_final == 10.0 and scenario.dt == 1e-3
     np.testing.assert_array_equal(scenario.q0, 0.0)
     assert scenario.gains["Kp"] == 20.0 and scenario.gains["Kd"] == 15.0 and scenario.gains["Lambda"] == 6.0
@@ -398,7 +398,7 @@ def test_urdf_damping_decays_a_spinning_rotor_exponentially(tmp_path, backend: s
 
 
 def test_urdf_coulomb_friction_stops_a_rotor_linearly(tmp_path, backend: str) -> None:
-    from ffsr_pin.simulation import COULOMB_SMOOTHING_VELOCITY as v_s
+    from ffsr_pin.sim.loop import COULOMB_SMOOTHING_VELOCITY as v_s
 
     f, dq0 = 0.2, 1.0
     robot = rotor(tmp_path, backend, friction=f)

@@ -13,10 +13,8 @@ import pinocchio as pin
 import pytest
 
 from ffsr_pin import ConfigurationError, SpaceRobot, simulate
-from ffsr_pin.config import load_scenario, load_spec, validate_spec
-from ffsr_pin.controllers.baselines import ComputedTorqueController, PDController
-from ffsr_pin.simulation import FreeFloatingPlant
-from ffsr_pin.task_space import (
+from ffsr_pin.control.baselines import ComputedTorqueController, PDController
+from ffsr_pin.control.task_space import (
     CirclePath,
     LinePath,
     ObservingController,
@@ -34,6 +32,8 @@ from ffsr_pin.task_space import (
     reaction_null_space_rates,
     task_summary,
 )
+from ffsr_pin.scenario.files.reader import load_scenario, load_spec, validate_spec
+from ffsr_pin.sim.loop import FreeFloatingPlant
 from urdf_factory import random_chain_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -373,7 +373,7 @@ def test_task_table_is_validated_by_name(tmp_path: Path) -> None:
     bad = json.loads(json.dumps(raw, default=float))
     bad["task"]["frame"] = "no_such_frame"
     with pytest.raises(ConfigurationError, match="task.frame: unknown frame"):
-        from ffsr_pin.config import scenario_from_spec
+        from ffsr_pin.scenario.files.reader import scenario_from_spec
 
         scenario_from_spec(bad)
 
@@ -410,7 +410,7 @@ def read_refusal(path: Path) -> str:
 
 
 def file_options(preset: str) -> list[str]:
-    from ffsr_pin.controllers.registry import PARAMETERS
+    from ffsr_pin.control.registry import PARAMETERS
 
     return [p.name for p in PARAMETERS[preset] or () if p.kind != "object"]
 
@@ -449,8 +449,8 @@ def _task_bad_values(p) -> list[object]:
 
 
 def _own_parameters(preset: str):
-    from ffsr_pin.controllers.parameters import FromPreset
-    from ffsr_pin.controllers.registry import PARAMETERS
+    from ffsr_pin.control.parameters import FromPreset
+    from ffsr_pin.control.registry import PARAMETERS
 
     return [p for p in PARAMETERS[preset] or () if p.kind != "object" and not isinstance(p.default, FromPreset)]
 
@@ -466,13 +466,13 @@ def test_every_task_parameter_bound_is_checked_by_name_in_files_and_python(tmp_p
     where = "gains" if p.shared else "options"
     message = read_refusal(task_file(tmp_path, preset, **{where: f"{p.name} = {literal}\n"}))
     assert f": controller.{'' if p.shared else 'options.'}{p.name}: " in message
-    from ffsr_pin.controllers.parameters import ParameterError
+    from ffsr_pin.control.parameters import ParameterError
 
     with pytest.raises(ParameterError) as info:
         task_scenario().controller(preset, **{p.name: value})
     assert info.value.key == p.name
     if p.name != "inner":  # the constructors check the same declarations
-        from ffsr_pin.task_space import JacobianTransposeController
+        from ffsr_pin.control.task_space import JacobianTransposeController
 
         n = task_scenario().robot.n
         make = {"resolved_rate": lambda **kw: ResolvedRateController(n, "f", dt=1e-3, **kw),
@@ -487,8 +487,8 @@ def test_every_task_parameter_bound_is_checked_by_name_in_files_and_python(tmp_p
 
 @pytest.mark.parametrize("preset", TASK_PRESETS)
 def test_python_api_refuses_an_unknown_keyword_of_a_task_preset(preset: str) -> None:
-    from ffsr_pin.controllers.parameters import ParameterError
-    from ffsr_pin.controllers.registry import PARAMETERS
+    from ffsr_pin.control.parameters import ParameterError
+    from ffsr_pin.control.registry import PARAMETERS
 
     with pytest.raises(ParameterError) as info:
         task_scenario().controller(preset, foo=1)
@@ -498,9 +498,9 @@ def test_python_api_refuses_an_unknown_keyword_of_a_task_preset(preset: str) -> 
 def test_task_declarations_are_the_constructors_signatures() -> None:
     import inspect
 
-    from ffsr_pin.controllers.parameters import FromPreset
-    from ffsr_pin.controllers.registry import PARAMETERS
-    from ffsr_pin.task_space import JacobianTransposeController
+    from ffsr_pin.control.parameters import FromPreset
+    from ffsr_pin.control.registry import PARAMETERS
+    from ffsr_pin.control.task_space import JacobianTransposeController
 
     classes = {"resolved_rate": ResolvedRateController, "jacobian_transpose": JacobianTransposeController,
                "operational_space": OperationalSpaceController, "task_adaptive_nn": TaskSpaceAdaptiveNN}
@@ -519,7 +519,7 @@ def test_task_declarations_are_the_constructors_signatures() -> None:
 
 def test_shared_task_gains_reach_every_preset_that_declares_them_and_options_only_the_named_one(
         tmp_path: Path) -> None:
-    from ffsr_pin.config import controller_from_spec, scenario_from_spec
+    from ffsr_pin.scenario.files.reader import controller_from_spec, scenario_from_spec
 
     gains = "rate_gain = 7.0\nvelocity_gain = 30.0\ndamping = 0.02\nthreshold = 0.01\nposture_gain = 2.0\n"
     path = task_file(tmp_path, "reaction_null_space", gains=gains, options="attitude_gain = 3.0\n")
@@ -537,8 +537,8 @@ def test_shared_task_gains_reach_every_preset_that_declares_them_and_options_onl
 
 
 def test_task_adaptive_nn_validates_its_inner_presets_parameters(tmp_path: Path) -> None:
-    from ffsr_pin.config import controller_from_spec, scenario_from_spec
-    from ffsr_pin.controllers.parameters import ParameterError
+    from ffsr_pin.control.parameters import ParameterError
+    from ffsr_pin.scenario.files.reader import controller_from_spec, scenario_from_spec
 
     message = read_refusal(task_file(tmp_path, "task_adaptive_nn", options="nodes = 0\n"))
     assert ": controller.options.nodes: must be >= 1" in message  # before: passed to the inner preset unchecked
@@ -563,7 +563,7 @@ def test_task_adaptive_nn_validates_its_inner_presets_parameters(tmp_path: Path)
 
 
 def test_a_position_task_gain_is_refused_for_a_pose_task_under_its_name() -> None:
-    from ffsr_pin.controllers.parameters import ParameterError
+    from ffsr_pin.control.parameters import ParameterError
 
     scenario = task_scenario("panda_task_space")  # a 6-D pose task
     for preset, key in (("resolved_rate", "rate_gain"), ("operational_space", "Kp_task")):
@@ -574,8 +574,8 @@ def test_a_position_task_gain_is_refused_for_a_pose_task_under_its_name() -> Non
 
 
 def test_an_option_may_not_reuse_a_shared_gains_name_with_another_meaning() -> None:
-    from ffsr_pin.controllers.parameters import Parameter
-    from ffsr_pin.controllers.registry import CONTROLLERS, register_controller
+    from ffsr_pin.control.parameters import Parameter
+    from ffsr_pin.control.registry import CONTROLLERS, register_controller
 
     with pytest.raises(ValueError, match="'Kp' is declared differently"):
         register_controller("_test_task_kp", (Parameter("Kp", "gain", 400.0, "1/s^2"),))

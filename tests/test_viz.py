@@ -34,7 +34,7 @@ from ffsr_pin import (
     UnknownFrameError,
     viz,
 )
-from ffsr_pin.simulation import FreeFloatingPlant
+from ffsr_pin.sim.loop import FreeFloatingPlant
 from live_view import URL, ViewCommand, gone, wait_gone
 from urdf_factory import dual_arm_urdf, random_chain_urdf
 
@@ -43,7 +43,7 @@ MAX_BYTES = 5_000_000  # the issue's bound for the paper's 10 s scenario
 
 @pytest.fixture(scope="module")
 def paper() -> tuple[SpaceRobot, SimulationResult]:
-    scenario = ffsr_pin.scenarios.paper_two_link()
+    scenario = ffsr_pin.scenario.presets.paper_two_link()
     return scenario.robot, scenario.run("computed_torque")
 
 

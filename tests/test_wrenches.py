@@ -1,4 +1,4 @@
-"""External wrenches on frames (ffsr_pin.wrenches) against independent references.
+"""External wrenches on frames (ffsr_pin.dynamics.wrenches) against independent references.
 
 * Pinocchio's ``fext`` built by the plant equals the Jacobian-transpose route ``aba(tau + J^T w)``.
 * Impulse-momentum theorem: the change of the total momentum about the world origin over a run equals
@@ -22,14 +22,14 @@ from scipy.integrate import simpson
 import ffsr_pin
 from conftest import build_robot, on_backend
 from ffsr_pin import SpaceRobot, configuration, simulate
-from ffsr_pin.controllers.base import Controller
+from ffsr_pin.control.base import Controller
+from ffsr_pin.dynamics.wrenches import ConstantWrench, FunctionWrench, PulseWrench, SineWrench, WrenchSet
 from ffsr_pin.exceptions import ConfigurationError, NonFiniteError, ShapeError, UnknownFrameError
-from ffsr_pin.simulation import FreeFloatingPlant, WrenchEdgeWarning
+from ffsr_pin.sim.loop import FreeFloatingPlant, WrenchEdgeWarning
 from ffsr_pin.trajectories import Reference, paper_trajectory
-from ffsr_pin.wrenches import ConstantWrench, FunctionWrench, PulseWrench, SineWrench, WrenchSet
 from test_simulation import rotor_urdf
 
-pytestmark = pytest.mark.filterwarnings("ignore::ffsr_pin.simulation.JointDynamicsWarning")  # URDF damping, limits
+pytestmark = pytest.mark.filterwarnings("ignore::ffsr_pin.sim.loop.JointDynamicsWarning")  # URDF damping, limits
 
 IMPULSE_MOMENTUM = 1e-9  # the issue's floor (relative)
 BACKEND_AGREEMENT = 1e-12  # relative to the size of the compared array
@@ -68,7 +68,7 @@ def start_state(robot: SpaceRobot, seed: int) -> dict[str, np.ndarray]:
             "momentum0": rng.standard_normal(6)}
 
 
-# The wrench laws written out independently of ffsr_pin.wrenches: (kind, frame role, expression, parameters).
+# The wrench laws written out independently of ffsr_pin.dynamics.wrenches: (kind, frame role, expression, parameters).
 CASES = {
     "pulse_world_on_base+sines_local_on_ee": [
         ("pulse", "base", "world", {"w": [30.0, -10.0, 20.0, 4.0, -6.0, 5.0], "t0": 0.2, "t1": 0.6}),

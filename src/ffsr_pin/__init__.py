@@ -6,15 +6,22 @@ imported only by the modules that need them (``plots``, ``viz``, ``campaign``).
 The public API: the robot (:class:`SpaceRobot`), the closed loop
 (:func:`simulate`, :class:`FreeFloatingPlant`), the controllers (the paper's
 :class:`AdaptiveNNRobustController`, and the PD and computed-torque
-baselines), references, external wrenches on frames (``ffsr_pin.wrenches``),
+baselines), references, external wrenches on frames (``ffsr_pin.dynamics.wrenches``),
 the result (:class:`SimulationResult`; read one with
 :meth:`SimulationResult.load`) and the error tree. Everything else lives in
-its module (``ffsr_pin.metrics``, ``ffsr_pin.scenarios``, ``ffsr_pin.viz``...).
+its module (``ffsr_pin.analysis.metrics``, ``ffsr_pin.scenario.presets``, ``ffsr_pin.viz``...).
 """
 
-from . import controllers, disturbances, metrics, scenarios, trajectories, wrenches
-from .controllers import AdaptiveNNRobustController, ComputedTorqueController, Controller, PDController
-from .exceptions import (
+from . import _moved
+
+_moved.install()  # the old module names (ffsr_pin.robot, ffsr_pin.simulation, ...) stay importable
+
+from . import control, disturbances, trajectories  # noqa: E402
+from . import control as controllers  # noqa: E402  (the package's name before the layers became folders)
+from .analysis import metrics  # noqa: E402
+from .control import AdaptiveNNRobustController, ComputedTorqueController, Controller, PDController  # noqa: E402
+from .dynamics import wrenches  # noqa: E402
+from .exceptions import (  # noqa: E402
     ConfigurationError,
     FfsrPinError,
     InvalidRobotError,
@@ -23,10 +30,11 @@ from .exceptions import (
     SimulationDiverged,
     UnknownFrameError,
 )
-from .results import SimulationResult
-from .robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
-from .simulation import FreeFloatingPlant, simulate
-from .trajectories import Reference, Trajectory
+from .model.robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot  # noqa: E402
+from .results import SimulationResult  # noqa: E402
+from .scenario import presets as scenarios  # noqa: E402
+from .sim.loop import FreeFloatingPlant, simulate  # noqa: E402
+from .trajectories import Reference, Trajectory  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -50,6 +58,7 @@ __all__ = [
     "Trajectory",
     "UnknownFrameError",
     "__version__",
+    "control",
     "controllers",
     "disturbances",
     "metrics",

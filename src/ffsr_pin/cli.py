@@ -25,8 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import metrics
-from .description import existing_dirs, missing_meshes, package_search_dirs, read_urdf_text, visual_meshes
+from .analysis import metrics
+from .analysis.tables import comparison_table
 from .exceptions import (
     ConfigurationError,
     FeatureUnavailable,
@@ -35,9 +35,9 @@ from .exceptions import (
     SimulationDiverged,
     UsageError,
 )
+from .model.description import existing_dirs, missing_meshes, package_search_dirs, read_urdf_text, visual_meshes
+from .model.robot import DEFAULT_BASE_INERTIA, DEFAULT_BASE_MASS
 from .results import json_default
-from .robot import DEFAULT_BASE_INERTIA, DEFAULT_BASE_MASS
-from .tables import comparison_table
 
 PROG = "ffsr-pin"
 EXIT_OK, EXIT_CHECK_FAILED, EXIT_ERROR = 0, 1, 2
@@ -79,7 +79,7 @@ def _format_number(value: float | None) -> str:
 
 
 def format_report(report: Any) -> str:
-    """Human-readable text of a :class:`~ffsr_pin.check.CheckReport`."""
+    """Human-readable text of a :class:`~ffsr_pin.model.check.CheckReport`."""
     lines = [f"robot   {report.robot}  ({report.source})"]
     if report.joints:
         lines.append(f"DOF     n = {report.n} (configuration {report.nq_joints}), {len(report.bodies)} moving bodies")
@@ -146,8 +146,9 @@ class _MeshReport:
 
 def _check_target(args: argparse.Namespace) -> tuple[Any, _MeshReport | None]:
     """The check report, and the mesh report of a URDF-based robot (``None`` for an example-robot-data arm)."""
-    from . import check, config
-    from .robot import SpaceRobot
+    from .model import check
+    from .model.robot import SpaceRobot
+    from .scenario.files import reader as config
 
     options = {"frame": args.frame, "seed": args.seed, "states": args.states}
     extra = _package_dirs(args)
@@ -203,7 +204,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------- simulate / compare
 def _load(path: Path, args: argparse.Namespace) -> tuple[dict[str, Any], Any]:
-    from . import config
+    from .scenario.files import reader as config
 
     spec = config.load_spec(path)
     scenario = config.scenario_from_spec(spec, base_dir=path.resolve().parent, source=path,
@@ -213,7 +214,7 @@ def _load(path: Path, args: argparse.Namespace) -> tuple[dict[str, Any], Any]:
 
 def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_dir: Path,
          args: argparse.Namespace, out: _Output) -> tuple[str, Any]:
-    from . import config
+    from .scenario.files import reader as config
 
     controller = config.controller_from_spec(spec, scenario, name, source=path)
     label = name or spec["controller"]["name"]
@@ -242,7 +243,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     npz = result.save(args.out / f"{label}.npz")
     summary = metrics.summary(result)
     if "ee_position" in result:  # a task-space run: end-effector and base figures (task_space.metrics)
-        from .task_space.metrics import task_summary
+        from .control.task_space.metrics import task_summary
 
         summary["task"] = task_summary(result)
     metrics_path = _write_json(args.out / "metrics.json", {
@@ -250,7 +251,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "metrics": summary, "meta": result.meta})
     out.result(f"wrote {npz}\nwrote {metrics_path}")
     if not args.no_figures:
-        from . import plots
+        from .analysis import plots
 
         _notice_paths(plots.paper_figures(result, args.out, label=label), out)
         if "ee_position" in result:
@@ -270,7 +271,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     names = [n.strip() for n in (args.controllers or spec["controller"]["name"]).split(",") if n.strip()]
     if not names:
         raise UsageError("--controllers: give at least one controller name")
-    from . import config
+    from .scenario.files import reader as config
 
     for name in names:  # refuse an unknown name before running anything
         try:
@@ -285,7 +286,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         result.save(args.out / f"{label}.npz")
         results[label], summaries[label] = result, metrics.summary(result)
         if "ee_position" in result:
-            from .task_space.metrics import task_summary
+            from .control.task_space.metrics import task_summary
 
             summaries[label]["task"] = task_summary(result)
     table = comparison_table(summaries)
@@ -295,7 +296,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _write_json(args.out / "metrics.json", {"scenario": scenario.name, "file": str(args.scenario),
                                              "controllers": summaries})
     if not args.no_figures:
-        from . import plots
+        from .analysis import plots
 
         _notice_paths(plots.comparison_figures(results, args.out), out)
         if all("ee_position" in r for r in results.values()):

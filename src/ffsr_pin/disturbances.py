@@ -8,7 +8,7 @@ see one signal and a run does not depend on the runs before it. A disturbance
 keeps no state that changes its value: a cache may only memoize values that
 are a function of the constructor's arguments that do not change (see
 :class:`BoundedRandom`). Campaigns still give every run its own deep copy
-(:func:`ffsr_pin.perturbation.scaled_disturbance`,
+(:func:`ffsr_pin.scenario.perturbation.scaled_disturbance`,
 :func:`ffsr_pin.campaign.run_batch`), so a user's disturbance that does keep
 state cannot make one run depend on another.
 """

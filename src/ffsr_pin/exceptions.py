@@ -115,7 +115,7 @@ class SimulationDiverged(FfsrPinError):
 class SingularInertiaError(FfsrPinError, ValueError):
     """The joint-space inertia :math:`H` (or its base block :math:`H_b`) is not positive definite at a state.
 
-    Raised at run time by the momentum reduction (:mod:`ffsr_pin.reduction`):
+    Raised at run time by the momentum reduction (:mod:`ffsr_pin.dynamics.reduction`):
     the state, not the robot file, is named. A robot whose base inertia is
     singular from the start is refused when it is built, with an
     :class:`InvalidRobotError`.
@@ -155,5 +155,5 @@ class KernelError(FfsrPinError, ValueError):
 
     The compiled module raises its own ``_ffsr_kernel.KernelError`` (a
     ``ValueError``); this is its place in the error tree, for the Python side
-    of :mod:`ffsr_pin.kernel` to raise.
+    of :mod:`ffsr_pin.dynamics.kernel` to raise.
     """

@@ -11,14 +11,14 @@ origin; ``center_of_mass (N, 3)``; plus every internal the controller exposes
 
 A saved ``.npz`` is portable: besides the arrays and ``meta`` it embeds
 ``robot_description``, the description of the robot that was simulated
-(:func:`ffsr_pin.description.describe_robot`: the URDF's text and the folders
+(:func:`ffsr_pin.model.description.describe_robot`: the URDF's text and the folders
 its meshes were found in, or the example-robot-data name with the base and
 mount options), so that :func:`ffsr_pin.viz.robot_for_result` (and
 ``ffsr-pin view``) rebuilds it after the URDF moved or on another machine.
 Files written before this lack it; their robot is rebuilt from
 ``meta["robot_source"]`` as before.
 
-A run with events (:mod:`ffsr_pin.events`) also carries ``events``: one record per event, in the
+A run with events (:mod:`ffsr_pin.sim.events`) also carries ``events``: one record per event, in the
 order they fired, ``{"time": t [s], "kind": "payload" | "capture" | "release" | "switch",
 "details": {...}}`` (JSON-serializable; saved in the ``.npz``). Files without events load with
 ``events == []``.
@@ -78,7 +78,7 @@ class SimulationResult:
             ``steps``, ``dt``, ``integrator``, ``controller``, ``robot``...
         robot_description: what the simulated robot can be rebuilt from
             (JSON-serializable, set by :func:`~ffsr_pin.simulate`; see
-            :mod:`ffsr_pin.description`), or ``None`` (a robot built in Python,
+            :mod:`ffsr_pin.model.description`), or ``None`` (a robot built in Python,
             or a file written before it was embedded).
         events: the events of the run, in the order they fired: ``{"time", "kind", "details"}``
             dictionaries (see the module docstring); ``[]`` for a run without events.

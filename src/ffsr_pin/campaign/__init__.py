@@ -1,7 +1,7 @@
 r"""Monte-Carlo robustness campaigns on Dask: sample a scenario's uncertainty, run every sample per controller.
 
 :func:`run_campaign` draws samples ``0 .. N-1`` of an
-:class:`~ffsr_pin.perturbation.Uncertainty` (sample ``i`` depends only on
+:class:`~ffsr_pin.scenario.perturbation.Uncertainty` (sample ``i`` depends only on
 ``(seed, i)``), and runs the closed loop of each sample for each named
 controller on ``dask.distributed``: an embedded ``LocalCluster`` on this
 machine's cores (loopback only, one single-threaded worker process per
@@ -23,7 +23,7 @@ Store (a directory)::
 One row per run (see ``docs/campaign.md`` for every column): ``sample``,
 ``controller``, ``status`` (``"ok"``, ``"diverged"``, ``"invalid_plant"``,
 ``"error"``), ``reason``, ``success``, the sample's parameters, and the
-figures of :func:`ffsr_pin.metrics.summary` flattened per joint
+figures of :func:`ffsr_pin.analysis.metrics.summary` flattened per joint
 (``max_error_1``, ...). Rows stream to disk as batches finish; the client
 holds at most the rows of the batches in flight.
 

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from ..batch import simulate_batch
 from ..exceptions import FeatureUnavailable, InvalidRobotError, SimulationDiverged
-from ..perturbation import (
+from ..results import SimulationResult
+from ..scenario.perturbation import (
     Sample,
     Uncertainty,
     draw_sample,
@@ -30,8 +30,8 @@ from ..perturbation import (
     perturbed_controller,
     perturbed_scenario,
 )
-from ..results import SimulationResult
-from ..scenarios import Scenario
+from ..scenario.presets import Scenario
+from ..sim.batch import simulate_batch
 from .options import RunOptions, run_metrics, run_succeeded
 
 _SCENARIO_CACHE: dict[str, Scenario] = {}
@@ -48,7 +48,7 @@ def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
     return scenario
 
 
-#: The :func:`~ffsr_pin.simulation.simulate` options that the batched loop (:func:`ffsr_pin.batch.simulate_batch`)
+#: The :func:`~ffsr_pin.sim.loop.simulate` options that the batched loop (:func:`ffsr_pin.sim.batch.simulate_batch`)
 #: also takes; a campaign with any other option runs one at a time.
 BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque"})
 
@@ -86,7 +86,7 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
     """Run a batch: for each ``(sample, controllers)`` build the sample's plant once, run each controller.
 
     With ``vectorize > 1`` the runs of one controller are stepped together, ``vectorize`` at a time
-    (:func:`ffsr_pin.batch.simulate_batch`); a controller with no batched form, simulate options the
+    (:func:`ffsr_pin.sim.batch.simulate_batch`); a controller with no batched form, simulate options the
     batched loop does not take (:data:`BATCH_OPTIONS`: e.g. wrenches, ``record_f``) or a scenario with
     events or a target run one at a time. Both give the same rows (to rounding; tested).
 
@@ -190,8 +190,8 @@ def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, co
     task thread, like the runs.
     """
     start = time.perf_counter()
-    from .. import controllers as _controllers  # noqa: F401  (importing controllers registers every preset)
-    from .. import simulation  # noqa: F401
+    from .. import control as _controllers  # noqa: F401  (importing controllers registers every preset)
+    from ..sim import loop as simulation  # noqa: F401
 
     scenario = _scenario_from_bytes(token, payload)
     if token in _WARMED:

@@ -9,12 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from .. import metrics
+from ..analysis import metrics
 from ..results import SimulationResult
 
 #: Default success bound on ``max_j max_t |e_j|`` over the tracking window [rad].
 DEFAULT_SUCCESS_BOUND = 0.1
-#: Metric columns given per joint (suffix ``_1 .. _n``), in :func:`ffsr_pin.metrics.summary`'s naming.
+#: Metric columns given per joint (suffix ``_1 .. _n``), in :func:`ffsr_pin.analysis.metrics.summary`'s naming.
 PER_JOINT_METRICS = ("rms_error", "max_error", "iae", "max_torque", "torque_variation", "model_error")
 #: Scalar metric columns.
 SCALAR_METRICS = ("torque_energy", "momentum_drift", "final_lambda_hat")
@@ -29,14 +29,14 @@ class RunOptions:
 
     Attributes:
         tracking_window: the window of the error metrics and the success rule, a
-            :class:`~ffsr_pin.metrics.Window` or ``(t_start, t_end)`` [s] (clipped to
-            the run); ``None``: :data:`ffsr_pin.metrics.TRACKING_WINDOW`. The rule
-            that resolves a window is in :mod:`ffsr_pin.metrics` (section *Windows*).
-        learning_window: the same for ``model_error`` (default :data:`~ffsr_pin.metrics.LEARNING_WINDOW`).
+            :class:`~ffsr_pin.analysis.metrics.Window` or ``(t_start, t_end)`` [s] (clipped to
+            the run); ``None``: :data:`ffsr_pin.analysis.metrics.TRACKING_WINDOW`. The rule
+            that resolves a window is in :mod:`ffsr_pin.analysis.metrics` (section *Windows*).
+        learning_window: the same for ``model_error`` (default :data:`~ffsr_pin.analysis.metrics.LEARNING_WINDOW`).
         success_bound: a run succeeds when it does not diverge and
             ``max_j max_{t in window} |e_j(t)| <= success_bound`` [rad] (:func:`run_succeeded`).
         save_series: also store each run's full time series (``.npz``).
-        simulate_options: keyword options passed to :func:`~ffsr_pin.simulation.simulate`.
+        simulate_options: keyword options passed to :func:`~ffsr_pin.sim.loop.simulate`.
     """
 
     tracking_window: metrics.Window | tuple[float, float] | None = None
@@ -47,12 +47,12 @@ class RunOptions:
 
     @property
     def tracking(self) -> metrics.Window:
-        """The tracking window as a :class:`~ffsr_pin.metrics.Window`."""
+        """The tracking window as a :class:`~ffsr_pin.analysis.metrics.Window`."""
         return metrics.as_window(self.tracking_window or metrics.TRACKING_WINDOW)
 
     @property
     def learning(self) -> metrics.Window:
-        """The learning window as a :class:`~ffsr_pin.metrics.Window`."""
+        """The learning window as a :class:`~ffsr_pin.analysis.metrics.Window`."""
         return metrics.as_window(self.learning_window or metrics.LEARNING_WINDOW)
 
     def windows(self, t_final: float) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -63,7 +63,7 @@ class RunOptions:
         """Refuse windows that hold too few samples of a run of ``t_final`` [s] sampled every ``dt`` [s].
 
         Raises:
-            ConfigurationError: naming the window (see :meth:`ffsr_pin.metrics.Window.mask`).
+            ConfigurationError: naming the window (see :meth:`ffsr_pin.analysis.metrics.Window.mask`).
         """
         t = np.arange(int(round(t_final / dt)) + 1) * dt
         self.tracking.mask(t, "tracking window")
@@ -73,7 +73,7 @@ class RunOptions:
 # ---------------------------------------------------------------------------------------------- one run
 def run_metrics(result: SimulationResult, tracking_window: metrics.Window | tuple[float, float],
                 learning_window: metrics.Window | tuple[float, float]) -> dict[str, float | None]:
-    """The figures of :func:`ffsr_pin.metrics.summary`, flattened per joint (``name_1 .. name_n``).
+    """The figures of :func:`ffsr_pin.analysis.metrics.summary`, flattened per joint (``name_1 .. name_n``).
 
     Errors [rad] and torque variation over ``tracking_window``; ``model_error``
     over ``learning_window`` (``None`` if the controller exposes no ``f_hat``

@@ -12,10 +12,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .. import metrics
+from ..analysis import metrics
 from ..exceptions import ConfigurationError
-from ..perturbation import Uncertainty
-from ..scenarios import Scenario
+from ..scenario.perturbation import Uncertainty
+from ..scenario.presets import Scenario
 from .batches import _batches, _default_batch_size, _default_vectorize, _run_batch_task, _warm_up
 from .options import DEFAULT_SUCCESS_BOUND, RunOptions
 from .report import write_report
@@ -70,15 +70,16 @@ def run_campaign(
         progress: a tqdm bar with runs done, failures and rate.
         batch_size: samples per task (default: ``vectorize`` when runs are stepped together, else
             ``N / (4 workers)`` between 1 and 8).
-        vectorize: runs of one controller stepped together inside a task (:func:`ffsr_pin.batch.simulate_batch`);
+        vectorize: runs of one controller stepped together inside a task (:func:`ffsr_pin.sim.batch.simulate_batch`);
             ``1``: one at a time; default: ``N / (2 workers)`` between 1 and
             :data:`~ffsr_pin.campaign.batches.MAX_DEFAULT_VECTORIZE`. The stored figures do not depend on it
             (to rounding), so a store may be resumed with another value.
         success_bound: [rad], see :class:`RunOptions`.
-        tracking_window: a :class:`~ffsr_pin.metrics.Window` or ``(t_start, t_end)`` [s], see :class:`RunOptions`.
+        tracking_window: a :class:`~ffsr_pin.analysis.metrics.Window` or ``(t_start, t_end)`` [s], see
+            :class:`RunOptions`.
         save_series: also store every run's time series.
         report: write the report page at the end.
-        simulate_options: passed to :func:`~ffsr_pin.simulation.simulate` (over a scenario file's own
+        simulate_options: passed to :func:`~ffsr_pin.sim.loop.simulate` (over a scenario file's own
             ``[simulation]`` and ``[[wrench]]`` options).
         on_batch: called on the client as ``on_batch(runs_done, runs_total)`` after each part is written.
 

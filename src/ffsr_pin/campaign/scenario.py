@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import ConfigurationError
-from ..perturbation import Uncertainty
-from ..scenarios import Scenario
+from ..scenario.perturbation import Uncertainty
+from ..scenario.presets import Scenario
 
 
 def resolve_scenario(scenario_or_path: Scenario | str | os.PathLike[str]) -> Scenario:
@@ -27,12 +27,12 @@ def resolve_scenario_and_options(scenario_or_path: Scenario | str | os.PathLike[
         return scenario_or_path, {}
     text = os.fspath(scenario_or_path)
     if text == "paper_two_link":
-        from ..scenarios import paper_two_link
+        from ..scenario.presets import paper_two_link
 
         return paper_two_link(), {}
     if not os.path.isfile(text):
         raise ConfigurationError(f"no scenario file {text!r} (or use the built-in name 'paper_two_link')")
-    from ..config import load_spec, run_options, scenario_from_spec
+    from ..scenario.files.reader import load_spec, run_options, scenario_from_spec
 
     spec = load_spec(text)
     scenario = scenario_from_spec(spec, base_dir=Path(text).resolve().parent, source=text,

@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..exceptions import CampaignStoreError, ConfigurationError
-from ..perturbation import Uncertainty, draw_sample
 from ..results import atomic_write_bytes, atomic_write_text
-from ..scenarios import Scenario
+from ..scenario.perturbation import Uncertainty, draw_sample
+from ..scenario.presets import Scenario
 from .options import PER_JOINT_METRICS, SCALAR_METRICS, RunOptions
 
 if TYPE_CHECKING:

@@ -41,7 +41,7 @@ coordinates [rad or m], ``q_ref (N, n)``, ``base_position (N, 3)`` [m] and
 Conventions: a configuration passed to :meth:`MeshcatViewer.display` is
 either the full Pinocchio configuration ``(nq,)`` (base pose first) or joint
 coordinates ``(n,)`` (continuous joints as angles) with a base pose; the
-conversion is :mod:`ffsr_pin.configuration`'s.
+conversion is :mod:`ffsr_pin.dynamics.configuration`'s.
 
 The package, by concept (in the manner of ``pinocchio.visualize``):
 :mod:`~ffsr_pin.viz.configurations` (a result's robot, coordinates to

@@ -1,6 +1,6 @@
 """The robot and the configurations to show: a result's robot, and joint coordinates to full configurations.
 
-The conversion itself is :mod:`ffsr_pin.configuration`'s (the one home of
+The conversion itself is :mod:`ffsr_pin.dynamics.configuration`'s (the one home of
 joint coordinates <-> Pinocchio configuration); this module applies it to
 arrays of samples.
 """
@@ -12,18 +12,18 @@ from typing import Any
 
 import numpy as np
 
-from .. import configuration
-from ..description import package_search_dirs, robot_from_description
+from ..dynamics import configuration
 from ..exceptions import FfsrPinError, NonFiniteError, ShapeError, VisualizationError
+from ..model.description import package_search_dirs, robot_from_description
+from ..model.robot import SpaceRobot
 from ..results import SimulationResult
-from ..robot import SpaceRobot
 
 
 def robot_for_result(result: SimulationResult, *, package_dirs: Sequence[str] = ()) -> SpaceRobot:
     """Rebuild the robot a result was simulated with.
 
     From ``result.robot_description`` (embedded in a saved ``.npz``;
-    :func:`~ffsr_pin.description.robot_from_description`), which needs no
+    :func:`~ffsr_pin.model.description.robot_from_description`), which needs no
     file of the original machine; for a file written before descriptions were
     embedded, from ``result.meta["robot_source"]``: ``"example-robot-data:NAME"``
     mounted with the default base, or a URDF path.
@@ -60,7 +60,7 @@ def full_configurations(robot: SpaceRobot, coordinates: Any, base_position: Any 
                         base_quaternion: Any = None) -> np.ndarray:
     """Full Pinocchio configurations ``(K, nq)`` from joint coordinates and base poses.
 
-    Row ``k`` is :func:`ffsr_pin.configuration.full_configuration` of
+    Row ``k`` is :func:`ffsr_pin.dynamics.configuration.full_configuration` of
     ``coordinates[k]`` and ``[base_position[k], base_quaternion[k]]``.
 
     Args:
@@ -68,7 +68,7 @@ def full_configurations(robot: SpaceRobot, coordinates: Any, base_position: Any 
         coordinates: ``(K, n)`` joint coordinates (continuous joints as angles [rad]).
         base_position: ``(K, 3)`` [m] (default: origin).
         base_quaternion: ``(K, 4)`` ``[x, y, z, w]`` (default: identity); unit norm
-            (to :data:`ffsr_pin.configuration.UNIT_NORM_TOLERANCE`, normalized here).
+            (to :data:`ffsr_pin.dynamics.configuration.UNIT_NORM_TOLERANCE`, normalized here).
 
     Raises:
         ShapeError, NonFiniteError: wrong shapes or NaN/inf.
@@ -100,7 +100,7 @@ def display_configuration(robot: SpaceRobot, q: Any, base_pose: Any = None) -> n
 
     Raises:
         VisualizationError: ``base_pose`` given with a full configuration.
-        ShapeError, NonFiniteError, ConfigurationError: see :mod:`ffsr_pin.configuration`.
+        ShapeError, NonFiniteError, ConfigurationError: see :mod:`ffsr_pin.dynamics.configuration`.
     """
     if np.shape(q) == (robot.model.nq,):  # nq = 7 + nq_m > n: never mistaken for coordinates
         if base_pose is not None:

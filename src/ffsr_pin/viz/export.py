@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import ConfigurationError, VisualizationError
+from ..model.robot import SpaceRobot
 from ..results import SimulationResult, atomic_write_text
-from ..robot import SpaceRobot
 from .configurations import robot_for_result
 from .recorder import _import_meshcat, _SceneRecorder
 from .sampling import DEFAULT_FPS, sample_result

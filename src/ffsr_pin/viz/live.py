@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ConfigurationError, VisualizationError
+from ..model.robot import SpaceRobot
 from ..results import SimulationResult
-from ..robot import SpaceRobot
 from .configurations import display_configuration, robot_for_result
 from .recorder import _import_meshcat
 from .sampling import DEFAULT_FPS, sample_result

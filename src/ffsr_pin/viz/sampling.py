@@ -13,8 +13,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ConfigurationError, NonFiniteError, ShapeError, VisualizationError
+from ..model.robot import SpaceRobot
 from ..results import SimulationResult
-from ..robot import SpaceRobot
 from .configurations import default_end_effector_frames, full_configurations
 
 #: Frame rate of the playback [frames per s of simulated time].

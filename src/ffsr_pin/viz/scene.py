@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from ..robot import SpaceRobot
+from ..model.robot import SpaceRobot
 from .geometry import fallback_visual_model
 from .sampling import Playback, _joint_positions
 

@@ -1,0 +1,312 @@
+r"""Task-space references: Cartesian paths of a named frame, orientations on SO(3), and the joint
+reference computed from them by inverse kinematics on :math:`J^*`.
+
+Every path is a geometric curve traversed with a rest-to-rest quintic timing law
+:math:`\sigma(\tau) = 10\tau^3 - 15\tau^4 + 6\tau^5`, :math:`\tau = (t - t_0)/T` clipped to
+``[0, 1]`` (zero velocity and acceleration at both ends; held before and after), so position,
+velocity and acceleration are in closed form:
+
+* :class:`LinePath`: :math:`p = p_0 + \sigma (p_1 - p_0)`.
+* :class:`CirclePath`: :math:`p = c + r(\cos\theta\, u + \sin\theta\, w)`, :math:`\theta = \sigma\Theta`,
+  with :math:`u` the unit direction from the centre to the start point and :math:`w = a\times u`
+  for the unit axis :math:`a` (right-handed about :math:`a`).
+* :class:`SlerpOrientation`: :math:`R = R_0 \exp(\sigma\,\omega^\wedge)`,
+  :math:`\omega = \log(R_0^T R_1)` (``pin.log3``/``pin.exp3``: the geodesic, no Euler angles);
+  world angular velocity :math:`R_0\omega\dot\sigma` and acceleration :math:`R_0\omega\ddot\sigma`.
+
+:class:`TaskTrajectory` is a :class:`~ffsr_pin.trajectories.Trajectory` whose samples are
+:class:`TaskReference` (a :class:`~ffsr_pin.trajectories.Reference` with the task fields), so a
+task-space controller reads the Cartesian reference and a joint-space controller the joint one.
+The joint reference comes from :func:`inverse_kinematics`: closed-loop resolved-rate IK along the
+path on the zero-momentum generalized Jacobian, the base integrated with its twist
+(``pin.integrate`` of the full configuration), so it is the joint motion that moves the frame along
+the path ON THE FREE-FLOATING robot from the given initial state; a cubic spline through its samples
+gives :math:`q_d, \dot q_d, \ddot q_d`.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ...dynamics import reduction
+from ...exceptions import ConfigurationError
+from ...model.robot import SpaceRobot
+from ...trajectories import Reference, Trajectory
+from ...validation import as_vector
+
+
+def quintic_timing(t: float, duration: float, t0: float = 0.0) -> tuple[float, float, float]:
+    r"""``(sigma, dsigma/dt, d2sigma/dt2)`` of the rest-to-rest quintic over ``[t0, t0 + duration]``, held outside."""
+    x = min(max((t - t0) / duration, 0.0), 1.0)
+    if not 0.0 < x < 1.0:
+        return x, 0.0, 0.0
+    return (10 * x**3 - 15 * x**4 + 6 * x**5, (30 * x**2 - 60 * x**3 + 30 * x**4) / duration,
+            (60 * x - 180 * x**2 + 120 * x**3) / duration**2)
+
+
+def _positive(value: float, name: str) -> float:
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigurationError(f"{name} must be positive and finite, got {value}")
+    return float(value)
+
+
+def _unit(vector: Any, name: str) -> np.ndarray:
+    vector = as_vector(vector, 3, name)
+    norm = float(np.linalg.norm(vector))
+    if norm < 1e-12:
+        raise ConfigurationError(f"{name} must be a nonzero vector")
+    return vector / norm
+
+
+class CartesianPath(ABC):
+    """A position path ``p(t)`` [m] in the world with exact derivatives."""
+
+    duration: float
+    t0: float
+
+    @abstractmethod
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(p, dp, ddp)``, each ``(3,)`` [m, m/s, m/s^2], at time ``t`` [s]."""
+
+
+class LinePath(CartesianPath):
+    """Straight line from ``start`` to ``goal`` (``(3,)`` [m]) over ``duration`` [s] from ``t0``, quintic timing."""
+
+    def __init__(self, start: Any, goal: Any, duration: float, t0: float = 0.0) -> None:
+        self.start, self.goal = as_vector(start, 3, "start").copy(), as_vector(goal, 3, "goal").copy()
+        self.duration, self.t0 = _positive(duration, "duration"), float(t0)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, ds, dds = quintic_timing(t, self.duration, self.t0)
+        delta = self.goal - self.start
+        return self.start + s * delta, ds * delta, dds * delta
+
+
+class CirclePath(CartesianPath):
+    r"""Arc of ``angle`` [rad] (default a full turn) on a circle of ``radius`` [m] about ``centre`` ``(3,)``.
+
+    Args:
+        axis: the circle's normal ``(3,)`` (the arc turns right-handed about it).
+        start_direction: ``(3,)`` from the centre towards the start point (its part normal to ``axis``).
+        duration, t0: the quintic timing law [s].
+    """
+
+    def __init__(self, centre: Any, radius: float, axis: Any, start_direction: Any, duration: float, *,
+                 angle: float = 2 * math.pi, t0: float = 0.0) -> None:
+        self.centre = as_vector(centre, 3, "centre").copy()
+        self.radius = _positive(radius, "radius")
+        self.axis = _unit(axis, "axis")
+        direction = as_vector(start_direction, 3, "start_direction")
+        self.u = _unit(direction - (direction @ self.axis) * self.axis, "start_direction (normal to axis)")
+        self.w = np.cross(self.axis, self.u)
+        self.angle = float(angle)
+        self.duration, self.t0 = _positive(duration, "duration"), float(t0)
+
+    @classmethod
+    def through(cls, start: Any, radius: float, axis: Any, start_direction: Any, duration: float, *,
+                angle: float = 2 * math.pi, t0: float = 0.0) -> CirclePath:
+        """The circle that STARTS at ``start`` ``(3,)``: its centre is ``start - radius * u``."""
+        axis_u = _unit(axis, "axis")
+        direction = as_vector(start_direction, 3, "start_direction")
+        u = _unit(direction - (direction @ axis_u) * axis_u, "start_direction (normal to axis)")
+        centre = as_vector(start, 3, "start") - _positive(radius, "radius") * u
+        return cls(centre, radius, axis_u, u, duration, angle=angle, t0=t0)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, ds, dds = quintic_timing(t, self.duration, self.t0)
+        theta, dtheta, ddtheta = self.angle * s, self.angle * ds, self.angle * dds
+        radial = math.cos(theta) * self.u + math.sin(theta) * self.w
+        tangent = -math.sin(theta) * self.u + math.cos(theta) * self.w
+        r = self.radius
+        return self.centre + r * radial, r * dtheta * tangent, r * ddtheta * tangent - r * dtheta**2 * radial
+
+
+class SlerpOrientation:
+    r"""Geodesic on SO(3) from ``start`` to ``goal`` (``(3, 3)`` rotations) with quintic timing.
+
+    ``start == goal`` holds a constant orientation. ``sample(t)`` gives
+    ``(R (3, 3), omega (3,), domega (3,))``, angular velocity and acceleration in world axes.
+    """
+
+    def __init__(self, start: Any, goal: Any, duration: float, t0: float = 0.0) -> None:
+        self.start = _rotation(start, "start")
+        self.goal = _rotation(goal, "goal")
+        self.axis_angle = np.array(pin.log3(self.start.T @ self.goal))  # body-axis rotation vector
+        self.world_axis_angle = self.start @ self.axis_angle
+        self.duration, self.t0 = _positive(duration, "duration"), float(t0)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, ds, dds = quintic_timing(t, self.duration, self.t0)
+        return self.start @ pin.exp3(s * self.axis_angle), ds * self.world_axis_angle, dds * self.world_axis_angle
+
+
+def _rotation(value: Any, name: str) -> np.ndarray:
+    R = np.asarray(value, dtype=float)
+    if R.shape != (3, 3) or not np.isfinite(R).all():
+        raise ConfigurationError(f"{name} must be a finite (3, 3) rotation matrix, got shape {R.shape}")
+    if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+        raise ConfigurationError(f"{name} is not a rotation matrix (R^T R != I or det R <= 0)")
+    return R
+
+
+@dataclass(frozen=True)
+class TaskReference(Reference):
+    """A :class:`~ffsr_pin.trajectories.Reference` (joint ``q, dq, ddq`` from IK) plus the task reference.
+
+    Attributes:
+        frame: the controlled frame.
+        position, velocity, acceleration: ``(3,)`` [m, m/s, m/s^2], world.
+        rotation: ``(3, 3)`` or ``None`` (position-only task); angular_velocity, angular_acceleration:
+            ``(3,)`` world [rad/s, rad/s^2] (zeros for a position-only task).
+    """
+
+    frame: str
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    rotation: np.ndarray | None
+    angular_velocity: np.ndarray
+    angular_acceleration: np.ndarray
+
+    @property
+    def dimension(self) -> int:
+        """6 for a pose task, 3 for a position-only task."""
+        return 3 if self.rotation is None else 6
+
+    @property
+    def twist(self) -> np.ndarray:
+        """Desired ``[linear; angular]`` velocity, ``(dimension,)``."""
+        return self.velocity if self.rotation is None else np.concatenate([self.velocity, self.angular_velocity])
+
+    @property
+    def task_acceleration(self) -> np.ndarray:
+        """Desired ``[linear; angular]`` acceleration, ``(dimension,)``."""
+        if self.rotation is None:
+            return self.acceleration
+        return np.concatenate([self.acceleration, self.angular_acceleration])
+
+
+def task_error(position: np.ndarray, rotation: np.ndarray, ref: TaskReference) -> np.ndarray:
+    r"""Task error ``(dimension,)``: :math:`[p_d - p;\ \log(R_d R^T)]` (world axes; the angular part is the
+    rotation vector taking the frame to the desired orientation, ``pin.log3``)."""
+    e_p = ref.position - position
+    if ref.rotation is None:
+        return e_p
+    return np.concatenate([e_p, pin.log3(ref.rotation @ rotation.T)])
+
+
+def damped_pseudo_inverse(J: np.ndarray, damping: float, threshold: float = 0.0) -> np.ndarray:
+    r"""Damped least-squares inverse :math:`J^\# = J^T (J J^T + \lambda^2 I)^{-1}` ``(n, m)`` of ``J`` ``(m, n)``.
+
+    With ``threshold`` :math:`\epsilon > 0` the damping is variable (Nakamura & Hanafusa;
+    Maciejewski & Klein): :math:`\lambda^2 = \lambda_{max}^2 (1 - (\sigma_{min}/\epsilon)^2)` when the
+    smallest singular value :math:`\sigma_{min} < \epsilon`, else 0 (the exact pseudo-inverse away from
+    singularities); ``threshold = 0``: constant :math:`\lambda` = ``damping``.
+    """
+    m = J.shape[0]
+    if threshold > 0.0:
+        sigma_min = float(np.linalg.svd(J, compute_uv=False)[-1])
+        lam2 = damping**2 * (1.0 - (sigma_min / threshold) ** 2) if sigma_min < threshold else 0.0
+    else:
+        lam2 = damping**2
+    return np.linalg.solve(J @ J.T + lam2 * np.eye(m), J).T
+
+
+def inverse_kinematics(
+    robot: SpaceRobot, frame: str, position: CartesianPath, orientation: SlerpOrientation | None, q0: Any, *,
+    t_final: float, base_pose0: Any = None, step: float = 2e-3, gain: float = 50.0, damping: float = 1e-3,
+    posture_gain: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Joint coordinates along a task path on the free-floating robot at zero momentum.
+
+    Closed-loop resolved-rate IK: :math:`\dot q = J^{*\#}(\dot x_d + K e) + (I - J^{*\#}J^*) k_0 (q_0 - q)`
+    (damped least squares, ``damping`` :math:`\lambda`; ``posture_gain`` :math:`k_0` [1/s] pulls the
+    redundant motion back to ``q0``), the full configuration advanced by
+    ``pin.integrate(q_full, [J_b^* dq; dq] h)`` (explicit Euler, step ``h``) so that the base moves as
+    momentum conservation makes it. Continuous joints: coordinates unwrapped along the run.
+
+    Returns:
+        ``(times (T,), q (T, n))`` on ``[0, t_final]`` at the given step.
+    """
+    model, data = robot.model, robot.data
+    frame_id = robot.frame_id(frame)
+    q = as_vector(q0, robot.n, "q0").copy()
+    rest = q.copy()
+    q_full = robot.full_configuration(q, base_pose0)
+    count = int(math.ceil(t_final / step - 1e-9))
+    times = np.linspace(0.0, count * step, count + 1)
+    rows = np.zeros((count + 1, robot.n))
+    zero_v = np.zeros(model.nv)
+    for k, t in enumerate(times):
+        rows[k] = q
+        if k == count:
+            break
+        terms = reduction.task_space_terms(model, data, q_full, zero_v, [frame_id])
+        placement = data.oMf[frame_id]
+        ref = _sample(frame, position, orientation, float(t), q, q, q)
+        m = ref.dimension
+        J = terms.jacobians[0][:m]
+        Jinv = damped_pseudo_inverse(J, damping)
+        dq = Jinv @ (ref.twist + gain * task_error(placement.translation, placement.rotation, ref))
+        dq += posture_gain * (rest - q - Jinv @ (J @ (rest - q)))
+        v = np.concatenate([terms.base_jacobian @ dq, dq])
+        q_full = pin.integrate(model, q_full, v * step)
+        q = robot.joint_coordinates(q_full, near=q + dq * step)
+    return times, rows
+
+
+def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
+            q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> TaskReference:
+    p, dp, ddp = position.sample(t)
+    if orientation is None:
+        zero = np.zeros(3)
+        return TaskReference(q, dq, ddq, frame, p, dp, ddp, None, zero, zero)
+    R, w, dw = orientation.sample(t)
+    return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
+
+
+class TaskTrajectory(Trajectory):
+    """A task-space reference for ``frame`` whose samples are :class:`TaskReference`.
+
+    Args:
+        robot: the robot the joint reference is computed on (:func:`inverse_kinematics`).
+        frame: the controlled frame.
+        position: the position path.
+        orientation: the orientation path, or ``None`` for a position-only task.
+        q0: initial joint coordinates ``(n,)`` (the simulation's).
+        t_final: horizon [s] of the joint reference (held after it).
+        base_pose0: initial base pose ``(7,)`` (the simulation's).
+        ik_options: keyword options of :func:`inverse_kinematics`.
+    """
+
+    def __init__(self, robot: SpaceRobot, frame: str, position: CartesianPath,
+                 orientation: SlerpOrientation | None, q0: Any, *, t_final: float, base_pose0: Any = None,
+                 **ik_options: Any) -> None:
+        robot.frame_id(frame)
+        self.n = robot.n
+        self.frame, self.position, self.orientation = frame, position, orientation
+        self.times, self.q_table = inverse_kinematics(robot, frame, position, orientation, q0, t_final=t_final,
+                                                      base_pose0=base_pose0, **ik_options)
+        from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs 0.2 s at `import ffsr_pin`
+
+        self._spline = CubicSpline(self.times, self.q_table, axis=0, bc_type="clamped")
+        self._d1, self._d2 = self._spline.derivative(1), self._spline.derivative(2)
+
+    @property
+    def dimension(self) -> int:
+        """6 for a pose task, 3 for a position-only task."""
+        return 3 if self.orientation is None else 6
+
+    def sample(self, t: float) -> TaskReference:
+        tc = min(max(t, 0.0), float(self.times[-1]))
+        held = tc != t
+        q = self._spline(tc)
+        zero = np.zeros(self.n)
+        dq, ddq = (zero, zero) if held else (self._d1(tc), self._d2(tc))
+        return _sample(self.frame, self.position, self.orientation, t, q, dq, ddq)

@@ -1,0 +1,525 @@
+"""The free-floating space robot: a Pinocchio model with a free-flyer root and zero gravity.
+
+:class:`SpaceRobot` wraps (never hides) a Pinocchio ``model``/``data`` pair whose
+root joint is ``pin.JointModelFreeFlyer()``: the URDF root link is the
+spacecraft base. It is the checked public face of :mod:`ffsr_pin.dynamics.reduction`:
+every method validates shapes and finiteness, builds the full configuration
+from the manipulator configuration and an optional base pose, and calls the
+reduction. :math:`M^*` and :math:`C^*` go through the robot's dynamics backend
+(:attr:`SpaceRobot.backend`, chosen once: the compiled one of
+:mod:`ffsr_pin.dynamics.kernel` when it is available, else the pure-Python one), which
+checks ``q`` and ``dq`` once with the library's checks (the same errors and
+messages on both; the compiled one reads a finite float64 ``(n,)`` array
+without calling Python).
+
+Conventions (one for every public method; :mod:`ffsr_pin.dynamics.configuration` converts):
+
+* ``q`` is the manipulator's JOINT COORDINATES ``(n,)``: one number per degree
+  of freedom (a continuous joint's angle, not its ``cos, sin``), the same
+  convention as the controllers, trajectories and result arrays; ``dq`` the
+  joint velocities ``(n,)``. ``q_full`` ``(nq,)`` is Pinocchio's full
+  configuration; :meth:`SpaceRobot.full_configuration` and
+  :meth:`SpaceRobot.joint_coordinates` convert.
+* ``base_pose`` is ``(7,)`` ``[x, y, z, qx, qy, qz, qw]`` of the base in the
+  world (default: origin, identity).
+* Unit quaternions and ``(cos, sin)`` pairs are normalized within
+  :data:`~ffsr_pin.dynamics.configuration.UNIT_NORM_TOLERANCE` and refused beyond it.
+* ``momentum`` is the system's spatial momentum ``[p; L]`` ``(6,)`` about the
+  WORLD origin in world axes [kg m/s, kg m^2/s], the conserved quantity.
+  ``None`` means zero.
+* The base twist is Pinocchio's free-flyer velocity: ``[linear; angular]``
+  ``(6,)`` of the base frame origin, expressed in the LOCAL base frame.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..dynamics import backend as backends
+from ..dynamics import configuration, reduction
+from ..dynamics import kernel as compiled
+from ..exceptions import (
+    ConfigurationError,
+    InvalidRobotError,
+    ShapeError,
+    UnknownFrameError,
+)
+from ..validation import (
+    as_vector,
+    check_inertia,
+    check_model_inertias,
+    check_model_joints,
+    check_urdf_file,
+    link_inertia_problems,
+    warn_link_inertias,
+)
+from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
+
+_URDF_DIR = Path(__file__).resolve().parent / "urdf"
+#: The paper's two-link robot (Section 5), true parameters.
+TWO_LINK_URDF: str = str(_URDF_DIR / "two_link.urdf")
+#: The paper's two-link robot with the paper's estimated (nominal) parameters.
+TWO_LINK_NOMINAL_URDF: str = str(_URDF_DIR / "two_link_nominal.urdf")
+
+#: The base an example-robot-data arm is mounted on by default (:meth:`SpaceRobot.from_example_robot`,
+#: a scenario file's ``[robot]`` table, ``ffsr-pin check --example-robot``): mass [kg], principal
+#: moments about its centre of mass [kg m^2], edge of the drawn cube [m].
+DEFAULT_BASE_MASS = 500.0
+DEFAULT_BASE_INERTIA = (100.0, 100.0, 100.0)
+DEFAULT_BASE_SIZE = 1.0
+
+#: Condition number of H_b above which the momentum reduction is refused.
+MAX_BASE_CONDITION = 1e12
+
+#: Substrings of joint names locked by default when mounting an example-robot-data arm.
+GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
+
+#: Name tokens that mark an end-effector frame among those on the longest chain's tip (whole tokens:
+#: "ee" matches ``ee_link`` but not ``wheel_left_link`` or ``screen``).
+END_EFFECTOR_TOKENS = ("end", "effector", "ee", "tcp", "tool", "tool0", "hand", "gripper", "grasp")
+
+class SpaceRobot:
+    """A free-floating space robot: base (free flyer) plus an n-DOF manipulator tree.
+
+    Args:
+        model: Pinocchio model whose joint 1 is a free flyer (the base).
+            Gravity is set to zero.
+        visual_model: optional ``pin.GeometryModel`` of visuals (for meshcat).
+        name: a human-readable name.
+        source: the file the model came from (used in messages and by viewers).
+        package_dirs: directories used to resolve ``package://`` mesh paths.
+        validate: check every moving body's inertia (default ``True``). The
+            joints are always checked (:func:`~ffsr_pin.validation.check_model_joints`):
+            a non-unit axis would abort the process, a mimic joint is refused.
+
+    Attributes:
+        model: the Pinocchio model (public; do not mutate after construction;
+            the compiled backend holds its own copy).
+        data: a Pinocchio data used by the methods (not thread-safe: use one
+            ``SpaceRobot`` per thread or process).
+        n: manipulator velocity dimension.
+        nq_joints: dimension of the manipulator's part of Pinocchio's configuration
+            (``nq - 7``; larger than ``n`` with continuous or spherical joints).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        visual_model: pin.GeometryModel | None = None,
+        name: str | None = None,
+        source: str | None = None,
+        package_dirs: Sequence[str] = (),
+        validate: bool = True,
+    ) -> None:
+        if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise InvalidRobotError(
+                "joint 1 must be a free flyer (the spacecraft base); "
+                "load the URDF with SpaceRobot.from_urdf", source=source,
+            )
+        if model.nv <= 6:
+            raise InvalidRobotError("the robot has no manipulator joint (nv == 6)", source=source)
+        check_model_joints(model, source=source)  # always: a bad axis aborts the process in Pinocchio's C++
+        model.gravity = pin.Motion.Zero()  # in orbit
+        if validate:
+            check_model_inertias(model, source=source)
+        self.model = model
+        self.data = model.createData()
+        self.n = model.nv - 6
+        self.nq_joints = model.nq - 7
+        self.name = name or model.name
+        self.source = source
+        self.package_dirs = list(package_dirs)
+        self._visual_model = visual_model
+        self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
+        self._backend: backends.DynamicsBackend | None = None  # chosen on first use
+        self._check_base_inertia()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickle the model only: data is recreated, visuals (meshes: up to hundreds of MB) rebuilt on demand.
+        state = dict(self.__dict__)
+        del state["data"]
+        state["_backend"] = None  # may hold a C++ object: chosen again on first use after unpickling
+        if self.source is not None and (os.path.isfile(self.source) or self._example_robot_args):
+            state["_visual_model"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.data = self.model.createData()
+
+    @property
+    def backend(self) -> backends.DynamicsBackend:
+        """The dynamics backend of this robot (:mod:`ffsr_pin.dynamics.backend`), chosen once, on first use:
+        the compiled one when it can be built (``FFSR_PIN_KERNEL``), else the pure-Python one."""
+        if self._backend is None:
+            self._backend = compiled.select(self.model, self.data)
+        return self._backend
+
+    @property
+    def kernel(self) -> backends.DynamicsBackend | None:
+        """The compiled backend when this robot uses it, else ``None`` (pure Python).
+
+        ``robot.kernel = None`` switches this robot to the pure-Python backend.
+        """
+        chosen = self.backend
+        return None if isinstance(chosen, backends.PythonBackend) else chosen
+
+    @kernel.setter
+    def kernel(self, value: None) -> None:
+        if value is not None:
+            raise ConfigurationError("SpaceRobot.kernel can only be set to None (the pure-Python path)")
+        self._backend = backends.PythonBackend(self.model, self.data)
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        package_dirs: Sequence[str] | None = None,
+        validate: bool = True,
+    ) -> SpaceRobot:
+        """Load a URDF whose root link is the spacecraft base.
+
+        The rule, shared with :meth:`from_example_robot`: the bodies the
+        dynamics uses (after Pinocchio merges links on fixed joints) must be
+        physical; links that are unphysical on their own but merged into a
+        physical body (a massless sensor frame, a rank-1 inertia) are
+        accepted with one :class:`~ffsr_pin.exceptions.RobotDescriptionWarning`
+        listing them. Mimic joints are locked together with the joints they
+        follow, with a warning (ffsr-pin does not simulate mimic couplings).
+
+        Args:
+            path: the URDF file (UTF-8).
+            package_dirs: where to resolve ``package://`` meshes (default: the
+                file's directory and its parent).
+            validate: check every moving body's inertia. The file's structure
+                (encoding, XML, joint axes) is always checked.
+
+        Raises:
+            InvalidRobotError: the file is missing, a directory, empty, not
+                UTF-8, malformed, not a URDF, refused by urdfdom (its reason is
+                in the message), or describes an unphysical or unreducible robot
+                (every bad body is listed).
+        """
+        source = os.fspath(path)
+        root = check_urdf_file(source)  # always: what Pinocchio would abort on or misread
+        model, _, _ = reduce_locked_joints(build_urdf_model(source), root, (), source=source)
+        here = Path(source).resolve().parent
+        dirs = list(package_dirs) if package_dirs is not None else [str(here), str(here.parent)]
+        robot = cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate)
+        if validate:
+            warn_link_inertias(link_inertia_problems(root, source=source), source=source)
+        return robot
+
+    @classmethod
+    def from_example_robot(
+        cls,
+        name: str,
+        *,
+        base_mass: float = DEFAULT_BASE_MASS,
+        base_inertia: Iterable[float] | np.ndarray = DEFAULT_BASE_INERTIA,
+        base_size: float = DEFAULT_BASE_SIZE,
+        mount: pin.SE3 | None = None,
+        lock_joints: Sequence[str] | None = None,
+    ) -> SpaceRobot:
+        """Mount an arm from ``example-robot-data`` on a rigid spacecraft base.
+
+        The arm's fixed base is attached with Pinocchio's ``appendModel`` to a
+        base body carried by a free flyer; joints in ``lock_joints`` are
+        removed with ``buildReducedModel`` at their neutral value. The rule
+        of :meth:`from_urdf` applies: the merged bodies must be physical, links
+        unphysical only before merging give one warning.
+
+        Args:
+            name: an ``example_robot_data.load`` name, e.g. ``"panda"``, ``"ur5"``.
+            base_mass: base mass [kg].
+            base_inertia: base rotational inertia about its centre of mass
+                [kg m^2], ``(3,)`` principal moments or ``(3, 3)``.
+            base_size: edge of the cube drawn for the base [m] (visual only).
+            mount: pose of the arm's root in the base frame (default: on the
+                top face, ``z = base_size / 2``).
+            lock_joints: joint names to lock; default: every joint whose name
+                contains one of :data:`GRIPPER_JOINT_KEYWORDS`. Mimic joints
+                and the joints they follow are always locked (warned), as in
+                :meth:`from_urdf`.
+
+        Raises:
+            InvalidRobotError: unknown robot, invalid base inertia, unknown joint.
+        """
+        import coal
+        import example_robot_data
+
+        inertia = np.asarray(base_inertia, dtype=float)
+        inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
+        check_inertia(float(base_mass), inertia, what="base")
+        try:
+            loader = example_robot_data.robots_loader.loader(name)
+        except (ValueError, KeyError, ImportError) as error:
+            raise InvalidRobotError(
+                f"example-robot-data has no robot {name!r} ({error}); "
+                f"some names: {', '.join(sorted(example_robot_data.robots_loader.ROBOTS)[:40])}"
+            ) from None
+        arm = loader.robot
+        if arm.model.joints[1].shortname() == "JointModelFreeFlyer":
+            raise InvalidRobotError(f"{name!r} is a floating-base robot, not an arm to mount")
+
+        base = pin.Model()
+        base.name = f"{name}_on_base"
+        joint = base.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+        base.appendBodyToJoint(joint, pin.Inertia(float(base_mass), np.zeros(3), inertia), pin.SE3.Identity())
+        base_frame = base.addBodyFrame("spacecraft_base", joint, pin.SE3.Identity(), 0)
+        base_visuals = pin.GeometryModel()
+        box = pin.GeometryObject("base_box", base_frame, joint, pin.SE3.Identity(),
+                                 coal.Box(base_size, base_size, base_size))
+        box.meshColor = np.array([0.75, 0.75, 0.8, 1.0])
+        base_visuals.addGeometryObject(box)
+        mount = mount if mount is not None else pin.SE3(np.eye(3), np.array([0.0, 0.0, base_size / 2]))
+        try:
+            model, visuals = pin.appendModel(base, arm.model, base_visuals, arm.visual_model, base_frame, mount)
+        except ValueError as error:
+            raise InvalidRobotError(f"cannot mount {name!r} on a base: {error}") from None
+
+        # The arm's URDF: its mimic joints and the links that are unphysical before merging (same rule as from_urdf).
+        source = f"example-robot-data:{name}"
+        root = check_urdf_file(loader.df_path)
+        if lock_joints is None:
+            arm_joints = [model.names[j] for j in range(2, model.njoints)]
+            lock_joints = [j for j in arm_joints if any(k in j.lower() for k in GRIPPER_JOINT_KEYWORDS)]
+        model, visuals, locked = reduce_locked_joints(model, root, lock_joints, source=source, visuals=visuals)
+        model.name = base.name
+        robot = cls(model, visual_model=visuals, name=base.name, source=source)
+        warn_link_inertias(link_inertia_problems(root, source=loader.df_path), source=source)
+        robot._example_robot_args = {"name": name, "base_mass": base_mass, "base_inertia": inertia.tolist(),
+                                     "base_size": base_size, "mount": mount, "lock_joints": locked}
+        return robot
+
+    # ------------------------------------------------------------------ helpers
+    def _check_base_inertia(self) -> None:
+        H = pin.crba(self.model, self.data, pin.neutral(self.model))
+        eig = np.linalg.eigvalsh(H[:6, :6])  # reads the lower triangle; Pinocchio's Python crba fills both
+        if eig[0] <= 0.0 or eig[-1] > MAX_BASE_CONDITION * eig[0]:
+            raise InvalidRobotError(
+                f"the base inertia H_b is singular (eigenvalues {eig.tolist()}): "
+                "the whole system's mass or rotational inertia is degenerate",
+                source=self.source,
+            )
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (built from the URDF on first access).
+
+        Raises:
+            MissingMeshError: a mesh cannot be found or read (the message names
+                the mesh file and the package directories searched).
+        """
+        if self._visual_model is None:
+            if self._example_robot_args is not None:
+                self._visual_model = SpaceRobot.from_example_robot(**self._example_robot_args).visual_model
+            elif self.source is None or not os.path.isfile(self.source):
+                self._visual_model = pin.GeometryModel()
+            else:
+                self._visual_model = build_visuals(self.model, self.source, self.package_dirs)
+        return self._visual_model
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the manipulator joints (the free flyer excluded), in model order."""
+        return [self.model.names[j] for j in range(2, self.model.njoints)]
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of every frame of the model."""
+        return [frame.name for frame in self.model.frames]
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass of base and manipulator [kg]."""
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    @property
+    def end_effector_frame(self) -> str:
+        """The default end-effector frame: the one rule every face uses (``check``, playback, task space).
+
+        1. A frame named exactly ``end_effector``, if any.
+        2. Else the tip of the longest chain: the leaf joint with the most moving joints between it
+           and the base (ties: the longer reach, the summed joint offsets at the neutral
+           configuration; then model order). Among the body and operational frames carried by that
+           joint, one whose name has a token (split at ``_``, ``-``, ``.``) in
+           :data:`END_EFFECTOR_TOKENS`; else the one farthest from the joint.
+        """
+        model = self.model
+        if model.existFrame("end_effector"):
+            return "end_effector"
+        children = {model.parents[j] for j in range(1, model.njoints)}
+        depth, reach = [0] * model.njoints, [0.0] * model.njoints
+        for j in range(2, model.njoints):  # parents precede children in a Pinocchio model
+            parent = model.parents[j]
+            depth[j] = depth[parent] + 1
+            reach[j] = reach[parent] + float(np.linalg.norm(model.jointPlacements[j].translation))
+        leaves = [j for j in range(2, model.njoints) if j not in children]
+        tip = max(leaves, key=lambda j: (depth[j], reach[j], -j))
+        kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+        carried = [f for f in model.frames if f.parentJoint == tip and f.type in kinds]
+        if not carried:
+            return str(model.names[tip])
+        tokens = [f for f in carried
+                  if set(re.split(r"[_\-.]", f.name.lower())) & set(END_EFFECTOR_TOKENS)]
+        pool = tokens or carried
+        return str(max(pool, key=lambda f: float(np.linalg.norm(f.placement.translation))).name)
+
+    def frame_id(self, frame: str | int) -> int:
+        """Index of a frame given by name (or an index, checked).
+
+        Raises:
+            UnknownFrameError: listing the valid names.
+        """
+        if isinstance(frame, (int, np.integer)):
+            if 0 <= frame < self.model.nframes:
+                return int(frame)
+            raise UnknownFrameError(str(frame), self.frame_names)
+        if not self.model.existFrame(frame):
+            raise UnknownFrameError(frame, self.frame_names)
+        return int(self.model.getFrameId(frame))
+
+    def neutral(self) -> np.ndarray:
+        """The neutral joint coordinates ``(n,)`` (zeros: Pinocchio's neutral configuration)."""
+        return np.zeros(self.n)
+
+    def random_state(self, rng: np.random.Generator, *, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """A random manipulator state ``(q (n,), dq (n,))`` for tests and checks, normal with std ``scale``."""
+        return scale * rng.standard_normal(self.n), scale * rng.standard_normal(self.n)
+
+    def full_configuration(self, q: Any, base_pose: Any = None) -> np.ndarray:
+        """Pinocchio's full configuration ``(nq,)`` from joint coordinates ``q`` ``(n,)`` and ``base_pose`` ``(7,)``."""
+        return configuration.full_configuration(self.model, q, base_pose)
+
+    def joint_coordinates(self, q_full: Any, *, near: Any = None) -> np.ndarray:
+        r"""Joint coordinates ``(n,)`` of a full configuration ``q_full`` ``(nq,)`` (normalized first).
+
+        ``near`` ``(n,)``: unwrap continuous angles to the ones nearest it (default: in
+        :math:`(-\pi, \pi]`).
+        """
+        return configuration.joint_coordinates(self.model, q_full, near)
+
+    def _reduction_input(self, q: Any, base_pose: Any) -> np.ndarray:
+        """``q`` checked, then ``base_pose`` (which M*, C* do not use), in the order of :meth:`full_configuration`;
+        the backend reads the checked ``q`` without checking it again."""
+        q = configuration.coordinates(self.model, q)
+        configuration.base_pose(base_pose)
+        return q
+
+    def _momentum(self, momentum: Any) -> np.ndarray | None:
+        return None if momentum is None else as_vector(momentum, 6, "momentum")
+
+    # ------------------------------------------------------------------ dynamics
+    def generalized_inertia(self, q: Any, *, base_pose: Any = None) -> np.ndarray:
+        r"""Generalized inertia matrix :math:`M^*(q)` ``(n, n)``, symmetric positive definite.
+
+        :math:`M^* = H_m - H_{bm}^T H_b^{-1} H_{bm}`; independent of ``base_pose``.
+        """
+        if base_pose is not None:
+            q = self._reduction_input(q, base_pose)
+        return (self._backend or self.backend).inertia(q)  # chosen backend without a property call; it checks q
+
+    def reduced_coriolis(self, q: Any, dq: Any, *, base_pose: Any = None) -> np.ndarray:
+        r"""Reduced Coriolis matrix :math:`C^*(q, \dot q)` ``(n, n)`` at ZERO momentum.
+
+        :math:`C^* = S^T C(q, S\dot q) S`, so that :math:`\dot M^* - 2C^*` is
+        skew-symmetric (P2). For nonzero momentum use :meth:`reduced_bias`.
+        """
+        return self.generalized_inertia_and_coriolis(q, dq, base_pose=base_pose)[1]
+
+    def generalized_inertia_and_coriolis(
+        self, q: Any, dq: Any, *, base_pose: Any = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(M*, C*)`` at zero momentum, sharing one ``crba`` (for controllers)."""
+        if base_pose is not None:
+            q = self._reduction_input(q, base_pose)
+        return (self._backend or self.backend).inertia_and_coriolis(q, dq)  # it checks q and dq, once
+
+    def generalized_inertia_and_coriolis_batch(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M*, C*)``, each ``(B, n, n)``, at zero momentum for ``B`` joint states ``q, dq`` ``(B, n)``
+        (row ``b`` equals :meth:`generalized_inertia_and_coriolis` of row ``b``; one backend call)."""
+        q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.n or dq.shape != q.shape:
+            raise ShapeError("q, dq of a batch (each (B, n))", (-1, self.n),
+                             q.shape if q.shape != dq.shape else dq.shape)
+        return self.backend.inertia_and_coriolis_batch(np.ascontiguousarray(q), np.ascontiguousarray(dq))
+
+    def reduced_bias(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
+        r"""Reduced bias vector :math:`c^*` ``(n,)`` [N m] for a given momentum.
+
+        ``M* ddq + c* + d = tau``; at zero momentum ``c* = C* dq``.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        return reduction.reduced_bias(self.model, self.data, q_full, dq, self._momentum(momentum))
+
+    def reduced_forward_dynamics(
+        self, q: Any, dq: Any, tau: Any, *, momentum: Any = None, base_pose: Any = None
+    ) -> np.ndarray:
+        r"""Joint accelerations :math:`\ddot q` ``(n,)`` of the free-floating system.
+
+        Args:
+            q: ``(n,)``; dq: ``(n,)``; tau: joint torques ``(n,)`` [N m].
+            momentum: world-frame momentum ``(6,)`` (default zero).
+            base_pose: ``(7,)``; matters only for a nonzero momentum.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        tau = as_vector(tau, self.n, "tau")
+        return reduction.forward_dynamics(self.model, self.data, q_full, dq, tau, self._momentum(momentum))
+
+    def base_twist(self, q: Any, dq: Any, *, momentum: Any = None, base_pose: Any = None) -> np.ndarray:
+        """Base twist ``[linear; angular]`` ``(6,)`` in the LOCAL base frame [m/s, rad/s].
+
+        Zero momentum: ``-H_b^{-1} H_bm dq``; otherwise ``H_b^{-1}(h_b - H_bm dq)``.
+        """
+        q_full = self.full_configuration(q, base_pose)
+        dq = as_vector(dq, self.n, "dq")
+        return reduction.full_velocity(self.model, self.data, q_full, dq, self._momentum(momentum))[:6]
+
+    def generalized_jacobian(
+        self, q: Any, frame: str | int, *, base_pose: Any = None,
+        reference_frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED,
+    ) -> np.ndarray:
+        r"""Generalized Jacobian :math:`J^*(q)` ``(6, n)`` of ``frame`` (zero momentum).
+
+        ``J* dq`` is the frame twist ``[linear; angular]`` in ``reference_frame``
+        (default ``LOCAL_WORLD_ALIGNED``: frame origin, world axes).
+
+        Raises:
+            UnknownFrameError: listing the valid frame names.
+        """
+        frame_id = self.frame_id(frame)
+        q_full = self.full_configuration(q, base_pose)
+        return reduction.generalized_jacobian(self.model, self.data, q_full, frame_id, reference_frame)
+
+    def momentum(self, q_full: Any, v: Any) -> np.ndarray:
+        """World-frame spatial momentum ``[p; L]`` ``(6,)`` about the world origin of a full state.
+
+        Args:
+            q_full: Pinocchio's configuration ``(nq,)`` (unit blocks normalized, see module doc);
+            v: Pinocchio's velocity ``(nv,)`` (base twist in the LOCAL base frame, then ``dq``).
+        """
+        q_full = configuration.normalized_configuration(self.model, q_full)
+        v = as_vector(v, self.model.nv, "v")
+        h_b = pin.crba(self.model, self.data, q_full)[:6] @ v  # first six rows of H v: momentum in the base frame
+        return reduction.momentum_in_world_frame(q_full, h_b)
+
+    def center_of_mass(self, q_full: Any) -> np.ndarray:
+        """System centre of mass ``(3,)`` [m] in the world of a full configuration ``(nq,)``."""
+        q_full = configuration.normalized_configuration(self.model, q_full)
+        return np.array(pin.centerOfMass(self.model, self.data, q_full))
+
+    def __repr__(self) -> str:
+        return f"SpaceRobot({self.name!r}, n={self.n}, mass={self.total_mass:.4g} kg)"

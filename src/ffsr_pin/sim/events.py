@@ -1,0 +1,380 @@
+r"""Events during a run: a run is a sequence of phases separated by events.
+
+An event fires at a given time (``at`` [s]: at the first control sample ``t_k >= at``) or when a
+condition first holds (``when``: checked once per control period, at the samples). Events are armed
+in the order given: only the next one is watched, and several may fire at the same sample. An event
+fires at the sample time ``t_k`` before the controller is sampled; the result's row ``k`` holds the
+state after it, and the event's record (:attr:`ffsr_pin.SimulationResult.events`: ``time``, ``kind``,
+``details``) holds what it did.
+
+Kinds:
+
+* :class:`PayloadChange`: a payload's inertia is added to (or removed from) the body carrying a
+  frame (:func:`ffsr_pin.model.scaling.with_payload`: a new :class:`~ffsr_pin.SpaceRobot` with the same
+  topology). No impulse acts: the configuration and the joint rates are continuous and the spatial
+  momentum of the robot is conserved, so the base twist is recomputed for the new inertia,
+  :math:`v_b^+ = H_b^{+\,-1}(h_b - H_{bm}^+\dot q)` with the pre-event momentum
+  (:func:`ffsr_pin.dynamics.reduction.full_velocity`). (A payload that appears with zero velocity relative
+  to its body and no impulse cannot keep both ``v`` and the momentum: ffsr-pin keeps the momentum,
+  the conserved quantity of a free-floating system, and the joint state.)
+* :class:`Capture`: the scenario's :class:`~ffsr_pin.sim.target.Target` becomes rigidly attached to a
+  robot frame through a perfectly inelastic impact (:mod:`ffsr_pin.sim.capture`: generalized momentum
+  conserved; the impulse, the velocity jump and the kinetic energy lost are in the record).
+* :class:`Release`: the captured target is let go, with no impulse: the robot's velocity ``v`` is
+  unchanged (so the momentum of robot plus target is), the target leaves with the twist of the
+  frame that held it and its inertia is taken off the body that held it (payload changes made
+  since the capture stay).
+* :class:`Switch`: another controller (same ``n``, ``dt`` and logged internals; reset when it takes
+  over) or another reference trajectory from this sample on.
+
+The plant is rebuilt at each event that changes the robot (a :class:`~ffsr_pin.FreeFloatingPlant`
+of the new robot, same integrator and options); the controller is never told (a model-based preset
+keeps its nominal, pre-capture model).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..control.base import Controller
+from ..dynamics.reduction import full_velocity
+from ..exceptions import ConfigurationError, ShapeError
+from ..model.robot import SpaceRobot
+from ..model.scaling import with_payload
+from ..trajectories import Trajectory
+from .capture import capture, robot_momentum
+from .target import Target, TargetMotion, kinetic_energy
+
+
+@dataclass(frozen=True)
+class EventView:
+    """What a condition sees at a control sample.
+
+    Attributes:
+        t: time [s]; robot: the current (true) robot; q_full ``(nq,)``, v ``(nv,)``: its state;
+        target_pose: ``(7,)`` the target's pose, ``None`` without a target;
+        target_grasp: ``(3,)`` [m] world position of the target's grasp point, ``None`` without a target.
+    """
+
+    t: float
+    robot: SpaceRobot
+    q_full: np.ndarray
+    v: np.ndarray
+    target_pose: np.ndarray | None
+    target_grasp: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class TargetWithin:
+    """Holds when the origin of the robot's ``frame`` is within ``distance`` [m] of the target's grasp point."""
+
+    frame: str
+    distance: float
+
+    def __call__(self, view: EventView) -> bool:
+        if view.target_grasp is None:
+            return False
+        robot = view.robot
+        frame_id = robot.frame_id(self.frame)
+        pin.forwardKinematics(robot.model, robot.data, view.q_full)
+        position = pin.updateFramePlacement(robot.model, robot.data, frame_id).translation
+        return bool(np.linalg.norm(position - view.target_grasp) <= self.distance)
+
+    def describe(self) -> dict[str, Any]:
+        return {"condition": "target_within", "frame": self.frame, "distance": self.distance}
+
+
+@dataclass(frozen=True)
+class When:
+    """Holds when ``predicate(view)`` (an :class:`EventView`) returns true; ``label`` names it in the record."""
+
+    predicate: Callable[[EventView], bool]
+    label: str = "condition"
+
+    def __call__(self, view: EventView) -> bool:
+        return bool(self.predicate(view))
+
+    def describe(self) -> dict[str, Any]:
+        return {"condition": self.label}
+
+
+Condition = TargetWithin | When
+
+
+@dataclass(frozen=True, kw_only=True)
+class Event:
+    """Base of the events: fires at ``at`` [s] or when ``when`` first holds (exactly one of them)."""
+
+    at: float | None = None
+    when: Condition | None = None
+    kind = "event"
+
+    def trigger(self) -> dict[str, Any]:
+        """The trigger as a record (``{"at": t}`` or the condition's description)."""
+        if self.when is not None:
+            return self.when.describe()
+        return {"at": self.at}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PayloadChange(Event):
+    """Add (or, with ``remove``, take away) ``payload`` (a ``pin.Inertia`` in ``frame``) on the body of ``frame``."""
+
+    frame: str
+    payload: pin.Inertia
+    remove: bool = False
+    kind = "payload"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Capture(Event):
+    """Attach the scenario's target to ``frame`` (default: the robot's end-effector frame)."""
+
+    frame: str | None = None
+    kind = "capture"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Release(Event):
+    """Let go of the captured target (no impulse)."""
+
+    kind = "release"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Switch(Event):
+    """From this sample on, run ``controller`` and/or track ``trajectory``.
+
+    ``gains`` (a scenario file's ``gains = {...}``): the running preset rebuilt with these shared gains
+    overriding the scenario's (:meth:`ffsr_pin.scenario.presets.Scenario.run` builds it, as
+    ``scenario.controller(name, **gains)``: a fresh controller, its adaptive estimates start again).
+    """
+
+    controller: Controller | None = None
+    trajectory: Trajectory | None = None
+    gains: Mapping[str, Any] | None = None
+    kind = "switch"
+
+
+def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Controller, trajectory: Trajectory,
+                  target: Target | None, t_final: float) -> list[Event]:
+    """The events of a run, checked: what can be refused before the run is (each problem names ``events[i]``).
+
+    Raises:
+        ConfigurationError, ShapeError, UnknownFrameError: naming the event.
+    """
+    checked = list(events)
+    holding = False
+    for i, event in enumerate(checked):
+        name = f"events[{i}]"
+        if not isinstance(event, Event):
+            raise ConfigurationError(f"{name}: expected an ffsr_pin.sim.events event, got {type(event).__name__}")
+        if (event.at is None) == (event.when is None):
+            raise ConfigurationError(f"{name} ({event.kind}): give exactly one of 'at' (a time) or 'when' "
+                                     "(a condition)")
+        if event.at is not None and not (isinstance(event.at, (int, float)) and math.isfinite(event.at)
+                                         and 0.0 <= event.at <= t_final):
+            raise ConfigurationError(f"{name} ({event.kind}): 'at' must be a time in [0, t_final={t_final:g}] s, "
+                                     f"got {event.at!r}")
+        if isinstance(event.when, TargetWithin):
+            if target is None:
+                raise ConfigurationError(f"{name} ({event.kind}): the condition 'target_within' needs a target")
+            robot.frame_id(event.when.frame)
+            if not (math.isfinite(event.when.distance) and event.when.distance > 0):
+                raise ConfigurationError(f"{name}: the distance must be > 0 [m], got {event.when.distance!r}")
+        elif event.when is not None and not isinstance(event.when, When):
+            raise ConfigurationError(f"{name}: 'when' must be a TargetWithin or When, got {type(event.when).__name__}")
+        if isinstance(event, PayloadChange):
+            robot.frame_id(event.frame)
+            if not isinstance(event.payload, pin.Inertia):
+                raise ConfigurationError(f"{name} (payload): 'payload' must be a pinocchio.Inertia")
+        elif isinstance(event, Capture):
+            if target is None:
+                raise ConfigurationError(f"{name} (capture): a capture needs a target (target=...)")
+            if holding:
+                raise ConfigurationError(f"{name} (capture): the target is already captured (release it first)")
+            robot.frame_id(event.frame or robot.end_effector_frame)
+            holding = True
+        elif isinstance(event, Release):
+            if not holding:
+                raise ConfigurationError(f"{name} (release): nothing is captured at this point of the sequence")
+            holding = False
+        elif isinstance(event, Switch):
+            if event.gains is not None and event.controller is None:
+                raise ConfigurationError(f"{name} (switch): a switch of gains is built by Scenario.run (the preset "
+                                         "rebuilt with them); with simulate, give the new controller")
+            if event.controller is None and event.trajectory is None:
+                raise ConfigurationError(f"{name} (switch): give a controller, a trajectory or both")
+            new = event.controller
+            if new is not None:
+                if new.n != controller.n:
+                    raise ShapeError(f"{name}.controller", (controller.n,), (new.n,))
+                if new.dt is not None and controller.dt is not None and abs(new.dt - controller.dt) > 1e-12:
+                    raise ConfigurationError(f"{name}: the controller was built for dt={new.dt}, the run uses "
+                                             f"dt={controller.dt}")
+                if tuple(new.log_names) != tuple(controller.log_names):
+                    raise ConfigurationError(f"{name}: the new controller logs {list(new.log_names)}, the first "
+                                             f"{list(controller.log_names)}: a result has one set of arrays")
+            if event.trajectory is not None and event.trajectory.n != trajectory.n:
+                raise ShapeError(f"{name}.trajectory", (trajectory.n,), (event.trajectory.n,))
+    return checked
+
+
+def _relative(before: np.ndarray, after: np.ndarray) -> float:
+    return float(np.linalg.norm(after - before)) / max(float(np.linalg.norm(before)), 1e-300)
+
+
+@dataclass
+class Phases:
+    """The event machinery of one run of :func:`ffsr_pin.simulate` (not a public API).
+
+    ``make_plant(robot)`` builds the plant of a new phase. Attributes the loop reads after
+    :meth:`check` returns ``True``: ``robot``, ``plant``, ``q_full``, ``v``, ``controller``, ``trajectory``.
+    """
+
+    events: list[Event]
+    target: Target | None
+    robot: SpaceRobot
+    plant: Any
+    controller: Controller
+    trajectory: Trajectory
+    make_plant: Callable[[SpaceRobot], Any]
+    q_full: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    v: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    records: list[dict[str, Any]] = field(default_factory=list)
+    segments: list[tuple[int, Any]] = field(default_factory=list)  # (first row, plant) per phase
+    target_rows: list[np.ndarray] = field(default_factory=list)  # per sample: [pose (7); momentum (6); com (3)]
+    _next: int = 0
+    _motion: TargetMotion | None = None
+    _held: tuple[str, pin.SE3] | None = None  # (grasp frame, target placement fMt) while captured
+
+    def __post_init__(self) -> None:
+        self.segments.append((0, self.plant))
+        if self.target is not None:
+            self._motion = TargetMotion(self.target)
+
+    def prepare(self, coefficients: Any, h: float) -> None:
+        """The plant's step coefficients, for the target's motion."""
+        if self._motion is not None:
+            self._motion.prepare(coefficients, h)
+
+    def _view(self, t: float, q_full: np.ndarray, v: np.ndarray) -> EventView:
+        motion = self._motion
+        free = motion is not None and self._held is None
+        return EventView(t, self.robot, q_full, v, None if not free else motion.pose,  # type: ignore[union-attr]
+                         None if not free else motion.grasp_position())  # type: ignore[union-attr]
+
+    def check(self, k: int, t: float, dt: float, q_full: np.ndarray, v: np.ndarray, rows: int) -> bool:
+        """Fire every due event at sample ``k`` (time ``t`` [s]); ``True`` when one fired (state in ``q_full, v``)."""
+        fired = False
+        while self._next < len(self.events):
+            event = self.events[self._next]
+            if event.at is not None:
+                due = t >= event.at - 1e-9 * dt
+            else:
+                due = event.when(self._view(t, q_full, v))  # type: ignore[misc]
+            if not due:
+                break
+            self._next += 1
+            q_full, v = self._fire(event, t, q_full, v, rows)
+            fired = True
+        if fired:
+            self.q_full, self.v = q_full, v
+        return fired
+
+    def _new_phase(self, robot: SpaceRobot, rows: int) -> None:
+        self.robot = robot
+        self.plant = self.make_plant(robot)
+        if self.segments and self.segments[-1][0] == rows:
+            self.segments[-1] = (rows, self.plant)
+        else:
+            self.segments.append((rows, self.plant))
+
+    def _fire(self, event: Event, t: float, q_full: np.ndarray, v: np.ndarray,
+              rows: int) -> tuple[np.ndarray, np.ndarray]:
+        details: dict[str, Any] = {"trigger": event.trigger()}
+        if isinstance(event, PayloadChange):
+            before = robot_momentum(self.robot, q_full, v)
+            robot = with_payload(self.robot, event.frame, event.payload, remove=event.remove)
+            v_new = full_velocity(robot.model, robot.data, q_full, v[6:].copy(), before)
+            after = robot_momentum(robot, q_full, v_new)
+            payload = event.payload
+            details.update(frame=event.frame, remove=event.remove, mass=float(payload.mass),
+                           com=np.array(payload.lever).tolist(), inertia=np.array(payload.inertia).tolist(),
+                           velocity_before=v.tolist(), velocity_after=v_new.tolist(),
+                           momentum_before=before.tolist(), momentum_after=after.tolist(),
+                           momentum_error=_relative(before, after))
+            self._new_phase(robot, rows)
+            v = v_new
+        elif isinstance(event, Capture):
+            motion = self._motion
+            assert motion is not None  # checked before the run
+            frame = event.frame or self.robot.end_effector_frame
+            outcome = capture(self.robot, q_full, v, frame, motion.target.inertia, motion.pose, motion.twist)
+            details.update(frame=frame, target_pose=motion.pose.tolist(), target_twist=motion.twist.tolist(),
+                           **outcome.details())
+            self._held = (frame, outcome.placement)
+            self._new_phase(outcome.robot, rows)
+            v = outcome.v
+        elif isinstance(event, Release):
+            motion, held = self._motion, self._held
+            assert motion is not None and held is not None  # checked before the run
+            frame, fMt = held
+            # the robot without the target (payload changes since the capture kept)
+            robot = with_payload(self.robot, frame, fMt.act(motion.target.inertia), remove=True)
+            frame_id = robot.frame_id(frame)
+            pin.forwardKinematics(robot.model, robot.data, q_full)
+            oMt = pin.updateFramePlacement(robot.model, robot.data, frame_id) * fMt
+            V_f = pin.Motion(pin.computeFrameJacobian(robot.model, robot.data, q_full, frame_id, pin.LOCAL) @ v)
+            motion.pose = pin.SE3ToXYZQUAT(oMt)
+            motion.twist = fMt.actInv(V_f).vector
+            before = robot_momentum(self.robot, q_full, v)
+            after = robot_momentum(robot, q_full, v) + motion.momentum()
+            details.update(frame=frame, velocity=v.tolist(), target_pose=motion.pose.tolist(),
+                           target_twist=motion.twist.tolist(),
+                           target_kinetic_energy=kinetic_energy(motion.target.inertia, motion.twist),
+                           momentum_before=before.tolist(), momentum_after=after.tolist(),
+                           momentum_error=_relative(before, after))
+            self._held = None
+            self._new_phase(robot, rows)
+        elif isinstance(event, Switch):
+            if event.controller is not None:
+                self.controller = event.controller
+                self.controller.reset()
+                details["controller"] = getattr(event.controller, "name", type(event.controller).__name__)
+            if event.gains is not None:
+                details["gains"] = {key: np.asarray(value).tolist() for key, value in event.gains.items()}
+            if event.trajectory is not None:
+                self.trajectory = event.trajectory
+                details["trajectory"] = type(event.trajectory).__name__
+        self.records.append({"time": t, "kind": event.kind, "details": details})
+        return q_full, v
+
+    def step_target(self, t: float, h: float, substeps: int) -> None:
+        """Advance a free target over one control period (``substeps`` steps of ``h`` [s] from ``t``)."""
+        if self._motion is not None and self._held is None:
+            for sub in range(substeps):
+                self._motion.step(t + sub * h)
+
+    def record(self, q_full: np.ndarray) -> None:
+        """Log the target at this sample: pose ``(7,)``, momentum while free ``(6,)``, world centre of mass ``(3,)``."""
+        motion = self._motion
+        if motion is None:
+            return
+        if self._held is None:
+            pose, momentum = motion.pose, motion.momentum()
+        else:  # attached: the pose follows the frame; its momentum is in the (augmented) robot's
+            frame, fMt = self._held
+            robot = self.robot
+            pin.forwardKinematics(robot.model, robot.data, q_full)
+            pose = pin.SE3ToXYZQUAT(pin.updateFramePlacement(robot.model, robot.data, robot.frame_id(frame)) * fMt)
+            momentum = np.zeros(6)
+        com = pin.XYZQUATToSE3(pose).act(np.array(motion.target.inertia.lever))
+        self.target_rows.append(np.concatenate((pose, momentum, com, [0.0 if self._held is None else 1.0])))
+
