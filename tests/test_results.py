@@ -137,6 +137,6 @@ def test_the_embedded_description_is_plain_json(tmp_path: Path) -> None:
     from ffsr_pin import description
 
     for bad, match in (({"kind": "sdf"}, "unknown kind"), ({"kind": "urdf"}, "no 'urdf'"),
-                       ({"kind": "urdf", "urdf": "<robot"}, "could not build")):
+                       ({"kind": "urdf", "urdf": "<robot"}, "embedded .* malformed XML")):
         with pytest.raises(ffsr_pin.FfsrPinError, match=match):
             description.robot_from_description(bad)

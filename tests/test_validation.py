@@ -284,11 +284,15 @@ def test_directory_is_refused_as_a_directory(tmp_path: Path) -> None:
             load(folder)
 
 
-URDFDOM_CASES = {
+URDFDOM_CASES = {  # the structure is refused before Pinocchio sees it (tests/test_urdf_structure.py) ...
     "two_roots": (BASE + link("spare") + joint("j1", "base", "arm") + link("arm"),
-                  "Two root links found: [base] and [spare]"),
-    "dangling": (BASE + joint("j1", "base", "nowhere"), "child link [nowhere] of joint [j1] not found"),
-    "duplicate": (BASE + joint("j1", "base", "arm") + link("arm") + link("arm"), "link 'arm' is not unique"),
+                  "2 root links, no joint's child: 'base', 'spare'"),
+    "dangling": (BASE + joint("j1", "base", "nowhere"), "joint 'j1': its child link 'nowhere' is not a <link>"),
+    "duplicate": (BASE + joint("j1", "base", "arm") + link("arm") + link("arm"), "link 'arm' is defined twice"),
+    # ... what only urdfdom refuses comes with its reason
+    "no_limits": (BASE + joint("j1", "base", "arm").replace('<limit lower="-1" upper="1" effort="1" velocity="1"/>',
+                                                            "") + link("arm"),
+                  "Joint [j1] is of type REVOLUTE but it does not specify limits"),
 }
 
 

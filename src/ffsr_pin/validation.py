@@ -2,17 +2,24 @@
 
 Robot descriptions, in the order :meth:`ffsr_pin.SpaceRobot.from_urdf` applies them:
 
-* :func:`check_urdf_file` reads the URDF with the standard XML parser before
-  Pinocchio sees it and refuses, with a message naming the file (and the
-  joint or link), what Pinocchio would crash on, misread or report only on
-  stderr: a missing file or a directory, an empty file, a file not in UTF-8
-  (the only encoding urdfdom reads), malformed XML, a non-URDF root, a
-  non-numeric inertial, a zero or underflowing joint axis (it aborts the
-  process inside Pinocchio's C++).
+* :func:`check_urdf_file` (:func:`check_urdf_text` for XML text held in memory)
+  reads the URDF with the standard XML parser before Pinocchio sees it and
+  refuses, with a message naming the file (and the joint or link), what
+  Pinocchio would crash on, misread or report only on stderr: a missing file
+  or a directory, an empty file, a file not in UTF-8 (the only encoding
+  urdfdom reads), malformed XML, a non-URDF root, links and joints that are
+  not one tree (:func:`tree_problems`: a kinematic loop or a joint naming one
+  link as parent and child makes Pinocchio recurse until the process dies), a
+  physical number that is not finite or out of its range
+  (:func:`number_problems`: a negative mass, damping, friction, effort or
+  velocity limit, a lower limit above the upper one), a zero or underflowing
+  joint axis (it aborts the process inside Pinocchio's C++).
 * :func:`check_model_joints` refuses a built model that Pinocchio's C++ would
-  abort on (a non-unit joint axis) or that the free-floating plant cannot
-  simulate (a ``JointModelMimic``); it runs on every model, also one built by
-  hand with the Pinocchio API.
+  abort on (a non-unit joint axis), that the free-floating plant cannot
+  simulate (a ``JointModelMimic``) or whose joint numbers are unphysical
+  (negative damping or friction, negative effort or velocity limits, a lower
+  position limit above the upper one); it runs on every model, also one built
+  by hand with the Pinocchio API.
 * :func:`check_model_inertias` checks the bodies of the built model, i.e.
   after fixed joints have been merged, because they are what the dynamics
   uses: every moving body needs a positive mass and a positive-definite
@@ -61,6 +68,11 @@ MIN_AXIS_NORM = 1e-6
 UNIT_AXIS_TOLERANCE = 1e-12
 #: URDF joint types whose ``<axis>`` Pinocchio uses.
 _AXIS_JOINT_TYPES = ("revolute", "continuous", "prismatic")
+#: The joint types of the URDF specification (urdfdom refuses any other).
+URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+#: Names Pinocchio gives to frames of its own in a free-floating model: the world (``universe``) and the free
+#: flyer carrying the base (``root_joint``). A link or joint of the file named so would be confused with them.
+PINOCCHIO_FRAME_NAMES = ("universe", "root_joint")
 #: Pinocchio joint models carrying a unit axis (attribute names).
 _AXIS_ATTRIBUTES = {
     "JointModelRevoluteUnaligned": ("axis",),
@@ -190,16 +202,202 @@ def _axis_problem(joint: ET.Element) -> str | None:
     return None
 
 
+def tree_problems(root: ET.Element) -> list[tuple[str | None, str]]:
+    """Why the links and joints of a URDF are not one tree: ``(link or joint at fault, problem)``, in file order.
+
+    Pinocchio walks the tree urdfdom builds without checking it: a kinematic loop, a link with two
+    parents or a joint naming one link as parent and child makes it recurse until the process dies
+    (SIGSEGV, no message) or fail with a misleading one; a part of the file not connected to the root
+    would be dropped silently. Checked, in this order: every link and joint has a name, used once; every
+    joint has a URDF type (:data:`URDF_JOINT_TYPES`) and a parent and a child link that exist and
+    differ; a ``<mimic>`` names another moving joint of the file; no link is the child of two joints; no name
+    is one Pinocchio gives to a frame of its own (:data:`PINOCCHIO_FRAME_NAMES`); exactly one link is no
+    joint's child (the root, the spacecraft base), and every link is reached from it.
+
+    Returns:
+        An empty list for a tree.
+    """
+    problems: list[tuple[str | None, str]] = []
+    links: dict[str, None] = {}  # in file order
+    for element in root.findall("link"):
+        name = element.get("name")
+        if not name:
+            problems.append((None, "a <link> has no name"))
+        elif name in links:
+            problems.append((name, f"link {name!r} is defined twice"))
+        else:
+            links[name] = None
+    elements = root.findall("joint")
+    joints = {name: element.get("type") for element in elements if (name := element.get("name"))}
+    seen: set[str] = set()
+    parent_joint: dict[str, str] = {}  # child link -> the joint it is the child of
+    children: dict[str, list[str]] = {}
+    for element in elements:
+        name = element.get("name")
+        if not name:
+            problems.append((None, "a <joint> has no name"))
+            continue
+        if name in seen:
+            problems.append((name, f"joint {name!r} is defined twice"))
+            continue
+        seen.add(name)
+        kind = element.get("type")
+        if kind not in URDF_JOINT_TYPES:
+            problems.append((name, f"joint {name!r} has type {kind!r}, not a URDF joint type "
+                                   f"({', '.join(URDF_JOINT_TYPES)})"))
+        mimic = element.find("mimic")
+        followed = None if mimic is None else mimic.get("joint")
+        if mimic is not None and (followed == name or joints.get(followed or "", "fixed") == "fixed"):
+            problems.append((name, f"joint {name!r}: <mimic joint={followed!r}> must name another moving joint "
+                                   "of the file"))
+        ends = []
+        for end in ("parent", "child"):
+            tag = element.find(end)
+            link = tag.get("link") if tag is not None else None
+            if not link:
+                problems.append((name, f"joint {name!r} has no <{end} link=\"...\"/>"))
+            elif link not in links:
+                problems.append((name, f"joint {name!r}: its {end} link {link!r} is not a <link> of the file"))
+            else:
+                ends.append(link)
+        if len(ends) != 2:
+            continue
+        parent, child = ends
+        if parent == child:
+            problems.append((name, f"joint {name!r} has link {parent!r} as both its parent and its child"))
+        elif child in parent_joint:
+            problems.append((child, f"link {child!r} is the child of two joints, {parent_joint[child]!r} and "
+                                    f"{name!r} (a kinematic loop; a URDF is a tree: one parent per link)"))
+        else:
+            parent_joint[child] = name
+            children.setdefault(parent, []).append(child)
+    for kind, names in (("link", links), ("joint", seen)):
+        problems += [(name, f"{kind} {name!r} has the name Pinocchio gives to "
+                            f"{'the world' if name == 'universe' else 'the free flyer carrying the base'}: rename it")
+                     for name in PINOCCHIO_FRAME_NAMES if name in names]
+    if problems or not links:
+        return problems
+    roots = [name for name in links if name not in parent_joint]
+    if not roots:
+        return [(None, "no root link: every link is the child of a joint (a kinematic loop)")]
+    if len(roots) > 1:
+        return [(roots[1], f"{len(roots)} root links, no joint's child: {', '.join(map(repr, roots))}; a URDF is "
+                           "one tree with one root (the spacecraft base)")]
+    reached, stack = {roots[0]}, [roots[0]]
+    while stack:
+        for child in children.get(stack.pop(), []):
+            if child not in reached:
+                reached.add(child)
+                stack.append(child)
+    loose = [name for name in links if name not in reached]
+    if loose:  # each has one parent, yet the root is not above it: its chain of parents closes a cycle
+        return [(loose[0], f"kinematic loop: link(s) {', '.join(map(repr, loose))} are joined to each other in a "
+                           f"cycle, not to the root link {roots[0]!r}")]
+    return []
+
+
+def _numbers(element: ET.Element | None, key: str, default: str, count: int = 1) -> list[float] | str:
+    """The ``count`` finite numbers of attribute ``key`` of ``element`` (``default`` when absent), or why not."""
+    text = default if element is None else element.get(key, default)
+    try:
+        values = [float(x) for x in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != count:
+        return f"{key}={text!r} is not {'a number' if count == 1 else f'{count} numbers'}"
+    if not all(math.isfinite(x) for x in values):
+        return f"{key}={text!r} is not finite"
+    return values
+
+
+def number_problems(root: ET.Element) -> list[tuple[str, str]]:
+    """Every physical number of a URDF that is not finite or out of its range: ``(link or joint, problem)``.
+
+    Links: the ``<inertial>`` origin (``xyz``, ``rpy``), mass (``>= 0`` [kg]; whether it is positive is
+    judged on the merged body, :func:`check_model_inertias`) and inertia entries [kg m^2]. Joints: the
+    origin; ``<limit>`` ``effort >= 0`` [N m or N] and ``velocity >= 0`` [rad/s or m/s], and for a
+    revolute or prismatic joint ``lower <= upper`` [rad or m]; ``<dynamics>`` ``damping >= 0`` [N m s/rad]
+    (a negative damping pumps energy in) and ``friction >= 0`` [N m]; ``<mimic>`` ``multiplier``,
+    ``offset``. urdfdom reads NaN as a number in places (an ``<inertial>`` it then drops) and Pinocchio
+    applies a negative damping or swapped limits as given, hence the check here.
+    """
+    problems: list[tuple[str, str]] = []
+
+    def check(item: tuple[str, str], tag: str, element: ET.Element | None, key: str, default: str, count: int = 1,
+              minimum: float | None = None, meaning: str = "") -> list[float] | None:
+        kind, name = item
+        values = _numbers(element, key, default, count)
+        if isinstance(values, str):
+            problems.append((name, f"{kind} {name!r}: <{tag}> {values}"))
+            return None
+        if minimum is not None and values[0] < minimum:
+            problems.append((name, f"{kind} {name!r}: <{tag} {key}=\"{values[0]:g}\"> is negative ({meaning})"))
+            return None
+        return values
+
+    for link in root.findall("link"):
+        owner = ("link", link.get("name", "<unnamed>"))
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        for key in ("xyz", "rpy"):
+            check(owner, "inertial><origin", inertial.find("origin"), key, "0 0 0", 3)
+        check(owner, "mass", inertial.find("mass"), "value", "0", minimum=0.0, meaning="a mass is >= 0 kg")
+        inertia = inertial.find("inertia")
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            check(owner, "inertia", inertia, key, "0")
+    for joint in root.findall("joint"):
+        owner = ("joint", joint.get("name", "<unnamed>"))
+        for key in ("xyz", "rpy"):
+            check(owner, "origin", joint.find("origin"), key, "0 0 0", 3)
+        limit = joint.find("limit")
+        if limit is not None:
+            check(owner, "limit", limit, "effort", "0", minimum=0.0, meaning="an effort limit is >= 0 [N m or N]")
+            check(owner, "limit", limit, "velocity", "0", minimum=0.0,
+                  meaning="a velocity limit is >= 0 [rad/s or m/s]")
+            lower, upper = check(owner, "limit", limit, "lower", "0"), check(owner, "limit", limit, "upper", "0")
+            if joint.get("type") in ("revolute", "prismatic") and lower and upper and lower[0] > upper[0]:
+                problems.append((owner[1], f"joint {owner[1]!r}: <limit lower=\"{lower[0]:g}\" "
+                                           f"upper=\"{upper[0]:g}\">: the lower position limit is above the upper one"))
+        dynamics = joint.find("dynamics")
+        if dynamics is not None:
+            check(owner, "dynamics", dynamics, "damping", "0", minimum=0.0,
+                  meaning="viscous damping is >= 0 [N m s/rad]: a negative one pumps energy in")
+            check(owner, "dynamics", dynamics, "friction", "0", minimum=0.0,
+                  meaning="Coulomb friction is >= 0 [N m]")
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            check(owner, "mimic", mimic, "multiplier", "1")
+            check(owner, "mimic", mimic, "offset", "0")
+    return problems
+
+
+#: How messages name a URDF given as XML text instead of a file (:meth:`ffsr_pin.SpaceRobot.from_urdf`).
+URDF_TEXT_LABEL = "URDF text"
+#: A "path" longer than this, or with a line break, is not quoted whole in a message.
+_LONGEST_QUOTED_PATH = 300
+
+
+def is_urdf_text(value: object) -> bool:
+    """``True`` when ``value`` is URDF XML text rather than a path: a string whose first character other than
+    blanks (and a byte-order mark) is ``<`` (what ``xacro`` and ``robot_descriptions`` users hold)."""
+    return isinstance(value, str) and value.lstrip("\ufeff \t\r\n").startswith("<")
+
+
 def require_file(path: str | os.PathLike[str]) -> str:
     """``path`` as a string, if it names an existing regular file.
 
     Raises:
-        InvalidRobotError: ``"no such file"`` or ``"is a directory, not a URDF file"``.
+        InvalidRobotError: ``"no such file"`` or ``"is a directory, not a URDF file"``; a string too long or
+            with a line break to be a path is named by its length and first characters, on one line.
     """
     source = os.fspath(path)
     if os.path.isdir(source):
         raise InvalidRobotError("is a directory, not a URDF file", source=source)
     if not os.path.isfile(source):
+        if len(source) > _LONGEST_QUOTED_PATH or "\n" in source or "\r" in source:
+            raise InvalidRobotError(f"expected a URDF file path or URDF XML text (starting with '<'), got a string of "
+                                    f"{len(source)} characters that is neither (it starts {source[:40]!r})")
         raise InvalidRobotError("no such file", source=source)
     return source
 
@@ -207,20 +405,33 @@ def require_file(path: str | os.PathLike[str]) -> str:
 def check_urdf_file(path: str | os.PathLike[str]) -> ET.Element:
     """Check that ``path`` is a readable URDF that Pinocchio can build, and return its root element.
 
-    Refuses (see the module docstring) a missing path or a directory, an empty
-    or non-UTF-8 file, malformed XML, a root other than ``<robot>``, a file
-    without links, a non-numeric ``<inertial>`` attribute, and every joint
-    whose axis is zero, underflowing, non-finite or not three numbers. The
-    physics of the inertials is judged on the merged bodies
-    (:func:`check_model_inertias`), not here.
+    The file's bytes are checked by :func:`check_urdf_text`.
 
     Raises:
-        InvalidRobotError: naming the file and, where one is at fault, the
-            link or joint (all bad joints are listed, and in ``items``).
+        InvalidRobotError: a missing path or a directory, or a refusal of :func:`check_urdf_text`.
     """
     source = require_file(path)
     with open(source, "rb") as stream:
-        data = stream.read()
+        return check_urdf_text(stream.read(), source=source)
+
+
+def check_urdf_text(data: bytes, *, source: str) -> ET.Element:
+    """Check that ``data`` (a URDF's bytes) is a URDF that Pinocchio can build, and return its root element.
+
+    Refuses (see the module docstring) an empty or non-UTF-8 text, malformed XML, a root other than
+    ``<robot>``, a URDF without links, and then, every one listed in one error: links and joints that
+    are not one tree (:func:`tree_problems`), physical numbers that are not finite or out of range
+    (:func:`number_problems`), joint axes that are zero, underflowing, non-finite or not three numbers.
+    The physics of the inertials is judged on the merged bodies (:func:`check_model_inertias`), not here.
+
+    Args:
+        data: the URDF, as bytes.
+        source: how messages name it (the file, or a label for text held in memory).
+
+    Raises:
+        InvalidRobotError: naming ``source`` and, where one is at fault, the link or joint (every
+            problem is in the message, every link or joint at fault in ``items``).
+    """
     if not data.strip():
         raise InvalidRobotError("the file is empty", source=source)
     _decode(data, source)
@@ -232,17 +443,16 @@ def check_urdf_file(path: str | os.PathLike[str]) -> ET.Element:
         raise InvalidRobotError(
             f"not a URDF: the root element is <{root.tag}>, expected <robot>", source=source
         )
-    links = root.findall("link")
-    if not links:
+    if not root.findall("link"):
         raise InvalidRobotError("the URDF has no <link>", source=source)
-    for link in links:
-        _link_inertial(link, source)  # raises on a non-numeric attribute
-    bad = [(joint.get("name", "<unnamed>"), problem) for joint in root.findall("joint")
-           if (problem := _axis_problem(joint)) is not None]
+    bad = [*tree_problems(root), *number_problems(root),
+           *((joint.get("name", "<unnamed>"), f"joint {joint.get('name', '<unnamed>')!r}: {problem}")
+             for joint in root.findall("joint") if (problem := _axis_problem(joint)) is not None)]
     if bad:
-        refusal = InvalidRobotError("; ".join(f"joint {name!r}: {problem}" for name, problem in bad),
-                                    source=source, item=bad[0][0])
-        refusal.items = [name for name, _ in bad]
+        names = [name for name, _ in bad if name is not None]
+        refusal = InvalidRobotError("; ".join(problem for _, problem in bad), source=source,
+                                    item=names[0] if names else None)
+        refusal.items = list(dict.fromkeys(names))
         raise refusal
     return root
 
@@ -390,19 +600,42 @@ def _joint_problems(joint: Any, name: str) -> list[str]:
     return problems
 
 
+def _joint_number_problems(model: pin.Model, j: int) -> list[str]:
+    """Why the numbers of joint ``j`` of a built model are unphysical: ``model.damping`` [N m s/rad] and
+    ``model.friction`` [N m] finite and ``>= 0``, ``model.effortLimit`` and ``model.velocityLimit`` ``>= 0``,
+    ``model.lowerPositionLimit <= model.upperPositionLimit`` (NaN fails every test)."""
+    joint, name = model.joints[j], model.names[j]
+    v, q = slice(joint.idx_v, joint.idx_v + joint.nv), slice(joint.idx_q, joint.idx_q + joint.nq)
+    problems = []
+    for what, values, finite in (("damping", model.damping[v], True), ("friction", model.friction[v], True),
+                                 ("effort limit", model.effortLimit[v], False),
+                                 ("velocity limit", model.velocityLimit[v], False)):
+        values = np.asarray(values, dtype=float)
+        if not (np.all(values >= 0.0) and (not finite or np.all(np.isfinite(values)))):
+            problems.append(f"joint {name!r} has {what} {values.tolist()}: it must be "
+                            f"{'finite and ' if finite else ''}>= 0")
+    lower, upper = np.asarray(model.lowerPositionLimit[q], dtype=float), np.asarray(model.upperPositionLimit[q],
+                                                                                     dtype=float)
+    if not np.all(lower <= upper):
+        problems.append(f"joint {name!r} has lower position limit {lower.tolist()} above the upper one "
+                        f"{upper.tolist()}")
+    return problems
+
+
 def check_model_joints(model: pin.Model, *, source: str | None = None) -> None:
     """Refuse joints that abort Pinocchio's C++ or that the plant cannot simulate.
 
     A joint axis must be a unit vector (:data:`UNIT_AXIS_TOLERANCE`, Pinocchio's
     own test: copying the model, e.g. for the compiled kernel, asserts
-    otherwise); a mimic joint is refused (ABA does not support it). Every bad
-    joint is listed.
+    otherwise); a mimic joint is refused (ABA does not support it); the joint's
+    numbers must be physical (:func:`_joint_number_problems`). Every bad joint
+    is listed.
 
     Raises:
         InvalidRobotError: ``item`` is the first bad joint.
     """
     bad = [(model.names[j], problem) for j in range(1, model.njoints)
-           for problem in _joint_problems(model.joints[j], model.names[j])]
+           for problem in [*_joint_problems(model.joints[j], model.names[j]), *_joint_number_problems(model, j)]]
     if bad:
         error = InvalidRobotError("; ".join(problem for _, problem in bad), source=source, item=bad[0][0])
         error.items = list(dict.fromkeys(name for name, _ in bad))

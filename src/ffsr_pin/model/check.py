@@ -66,7 +66,7 @@ STEP = 1e-5
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
 #: What the ``urdf_file`` check certifies.
-URDF_FILE_CHECK = "readable UTF-8 URDF, joint axes nonzero"
+URDF_FILE_CHECK = "readable UTF-8 URDF, one tree, physical numbers, joint axes nonzero"
 
 
 @dataclass(frozen=True)
@@ -433,7 +433,8 @@ def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: 
     """Check a URDF file whose root link is the spacecraft base.
 
     First the file (``urdf_file``: :func:`~ffsr_pin.validation.check_urdf_file`:
-    UTF-8, well-formed, numeric inertials, nonzero joint axes), then the built
+    UTF-8, well-formed, one tree of links and joints, every physical number
+    finite and in range, nonzero joint axes), then the built
     model (``structure``: urdfdom accepts it, a free flyer can carry it, it has
     joints, ``H_b`` is invertible), then :func:`check_robot`, which judges the
     inertias of the merged bodies (links unphysical on their own but merged

@@ -39,7 +39,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ConfigurationError, InvalidRobotError
+from ..validation import check_urdf_text
 from .robot import SpaceRobot
+from .urdf_reading import build_urdf_model, reduce_locked_joints
 
 _SCHEME = "://"
 _EXAMPLE_PREFIX = "example-robot-data:"
@@ -168,7 +170,7 @@ def describe_robot(robot: SpaceRobot) -> dict[str, Any] | None:
     * an example-robot-data arm on a base: ``{"kind": "example-robot-data", "name", "base_mass" [kg],
       "base_inertia" (3, 3) [kg m^2], "base_size" [m], "mount" (4, 4) homogeneous, "lock_joints"}``;
     * a robot loaded from a URDF file: ``{"kind": "urdf", "name", "source" (the file), "urdf" (its text),
-      "package_dirs" (absolute)}``;
+      "package_dirs" (absolute)}`` (``"source": None`` for one loaded from XML text);
     * a robot rebuilt from a description: that description;
     * ``None`` for a robot built in Python from a Pinocchio model (nothing to describe it by).
 
@@ -193,6 +195,9 @@ def _describe(robot: SpaceRobot) -> dict[str, Any] | None:
                 "base_size": float(args["base_size"]),
                 "mount": None if mount is None else np.asarray(mount.homogeneous).tolist(),
                 "lock_joints": None if args["lock_joints"] is None else list(args["lock_joints"])}
+    if robot._urdf_xml is not None:  # loaded from XML text: the text is the description
+        return {"kind": "urdf", "name": robot.name, "source": None, "urdf": robot._urdf_xml,
+                "package_dirs": [os.path.abspath(d) for d in robot.package_dirs]}
     source = robot.source
     if source is not None and source.startswith(_EXAMPLE_PREFIX):
         return {"kind": "example-robot-data", "name": source[len(_EXAMPLE_PREFIX):]}
@@ -231,10 +236,9 @@ def robot_from_description(description: dict[str, Any], *, package_dirs: Sequenc
         text, source = str(description["urdf"]), description.get("source")
         recorded = [d for d in description.get("package_dirs", []) if os.path.isdir(d)]
         dirs = package_search_dirs(None, [*existing_dirs(package_dirs), *recorded])
-        try:
-            model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
-        except (ValueError, RuntimeError) as error:
-            raise InvalidRobotError(f"Pinocchio could not build the embedded URDF: {error}", source=source) from None
+        label = f"the URDF embedded for {source or description.get('name') or 'the robot'}"
+        root = check_urdf_text(text.encode("utf-8"), source=label)  # what Pinocchio would crash on
+        model, _, _ = reduce_locked_joints(build_urdf_model(label, xml=text), root, (), source=label)
         try:
             visuals = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.VISUAL, package_dirs=dirs)
         except (ValueError, RuntimeError, OSError) as error:

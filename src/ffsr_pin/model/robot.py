@@ -52,11 +52,14 @@ from ..exceptions import (
     UnknownFrameError,
 )
 from ..validation import (
+    URDF_TEXT_LABEL,
     as_vector,
     check_inertia,
     check_model_inertias,
     check_model_joints,
     check_urdf_file,
+    check_urdf_text,
+    is_urdf_text,
     link_inertia_problems,
     warn_link_inertias,
 )
@@ -139,6 +142,7 @@ class SpaceRobot:
         self.package_dirs = list(package_dirs)
         self._visual_model = visual_model
         self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
+        self._urdf_xml: str | None = None  # the URDF's text when loaded from text, not a file (from_urdf)
         self._backend: backends.DynamicsBackend | None = None  # chosen on first use
         self._check_base_inertia()
 
@@ -147,7 +151,8 @@ class SpaceRobot:
         state = dict(self.__dict__)
         del state["data"]
         state["_backend"] = None  # may hold a C++ object: chosen again on first use after unpickling
-        if self.source is not None and (os.path.isfile(self.source) or self._example_robot_args):
+        if self._urdf_xml is not None or (self.source is not None and (os.path.isfile(self.source)
+                                                                       or self._example_robot_args)):
             state["_visual_model"] = None
         return state
 
@@ -198,24 +203,36 @@ class SpaceRobot:
         follow, with a warning (ffsr-pin does not simulate mimic couplings).
 
         Args:
-            path: the URDF file (UTF-8).
+            path: the URDF file (UTF-8), or the URDF's XML text itself (a string
+                starting with ``<``: what ``xacro`` gives; the robot's
+                :attr:`source` is then ``None`` and messages say "URDF text").
             package_dirs: where to resolve ``package://`` meshes (default: the
-                file's directory and its parent).
+                file's directory and its parent; none for XML text).
             validate: check every moving body's inertia. The file's structure
                 (encoding, XML, joint axes) is always checked.
 
         Raises:
             InvalidRobotError: the file is missing, a directory, empty, not
-                UTF-8, malformed, not a URDF, refused by urdfdom (its reason is
+                UTF-8, malformed, not a URDF, not one tree of links and joints,
+                has an unphysical number, is refused by urdfdom (its reason is
                 in the message), or describes an unphysical or unreducible robot
-                (every bad body is listed).
+                (every bad body is listed); a string that is neither a file nor
+                XML text is named in one line.
         """
-        source = os.fspath(path)
-        root = check_urdf_file(source)  # always: what Pinocchio would abort on or misread
-        model, _, _ = reduce_locked_joints(build_urdf_model(source), root, (), source=source)
-        here = Path(source).resolve().parent
-        dirs = list(package_dirs) if package_dirs is not None else [str(here), str(here.parent)]
-        robot = cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate)
+        xml = path if isinstance(path, str) and is_urdf_text(path) else None
+        if xml is not None:  # XML text: named "URDF text" in messages; robot.source is None
+            source = URDF_TEXT_LABEL
+            root = check_urdf_text(xml.encode("utf-8"), source=source)  # always: what Pinocchio would crash on
+            dirs = list(package_dirs) if package_dirs is not None else []
+        else:
+            source = os.fspath(path)
+            root = check_urdf_file(source)  # always: what Pinocchio would crash on or misread
+            here = Path(source).resolve().parent
+            dirs = list(package_dirs) if package_dirs is not None else [str(here), str(here.parent)]
+        model, _, _ = reduce_locked_joints(build_urdf_model(source, xml=xml), root, (), source=source)
+        robot = cls(model, name=model.name, source=None if xml is not None else source, package_dirs=dirs,
+                    validate=validate)
+        robot._urdf_xml = xml
         if validate:
             warn_link_inertias(link_inertia_problems(root, source=source), source=source)
         return robot
@@ -324,6 +341,8 @@ class SpaceRobot:
         if self._visual_model is None:
             if self._example_robot_args is not None:
                 self._visual_model = SpaceRobot.from_example_robot(**self._example_robot_args).visual_model
+            elif self._urdf_xml is not None:
+                self._visual_model = build_visuals(self.model, URDF_TEXT_LABEL, self.package_dirs, xml=self._urdf_xml)
             elif self.source is None or not os.path.isfile(self.source):
                 self._visual_model = pin.GeometryModel()
             else:

@@ -8,6 +8,7 @@ Used by :class:`ffsr_pin.model.robot.SpaceRobot` (``from_urdf``, ``from_example_
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import os
 import re
 import sys
@@ -34,6 +35,13 @@ def _captured_stderr() -> Iterator[list[str]]:
     urdfdom prints the reason a URDF is refused (two roots, a joint naming a
     missing link, a duplicate link) to stderr and Pinocchio raises a generic
     error; the text is captured here so that the project error can carry it.
+
+    A fatal error inside (a segmentation fault, an abort) cannot restore the
+    descriptor, so for the time of the redirection :mod:`faulthandler` reports
+    fatal signals on the REAL stderr (the saved descriptor): such a crash
+    prints ``Fatal Python error: ...`` and the Python traceback there instead
+    of vanishing into the sink. (The structures known to crash Pinocchio are
+    refused before it sees the file: :func:`ffsr_pin.validation.check_urdf_text`.)
     """
     captured: list[str] = []
     with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
@@ -43,11 +51,17 @@ def _captured_stderr() -> Iterator[list[str]]:
         except OSError:  # no file descriptor 2 (e.g. a windowless interpreter): nothing to capture
             yield [""]
             return
+        was_enabled = faulthandler.is_enabled()
+        faulthandler.enable(file=saved)
         os.dup2(sink.fileno(), 2)
         try:
             yield captured
         finally:
             os.dup2(saved, 2)
+            if was_enabled:  # as before, on the process's stderr (its former file is not known)
+                faulthandler.enable(file=2)
+            else:
+                faulthandler.disable()
             os.close(saved)
             sink.seek(0)
             captured.append(sink.read().decode("utf-8", "replace"))
@@ -60,11 +74,17 @@ def _urdfdom_reason(text: str) -> str:
     return "; ".join(lines)
 
 
-def build_urdf_model(source: str) -> pin.Model:
-    """``pin.buildModelFromUrdf`` with a free-flyer root; urdfdom's stderr becomes the error message."""
+def build_urdf_model(source: str, *, xml: str | None = None) -> pin.Model:
+    """``pin.buildModelFromUrdf`` of the file ``source`` (``pin.buildModelFromXML`` of ``xml`` when it is
+    given; ``source`` then names it in messages) with a free-flyer root; urdfdom's stderr becomes the
+    error message. Check the text first (:func:`ffsr_pin.validation.check_urdf_text`): Pinocchio
+    crashes on some structures."""
     with _captured_stderr() as stderr:
         try:
-            model = pin.buildModelFromUrdf(source, pin.JointModelFreeFlyer())
+            if xml is None:
+                model = pin.buildModelFromUrdf(source, pin.JointModelFreeFlyer())
+            else:
+                model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
             error = None
         except (ValueError, RuntimeError) as caught:
             model, error = None, caught
@@ -133,10 +153,15 @@ def reduce_locked_joints(model: pin.Model, root: ET.Element, lock: Sequence[str]
     return reduced, visuals, names
 
 
-def build_visuals(model: pin.Model, source: str, package_dirs: Sequence[str]) -> pin.GeometryModel:
-    """``pin.buildGeomFromUrdf`` (visuals); a mesh it cannot find or read becomes a :class:`MissingMeshError`."""
+def build_visuals(model: pin.Model, source: str, package_dirs: Sequence[str], *,
+                  xml: str | None = None) -> pin.GeometryModel:
+    """``pin.buildGeomFromUrdf`` (visuals) of the file ``source`` (``pin.buildGeomFromUrdfString`` of ``xml``
+    when it is given); a mesh it cannot find or read becomes a :class:`MissingMeshError`."""
     with _captured_stderr() as stderr:
         try:
+            if xml is not None:
+                return pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
+                                                   package_dirs=list(package_dirs))
             return pin.buildGeomFromUrdf(model, source, pin.GeometryType.VISUAL, package_dirs=list(package_dirs))
         except (ValueError, RuntimeError) as error:
             text = str(error)

@@ -337,6 +337,7 @@ def perturbed_robot(robot: SpaceRobot, sample: Sample) -> SpaceRobot:
                                                sample.link_inertia_scale[k], sample.link_com_shift[k],
                                                what=names[k + 2])
     perturbed = SpaceRobot(model, name=robot.name, source=robot.source, package_dirs=robot.package_dirs)
+    perturbed._urdf_xml = robot._urdf_xml  # described by what it was loaded from (model.description)
     return perturbed
 
 

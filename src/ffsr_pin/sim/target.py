@@ -27,7 +27,8 @@ import pinocchio as pin
 from ..dynamics import configuration
 from ..dynamics.backend import PythonStepper, StepCoefficients
 from ..exceptions import ConfigurationError, InvalidRobotError
-from ..validation import as_vector, check_inertia
+from ..model.urdf_reading import build_urdf_model
+from ..validation import as_vector, check_inertia, check_urdf_file
 
 
 @dataclass(frozen=True)
@@ -89,13 +90,12 @@ class Target:
         Pinocchio merges them into one body).
 
         Raises:
-            InvalidRobotError: the file cannot be read or has a moving joint.
+            InvalidRobotError: the file cannot be read, is not a URDF Pinocchio can build (checked first, as
+                for a robot: :func:`~ffsr_pin.validation.check_urdf_file`) or has a moving joint.
         """
         source = os.fspath(path)
-        try:
-            model = pin.buildModelFromUrdf(source, pin.JointModelFreeFlyer())
-        except (RuntimeError, ValueError, OSError) as error:
-            raise InvalidRobotError(f"cannot read the target's URDF ({error})", source=source) from None
+        check_urdf_file(source)  # what Pinocchio would crash on or misread
+        model = build_urdf_model(source)
         if model.nv != 6:
             raise InvalidRobotError(f"a target is one rigid body: its URDF has {model.nv - 6} moving "
                                     "joint DOF(s)", source=source)
