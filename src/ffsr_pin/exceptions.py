@@ -52,14 +52,16 @@ class RobotDescriptionWarning(UserWarning):
 
 
 class UnknownFrameError(FfsrPinError, KeyError):
-    """A frame name that the model does not contain. The message lists the valid names."""
+    """A frame name that the model does not contain, or that names no frame of the robot (``why``: e.g. the
+    world, ``universe``). The message lists the valid names."""
 
-    def __init__(self, name: str, valid: Sequence[str], *, close: Sequence[str] = ()):
+    def __init__(self, name: str, valid: Sequence[str], *, close: Sequence[str] = (), why: str = ""):
         self.name = name
         self.valid = list(valid)
         self.close = list(close)  # the valid names nearest to ``name`` (difflib), if asked for
         hint = f" (did you mean {', '.join(map(repr, self.close))}?)" if self.close else ""
-        super().__init__(f"unknown frame {name!r}{hint}; valid frames: {', '.join(self.valid)}")
+        what = f"frame {name!r} {why}" if why else f"unknown frame {name!r}"
+        super().__init__(f"{what}{hint}; valid frames: {', '.join(self.valid)}")
 
     def __str__(self) -> str:  # KeyError would quote the whole message
         return str(self.args[0])

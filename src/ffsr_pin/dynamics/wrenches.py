@@ -37,7 +37,6 @@ impulse error up to :math:`|w| h` (the plant warns).
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -45,8 +44,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import ConfigurationError, NonFiniteError, ShapeError, UnknownFrameError
+from ..exceptions import ConfigurationError, NonFiniteError, ShapeError
 from ..validation import as_vector
+from ..validation import frame_index as frame_index  # re-exported: the one frame rule
 
 #: The values of ``frame_of_expression``.
 FRAMES_OF_EXPRESSION = ("world", "local")
@@ -202,18 +202,6 @@ class FunctionWrench(FrameWrench):
             raise NonFiniteError(f"wrench returned by the function on {self.frame!r} at t = {t:.6g} s",
                                  int(np.flatnonzero(~np.isfinite(w))[0]))
         return w
-
-
-def frame_index(model: pin.Model, frame: str) -> int:
-    """The index of frame ``frame`` in ``model``.
-
-    Raises:
-        UnknownFrameError: naming the closest valid names and listing all of them.
-    """
-    names = [f.name for f in model.frames]
-    if not model.existFrame(frame):
-        raise UnknownFrameError(frame, names, close=difflib.get_close_matches(frame, names, n=3, cutoff=0.5))
-    return int(model.getFrameId(frame))
 
 
 class WrenchSet:

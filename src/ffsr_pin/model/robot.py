@@ -49,7 +49,6 @@ from ..exceptions import (
     ConfigurationError,
     InvalidRobotError,
     ShapeError,
-    UnknownFrameError,
 )
 from ..validation import (
     URDF_TEXT_LABEL,
@@ -59,8 +58,10 @@ from ..validation import (
     check_model_joints,
     check_urdf_file,
     check_urdf_text,
+    frame_index,
     is_urdf_text,
     link_inertia_problems,
+    robot_frames,
     warn_link_inertias,
 )
 from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
@@ -144,6 +145,7 @@ class SpaceRobot:
         self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
         self._urdf_xml: str | None = None  # the URDF's text when loaded from text, not a file (from_urdf)
         self._backend: backends.DynamicsBackend | None = None  # chosen on first use
+        self._frames = robot_frames(model)  # name -> index of the frames that move with the robot
         self._check_base_inertia()
 
     def __getstate__(self) -> dict[str, Any]:
@@ -159,6 +161,9 @@ class SpaceRobot:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.data = self.model.createData()
+        if "_frames" not in state:  # pickled by an earlier version
+            self._frames = robot_frames(self.model)
+            self._urdf_xml = None
 
     @property
     def backend(self) -> backends.DynamicsBackend:
@@ -396,18 +401,16 @@ class SpaceRobot:
         return str(max(pool, key=lambda f: float(np.linalg.norm(f.placement.translation))).name)
 
     def frame_id(self, frame: str | int) -> int:
-        """Index of a frame given by name (or an index, checked).
+        """Index of a frame of the robot given by name (or an index, checked): one that moves with it
+        (:func:`~ffsr_pin.validation.frame_index`: the world, ``universe``, is refused).
 
         Raises:
             UnknownFrameError: listing the valid names.
         """
-        if isinstance(frame, (int, np.integer)):
-            if 0 <= frame < self.model.nframes:
-                return int(frame)
-            raise UnknownFrameError(str(frame), self.frame_names)
-        if not self.model.existFrame(frame):
-            raise UnknownFrameError(frame, self.frame_names)
-        return int(self.model.getFrameId(frame))
+        frames = self._frames
+        if type(frame) is str and (index := frames.get(frame)) is not None:  # the per-step path: one look-up
+            return index
+        return frame_index(self.model, frame, frames)
 
     def neutral(self) -> np.ndarray:
         """The neutral joint coordinates ``(n,)`` (zeros: Pinocchio's neutral configuration)."""

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ...exceptions import FfsrPinError
+from ...exceptions import FfsrPinError, UnknownFrameError
 from ...model.robot import SpaceRobot
 from ...sim.events import Capture, Event, PayloadChange, Release, Switch, TargetWithin
 from ...sim.target import Target
@@ -197,8 +197,11 @@ def build_events(specs: list[dict[str, Any]], robot: SpaceRobot, ctx: _Context,
         key = f"event[{i}]"
         for name in ("frame", "distance_frame"):
             frame = spec.get(name)
-            if frame is not None and not robot.model.existFrame(frame):
-                raise ctx.error(f"{key}.{name}", f"unknown frame {frame!r}; frames: {', '.join(robot.frame_names)}")
+            if frame is not None:
+                try:
+                    robot.frame_id(frame)  # a frame that moves with the robot (not the world's)
+                except UnknownFrameError as error:
+                    raise ctx.error(f"{key}.{name}", str(error)) from None
         trigger: dict[str, Any] = {"at": spec["time"]}
         if spec["distance"] is not None:
             frame = spec["distance_frame"] or spec.get("frame") or robot.end_effector_frame
