@@ -114,6 +114,27 @@ class SimulationDiverged(FfsrPinError):
         self.partial = partial
 
 
+class ControllerError(SimulationDiverged):
+    """A controller raised during a run: the run stops at that control sample, keeping what was simulated.
+
+    A :class:`SimulationDiverged` (``quantity`` is ``"controller"``), so that whatever keeps the partial
+    result of a run that stopped early (the command line's ``.partial.npz``, a campaign row) keeps this one
+    too; the message names the controller, the time, the exception and where it was raised.
+
+    Attributes:
+        controller: the controller's name.
+        time: the time [s] of the control sample whose call raised.
+        error: the exception the controller raised (also ``__cause__``).
+        partial: the result up to the last sample before that one (a ``SimulationResult``; from
+            :func:`ffsr_pin.simulate_batch`, a list of them, one per run).
+    """
+
+    def __init__(self, message: str, *, controller: str, time: float, error: BaseException, partial: Any = None):
+        super().__init__(message, time=time, quantity="controller", partial=partial)
+        self.controller = controller
+        self.error = error
+
+
 class SingularInertiaError(FfsrPinError, ValueError):
     """The joint-space inertia :math:`H` (or its base block :math:`H_b`) is not positive definite at a state.
 

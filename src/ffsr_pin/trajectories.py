@@ -20,11 +20,40 @@ from .validation import as_vector
 
 @dataclass(frozen=True)
 class Reference:
-    """Desired state at one instant: ``q``, ``dq``, ``ddq``, each ``(n,)``."""
+    """Desired state at one instant: ``q``, ``dq``, ``ddq``, each ``(n,)``.
+
+    The library's trajectories return read-only arrays (a controller that edits its reference in place is
+    told so, rather than changing the trajectory or the record); copy one to edit it.
+    """
 
     q: np.ndarray
     dq: np.ndarray
     ddq: np.ndarray
+
+
+def own_copy(ref: Reference) -> Reference:
+    """A copy of ``ref`` (of its type, e.g. a task-space reference) whose array fields are copies."""
+    copy = object.__new__(type(ref))
+    copy.__dict__.update({key: value.copy() if type(value) is np.ndarray else value
+                          for key, value in ref.__dict__.items()})
+    return copy
+
+
+def guarded(ref: Reference) -> Reference:
+    """``ref`` as a loop hands it to a controller: as it is when its ``q``, ``dq`` and ``ddq`` are read-only (the
+    library's trajectories make their samples so, at the cost of one flag), else :func:`own_copy`, so that a
+    controller editing its reference in place changes neither the trajectory (which may return arrays it
+    keeps) nor the run's record of the reference."""
+    if ref.q.flags.writeable or ref.dq.flags.writeable or ref.ddq.flags.writeable:
+        return own_copy(ref)
+    return ref
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array`` (the caller's array itself is left writeable)."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
 
 
 class Trajectory(ABC):
@@ -68,6 +97,7 @@ class SumOfSines(Trajectory):
     def sample(self, t: float) -> Reference:
         values = np.einsum("rnk,rnk->rn", self._weights, np.sin(self._rates * t + self._phases))
         values[0] += self.offset
+        values.flags.writeable = False  # the rows below are read-only views (Reference)
         return Reference(q=values[0], dq=values[1], ddq=values[2])
 
 
@@ -105,7 +135,10 @@ class QuinticPointToPoint(Trajectory):
         s = 10 * x**3 - 15 * x**4 + 6 * x**5
         ds = (30 * x**2 - 60 * x**3 + 30 * x**4) / T if inside else 0.0
         dds = (60 * x - 180 * x**2 + 120 * x**3) / T**2 if inside else 0.0
-        return Reference(q=self.q_start + delta * s, dq=delta * ds, ddq=delta * dds)
+        values = np.multiply.outer([s, ds, dds], delta)
+        values[0] += self.q_start
+        values.flags.writeable = False  # the rows below are read-only views (Reference)
+        return Reference(q=values[0], dq=values[1], ddq=values[2])
 
 
 class CallableTrajectory(Trajectory):
@@ -117,5 +150,6 @@ class CallableTrajectory(Trajectory):
 
     def sample(self, t: float) -> Reference:
         q, dq, ddq = self.fn(t)
-        return Reference(q=as_vector(q, self.n, "trajectory q"), dq=as_vector(dq, self.n, "trajectory dq"),
-                         ddq=as_vector(ddq, self.n, "trajectory ddq"))
+        return Reference(q=_read_only(as_vector(q, self.n, "trajectory q")),
+                         dq=_read_only(as_vector(dq, self.n, "trajectory dq")),
+                         ddq=_read_only(as_vector(ddq, self.n, "trajectory ddq")))

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import FeatureUnavailable, InvalidRobotError, SimulationDiverged
+from ..exceptions import ControllerError, FeatureUnavailable, InvalidRobotError, SimulationDiverged
 from ..results import SimulationResult
 from ..scenario.perturbation import (
     Sample,
@@ -65,6 +65,9 @@ def _finish_row(row: dict[str, Any], outcome: SimulationResult | Exception | Non
     if isinstance(outcome, SimulationResult):
         row.update(status="ok", **run_metrics(outcome, options.tracking, options.learning))
         result = outcome
+    elif isinstance(outcome, ControllerError):  # the law raised: an error, with the run up to then
+        row.update(status="error", reason=str(outcome))
+        result = outcome.partial
     elif isinstance(outcome, SimulationDiverged):
         row.update(status="diverged", reason=f"{outcome.quantity}: {outcome}", diverged_time=outcome.time)
         result = outcome.partial

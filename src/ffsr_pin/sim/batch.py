@@ -32,9 +32,16 @@ from ..dynamics.reduction import full_velocity
 from ..exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
-from ..trajectories import Trajectory
+from ..trajectories import Trajectory, guarded
 from ..validation import as_vector
-from .loop import FreeFloatingPlant, _progress_bar, assemble_result, checked_timing, step_coefficients
+from .loop import (
+    FreeFloatingPlant,
+    _progress_bar,
+    assemble_result,
+    checked_timing,
+    controller_failure,
+    step_coefficients,
+)
 
 #: What one run of a batch ends as: its result, or its divergence (``error.partial`` holds the result so far).
 RunOutcome = SimulationResult | SimulationDiverged
@@ -94,6 +101,8 @@ def simulate_batch(
         ConfigurationError: bad timing or options, a controller that is not a batch of ``B``, plants of
             different sizes.
         ShapeError: inconsistent dimensions; a controller returning other than ``(B, n)`` torques.
+        ControllerError: the controller raised (it stops every run); ``error.partial`` is the list of the
+            runs' results up to then. The controller gets copies of the states and the reference.
     """
     runs = len(robots)
     if runs < 1:
@@ -141,6 +150,19 @@ def simulate_batch(
         ends[b] = rows
         failures[b] = (message, when, quantity)
 
+    def results(limit: int, wall: float) -> list[SimulationResult]:
+        """Each run's result from its logged rows, at most ``limit`` of them."""
+        out = []
+        for b, robot in enumerate(robots):
+            rows = min(int(ends[b]), limit)
+            out.append(assemble_result(
+                robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[b, :rows],
+                v_table=log_v[b, :rows], tau=log_tau[b, :rows], coordinates=log_coords[b, :rows],
+                reference=log_ref[:rows], logged={name: table[b, :rows] for name, table in logged.items()}, f=None,
+                meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
+                      "wall_time": wall, "controller": controller_name}))
+        return out
+
     controller.reset()
     bar = _progress_bar(steps, progress)
     start = time.perf_counter()
@@ -153,11 +175,15 @@ def simulate_batch(
                 coords = np.array([p.joint_coordinates(q, near=c) for p, q, c in zip(plants, Q, coords, strict=True)])
             dq = V[:, 6:]
             ref = trajectory.sample(t)
-            if failures:  # a stopped run's frozen state may make its (unused) numbers overflow
-                with np.errstate(all="ignore"):
-                    tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
-            else:
-                tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
+            try:  # the law gets copies (as in simulate): editing them in place must not move the plants
+                if failures:  # a stopped run's frozen state may make its (unused) numbers overflow
+                    with np.errstate(all="ignore"):
+                        tau = np.asarray(controller.compute(t, coords.copy(), dq.copy(), guarded(ref)), dtype=float)
+                else:
+                    tau = np.asarray(controller.compute(t, coords.copy(), dq.copy(), guarded(ref)), dtype=float)
+            except Exception as error:  # noqa: BLE001 - user code: stop with what was simulated, say who and when
+                raise controller_failure(controller_name, t, error,
+                                         results(k, (time.perf_counter() - start) / runs)) from error
             if tau.shape != (runs, n):
                 raise ShapeError(f"tau returned by controller {controller_name}.compute at t = {t:.6g} s",
                                  (runs, n), tau.shape)
@@ -195,14 +221,7 @@ def simulate_batch(
     wall = (time.perf_counter() - start) / runs
 
     outcomes: list[RunOutcome] = []
-    for b, robot in enumerate(robots):
-        rows = int(ends[b])
-        result = assemble_result(
-            robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[b, :rows], v_table=log_v[b, :rows],
-            tau=log_tau[b, :rows], coordinates=log_coords[b, :rows], reference=log_ref[:rows],
-            logged={name: table[b, :rows] for name, table in logged.items()}, f=None,
-            meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
-                  "wall_time": wall, "controller": controller_name})
+    for b, result in enumerate(results(T, wall)):
         if b in failures:
             message, when, quantity = failures[b]
             outcomes.append(SimulationDiverged(message, time=when, quantity=quantity, partial=result))

@@ -267,7 +267,9 @@ class Phases:
     def _view(self, t: float, q_full: np.ndarray, v: np.ndarray) -> EventView:
         motion = self._motion
         free = motion is not None and self._held is None
-        return EventView(t, self.robot, q_full, v, None if not free else motion.pose,  # type: ignore[union-attr]
+        # copies: a condition that edits what it sees must not move the plant or the target
+        return EventView(t, self.robot, q_full.copy(), v.copy(),
+                         None if not free else motion.pose.copy(),  # type: ignore[union-attr]
                          None if not free else motion.grasp_position())  # type: ignore[union-attr]
 
     def check(self, k: int, t: float, dt: float, q_full: np.ndarray, v: np.ndarray, rows: int) -> bool:
@@ -361,6 +363,14 @@ class Phases:
         if self._motion is not None and self._held is None:
             for sub in range(substeps):
                 self._motion.step(t + sub * h)
+
+    def target_finite(self) -> bool:
+        """``False`` when the free target's pose or twist is no longer finite (its motion diverged)."""
+        motion = self._motion
+        if motion is None or self._held is not None:
+            return True
+        pose, twist = motion.pose, motion.twist
+        return bool(np.isfinite(pose).all() and np.isfinite(twist).all())
 
     def record(self, q_full: np.ndarray) -> None:
         """Log the target at this sample: pose ``(7,)``, momentum while free ``(6,)``, world centre of mass ``(3,)``."""

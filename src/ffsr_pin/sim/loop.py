@@ -13,8 +13,10 @@ re-exported here for the callers that import them from this module.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -27,11 +29,11 @@ from ..disturbances import Disturbance
 from ..dynamics import configuration
 from ..dynamics.reduction import full_velocity
 from ..dynamics.wrenches import FrameWrench
-from ..exceptions import ConfigurationError, ShapeError, SimulationDiverged
+from ..exceptions import ConfigurationError, ControllerError, ShapeError, SimulationDiverged
 from ..model.description import describe_robot
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
-from ..trajectories import Trajectory
+from ..trajectories import Trajectory, guarded
 from ..validation import as_vector
 from .events import Event, Phases, check_events
 from .plant import COULOMB_SMOOTHING_VELOCITY as COULOMB_SMOOTHING_VELOCITY  # re-exported (module doc)
@@ -72,6 +74,20 @@ def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: 
     if left:
         _warn_once(robot, f"the run left the URDF joint limits, which the simulation does not enforce: "
                           f"{', '.join(left)}")
+
+
+def controller_failure(controller: str, t: float, error: Exception, partial: Any) -> ControllerError:
+    """The :class:`~ffsr_pin.exceptions.ControllerError` of ``error``, raised by controller ``controller`` at the
+    control sample ``t`` [s] (:func:`simulate`, :func:`ffsr_pin.sim.batch.simulate_batch`): its message names the
+    controller, the time, the exception and the line that raised it; ``partial`` is the result so far."""
+    frames = traceback.extract_tb(error.__traceback__)[1:]  # [0] is the loop's own frame; [1] the controller's
+    where = f" ({os.path.basename(frames[0].filename)}:{frames[0].lineno}, in {frames[0].name})" if frames else ""
+    reason = " ".join(str(error).split()) or "(no message)"
+    if isinstance(error, ValueError) and "read-only" in reason:
+        reason += " (the reference's arrays are read-only: copy one to edit it, e.g. ref.q.copy())"
+    return ControllerError(f"controller {controller!r} raised {type(error).__name__} at t = {t:.6g} s{where}: "
+                           f"{reason}; the result up to then is in error.partial", controller=controller, time=t,
+                           error=error, partial=partial)
 
 
 def control_periods(t_final: Any, dt: Any) -> int:
@@ -257,9 +273,15 @@ def simulate(
     Returns:
         A :class:`~ffsr_pin.results.SimulationResult`.
 
+    The controller is handed copies of the state, a fresh observation (an observing controller) and the
+    reference read-only (the library's trajectories) or as a copy: one that edits its arguments in place
+    changes neither the plant, the trajectory nor the record.
+
     Raises:
-        SimulationDiverged: a non-finite or out-of-bound state or torque;
-            ``error.partial`` holds the result up to the last good sample.
+        SimulationDiverged: a non-finite or out-of-bound state or torque, or a non-finite state of the
+            target (``quantity`` ``"target"``); ``error.partial`` holds the result up to the last good sample.
+        ControllerError: the controller raised (a :class:`SimulationDiverged` naming the controller, the
+            time and the exception, which is ``error.error`` and the ``__cause__``; ``error.partial`` as above).
         ConfigurationError: a bad ``t_final``, ``dt``, ``substeps``, integrator or other option (named),
             or an event that cannot run (named ``events[i]``).
         ShapeError: inconsistent dimensions, or a controller that returns other than ``n`` torques
@@ -363,11 +385,17 @@ def simulate(
             coords = q_full[7:] if flat else plant.joint_coordinates(q_full, near=coords)
             dq = v[6:]
             ref = trajectory.sample(t)
-            if observing is None:
-                tau = np.asarray(controller.compute(t, coords, dq, ref), dtype=float)
-            else:
+            # The controller gets its own copies of the state, the observation is one, the reference is read-only
+            # or a copy (trajectories.guarded): editing them in place moves neither plant, trajectory nor record.
+            if observing is not None:  # (its errors are the library's: outside the guard of the user's code)
                 obs = observe(true_robot, q_full, v, observing.observes.frames, t=t, q=coords)
-                tau = np.asarray(observing.compute_observed(t, obs, ref), dtype=float)
+            try:
+                if observing is None:
+                    tau = np.asarray(controller.compute(t, coords.copy(), dq.copy(), guarded(ref)), dtype=float)
+                else:
+                    tau = np.asarray(observing.compute_observed(t, obs, guarded(ref)), dtype=float)
+            except Exception as error:  # noqa: BLE001 - user code: stop with what was simulated, say who and when
+                raise controller_failure(controller_name, t, error, finish(k, time.perf_counter() - start)) from error
             if tau.shape != (n,) or not (math.isfinite(tau_sq := tau @ tau) and tau_sq <= torque_bound_sq):
                 if tau.shape != (n,):  # a programming error of the controller, not a divergence
                     raise ShapeError(f"tau returned by controller {controller_name}.compute at t = {t:.6g} s",
@@ -383,6 +411,10 @@ def simulate(
                 q_full, v, healthy = plant_step(t + sub * h, q_full, v, tau, max_joint_velocity)
             if phases is not None:
                 phases.step_target(t, h, substeps)
+                if not phases.target_finite():
+                    raise SimulationDiverged(f"the target's state became non-finite at t = {t + dt:.6g} s",
+                                             time=t + dt, quantity="target",
+                                             partial=finish(k + 1, time.perf_counter() - start))
             if not healthy:
                 if not (np.isfinite(v).all() and np.isfinite(q_full).all()):
                     raise SimulationDiverged(f"state became non-finite at t = {t + dt:.6g} s", time=t + dt,
