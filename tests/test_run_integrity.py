@@ -11,11 +11,11 @@ import pinocchio as pin
 import pytest
 
 import ffsr_pin
-from conftest import build_robot
+from conftest import build_robot, on_backend
 from ffsr_pin import PDController, SimulationResult, SpaceRobot, check, config, scenarios, simulate
 from ffsr_pin.control.task_space.observation import Observation, ObservationRequest, ObservingController, observe
 from ffsr_pin.control.task_space.paths import LinePath, TaskTrajectory
-from ffsr_pin.dynamics.wrenches import ConstantWrench
+from ffsr_pin.dynamics.wrenches import ConstantWrench, FunctionWrench
 from ffsr_pin.exceptions import ControllerError, SimulationDiverged, UnknownFrameError
 from ffsr_pin.model.scaling import with_payload
 from ffsr_pin.sim.batch import simulate_batch
@@ -301,3 +301,33 @@ def test_a_target_whose_motion_diverges_stops_the_run_with_the_partial_result() 
     assert isinstance(partial, SimulationResult)
     assert len(partial.t) == int(round(error.time / scenario.dt))  # every sample before the divergence
     assert np.isfinite(partial["target_pose"]).all() and np.isfinite(partial["momentum"]).all()
+
+
+@pytest.mark.parametrize("backend", ["compiled", "python"])
+def test_a_disturbance_or_wrench_function_that_edits_its_arguments_changes_no_plant(backend: str) -> None:
+    scenario = two_link()
+    robot = on_backend(scenario.robot, backend)
+
+    def load(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return 0.1 * np.cos(t) * np.ones(2)
+
+    def vandal_load(t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        out = load(t, q, dq)
+        q -= 1.0
+        dq *= 2.0
+        return out
+
+    def push(t: float, q_full: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.2])
+
+    def vandal_push(t: float, q_full: np.ndarray, v: np.ndarray) -> np.ndarray:
+        out = push(t, q_full, v)
+        q_full[:3] += 1.0
+        v *= 2.0
+        return out
+
+    def run(disturbance: object, wrench: object) -> SimulationResult:
+        return simulate(robot, PDController(2, Kp=20.0, Kd=5.0), scenario.trajectory, t_final=0.1, dt=1e-3,
+                        disturbance=disturbance, wrenches=[FunctionWrench("link2", wrench)])
+
+    assert_same_run(run(vandal_load, vandal_push), run(load, push))

@@ -114,8 +114,12 @@ class DynamicsBackend(Protocol):
 
 
 def checked_load(load: Load, t: float, q: np.ndarray, dq: np.ndarray) -> Any:
-    """``load(t, q, dq)``, refused with a :class:`ShapeError` unless it is ``(n,)`` (no silent broadcast)."""
-    d = load(t, q, dq)
+    """``load(t, q, dq)``, refused with a :class:`ShapeError` unless it is ``(n,)`` (no silent broadcast).
+
+    The load gets copies: ``q`` and ``dq`` may be views of the plant's state or of the step's buffers, which a
+    user's disturbance editing its arguments in place must not move.
+    """
+    d = load(t, q.copy(), dq.copy())
     if getattr(d, "shape", None) != dq.shape:
         d = np.asarray(d, dtype=float)
         if d.shape != dq.shape:

@@ -195,7 +195,7 @@ class FunctionWrench(FrameWrench):
         self.function = function
 
     def value(self, t: float, q_full: np.ndarray, v: np.ndarray, side: float = 1.0) -> np.ndarray:
-        w = np.asarray(self.function(t, q_full, v), dtype=float)
+        w = np.asarray(self.function(t, q_full.copy(), v.copy()), dtype=float)  # copies: the state is not its to edit
         if w.shape != (6,):
             raise ShapeError(f"wrench returned by the function on {self.frame!r} at t = {t:.6g} s", (6,), w.shape)
         if not np.isfinite(w).all():
