@@ -331,3 +331,15 @@ def test_a_disturbance_or_wrench_function_that_edits_its_arguments_changes_no_pl
                         disturbance=disturbance, wrenches=[FunctionWrench("link2", wrench)])
 
     assert_same_run(run(vandal_load, vandal_push), run(load, push))
+
+
+def test_a_campaign_row_of_a_controller_that_raised_is_an_error_with_its_series() -> None:
+    from ffsr_pin.campaign.batches import _finish_row, _new_row
+    from ffsr_pin.campaign.options import RunOptions
+
+    scenario = two_link(0.3)
+    with pytest.raises(ControllerError) as info:
+        scenario.run(FailsAt(2, 0.1))
+    row = _finish_row(_new_row(0, "fails_at", 0, {}, "here"), info.value, RunOptions(save_series=True), 2, 0.0, 0.0)
+    assert row["status"] == "error" and "controller 'fails_at' raised LinAlgError at t = 0.1 s" in row["reason"]
+    assert row["_series"] is info.value.partial and not row["success"]
