@@ -52,14 +52,16 @@ class RobotDescriptionWarning(UserWarning):
 
 
 class UnknownFrameError(FfsrPinError, KeyError):
-    """A frame name that the model does not contain. The message lists the valid names."""
+    """A frame name that the model does not contain, or that names no frame of the robot (``why``: e.g. the
+    world, ``universe``). The message lists the valid names."""
 
-    def __init__(self, name: str, valid: Sequence[str], *, close: Sequence[str] = ()):
+    def __init__(self, name: str, valid: Sequence[str], *, close: Sequence[str] = (), why: str = ""):
         self.name = name
         self.valid = list(valid)
         self.close = list(close)  # the valid names nearest to ``name`` (difflib), if asked for
         hint = f" (did you mean {', '.join(map(repr, self.close))}?)" if self.close else ""
-        super().__init__(f"unknown frame {name!r}{hint}; valid frames: {', '.join(self.valid)}")
+        what = f"frame {name!r} {why}" if why else f"unknown frame {name!r}"
+        super().__init__(f"{what}{hint}; valid frames: {', '.join(self.valid)}")
 
     def __str__(self) -> str:  # KeyError would quote the whole message
         return str(self.args[0])
@@ -110,6 +112,27 @@ class SimulationDiverged(FfsrPinError):
         self.time = time
         self.quantity = quantity
         self.partial = partial
+
+
+class ControllerError(SimulationDiverged):
+    """A controller raised during a run: the run stops at that control sample, keeping what was simulated.
+
+    A :class:`SimulationDiverged` (``quantity`` is ``"controller"``), so that whatever keeps the partial
+    result of a run that stopped early (the command line's ``.partial.npz``, a campaign row) keeps this one
+    too; the message names the controller, the time, the exception and where it was raised.
+
+    Attributes:
+        controller: the controller's name.
+        time: the time [s] of the control sample whose call raised.
+        error: the exception the controller raised (also ``__cause__``).
+        partial: the result up to the last sample before that one (a ``SimulationResult``; from
+            :func:`ffsr_pin.simulate_batch`, a list of them, one per run).
+    """
+
+    def __init__(self, message: str, *, controller: str, time: float, error: BaseException, partial: Any = None):
+        super().__init__(message, time=time, quantity="controller", partial=partial)
+        self.controller = controller
+        self.error = error
 
 
 class SingularInertiaError(FfsrPinError, ValueError):
