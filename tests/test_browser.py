@@ -108,6 +108,50 @@ def _orange_pixels(image: np.ndarray) -> int:
     return int(np.sum((r > 140) & (r - b > 90) & (g > 0.35 * r) & (g < 0.8 * r)))
 
 
+TRAILS_SCRIPT = """() => {
+    const trails = viewer.scene_tree.find(["meshcat", "ffsr", "trails"]);
+    const clock = viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0);
+    const shown = {};
+    for (const [name, tree] of Object.entries(trails.children)) {
+        shown[name] = Object.keys(tree.children).sort().map(piece => tree.children[piece].object.visible);
+    }
+    return [clock, shown];
+}"""
+
+
+def _trail_pixels(image: np.ndarray) -> int:
+    """Pixels of the actual end-effector trail's red (ACTUAL_COLOR 0xD62728; the robot's orange has far more green)."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return int(np.sum((r > 150) & (g < 90) & (b < 90)))
+
+
+def test_trails_grow_while_the_playback_plays_by_itself(browser_page: tuple[Any, list[str]]) -> None:
+    """DURING autoplay (no pause, no seek): the trail pieces already passed are shown, the later ones hidden,
+    and the red trail is on screen. (Each piece's clip used to end at its own reveal time and loop at once:
+    no piece was ever shown while playing.)"""
+    page, errors = browser_page
+    assert page.evaluate("viewer.animator.playing")
+    page.wait_for_function("viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0) > 3.0",
+                           timeout=TIMEOUT_MS)
+    clock, shown = page.evaluate(TRAILS_SCRIPT)
+    page.add_style_tag(content="#ffsr-overlay, .dg.main { display: none !important; }")
+    from PIL import Image
+
+    image = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)
+    assert page.evaluate("viewer.animator.playing")  # still playing by itself: nothing paused or sought
+    assert set(shown) == {"actual_end_effector", "desired_end_effector"}
+    duration = page.evaluate("viewer.animator.duration")
+    for name, visible in shown.items():
+        pieces = len(visible)
+        passed = int(clock / duration * pieces)  # piece i is revealed at about (i + 1) / pieces of the run
+        assert pieces > 100 and clock < 0.8 * duration
+        assert all(visible[:passed - 2]), (
+            f"{name}: at t = {clock:.2f} s {sum(visible[:passed])} of the {passed} pieces passed are shown")
+        assert not any(visible[passed + 3:]), f"{name}: pieces ahead of t = {clock:.2f} s are shown"
+    assert _trail_pixels(image) >= 100, f"no trail on screen during autoplay ({_trail_pixels(image)} px)"
+    assert errors == [], f"console errors: {errors}"
+
+
 def test_playback_renders_and_moves_in_chromium(browser_page: tuple[Any, list[str]], tmp_path: Path) -> None:
     page, errors = browser_page
     # it plays by itself: the animation clock advances
@@ -181,6 +225,7 @@ def test_live_view_command_moves_in_chromium(playwright: Any, tmp_path: Path) ->
             before, shot_before = _visual_positions(page, names), page.screenshot()
             page.wait_for_timeout(1500)
             after, shot_after = _visual_positions(page, names), page.screenshot()
+            clock, shown = page.evaluate(TRAILS_SCRIPT)  # while it plays: the trails passed so far are shown
         finally:
             browser.close()
         early = np.asarray(Image.open(io.BytesIO(shot_before)).convert("RGB")).astype(int)
@@ -188,6 +233,7 @@ def test_live_view_command_moves_in_chromium(playwright: Any, tmp_path: Path) ->
         Image.fromarray(early.astype(np.uint8)).save(tmp_path / "live_before.png")  # kept for inspection
         Image.fromarray(late.astype(np.uint8)).save(tmp_path / "live_after.png")
         assert errors == [], errors
+        assert shown and all(sum(visible) >= 5 for visible in shown.values()), (clock, shown)
         moved = float(np.abs(after - before).max())
         assert moved > 1e-2, f"the robot did not move in 1.5 s (largest change {moved:.2e} m)"
         for image in (early, late):

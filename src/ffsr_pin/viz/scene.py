@@ -186,9 +186,13 @@ def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playba
                 frame[target_node].set_transform(target_transforms[k])
     finally:
         vis.viewer = root_visualizer
+    end = float(keys[-1])
     for node, first in pieces:
-        # boolean tracks hold the last key: hidden from the start, shown once the path has reached its end
+        # Hidden from the start, shown once the path has reached the piece's end. meshcat gives every node its
+        # own clip, as long as its last key, and loops each clip alone: a last key at the piece's reveal time
+        # would restart the clip there (hidden again at once). So each clip also keys the animation's end.
         animation.at_frame(root_visualizer, 0.0)[node].set_property("visible", "boolean", False)
         animation.at_frame(root_visualizer, float(keys[first]))[node].set_property("visible", "boolean", True)
+        animation.at_frame(root_visualizer, end)[node].set_property("visible", "boolean", True)
     viewer.set_animation(animation, play=True, repetitions=_REPEAT_FOREVER if loop else 1)
     return vis
