@@ -417,3 +417,26 @@ def test_a_window_too_short_for_the_runs_is_refused_before_any_run(base_scenario
         campaign.run_campaign(scenario, samples=2, seed=0, controllers=["pd"], store=tmp_path / "store",
                               tracking_window=(3.0, 10.0), progress=False, report=False)
     assert not (tmp_path / "store").exists()
+
+
+def test_a_damaged_store_file_on_resume_is_one_line_naming_it(tmp_path: Path, cluster: Any,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """`campaign --resume` on a truncated campaign.json or part file: one error line naming the file, exit 2, and
+    nothing written over (the damaged file, the other parts)."""
+    scenario = tmp_path / "short.toml"
+    scenario.write_text((Path(__file__).resolve().parents[1] / "examples" / "paper_two_link.toml").read_text()
+                        .replace("duration = 10.0", "duration = 0.05"))
+    common = [str(scenario), "--controllers", "pd", "--scheduler", cluster.scheduler_address, "--no-progress",
+              "--uncertainty", "none", "--quiet"]
+    for name in ("manifest", "part"):
+        store = tmp_path / name
+        assert cli.main(["campaign", *common, "--samples", "2", "--out", str(store)]) == 0
+        damaged = store / "campaign.json" if name == "manifest" else campaign.part_files(store)[0]
+        damaged.write_bytes(damaged.read_bytes()[:40])
+        before = {p: p.read_bytes() for p in store.rglob("*") if p.is_file()}
+        capsys.readouterr()
+        assert cli.main(["campaign", *common, "--samples", "3", "--out", str(store), "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("ffsr-pin: error: ") == 1 and "Traceback" not in err, err
+        assert str(damaged) in err and ("campaign manifest" if name == "manifest" else "part file") in err, err
+        assert {p: p.read_bytes() for p in store.rglob("*") if p.is_file()} == before

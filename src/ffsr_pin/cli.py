@@ -31,6 +31,7 @@ from .exceptions import (
     ConfigurationError,
     FeatureUnavailable,
     FfsrPinError,
+    FileAccessError,
     InvalidRobotError,
     SimulationDiverged,
     UsageError,
@@ -229,6 +230,26 @@ def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_
     return label, result
 
 
+def _output_folder(folder: Path) -> Path:
+    """Make ``folder`` and make sure files can be written in it, BEFORE anything is computed for it.
+
+    Raises:
+        FileAccessError: naming the folder (a file of that name, a file in its path, no permission...).
+    """
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:  # named by the part of the path that is in the way
+        raise FileAccessError.from_os_error(error, error.filename or folder) from None
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:  # the folder refuses files (its temporary file is not worth naming)
+        raise FileAccessError.from_os_error(error, folder) from None
+    return folder
+
+
 def _notice_paths(paths: list[Path], out: _Output) -> None:
     for path in paths:
         out.notice(f"wrote {path}")
@@ -238,7 +259,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``ffsr-pin simulate``: result ``.npz``, ``metrics.json``, figures and optional playback."""
     out = _Output(args.quiet)
     spec, scenario = _load(args.scenario, args)
-    args.out.mkdir(parents=True, exist_ok=True)
+    _output_folder(args.out)  # before the runs: a folder that cannot be written loses no run
     label, result = _run(spec, scenario, args.controller, args.scenario, args.out, args, out)
     npz = result.save(args.out / f"{label}.npz")
     summary = metrics.summary(result)
@@ -278,7 +299,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             config.controller_from_spec(spec, scenario, name, source=args.scenario)
         except FfsrPinError as error:
             raise ConfigurationError(f"--controllers: {error}") from None
-    args.out.mkdir(parents=True, exist_ok=True)
+    _output_folder(args.out)  # before the runs: a folder that cannot be written loses no run
     results: dict[str, Any] = {}
     summaries: dict[str, dict[str, Any]] = {}
     for name in names:
@@ -488,9 +509,15 @@ def _main(argv: Sequence[str] | None) -> int:
     args = parser.parse_args(argv)
     try:
         code = args.func(args)
-    except FfsrPinError as error:
-        if getattr(args, "debug", False):
+    except (FfsrPinError, OSError) as error:
+        # The boundary of every file the commands read or write: the library names the file in a damaged one
+        # (results.reading), and any refusal of the operating system (a file where a folder is expected, a
+        # folder where a file is, no permission, a full disk) is one line naming the path. BrokenPipeError
+        # goes on to main().
+        if isinstance(error, BrokenPipeError) or getattr(args, "debug", False):
             raise
+        if not isinstance(error, FfsrPinError):
+            error = FileAccessError.from_os_error(error)
         print(f"{PROG}: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:

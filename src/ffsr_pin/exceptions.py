@@ -126,8 +126,48 @@ class ResultFileError(FfsrPinError):
     """A file that should hold a simulation result is missing, unreadable or not a result."""
 
 
+class FileAccessError(FfsrPinError, OSError):
+    """A file or folder that cannot be read or written: the operating system's refusal, naming the path.
+
+    An ``OSError`` too, so that code catching the operating system's errors still catches it.
+
+    Attributes:
+        path: the file or folder (the destination of a write, not its temporary file).
+        reason: what the operating system said, in words (e.g. ``"is a folder, not a file"``).
+    """
+
+    #: Plain words for the refusals a user meets most (else the operating system's own text).
+    REASONS: dict[type[OSError], str] = {
+        FileExistsError: "exists and is not a folder",
+        NotADirectoryError: "a part of the path is a file, not a folder",
+        IsADirectoryError: "is a folder, not a file",
+        PermissionError: "permission denied",
+        FileNotFoundError: "no such file or folder",
+    }
+
+    def __init__(self, path: str, reason: str) -> None:
+        super().__init__(f"{path}: {reason}")
+        self.path = path
+        self.reason = reason
+
+    def __str__(self) -> str:  # OSError would format its own arguments
+        return str(self.args[0])
+
+    @classmethod
+    def from_os_error(cls, error: OSError, path: Any = None) -> FileAccessError:
+        """The error naming ``path`` (default: the destination ``filename2`` of a rename, else ``filename``)."""
+        if isinstance(error, FileAccessError):
+            return error
+        if path is None:
+            path = error.filename2 if error.filename2 is not None else error.filename
+        reason = next((text for kind, text in cls.REASONS.items() if isinstance(error, kind)), None)
+        reason = reason or (error.strerror or str(error) or type(error).__name__).lower()
+        return cls("(no file name)" if path is None else str(path), reason)
+
+
 class CampaignStoreError(FfsrPinError):
-    """A directory that should hold a campaign store is not one (no ``campaign.json``)."""
+    """A directory that should hold a campaign store is not one (no ``campaign.json``), or one of its files
+    (the manifest, a part file) is damaged (named)."""
 
 
 class UsageError(FfsrPinError):

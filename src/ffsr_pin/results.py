@@ -29,22 +29,66 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .exceptions import ResultFileError
+from .exceptions import FfsrPinError, FileAccessError, ResultFileError
 
 _META_KEY = "__meta__"
 _ROBOT_KEY = "__robot__"
 _EVENTS_KEY = "__events__"
 
 
+#: What reading a damaged or foreign file raises besides the operating system's ``OSError``: a truncated or
+#: corrupted archive (``zipfile.BadZipFile``, ``zlib.error``, ``EOFError``), bad JSON, text or Parquet
+#: (``ValueError``: ``json.JSONDecodeError``, ``UnicodeDecodeError``, pyarrow's ``ArrowInvalid``).
+FILE_FORMAT_ERRORS: tuple[type[Exception], ...] = (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error)
+
+
+@contextmanager
+def reading(path: str | os.PathLike[str], what: str, error: type[FfsrPinError] = ResultFileError, *,
+            hint: str = "") -> Iterator[None]:
+    """Turn the operating system's and the file formats' errors raised inside into ``error`` naming the file.
+
+    ``with reading(path, "a simulation result"): ...`` raises ``error("PATH: cannot read a simulation result
+    (PROBLEM)[; HINT]")`` for any of :data:`FILE_FORMAT_ERRORS` (an error of ffsr-pin's own passes unchanged).
+    """
+    try:
+        yield
+    except FfsrPinError:
+        raise
+    except FILE_FORMAT_ERRORS as problem:
+        detail = " ".join(str(problem).split()) or type(problem).__name__
+        if isinstance(problem, OSError):
+            detail = FileAccessError.from_os_error(problem, path).reason
+        raise error(f"{os.fspath(path)}: cannot read {what} ({detail})" + (f"; {hint}" if hint else "")) from None
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], write: Any, *, suffix: str = "") -> Path:
-    """Write a file atomically: ``write(handle)`` into a temporary file, then rename over ``path``."""
+    """Write a file atomically: ``write(handle)`` into a temporary file, then rename over ``path``.
+
+    Raises:
+        FileAccessError: the folder cannot be made or written, or ``path`` is a folder (named: ``path``,
+            never the temporary file); ``path`` is left as it was.
+    """
     target = Path(path)
+    try:
+        return _atomic_write(target, write, suffix)
+    except FfsrPinError:
+        raise
+    except OSError as error:
+        # the folder when it could not be made, else the file (a refusal on the temporary file is the file's)
+        named = error.filename if isinstance(error, (FileExistsError, NotADirectoryError)) else target
+        raise FileAccessError.from_os_error(error, named or target) from None
+
+
+def _atomic_write(target: Path, write: Any, suffix: str) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
     umask = os.umask(0)
@@ -155,14 +199,12 @@ class SimulationResult:
         Raises:
             ResultFileError: missing or unreadable file, or not a result.
         """
-        try:
+        with reading(path, "a simulation result"):  # a truncated, empty or corrupted file: named, one line
             with np.load(path, allow_pickle=False) as archive:
                 arrays = {k: archive[k] for k in archive.files}
             meta = json.loads(str(arrays.pop(_META_KEY))) if _META_KEY in arrays else {}
             description = json.loads(str(arrays.pop(_ROBOT_KEY))) if _ROBOT_KEY in arrays else None
             events = json.loads(str(arrays.pop(_EVENTS_KEY))) if _EVENTS_KEY in arrays else []
-        except (OSError, ValueError) as error:
-            raise ResultFileError(f"{os.fspath(path)}: cannot read a simulation result ({error})") from None
         if "t" not in arrays:
             raise ResultFileError(f"{os.fspath(path)}: not a simulation result (no 't' array)")
         return cls(arrays, meta, robot_description=description, events=events)

@@ -122,9 +122,9 @@ def run_campaign(
 
     store_path = Path(store)
     schema = store_schema(scenario, uncertainty)
+    done = _finished_pairs(store_path)  # first: a damaged part file is refused before the manifest is rewritten
     manifest = _open_store(store_path, _manifest(scenario, uncertainty, seed, samples, controllers, options, schema),
                            resume)
-    done = _finished_pairs(store_path)
     todo: dict[int, list[str]] = {}
     for index in range(int(samples)):
         missing = [c for c in controllers if (index, c) not in done]

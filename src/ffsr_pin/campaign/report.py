@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 import math
 import os
 from pathlib import Path
@@ -16,7 +15,7 @@ import numpy as np
 from ..results import atomic_write_bytes, atomic_write_text
 from .options import STATUSES
 from .statistics import summarize_store
-from .store import load_store
+from .store import load_store, read_manifest
 
 
 def write_report(store: str | os.PathLike[str], *, success_bound: float | None = None) -> Path:
@@ -33,7 +32,7 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
     from matplotlib.ticker import MaxNLocator
 
     store = Path(store)
-    manifest = json.loads((store / "campaign.json").read_text())
+    manifest = read_manifest(store)
     bound = manifest["success_bound"] if success_bound is None else success_bound
     summaries = summarize_store(store, success_bound=success_bound)
     table = load_store(store).to_pydict()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterable
@@ -12,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .options import PER_JOINT_METRICS, SCALAR_METRICS, STATUSES, run_succeeded
-from .store import load_store
+from .store import load_store, read_manifest
 
 
 @dataclass
@@ -109,7 +108,7 @@ def summarize_store(store: str | os.PathLike[str], controllers: Iterable[str] | 
         success_bound: recompute ``success`` with this bound [rad] instead of the stored one.
     """
     table = load_store(store).to_pydict()
-    n = json.loads((Path(store) / "campaign.json").read_text())["n"]
+    n = read_manifest(store)["n"]
     names = list(controllers) if controllers is not None else sorted(set(table.get("controller", [])))
     metric_names = [f"{m}_{j + 1}" for m in PER_JOINT_METRICS for j in range(n)] + list(SCALAR_METRICS)
     out = {}

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..exceptions import CampaignStoreError, ConfigurationError
-from ..results import atomic_write_bytes, atomic_write_text
+from ..results import atomic_write_bytes, atomic_write_text, reading
 from ..scenario.perturbation import Uncertainty, draw_sample
 from ..scenario.presets import Scenario
 from .options import PER_JOINT_METRICS, SCALAR_METRICS, RunOptions
@@ -64,6 +64,31 @@ def part_files(store: str | os.PathLike[str]) -> list[Path]:
     return sorted(_runs_dir(Path(store)).glob("part-*.parquet"))
 
 
+def read_manifest(store: str | os.PathLike[str]) -> dict[str, Any]:
+    """The manifest (``campaign.json``) of a store.
+
+    Raises:
+        CampaignStoreError: no manifest there, or a damaged one (truncated, not JSON): named.
+    """
+    path = Path(store) / "campaign.json"
+    if not path.is_file():
+        raise CampaignStoreError(f"{os.fspath(store)}: not a campaign store (no campaign.json)")
+    with reading(path, "the campaign manifest", CampaignStoreError):
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    if not isinstance(manifest, dict):
+        raise CampaignStoreError(f"{path}: cannot read the campaign manifest (not a JSON object)")
+    return manifest
+
+
+def _read_part(path: Path, columns: Sequence[str] | None = None) -> pa.Table:
+    """One part file; a damaged one is named (its runs run again once it is moved away)."""
+    import pyarrow.parquet as pq
+
+    with reading(path, "a part file of the store", CampaignStoreError,
+                 hint="move it away, and its runs run again with --resume"):
+        return pq.read_table(path, columns=None if columns is None else list(columns))
+
+
 def load_store(store: str | os.PathLike[str], columns: Sequence[str] | None = None) -> pa.Table:
     """Every row of a store as one ``pyarrow.Table``, sorted by ``(sample, controller)``.
 
@@ -72,19 +97,15 @@ def load_store(store: str | os.PathLike[str], columns: Sequence[str] | None = No
         columns: read only these columns (``None``: all).
 
     Raises:
-        CampaignStoreError: no store there.
+        CampaignStoreError: no store there, or a damaged manifest or part file (named).
     """
     pa = _require_pyarrow()
-    import pyarrow.parquet as pq
-
+    manifest = read_manifest(store)
     files = part_files(store)
-    if not (Path(store) / "campaign.json").is_file():
-        raise CampaignStoreError(f"{os.fspath(store)}: not a campaign store (no campaign.json)")
     if not files:
-        manifest = json.loads((Path(store) / "campaign.json").read_text())
         return pa.schema(_schema_from_manifest(manifest)).empty_table()
     cols = None if columns is None else list(dict.fromkeys(["sample", "controller", *columns]))
-    table = pa.concat_tables([pq.read_table(f, columns=cols) for f in files])
+    table = pa.concat_tables([_read_part(f, cols) for f in files])
     return table.sort_by([("sample", "ascending"), ("controller", "ascending")])
 
 
@@ -94,11 +115,9 @@ def _schema_from_manifest(manifest: dict[str, Any]) -> list[Any]:
 
 
 def _finished_pairs(store: Path) -> set[tuple[int, str]]:
-    import pyarrow.parquet as pq
-
     done: set[tuple[int, str]] = set()
     for f in part_files(store):
-        table = pq.read_table(f, columns=["sample", "controller"])
+        table = _read_part(f, ["sample", "controller"])
         done.update(zip(table.column("sample").to_pylist(), table.column("controller").to_pylist(), strict=True))
     return done
 
@@ -145,7 +164,7 @@ _MUST_MATCH = ("format", "scenario", "t_final", "dt", "n", "seed", "uncertainty"
 def _open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str, Any]:
     path = store / "campaign.json"
     if path.is_file():
-        old = json.loads(path.read_text())
+        old = read_manifest(store)
         if not resume and part_files(store):
             raise ConfigurationError(
                 f"{store} already holds a campaign ({len(part_files(store))} part files); "

@@ -397,10 +397,9 @@ def check_robot(robot: SpaceRobot, *, frame: str | None = None, seed: int = 0, s
 
     Raises:
         UnknownFrameError: ``frame`` is not in the model (the message lists the valid names).
-        ConfigurationError: ``states < 1``.
+        ConfigurationError: ``states < 1`` or ``seed`` not an integer ``>= 0``.
     """
-    if states < 1:
-        raise ConfigurationError(f"states must be >= 1, got {states}")
+    _check_sampling(seed, states)
     report = _report if _report is not None else CheckReport(robot.name, robot.source or robot.name)
     frame = frame if frame is not None else default_frame(robot)
     robot.frame_id(frame)  # raises UnknownFrameError early, listing the frames
@@ -428,6 +427,14 @@ def check_robot(robot: SpaceRobot, *, frame: str | None = None, seed: int = 0, s
     return report
 
 
+def _check_sampling(seed: Any, states: Any) -> None:
+    """Refuse a seed or a number of states the random states cannot be drawn with (before anything runs)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigurationError(f"seed must be an integer >= 0, got {seed!r}")
+    if isinstance(states, bool) or not isinstance(states, (int, np.integer)) or states < 1:
+        raise ConfigurationError(f"states must be >= 1, got {states!r}")
+
+
 def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: int = 0,
                states: int = 5) -> CheckReport:
     """Check a URDF file whose root link is the spacecraft base.
@@ -444,7 +451,9 @@ def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: 
         InvalidRobotError: the path does not exist or is a directory (a usage
             error, not a check).
         UnknownFrameError: ``frame`` is not in the model.
+        ConfigurationError: ``states < 1`` or ``seed`` not an integer ``>= 0``.
     """
+    _check_sampling(seed, states)
     source = require_file(path)
     report = CheckReport(os.path.splitext(os.path.basename(source))[0], source)
     try:
