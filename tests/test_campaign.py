@@ -440,3 +440,65 @@ def test_a_damaged_store_file_on_resume_is_one_line_naming_it(tmp_path: Path, cl
         assert err.count("ffsr-pin: error: ") == 1 and "Traceback" not in err, err
         assert str(damaged) in err and ("campaign manifest" if name == "manifest" else "part file") in err, err
         assert {p: p.read_bytes() for p in store.rglob("*") if p.is_file()} == before
+
+
+#: (what changes, the text edit of the scenario file, a path of the runs' description the refusal names)
+RUN_CHANGES = [
+    ("integrator", ('integrator = "rk4"', 'integrator = "rk2"'), "simulate_options.integrator"),
+    ("divergence bound", ('integrator = "rk4"', 'integrator = "rk4"\nmax_joint_velocity = 50.0'),
+     "simulate_options.max_joint_velocity"),
+    ("a wrench", ("[simulation]", '[[wrench]]\nframe = "base"\nkind = "constant"\n'
+                                 'value = [0.0, 0.0, 0.0, 0.0, 0.0, 5.0]\n\n[simulation]'),
+     "simulate_options.wrenches"),
+    ("an event", ("[simulation]", '[[event]]\nkind = "switch"\ntime = 0.02\ngains = { Kp = 30.0 }\n\n[simulation]'),
+     "scenario.events"),
+    ("a target", ("[simulation]", '[target]\nmass = 5.0\nbox = [0.2, 0.2, 0.2]\nposition = [3.0, 0.0, 0.0]\n\n'
+                                  '[simulation]'), "scenario.target"),
+    ("a shared gain", ("Kp = 20.0", "Kp = 25.0"), "controllers.pd.Kp"),
+    ("the nominal model", ('urdf = "two_link_nominal"', 'urdf = "two_link"'), "scenario.nominal"),
+    ("the robot", ('[robot]\nurdf = "two_link"', '[robot]\nurdf = "heavier.urdf"'), "scenario.robot.model.inertias"),
+    ("the trajectory", ('kind = "paper"  ', 'kind = "quintic"\ngoal = [0.1, 0.2]\nduration = 0.04\n#'),
+     "scenario.trajectory"),
+    ("the disturbance", ("amplitude = 0.1", "amplitude = 0.2"), "scenario.disturbance.amplitude"),
+    ("the initial state", ("\nq = [0.0, 0.0]", "\nq = [0.1, 0.0]"), "scenario.q0"),
+]
+
+
+def test_a_resume_with_any_other_run_option_is_refused_naming_it(tmp_path: Path, cluster: Any,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """Whatever changes a run (simulation options, wrenches, events, target, gains, robot, nominal model,
+    trajectory, disturbance, initial state, options passed in Python) makes a resume fail naming it, before
+    anything runs or is written; the same campaign resumes, and may add a controller."""
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "examples" / "paper_two_link.toml").read_text().replace("duration = 10.0", "duration = 0.05")
+    base = tmp_path / "base.toml"
+    base.write_text(text)
+    urdf = (root / "src" / "ffsr_pin" / "model" / "urdf" / "two_link.urdf").read_text()
+    heavier = urdf.replace('<mass value="10', '<mass value="11', 1)
+    assert heavier != urdf
+    (tmp_path / "heavier.urdf").write_text(heavier)
+    store = tmp_path / "store"
+    options = {"samples": 1, "seed": 2, "controllers": ["pd"], "store": store, "uncertainty": Uncertainty.none(),
+               "scheduler": cluster.scheduler_address, "progress": False, "report": False}
+    assert campaign.run_campaign(base, **options).complete
+    written = {p: p.read_bytes() for p in store.rglob("*") if p.is_file()}
+    for what, (old, new), named in RUN_CHANGES:
+        assert old in text, what
+        changed = tmp_path / f"changed_{len(what)}_{what.replace(' ', '_')}.toml"
+        changed.write_text(text.replace(old, new, 1))
+        with pytest.raises(ConfigurationError, match="cannot resume") as refused:
+            campaign.run_campaign(changed, **options, resume=True)
+        assert named in str(refused.value), (what, str(refused.value))
+    with pytest.raises(ConfigurationError, match=r"cannot resume .*simulate_options\.max_torque: stored \(absent\), "
+                                                 r"now 40\.0"):
+        campaign.run_campaign(base, **options, resume=True, simulate_options={"max_torque": 40.0})
+    assert cli.main(["campaign", str(tmp_path / "changed_10_integrator.toml"), "--samples", "1", "--seed", "2",
+                     "--controllers", "pd", "--out", str(store), "--uncertainty", "none", "--resume",
+                     "--scheduler", cluster.scheduler_address, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("ffsr-pin: error: ") == 1 and "simulate_options.integrator: stored 'rk4', now 'rk2'" in err, err
+    assert {p: p.read_bytes() for p in store.rglob("*") if p.is_file()} == written  # nothing ran, nothing written
+    # the same campaign resumes (nothing to run), and a controller may be added
+    assert campaign.run_campaign(base, **options, resume=True).executed == 0
+    more = campaign.run_campaign(base, **{**options, "controllers": ["pd", "computed_torque"]}, resume=True)
+    assert more.executed == 1 and more.complete

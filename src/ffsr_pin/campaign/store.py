@@ -2,7 +2,8 @@
 
 Layout::
 
-    STORE/campaign.json            manifest: scenario, seed, uncertainty, options, columns
+    STORE/campaign.json            manifest: scenario, seed, uncertainty, options, columns, and ``runs``:
+                                   the description of what every run computes with (resume checks it)
     STORE/runs/part-*.parquet      one part per finished batch, written atomically
     STORE/series/<controller>/sample-NNNNNN.npz   (optional) full time series
 """
@@ -22,12 +23,13 @@ from ..results import atomic_write_bytes, atomic_write_text, reading
 from ..scenario.perturbation import Uncertainty, draw_sample
 from ..scenario.presets import Scenario
 from .options import PER_JOINT_METRICS, SCALAR_METRICS, RunOptions
+from .scenario import describe_runs
 
 if TYPE_CHECKING:
     import pyarrow as pa
 
-#: Store format version (the manifest's ``format``).
-STORE_FORMAT = 1
+#: Store format version (the manifest's ``format``). 2: the manifest describes every run (``runs``).
+STORE_FORMAT = 2
 INSTALL_HINT = 'campaigns need Dask and pyarrow: pip install "ffsr-pin[campaign]"'
 
 
@@ -154,11 +156,33 @@ def _manifest(scenario: Scenario, uncertainty: Uncertainty, seed: int, samples: 
         "tracking_window": list(tracking), "learning_window": list(learning),
         "success_bound": options.success_bound,
         "columns": [[f.name, str(f.type)] for f in schema],
+        # every option that changes a run (campaign.scenario.describe_runs): a resume must match it
+        "runs": describe_runs(scenario, options.simulate_options, controllers),
     }
 
 
 _MUST_MATCH = ("format", "scenario", "t_final", "dt", "n", "seed", "uncertainty", "tracking_window",
                "learning_window", "success_bound")
+#: Differences of the runs' description named in a refused resume (the rest are counted).
+_SHOWN_DIFFERENCES = 4
+
+
+def _short(value: Any) -> str:
+    text = "(absent)" if value is _ABSENT else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+_ABSENT = object()
+
+
+def _run_differences(old: dict[str, Any], new: dict[str, Any], controllers: set[str]) -> list[str]:
+    """``"path: stored X, now Y"`` for each leaf of the runs' description that differs; a controller in one
+    campaign only (one added on resume) is not a difference."""
+    def kept(path: str) -> bool:
+        return not path.startswith("controllers.") or path.split(".", 2)[1] in controllers
+
+    paths = [p for p in dict.fromkeys([*old, *new]) if kept(p) and old.get(p, _ABSENT) != new.get(p, _ABSENT)]
+    return [f"{p}: stored {_short(old.get(p, _ABSENT))}, now {_short(new.get(p, _ABSENT))}" for p in paths]
 
 
 def _open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str, Any]:
@@ -170,12 +194,23 @@ def _open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str
                 f"{store} already holds a campaign ({len(part_files(store))} part files); "
                 "pass resume=True (--resume) to finish it, or choose another store")
         if resume:
-            diff = [k for k in _MUST_MATCH if old.get(k) != manifest.get(k)]
+            if old.get("format") != manifest["format"]:
+                raise ConfigurationError(
+                    f"cannot resume {store}: it was written by another version of ffsr-pin (store format "
+                    f"{old.get('format')!r}, this one writes {manifest['format']}), whose runs cannot be checked "
+                    "against this campaign's; finish it with that version, or start a new store")
+            diff = [f"{k}: stored {old.get(k)!r}, now {manifest.get(k)!r}" for k in _MUST_MATCH
+                    if old.get(k) != manifest.get(k)]
+            both = set(old.get("controllers", [])) & set(manifest["controllers"])
+            diff += _run_differences(old.get("runs", {}), manifest["runs"], both)
             if diff:
-                detail = "; ".join(f"{k}: stored {old.get(k)!r}, now {manifest.get(k)!r}" for k in diff)
-                raise ConfigurationError(f"cannot resume {store}: the campaign differs ({detail})")
+                more = len(diff) - _SHOWN_DIFFERENCES
+                detail = "; ".join(diff[:_SHOWN_DIFFERENCES]) + (f"; and {more} more" if more > 0 else "")
+                raise ConfigurationError(f"cannot resume {store}: the campaign differs ({detail}); resume with "
+                                         "the options it was started with, or start a new store")
             manifest = dict(manifest)
             manifest["samples"] = max(int(old["samples"]), manifest["samples"])
             manifest["controllers"] = list(dict.fromkeys([*old["controllers"], *manifest["controllers"]]))
+            manifest["runs"] = {**old["runs"], **manifest["runs"]}  # the controllers of both runs described
     atomic_write_text(path, json.dumps(manifest, indent=2))
     return manifest
