@@ -26,12 +26,15 @@ from ffsr_pin.control.task_space import (
     TaskSpaceAdaptiveNN,
     TaskTrajectory,
     control,
+    inverse_kinematics,
     observe,
+    path_deviation,
     quintic_timing,
     reaction_null_space_projector,
     reaction_null_space_rates,
     task_summary,
 )
+from ffsr_pin.control.task_space.paths import IK_TOLERANCE
 from ffsr_pin.scenario.files.reader import load_scenario, load_spec, validate_spec
 from ffsr_pin.sim.loop import FreeFloatingPlant
 from urdf_factory import random_chain_urdf
@@ -610,3 +613,59 @@ def test_reaction_null_space_scenario_floor(tmp_path: Path) -> None:
     assert rns["base_rotation"] <= 1e-3 and rns["ee_travel"] >= 0.1
     assert plain["ee_travel"] >= 0.1 and plain["base_rotation"] >= 10 * rns["base_rotation"]
     assert (tmp_path / "compare_base_attitude.png").stat().st_size > 1000
+
+
+# ---------------------------------------------------------------------------- an unreachable path
+def _reach_bound(robot: SpaceRobot, frame: str) -> float:
+    """An upper bound [m] on the distance of ``frame`` from the base origin in any configuration: the sum of the
+    joint offsets along the chain and the frame's offset (plus every centre of mass lever, which bounds how far
+    the base origin is from the system's centre of mass, itself fixed at zero momentum)."""
+    model = robot.model
+    links = sum(np.linalg.norm(model.jointPlacements[j].translation) for j in range(2, model.njoints))
+    levers = max(np.linalg.norm(model.inertias[j].lever) for j in range(1, model.njoints))
+    return float(links + np.linalg.norm(model.frames[robot.frame_id(frame)].placement.translation) + 2 * levers)
+
+
+def test_an_unreachable_task_path_is_refused_with_how_far_the_ik_stays(three_dof: SpaceRobot) -> None:
+    """A line ending 10 m out of a ~1 m arm's reach: the IK (base free, zero momentum) cannot follow it. Refused,
+    with the figures; the same path within reach gives a reference that stays on it, whose deviation is reported."""
+    robot, frame = three_dof, three_dof.end_effector_frame
+    q0 = np.array([0.3, -0.4, 0.5])
+    start = frame_pose(robot, robot.full_configuration(q0), frame).translation
+    bound = _reach_bound(robot, frame)
+    far = start + np.array([1.0, 0.0, 0.0]) * (10.0 + 2 * bound)
+    with pytest.raises(ConfigurationError, match=r"not reachable by .* leaves it at t = .* m from the path") as info:
+        TaskTrajectory(robot, frame, LinePath(start, far, duration=0.4, t0=0.05), None, q0, t_final=0.5)
+    worst = float(str(info.value).split("is up to ")[1].split(" m")[0])
+    # at the end the path is 10 m beyond any point the frame can reach around the fixed centre of mass
+    assert worst >= 10.0
+    times, q, deviation = path_deviation(robot, frame, LinePath(start, far, duration=0.4, t0=0.05), None, q0,
+                                         t_final=0.5)
+    first = int(np.argmax(~(deviation[:, 0] <= IK_TOLERANCE)))
+    assert 0 < first and f"t = {times[first]:.4g} s" in str(info.value)
+    with pytest.raises(ConfigurationError, match="not reachable"):
+        inverse_kinematics(robot, frame, LinePath(start, far, duration=0.4, t0=0.05), None, q0, t_final=0.5)
+    near = LinePath(start, start + [0.0, 0.02, 0.02], duration=0.4, t0=0.05)
+    trajectory = TaskTrajectory(robot, frame, near, None, q0, t_final=0.5, step=1e-3)
+    assert trajectory.deviation["position"] < 1e-2 * IK_TOLERANCE
+    # the reported figure is what a controller tracking the reference closely sees on the TRUE plant
+    result = simulate(robot, ComputedTorqueController(robot, Lambda=20.0, Kv=20.0 * np.diag(
+        robot.generalized_inertia(q0))), trajectory, t_final=0.5, dt=1e-3, q0=q0)
+    assert result.meta["ik_deviation"] == trajectory.deviation
+    distances = [np.linalg.norm(frame_pose(robot, robot.full_configuration(
+        result["q"][k], np.concatenate([result["base_position"][k], result["base_quaternion"][k]])), frame).translation
+        - near.sample(result["t"][k])[0]) for k in range(0, 501, 50)]
+    assert max(distances) < trajectory.deviation["position"] + 2e-4
+
+
+def test_an_unreachable_task_path_in_a_file_is_refused_naming_the_table(tmp_path: Path) -> None:
+    text = (ROOT / "examples" / "reaction_null_space.toml").read_text()
+    text = text.replace("displacement = [0.0, 0.0, 0.15]", "displacement = [3.0, 0.0, 0.0]")
+    text = text.replace("duration = 4.0 ", "duration = 0.6 ").replace("duration = 5.0 ", "duration = 0.8 ")
+    path = tmp_path / "far.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigurationError, match=rf"^{path}: task: the task path is not reachable .* m from the path"):
+        load_scenario(path)
+    path.write_text(text.replace("[task]\n", "[task]\nik_tolerance = -1.0\n"))
+    with pytest.raises(ConfigurationError, match=r"task\.ik_tolerance"):
+        load_spec(path)

@@ -23,6 +23,7 @@ import numpy as np
 from ..analysis.metrics import momentum_drift
 from ..control.base import Controller, tracking_errors
 from ..control.task_space.observation import ObservingController, observe
+from ..control.task_space.paths import TaskTrajectory
 from ..disturbances import Disturbance
 from ..dynamics import configuration
 from ..dynamics.reduction import full_velocity
@@ -272,6 +273,7 @@ def simulate(
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
     controller_name = getattr(controller, "name", type(controller).__name__)
+    ik_deviation = getattr(trajectory, "deviation", None) if isinstance(trajectory, TaskTrajectory) else None
     events = check_events(events, robot, controller, trajectory, target, t_final)
     if target is not None and not isinstance(target, Target):
         raise ConfigurationError(f"target must be an ffsr_pin.sim.target.Target, got {type(target).__name__}")
@@ -317,7 +319,9 @@ def simulate(
             logged={k: np.asarray(v_, dtype=float) for k, v_ in logged.items()},
             f=np.asarray(f_rows, dtype=float) if record_f else None,
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": count,
-                  "wall_time": wall, "controller": controller_name},
+                  "wall_time": wall, "controller": controller_name,
+                  # a task-space reference: how far its IK stays from the path (control.task_space.paths)
+                  **({"ik_deviation": ik_deviation} if ik_deviation is not None else {})},
             target=target, target_table=None if phases is None or target is None else
             np.array(phases.target_rows, dtype=float).reshape(rows, 17),
             events=None if phases is None else list(phases.records), external_wrenches=bool(wrenches))

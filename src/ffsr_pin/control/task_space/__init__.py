@@ -31,6 +31,7 @@ from .paths import (
     TaskTrajectory,
     damped_pseudo_inverse,
     inverse_kinematics,
+    path_deviation,
     quintic_timing,
     task_error,
 )
@@ -58,6 +59,7 @@ __all__ = [
     "damped_pseudo_inverse",
     "inverse_kinematics",
     "observe",
+    "path_deviation",
     "quintic_timing",
     "reaction_null_space_projector",
     "reaction_null_space_rates",

@@ -218,10 +218,16 @@ def damped_pseudo_inverse(J: np.ndarray, damping: float, threshold: float = 0.0)
     return np.linalg.solve(J @ J.T + lam2 * np.eye(m), J).T
 
 
+#: Default largest distance [m] between the IK's frame and the path (:func:`inverse_kinematics`).
+IK_TOLERANCE = 0.01
+#: Default largest orientation error [rad] of the IK's frame on a pose path (:func:`inverse_kinematics`).
+IK_ANGULAR_TOLERANCE = 0.05
+
+
 def inverse_kinematics(
     robot: SpaceRobot, frame: str, position: CartesianPath, orientation: SlerpOrientation | None, q0: Any, *,
     t_final: float, base_pose0: Any = None, step: float = 2e-3, gain: float = 50.0, damping: float = 1e-3,
-    posture_gain: float = 1.0,
+    posture_gain: float = 1.0, tolerance: float = IK_TOLERANCE, angular_tolerance: float = IK_ANGULAR_TOLERANCE,
 ) -> tuple[np.ndarray, np.ndarray]:
     r"""Joint coordinates along a task path on the free-floating robot at zero momentum.
 
@@ -231,8 +237,54 @@ def inverse_kinematics(
     ``pin.integrate(q_full, [J_b^* dq; dq] h)`` (explicit Euler, step ``h``) so that the base moves as
     momentum conservation makes it. Continuous joints: coordinates unwrapped along the run.
 
+    The IK's frame must stay on the path: within ``tolerance`` [m] of the path's point and, on a pose path,
+    ``angular_tolerance`` [rad] of its orientation, at every step (:func:`path_deviation` gives the figures).
+    A path the robot cannot follow (out of reach, through a singularity) is refused rather than returned as
+    a reference that wanders off (joint angles of hundreds of radians).
+
     Returns:
         ``(times (T,), q (T, n))`` on ``[0, t_final]`` at the given step.
+
+    Raises:
+        ConfigurationError: the frame leaves the path by more than the tolerances (the message gives when,
+            how far, and the largest deviation).
+    """
+    times, rows, deviation = path_deviation(robot, frame, position, orientation, q0, t_final=t_final,
+                                            base_pose0=base_pose0, step=step, gain=gain, damping=damping,
+                                            posture_gain=posture_gain)
+    _refuse_off_path(frame, times, deviation, _positive(tolerance, "tolerance"),
+                     _positive(angular_tolerance, "angular_tolerance"))
+    return times, rows
+
+
+def _refuse_off_path(frame: str, times: np.ndarray, deviation: np.ndarray, tolerance: float,
+                     angular_tolerance: float) -> None:
+    """Raise when ``deviation`` ``(T, 2)`` (position [m], orientation [rad]) leaves the tolerances, or is not finite."""
+    off = ~((deviation[:, 0] <= tolerance) & (deviation[:, 1] <= angular_tolerance))  # NaN, inf: off
+    if not off.any():
+        return
+    k = int(np.argmax(off))
+    finite = deviation[np.isfinite(deviation).all(axis=1)]
+    worst = finite.max(axis=0) if len(finite) else np.array([math.inf, math.inf])
+    raise ConfigurationError(
+        f"the task path is not reachable by {frame!r}: the IK leaves it at t = {times[k]:.4g} s "
+        f"({deviation[k, 0]:.3g} m from the path, {deviation[k, 1]:.3g} rad off its orientation; tolerances "
+        f"{tolerance:g} m, {angular_tolerance:g} rad) and is up to {worst[0]:.3g} m and {worst[1]:.3g} rad away; "
+        "shorten the path, move it within the arm's reach, or start from another configuration")
+
+
+def path_deviation(
+    robot: SpaceRobot, frame: str, position: CartesianPath, orientation: SlerpOrientation | None, q0: Any, *,
+    t_final: float, base_pose0: Any = None, step: float = 2e-3, gain: float = 50.0, damping: float = 1e-3,
+    posture_gain: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The IK of :func:`inverse_kinematics` (same arguments), unchecked, and how far it stays from the path.
+
+    Returns:
+        ``(times (T,), q (T, n), deviation (T, 2))``: ``deviation[k]`` is the distance [m] of the frame from
+        the path's point and the angle [rad] between its orientation and the path's (0 for a position path)
+        at ``times[k]``. The IK stops at the first non-finite state (the later rows repeat the last finite
+        coordinates; their deviation is ``inf``).
     """
     model, data = robot.model, robot.data
     frame_id = robot.frame_id(frame)
@@ -242,23 +294,29 @@ def inverse_kinematics(
     count = int(math.ceil(t_final / step - 1e-9))
     times = np.linspace(0.0, count * step, count + 1)
     rows = np.zeros((count + 1, robot.n))
+    deviation = np.full((count + 1, 2), math.inf)
     zero_v = np.zeros(model.nv)
     for k, t in enumerate(times):
-        rows[k] = q
-        if k == count:
+        if not (np.isfinite(q).all() and np.isfinite(q_full).all()):
+            rows[k:] = rows[k - 1]
             break
+        rows[k] = q
         terms = reduction.task_space_terms(model, data, q_full, zero_v, [frame_id])
         placement = data.oMf[frame_id]
         ref = _sample(frame, position, orientation, float(t), q, q, q)
+        error = task_error(placement.translation, placement.rotation, ref)
+        deviation[k] = np.linalg.norm(error[:3]), np.linalg.norm(error[3:])
+        if k == count:
+            break
         m = ref.dimension
         J = terms.jacobians[0][:m]
         Jinv = damped_pseudo_inverse(J, damping)
-        dq = Jinv @ (ref.twist + gain * task_error(placement.translation, placement.rotation, ref))
+        dq = Jinv @ (ref.twist + gain * error)
         dq += posture_gain * (rest - q - Jinv @ (J @ (rest - q)))
         v = np.concatenate([terms.base_jacobian @ dq, dq])
         q_full = pin.integrate(model, q_full, v * step)
         q = robot.joint_coordinates(q_full, near=q + dq * step)
-    return times, rows
+    return times, rows, deviation
 
 
 def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
@@ -282,17 +340,29 @@ class TaskTrajectory(Trajectory):
         q0: initial joint coordinates ``(n,)`` (the simulation's).
         t_final: horizon [s] of the joint reference (held after it).
         base_pose0: initial base pose ``(7,)`` (the simulation's).
-        ik_options: keyword options of :func:`inverse_kinematics`.
+        ik_options: keyword options of :func:`inverse_kinematics` (``tolerance`` [m], ``angular_tolerance``
+            [rad]: how far the IK may stay from the path).
+
+    Attributes:
+        deviation: the largest distance [m] and orientation error [rad] of the IK's frame from the path,
+            ``{"position": ..., "orientation": ...}`` (``simulate`` records it as ``meta["ik_deviation"]``).
+
+    Raises:
+        ConfigurationError: the path is not reachable (:func:`inverse_kinematics`).
     """
 
     def __init__(self, robot: SpaceRobot, frame: str, position: CartesianPath,
                  orientation: SlerpOrientation | None, q0: Any, *, t_final: float, base_pose0: Any = None,
+                 tolerance: float = IK_TOLERANCE, angular_tolerance: float = IK_ANGULAR_TOLERANCE,
                  **ik_options: Any) -> None:
         robot.frame_id(frame)
         self.n = robot.n
         self.frame, self.position, self.orientation = frame, position, orientation
-        self.times, self.q_table = inverse_kinematics(robot, frame, position, orientation, q0, t_final=t_final,
-                                                      base_pose0=base_pose0, **ik_options)
+        self.times, self.q_table, deviation = path_deviation(robot, frame, position, orientation, q0,
+                                                             t_final=t_final, base_pose0=base_pose0, **ik_options)
+        _refuse_off_path(frame, self.times, deviation, _positive(tolerance, "tolerance"),
+                         _positive(angular_tolerance, "angular_tolerance"))
+        self.deviation = {"position": float(deviation[:, 0].max()), "orientation": float(deviation[:, 1].max())}
         from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs 0.2 s at `import ffsr_pin`
 
         self._spline = CubicSpline(self.times, self.q_table, axis=0, bc_type="clamped")

@@ -11,6 +11,8 @@ r"""The ``[task]`` table of a scenario file: a task-space reference instead of `
     ik_step = 0.002                  # [s], step of the IK that gives the joint reference
     ik_gain = 50.0                   # [1/s], its error feedback
     ik_damping = 0.001               # its damped least squares
+    ik_tolerance = 0.01              # [m], farthest the IK's frame may stay from the path (else refused)
+    ik_angular_tolerance = 0.05      # [rad], largest orientation error of a pose task's IK (else refused)
 
     [task.path]                      # relative to the frame's initial position
     kind = "circle"                  # "line" or "circle"
@@ -32,13 +34,22 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ...control.task_space.paths import CartesianPath, CirclePath, LinePath, SlerpOrientation, TaskTrajectory
+from ...control.task_space.paths import (
+    IK_ANGULAR_TOLERANCE,
+    IK_TOLERANCE,
+    CartesianPath,
+    CirclePath,
+    LinePath,
+    SlerpOrientation,
+    TaskTrajectory,
+)
 from ...exceptions import FfsrPinError
 from ...model.robot import SpaceRobot
 from .values import _array, _Context, _number, _string, _table, _type_name
 
 PATH_KINDS = ("line", "circle")
-_TASK_KEYS = ("frame", "orientation", "path", "ik_step", "ik_gain", "ik_damping")
+_TASK_KEYS = ("frame", "orientation", "path", "ik_step", "ik_gain", "ik_damping", "ik_tolerance",
+              "ik_angular_tolerance")
 _PATH_KEYS = {"line": ("kind", "duration", "t0", "displacement"),
               "circle": ("kind", "duration", "t0", "radius", "axis", "start_direction", "angle")}
 
@@ -73,6 +84,9 @@ def task_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     out["ik_step"] = _number(table, "ik_step", "task.ik_step", ctx, 2e-3, positive=True)
     out["ik_gain"] = _number(table, "ik_gain", "task.ik_gain", ctx, 50.0, nonnegative=True)
     out["ik_damping"] = _number(table, "ik_damping", "task.ik_damping", ctx, 1e-3, nonnegative=True)
+    out["ik_tolerance"] = _number(table, "ik_tolerance", "task.ik_tolerance", ctx, IK_TOLERANCE, positive=True)
+    out["ik_angular_tolerance"] = _number(table, "ik_angular_tolerance", "task.ik_angular_tolerance", ctx,
+                                          IK_ANGULAR_TOLERANCE, positive=True)
     if "path" not in table:
         raise ctx.error("task.path", "missing [task.path] table (required)")
     raw_path = table["path"]
@@ -128,6 +142,7 @@ def task_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, 
         orientation = SlerpOrientation(R0, goal, duration, t0)
     try:
         return TaskTrajectory(robot, frame, position, orientation, q0, t_final=t_final, step=spec["ik_step"],
-                              gain=spec["ik_gain"], damping=spec["ik_damping"])
+                              gain=spec["ik_gain"], damping=spec["ik_damping"], tolerance=spec["ik_tolerance"],
+                              angular_tolerance=spec["ik_angular_tolerance"])
     except FfsrPinError as error:
         raise ctx.error("task", str(error)) from None
