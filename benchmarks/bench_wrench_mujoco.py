@@ -109,7 +109,8 @@ def to_mujoco(q_full: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def trajectory_comparison(robot: SpaceRobot, t_final: float, h: float) -> dict[str, float]:
-    items = wrenches()
+    # a shorter run (the test's 0.05 s) leaves out the pulse, which would fire after it (simulate refuses it)
+    items = [w for w in wrenches() if not (isinstance(w, PulseWrench) and w.t0 >= t_final)]
     rng = np.random.default_rng(0)
     q0, dq0 = 0.5 * rng.standard_normal(2), 0.5 * rng.standard_normal(2)
     momentum0 = rng.standard_normal(6)

@@ -340,3 +340,104 @@ def test_a_release_after_a_payload_change_takes_off_the_target_only() -> None:
     h0 = result.momentum[0]
     assert np.linalg.norm(total - h0) <= 1e-9 * np.linalg.norm(h0)
     assert np.abs(result.momentum - h0).max() <= 1e-9 * np.linalg.norm(h0)
+
+
+# ---------------------------------------------------------------------------- what cannot happen is said
+def _ee_distance(robot: SpaceRobot, result: ffsr_pin.SimulationResult, row: int, point: np.ndarray) -> float:
+    """Distance [m] of the end effector from ``point`` at a recorded row (FK of the recorded base pose and q)."""
+    q_full = robot.full_configuration(result.q[row], np.concatenate((result.base_position[row],
+                                                                     result.base_quaternion[row])))
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q_full)
+    return float(np.linalg.norm(data.oMf[robot.frame_id("end_effector")].translation - point))
+
+
+def test_a_capture_by_time_of_a_target_out_of_reach_stops_the_run_keeping_the_result() -> None:
+    """A target 100 m away, captured "at t = 0.3 s": refused with the distance (it used to be welded on rigidly,
+    97 m from the grasp frame); the exception carries the run up to the event."""
+    scenario, _ = approach_scenario()
+    far = Target.box(20.0, [0.4, 0.4, 0.4], pose=[100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    with pytest.raises(ffsr_pin.ConfigurationError, match=r"events\[0\] \(capture\) at t = 0\.3 s: the target's "
+                                                          r"grasp point is .* m from 'end_effector', beyond the "
+                                                          r"capture's reach of 0\.5 m") as info:
+        ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=1.0, dt=1e-3,
+                          target=far, events=[Capture(at=0.3)])
+    error = info.value
+    assert isinstance(error, ffsr_pin.exceptions.EventError) and error.time == pytest.approx(0.3) and error.event == 0
+    partial = error.partial
+    assert partial is not None and len(partial) == 300 and partial.t[-1] == pytest.approx(0.299)
+    reported = float(str(error).split("grasp point is ")[1].split(" m")[0])
+    # the end effector moves well under a millimetre in the last period: the figure is the FK distance to the box
+    assert abs(reported - _ee_distance(scenario.robot, partial, 299, np.array([100.0, 0.0, 0.0]))) < 1e-3
+
+
+def test_the_capture_reach_is_a_stated_parameter() -> None:
+    """At t = 0.5 s the approach scenario's grasp point is 0.29 m from the end effector: inside the default reach
+    (0.5 m), refused with reach = 0.2 m, accepted with reach = 0.3 m; a distance trigger beyond the reach is
+    refused before the run."""
+    scenario, target = approach_scenario()
+    run = {"t_final": 0.6, "dt": 1e-3, "target": target}
+    with pytest.raises(ffsr_pin.exceptions.EventError, match=r"0\.2897 m from 'end_effector', beyond the capture's "
+                                                             r"reach of 0\.2 m"):
+        ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, **run,
+                          events=[Capture(at=0.5, reach=0.2)])
+    for events in ([Capture(at=0.5, reach=0.3)], [Capture(at=0.5)]):
+        result = ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, **run,
+                                   events=events)
+        assert [e["kind"] for e in result.events] == ["capture"]
+    calls: list[int] = []
+    with pytest.raises(ffsr_pin.ConfigurationError, match=r"events\[0\] \(capture\): its trigger fires with the "
+                                                          r"target up to 1 m .* beyond the capture's reach of 0\.5 m"):
+        ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, **run,
+                          callback=lambda k, t: calls.append(k),
+                          events=[Capture(when=TargetWithin("end_effector", 1.0))])
+    assert calls == []  # refused before the run
+    with pytest.raises(ffsr_pin.ConfigurationError, match=r"'reach' must be > 0"):
+        ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, **run,
+                          events=[Capture(at=0.5, reach=-1.0)])
+
+
+def test_events_that_can_never_fire_are_refused_before_the_run() -> None:
+    """A distance trigger while the target is held (a release, a payload change) can never hold."""
+    scenario, target = approach_scenario()
+    payload = pin.Inertia(1.0, np.zeros(3), np.diag([0.01, 0.01, 0.01]))
+    for events, kind in (([Capture(at=0.3), Release(when=TargetWithin("end_effector", 0.05))], "release"),
+                         ([Capture(at=0.3), PayloadChange(when=TargetWithin("link1", 0.05), frame="link1",
+                                                          payload=payload)], "payload")):
+        with pytest.raises(ffsr_pin.ConfigurationError, match=rf"events\[1\] \({kind}\): its trigger .* can never "
+                                                              r"hold: the target is held from events\[0\]"):
+            ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=0.6, dt=1e-3,
+                              target=target, events=events)
+
+
+def test_an_event_that_never_fired_is_said_with_the_closest_distance() -> None:
+    """A capture by distance of a target that stays 3 m away: the run ends, a ScheduleWarning and
+    meta["events_not_fired"] give the closest the end effector came (the FK minimum over the recorded rows)."""
+    scenario, _ = approach_scenario()
+    still = Target.box(20.0, [0.4, 0.4, 0.4], pose=[4.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    with pytest.warns(ffsr_pin.exceptions.ScheduleWarning, match=r"2 event\(s\) never fired: events\[0\] \(capture\): "
+                                                                 r"the frame 'end_effector' came no closer than"):
+        result = ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=0.5,
+                                   dt=1e-3, target=still,
+                                   events=[Capture(when=TargetWithin("end_effector", 0.02)), Release(at=0.4)])
+    assert result.events == []
+    capture_record, release_record = result.meta["events_not_fired"]
+    gaps = [_ee_distance(scenario.robot, result, k, np.array([4.0, 1.0, 0.0])) for k in range(len(result))]
+    assert capture_record["armed"] and capture_record["closest_distance"] == pytest.approx(min(gaps), abs=1e-12)
+    assert capture_record["closest_time"] == pytest.approx(result.t[int(np.argmin(gaps))])
+    assert not release_record["armed"] and "not armed" in release_record["why"]
+
+
+def test_the_command_line_keeps_the_run_before_a_refused_capture(tmp_path: Path, capsys) -> None:
+    from ffsr_pin import cli
+
+    text = (ROOT / "examples" / "capture_target.toml").read_text()
+    text = text.replace("position = [2.349, -0.3594, 0.0]", "position = [100.0, 0.0, 0.0]")
+    text = text.replace("distance = 0.02 ", "time = 0.2 ").replace("duration = 8.0 ", "duration = 0.5 ")
+    path = tmp_path / "far.toml"
+    path.write_text(text)
+    assert cli.main(["simulate", str(path), "--out", str(tmp_path / "out"), "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "ffsr-pin: error: " in err and "beyond the capture's reach" in err and "Traceback" not in err
+    partial = ffsr_pin.SimulationResult.load(tmp_path / "out" / "robust.partial.npz")
+    assert len(partial) == 200 and f"written to {tmp_path / 'out' / 'robust.partial.npz'}" in err

@@ -222,6 +222,14 @@ def scenario_text(extra: str) -> str:
     ('[[event]]\nkind = "switch"\ntime = 0.5\ntrajectory = { kind = "quintic", goal = [1.0] , duration = 1.0 }\n',
      r"event\[0\]\.trajectory\.goal: has 1 entries"),
     ('[[event]]\nkind = "release"\ntime = 0.5\n', r"events\[0\] \(release\): nothing is captured"),
+    ('[[event]]\nkind = "capture"\ntime = 0.5\nreach = 0.0\n', r"event\[0\]\.reach: must be positive"),
+    ('[[event]]\nkind = "capture"\ndistance = 0.8\n', r"events\[0\] \(capture\): its trigger fires .* beyond the "
+                                                    r"capture's reach of 0\.5 m"),
+    ('[[event]]\nkind = "capture"\ntime = 0.1\n[[event]]\nkind = "release"\ndistance = 0.1\n',
+     r"events\[1\] \(release\): its trigger .* can never hold"),
+    ('[[event]]\nkind = "capture"\ntime = 0.1\nreach = 0.01\n', r"events\[0\] \(capture\) at t = 0\.1 s: the "
+                                                                  r"target's grasp point is .* beyond the capture's "
+                                                                  r"reach of 0\.01 m"),
 ])
 def test_scenario_event_tables_are_checked_naming_the_key(tmp_path: Path, extra: str, message: str) -> None:
     path = tmp_path / "scenario.toml"

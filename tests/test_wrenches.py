@@ -24,7 +24,7 @@ from conftest import build_robot, on_backend
 from ffsr_pin import SpaceRobot, configuration, simulate
 from ffsr_pin.control.base import Controller
 from ffsr_pin.dynamics.wrenches import ConstantWrench, FunctionWrench, PulseWrench, SineWrench, WrenchSet
-from ffsr_pin.exceptions import ConfigurationError, NonFiniteError, ShapeError, UnknownFrameError
+from ffsr_pin.exceptions import ConfigurationError, NonFiniteError, ScheduleWarning, ShapeError, UnknownFrameError
 from ffsr_pin.sim.loop import FreeFloatingPlant, WrenchEdgeWarning
 from ffsr_pin.trajectories import Reference, paper_trajectory
 from test_simulation import rotor_urdf
@@ -416,3 +416,18 @@ def test_mujoco_xfrc_applied_agrees(backend: str) -> None:
     figures = bench.trajectory_comparison(robot, 0.05, 1e-4)
     assert max(figures[k] for k in ("joint_angle_rad", "joint_rate_rad_s", "base_position_m",
                                     "base_quaternion")) <= 1e-10
+
+
+def test_a_pulse_outside_the_run_is_refused_and_one_partly_outside_is_warned() -> None:
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    run = {"t_final": 0.2, "dt": 1e-3}
+    with pytest.raises(ConfigurationError, match=r"wrenches\[1\] \(pulse on 'base', on for 5 < t < 6 s\) is outside "
+                                                 r"the run \(0 to 0\.2 s\): it never acts"):
+        simulate(robot, ZeroTorque(2), _rest(2), **run,
+                 wrenches=[ConstantWrench("base", np.ones(6)), PulseWrench("base", np.ones(6), 5.0, 6.0)])
+    with pytest.raises(ConfigurationError, match="never acts"):
+        simulate(robot, ZeroTorque(2), _rest(2), **run,
+                 wrenches=[PulseWrench("base", np.ones(6), -2.0, -1.0)])
+    with pytest.warns(ScheduleWarning, match=r"only 0\.1 s of its 1 s lie in the run .* acts for 0\.1 < t < 0\.2 s"):
+        simulate(robot, ZeroTorque(2), _rest(2), **run,
+                 wrenches=[PulseWrench("base", np.ones(6), 0.1, 1.1)])

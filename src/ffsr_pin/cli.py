@@ -29,6 +29,7 @@ from .analysis import metrics
 from .analysis.tables import comparison_table
 from .exceptions import (
     ConfigurationError,
+    EventError,
     FeatureUnavailable,
     FfsrPinError,
     FileAccessError,
@@ -222,7 +223,7 @@ def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_
     out.notice(f"simulating {scenario.name} with {label!r}: {scenario.t_final:g} s at dt = {scenario.dt:g} s")
     try:
         result = scenario.run(controller, progress=_progress(args), **config.run_options(spec))
-    except SimulationDiverged as error:
+    except (SimulationDiverged, EventError) as error:  # the run stopped: what was computed is kept
         if error.partial is not None:
             saved = error.partial.save(out_dir / f"{label}.partial.npz")
             out.notice(f"partial result up to t = {error.time:g} s written to {saved}")

@@ -112,6 +112,28 @@ class SimulationDiverged(FfsrPinError):
         self.partial = partial
 
 
+class EventError(ConfigurationError):
+    """An event of a run cannot do what it was set up to do when it fires (e.g. a capture of a target beyond
+    the capture's reach): the run stops there.
+
+    Attributes:
+        time: the simulated time [s] of the event.
+        event: its index in the run's events.
+        partial: the result recorded up to that time (a ``SimulationResult``), set by ``simulate``.
+    """
+
+    def __init__(self, message: str, *, time: float, event: int, partial: Any = None):
+        super().__init__(message)
+        self.time = time
+        self.event = event
+        self.partial = partial
+
+
+class ScheduleWarning(UserWarning):
+    """Part of a run's schedule cannot happen: an event that never fired (with the closest its condition came),
+    a wrench pulse partly outside the run."""
+
+
 class SingularInertiaError(FfsrPinError, ValueError):
     """The joint-space inertia :math:`H` (or its base block :math:`H_b`) is not positive definite at a state.
 

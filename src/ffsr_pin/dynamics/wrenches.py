@@ -39,13 +39,14 @@ from __future__ import annotations
 
 import difflib
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import ConfigurationError, NonFiniteError, ShapeError, UnknownFrameError
+from ..exceptions import ConfigurationError, NonFiniteError, ScheduleWarning, ShapeError, UnknownFrameError
 from ..validation import as_vector
 
 #: The values of ``frame_of_expression``.
@@ -312,6 +313,30 @@ def bind(model: pin.Model, wrenches: Sequence[FrameWrench] | None) -> WrenchSet 
         wrenches = [wrenches]
     wrenches = list(wrenches)
     return WrenchSet(model, wrenches) if wrenches else None
+
+
+def check_pulse_schedule(wrenches: Sequence[FrameWrench] | FrameWrench | None, t_final: float) -> None:
+    """Refuse a pulse wrench that never acts during a run over ``[0, t_final]`` [s]; warn about one partly outside.
+
+    Raises:
+        ConfigurationError: a pulse entirely outside the run (``t1 <= 0`` or ``t0 >= t_final``), named
+            ``wrenches[i]`` with its times.
+
+    Warns:
+        ScheduleWarning: a pulse that starts before the run or ends after it: the part of it that acts.
+    """
+    listed = [wrenches] if isinstance(wrenches, FrameWrench) else list(wrenches or ())
+    for i, wrench in enumerate(listed):
+        if not isinstance(wrench, PulseWrench):
+            continue
+        name = f"wrenches[{i}] (pulse on {wrench.frame!r}, on for {wrench.t0:g} < t < {wrench.t1:g} s)"
+        start, end = max(wrench.t0, 0.0), min(wrench.t1, t_final)
+        if end <= start:
+            raise ConfigurationError(f"{name} is outside the run (0 to {t_final:g} s): it never acts")
+        if (start, end) != (wrench.t0, wrench.t1):
+            warnings.warn(f"ffsr_pin: {name}: only {end - start:g} s of its {wrench.t1 - wrench.t0:g} s lie in the "
+                          f"run (0 to {t_final:g} s): it acts for {start:g} < t < {end:g} s", ScheduleWarning,
+                          stacklevel=3)
 
 
 def pulse_edge_problems(wrench_set: WrenchSet | None, h: float, t_final: float = math.inf) -> list[float]:

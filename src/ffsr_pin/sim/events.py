@@ -19,13 +19,21 @@ Kinds:
   the conserved quantity of a free-floating system, and the joint state.)
 * :class:`Capture`: the scenario's :class:`~ffsr_pin.sim.target.Target` becomes rigidly attached to a
   robot frame through a perfectly inelastic impact (:mod:`ffsr_pin.sim.capture`: generalized momentum
-  conserved; the impulse, the velocity jump and the kinetic energy lost are in the record).
+  conserved; the impulse, the velocity jump and the kinetic energy lost are in the record). The
+  target's grasp point must then be within the capture's ``reach`` (default
+  :data:`DEFAULT_CAPTURE_REACH`) of the frame's origin: a capture that finds it farther stops the run
+  with an :class:`~ffsr_pin.exceptions.EventError` (and the result so far) rather than weld a distant body.
 * :class:`Release`: the captured target is let go, with no impulse: the robot's velocity ``v`` is
   unchanged (so the momentum of robot plus target is), the target leaves with the twist of the
   frame that held it and its inertia is taken off the body that held it (payload changes made
   since the capture stay).
 * :class:`Switch`: another controller (same ``n``, ``dt`` and logged internals; reset when it takes
   over) or another reference trajectory from this sample on.
+
+What cannot happen is said: an event triggered by the target's distance while the target is held
+(it has no distance to close) is refused before the run; an event that never fired is listed in
+``result.meta["events_not_fired"]`` with a :class:`~ffsr_pin.exceptions.ScheduleWarning` (for a
+distance trigger: the closest the frame came to the target, and when).
 
 The plant is rebuilt at each event that changes the robot (a :class:`~ffsr_pin.FreeFloatingPlant`
 of the new robot, same integrator and options); the controller is never told (a model-based preset
@@ -35,6 +43,7 @@ keeps its nominal, pre-capture model).
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,7 +53,7 @@ import pinocchio as pin
 
 from ..control.base import Controller
 from ..dynamics.reduction import full_velocity
-from ..exceptions import ConfigurationError, ShapeError
+from ..exceptions import ConfigurationError, EventError, ScheduleWarning, ShapeError
 from ..model.robot import SpaceRobot
 from ..model.scaling import with_payload
 from ..trajectories import Trajectory
@@ -70,6 +79,14 @@ class EventView:
     target_grasp: np.ndarray | None
 
 
+def frame_distance(robot: SpaceRobot, q_full: np.ndarray, frame: str, point: np.ndarray) -> float:
+    """Distance [m] from the origin of ``frame`` at configuration ``q_full`` ``(nq,)`` to a world ``point`` ``(3,)``."""
+    frame_id = robot.frame_id(frame)
+    pin.forwardKinematics(robot.model, robot.data, q_full)
+    position = pin.updateFramePlacement(robot.model, robot.data, frame_id).translation
+    return float(np.linalg.norm(position - point))
+
+
 @dataclass(frozen=True)
 class TargetWithin:
     """Holds when the origin of the robot's ``frame`` is within ``distance`` [m] of the target's grasp point."""
@@ -78,13 +95,14 @@ class TargetWithin:
     distance: float
 
     def __call__(self, view: EventView) -> bool:
+        gap = self.gap(view)
+        return gap is not None and gap <= self.distance
+
+    def gap(self, view: EventView) -> float | None:
+        """The distance [m] from the origin of ``frame`` to the free target's grasp point (``None``: no free target)."""
         if view.target_grasp is None:
-            return False
-        robot = view.robot
-        frame_id = robot.frame_id(self.frame)
-        pin.forwardKinematics(robot.model, robot.data, view.q_full)
-        position = pin.updateFramePlacement(robot.model, robot.data, frame_id).translation
-        return bool(np.linalg.norm(position - view.target_grasp) <= self.distance)
+            return None
+        return frame_distance(view.robot, view.q_full, self.frame, view.target_grasp)
 
     def describe(self) -> dict[str, Any]:
         return {"condition": "target_within", "frame": self.frame, "distance": self.distance}
@@ -132,11 +150,22 @@ class PayloadChange(Event):
     kind = "payload"
 
 
+#: Default largest distance [m] from the grasp frame's origin to the target's grasp point at a capture: a rigid
+#: grasp of a body up to about a metre across (the grasp point is often its centre). Set ``Capture(reach=...)``
+#: (a scenario file's ``reach``) for your gripper and target.
+DEFAULT_CAPTURE_REACH = 0.5
+
+
 @dataclass(frozen=True, kw_only=True)
 class Capture(Event):
-    """Attach the scenario's target to ``frame`` (default: the robot's end-effector frame)."""
+    """Attach the scenario's target to ``frame`` (default: the robot's end-effector frame).
+
+    ``reach`` [m]: the target's grasp point must be within it of the frame's origin when the capture fires
+    (default :data:`DEFAULT_CAPTURE_REACH`), else the run stops with an :class:`~ffsr_pin.exceptions.EventError`.
+    """
 
     frame: str | None = None
+    reach: float = DEFAULT_CAPTURE_REACH
     kind = "capture"
 
 
@@ -171,6 +200,7 @@ def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Control
     """
     checked = list(events)
     holding = False
+    held_since = -1  # the capture holding the target at this point of the sequence
     for i, event in enumerate(checked):
         name = f"events[{i}]"
         if not isinstance(event, Event):
@@ -188,6 +218,11 @@ def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Control
             robot.frame_id(event.when.frame)
             if not (math.isfinite(event.when.distance) and event.when.distance > 0):
                 raise ConfigurationError(f"{name}: the distance must be > 0 [m], got {event.when.distance!r}")
+            if holding:
+                raise ConfigurationError(
+                    f"{name} ({event.kind}): its trigger (the target within {event.when.distance:g} m) can never "
+                    f"hold: the target is held from events[{held_since}] (capture) on, and a held target has no "
+                    "distance to close; trigger it by time ('at')")
         elif event.when is not None and not isinstance(event.when, When):
             raise ConfigurationError(f"{name}: 'when' must be a TargetWithin or When, got {type(event.when).__name__}")
         if isinstance(event, PayloadChange):
@@ -199,8 +234,16 @@ def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Control
                 raise ConfigurationError(f"{name} (capture): a capture needs a target (target=...)")
             if holding:
                 raise ConfigurationError(f"{name} (capture): the target is already captured (release it first)")
-            robot.frame_id(event.frame or robot.end_effector_frame)
-            holding = True
+            frame = event.frame or robot.end_effector_frame
+            robot.frame_id(frame)
+            if not (isinstance(event.reach, (int, float)) and math.isfinite(event.reach) and event.reach > 0):
+                raise ConfigurationError(f"{name} (capture): 'reach' must be > 0 [m], got {event.reach!r}")
+            if (isinstance(event.when, TargetWithin) and event.when.frame == frame
+                    and event.when.distance > event.reach):
+                raise ConfigurationError(
+                    f"{name} (capture): its trigger fires with the target up to {event.when.distance:g} m from "
+                    f"{frame!r}, beyond the capture's reach of {event.reach:g} m; lower the distance or raise 'reach'")
+            holding, held_since = True, i
         elif isinstance(event, Release):
             if not holding:
                 raise ConfigurationError(f"{name} (release): nothing is captured at this point of the sequence")
@@ -253,6 +296,7 @@ class Phases:
     _next: int = 0
     _motion: TargetMotion | None = None
     _held: tuple[str, pin.SE3] | None = None  # (grasp frame, target placement fMt) while captured
+    _closest: dict[int, tuple[float, float]] = field(default_factory=dict)  # distance trigger: (gap [m], t [s])
 
     def __post_init__(self) -> None:
         self.segments.append((0, self.plant))
@@ -277,12 +321,17 @@ class Phases:
             event = self.events[self._next]
             if event.at is not None:
                 due = t >= event.at - 1e-9 * dt
+            elif isinstance(event.when, TargetWithin):  # the gap is kept: how close a trigger that never fires came
+                gap = event.when.gap(self._view(t, q_full, v))
+                due = gap is not None and gap <= event.when.distance
+                if gap is not None and gap < self._closest.get(self._next, (math.inf, t))[0]:
+                    self._closest[self._next] = (gap, t)
             else:
                 due = event.when(self._view(t, q_full, v))  # type: ignore[misc]
             if not due:
                 break
             self._next += 1
-            q_full, v = self._fire(event, t, q_full, v, rows)
+            q_full, v = self._fire(event, t, q_full, v, rows, self._next - 1)
             fired = True
         if fired:
             self.q_full, self.v = q_full, v
@@ -296,8 +345,38 @@ class Phases:
         else:
             self.segments.append((rows, self.plant))
 
+    def not_fired(self) -> list[dict[str, Any]]:
+        """The events that did not fire, in order: ``{"event": i, "kind", "trigger", "armed", "why"}`` (``armed``:
+        the next one watched when the run ended; a distance trigger adds ``closest_distance`` [m], ``closest_time``
+        [s]: the smallest gap seen between its frame and the free target's grasp point)."""
+        out = []
+        for i in range(self._next, len(self.events)):
+            event = self.events[i]
+            record: dict[str, Any] = {"event": i, "kind": event.kind, "trigger": event.trigger(),
+                                      "armed": i == self._next}
+            if i > self._next:
+                record["why"] = f"not armed: events[{self._next}] before it never fired"
+            elif isinstance(event.when, TargetWithin) and i in self._closest:
+                gap, when = self._closest[i]
+                record.update(closest_distance=gap, closest_time=when,
+                              why=f"the frame {event.when.frame!r} came no closer than {gap:.4g} m to the target's "
+                                  f"grasp point (at t = {when:.4g} s; trigger {event.when.distance:g} m)")
+            else:
+                record["why"] = f"its condition {event.trigger()} never held"
+            out.append(record)
+        return out
+
+    def warn_not_fired(self, meta: dict[str, Any]) -> None:
+        """Record :meth:`not_fired` in a result's ``meta["events_not_fired"]`` and warn once per run about them."""
+        missed = self.not_fired()
+        if not missed:
+            return
+        meta["events_not_fired"] = missed
+        text = "; ".join(f"events[{m['event']}] ({m['kind']}): {m['why']}" for m in missed)
+        warnings.warn(f"ffsr_pin: {len(missed)} event(s) never fired: {text}", ScheduleWarning, stacklevel=3)
+
     def _fire(self, event: Event, t: float, q_full: np.ndarray, v: np.ndarray,
-              rows: int) -> tuple[np.ndarray, np.ndarray]:
+              rows: int, index: int) -> tuple[np.ndarray, np.ndarray]:
         details: dict[str, Any] = {"trigger": event.trigger()}
         if isinstance(event, PayloadChange):
             before = robot_momentum(self.robot, q_full, v)
@@ -316,6 +395,11 @@ class Phases:
             motion = self._motion
             assert motion is not None  # checked before the run
             frame = event.frame or self.robot.end_effector_frame
+            gap = frame_distance(self.robot, q_full, frame, motion.grasp_position())
+            if gap > event.reach:
+                raise EventError(f"events[{index}] (capture) at t = {t:.6g} s: the target's grasp point is {gap:.4g} m "
+                                 f"from {frame!r}, beyond the capture's reach of {event.reach:g} m: nothing to grasp; "
+                                 "trigger the capture by distance, or raise 'reach'", time=t, event=index)
             outcome = capture(self.robot, q_full, v, frame, motion.target.inertia, motion.pose, motion.twist)
             details.update(frame=frame, target_pose=motion.pose.tolist(), target_twist=motion.twist.tolist(),
                            **outcome.details())

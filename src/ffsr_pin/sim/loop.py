@@ -27,8 +27,8 @@ from ..control.task_space.paths import TaskTrajectory
 from ..disturbances import Disturbance
 from ..dynamics import configuration
 from ..dynamics.reduction import full_velocity
-from ..dynamics.wrenches import FrameWrench
-from ..exceptions import ConfigurationError, ShapeError, SimulationDiverged
+from ..dynamics.wrenches import FrameWrench, check_pulse_schedule
+from ..exceptions import ConfigurationError, EventError, ShapeError, SimulationDiverged
 from ..model.description import describe_robot
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
@@ -275,6 +275,7 @@ def simulate(
     controller_name = getattr(controller, "name", type(controller).__name__)
     ik_deviation = getattr(trajectory, "deviation", None) if isinstance(trajectory, TaskTrajectory) else None
     events = check_events(events, robot, controller, trajectory, target, t_final)
+    check_pulse_schedule(wrenches, t_final)  # a pulse outside the run: refused; partly outside: warned
     if target is not None and not isinstance(target, Target):
         raise ConfigurationError(f"target must be an ffsr_pin.sim.target.Target, got {type(target).__name__}")
     plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction, wrenches=wrenches)
@@ -358,7 +359,12 @@ def simulate(
     try:
         for k in range(steps + 1):
             t = k * dt
-            if phases is not None and phases.check(k, t, dt, q_full, v, len(states)):
+            try:
+                fired = phases is not None and phases.check(k, t, dt, q_full, v, len(states))
+            except EventError as error:  # an event that cannot do its job stops the run: the result so far
+                error.partial = finish(k, time.perf_counter() - start)
+                raise
+            if fired and phases is not None:
                 # a new phase: the plant of the new robot, the state after the event, a switched law
                 q_full, v, plant = phases.q_full, phases.v, phases.plant
                 plant_step, controller, trajectory = plant.stepper.step, phases.controller, phases.trajectory
@@ -403,4 +409,7 @@ def simulate(
     finally:
         if bar is not None:
             bar.close()
-    return finish(steps + 1, time.perf_counter() - start)
+    result = finish(steps + 1, time.perf_counter() - start)
+    if phases is not None:
+        phases.warn_not_fired(result.meta)  # events that never fired: in the result and a ScheduleWarning
+    return result

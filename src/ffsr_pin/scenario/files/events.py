@@ -18,6 +18,8 @@ r"""The ``[target]`` table and the ``[[event]]`` tables of a scenario file (:mod
     [[event]]                          # events, armed in the order written (ffsr_pin.sim.events)
     kind = "capture"                   # "capture", "release", "payload" or "switch"
     frame = "end_effector"             # capture: the grasp frame (default: the end effector)
+    # reach = 0.5                      # capture: the grasp point must be within this [m] of the frame's
+                                       #   origin when it fires (default events.DEFAULT_CAPTURE_REACH)
     distance = 0.05                    # trigger: 'distance_frame' (default: 'frame', else the end
     # distance_frame = "end_effector"  #   effector) within this distance [m] of the grasp point;
     # time = 2.0                       #   or a time [s] (exactly one of time / distance)
@@ -50,7 +52,7 @@ import pinocchio as pin
 
 from ...exceptions import FfsrPinError
 from ...model.robot import SpaceRobot
-from ...sim.events import Capture, Event, PayloadChange, Release, Switch, TargetWithin
+from ...sim.events import DEFAULT_CAPTURE_REACH, Capture, Event, PayloadChange, Release, Switch, TargetWithin
 from ...sim.target import Target
 from ...trajectories import Trajectory
 from ...validation import inertia_problem
@@ -59,7 +61,7 @@ from .values import _array, _Context, _number, _plain, _string, _table, _type_na
 EVENT_KINDS = ("capture", "release", "payload", "switch")
 _TRIGGER_KEYS = ("time", "distance", "distance_frame")
 _EVENT_KEYS: dict[str, tuple[str, ...]] = {
-    "capture": ("kind", "frame", *_TRIGGER_KEYS),
+    "capture": ("kind", "frame", "reach", *_TRIGGER_KEYS),
     "release": ("kind", *_TRIGGER_KEYS),
     "payload": ("kind", "frame", "mass", "com", "inertia", "remove", *_TRIGGER_KEYS),
     "switch": ("kind", "trajectory", "gains", *_TRIGGER_KEYS),
@@ -135,6 +137,8 @@ def event_specs(value: Any, ctx: _Context, trajectory_spec: Callable[[Any, _Cont
             if kind == "payload" and "frame" not in table:
                 raise ctx.error(f"{key}.frame", "missing (required: the frame whose body carries the payload)")
             spec["frame"] = _string(table, "frame", f"{key}.frame", ctx, None)
+        if kind == "capture":
+            spec["reach"] = _number(table, "reach", f"{key}.reach", ctx, DEFAULT_CAPTURE_REACH, positive=True)
         if kind == "payload":
             spec["mass"] = _number(table, "mass", f"{key}.mass", ctx, positive=True)
             spec["com"] = _vector3(table, "com", f"{key}.com", ctx, [0.0, 0.0, 0.0])
@@ -205,7 +209,7 @@ def build_events(specs: list[dict[str, Any]], robot: SpaceRobot, ctx: _Context,
             trigger = {"when": TargetWithin(frame, spec["distance"])}
         kind = spec["kind"]
         if kind == "capture":
-            events.append(Capture(frame=spec["frame"], **trigger))
+            events.append(Capture(frame=spec["frame"], reach=spec.get("reach", DEFAULT_CAPTURE_REACH), **trigger))
         elif kind == "release":
             events.append(Release(**trigger))
         elif kind == "payload":
