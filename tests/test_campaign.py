@@ -428,17 +428,17 @@ def test_a_damaged_store_file_on_resume_is_one_line_naming_it(tmp_path: Path, cl
                         .replace("duration = 10.0", "duration = 0.05"))
     common = [str(scenario), "--controllers", "pd", "--scheduler", cluster.scheduler_address, "--no-progress",
               "--uncertainty", "none", "--quiet"]
-    for name in ("manifest", "part"):
-        store = tmp_path / name
+    for name in ("manifest", "manifest without keys", "part"):
+        store = tmp_path / name.replace(" ", "_")
         assert cli.main(["campaign", *common, "--samples", "2", "--out", str(store)]) == 0
-        damaged = store / "campaign.json" if name == "manifest" else campaign.part_files(store)[0]
-        damaged.write_bytes(damaged.read_bytes()[:40])
+        damaged = store / "campaign.json" if name.startswith("manifest") else campaign.part_files(store)[0]
+        damaged.write_bytes(damaged.read_bytes()[:40] if name != "manifest without keys" else b'{"format": 2}')
         before = {p: p.read_bytes() for p in store.rglob("*") if p.is_file()}
         capsys.readouterr()
         assert cli.main(["campaign", *common, "--samples", "3", "--out", str(store), "--resume"]) == 2
         err = capsys.readouterr().err
         assert err.count("ffsr-pin: error: ") == 1 and "Traceback" not in err, err
-        assert str(damaged) in err and ("campaign manifest" if name == "manifest" else "part file") in err, err
+        assert str(damaged) in err and ("campaign manifest" if name != "part" else "part file") in err, err
         assert {p: p.read_bytes() for p in store.rglob("*") if p.is_file()} == before
 
 

@@ -79,7 +79,15 @@ def read_manifest(store: str | os.PathLike[str]) -> dict[str, Any]:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     if not isinstance(manifest, dict):
         raise CampaignStoreError(f"{path}: cannot read the campaign manifest (not a JSON object)")
+    missing = [key for key, kind in _MANIFEST_KEYS.items() if not isinstance(manifest.get(key), kind)]
+    if missing:
+        raise CampaignStoreError(f"{path}: cannot read the campaign manifest (no valid {', '.join(missing)})")
     return manifest
+
+
+#: What every manifest holds (format 1 and later), with its JSON type; a damaged one is named.
+_MANIFEST_KEYS: dict[str, type | tuple[type, ...]] = {
+    "format": int, "samples": int, "n": int, "controllers": list, "columns": list, "success_bound": (int, float)}
 
 
 def _read_part(path: Path, columns: Sequence[str] | None = None) -> pa.Table:
