@@ -177,3 +177,17 @@ def test_the_boundary_still_lets_a_closed_pipe_through(monkeypatch, capsys) -> N
     monkeypatch.setattr(cli, "cmd_check", closed)  # build_parser reads the name when main() builds it
     code, err = run(capsys, "check", "two_link")
     assert code == cli.EXIT_BROKEN_PIPE and "error" not in err
+
+
+def test_a_campaign_store_that_is_a_file_is_refused_before_any_run(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("distributed")
+    pytest.importorskip("pyarrow")
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(SHORT)
+    in_the_way = tmp_path / "a_file"
+    in_the_way.write_text("keep me\n")
+    code, err = run(capsys, "campaign", str(scenario), "--samples", "1", "--controllers", "pd", "--out",
+                    str(in_the_way), "--workers", "1", "--no-progress")
+    assert code == 2  # refused when the manifest is written, before the cluster starts
+    one_error_line(err, str(in_the_way), "exists and is not a folder")
+    assert in_the_way.read_text() == "keep me\n"
