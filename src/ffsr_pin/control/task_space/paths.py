@@ -270,7 +270,8 @@ def _refuse_off_path(frame: str, times: np.ndarray, deviation: np.ndarray, toler
         f"the task path is not reachable by {frame!r}: the IK leaves it at t = {times[k]:.4g} s "
         f"({deviation[k, 0]:.3g} m from the path, {deviation[k, 1]:.3g} rad off its orientation; tolerances "
         f"{tolerance:g} m, {angular_tolerance:g} rad) and is up to {worst[0]:.3g} m and {worst[1]:.3g} rad away; "
-        "shorten the path, move it within the arm's reach, or start from another configuration")
+        "shorten the path, move it within the arm's reach, start from another configuration, or (a path the IK "
+        "only lags behind) raise the IK's gain or the tolerances")
 
 
 def path_deviation(
