@@ -135,6 +135,28 @@ class ControllerError(SimulationDiverged):
         self.error = error
 
 
+class EventError(ConfigurationError):
+    """An event of a run cannot do what it was set up to do when it fires (e.g. a capture of a target beyond
+    the capture's reach): the run stops there.
+
+    Attributes:
+        time: the simulated time [s] of the event.
+        event: its index in the run's events.
+        partial: the result recorded up to that time (a ``SimulationResult``), set by ``simulate``.
+    """
+
+    def __init__(self, message: str, *, time: float, event: int, partial: Any = None):
+        super().__init__(message)
+        self.time = time
+        self.event = event
+        self.partial = partial
+
+
+class ScheduleWarning(UserWarning):
+    """Part of a run's schedule cannot happen: an event that never fired (with the closest its condition came),
+    a wrench pulse partly outside the run."""
+
+
 class SingularInertiaError(FfsrPinError, ValueError):
     """The joint-space inertia :math:`H` (or its base block :math:`H_b`) is not positive definite at a state.
 
@@ -149,8 +171,48 @@ class ResultFileError(FfsrPinError):
     """A file that should hold a simulation result is missing, unreadable or not a result."""
 
 
+class FileAccessError(FfsrPinError, OSError):
+    """A file or folder that cannot be read or written: the operating system's refusal, naming the path.
+
+    An ``OSError`` too, so that code catching the operating system's errors still catches it.
+
+    Attributes:
+        path: the file or folder (the destination of a write, not its temporary file).
+        reason: what the operating system said, in words (e.g. ``"is a folder, not a file"``).
+    """
+
+    #: Plain words for the refusals a user meets most (else the operating system's own text).
+    REASONS: dict[type[OSError], str] = {
+        FileExistsError: "exists and is not a folder",
+        NotADirectoryError: "a part of the path is a file, not a folder",
+        IsADirectoryError: "is a folder, not a file",
+        PermissionError: "permission denied",
+        FileNotFoundError: "no such file or folder",
+    }
+
+    def __init__(self, path: str, reason: str) -> None:
+        super().__init__(f"{path}: {reason}")
+        self.path = path
+        self.reason = reason
+
+    def __str__(self) -> str:  # OSError would format its own arguments
+        return str(self.args[0])
+
+    @classmethod
+    def from_os_error(cls, error: OSError, path: Any = None) -> FileAccessError:
+        """The error naming ``path`` (default: the destination ``filename2`` of a rename, else ``filename``)."""
+        if isinstance(error, FileAccessError):
+            return error
+        if path is None:
+            path = error.filename2 if error.filename2 is not None else error.filename
+        reason = next((text for kind, text in cls.REASONS.items() if isinstance(error, kind)), None)
+        reason = reason or (error.strerror or str(error) or type(error).__name__).lower()
+        return cls("(no file name)" if path is None else str(path), reason)
+
+
 class CampaignStoreError(FfsrPinError):
-    """A directory that should hold a campaign store is not one (no ``campaign.json``)."""
+    """A directory that should hold a campaign store is not one (no ``campaign.json``), or one of its files
+    (the manifest, a part file) is damaged (named)."""
 
 
 class UsageError(FfsrPinError):

@@ -25,11 +25,12 @@ import numpy as np
 from ..analysis.metrics import momentum_drift
 from ..control.base import Controller, tracking_errors
 from ..control.task_space.observation import ObservingController, observe
+from ..control.task_space.paths import TaskTrajectory
 from ..disturbances import Disturbance
 from ..dynamics import configuration
 from ..dynamics.reduction import full_velocity
-from ..dynamics.wrenches import FrameWrench
-from ..exceptions import ConfigurationError, ControllerError, ShapeError, SimulationDiverged
+from ..dynamics.wrenches import FrameWrench, check_pulse_schedule
+from ..exceptions import ConfigurationError, ControllerError, EventError, ShapeError, SimulationDiverged
 from ..model.description import describe_robot
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
@@ -294,7 +295,9 @@ def simulate(
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
 
     controller_name = getattr(controller, "name", type(controller).__name__)
+    ik_deviation = getattr(trajectory, "deviation", None) if isinstance(trajectory, TaskTrajectory) else None
     events = check_events(events, robot, controller, trajectory, target, t_final)
+    check_pulse_schedule(wrenches, t_final)  # a pulse outside the run: refused; partly outside: warned
     if target is not None and not isinstance(target, Target):
         raise ConfigurationError(f"target must be an ffsr_pin.sim.target.Target, got {type(target).__name__}")
     plant = FreeFloatingPlant(robot, disturbance, integrator, joint_friction=joint_friction, wrenches=wrenches)
@@ -339,7 +342,9 @@ def simulate(
             logged={k: np.asarray(v_, dtype=float) for k, v_ in logged.items()},
             f=np.asarray(f_rows, dtype=float) if record_f else None,
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": count,
-                  "wall_time": wall, "controller": controller_name},
+                  "wall_time": wall, "controller": controller_name,
+                  # a task-space reference: how far its IK stays from the path (control.task_space.paths)
+                  **({"ik_deviation": ik_deviation} if ik_deviation is not None else {})},
             target=target, target_table=None if phases is None or target is None else
             np.array(phases.target_rows, dtype=float).reshape(rows, 17),
             events=None if phases is None else list(phases.records), external_wrenches=bool(wrenches))
@@ -376,7 +381,12 @@ def simulate(
     try:
         for k in range(steps + 1):
             t = k * dt
-            if phases is not None and phases.check(k, t, dt, q_full, v, len(states)):
+            try:
+                fired = phases is not None and phases.check(k, t, dt, q_full, v, len(states))
+            except EventError as error:  # an event that cannot do its job stops the run: the result so far
+                error.partial = finish(k, time.perf_counter() - start)
+                raise
+            if fired and phases is not None:
                 # a new phase: the plant of the new robot, the state after the event, a switched law
                 q_full, v, plant = phases.q_full, phases.v, phases.plant
                 plant_step, controller, trajectory = plant.stepper.step, phases.controller, phases.trajectory
@@ -431,4 +441,7 @@ def simulate(
     finally:
         if bar is not None:
             bar.close()
-    return finish(steps + 1, time.perf_counter() - start)
+    result = finish(steps + 1, time.perf_counter() - start)
+    if phases is not None:
+        phases.warn_not_fired(result.meta)  # events that never fired: in the result and a ScheduleWarning
+    return result
