@@ -17,6 +17,25 @@ from urdf_factory import dual_arm_urdf, random_chain_urdf
 ROBOT_NAMES = ["two_link", "panda_on_base", "dual_arm", "random_chain12"]
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Build the compiled kernel before the first test, saying so on the terminal: pytest captures the
+    library's own log line, and the build takes minutes once per environment (``ffsr_pin.dynamics.kernel``)."""
+    import time
+
+    from ffsr_pin.dynamics import kernel
+
+    if not kernel.build_pending():
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    say = reporter.write_line if reporter is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+    say(f"ffsr_pin: building the compiled kernel before the tests, once per environment (1.5-4 minutes; "
+        f"cached in {kernel.cache_dir()}) ...")
+    start = time.perf_counter()
+    built = kernel.load_module() is not None
+    say(f"ffsr_pin: kernel {'built' if built else 'NOT built (the pure-Python path runs)'} in "
+        f"{time.perf_counter() - start:.0f} s")
+
+
 @pytest.fixture(scope="session")
 def robot_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("urdf")

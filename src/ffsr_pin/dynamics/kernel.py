@@ -22,7 +22,7 @@ The build goes to ``$FFSR_PIN_CACHE_DIR`` (default
 ``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``, or a per-user folder
 in the temporary directory when the home is read-only) under a key of the
 sources, the Pinocchio, NumPy and Python versions and the Pinocchio
-installation; it takes about a minute, once. Processes that start together
+installation; it takes 1.5-4 minutes, once per environment. Processes that start together
 (Dask workers) wait on a file lock for one build.
 
 Whatever fails (no compiler, no CMake, missing headers) leaves the
@@ -260,14 +260,28 @@ def _compile(target: Path, log: Path) -> None:
     shutil.rmtree(build, ignore_errors=True)
 
 
+def module_path() -> Path:
+    """Where the compiled module of this environment is cached (it exists once built; see :func:`load_module`)."""
+    return cache_dir() / f"{MODULE_NAME}-{_key()}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+
+
+def build_pending() -> bool:
+    """``True`` when using the kernel will compile it first: not built in this environment yet, no earlier
+    build failure remembered, and not switched off (``FFSR_PIN_KERNEL=off``)."""
+    if mode() == "off" or _module is not None or _module_error is not None:
+        return False
+    target = module_path()
+    return not target.is_file() and not (target.parent / f"build-{_key()}.failed").is_file()
+
+
 def load_module() -> ModuleType | None:
     """The compiled extension module (compiled on first use), or ``None`` when it cannot be built."""
     global _module, _module_error
     if _module is not None or _module_error is not None:
         return _module
     key = _key()
-    directory = cache_dir()
-    target = directory / f"{MODULE_NAME}-{key}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+    target = module_path()
+    directory = target.parent
     marker = directory / f"build-{key}.failed"
     try:
         directory.mkdir(parents=True, exist_ok=True)
@@ -277,7 +291,8 @@ def load_module() -> ModuleType | None:
                     remembered = _remembered_failure(marker)  # or failed to, now or in an earlier run
                     if remembered is not None:
                         raise _BuildFailed(remembered)
-                    _log.warning("ffsr_pin: compiling the kernel (once, about a minute; cached in %s)", directory)
+                    _log.warning("ffsr_pin: compiling the kernel (once per environment, 1.5-4 minutes; cached in %s)",
+                                 directory)
                     try:
                         _compile(target, directory / f"build-{key}.log")
                     except _BuildFailed as error:
