@@ -7,6 +7,7 @@ Commands:
   compare   run one scenario with several controllers, print the side-by-side table
   view      play a result in meshcat, or export it as one self-contained HTML file
   campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
+  controllers  the controller presets and their parameters
 
 Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
 simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
@@ -27,6 +28,7 @@ from typing import Any
 
 from .analysis import metrics
 from .analysis.tables import comparison_table
+from .control.registry import resolve_controller
 from .exceptions import (
     ConfigurationError,
     FeatureUnavailable,
@@ -217,7 +219,7 @@ def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_
     from .scenario.files import reader as config
 
     controller = config.controller_from_spec(spec, scenario, name, source=path)
-    label = name or spec["controller"]["name"]
+    label = spec["controller"]["name"] if name is None else resolve_controller(name)  # module:Class -> its name
     out.notice(f"simulating {scenario.name} with {label!r}: {scenario.t_final:g} s at dt = {scenario.dt:g} s")
     try:
         result = scenario.run(controller, progress=_progress(args), **config.run_options(spec))
@@ -342,8 +344,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         scenario, file_options = campaign.resolve_scenario_and_options(scenario, package_dirs=_package_dirs(args))
     try:
         summary = campaign.run_campaign(
-            scenario, samples=args.samples, seed=args.seed,
-            controllers=[c.strip() for c in args.controllers.split(",") if c.strip()], store=args.out,
+            scenario, samples=args.samples, seed=args.seed, controllers=_campaign_controllers(args), store=args.out,
             scheduler=args.scheduler, resume=args.resume, workers=args.workers,
             uncertainty=campaign.load_uncertainty(args.uncertainty),
             progress=not (args.no_progress or args.quiet),
@@ -362,6 +363,23 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _campaign_controllers(args: argparse.Namespace) -> list[str]:
+    """The registered names of ``--controllers`` (presets, ``module:Class``, ``path/to/file.py:Class``); by default
+    the scenario file's controller and ``robust`` (``paper`` and ``robust`` for the built-in paper_two_link)."""
+    if args.controllers is not None:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    elif os.path.isfile(args.scenario):
+        from .scenario.files.reader import load_spec
+
+        names = [load_spec(args.scenario)["controller"]["name"], "robust"]
+    else:
+        names = ["paper", "robust"]
+    try:
+        return list(dict.fromkeys(resolve_controller(name) for name in names))
+    except ConfigurationError as error:
+        raise ConfigurationError(f"--controllers: {error}") from None
+
+
 def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     from .campaign.options import DEFAULT_SUCCESS_BOUND
 
@@ -373,8 +391,9 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, required=True, help="number of samples N")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--out", required=True, help="store directory")
-    p.add_argument("--controllers", default="pd,computed_torque",
-                   help="comma-separated registered controller names (default pd,computed_torque)")
+    p.add_argument("--controllers", default=None, metavar="A,B,...",
+                   help="comma-separated presets, module:Class or path/to/file.py:Class (default: the file's "
+                        "controller and robust; paper,robust for paper_two_link)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--resume", action="store_true", help="run only the pairs missing from the store")
     p.add_argument("--workers", type=int, default=None, help="workers of the embedded cluster (default: cores)")
@@ -391,6 +410,31 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar (as --quiet)")
     _add_package_dir(p)
     p.set_defaults(func=cmd_campaign)
+
+
+# ---------------------------------------------------------------------------- controllers
+def cmd_controllers(args: argparse.Namespace) -> int:
+    """``ffsr-pin controllers``: every registered preset with its declared parameters (``--load REF`` adds one)."""
+    from .control import registry
+
+    out = _Output(args.quiet)
+    for reference in args.load:
+        registry.resolve_controller(reference)
+    registry.load_entry_points()
+    out.result(registry.describe_presets([args.name] if args.name else None))
+    return EXIT_OK
+
+
+def _add_controllers(sub: Any, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("controllers", parents=[common], help="list the controller presets and their parameters",
+                       description="Every registered controller preset with its declared parameters (type, "
+                                   "bounds, unit, default), the built-in ones and those of installed packages "
+                                   "(entry-point group ffsr_pin.controllers). A scenario file's [controller] name, "
+                                   "--controller and --controllers also take module:Class or path/to/file.py:Class.")
+    p.add_argument("name", nargs="?", default=None, help="one preset (or module:Class, path/to/file.py:Class)")
+    p.add_argument("--load", action="append", default=[], metavar="REF",
+                   help="also load module:Class or path/to/file.py:Class (repeatable)")
+    p.set_defaults(func=cmd_controllers)
 
 
 # ---------------------------------------------------------------------------- parser
@@ -437,7 +481,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and, with --html, DIR/playback.html.")
     p.add_argument("scenario", type=Path, help="a scenario file (TOML)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
-    p.add_argument("--controller", metavar="NAME", help="override the file's controller.name")
+    p.add_argument("--controller", metavar="NAME",
+                   help="override the file's controller.name: a preset (ffsr-pin controllers), module:Class or "
+                        "path/to/file.py:Class")
     p.add_argument("--html", action="store_true", help="also write a self-contained HTML playback")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     _add_package_dir(p)
@@ -448,7 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "DIR/comparison.md, DIR/metrics.json and overlay plots; print the table.")
     p.add_argument("scenario", type=Path, help="a scenario file (TOML)")
     p.add_argument("--controllers", metavar="A,B,...",
-                   help="comma-separated registered names (default: the file's controller)")
+                   help="comma-separated presets (ffsr-pin controllers), module:Class or path/to/file.py:Class "
+                        "(default: the file's controller)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     _add_package_dir(p)
@@ -463,6 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_view)
 
     _add_campaign(sub, common)
+    _add_controllers(sub, common)
     return parser
 
 

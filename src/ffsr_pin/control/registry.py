@@ -14,11 +14,23 @@ scenario-file reader and the docs tables use the same declarations
 
 A factory registered without ``parameters`` receives the overrides unchecked
 (and cannot take gains from a scenario file's ``[controller]`` table).
+
+Controllers from anywhere (:func:`resolve_controller`): wherever a preset name is taken
+(``scenario.controller``, a scenario file's ``[controller] name``, ``ffsr-pin --controller(s)``), a
+reference ``module:Class`` or ``path/to/file.py:Class`` loads the module or file and registers what it
+names, and an installed package offers presets through the entry-point group :data:`ENTRY_POINT_GROUP`.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
 from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from ..exceptions import ConfigurationError
@@ -99,7 +111,8 @@ def shared_gains() -> dict[str, Parameter]:
 
 
 def _unknown(name: str) -> ConfigurationError:
-    return ConfigurationError(f"unknown controller {name!r}; available: {', '.join(available_controllers())}")
+    return ConfigurationError(f"unknown controller {name!r}; available: {', '.join(available_controllers())} "
+                              "(or module:Class, path/to/file.py:Class)")
 
 
 def resolve_parameters(name: str, scenario: Any, overrides: Mapping[str, Any]) -> dict[str, Any]:
@@ -111,8 +124,7 @@ def resolve_parameters(name: str, scenario: Any, overrides: Mapping[str, Any]) -
         ParameterError: an unknown keyword or a bad value (naming it); an unknown key in
             ``scenario.gains`` (named ``gains.KEY``).
     """
-    if name not in CONTROLLERS:
-        raise _unknown(name)
+    name = resolve_controller(name)
     parameters = PARAMETERS[name]
     if parameters is None:
         return dict(overrides)
@@ -155,7 +167,215 @@ def build_controller(name: str, scenario: Any, **overrides: Any) -> Controller:
             ones), or a bad value (named).
     """
     values = resolve_parameters(name, scenario, overrides)
-    return CONTROLLERS[name](scenario, **values)
+    return CONTROLLERS[resolve_controller(name)](scenario, **values)
+
+
+# --------------------------------------------------------------------- controllers from anywhere
+#: The entry-point group through which an installed package offers presets: ``name = "pkg.module:Object"``.
+ENTRY_POINT_GROUP = "ffsr_pin.controllers"
+#: Environment variable listing references (separated by ``;``: ``:`` is part of a reference) that every process
+#: loads when it meets a name it does not know; :func:`resolve_controller` appends to it, so that Dask workers
+#: started later know them (a remote cluster's workers need it set, or the package installed).
+REFERENCES_VARIABLE = "FFSR_PIN_CONTROLLERS"
+_SEPARATOR = ";"
+#: reference as written (file paths absolute) -> the registered name it resolved to.
+_RESOLVED: dict[str, str] = {}
+
+
+def is_reference(name: str) -> bool:
+    """``name`` names an object in a module or file (``module:Object``, ``path/to/file.py:Object``)."""
+    return ":" in name
+
+
+def _absolute(reference: str, base_dir: str | os.PathLike[str] | None) -> tuple[str, str, bool]:
+    """``(where, attribute, is_file)`` of ``reference``, a file path made absolute against ``base_dir``."""
+    where, _, attribute = reference.rpartition(":")
+    if not where or not attribute.isidentifier():
+        raise ConfigurationError(f"controller {reference!r}: expected NAME, module:Class or path/to/file.py:Class")
+    is_file = where.endswith(".py") or "/" in where or os.sep in where
+    if is_file:
+        path = Path(where).expanduser()
+        if not path.is_absolute():
+            path = Path(base_dir if base_dir is not None else os.getcwd()) / path
+        where = str(path.resolve())
+    return where, attribute, is_file
+
+
+def _import(where: str, is_file: bool, reference: str) -> ModuleType:
+    if not is_file:
+        try:
+            return importlib.import_module(where)
+        except ImportError as error:
+            raise ConfigurationError(f"controller {reference!r}: cannot import module {where!r} ({error})") from None
+    if not os.path.isfile(where):
+        raise ConfigurationError(f"controller {reference!r}: no such file {where}")
+    digest = hashlib.sha1(where.encode()).hexdigest()[:10]
+    module_name = f"_ffsr_pin_controller_{Path(where).stem}_{digest}"  # one module per file, whoever loads it
+    if module_name in sys.modules:
+        return sys.modules[module_name]
+    spec = importlib.util.spec_from_file_location(module_name, where)
+    if spec is None or spec.loader is None:
+        raise ConfigurationError(f"controller {reference!r}: {where} is not a Python file")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module  # before executing: dataclasses and pickling look the module up
+    try:
+        spec.loader.exec_module(module)
+    except Exception as error:
+        del sys.modules[module_name]
+        raise ConfigurationError(f"controller {reference!r}: importing {where} failed: "
+                                 f"{type(error).__name__}: {error}") from error
+    return module
+
+
+def _same_class(a: Any, b: type) -> bool:
+    """``a`` is ``b``, or the class of the same name defined in the same file (imported under two names)."""
+    if a is b:
+        return True
+    if not isinstance(a, type) or a.__qualname__ != b.__qualname__:
+        return False
+    files = [getattr(sys.modules.get(c.__module__), "__file__", None) for c in (a, b)]
+    return None not in files and os.path.realpath(files[0]) == os.path.realpath(files[1])  # type: ignore[arg-type]
+
+
+def _register_object(obj: Any, module: ModuleType, reference: str) -> str:
+    """The registered name of ``obj`` (from ``module``), registering it when it is a class with ``from_scenario``.
+
+    Accepted: a factory already registered with :func:`register_controller` (the module registered it on import);
+    a :class:`~ffsr_pin.control.base.Controller` subclass with a classmethod ``from_scenario(scenario,
+    **parameters)`` (its parameters declared in a class attribute ``PARAMETERS``, a tuple of
+    :class:`~ffsr_pin.control.parameters.Parameter`), registered under its ``name``; a Controller subclass whose
+    ``name`` the module registered a preset under.
+    """
+    for name, factory in CONTROLLERS.items():
+        if factory is obj:
+            return name
+    if isinstance(obj, type) and issubclass(obj, Controller):
+        name = obj.name if obj.name != Controller.name else obj.__name__
+        build = getattr(obj, "from_scenario", None)
+        if callable(build):
+            existing = CONTROLLERS.get(name)
+            if existing is not None and _same_class(getattr(existing, "controller_class", None), obj):
+                return name  # the same file under another name (module:Class and file.py:Class): registered once
+            if existing is not None:
+                raise ConfigurationError(f"controller {reference!r}: its name {name!r} is already a registered "
+                                         f"preset; give the class another `name`")
+            parameters = getattr(obj, "PARAMETERS", None)
+
+            def factory(scenario: Any, **values: Any) -> Controller:
+                return build(scenario, **values)
+
+            factory.controller_class = obj  # type: ignore[attr-defined]
+            register_controller(name, None if parameters is None else tuple(parameters))(factory)
+            return name
+        registered = CONTROLLERS.get(name)
+        if registered is not None and getattr(registered, "__module__", None) == module.__name__:
+            return name
+        raise ConfigurationError(
+            f"controller {reference!r}: class {obj.__name__} has no classmethod from_scenario(scenario, "
+            f"**parameters) and its module registers no preset named {name!r} (register_controller); "
+            "see docs/tutorials/own-controller.md")
+    raise ConfigurationError(f"controller {reference!r}: {getattr(obj, '__name__', type(obj).__name__)} is not a "
+                             "Controller class nor a factory registered with register_controller")
+
+
+def resolve_controller(name: str, base_dir: str | os.PathLike[str] | None = None) -> str:
+    """The registered name of controller ``name``, loading it first when it is not registered yet.
+
+    ``name`` is a registered preset (``robust``), a reference ``module:Class`` (imported) or
+    ``path/to/file.py:Class`` (relative to ``base_dir``, default the working directory; loaded once per file),
+    or the name of an entry point of group :data:`ENTRY_POINT_GROUP` of an installed package. A loaded
+    reference is added to ``$FFSR_PIN_CONTROLLERS``, so that processes started afterwards (campaign workers)
+    resolve the same names.
+
+    Raises:
+        ConfigurationError: an unknown name (listing the registered ones), a module or file that cannot be
+            imported, an object that is not a controller class or registered factory.
+    """
+    if name in CONTROLLERS:
+        return name
+    if not is_reference(name):
+        _load_from_environment()
+        if name in CONTROLLERS:
+            return name
+        raise _unknown(name)
+    where, attribute, is_file = _absolute(name, base_dir)
+    key = f"{where}:{attribute}"
+    if key in _RESOLVED:
+        return _RESOLVED[key]
+    module = _import(where, is_file, name)
+    if not hasattr(module, attribute):
+        raise ConfigurationError(f"controller {name!r}: {where} defines no {attribute!r}")
+    registered = _register_object(getattr(module, attribute), module, name)
+    _RESOLVED[key] = registered
+    known = _environment_references()
+    if key not in known:
+        os.environ[REFERENCES_VARIABLE] = _SEPARATOR.join([*known, key])
+    return registered
+
+
+def load_entry_points() -> list[str]:
+    """Register the presets that installed packages offer (entry-point group :data:`ENTRY_POINT_GROUP`, each
+    ``name = "package.module:Object"``) under the entry points' names; the names registered.
+
+    Raises:
+        ConfigurationError: an entry point that cannot be loaded (naming it and its package).
+    """
+    from importlib.metadata import entry_points
+
+    names = []
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        if entry.name not in CONTROLLERS:
+            try:
+                registered = resolve_controller(entry.value)
+            except ConfigurationError as error:
+                package = entry.dist.name if entry.dist is not None else "an installed package"
+                raise ConfigurationError(f"entry point {entry.name!r} of {package} ({ENTRY_POINT_GROUP}): "
+                                         f"{error}") from None
+            if registered != entry.name:  # the entry point's name is the one users type
+                CONTROLLERS[entry.name], PARAMETERS[entry.name] = CONTROLLERS[registered], PARAMETERS[registered]
+        names.append(entry.name)
+    return names
+
+
+def _load_from_environment() -> None:
+    """Load the entry points of :data:`ENTRY_POINT_GROUP` and the references of ``$FFSR_PIN_CONTROLLERS``."""
+    load_entry_points()
+    for reference in _environment_references():
+        if reference not in _RESOLVED:
+            resolve_controller(reference)
+
+
+def _environment_references() -> list[str]:
+    """The references of ``$FFSR_PIN_CONTROLLERS`` (entries that are not ``where:Object`` are ignored)."""
+    return [r.strip() for r in os.environ.get(REFERENCES_VARIABLE, "").split(_SEPARATOR) if is_reference(r.strip())]
+
+
+def describe_presets(names: list[str] | None = None) -> str:
+    """Plain text for ``ffsr-pin controllers``: each preset (default: every registered one), where it comes from,
+    and its declared parameters (unit, type and bounds, default, description), at most 100 columns wide."""
+    import textwrap
+
+    blocks = []
+    for name in [resolve_controller(name) for name in (names if names is not None else available_controllers())]:
+        factory = CONTROLLERS[name]
+        origin = next((reference for reference, registered in _RESOLVED.items() if registered == name), None)
+        origin = origin or getattr(getattr(factory, "controller_class", factory), "__module__", "?")
+        lines = [f"{name}  ({origin})"]
+        parameters = PARAMETERS[name]
+        if parameters is None:
+            lines.append("    parameters not declared (passed to the factory unchecked)")
+        for p in parameters or ():
+            shared = "; shared: [controller] " + p.name if p.shared else ""
+            unit = f" [{p.unit}]" if p.unit else ""
+            default = p.default_text
+            if p.shared:  # "`scenario.gains` (20)": the [controller] key says where it comes from
+                default = default.removeprefix("`scenario.gains` (").removesuffix(")")
+            bounds = "" if p.bounds_text == "-" else ", " + p.bounds_text
+            lines += textwrap.wrap(f"{p.name}{unit}  {p.type_text}{bounds}; default {default}{shared}".replace("`", ""),
+                                   98, initial_indent="  ", subsequent_indent="      ")
+            lines += textwrap.wrap(p.description, 96, initial_indent="      ", subsequent_indent="      ")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
 
 
 def parameter_tables() -> str:

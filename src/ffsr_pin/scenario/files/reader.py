@@ -29,7 +29,8 @@ definite, a value out of its declared bounds or an array with the wrong number o
                                        # every manipulator body's mass and inertia
 
     [controller]
-    name = "paper"                     # a registered controller (scenarios.CONTROLLERS)
+    name = "paper"                     # a registered preset, module:Class or path/to/file.py:Class (relative
+                                       #   to this file; ffsr_pin.control.registry.resolve_controller)
     Kp = 20.0                          # shared gains (registry.shared_gains): scalar > 0, (n,) list
     Kd = [15.0, 15.0]                  #   of entries > 0, or an (n, n) symmetric positive-definite matrix
     [controller.options]               # parameters declared by the named preset (registry.PARAMETERS),
@@ -91,7 +92,7 @@ import pinocchio as pin
 
 from ...control.base import Controller
 from ...control.parameters import ParameterError, unknown_key_message
-from ...control.registry import CONTROLLERS, PARAMETERS, shared_gains
+from ...control.registry import CONTROLLERS, PARAMETERS, is_reference, resolve_controller, shared_gains
 from ...disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
 from ...dynamics.wrenches import FRAMES_OF_EXPRESSION, ConstantWrench, FrameWrench, PulseWrench, SineWrench, frame_index
 from ...exceptions import ConfigurationError, FfsrPinError, UnknownFrameError
@@ -231,6 +232,12 @@ def _controller_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     if not isinstance(value, Mapping):
         raise ctx.error("controller", f"expected a table, got {_type_name(value)}")
     name = _string(value, "name", "controller.name", ctx)
+    if is_reference(name):  # module:Class or path/to/file.py:Class (relative to this file): loaded and registered
+        base_dir = None if ctx.source is None else Path(ctx.source).resolve().parent
+        try:
+            name = resolve_controller(name, base_dir)
+        except ConfigurationError as error:
+            raise ctx.error("controller.name", str(error)) from None
     out: dict[str, Any] = {"name": name}
     options = value.get("options", {})
     if not isinstance(options, Mapping):
@@ -654,11 +661,11 @@ def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str 
     """
     ctx = _Context(None if source is None else os.fspath(source))
     own = spec["controller"]["name"]
-    chosen = own if name is None else name
+    try:  # a preset, an entry point, or module:Class / path/to/file.py:Class (relative to the working directory)
+        chosen = resolve_controller(own if name is None else name)
+    except ConfigurationError as error:
+        raise ctx.error("controller.name" if name is None else "controller", str(error)) from None
     options = dict(spec["controller"]["options"]) if chosen == own else {}
-    if chosen not in CONTROLLERS:
-        key = "controller.name" if name is None else "controller"
-        raise ctx.error(key, f"unknown controller {chosen!r}; available: {', '.join(sorted(CONTROLLERS))}")
     try:
         return scenario.controller(chosen, **options)
     except ParameterError as error:  # checked when the file was read; here for a spec edited in Python
