@@ -8,6 +8,7 @@ Commands:
   view      play a result in meshcat, or export it as one self-contained HTML file
   campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
   controllers  the controller presets and their parameters
+  export    a result as MATLAB .mat or CSV
 
 Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
 simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
@@ -437,6 +438,33 @@ def _add_controllers(sub: Any, common: argparse.ArgumentParser) -> None:
     p.set_defaults(func=cmd_controllers)
 
 
+# ---------------------------------------------------------------------------- export
+def cmd_export(args: argparse.Namespace) -> int:
+    """``ffsr-pin export``: a result ``.npz`` as MATLAB ``.mat`` or CSV."""
+    from .analysis.export import export_result
+
+    out = _Output(args.quiet)
+    path, notes = export_result(args.result, args.format, args.out)
+    for note in notes:
+        out.notice(f"{PROG}: note: {note}")
+    out.result(f"wrote {path}")
+    return EXIT_OK
+
+
+def _add_export(sub: Any, common: argparse.ArgumentParser) -> None:
+    from .analysis.export import FORMATS
+
+    p = sub.add_parser("export", parents=[common], help="a result as MATLAB .mat or CSV",
+                       description="Write RESULT.npz as MATLAB .mat (scipy.io.savemat: every array under its "
+                                   "result name, t, q, tau, ...; units, meta and events beside them) or as CSV "
+                                   "(one row per sample, a header naming every column's unit).")
+    p.add_argument("result", type=Path, help="a result .npz written by simulate/compare")
+    p.add_argument("--format", required=True, choices=FORMATS, help="mat or csv")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="output file (default: RESULT with the format's suffix)")
+    p.set_defaults(func=cmd_export)
+
+
 # ---------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The ``ffsr-pin`` argument parser (subcommands check, simulate, compare, view, campaign)."""
@@ -511,6 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_campaign(sub, common)
     _add_controllers(sub, common)
+    _add_export(sub, common)
     return parser
 
 
