@@ -19,11 +19,13 @@ simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +62,28 @@ class _Output:
     def notice(self, text: str) -> None:
         if not self.quiet:
             print(text, file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _warnings_as_notices(quiet: bool) -> Iterator[None]:
+    """Show the warnings raised while a command runs as one-line notices ``ffsr-pin: note: ...`` on stderr (none
+    with ``--quiet``), each once, in the scenario file's terms when the warning carries them
+    (:class:`~ffsr_pin.exceptions.FfsrPinWarning`'s ``file_message``), without Python's source line."""
+    shown: set[str] = set()
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: Any = None,
+             line: str | None = None) -> None:
+        text = getattr(message, "file_message", None) or str(message)
+        text = " ".join(text.split()).removeprefix("ffsr_pin: ")
+        if not issubclass(category, UserWarning) or category is UserWarning:
+            text = f"{category.__name__}: {text}"  # another library's warning: say what kind
+        if not quiet and text not in shown:
+            shown.add(text)
+            print(f"{PROG}: note: {text}", file=sys.stderr, flush=True)
+
+    with warnings.catch_warnings():  # the filters stay as they are (e.g. DeprecationWarning ignored); only the display
+        warnings.showwarning = show
+        yield
 
 
 def _one_line(error: BaseException) -> str:
@@ -564,7 +588,8 @@ def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        code = args.func(args)
+        with _warnings_as_notices(getattr(args, "quiet", False)):
+            code = args.func(args)
     except FfsrPinError as error:
         if getattr(args, "debug", False):
             raise

@@ -47,6 +47,20 @@ class MissingMeshError(InvalidRobotError, ValueError):
         self.package_dirs = list(package_dirs)
 
 
+class FfsrPinWarning(UserWarning):
+    """A warning of the library that can also say its advice in a scenario file's terms.
+
+    Attributes:
+        file_message: the same message naming the scenario-file key instead of the Python API
+            (e.g. ``[simulation] joint_friction = true`` for ``joint_friction=True``), or ``None``; the
+            command line shows it (``ffsr-pin: note: ...``).
+    """
+
+    def __init__(self, message: str, *, file_message: str | None = None) -> None:
+        super().__init__(message)
+        self.file_message = file_message
+
+
 class RobotDescriptionWarning(UserWarning):
     """The robot description is accepted, but part of it is suspicious or not used as written."""
 

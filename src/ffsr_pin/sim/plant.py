@@ -57,7 +57,7 @@ from ..dynamics import configuration
 from ..dynamics.backend import StepCoefficients, checked_load
 from ..dynamics.wrenches import FrameWrench, pulse_edge_problems
 from ..dynamics.wrenches import bind as bind_wrenches
-from ..exceptions import ConfigurationError
+from ..exceptions import ConfigurationError, FfsrPinWarning
 from ..model.robot import SpaceRobot
 
 
@@ -84,7 +84,7 @@ INTEGRATORS: dict[str, ButcherTableau] = {
 COULOMB_SMOOTHING_VELOCITY = 1e-2
 
 
-class JointDynamicsWarning(UserWarning):
+class JointDynamicsWarning(FfsrPinWarning):
     """The URDF states joint dynamics (damping, friction) or limits that the simulation does not apply."""
 
 
@@ -110,11 +110,14 @@ def urdf_joint_friction(robot: SpaceRobot) -> Friction | None:
     return Friction(viscous=viscous, coulomb=coulomb, smoothing_velocity=COULOMB_SMOOTHING_VELOCITY)
 
 
-def _warn_once(robot: SpaceRobot, message: str) -> None:
+def _warn_once(robot: SpaceRobot, message: str, file_message: str | None = None) -> None:
+    """One :class:`JointDynamicsWarning` per robot and message; ``file_message``: the advice in a scenario file's
+    terms (what ``ffsr-pin`` shows)."""
     text = f"ffsr_pin: {robot.name}: {message}"
     if text not in _warned:
         _warned.add(text)
-        warnings.warn(text, JointDynamicsWarning, stacklevel=4)
+        in_file = None if file_message is None else f"ffsr_pin: {robot.name}: {file_message}"
+        warnings.warn(JointDynamicsWarning(text, file_message=in_file), stacklevel=4)
 
 
 def _warn_unsimulated_joint_dynamics(robot: SpaceRobot, joint_friction: bool) -> None:
@@ -128,11 +131,12 @@ def _warn_unsimulated_joint_dynamics(robot: SpaceRobot, joint_friction: bool) ->
         if not joint_friction and (damping.any() or friction.any()):
             unsimulated.append(f"{name} (damping {damping.max():g}, friction {friction.max():g})")
     if unsimulated:
-        _warn_once(robot, f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated; "
-                          "pass joint_friction=True to simulate() to apply them")
+        what = f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated"
+        _warn_once(robot, f"{what}; pass joint_friction=True to simulate() to apply them",
+                   f"{what}; set [simulation] joint_friction = true in the scenario file to apply them")
 
 
-class WrenchEdgeWarning(UserWarning):
+class WrenchEdgeWarning(FfsrPinWarning):
     """A pulse wrench jumps inside a plant step (its impulse is then only first-order accurate)."""
 
 
@@ -262,9 +266,12 @@ class FreeFloatingPlant:
             self._h = h
             off = pulse_edge_problems(self.wrenches, h)
             if off:
-                warnings.warn(f"ffsr_pin: pulse edges at t = {', '.join(f'{e:g}' for e in off)} s are not on the "
-                              f"plant's step grid (h = {h:g} s): the impulse is in error by up to |w| h per edge; "
-                              "choose edges at multiples of dt / substeps", WrenchEdgeWarning, stacklevel=2)
+                what = (f"ffsr_pin: pulse edges at t = {', '.join(f'{e:g}' for e in off)} s are not on the "
+                        f"plant's step grid (h = {h:g} s): the impulse is in error by up to |w| h per edge")
+                warnings.warn(WrenchEdgeWarning(
+                    f"{what}; choose edges at multiples of dt / substeps",
+                    file_message=f"{what}; choose [[wrench]] t0 and t1 at multiples of [simulation] control_period / "
+                                 "substeps"), stacklevel=2)
 
     def step(self, t: float, q_full: np.ndarray, v: np.ndarray, tau: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray]:
