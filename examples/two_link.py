@@ -19,8 +19,8 @@ controller (<name>_fig1_model.png, ...); compare_errors.png and
 compare_torques.png (all controllers overlaid, one panel per joint); metrics.json (the comparison table with the
 learning ratio of the model-assisted laws, and the six targets for "robust" and "model_free");
 playback.html (HTML playback of "robust", if
-ffsr_pin.viz provides it). It prints the comparison table (ffsr_pin.analysis.tables, the
-one `ffsr-pin compare` prints).
+ffsr_pin.viz provides it); comparison.md, the comparison table (every figure per joint). It prints
+the table's short form (ffsr_pin.analysis.tables.terminal_table, as `ffsr-pin compare` does).
 
 Headless (matplotlib Agg backend); about 20-30 s on one core.
 
@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ffsr_pin import metrics, plots, scenarios
-from ffsr_pin.analysis.tables import comparison_table
+from ffsr_pin.analysis.tables import comparison_table, terminal_table
 from ffsr_pin.results import SimulationResult, atomic_write_text
 
 CONTROLLERS = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
@@ -83,7 +83,9 @@ def main(argv: list[str] | None = None) -> int:
               "desired_torque_peak": np.abs(desired).max(axis=0).tolist()}
     atomic_write_text(out / "metrics.json", json.dumps(report, indent=2))
     plots.comparison_figures(results, out)  # every controller overlaid: compare_errors.png, compare_torques.png
-    print(comparison_table(table))  # the table `ffsr-pin compare` prints
+    # the tables of `ffsr-pin compare`: the long form (every figure per joint) in a file, the short one printed
+    atomic_write_text(out / "comparison.md", f"# {scenario.name}\n\n{comparison_table(table)}\n")
+    print(terminal_table(table))
     for name, figures in (("robust", robust_figures), ("model_free", model_free_figures)):
         shown = ", ".join(f"{k} {np.max(v):.3g}" for k, v in figures.items() if v is not None)
         print(f"{name}, relative to the reference's torque and to PD (worst joint): {shown}")

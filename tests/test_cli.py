@@ -143,7 +143,8 @@ def test_simulate_writes_result_and_metrics(tmp_path: Path, capsys) -> None:
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert metrics["controller"] == "pd" and metrics["scenario"] == "short"
     assert len(metrics["metrics"]["rms_error"]) == 2
-    assert "| pd " in out
+    assert "\npd " in out  # the short table's row
+    assert "| pd " in (tmp_path / "out" / "comparison.md").read_text()  # the long form
     assert (tmp_path / "out" / "errors.png").stat().st_size > 0
 
 

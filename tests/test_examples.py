@@ -47,9 +47,10 @@ def test_two_link_example_writes_results_figures_metrics_and_playback(tmp_path: 
     # every controller overlaid in one figure per quantity
     assert (tmp_path / "compare_errors.png").stat().st_size > 1000
     assert (tmp_path / "compare_torques.png").stat().st_size > 1000
-    # the table `ffsr-pin compare` prints (ffsr_pin.analysis.tables), from the saved runs
-    from ffsr_pin.analysis.tables import comparison_table
+    # the tables `ffsr-pin compare` prints and writes (ffsr_pin.analysis.tables), from the saved runs
+    from ffsr_pin.analysis.tables import comparison_table, terminal_table
 
     summaries = {name: metrics.summary(ffsr_pin.SimulationResult.load(tmp_path / f"{name}.npz"))
                  for name in controllers}
-    assert comparison_table(summaries) in printed
+    assert terminal_table(summaries) in printed
+    assert comparison_table(summaries) in (tmp_path / "comparison.md").read_text()

@@ -52,7 +52,6 @@ def test_cli_prints_the_shared_table(tmp_path: Path, capsys) -> None:
     assert code == 0
     summaries = {name: metrics.summary(ffsr_pin.SimulationResult.load(tmp_path / "cmp" / f"{name}.npz"))
                  for name in ("pd", "computed_torque")}
-    expected = tables.comparison_table(summaries)
-    assert expected in out
-    assert expected in (tmp_path / "cmp" / "comparison.md").read_text()
+    assert tables.terminal_table(summaries) in out  # the short form on the terminal
+    assert tables.comparison_table(summaries) in (tmp_path / "cmp" / "comparison.md").read_text()  # the long form
     assert not hasattr(cli, "TABLE_COLUMNS")  # one formatter, in the library

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .analysis import metrics
-from .analysis.tables import comparison_table
+from .analysis.tables import comparison_table, task_table, terminal_table
 from .control.registry import resolve_controller
 from .exceptions import (
     ConfigurationError,
@@ -256,6 +256,18 @@ def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_
     return label, result
 
 
+def _write_tables(directory: Path, title: str, summaries: dict[str, dict[str, Any]]) -> Path:
+    """``DIR/comparison.md``: the long forms of the tables (every figure, per joint; task-space figures first for a
+    task-space run), which the terminal shows in short (:func:`~ffsr_pin.analysis.tables.terminal_table`)."""
+    from .results import atomic_write_text
+
+    parts = [f"# {title}", ""]
+    if any("task" in s for s in summaries.values()):
+        parts += ["## End effector and base", "", task_table(summaries), "", "## Joints", ""]
+    parts += [comparison_table(summaries), ""]
+    return atomic_write_text(directory / "comparison.md", "\n".join(parts))
+
+
 def _notice_paths(paths: list[Path], out: _Output) -> None:
     for path in paths:
         out.notice(f"wrote {path}")
@@ -280,14 +292,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from .analysis import plots
 
-        _notice_paths(plots.paper_figures(result, args.out, label=label), out)
-        if "ee_position" in result:
+        if "ee_position" in result:  # a task-space run: the hand's error and the base's rotation first
             _notice_paths(plots.task_space_figures(result, args.out, label=label), out)
+        _notice_paths(plots.paper_figures(result, args.out, label=label), out)
     if args.html:
         from . import viz
 
         out.result(f"wrote {viz.export_html(result, args.out / 'playback.html', robot=scenario.robot)}")
-    out.result(comparison_table({label: summary}))
+    _notice_paths([_write_tables(args.out, scenario.name, {label: summary})], out)
+    out.result(terminal_table({label: summary}))
     return EXIT_OK
 
 
@@ -316,10 +329,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             from .control.task_space.metrics import task_summary
 
             summaries[label]["task"] = task_summary(result)
-    table = comparison_table(summaries)
-    from .results import atomic_write_text
-
-    atomic_write_text(args.out / "comparison.md", f"# {scenario.name}\n\n{table}\n")
+    _write_tables(args.out, scenario.name, summaries)
     _write_json(args.out / "metrics.json", {"scenario": scenario.name, "file": str(args.scenario),
                                              "controllers": summaries})
     if not args.no_figures:
@@ -328,8 +338,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _notice_paths(plots.comparison_figures(results, args.out), out)
         if all("ee_position" in r for r in results.values()):
             _notice_paths([plots.plot_base_attitude(results, args.out / "compare_base_attitude.png")], out)
-    out.result(table)
-    out.notice(f"wrote {len(results)} results, comparison.md and metrics.json to {args.out}")
+    out.result(terminal_table(summaries))
+    out.notice(f"wrote {len(results)} results, comparison.md (every figure per joint) and metrics.json to {args.out}")
     return EXIT_OK
 
 

@@ -39,11 +39,14 @@ from typing import Any
 
 import numpy as np
 
+from ..control.task_space.metrics import SETTLE_FRACTION
 from ..exceptions import ConfigurationError
 from ..results import SimulationResult, atomic_write_bytes
 from . import metrics
 
 TIME_LABEL = "time t [s]"
+#: The recommended preset: drawn on top of the others, in black, in the comparison figures.
+RECOMMENDED = "robust"
 #: Percentile of |e| over the tracking window that sets the bottom of an error axis (see the module doc).
 ERROR_FLOOR_PERCENTILE = 5.0
 
@@ -234,21 +237,28 @@ def plot_base(result: SimulationResult, path: str | os.PathLike[str], *, label: 
 
 def paper_figures(result: SimulationResult, directory: str | os.PathLike[str], *, prefix: str = "",
                   label: str | None = None) -> list[Path]:
-    """Figures 1-5 (Figure 1 only if ``f`` and ``f_hat`` exist) for joints 1 and 2, errors and base motion,
-    as ``<prefix>fig1_model.png``, ``fig2_tracking_joint1.png``, ..., ``errors.png``, ``base.png`` in
-    ``directory``; with more than two joints also ``tracking.png`` and ``torques.png`` (every joint)."""
+    """Figure 1 (only if ``f`` and ``f_hat`` exist), the tracking and torque figures, errors and base motion in
+    ``directory``: for two joints the paper's ``<prefix>fig1_model.png``, ``fig2_tracking_joint1.png``,
+    ``fig3_tracking_joint2.png``, ``fig4_torque_joint1.png``, ``fig5_torque_joint2.png``; for any other
+    number of joints ``tracking.png`` and ``torques.png`` (every joint, one panel each); then ``errors.png``
+    and ``base.png``. A task-space run (``ee_position`` recorded) gets only Figure 1, ``torques.png`` and
+    ``base.png``: its law tracks the end effector, not ``q_ref`` (see :func:`task_space_figures`)."""
     out = Path(directory)
     paths = []
     if "f" in result and "f_hat" in result:
         paths.append(plot_model_estimate(result, out / f"{prefix}fig1_model.png", label=label))
-    for j in range(min(2, result.n)):
-        paths.append(plot_tracking(result, out / f"{prefix}fig{2 + j}_tracking_joint{j + 1}.png", j, label=label))
-    for j in range(min(2, result.n)):
-        paths.append(plot_torque(result, out / f"{prefix}fig{4 + j}_torque_joint{j + 1}.png", j, label=label))
-    if result.n > 2:
-        paths.append(plot_tracking_all(result, out / f"{prefix}tracking.png", label=label))
+    task = "ee_position" in result  # a task-space law tracks the hand, not q_ref: no joint-tracking figures
+    if result.n == 2 and not task:  # the paper's Figures 2-5, one joint each
+        for j in range(2):
+            paths.append(plot_tracking(result, out / f"{prefix}fig{2 + j}_tracking_joint{j + 1}.png", j, label=label))
+        for j in range(2):
+            paths.append(plot_torque(result, out / f"{prefix}fig{4 + j}_torque_joint{j + 1}.png", j, label=label))
+    else:  # any other n: every joint in one grid
+        if not task:
+            paths.append(plot_tracking_all(result, out / f"{prefix}tracking.png", label=label))
         paths.append(plot_torques_all(result, out / f"{prefix}torques.png", label=label))
-    paths.append(plot_errors(result, out / f"{prefix}errors.png", label=label))
+    if not task:
+        paths.append(plot_errors(result, out / f"{prefix}errors.png", label=label))
     paths.append(plot_base(result, out / f"{prefix}base.png", label=label))
     return paths
 
@@ -261,8 +271,9 @@ def _error_figure(results: Mapping[str, SimulationResult], path: str | os.PathLi
     bottom, top = _error_limits(runs, errors)
     fig, axes = _figure(n, title=title)
     for (name, result), e in zip(results.items(), errors, strict=True):
+        style = {"color": "k", "zorder": 3, "lw": 1.1} if name == RECOMMENDED else {"lw": 0.9}
         for i, ax in enumerate(axes):
-            ax.semilogy(result["t"], np.maximum(e[:, i], 0.1 * bottom), lw=0.9, label=name)
+            ax.semilogy(result["t"], np.maximum(e[:, i], 0.1 * bottom), label=name, **style)
     for i, ax in enumerate(axes):
         ax.set_ylim(bottom, top)
         ax.set_ylabel(f"$|e_{{{i + 1}}}|$ [rad]")
@@ -274,16 +285,22 @@ def _error_figure(results: Mapping[str, SimulationResult], path: str | os.PathLi
 def comparison_figures(results: dict[str, SimulationResult], directory: str | os.PathLike[str]) -> list[Path]:
     """Overlay several runs of one scenario (``label -> result``): ``compare_errors.png`` (``|e_i|`` [rad],
     log scale, range as :func:`plot_errors`) and ``compare_torques.png`` (``tau_i`` [N m]), one panel per
-    joint, every joint."""
+    joint, every joint; the :data:`RECOMMENDED` preset drawn on top, in black. Runs of task-space laws get
+    ``compare_ee_error.png`` (:func:`plot_ee_errors`) instead of ``compare_errors.png``."""
     if not results:
         raise ConfigurationError("comparison_figures needs at least one result")
     out = Path(directory)
-    paths = [_error_figure(results, out / "compare_errors.png", title="Tracking errors")]
+    if all("ee_position" in r and "ee_position_ref" in r for r in results.values()):  # task-space laws: the hand
+        paths = [plot_ee_errors(results, out / "compare_ee_error.png")]
+    else:
+        paths = [_error_figure(results, out / "compare_errors.png", title="Tracking errors")]
     n = next(iter(results.values())).n
     fig, axes = _figure(n, title="Control torques")
     for name, result in results.items():
+        on_top = name == RECOMMENDED  # drawn above the others, black: the others' chatter does not hide it
         for i, ax in enumerate(axes):
-            ax.plot(result["t"], result["tau"][:, i], lw=0.9, label=name)
+            ax.plot(result["t"], result["tau"][:, i], lw=1.1 if on_top else 0.8, label=name,
+                    **({"color": "k", "zorder": 3} if on_top else {"alpha": 0.8}))
     for i, ax in enumerate(axes):
         ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
     _mark_events(list(results.values()), axes)
@@ -300,49 +317,89 @@ def _base_angle(result: SimulationResult) -> np.ndarray:
     return base_rotation_angle(result)
 
 
+def _equal_limits(points: np.ndarray, floor: float) -> tuple[np.ndarray, float]:
+    """Centre ``(3,)`` and half-width [m] of a cube holding ``points`` ``(N, 3)``, at least ``floor`` wide."""
+    low, high = points.min(axis=0), points.max(axis=0)
+    return (low + high) / 2, max(float((high - low).max()) / 2 * 1.08, floor)
+
+
 def plot_ee_path(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
-    """End-effector path in 3D [m] (world), with the reference path (arrays ``ee_position``, ``ee_position_ref``).
+    """End-effector path in 3D [m] (world) over the reference path (arrays ``ee_position``, ``ee_position_ref``),
+    on equal axes: a circle looks like a circle, and a deviation looks as small as it is (its size is in the
+    title; ``ee_error.png`` draws it over time).
 
     Raises:
         ConfigurationError: the result has no end-effector arrays (not a task-space run).
     """
     _check_task(result)
     plt = _pyplot()
-    p, p_ref = result["ee_position"], result["ee_position_ref"]
-    fig = plt.figure(figsize=(6, 5))
+    p, p_ref = np.asarray(result["ee_position"]), np.asarray(result["ee_position_ref"])
+    deviation = float(np.linalg.norm(p_ref - p, axis=1).max())
+    fig = plt.figure(figsize=(6.4, 5.6), layout="constrained")
     ax = fig.add_subplot(projection="3d")
-    ax.plot(p_ref[:, 0], p_ref[:, 1], p_ref[:, 2], "k-", lw=1.2, label="reference")
-    ax.plot(p[:, 0], p[:, 1], p[:, 2], "r--", lw=1.0, label=_label(result, label))
-    ax.scatter(*p[0], color="g", s=20, label="start")
-    ax.set_xlabel("world x [m]")
-    ax.set_ylabel("world y [m]")
-    ax.set_zlabel("world z [m]")
-    ax.set_title("End-effector path")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
+    ax.plot(p_ref[:, 0], p_ref[:, 1], p_ref[:, 2], "-", color="0.6", lw=4.0, label="reference $p_{ref}$")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], "r-", lw=1.2, label=f"actual $p$ ({_label(result, label)})")
+    ax.scatter(*p[0], color="g", s=25, depthshade=False, label="start", zorder=5)
+    centre, half = _equal_limits(np.vstack([p, p_ref]), floor=0.01)  # at least a 2 cm cube: a still hand
+    for axis, setter, c in zip("xyz", (ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
+        setter(c - half, c + half)
+        getattr(ax, f"{axis}axis").get_major_formatter().set_useOffset(False)  # no offset text to collide with
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_xlabel("world x [m]", labelpad=8)
+    ax.set_ylabel("world y [m]", labelpad=8)
+    ax.set_zlabel("world z [m]", labelpad=8)
+    ax.set_title(f"End-effector path (largest deviation {1e3 * deviation:.3g} mm)")
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     return _save(fig, path)
 
 
 def plot_ee_error(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
-    """End-effector position error ``|p_ref - p|`` [m] (log scale), and the orientation error [rad] when controlled."""
+    """End-effector position error ``|p_ref - p|`` [mm] (log scale), the orientation error [rad] below it when
+    controlled (log scale), and the base rotation angle [rad] (``|log(R_b(0)^T R_b(t))|``, linear) at the bottom.
+    A log axis's bottom: half the 5th percentile of the positive values over the settled part of the run."""
     _check_task(result)
-    plt = _pyplot()
-    t = result["t"]
-    error = np.linalg.norm(result["ee_position_ref"] - result["ee_position"], axis=1)
-    fig, ax = plt.subplots(figsize=(7, 3.4), layout="constrained")
-    ax.semilogy(t, np.maximum(error, 1e-12), "b-", lw=0.9, label="position error [m]")
+    t = np.asarray(result["t"])
+    error = 1e3 * np.linalg.norm(result["ee_position_ref"] - result["ee_position"], axis=1)
+    panels: list[tuple[str, np.ndarray, str]] = [("end-effector error $|p_{ref} - p|$ [mm]", error, "b")]
     if "ee_rotation_ref" in result and np.isfinite(result["ee_rotation_ref"]).all():
         import pinocchio as pin
 
-        angle = [np.linalg.norm(pin.log3(a @ b.T)) for a, b in zip(result["ee_rotation_ref"], result["ee_rotation"],
-                                                                    strict=True)]
-        ax.semilogy(t, np.maximum(angle, 1e-12), "m-", lw=0.9, label="orientation error [rad]")
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("position error [m], orientation error [rad]")
-    ax.set_title(f"End-effector error ({_label(result, label)})")
-    _mark_events([result], [ax])
+        angle = np.array([np.linalg.norm(pin.log3(a @ b.T)) for a, b in zip(result["ee_rotation_ref"],
+                                                                             result["ee_rotation"], strict=True)])
+        panels.append(("orientation error [rad]", angle, "m"))
+    fig, axes = _figure(len(panels) + 1, title=f"End-effector error and base rotation ({_label(result, label)})")
+    axes[-1].plot(t, _base_angle(result), "k-", lw=0.9)  # linear: an attitude, not an error
+    axes[-1].set_ylabel(r"base rotation $|\log(R_b(0)^T R_b)|$ [rad]")
+    for ax, (ylabel, values, color) in zip(axes[:-1], panels, strict=True):
+        settled = values[(t >= t[0] + SETTLE_FRACTION * (t[-1] - t[0])) & (values > 0)]
+        floor = 0.5 * float(np.percentile(settled, ERROR_FLOOR_PERCENTILE)) if settled.size else 1e-12
+        ax.semilogy(t, np.maximum(values, 0.1 * floor), "-", color=color, lw=0.9)
+        ax.set_ylim(bottom=floor)
+        ax.set_ylabel(ylabel)
+    _mark_events([result], axes)
+    _legend(fig, axes)
+    return _save(fig, path)
+
+
+def plot_ee_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike[str]) -> Path:
+    """End-effector position error ``|p_ref - p|`` [mm] of several task-space runs over time, one curve each (log
+    scale; the bottom from the settled part of the runs, as :func:`plot_ee_error`)."""
+    runs = list(results.values())
+    for result in runs:
+        _check_task(result)
+    errors = [1e3 * np.linalg.norm(r["ee_position_ref"] - r["ee_position"], axis=1) for r in runs]
+    settled = [e[(np.asarray(r["t"]) >= r["t"][0] + SETTLE_FRACTION * (r["t"][-1] - r["t"][0])) & (e > 0)]
+               for r, e in zip(runs, errors, strict=True)]
+    positive = np.concatenate(settled) if settled else np.empty(0)
+    floor = 0.5 * float(np.percentile(positive, ERROR_FLOOR_PERCENTILE)) if positive.size else 1e-12
+    fig, (ax,) = _figure(1, panel_height=3.0, title="End-effector error")
+    for (name, result), e in zip(results.items(), errors, strict=True):
+        style = {"color": "k", "zorder": 3, "lw": 1.1} if name == RECOMMENDED else {"lw": 0.9}
+        ax.semilogy(result["t"], np.maximum(e, 0.1 * floor), label=name, **style)
+    ax.set_ylim(bottom=floor)
+    ax.set_ylabel("end-effector error $|p_{ref} - p|$ [mm]")
+    _mark_events(runs, [ax])
     _legend(fig, [ax])
-    ax.grid(alpha=0.3, which="both")
     return _save(fig, path)
 
 

@@ -22,7 +22,11 @@ def base_rotation_angle(result: SimulationResult) -> np.ndarray:
     return np.array([np.linalg.norm(pin.log3(R0.T @ pin.Quaternion(q).toRotationMatrix())) for q in quats])
 
 
-def task_summary(result: SimulationResult, *, settle_fraction: float = 0.3) -> dict[str, Any]:
+#: The first fraction of a task-space run left out of its ``*_settled`` figures (and of the floor of its error plots).
+SETTLE_FRACTION = 0.3
+
+
+def task_summary(result: SimulationResult, *, settle_fraction: float = SETTLE_FRACTION) -> dict[str, Any]:
     """End-effector error, base translation and rotation, EE travel and torque of a task-space run.
 
     Args:
