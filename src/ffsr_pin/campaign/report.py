@@ -18,6 +18,19 @@ from .options import STATUSES
 from .statistics import summarize_store
 from .store import load_store
 
+#: (unit, scale from the stored SI value) of a store's metric columns, by name without the joint suffix; joint
+#: errors in mrad as everywhere else (revolute joints).
+METRIC_UNITS: dict[str, tuple[str, float]] = {
+    "rms_error": ("mrad", 1e3), "max_error": ("mrad", 1e3), "iae": ("rad s", 1.0), "max_torque": ("N m", 1.0),
+    "torque_variation": ("N m", 1.0), "model_error": ("-", 1.0), "torque_energy": ("N^2 m^2 s", 1.0),
+    "momentum_drift": ("-", 1.0), "final_lambda_hat": ("-", 1.0),
+}
+
+
+def _metric_unit(metric: str) -> tuple[str, float]:
+    base = metric.removesuffix("_worst").rstrip("0123456789").removesuffix("_")
+    return METRIC_UNITS.get(base, ("?", 1.0))
+
 
 def write_report(store: str | os.PathLike[str], *, success_bound: float | None = None) -> Path:
     """Write ``STORE/report/index.md`` (PNG figures beside it) and a self-contained ``report.html``.
@@ -49,61 +62,73 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
         atomic_write_bytes(folder / name, lambda handle: handle.write(buffer.getvalue()))
         figures.append((name, caption))
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    worst_by_controller = {}
     for name in summaries:
         worst = [max(table[f"max_error_{j + 1}"][i] for j in range(n)) for i in range(len(table["sample"]))
                  if table["controller"][i] == name and table["status"][i] == "ok"]
         if worst:
-            ax.hist(np.log10(np.maximum(worst, 1e-12)), bins=40, alpha=0.6, label=name)
-    ax.axvline(np.log10(bound), color="k", linestyle="--", label=f"bound {bound:g} rad")
-    ax.set_xlabel(r"$\log_{10}$ max$_j$ max$_t |e_j|$ over the tracking window [rad]")
+            worst_by_controller[name] = np.log10(np.maximum(1e3 * np.asarray(worst), 1e-9))  # [mrad]
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    if worst_by_controller:  # one set of bins for every controller, so that the bars compare
+        values = np.concatenate(list(worst_by_controller.values()))
+        low, high = float(values.min()), float(values.max())
+        bins = np.linspace(low - 0.05, high + 0.05, 41) if high > low else np.linspace(low - 0.5, low + 0.5, 41)
+        for name, logs in worst_by_controller.items():
+            ax.hist(logs, bins=bins, alpha=0.6, label=name)
+    ax.axvline(np.log10(1e3 * bound), color="k", linestyle="--", label=f"success bound {1e3 * bound:g} mrad")
+    ax.set_xlabel(r"$\log_{10}$ of max$_j$ max$_t |e_j|$ over the tracking window [mrad]")
     ax.set_ylabel("runs")
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: no 0.5 runs
-    ax.legend()
-    save(fig, "max_error.png", "Distribution of the worst-joint tracking error (runs that did not diverge).")
+    fig.legend(loc="outside lower center", ncol=4, fontsize=8, frameon=False)  # off the data
+    save(fig, "max_error.png", "Distribution of the worst-joint tracking error (runs that did not diverge), "
+                               "the same bins for every controller.")
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = plt.subplots(figsize=(7, 3.5), layout="constrained")
     names = list(summaries)
     bottom = np.zeros(len(names))
+    categories: list[tuple[str, np.ndarray]] = []
     for status in STATUSES:
         counts = np.array([summaries[c].statuses[status] for c in names], dtype=float)
         if status == "ok":
             succ = np.array([summaries[c].successes for c in names], dtype=float)
-            ax.bar(names, succ, bottom=bottom, label="ok, success")
-            bottom += succ
-            counts = counts - succ
-            ax.bar(names, counts, bottom=bottom, label="ok, error above bound")
+            categories += [("ok, success", succ), ("ok, error above bound", counts - succ)]
         else:
-            ax.bar(names, counts, bottom=bottom, label=status)
-        bottom += counts
+            categories.append((status.replace("_", " "), counts))
+    for label, counts in categories:
+        if counts.any():  # only the outcomes that occurred
+            ax.bar(names, counts, bottom=bottom, label=label)
+            bottom += counts
     ax.set_ylabel("runs")
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.legend(fontsize=8)
+    fig.legend(loc="outside right center", fontsize=8, frameon=False)
     save(fig, "outcomes.png", "Outcome of every run per controller.")
 
     lines = [f"# Campaign report: {manifest['scenario']}", "",
              f"Seed {manifest['seed']}, {manifest['samples']} samples, "
              f"controllers {', '.join(manifest['controllers'])}; "
              f"tracking window {manifest['tracking_window']} s. A run **succeeds** when it does not diverge and "
-             f"max_j max_t |e_j| over the window <= {bound:g} rad.", "",
-             "| controller | runs | success rate | ok | diverged | invalid plant | error | "
-             "p50 max-error [rad] | p95 max-error [rad] | max [rad] |",
+             f"max_j max_t |e_j| over the window <= {1e3 * bound:g} mrad.", "",
+             "| controller | runs [-] | success rate [%] | ok [-] | diverged [-] | invalid plant [-] | error [-] | "
+             "p50 max e [mrad] | p95 max e [mrad] | max e [mrad] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in summaries.items():
         p = s.percentiles.get("max_error_worst", {})
-        lines.append(f"| {name} | {s.runs} | {100 * s.success_rate:.1f} % | {s.statuses['ok']} | "
+        lines.append(f"| {name} | {s.runs} | {100 * s.success_rate:.1f} | {s.statuses['ok']} | "
                      f"{s.statuses['diverged']} | {s.statuses['invalid_plant']} | {s.statuses['error']} | "
-                     f"{p.get('p50', math.nan):.4g} | {p.get('p95', math.nan):.4g} | {p.get('max', math.nan):.4g} |")
+                     f"{1e3 * p.get('p50', math.nan):.4g} | {1e3 * p.get('p95', math.nan):.4g} | "
+                     f"{1e3 * p.get('max', math.nan):.4g} |")
     lines += ["", "## Metric percentiles (runs that did not diverge)", ""]
     for name, s in summaries.items():
-        lines += [f"### {name}", "", "| metric | p5 | p50 | p95 | max |", "|---|---|---|---|---|"]
+        lines += [f"### {name}", "", "| metric | unit | p5 | p50 | p95 | max |", "|---|---|---|---|---|---|"]
         for metric, p in s.percentiles.items():
-            lines.append(f"| {metric} | {p['p5']:.4g} | {p['p50']:.4g} | {p['p95']:.4g} | {p['max']:.4g} |")
+            unit, scale = _metric_unit(metric)
+            lines.append(f"| {metric} | {unit} | {scale * p['p5']:.4g} | {scale * p['p50']:.4g} | "
+                         f"{scale * p['p95']:.4g} | {scale * p['max']:.4g} |")
         lines.append("")
     lines += ["## Worst cases", ""]
     param_cols = [c for c, _ in manifest["columns"] if c.startswith(("link_mass", "base_mass", "disturbance",
                                                                        "delay"))]
-    lines += ["| controller | sample | worst max-error [rad] | " + " | ".join(param_cols) + " |",
+    lines += ["| controller | sample | worst max e [mrad] | " + " | ".join(param_cols) + " |",
               "|---|---|---|" + "---|" * len(param_cols)]
     where = {(table["sample"][i], table["controller"][i]): i for i in range(len(table["sample"]))}
     for name, s in summaries.items():
@@ -111,7 +136,7 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
             i = where[(sample, name)]
             worst = max(table[f"max_error_{j + 1}"][i] for j in range(n))
             values = " | ".join(f"{table[c][i]:.4g}" for c in param_cols)
-            lines.append(f"| {name} | {sample} | {worst:.4g} | {values} |")
+            lines.append(f"| {name} | {sample} | {1e3 * worst:.4g} | {values} |")
     failed = [i for i in range(len(table["sample"])) if table["status"][i] != "ok"][:20]
     if failed:
         lines += ["", "## Failed runs (first 20)", "", "| controller | sample | status | reason |", "|---|---|---|---|"]

@@ -90,13 +90,24 @@ class CampaignSummary:
         return self.executed / self.run_time if self.run_time > 0 else math.nan
 
     def table(self) -> str:
-        """A plain-text table: per controller, runs, success rate, statuses, median and p95 worst error."""
-        lines = [f"{'controller':<18} {'runs':>6} {'success':>8} {'p50 max|e|':>11} {'p95 max|e|':>11}  statuses"]
+        """A plain-text table, names over ``[units]``: per controller, runs, success rate, the median and 95th
+        percentile of the worst-joint tracking error [mrad], and the count of each outcome."""
+        columns = ["runs", "success", "p50 max e", "p95 max e", "ok", "diverged", "invalid plant", "error"]
+        units = ["", "[%]", "[mrad]", "[mrad]", "", "", "", ""]
+        rows = []
         for name, s in self.per_controller.items():
             p = s.percentiles.get("max_error_worst", {})
-            lines.append(f"{name:<18} {s.runs:>6} {100 * s.success_rate:>7.1f}% {p.get('p50', math.nan):>11.4g} "
-                         f"{p.get('p95', math.nan):>11.4g}  {s.statuses}")
-        return "\n".join(lines)
+            rows.append([name, str(s.runs), f"{100 * s.success_rate:.1f}", f"{1e3 * p.get('p50', math.nan):.4g}",
+                         f"{1e3 * p.get('p95', math.nan):.4g}", str(s.statuses["ok"]), str(s.statuses["diverged"]),
+                         str(s.statuses["invalid_plant"]), str(s.statuses["error"])])
+        header, unit_row = ["controller", *columns], ["", *units]
+        widths = [max(len(r[i]) for r in [header, unit_row, *rows]) for i in range(len(header))]
+
+        def line(cells: list[str]) -> str:
+            return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                             for i, (c, w) in enumerate(zip(cells, widths, strict=True))).rstrip()
+
+        return "\n".join([line(header), line(unit_row), *map(line, rows)])
 
 
 def summarize_store(store: str | os.PathLike[str], controllers: Iterable[str] | None = None,
