@@ -70,9 +70,10 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
             worst_by_controller[name] = np.log10(np.maximum(1e3 * np.asarray(worst), 1e-9))  # [mrad]
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     if worst_by_controller:  # one set of bins for every controller, so that the bars compare
-        values = np.concatenate(list(worst_by_controller.values()))
-        low, high = float(values.min()), float(values.max())
-        bins = np.linspace(low - 0.05, high + 0.05, 41) if high > low else np.linspace(low - 0.5, low + 0.5, 41)
+        pooled = np.concatenate(list(worst_by_controller.values()))
+        low, high = float(pooled.min()), float(pooled.max())
+        pad = 0.05 if high > low else 0.5
+        bins = np.linspace(low - pad, high + pad, 41).tolist()
         for name, logs in worst_by_controller.items():
             ax.hist(logs, bins=bins, alpha=0.6, label=name)
     ax.axvline(np.log10(1e3 * bound), color="k", linestyle="--", label=f"success bound {1e3 * bound:g} mrad")
