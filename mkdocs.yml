@@ -4,6 +4,8 @@ site_description: Dynamics and control of free-floating space robots, built on P
 docs_dir: docs
 site_dir: site
 strict: true
+# pages as theory.html, links to files: the built site browses from disk (file://), no server needed
+use_directory_urls: false
 
 theme:
   name: material

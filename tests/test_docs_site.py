@@ -71,6 +71,36 @@ def _is_remote(url: str) -> bool:
     return url.lower().startswith(("http://", "https://", "//"))
 
 
+class _Anchors(HTMLParser):
+    """Every ``<a href>`` of a page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.found: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        if tag == "a":
+            self.found += [value for name, value in attrs if name == "href" and value]
+
+
+def test_the_site_browses_from_disk(site: Path) -> None:
+    """Every link between pages names a file (``theory.html``), not a folder a browser on file:// would list."""
+    pages = [page for page in sorted(site.rglob("*.html")) if page.name != "404.html"]  # 404: a server's page
+    assert (site / "theory.html").is_file() and (site / "tutorials" / "own-urdf.html").is_file()
+    checked = 0
+    for page in pages:
+        anchors = _Anchors()
+        anchors.feed(page.read_text(encoding="utf-8"))
+        for href in anchors.found:
+            target = href.split("#", 1)[0].split("?", 1)[0]
+            if not target or _is_remote(target) or target.startswith(("mailto:", "javascript:")):
+                continue
+            resolved = (page.parent / target).resolve()
+            assert resolved.is_file(), f"{page.relative_to(site)}: link {href!r} is not a file"
+            checked += 1
+    assert checked > 100
+
+
 def test_built_pages_load_nothing_from_another_host(site: Path) -> None:
     pages = sorted(site.rglob("*.html"))
     assert len(pages) >= 10, pages
@@ -83,7 +113,7 @@ def test_built_pages_load_nothing_from_another_host(site: Path) -> None:
             remote[str(page.relative_to(site))] = bad
     assert remote == {}, f"pages that load from another host: {remote}"
     theory = _References()
-    theory.feed((site / "theory" / "index.html").read_text(encoding="utf-8"))
+    theory.feed((site / "theory.html").read_text(encoding="utf-8"))
     scripts = [url for tag, url in theory.found if tag == "script"]
     assert any(url.endswith("mathjax/tex-chtml.js") for url in scripts), scripts  # MathJax is on the page
     assert (site / "javascripts" / "mathjax" / "output" / "chtml" / "fonts" / "woff-v2"
@@ -130,7 +160,7 @@ def test_theory_page_typesets_offline_in_chromium(served: str, tmp_path: Path) -
             context.route("**/*", route)
             page = context.new_page()
             page.on("pageerror", lambda error: errors.append(str(error)))
-            page.goto(served + "theory/", wait_until="load")
+            page.goto(served + "theory.html", wait_until="load")
             try:
                 page.wait_for_function("window.MathJax && MathJax.startup && MathJax.startup.promise",
                                        timeout=TIMEOUT_MS)

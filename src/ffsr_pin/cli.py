@@ -130,6 +130,7 @@ def format_report(report: Any) -> str:
         lines.append(f"  {c.status.upper():<4}  {c.name:<{width}}  {c.description}{figure}")
         if c.detail and (c.status != "pass" or c.residual is not None):
             lines.append(f"        {'':<{width}}  {c.detail}")
+    lines += [f"note    {note}" for note in getattr(report, "notes", [])]
     if report.passed:
         lines.append(f"all {len(report.checks)} checks passed")
     else:

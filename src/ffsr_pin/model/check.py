@@ -148,6 +148,8 @@ class CheckReport:
         dynamics_path: ``"compiled kernel"`` or ``"pure Python"`` (what the
             public methods, and so the checks, ran).
         checks: the verdicts, in the order run.
+        notes: what looks wrong for a free-floating robot without failing a check (a URDF whose root link is a
+            fixed world frame: :func:`fixed_base_note`).
     """
 
     robot: str
@@ -165,6 +167,7 @@ class CheckReport:
     states: int = 0
     dynamics_path: str = ""
     checks: list[CheckResult] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
@@ -428,6 +431,24 @@ def check_robot(robot: SpaceRobot, *, frame: str | None = None, seed: int = 0, s
     return report
 
 
+#: Root-link names of a fixed-base description: the link a fixed-base arm is bolted to the world by.
+FIXED_BASE_ROOTS = ("world", "map", "odom", "ground", "earth", "universe")
+
+
+def fixed_base_note(root: Any) -> str | None:
+    """A note when the URDF (its parsed ``<robot>`` element) looks like a fixed-base description: its root link is
+    named like the world (:data:`FIXED_BASE_ROOTS`). ffsr-pin makes the root link the free-floating base, so such a
+    file simulates a "spacecraft" with the mass of the world link (usually none) plus what is fixed to it."""
+    links = [link.get("name") for link in root.findall("link")]
+    children = {child.get("link") for joint in root.findall("joint") for child in joint.findall("child")}
+    roots = [name for name in links if name not in children]
+    if len(roots) != 1 or (roots[0] or "").lower() not in FIXED_BASE_ROOTS:
+        return None
+    return (f"the root link is {roots[0]!r}: this looks like a fixed-base description (an arm bolted to the world). "
+            "ffsr-pin makes the root link the free-floating spacecraft base (a free-flyer joint, zero gravity): "
+            f"remove the {roots[0]!r} link, or make the root the spacecraft's body with its real mass and inertia")
+
+
 def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: int = 0,
                states: int = 5) -> CheckReport:
     """Check a URDF file whose root link is the spacecraft base.
@@ -463,6 +484,9 @@ def check_urdf(path: str | os.PathLike[str], *, frame: str | None = None, seed: 
         report.checks.append(CheckResult("inertias", SKIP, "not run", detail="the model could not be built"))
         return _skip_numerical(report, "the model could not be built")
     report.checks.append(CheckResult("structure", PASS, "free-flyer model with joints and invertible H_b"))
+    note = fixed_base_note(root)
+    if note is not None:
+        report.notes.append(note)
     report = check_robot(robot, frame=frame, seed=seed, states=states, _report=report)
     if all(check.passed for check in report.checks if check.name == "inertias"):  # the rule of from_urdf
         warn_link_inertias(link_inertia_problems(root, source=source), source=source)
