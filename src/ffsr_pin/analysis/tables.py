@@ -58,14 +58,16 @@ def _window(summaries: Mapping[str, Mapping[str, Any]], name: str) -> str:
     return " or ".join(f"[{a:g}, {b:g}] s" for a, b in sorted(spans))
 
 
-def comparison_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
+def comparison_table(summaries: Mapping[str, Mapping[str, Any]], *, exclude: tuple[str, ...] = ()) -> str:
     """The Markdown table of ``summaries`` (``controller -> metrics.summary(result)``), one row per controller,
     and a last line stating the windows.
 
-    Missing figures (e.g. no network, no ``lambda_hat``) are ``-``.
+    Missing figures (e.g. no network, no ``lambda_hat``) are ``-``. ``exclude``: summary keys whose columns are
+    left out (e.g. ``("wall_time",)`` for a table that must not change from run to run).
     """
-    header = ["controller"] + [title for title, _, _ in TABLE_COLUMNS]
-    rows = [[name] + [_cell(summary.get(key), scale) for _, key, scale in TABLE_COLUMNS]
+    columns = [column for column in TABLE_COLUMNS if column[1] not in exclude]
+    header = ["controller"] + [title for title, _, _ in columns]
+    rows = [[name] + [_cell(summary.get(key), scale) for _, key, scale in columns]
             for name, summary in summaries.items()]
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
 

@@ -17,11 +17,11 @@ definite, a value out of its declared bounds or an array with the wrong number o
                                        #   for (relative to this file), before the URDF's folder,
                                        #   its parent and example-robot-data's share folder
     # example = "panda"                # an example-robot-data arm mounted on a base:
-    # base_mass = 400.0                #   [kg]
-    # base_inertia = [60.0, 70.0, 80.0]#   [kg m^2], (3,) principal moments or (3, 3)
+    # base_mass = 400.0                #   [kg] (default 500)
+    # base_inertia = [60.0, 70.0, 80.0]#   [kg m^2], (3,) principal moments or (3, 3) (default 100 each)
     # base_size = 1.0                  #   [m], edge of the drawn cube
-    # mount = { xyz = [0.0, 0.0, 0.5], rpy = [0.0, 0.0, 0.0] }  # [m], [rad]
-    # lock_joints = ["panda_finger_joint1", "panda_finger_joint2"]
+    # mount = { xyz = [0.0, 0.0, 0.5], rpy = [0.0, 0.0, 0.0] }  # arm root in the base frame [m], [rad]
+    # lock_joints = ["panda_finger_joint1", "panda_finger_joint2"]  # default: gripper joints
 
     [nominal]                          # optional: the model a model-based controller uses
     urdf = "two_link_nominal"          # same keys as [robot], or none of urdf/example to

@@ -1,0 +1,147 @@
+"""Docs that stay true: the figures, tables and outputs the documentation quotes, produced from the code.
+
+Each generated block sits between ``<!-- BEGIN generated: NAME (...) -->`` and ``<!-- END generated: NAME -->``
+in a page (the markers of ``ffsr_pin.control.registry.update_docs``, one mechanism for every generated block):
+
+* ``scenario-keys`` (docs/cli.md): every table and key of a scenario file, from the TOML blocks the readers
+  declare in their docstrings (``scenario.files.reader``, ``.task``, ``.events``), whose completeness
+  ``tests/test_docs_numbers.py`` checks against the keys the readers accept (cheap);
+* ``check-two-link`` (docs/cli.md): what ``ffsr-pin check two_link`` prints (about a second);
+* ``reproduction-table`` (docs/reproduction.md): the comparison table of the paper scenario's six
+  controllers (examples/two_link.py's runs, about 30 s on one core; wall times left out).
+
+``python benchmarks/docs_numbers.py`` rewrites the blocks (and, with ``--figures``, the ``robust`` figures in
+docs/img/); ``--check`` exits 1, printing a diff, when a committed block differs from what the code prints now
+(``--quick``: only the cheap blocks). CI runs ``--check``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import difflib
+import inspect
+import io
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CONTROLLERS = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
+ROBUST_FIGURES = ["fig1_model", "fig2_tracking_joint1", "fig3_tracking_joint2", "fig4_torque_joint1",
+                  "fig5_torque_joint2", "errors", "base"]
+
+
+def _toml_block(docstring: str) -> str:
+    """The first ``.. code-block:: toml`` of a reST docstring, dedented."""
+    lines = docstring.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.strip() == ".. code-block:: toml") + 1
+    body: list[str] = []
+    for line in lines[start:]:
+        if line.strip() and not line.startswith("    "):
+            break
+        body.append(line[4:])
+    return "\n".join(body).strip("\n")
+
+
+def scenario_keys() -> str:
+    """Every table and key of a scenario file: the readers' declared TOML blocks, in file order."""
+    from ffsr_pin.scenario.files import events, reader, task
+
+    main = _toml_block(inspect.getdoc(reader) or "")
+    # the reader's block names [task], [target] and [[event]] in one line each: the modules that read them say more
+    main = re.sub(r"^\[target\].*\n\[\[event\]\].*$", "", main, flags=re.M).rstrip()
+    return "\n\n".join(["```toml", main, _toml_block(inspect.getdoc(task) or ""),
+                        _toml_block(inspect.getdoc(events) or "")]).replace("```toml\n\n", "```toml\n") + "\n```"
+
+
+def check_two_link() -> str:
+    """``ffsr-pin check two_link`` as a newcomer sees it (the package path shortened to ``.../ffsr_pin``)."""
+    import ffsr_pin
+    from ffsr_pin import cli
+
+    stream = io.StringIO()
+    with contextlib.redirect_stdout(stream):
+        code = cli.main(["check", "two_link"])
+    assert code == 0, "the paper's robot fails its check"
+    package = str(Path(ffsr_pin.__file__).resolve().parent)
+    printed = stream.getvalue().replace(package, ".../ffsr_pin").rstrip()
+    return f"```text\n$ ffsr-pin check two_link\n{printed}\n```"
+
+
+def reproduction_table(figures: Path | None = None) -> str:
+    """The comparison table of the paper scenario's six controllers (no wall times: they vary from run to run)."""
+    from ffsr_pin.analysis import metrics, plots
+    from ffsr_pin.analysis.tables import comparison_table
+    from ffsr_pin.scenario.presets import paper_two_link
+
+    scenario = paper_two_link()
+    summaries = {}
+    for name in CONTROLLERS:
+        controller = scenario.controller(name)
+        result = scenario.run(controller, record_f=hasattr(controller, "Lambda"), progress=False)
+        summaries[name] = metrics.summary(result)
+        if figures is not None and name == "robust":
+            plots.paper_figures(result, figures, prefix="robust_", label=name)
+    return comparison_table(summaries, exclude=("wall_time",))
+
+
+#: (page, block name, generator, cheap) of every generated block.
+BLOCKS: list[tuple[str, str, Callable[[], str], bool]] = [
+    ("docs/cli.md", "scenario-keys", scenario_keys, True),
+    ("docs/cli.md", "check-two-link", check_two_link, False),
+    ("docs/reproduction.md", "reproduction-table", reproduction_table, False),
+]
+
+
+def _pattern(name: str) -> re.Pattern[str]:
+    name = re.escape(name)
+    return re.compile(rf"<!-- BEGIN generated: {name}[^\n]*-->\n.*?<!-- END generated: {name} -->", re.S)
+
+
+def block(name: str, body: str) -> str:
+    return (f"<!-- BEGIN generated: {name} (benchmarks/docs_numbers.py; edit the code, not this) -->\n{body}\n"
+            f"<!-- END generated: {name} -->")
+
+
+def committed(page: str, name: str) -> str:
+    """The generated block ``name`` as committed in ``page``."""
+    match = _pattern(name).search((ROOT / page).read_text(encoding="utf-8"))
+    if match is None:
+        raise SystemExit(f"{page}: no generated block {name!r}")
+    return match.group(0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--check", action="store_true", help="exit 1 when a committed block differs")
+    parser.add_argument("--quick", action="store_true", help="only the cheap blocks")
+    parser.add_argument("--figures", action="store_true", help="also rewrite the robust figures in docs/img/")
+    args = parser.parse_args(argv)
+    drift = 0
+    for page, name, make, cheap in BLOCKS:
+        if args.quick and not cheap:
+            continue
+        if make is reproduction_table and args.figures and not args.check:
+            body = reproduction_table(ROOT / "docs" / "img")
+        else:
+            body = make()
+        new, old = block(name, body), committed(page, name)
+        if new == old:
+            continue
+        if args.check:
+            drift += 1
+            sys.stdout.writelines(difflib.unified_diff(old.splitlines(True), new.splitlines(True),
+                                                       f"{page} (committed)", f"{page} (the code now)"))
+            print(f"\n{page}: block {name!r} drifted from what the code prints; run python benchmarks/docs_numbers.py")
+        else:
+            path = ROOT / page
+            text = path.read_text(encoding="utf-8")
+            path.write_text(text.replace(old, new), encoding="utf-8")
+            print(f"updated {page}: {name}")
+    return 1 if drift else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
