@@ -8,7 +8,10 @@ in a page (the markers of ``ffsr_pin.control.registry.update_docs``, one mechani
   ``tests/test_docs_numbers.py`` checks against the keys the readers accept (cheap);
 * ``check-two-link`` (docs/cli.md): what ``ffsr-pin check two_link`` prints (about a second);
 * ``reproduction-table`` (docs/reproduction.md): the comparison table of the paper scenario's six
-  controllers (examples/two_link.py's runs, about 30 s on one core; wall times left out).
+  controllers (examples/two_link.py's runs, about 30 s on one core; wall times left out);
+* ``own-urdf-compare``, ``arm-on-satellite-compare`` (the tutorials): what ``ffsr-pin compare`` prints for the
+  tutorial's own URDF and scenario file (taken from the page's code blocks) and for
+  examples/panda_on_base.toml (about 40 s; wall times left out).
 
 ``python benchmarks/docs_numbers.py`` rewrites the blocks (and, with ``--figures``, the ``robust`` figures in
 docs/img/); ``--check`` exits 1, printing a diff, when a committed block differs from what the code prints now
@@ -87,11 +90,60 @@ def reproduction_table(figures: Path | None = None) -> str:
     return comparison_table(summaries, exclude=("wall_time",))
 
 
+def _code_block(page: str, language: str, containing: str) -> str:
+    """The first fenced ``language`` block of ``page`` whose text contains ``containing``."""
+    text = (ROOT / page).read_text(encoding="utf-8")
+    for match in re.finditer(rf"^```{language}\n(.*?)^```", text, flags=re.M | re.S):
+        if containing in match.group(1):
+            return match.group(1)
+    raise SystemExit(f"{page}: no ```{language} block containing {containing!r}")
+
+
+def _compare(scenario: Path, controllers: str, shown: str) -> str:
+    """What ``ffsr-pin compare`` prints for ``scenario`` (its short table, without the wall times)."""
+    import tempfile
+
+    from ffsr_pin import cli
+    from ffsr_pin.analysis import metrics
+    from ffsr_pin.analysis.tables import terminal_table
+    from ffsr_pin.results import SimulationResult
+
+    with tempfile.TemporaryDirectory() as out:
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = cli.main(["-q", "compare", str(scenario), "--controllers", controllers, "--out", out,
+                             "--no-figures"])
+        assert code == 0, f"compare {scenario} failed"
+        summaries = {name: metrics.summary(SimulationResult.load(Path(out) / f"{name}.npz"))
+                     for name in controllers.split(",")}
+    return f"```text\n$ {shown}\n{terminal_table(summaries, exclude=('wall_time',))}\n```"
+
+
+def own_urdf_compare() -> str:
+    """The own-URDF tutorial's compare, run on the URDF and scenario file the tutorial itself shows."""
+    import tempfile
+
+    page = "docs/tutorials/own-urdf.md"
+    with tempfile.TemporaryDirectory() as folder:
+        (Path(folder) / "my_robot.urdf").write_text(_code_block(page, "xml", "<robot"))
+        (Path(folder) / "my_robot.toml").write_text(_code_block(page, "toml", "[controller]"))
+        return _compare(Path(folder) / "my_robot.toml", "computed_torque,pd",
+                        "ffsr-pin compare my_robot.toml --controllers computed_torque,pd --out cmp")
+
+
+def arm_on_satellite_compare() -> str:
+    """The arm-on-satellite tutorial's compare of examples/panda_on_base.toml."""
+    return _compare(ROOT / "examples" / "panda_on_base.toml", "computed_torque,pd,robust",
+                    "ffsr-pin compare examples/panda_on_base.toml --controllers computed_torque,pd,robust "
+                    "--out out/panda-cmp")
+
+
 #: (page, block name, generator, cheap) of every generated block.
 BLOCKS: list[tuple[str, str, Callable[[], str], bool]] = [
     ("docs/cli.md", "scenario-keys", scenario_keys, True),
     ("docs/cli.md", "check-two-link", check_two_link, False),
     ("docs/reproduction.md", "reproduction-table", reproduction_table, False),
+    ("docs/tutorials/own-urdf.md", "own-urdf-compare", own_urdf_compare, False),
+    ("docs/tutorials/arm-on-satellite.md", "arm-on-satellite-compare", arm_on_satellite_compare, False),
 ]
 
 

@@ -130,7 +130,7 @@ def test_joint_panels(every_figure: Drawn, tmp_path: Path) -> None:
 def test_error_axes_span_the_error_after_the_transient(tmp_path: Path, drawn: Drawn) -> None:
     result = synthetic_result(3)
     plots.plot_errors(result, tmp_path / "e.png")
-    e = np.abs(result["q_ref"] - result["q"])
+    e = 1e3 * np.abs(result["q_ref"] - result["q"])  # [mrad], the unit of the error axes
     assert np.all(e[0] == 0.0)  # the run starts on the reference
     window = metrics.TRACKING_WINDOW.mask(np.asarray(result["t"]))
     for ax in drawn["e.png"].get_axes():
@@ -139,4 +139,4 @@ def test_error_axes_span_the_error_after_the_transient(tmp_path: Path, drawn: Dr
         # the bottom sits just below the error after the transient (not at the e(0) = 0 floor), the top above the peak
         assert 0.1 * e[window].min() <= bottom <= e[window].min(), (bottom, e[window].min())
         assert top >= e.max()
-        assert np.log10(top / bottom) < 4.0  # about three decades: 1e-3 to 0.5 rad, no more
+        assert np.log10(top / bottom) < 4.0  # about three decades: 1 to 500 mrad, no more

@@ -8,7 +8,8 @@ file, then rename) with :func:`ffsr_pin.results.atomic_write_bytes`.
 * :func:`plot_tracking` -- Figures 2-3: :math:`q_i` and :math:`q_{di}` for one joint [rad];
   :func:`plot_tracking_all` every joint.
 * :func:`plot_torque` -- Figures 4-5: :math:`\tau_i` for one joint [N m]; :func:`plot_torques_all` every joint.
-* :func:`plot_errors` -- tracking errors :math:`|e_i| = |q_{di} - q_i|` of every joint [rad] (log scale).
+* :func:`plot_errors` -- tracking errors :math:`|e_i| = |q_{di} - q_i|` of every joint [mrad] (log scale), the
+  unit of every table.
 * :func:`plot_base` -- base position [m] and attitude (rotation vector) [rad].
 * :func:`paper_figures` -- all of the above for one result into a directory.
 * :func:`comparison_figures` -- several controllers overlaid: tracking errors and torques per joint.
@@ -123,7 +124,7 @@ def _legend(fig: Any, axes: Sequence[Any]) -> None:
 
 
 def _error_limits(results: Sequence[SimulationResult], errors: Sequence[np.ndarray]) -> tuple[float, float]:
-    """``(bottom, top)`` [rad] of a log error axis: see the module doc."""
+    """``(bottom, top)`` of a log error axis, in the unit of ``errors``: see the module doc."""
     after, peak = [], 0.0
     for result, e in zip(results, errors, strict=True):
         t = np.asarray(result["t"], dtype=float)
@@ -213,7 +214,7 @@ def plot_torques_all(result: SimulationResult, path: str | os.PathLike[str], *, 
 
 
 def plot_errors(result: SimulationResult, path: str | os.PathLike[str], *, label: str | None = None) -> Path:
-    """Tracking errors ``|e_i|`` [rad] of every joint, one log panel per joint (range: see the module doc)."""
+    """Tracking errors ``|e_i|`` [mrad] of every joint, one log panel per joint (range: see the module doc)."""
     return _error_figure({_label(result, label): result}, path,
                          title=f"Tracking errors ({_label(result, label)})")
 
@@ -267,7 +268,7 @@ def paper_figures(result: SimulationResult, directory: str | os.PathLike[str], *
 def _error_figure(results: Mapping[str, SimulationResult], path: str | os.PathLike[str], *, title: str) -> Path:
     runs = list(results.values())
     n = runs[0].n
-    errors = [np.abs(np.asarray(r["q_ref"]) - np.asarray(r["q"])) for r in runs]
+    errors = [1e3 * np.abs(np.asarray(r["q_ref"]) - np.asarray(r["q"])) for r in runs]  # [mrad], as every table
     bottom, top = _error_limits(runs, errors)
     fig, axes = _figure(n, title=title)
     for (name, result), e in zip(results.items(), errors, strict=True):
@@ -276,14 +277,14 @@ def _error_figure(results: Mapping[str, SimulationResult], path: str | os.PathLi
             ax.semilogy(result["t"], np.maximum(e[:, i], 0.1 * bottom), label=name, **style)
     for i, ax in enumerate(axes):
         ax.set_ylim(bottom, top)
-        ax.set_ylabel(f"$|e_{{{i + 1}}}|$ [rad]")
+        ax.set_ylabel(f"$|e_{{{i + 1}}}|$ [mrad]")
     _mark_events(runs, axes)
     _legend(fig, axes)
     return _save(fig, path)
 
 
 def comparison_figures(results: dict[str, SimulationResult], directory: str | os.PathLike[str]) -> list[Path]:
-    """Overlay several runs of one scenario (``label -> result``): ``compare_errors.png`` (``|e_i|`` [rad],
+    """Overlay several runs of one scenario (``label -> result``): ``compare_errors.png`` (``|e_i|`` [mrad],
     log scale, range as :func:`plot_errors`) and ``compare_torques.png`` (``tau_i`` [N m]), one panel per
     joint, every joint; the :data:`RECOMMENDED` preset drawn on top, in black. Runs of task-space laws get
     ``compare_ee_error.png`` (:func:`plot_ee_errors`) instead of ``compare_errors.png``."""

@@ -127,7 +127,7 @@ def _worst(value: Any, scale: float) -> str:
     return f"{scale * value:.3g}"
 
 
-def terminal_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
+def terminal_table(summaries: Mapping[str, Mapping[str, Any]], *, exclude: tuple[str, ...] = ()) -> str:
     """The short form of :func:`comparison_table` for a terminal (at most :data:`TERMINAL_WIDTH` columns for
     controller names up to 20 characters): plain text, a row of names over a row of ``[units]``, each per-joint
     figure the worst joint's (largest over the joints), and a last line saying where the figures come from.
@@ -135,10 +135,10 @@ def terminal_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
     Task-space runs (every summary with a ``"task"`` entry) lead with the end-effector error [mm] over the
     settled part of the run and the base rotation [rad] (:data:`TASK_COLUMNS`); joint-space runs show the
     joint tracking error [mrad] (:data:`JOINT_COLUMNS`). The per-joint long form is
-    :func:`comparison_table` (``comparison.md``, ``table.md``).
+    :func:`comparison_table` (``comparison.md``). ``exclude``: summary keys whose columns are left out.
     """
     task = bool(summaries) and all("task" in s for s in summaries.values())
-    columns = TASK_COLUMNS if task else JOINT_COLUMNS
+    columns = [c for c in (TASK_COLUMNS if task else JOINT_COLUMNS) if c[2] not in exclude]
     names = ["controller", *(c[0] for c in columns)]
     units = ["", *(f"[{c[1]}]" for c in columns)]
     rows = [[name, *(_worst(_lookup(s, key), scale) for _, _, key, scale in columns)]
@@ -162,9 +162,12 @@ def terminal_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def _wrap(text: str) -> list[str]:
+    """``text`` in lines of at most :data:`TERMINAL_WIDTH`, never broken inside a window ``[a, b]``."""
+    import re
     import textwrap
 
-    return textwrap.wrap(text, TERMINAL_WIDTH)
+    glued = re.sub(r"\[([^\]]*?), ([^\]]*?)\]", "[\\1,\0\\2]", text)  # NUL: not a space, so no break there
+    return [line.replace("\0", " ") for line in textwrap.wrap(glued, TERMINAL_WIDTH)]
 
 
 #: (column header with unit, key of the summary's ``"task"`` entry, scale) of :func:`task_table`.
