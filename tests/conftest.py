@@ -28,7 +28,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         return
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     say = reporter.write_line if reporter is not None else (lambda text: print(text, file=sys.stderr, flush=True))
-    say(f"ffsr_pin: building the compiled kernel before the tests, once per environment (1.5-4 minutes; "
+    say(f"ffsr_pin: building the compiled kernel before the tests, once per environment (1.5 minutes or more; "
         f"cached in {kernel.cache_dir()}) ...")
     start = time.perf_counter()
     built = kernel.load_module() is not None

@@ -1,14 +1,14 @@
 """ffsr-pin: dynamics and control of free-floating space robots, on Pinocchio.
 
 Commands:
-  check     certify a URDF (or an example-robot-data arm on a base): structure,
-            masses, inertias, and the momentum-reduction identities at random states
-  simulate  run a scenario file, write the result .npz, metrics, figures, playback
-  compare   run one scenario with several controllers, print the side-by-side table
-  view      play a result in meshcat, or export it as one self-contained HTML file
-  campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
-  controllers  the controller presets and their parameters
-  export    a result as MATLAB .mat or CSV
+  check        certify a URDF (or an example-robot-data arm on a base): structure,
+               masses, inertias, and the momentum-reduction identities at random states
+  simulate     run a scenario file, write the result .npz, metrics, figures, playback
+  compare      run one scenario with several controllers, print the side-by-side table
+  view         play a result in meshcat, or export it as one self-contained HTML file
+  campaign     Monte-Carlo robustness campaigns on Dask (the campaign extra)
+  controllers  the controller presets and their parameters (yours: path/to/file.py:Class)
+  export       a result as MATLAB .mat or CSV
 
 Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
 simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``

@@ -22,8 +22,8 @@ The build goes to ``$FFSR_PIN_CACHE_DIR`` (default
 ``$XDG_CACHE_HOME/ffsr_pin`` or ``~/.cache/ffsr_pin``, or a per-user folder
 in the temporary directory when the home is read-only) under a key of the
 sources, the Pinocchio, NumPy and Python versions and the Pinocchio
-installation; it takes 1.5-4 minutes, once per environment. Processes that start together
-(Dask workers) wait on a file lock for one build.
+installation; it takes about 1.5 minutes on a quiet two-core machine (longer under load), once per
+environment. Processes that start together (Dask workers) wait on a file lock for one build.
 
 Whatever fails (no compiler, no CMake, missing headers) leaves the
 pure-Python backend in place, with one :class:`KernelUnavailableWarning`
@@ -291,8 +291,8 @@ def load_module() -> ModuleType | None:
                     remembered = _remembered_failure(marker)  # or failed to, now or in an earlier run
                     if remembered is not None:
                         raise _BuildFailed(remembered)
-                    _log.warning("ffsr_pin: compiling the kernel (once per environment, 1.5-4 minutes; cached in %s)",
-                                 directory)
+                    _log.warning("ffsr_pin: compiling the kernel (once per environment, 1.5 minutes or more; "
+                                 "cached in %s)", directory)
                     try:
                         _compile(target, directory / f"build-{key}.log")
                     except _BuildFailed as error:
