@@ -365,14 +365,15 @@ def describe_presets(names: list[str] | None = None) -> str:
         if parameters is None:
             lines.append("    parameters not declared (passed to the factory unchecked)")
         for p in parameters or ():
-            shared = "; shared: [controller] " + p.name if p.shared else ""
+            shared = "; shared: [controller]\0" + p.name if p.shared else ""  # NUL: no line break there
             unit = f" [{p.unit}]" if p.unit else ""
             default = p.default_text
             if p.shared:  # "`scenario.gains` (20)": the [controller] key says where it comes from
                 default = default.removeprefix("`scenario.gains` (").removesuffix(")")
             bounds = "" if p.bounds_text == "-" else ", " + p.bounds_text
-            lines += textwrap.wrap(f"{p.name}{unit}  {p.type_text}{bounds}; default {default}{shared}".replace("`", ""),
-                                   98, initial_indent="  ", subsequent_indent="      ")
+            text = f"{p.name}{unit}  {p.type_text}{bounds}; default {default}{shared}".replace("`", "")
+            lines += [line.replace("\0", " ") for line in textwrap.wrap(text, 98, initial_indent="  ",
+                                                                          subsequent_indent="      ")]
             lines += textwrap.wrap(p.description, 96, initial_indent="      ", subsequent_indent="      ")
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks)
