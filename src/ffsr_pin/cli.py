@@ -1,12 +1,14 @@
 """ffsr-pin: dynamics and control of free-floating space robots, on Pinocchio.
 
 Commands:
-  check     certify a URDF (or an example-robot-data arm on a base): structure,
-            masses, inertias, and the momentum-reduction identities at random states
-  simulate  run a scenario file, write the result .npz, metrics, figures, playback
-  compare   run one scenario with several controllers, print the side-by-side table
-  view      play a result in meshcat, or export it as one self-contained HTML file
-  campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
+  check        certify a URDF (or an example-robot-data arm on a base): structure,
+               masses, inertias, and the momentum-reduction identities at random states
+  simulate     run a scenario file, write the result .npz, metrics, figures, playback
+  compare      run one scenario with several controllers, print the side-by-side table
+  view         play a result in meshcat, or export it as one self-contained HTML file
+  campaign     Monte-Carlo robustness campaigns on Dask (the campaign extra)
+  controllers  the controller presets and their parameters (yours: path/to/file.py:Class)
+  export       a result as MATLAB .mat or CSV
 
 Exit codes: 0 success; 1 a check failed; 2 an error (bad input, a diverged
 simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
@@ -17,16 +19,19 @@ simulation, a missing feature), printed as one line ``ffsr-pin: error: ...``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 from .analysis import metrics
-from .analysis.tables import comparison_table
+from .analysis.tables import comparison_table, task_table, terminal_table
+from .control.registry import resolve_controller
 from .exceptions import (
     ConfigurationError,
     EventError,
@@ -59,6 +64,28 @@ class _Output:
     def notice(self, text: str) -> None:
         if not self.quiet:
             print(text, file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _warnings_as_notices(quiet: bool) -> Iterator[None]:
+    """Show the warnings raised while a command runs as one-line notices ``ffsr-pin: note: ...`` on stderr (none
+    with ``--quiet``), each once, in the scenario file's terms when the warning carries them
+    (:class:`~ffsr_pin.exceptions.FfsrPinWarning`'s ``file_message``), without Python's source line."""
+    shown: set[str] = set()
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: Any = None,
+             line: str | None = None) -> None:
+        text = getattr(message, "file_message", None) or str(message)
+        text = " ".join(text.split()).removeprefix("ffsr_pin: ")
+        if not issubclass(category, UserWarning) or category is UserWarning:
+            text = f"{category.__name__}: {text}"  # another library's warning: say what kind
+        if not quiet and text not in shown:
+            shown.add(text)
+            print(f"{PROG}: note: {text}", file=sys.stderr, flush=True)
+
+    with warnings.catch_warnings():  # the filters stay as they are (e.g. DeprecationWarning ignored); only the display
+        warnings.showwarning = show
+        yield
 
 
 def _one_line(error: BaseException) -> str:
@@ -105,6 +132,7 @@ def format_report(report: Any) -> str:
         lines.append(f"  {c.status.upper():<4}  {c.name:<{width}}  {c.description}{figure}")
         if c.detail and (c.status != "pass" or c.residual is not None):
             lines.append(f"        {'':<{width}}  {c.detail}")
+    lines += [f"note    {note}" for note in getattr(report, "notes", [])]
     if report.passed:
         lines.append(f"all {len(report.checks)} checks passed")
     else:
@@ -219,7 +247,7 @@ def _run(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_
     from .scenario.files import reader as config
 
     controller = config.controller_from_spec(spec, scenario, name, source=path)
-    label = name or spec["controller"]["name"]
+    label = spec["controller"]["name"] if name is None else resolve_controller(name)  # module:Class -> its name
     out.notice(f"simulating {scenario.name} with {label!r}: {scenario.t_final:g} s at dt = {scenario.dt:g} s")
     try:
         result = scenario.run(controller, progress=_progress(args), **config.run_options(spec))
@@ -251,6 +279,18 @@ def _output_folder(folder: Path) -> Path:
     return folder
 
 
+def _write_tables(directory: Path, title: str, summaries: dict[str, dict[str, Any]]) -> Path:
+    """``DIR/comparison.md``: the long forms of the tables (every figure, per joint; task-space figures first for a
+    task-space run), which the terminal shows in short (:func:`~ffsr_pin.analysis.tables.terminal_table`)."""
+    from .results import atomic_write_text
+
+    parts = [f"# {title}", ""]
+    if any("task" in s for s in summaries.values()):
+        parts += ["## End effector and base", "", task_table(summaries), "", "## Joints", ""]
+    parts += [comparison_table(summaries), ""]
+    return atomic_write_text(directory / "comparison.md", "\n".join(parts))
+
+
 def _notice_paths(paths: list[Path], out: _Output) -> None:
     for path in paths:
         out.notice(f"wrote {path}")
@@ -275,14 +315,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from .analysis import plots
 
-        _notice_paths(plots.paper_figures(result, args.out, label=label), out)
-        if "ee_position" in result:
+        if "ee_position" in result:  # a task-space run: the hand's error and the base's rotation first
             _notice_paths(plots.task_space_figures(result, args.out, label=label), out)
+        _notice_paths(plots.paper_figures(result, args.out, label=label), out)
     if args.html:
         from . import viz
 
         out.result(f"wrote {viz.export_html(result, args.out / 'playback.html', robot=scenario.robot)}")
-    out.result(comparison_table({label: summary}))
+    _notice_paths([_write_tables(args.out, scenario.name, {label: summary})], out)
+    out.result(terminal_table({label: summary}))
     return EXIT_OK
 
 
@@ -311,10 +352,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             from .control.task_space.metrics import task_summary
 
             summaries[label]["task"] = task_summary(result)
-    table = comparison_table(summaries)
-    from .results import atomic_write_text
-
-    atomic_write_text(args.out / "comparison.md", f"# {scenario.name}\n\n{table}\n")
+    _write_tables(args.out, scenario.name, summaries)
     _write_json(args.out / "metrics.json", {"scenario": scenario.name, "file": str(args.scenario),
                                              "controllers": summaries})
     if not args.no_figures:
@@ -323,8 +361,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _notice_paths(plots.comparison_figures(results, args.out), out)
         if all("ee_position" in r for r in results.values()):
             _notice_paths([plots.plot_base_attitude(results, args.out / "compare_base_attitude.png")], out)
-    out.result(table)
-    out.notice(f"wrote {len(results)} results, comparison.md and metrics.json to {args.out}")
+    out.result(terminal_table(summaries))
+    out.notice(f"wrote {len(results)} results, comparison.md (every figure per joint) and metrics.json to {args.out}")
     return EXIT_OK
 
 
@@ -364,8 +402,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         scenario, file_options = campaign.resolve_scenario_and_options(scenario, package_dirs=_package_dirs(args))
     try:
         summary = campaign.run_campaign(
-            scenario, samples=args.samples, seed=args.seed,
-            controllers=[c.strip() for c in args.controllers.split(",") if c.strip()], store=args.out,
+            scenario, samples=args.samples, seed=args.seed, controllers=_campaign_controllers(args), store=args.out,
             scheduler=args.scheduler, resume=args.resume, workers=args.workers,
             uncertainty=campaign.load_uncertainty(args.uncertainty),
             progress=not (args.no_progress or args.quiet),
@@ -384,6 +421,23 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _campaign_controllers(args: argparse.Namespace) -> list[str]:
+    """The registered names of ``--controllers`` (presets, ``module:Class``, ``path/to/file.py:Class``); by default
+    the scenario file's controller and ``robust`` (``paper`` and ``robust`` for the built-in paper_two_link)."""
+    if args.controllers is not None:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    elif os.path.isfile(args.scenario):
+        from .scenario.files.reader import load_spec
+
+        names = [load_spec(args.scenario)["controller"]["name"], "robust"]
+    else:
+        names = ["paper", "robust"]
+    try:
+        return list(dict.fromkeys(resolve_controller(name) for name in names))
+    except ConfigurationError as error:
+        raise ConfigurationError(f"--controllers: {error}") from None
+
+
 def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     from .campaign.options import DEFAULT_SUCCESS_BOUND
 
@@ -395,8 +449,9 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, required=True, help="number of samples N")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
     p.add_argument("--out", required=True, help="store directory")
-    p.add_argument("--controllers", default="pd,computed_torque",
-                   help="comma-separated registered controller names (default pd,computed_torque)")
+    p.add_argument("--controllers", default=None, metavar="A,B,...",
+                   help="comma-separated presets, module:Class or path/to/file.py:Class (default: the file's "
+                        "controller and robust; paper,robust for paper_two_link)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--resume", action="store_true", help="run only the pairs missing from the store")
     p.add_argument("--workers", type=int, default=None, help="workers of the embedded cluster (default: cores)")
@@ -413,6 +468,58 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar (as --quiet)")
     _add_package_dir(p)
     p.set_defaults(func=cmd_campaign)
+
+
+# ---------------------------------------------------------------------------- controllers
+def cmd_controllers(args: argparse.Namespace) -> int:
+    """``ffsr-pin controllers``: every registered preset with its declared parameters (``--load REF`` adds one)."""
+    from .control import registry
+
+    out = _Output(args.quiet)
+    for reference in args.load:
+        registry.resolve_controller(reference)
+    registry.load_entry_points()
+    out.result(registry.describe_presets([args.name] if args.name else None))
+    return EXIT_OK
+
+
+def _add_controllers(sub: Any, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("controllers", parents=[common], help="list the controller presets and their parameters",
+                       description="Every registered controller preset with its declared parameters (type, "
+                                   "bounds, unit, default), the built-in ones and those of installed packages "
+                                   "(entry-point group ffsr_pin.controllers). A scenario file's [controller] name, "
+                                   "--controller and --controllers also take module:Class or path/to/file.py:Class.")
+    p.add_argument("name", nargs="?", default=None, help="one preset (or module:Class, path/to/file.py:Class)")
+    p.add_argument("--load", action="append", default=[], metavar="REF",
+                   help="also load module:Class or path/to/file.py:Class (repeatable)")
+    p.set_defaults(func=cmd_controllers)
+
+
+# ---------------------------------------------------------------------------- export
+def cmd_export(args: argparse.Namespace) -> int:
+    """``ffsr-pin export``: a result ``.npz`` as MATLAB ``.mat`` or CSV."""
+    from .analysis.export import export_result
+
+    out = _Output(args.quiet)
+    path, notes = export_result(args.result, args.format, args.out)
+    for note in notes:
+        out.notice(f"{PROG}: note: {note}")
+    out.result(f"wrote {path}")
+    return EXIT_OK
+
+
+def _add_export(sub: Any, common: argparse.ArgumentParser) -> None:
+    from .analysis.export import FORMATS
+
+    p = sub.add_parser("export", parents=[common], help="a result as MATLAB .mat or CSV",
+                       description="Write RESULT.npz as MATLAB .mat (scipy.io.savemat: every array under its "
+                                   "result name, t, q, tau, ...; units, meta and events beside them) or as CSV "
+                                   "(one row per sample, a header naming every column's unit).")
+    p.add_argument("result", type=Path, help="a result .npz written by simulate/compare")
+    p.add_argument("--format", required=True, choices=FORMATS, help="mat or csv")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="output file (default: RESULT with the format's suffix)")
+    p.set_defaults(func=cmd_export)
 
 
 # ---------------------------------------------------------------------------- parser
@@ -459,7 +566,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "and, with --html, DIR/playback.html.")
     p.add_argument("scenario", type=Path, help="a scenario file (TOML)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
-    p.add_argument("--controller", metavar="NAME", help="override the file's controller.name")
+    p.add_argument("--controller", metavar="NAME",
+                   help="override the file's controller.name: a preset (ffsr-pin controllers), module:Class or "
+                        "path/to/file.py:Class")
     p.add_argument("--html", action="store_true", help="also write a self-contained HTML playback")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     _add_package_dir(p)
@@ -470,7 +579,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "DIR/comparison.md, DIR/metrics.json and overlay plots; print the table.")
     p.add_argument("scenario", type=Path, help="a scenario file (TOML)")
     p.add_argument("--controllers", metavar="A,B,...",
-                   help="comma-separated registered names (default: the file's controller)")
+                   help="comma-separated presets (ffsr-pin controllers), module:Class or path/to/file.py:Class "
+                        "(default: the file's controller)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     _add_package_dir(p)
@@ -485,6 +595,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_view)
 
     _add_campaign(sub, common)
+    _add_controllers(sub, common)
+    _add_export(sub, common)
     return parser
 
 
@@ -509,7 +621,8 @@ def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        code = args.func(args)
+        with _warnings_as_notices(getattr(args, "quiet", False)):
+            code = args.func(args)
     except (FfsrPinError, OSError) as error:
         # The boundary of every file the commands read or write: the library names the file in a damaged one
         # (results.reading), and any refusal of the operating system (a file where a folder is expected, a
