@@ -30,6 +30,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("control", ["control"]),
     ("analysis", ["analysis"]),
     ("sim", ["sim"]),
+    ("planning", ["planning"]),
     ("scenario", ["scenario"]),
     ("faces", ["viz", "campaign", "cli", ""]),
 ]

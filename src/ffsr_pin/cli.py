@@ -5,6 +5,7 @@ Commands:
             masses, inertias, and the momentum-reduction identities at random states
   simulate  run a scenario file, write the result .npz, metrics, figures, playback
   compare   run one scenario with several controllers, print the side-by-side table
+  plan      solve a scenario's [plan] with Crocoddyl, replay it on the full plant, compare (the plan extra)
   view      play a result in meshcat, or export it as one self-contained HTML file
   campaign  Monte-Carlo robustness campaigns on Dask (the campaign extra)
 
@@ -306,6 +307,84 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------------- plan
+def _format_plan(plan: Any, merit: dict[str, Any]) -> str:
+    """The plan command's table: the solver's figures, then the replay's against the baselines."""
+    state = "converged" if plan.converged else "NOT converged"
+    lines = [f"plan     {plan.iterations} Box-FDDP iterations ({state}), {plan.solve_time:.2f} s, "
+             f"{len(plan.t)} knots every {plan.step:g} s over {plan.duration:g} s ({plan.integrator})",
+             f"goal     replayed {merit['goal_error']:.3e} m from the goal at T (planned {plan.goal_error:.3e} m)",
+             f"base     largest rotation replayed {merit['base_rotation_max']:.3e} rad "
+             f"(planned {merit['base_rotation_planned']:.3e} rad)"]
+    for name in ("quintic", "reaction_null_space"):
+        if f"{name}_base_rotation_max" in merit:
+            lines.append(f"         {name}: {merit[f'{name}_base_rotation_max']:.3e} rad "
+                         f"(ratio plan / {name} {merit[f'rotation_ratio_{name}']:.3g}"
+                         + (f", goal error {merit[f'{name}_goal_error']:.3e} m" if f"{name}_goal_error" in merit
+                            else "") + ")")
+    lines.append(f"torque   largest |tau| / limit {merit['torque_ratio_max']:.3g} "
+                 f"({'within' if merit['within_torque_limits'] else 'BEYOND'} the limits)")
+    lines.append(f"momentum drift {merit['momentum_drift']:.2e} (plant); plan vs replay: attitude "
+                 f"{merit['plan_vs_replay_attitude']:.2e} rad, frame {merit['plan_vs_replay_frame']:.2e} m")
+    return "\n".join(lines)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """``ffsr-pin plan``: solve ``[plan]``, replay it on the plant, run the baselines; write ``plan.npz``,
+    ``metrics.json``, figures and ``playback.html``. A plan that did not converge is reported (stderr, metrics)."""
+    from . import planning
+    from .scenario.files import reader as config
+
+    out = _Output(args.quiet)
+    if config.load_spec(args.scenario).get("plan") is None:  # before solving anything
+        raise ConfigurationError(f"{args.scenario}: no [plan] table (ffsr-pin plan solves a scenario's [plan]; "
+                                 "see docs/planning.md)")
+    out.notice(f"planning {args.scenario} with Crocoddyl (Box-FDDP, RK4)")
+    spec, scenario = _load(args.scenario, args)  # solves the plan: the scenario's trajectory is the plan's
+    plan = scenario.trajectory.plan
+    out.notice(f"solved: {plan.iterations} iterations, {plan.solve_time:.2f} s"
+               + ("" if plan.converged else " (NOT converged: the replay below shows what it is worth)"))
+    args.out.mkdir(parents=True, exist_ok=True)
+    label, result = _run(spec, scenario, None, args.scenario, args.out, args, out)
+    name = spec["controller"]["name"]
+    feedforward = name in planning.FEEDFORWARD_CONTROLLERS
+    planning.with_plan(plan, result, feedforward=feedforward)
+    options = config.run_options(spec)
+    baselines: dict[str, Any] = {}
+    if "quintic" in spec["plan"]["compare"]:
+        out.notice("running the joint-space quintic to the same final configuration")
+        baselines["quintic"] = planning.joint_space_baseline(
+            plan, scenario.controller(name, **spec["controller"]["options"]), feedforward=feedforward,
+            dt=scenario.dt, t_final=scenario.t_final, **options)
+    if "reaction_null_space" in spec["plan"]["compare"]:
+        out.notice("running reaction-null-space motion to the same goal")
+        baselines["reaction_null_space"] = planning.reaction_null_space_baseline(
+            plan, dt=scenario.dt, t_final=scenario.t_final, **options)
+    merit = planning.plan_figures_of_merit(plan, result, list(baselines.items()))
+    npz = result.save(args.out / "plan.npz")
+    metrics_path = _write_json(args.out / "metrics.json", {
+        "scenario": scenario.name, "file": str(args.scenario), "controller": label, "feedforward": feedforward,
+        "plan": plan.summary(), "replay": merit, "metrics": metrics.summary(result), "meta": result.meta})
+    out.result(f"wrote {npz}\nwrote {metrics_path}")
+    if not args.no_figures:
+        from .planning.figures import plan_figures
+
+        _notice_paths(plan_figures(plan, result, baselines, args.out), out)
+    if not args.no_html:
+        from . import viz
+
+        out.result(f"wrote {viz.export_html(result, args.out / 'playback.html', robot=scenario.robot)}")
+    out.result(_format_plan(plan, merit))
+    if plan.exploits_discretization:
+        print(f"{PROG}: warning: the plan's momentum drifts by {plan.momentum_drift:.2e} of the arm's: the "
+              "optimizer used the discretization error as a force (shorten [plan].step; see docs/planning.md)",
+              file=sys.stderr)
+    if not plan.converged:
+        print(f"{PROG}: warning: the plan did not converge in {plan.iterations} iterations "
+              "(raise [plan].max_iterations or relax the objective)", file=sys.stderr)
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------------- view
 def cmd_view(args: argparse.Namespace) -> int:
     """``ffsr-pin view``: live meshcat playback, or ``--html OUT`` for a self-contained page."""
@@ -395,7 +474,7 @@ def _add_campaign(sub: Any, common: argparse.ArgumentParser) -> None:
 
 # ---------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    """The ``ffsr-pin`` argument parser (subcommands check, simulate, compare, view, campaign)."""
+    """The ``ffsr-pin`` argument parser (subcommands check, simulate, compare, plan, view, campaign)."""
     from . import __version__
 
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
@@ -453,6 +532,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     _add_package_dir(p)
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("plan", parents=[common], help="plan a motion with Crocoddyl and replay it",
+                       description="Solve SCENARIO.toml's [plan] (Crocoddyl Box-FDDP on the robot's free-floating "
+                                   "model), replay the plan on the full plant with the file's controller, run the "
+                                   "baselines of [plan].compare; write DIR/plan.npz, DIR/metrics.json, figures and "
+                                   "DIR/playback.html. Needs the plan extra (pip install 'ffsr-pin[plan]').")
+    p.add_argument("scenario", type=Path, help="a scenario file (TOML) with a [plan] table")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    p.add_argument("--no-html", action="store_true", help="do not write the playback page")
+    _add_package_dir(p)
+    p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("view", parents=[common], help="play a result (meshcat) or export HTML",
                        description="Live meshcat playback of RESULT.npz, or --html OUT for one self-contained page.")

@@ -138,6 +138,19 @@ class FeatureUnavailable(FfsrPinError):
     """An optional part (plots, meshcat playback, campaign) is not available in this installation."""
 
 
+class IncompatibleDependency(FeatureUnavailable):
+    """Two installed packages that an optional part needs do not work together (e.g. ``pin`` and ``crocoddyl``
+    built against different Pinocchio libraries: a cost on a frame would end the process).
+
+    Attributes:
+        versions: ``package -> installed version`` of the packages involved.
+    """
+
+    def __init__(self, message: str, *, versions: dict[str, str]):
+        super().__init__(message)
+        self.versions = dict(versions)
+
+
 class VisualizationError(FfsrPinError, ValueError):
     """A result or option cannot be shown (missing array, bad frame rate, no robot...)."""
 

@@ -68,6 +68,8 @@ definite, a value out of its declared bounds or an array with the wrong number o
     record_f = false                   # also record the TRUE f (needs a controller with Lambda)
     joint_friction = false             # apply the URDF's <dynamics damping friction> in the plant
 
+    [plan]                             # instead of [trajectory]: a motion planned with Crocoddyl
+                                       #   (ffsr_pin.scenario.files.plan; the plan extra)
     [target]                           # optional: a free-floating target (ffsr_pin.scenario.files.events)
     [[event]]                          # optional: events during the run (ffsr_pin.scenario.files.events)
 
@@ -123,7 +125,7 @@ TRAJECTORY_KINDS = ("paper", "sines", "quintic")
 DISTURBANCE_KINDS = ("paper", "friction", "random", "none")
 
 _TOP_KEYS = ("name", "description", "robot", "nominal", "controller", "trajectory", "disturbance",
-             "initial", "simulation", "task", "wrench", "target", "event")
+             "initial", "simulation", "task", "plan", "wrench", "target", "event")
 WRENCH_KINDS = ("constant", "pulse", "sines")
 _ROBOT_KEYS = ("urdf", "package_dirs", "example", "base_mass", "base_inertia", "base_size", "mount",
                "lock_joints")
@@ -374,8 +376,9 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
     ctx = _Context(None if source is None else os.fspath(source))
     top = _table(raw, "", ctx, _TOP_KEYS)
     has_task = top.get("task") is not None  # a [task] table (task_space.config) replaces [trajectory]
+    has_plan = top.get("plan") is not None  # so does a [plan] table (scenario.files.plan)
     for key in ("robot", "controller", "trajectory", "simulation"):
-        if key not in top and not (key == "trajectory" and has_task):
+        if key not in top and not (key == "trajectory" and (has_task or has_plan)):
             raise ctx.error(key, f"missing [{key}] table (required)")
     stem = Path(ctx.source).stem if ctx.source else "scenario"
     spec: dict[str, Any] = {
@@ -384,8 +387,15 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
         "robot": _robot_spec(top["robot"], "robot", ctx, nominal=False),
         "nominal": None if top.get("nominal") is None else _robot_spec(top["nominal"], "nominal", ctx, nominal=True),
         "controller": _controller_spec(top["controller"], ctx),
-        "trajectory": None if has_task else _trajectory_spec(top["trajectory"], ctx),
+        "trajectory": None if has_task or has_plan else _trajectory_spec(top["trajectory"], ctx),
     }
+    if has_plan:
+        from .plan import plan_spec
+
+        for other in ("trajectory", "task"):
+            if top.get(other) is not None:
+                raise ctx.error("plan", f"give either [plan] (a planned motion) or [{other}], not both")
+        spec["plan"] = plan_spec(top["plan"], ctx)
     if has_task:
         from .task import task_spec
 
@@ -610,11 +620,19 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         gains[key] = _controller_gain(key, value, f"controller.{key}", ctx, controller["name"], n)
     for key, value in controller["options"].items():  # their joint dimensions, before anything runs
         _controller_option(key, value, ctx, controller["name"], n)
+    trajectory: Trajectory
+    if spec.get("plan") is not None:
+        if np.any(dq0 != 0.0):
+            raise ctx.error("initial.dq", "a [plan] starts at rest: the initial joint rates must be zero")
+        trajectory = _plan_trajectory(spec, robot, q0, ctx)
+    elif spec.get("task") is not None:
+        trajectory = _task_trajectory(spec, robot, q0, ctx)
+    else:
+        trajectory = _trajectory(spec["trajectory"], n, q0, ctx)
     scenario = Scenario(
         robot=robot,
         nominal=nominal,
-        trajectory=_trajectory(spec["trajectory"], n, q0, ctx) if spec.get("task") is None
-        else _task_trajectory(spec, robot, q0, ctx),
+        trajectory=trajectory,
         disturbance=_disturbance(spec["disturbance"], n, ctx),
         t_final=spec["simulation"]["duration"],
         dt=spec["simulation"]["control_period"],
@@ -640,12 +658,25 @@ def _task_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray,
     return task_trajectory(spec["task"], robot, q0, spec["simulation"]["duration"], ctx)
 
 
+def _plan_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context) -> Trajectory:
+    """The solved plan's trajectory (``trajectory.plan`` is the :class:`~ffsr_pin.planning.Plan`)."""
+    from .plan import plan_from_spec
+
+    plan = plan_from_spec(spec["plan"], robot, q0, ctx)
+    if plan.duration > spec["simulation"]["duration"] + 1e-12:
+        raise ctx.error("simulation.duration", f"{spec['simulation']['duration']:g} s is shorter than the plan "
+                                               f"({plan.duration:g} s)")
+    return plan.trajectory
+
+
 def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str | None = None, *,
                          source: str | os.PathLike[str] | None = None) -> Controller:
     """A fresh controller: ``name`` (default: the file's ``controller.name``) from the registry.
 
     The file's ``[controller.options]`` are passed to the factory only for the
-    controller the file names; gains are shared through ``scenario.gains``.
+    controller the file names; gains are shared through ``scenario.gains``. With a ``[plan]``, a
+    pure-feedback controller (:data:`ffsr_pin.planning.FEEDFORWARD_CONTROLLERS`) gets the planned
+    torques as feed-forward (:class:`ffsr_pin.planning.WithFeedforward`).
 
     Raises:
         ConfigurationError: unknown name (``controller.name``), a parameter the controller refuses
@@ -660,13 +691,20 @@ def controller_from_spec(spec: Mapping[str, Any], scenario: Scenario, name: str 
         key = "controller.name" if name is None else "controller"
         raise ctx.error(key, f"unknown controller {chosen!r}; available: {', '.join(sorted(CONTROLLERS))}")
     try:
-        return scenario.controller(chosen, **options)
+        controller = scenario.controller(chosen, **options)
     except ParameterError as error:  # checked when the file was read; here for a spec edited in Python
         key = error.key.removeprefix("gains.")
         path = f"controller.options.{key}" if key in options else f"controller.{key}"
         raise ctx.error(path, f"controller {chosen!r}: {error.problem}") from None
     except FfsrPinError as error:
         raise ctx.error("controller", f"cannot build controller {chosen!r}: {error}") from None
+    plan = getattr(scenario.trajectory, "plan", None)
+    if plan is not None and spec.get("plan") is not None:
+        from ...planning import FEEDFORWARD_CONTROLLERS, WithFeedforward
+
+        if chosen in FEEDFORWARD_CONTROLLERS:
+            return WithFeedforward(plan.trajectory.torque, controller)
+    return controller
 
 
 def run_options(spec: Mapping[str, Any]) -> dict[str, Any]:

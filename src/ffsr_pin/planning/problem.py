@@ -1,0 +1,424 @@
+r"""The optimal-control problem on the robot's free-floating Pinocchio model, solved with Crocoddyl.
+
+State :math:`x = (q_{full}, v)` of the robot's own model (free-flyer base, zero gravity),
+control :math:`u = \tau` ``(n,)``: the joint torques only (Crocoddyl's
+``ActuationModelFloatingBase``: the base is unactuated, so the total momentum is conserved by
+the dynamics, :math:`\dot v = \mathrm{ABA}(q, v, [0_6; \tau])`). ``N = T / h`` intervals of a
+zero-order-hold torque, each integrated by classical Runge-Kutta 4 (``IntegratedActionModelRK``,
+``RKType.four``); Box-FDDP keeps :math:`|\tau_i| \le \tau_{max,i}`. The cost, with the weights
+of :class:`Objective` (running terms are integrated over time: Crocoddyl multiplies them by ``h``):
+
+.. math::
+
+    \sum_k h\,\big(w_{att} |\log(R_{b,0}^T R_{b,k})|^2 + w_{sm} |\dot q_k|^2 + w_{eff} |\tau_k|^2\big)
+    + w_{att} |\log(R_{b,0}^T R_{b,N})|^2 + w_{goal} |p_N - p^*|^2
+    + w_{ori} |\log(R^{*T} R_N)|^2 + \big[w_{vel} |\dot p_N - \dot p^*|^2 \text{ or } w_{rest} |\dot q_N|^2\big]
+
+with :math:`R_b` the base attitude, :math:`p, R` the goal frame's world position and
+orientation (the orientation term only when a goal orientation is given), :math:`\dot p` its
+world velocity (the velocity term when a goal velocity is given, else the rest term).
+
+Why RK4: the optimizer sees only the discrete map, which conserves momentum only up to its
+truncation error, and it uses that error as a force when the objective asks for what physics
+forbids. With Euler steps (error :math:`O(h)`) that happens at once (a trial ended with 32 N s of
+momentum that must be 0); RK4's error is :math:`O(h^4)`. Even RK4 can be pushed: a base-attitude
+objective on a planar two-link arm, which cannot move its hand without turning the base, reached
+17.6 N s at ``h = 0.02`` s. So the plan's own momentum is measured (:attr:`Plan.momentum_drift`,
+flagged above :data:`MOMENTUM_DRIFT_WARNING`), and replaying the plan on the plant
+(:mod:`ffsr_pin.planning.replay`) is the check, never the solver's word.
+
+Crocoddyl counts the free flyer only by the joint NAME ``root_joint`` (``StateMultibody``,
+``ActuationModelFloatingBase``); with any other name it would silently actuate the base
+(``nu = nv``). :func:`crocoddyl_model` gives Crocoddyl a copy of the model whose joint 1 (the
+free flyer every :class:`~ffsr_pin.model.robot.SpaceRobot` has) is named ``root_joint``, and
+:func:`plan_motion` refuses an actuation whose ``nu`` is not the robot's ``n``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from ..dynamics import configuration
+from ..exceptions import ConfigurationError, InvalidRobotError, ShapeError
+from ..model.robot import SpaceRobot
+from ..validation import as_vector
+from .dependency import require_crocoddyl
+from .trajectory import PlannedTrajectory
+
+#: The joint name Crocoddyl takes for the free flyer (``StateMultibody``, ``ActuationModelFloatingBase``).
+ROOT_JOINT = "root_joint"
+
+#: Integrators of the intervals: Crocoddyl's Euler and Runge-Kutta models (``"rk4"``: the default; the others
+#: are for studies of the discretization, see the module docstring).
+PLAN_INTEGRATORS = ("rk4", "rk3", "rk2", "euler")
+
+#: Default knot spacing [s] (the example's plan keeps its momentum within ~1e-5 of the base's with it).
+DEFAULT_STEP = 0.025
+
+#: A plan whose momentum drifts by more than this fraction of the arm's (:attr:`Plan.momentum_drift`)
+#: has used the discretization error as a force: its replay will differ from it. Reported, never hidden.
+MOMENTUM_DRIFT_WARNING = 1e-3
+
+
+@dataclass(frozen=True)
+class Objective:
+    """The weights of the cost (see the module docstring for the formula).
+
+    Attributes:
+        base_attitude: :math:`w_{att}` [1/(rad^2 s)] running, [1/rad^2] terminal: base rotation from its start.
+        smoothness: :math:`w_{sm}` [s/rad^2]: joint rates along the way.
+        effort: :math:`w_{eff}` [1/(N^2 m^2 s)]: torques.
+        goal_position: :math:`w_{goal}` [1/m^2]: the frame's final position error.
+        goal_orientation: :math:`w_{ori}` [1/rad^2]: its final orientation error (when one is given).
+        goal_velocity: :math:`w_{vel}` [s^2/m^2]: its final velocity error (when one is given).
+        final_rest: :math:`w_{rest}` [s^2/rad^2]: the final joint rates (when no goal velocity is given).
+    """
+
+    base_attitude: float = 1e5
+    smoothness: float = 1e-2
+    effort: float = 1e-4
+    goal_position: float = 1e5
+    goal_orientation: float = 1e3
+    goal_velocity: float = 1e3
+    final_rest: float = 1e2
+
+    def __post_init__(self) -> None:
+        for name, value in self.as_dict().items():
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigurationError(f"objective weight {name} must be finite and >= 0, got {value}")
+
+    def as_dict(self) -> dict[str, float]:
+        """``name -> weight``."""
+        return {name: float(getattr(self, name)) for name in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A solved plan: knots, torques, the joint trajectory any controller can track, and the solver's figures.
+
+    Attributes:
+        robot: the robot planned for.
+        frame: the goal frame's name.
+        goal_position: ``(3,)`` [m], world. goal_orientation: ``(3, 3)`` or ``None``.
+        goal_velocity: ``(6,)`` ``[linear; angular]`` [m/s, rad/s] (world axes) or ``None`` (rest at the end).
+        velocity_mask: ``(6,)`` which goal-velocity components are costed (``1``) or free (``0``).
+        trajectory: the joint motion and its torques (:class:`~ffsr_pin.planning.trajectory.PlannedTrajectory`).
+        q_full: ``(N + 1, nq)`` planned full configurations at the knots (base pose, then joints).
+        v: ``(N + 1, nv)`` planned velocities (base twist LOCAL, then joint rates).
+        torque_limits: ``(n,)`` [N m] (``inf``: unbounded).
+        objective, integrator, step [s], duration [s].
+        iterations, converged, solve_time [s] (wall clock of the solver), cost: the solver's figures.
+        gap: largest difference between the solver's states and the rollout of its torques (the states kept
+            here: the plan is always dynamically consistent with its torques).
+    """
+
+    robot: SpaceRobot
+    frame: str
+    goal_position: np.ndarray
+    goal_orientation: np.ndarray | None
+    goal_velocity: np.ndarray | None
+    velocity_mask: np.ndarray
+    trajectory: PlannedTrajectory
+    q_full: np.ndarray
+    v: np.ndarray
+    torque_limits: np.ndarray
+    objective: Objective
+    integrator: str
+    step: float
+    duration: float
+    iterations: int
+    converged: bool
+    solve_time: float
+    cost: float
+    gap: float = 0.0
+    _cache: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Knot times ``(N + 1,)`` [s]."""
+        return self.trajectory.knots
+
+    @property
+    def tau(self) -> np.ndarray:
+        """Planned torques ``(N, n)`` [N m], ``tau[k]`` held over ``[t_k, t_{k+1})``."""
+        return self.trajectory.tau
+
+    @property
+    def base_quaternion(self) -> np.ndarray:
+        """Planned base attitude ``(N + 1, 4)`` ``[x, y, z, w]``."""
+        return self.q_full[:, 3:7]
+
+    @property
+    def base_rotation(self) -> np.ndarray:
+        """Planned base rotation from its initial attitude ``(N + 1,)`` [rad], ``|log(R_0^T R_k)|``."""
+        if "base_rotation" not in self._cache:
+            R0 = pin.Quaternion(self.base_quaternion[0]).toRotationMatrix()
+            self._cache["base_rotation"] = np.array([
+                np.linalg.norm(pin.log3(R0.T @ pin.Quaternion(q).toRotationMatrix())) for q in self.base_quaternion])
+        return self._cache["base_rotation"]
+
+    @property
+    def frame_position(self) -> np.ndarray:
+        """Planned world position of the goal frame ``(N + 1, 3)`` [m]."""
+        if "frame_position" not in self._cache:
+            model, data = self.robot.model, self.robot.model.createData()
+            frame = model.getFrameId(self.frame)
+            rows = []
+            for q in self.q_full:
+                pin.framesForwardKinematics(model, data, q)
+                rows.append(data.oMf[frame].translation.copy())
+            self._cache["frame_position"] = np.array(rows)
+        return self._cache["frame_position"]
+
+    @property
+    def momentum(self) -> np.ndarray:
+        """World-frame momentum ``[p; L]`` of the planned knots ``(N + 1, 6)`` (zero for an exact plan)."""
+        if "momentum" not in self._cache:
+            self._cache["momentum"] = np.array([self.robot.momentum(q, v) for q, v in zip(self.q_full, self.v,
+                                                                                         strict=True)])
+        return self._cache["momentum"]
+
+    @property
+    def momentum_drift(self) -> float:
+        r"""The planned momentum's largest change relative to the momentum the arm's motion carries.
+
+        :math:`\max` over the linear and the angular part of :math:`\max_k |h_k - h_0| / \max_k |h_{arm,k}|`,
+        with :math:`h_{arm}` the momentum of the planned joint motion with the base held still (what the base
+        has to balance; the base's own momentum, the plant's scale, is nearly zero in a plan that keeps the
+        base still). Above :data:`MOMENTUM_DRIFT_WARNING` the optimizer used the discretization error.
+        """
+        arm = np.array([self.robot.momentum(q, np.concatenate([np.zeros(6), v[6:]]))
+                        for q, v in zip(self.q_full, self.v, strict=True)])
+        change = self.momentum - self.momentum[0]
+        drift = []
+        for part in (slice(0, 3), slice(3, 6)):
+            scale = float(np.linalg.norm(arm[:, part], axis=1).max())
+            drift.append(float(np.linalg.norm(change[:, part], axis=1).max()) / scale if scale > 0 else 0.0)
+        return max(drift)
+
+    @property
+    def exploits_discretization(self) -> bool:
+        """``True`` when :attr:`momentum_drift` exceeds :data:`MOMENTUM_DRIFT_WARNING`."""
+        return self.momentum_drift > MOMENTUM_DRIFT_WARNING
+
+    @property
+    def goal_error(self) -> float:
+        """Planned final distance of the frame from ``goal_position`` [m]."""
+        return float(np.linalg.norm(self.frame_position[-1] - self.goal_position))
+
+    def summary(self) -> dict[str, Any]:
+        """The plan's figures as JSON-ready numbers (what ``metrics.json`` reports under ``plan``)."""
+        return {
+            "frame": self.frame, "duration": self.duration, "step": self.step, "knots": len(self.t),
+            "integrator": self.integrator, "solver": "BoxFDDP", "iterations": self.iterations,
+            "converged": self.converged, "solve_time": self.solve_time, "cost": self.cost, "gap": self.gap,
+            "goal_error": self.goal_error, "base_rotation_max": float(self.base_rotation.max()),
+            "momentum_max": float(np.abs(self.momentum).max()), "momentum_drift": self.momentum_drift,
+            "exploits_discretization": self.exploits_discretization,
+            "torque_ratio_max": float(np.max(np.abs(self.tau) / self.torque_limits)),
+            "objective": self.objective.as_dict(),
+        }
+
+
+def crocoddyl_model(robot: SpaceRobot) -> pin.Model:
+    """A copy of ``robot.model`` whose free flyer (joint 1) is named ``root_joint``, as Crocoddyl requires.
+
+    Raises:
+        InvalidRobotError: another joint already has that name (Crocoddyl would take it for the base).
+    """
+    model = pin.Model(robot.model)  # a copy: the robot's own model keeps its names
+    if model.names[1] != ROOT_JOINT:
+        if model.existJointName(ROOT_JOINT):
+            raise InvalidRobotError(f"joint {model.getJointId(ROOT_JOINT)} is named {ROOT_JOINT!r} but is not the "
+                                    f"free flyer (joint 1, {model.names[1]!r}); Crocoddyl takes that name for the base",
+                                    source=robot.source)
+        model.names[1] = ROOT_JOINT
+    return model
+
+
+def torque_limits_of(robot: SpaceRobot, limits: Any = None) -> np.ndarray:
+    """Torque limits ``(n,)`` [N m]: ``limits`` (a number or ``(n,)``, each > 0; ``inf`` for none) or, by
+    default, the URDF's ``effort`` limits (Pinocchio's ``effortLimit``; a joint without one is unbounded)."""
+    if limits is None:
+        urdf = np.array(robot.model.effortLimit[6:], dtype=float)
+        return np.where((urdf > 0) & (urdf < 1e300), urdf, np.inf)  # Pinocchio's "no limit" is the largest double
+    array = np.asarray(limits, dtype=float)
+    array = np.full(robot.n, float(array)) if array.ndim == 0 else array
+    if array.shape != (robot.n,):
+        raise ShapeError("torque_limits", (robot.n,), array.shape)
+    if not np.all(array > 0):  # NaN fails too
+        raise ConfigurationError(f"torque limits must be > 0 (inf: none), got {array.tolist()}")
+    return np.array(array, dtype=float)
+
+
+def _rotation(value: Any) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape == (4,):  # [x, y, z, w]
+        norm = np.linalg.norm(array)
+        if not abs(norm - 1.0) < 1e-6:
+            raise ConfigurationError(f"goal_orientation: a unit quaternion [x, y, z, w] is needed, norm {norm:.6g}")
+        return pin.Quaternion(array / norm).toRotationMatrix()
+    if array.shape == (3, 3):
+        if not (np.allclose(array.T @ array, np.eye(3), atol=1e-9) and np.linalg.det(array) > 0):
+            raise ConfigurationError("goal_orientation: the matrix is not a rotation")
+        return array.copy()
+    raise ShapeError("goal_orientation ([x, y, z, w] or a rotation matrix)", (4,), array.shape)
+
+
+def _goal_velocity(value: Any) -> tuple[np.ndarray | None, np.ndarray]:
+    if value is None:
+        return None, np.zeros(6)
+    array = np.asarray(value, dtype=float)
+    if array.shape == (3,):
+        return np.concatenate([array, np.zeros(3)]), np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    return as_vector(array, 6, "goal_velocity"), np.ones(6)
+
+
+def plan_motion(
+    robot: SpaceRobot,
+    goal_position: ArrayLike,
+    duration: float,
+    *,
+    frame: str | None = None,
+    goal_orientation: Any = None,
+    goal_velocity: ArrayLike | None = None,
+    q0: ArrayLike | None = None,
+    base_pose: ArrayLike | None = None,
+    objective: Objective | None = None,
+    torque_limits: Any = None,
+    step: float = DEFAULT_STEP,
+    integrator: str = "rk4",
+    max_iterations: int = 300,
+) -> Plan:
+    r"""Plan a rest-to-goal motion of ``frame`` to ``goal_position`` in ``duration`` (the module's problem).
+
+    Args:
+        robot: the robot (its own Pinocchio model is planned on; gravity zero, base free).
+        goal_position: ``(3,)`` [m], world.
+        duration: ``T`` [s], a whole number of ``step``.
+        frame: the goal frame (default :attr:`~ffsr_pin.model.robot.SpaceRobot.end_effector_frame`).
+        goal_orientation: ``None`` (free), a unit quaternion ``[x, y, z, w]`` or a ``(3, 3)`` rotation (world).
+        goal_velocity: ``None`` (arrive at rest: the final joint rates are costed), ``(3,)`` linear [m/s]
+            or ``(6,)`` ``[linear; angular]`` velocity of the frame at ``T`` (world axes).
+        q0: initial joint coordinates ``(n,)`` (default zeros); the start is at rest (zero momentum).
+        base_pose: initial base pose ``(7,)`` (default origin, identity).
+        objective: the weights (default :class:`Objective`).
+        torque_limits: ``None`` (the URDF's), a number or ``(n,)`` [N m] (``inf``: none).
+        step: knot spacing ``h`` [s].
+        integrator: one of :data:`PLAN_INTEGRATORS` (``"rk4"``; the others for studies).
+        max_iterations: Box-FDDP iterations at most (the plan says whether it converged).
+
+    Raises:
+        FeatureUnavailable, IncompatibleDependency: Crocoddyl missing or unusable with this ``pin``
+            (:func:`~ffsr_pin.planning.dependency.require_crocoddyl`).
+        ConfigurationError, ShapeError, UnknownFrameError: bad arguments.
+    """
+    crocoddyl = require_crocoddyl()
+    objective = objective or Objective()
+    if integrator not in PLAN_INTEGRATORS:
+        raise ConfigurationError(f"unknown plan integrator {integrator!r}; choose from {', '.join(PLAN_INTEGRATORS)}")
+    if not (math.isfinite(step) and step > 0 and math.isfinite(duration) and duration > 0):
+        raise ConfigurationError(f"duration and step must be positive, got {duration} and {step}")
+    intervals = round(duration / step)
+    if intervals < 1 or abs(intervals * step - duration) > 1e-9 * duration:
+        raise ConfigurationError(f"the plan's duration {duration:g} s is not a whole number of steps {step:g} s")
+    if not (isinstance(max_iterations, int) and max_iterations >= 1):
+        raise ConfigurationError(f"max_iterations must be a positive integer, got {max_iterations!r}")
+    frame_name = frame if frame is not None else robot.end_effector_frame
+    frame_id = robot.frame_id(frame_name)
+    goal = as_vector(goal_position, 3, "goal_position")
+    rotation = None if goal_orientation is None else _rotation(goal_orientation)
+    velocity, mask = _goal_velocity(goal_velocity)
+    limits = torque_limits_of(robot, torque_limits)
+    q_start = robot.neutral() if q0 is None else configuration.coordinates(robot.model, q0)
+    x0 = np.concatenate([robot.full_configuration(q_start, base_pose), np.zeros(robot.model.nv)])
+
+    model = crocoddyl_model(robot)
+    state = crocoddyl.StateMultibody(model)
+    actuation = crocoddyl.ActuationModelFloatingBase(state)
+    if actuation.nu != robot.n:  # the root-joint guard: the base must never be actuated
+        raise InvalidRobotError(f"Crocoddyl's floating-base actuation has nu = {actuation.nu}, the robot has "
+                                f"n = {robot.n} joints: it did not recognize the free flyer", source=robot.source)
+    nu, nv = actuation.nu, model.nv
+
+    def state_cost(weights: np.ndarray) -> Any:
+        activation = crocoddyl.ActivationModelWeightedQuad(weights)
+        return crocoddyl.CostModelResidual(state, activation, crocoddyl.ResidualModelState(state, x0, nu))
+
+    attitude, joint_rates = np.zeros(2 * nv), np.zeros(2 * nv)
+    attitude[3:6] = 1.0  # the rotation part of the base's SE(3) difference: log(R_b0^T R_b)
+    joint_rates[nv + 6:] = 1.0
+
+    def action(terminal: bool) -> Any:
+        costs = crocoddyl.CostModelSum(state, nu)
+        costs.addCost("base_attitude", state_cost(attitude), objective.base_attitude)
+        if not terminal:
+            costs.addCost("smoothness", state_cost(joint_rates), objective.smoothness)
+            costs.addCost("effort", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelControl(state, nu)),
+                          objective.effort)
+        else:
+            costs.addCost("goal_position", crocoddyl.CostModelResidual(
+                state, crocoddyl.ResidualModelFrameTranslation(state, frame_id, goal, nu)), objective.goal_position)
+            if rotation is not None:
+                costs.addCost("goal_orientation", crocoddyl.CostModelResidual(
+                    state, crocoddyl.ResidualModelFrameRotation(state, frame_id, rotation, nu)),
+                    objective.goal_orientation)
+            if velocity is not None:
+                residual = crocoddyl.ResidualModelFrameVelocity(state, frame_id, pin.Motion(velocity),
+                                                                pin.LOCAL_WORLD_ALIGNED, nu)
+                costs.addCost("goal_velocity", crocoddyl.CostModelResidual(
+                    state, crocoddyl.ActivationModelWeightedQuad(mask), residual), objective.goal_velocity)
+            else:
+                costs.addCost("final_rest", state_cost(joint_rates), objective.final_rest)
+        dynamics = crocoddyl.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
+        h = 0.0 if terminal else step
+        if integrator == "euler":
+            return crocoddyl.IntegratedActionModelEuler(dynamics, h)
+        kind = {"rk2": crocoddyl.RKType.two, "rk3": crocoddyl.RKType.three, "rk4": crocoddyl.RKType.four}[integrator]
+        return crocoddyl.IntegratedActionModelRK(dynamics, kind, h)
+
+    running = []
+    for _ in range(intervals):
+        interval = action(False)
+        interval.u_lb, interval.u_ub = -limits, limits
+        running.append(interval)
+    problem = crocoddyl.ShootingProblem(x0, running, action(True))
+    solver = crocoddyl.SolverBoxFDDP(problem)
+    xs_guess = [x0] * (intervals + 1)
+    start = time.perf_counter()
+    converged = bool(solver.solve(xs_guess, problem.quasiStatic(xs_guess[:-1]), max_iterations, False))
+    solve_time = time.perf_counter() - start
+
+    us = np.array(solver.us)
+    # The plan is the solver's torques integrated by the problem's own dynamics (Crocoddyl's rollout): FDDP may
+    # stop with small gaps between its shooting intervals, which a momentum check would otherwise count.
+    xs = np.array(problem.rollout(list(us)))
+    gap = float(np.abs(xs - np.array(solver.xs)).max())
+    nq = robot.model.nq
+    q_full, v = xs[:, :nq], xs[:, nq:]
+    q_joints = [q_start]
+    for q in q_full[1:]:
+        q_joints.append(robot.joint_coordinates(q, near=q_joints[-1]))
+    data = robot.model.createData()
+    base_free = np.zeros(6)
+
+    def acceleration(k: int, u: np.ndarray) -> np.ndarray:
+        return np.array(pin.aba(robot.model, data, q_full[k], v[k], np.concatenate([base_free, u])))[6:]
+
+    trajectory = PlannedTrajectory(step, np.array(q_joints), v[:, 6:],
+                                   [acceleration(k, us[k]) for k in range(intervals)],
+                                   [acceleration(k + 1, us[k]) for k in range(intervals)], us)
+    plan = Plan(robot=robot, frame=frame_name, goal_position=goal, goal_orientation=rotation, goal_velocity=velocity,
+                velocity_mask=mask, trajectory=trajectory, q_full=q_full, v=v, torque_limits=limits,
+                objective=objective, integrator=integrator, step=float(step), duration=intervals * float(step),
+                iterations=int(solver.iter), converged=converged, solve_time=solve_time, cost=float(solver.cost),
+                gap=gap)
+    trajectory.plan = plan
+    return plan
