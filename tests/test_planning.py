@@ -15,6 +15,7 @@ Physical checks, each against a reference the planner does not share:
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -40,23 +41,28 @@ else:  # pragma: no cover - Python 3.10
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _crocoddyl_reason() -> str | None:
+@functools.cache
+def _unavailable() -> str | None:
+    """Why planning cannot run here (Crocoddyl missing, or a pair the guard refuses), or ``None``."""
     try:
-        import crocoddyl  # noqa: F401
-    except ImportError as error:
-        return f"crocoddyl is not installed ({error}); pip install -e '.[plan]'"
+        dependency.require_crocoddyl()
+    except FeatureUnavailable as error:  # IncompatibleDependency included
+        return str(error)
     return None
 
 
-REASON = _crocoddyl_reason()
+def need_crocoddyl() -> None:
+    """Skip with the reason when planning cannot run here; under CI, fail instead (CI must run these tests)."""
+    reason = _unavailable()
+    if reason is not None:
+        if os.environ.get("CI"):
+            pytest.fail(f"{reason}; CI is set, so the planning tests must run (the test extra installs crocoddyl)")
+        pytest.skip(reason)
 
 
 @pytest.fixture
 def crocoddyl_installed() -> None:
-    if REASON is not None:
-        if os.environ.get("CI"):
-            pytest.fail(f"{REASON}; CI is set, so the planning tests must run (the test extra installs crocoddyl)")
-        pytest.skip(REASON)
+    need_crocoddyl()
 
 
 # ---------------------------------------------------------------------------- the dependency guard
@@ -117,7 +123,9 @@ def test_the_plan_extra_is_the_guard_s_working_pair_and_the_test_extra_includes_
     assert set(pair) <= set(extras["test"])
 
 
-def test_the_real_probe_passes_on_the_installed_pair(crocoddyl_installed) -> None:
+def test_the_real_probe_passes_on_the_installed_pair() -> None:
+    if os.environ.get("CI") is None and _unavailable() is not None:
+        pytest.skip(_unavailable())
     dependency.run_probe()  # crocoddyl 3.2.1 with pin 4.1.0 fails here (SIGSEGV): the bound keeps them apart
 
 
@@ -173,8 +181,7 @@ def hand_position(robot: ffsr_pin.SpaceRobot, q: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def panda_plan(panda: ffsr_pin.SpaceRobot):
-    if REASON is not None:
-        pytest.skip(REASON) if not os.environ.get("CI") else pytest.fail(REASON)
+    need_crocoddyl()
     from ffsr_pin.planning import plan_motion
 
     goal = hand_position(panda, PANDA_Q0) + np.array([0.05, 0.05, 0.05])
@@ -212,8 +219,7 @@ def test_the_planned_motion_conserves_momentum(panda_plan) -> None:
 
 def test_rk4_plans_conserve_momentum_where_euler_plans_do_not() -> None:
     """Why RK4: on the same problem an Euler plan's momentum error is orders of magnitude larger."""
-    if REASON is not None:
-        pytest.skip(REASON) if not os.environ.get("CI") else pytest.fail(REASON)
+    need_crocoddyl()
     from ffsr_pin.planning import Objective, plan_motion
 
     robot = ffsr_pin.SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)

@@ -61,7 +61,8 @@ def plot_plan_hand(plan: Plan, replayed: SimulationResult, baselines: Mapping[st
 
 
 def plot_plan_torques(plan: Plan, replayed: SimulationResult, path: str | os.PathLike[str]) -> Path:
-    """Torque of every joint [N m]: replayed, planned (held over each interval), and the limits (dashed)."""
+    """Torque of every joint [N m]: replayed, planned (held over each interval), and the limits (dashed; a limit
+    more than three times the largest torque is written in the panel instead)."""
     n = plan.trajectory.n
     fig, axes = _figure(n, title="Joint torques against the limits")
     edges = np.append(plan.t[:-1], plan.t[-1])
@@ -69,9 +70,13 @@ def plot_plan_torques(plan: Plan, replayed: SimulationResult, path: str | os.Pat
         ax.plot(replayed["t"], replayed["tau"][:, i], "b-", lw=0.8, label="replayed")
         ax.stairs(plan.tau[:, i], edges, color="k", lw=0.8, label="planned")
         limit = plan.torque_limits[i]
-        if np.isfinite(limit):
+        peak = max(float(np.abs(replayed["tau"][:, i]).max()), float(np.abs(plan.tau[:, i]).max()))
+        if np.isfinite(limit) and limit <= 3.0 * peak:
             for sign in (-1.0, 1.0):
                 ax.axhline(sign * limit, color="r", ls="--", lw=0.8, label="limit")
+        elif np.isfinite(limit):  # far off the data's scale: stated, not drawn (it would flatten the curves)
+            ax.text(0.99, 0.95, f"limit ±{limit:g} N m (off scale)", transform=ax.transAxes, ha="right", va="top",
+                    fontsize=7, color="r")
         ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
     _legend(fig, axes)
     return _save(fig, path)
