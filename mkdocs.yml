@@ -25,6 +25,7 @@ nav:
   - Controllers: controllers.md
   - Task space: task-space.md
   - Events and capture: capture.md
+  - Motion planning: planning.md
   - Tutorials:
       - Your own URDF: tutorials/own-urdf.md
       - An arm on a satellite: tutorials/arm-on-satellite.md

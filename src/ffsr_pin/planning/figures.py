@@ -19,6 +19,7 @@ from ..results import SimulationResult
 from .problem import Plan
 
 _FLOOR = 1e-12  # log axes: exact zeros drawn at this value
+_BASELINE_COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple")  # the plan itself is blue
 
 
 def plot_plan_base_attitude(plan: Plan, replayed: SimulationResult, baselines: Mapping[str, SimulationResult],
@@ -28,8 +29,8 @@ def plot_plan_base_attitude(plan: Plan, replayed: SimulationResult, baselines: M
     fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     ax.semilogy(replayed["t"], np.maximum(base_rotation_angle(replayed), _FLOOR), "b-", lw=1.2, label="plan, replayed")
     ax.semilogy(plan.t, np.maximum(plan.base_rotation, _FLOOR), "k.", ms=3, label="plan, predicted (knots)")
-    for name, result in baselines.items():
-        ax.semilogy(result["t"], np.maximum(base_rotation_angle(result), _FLOOR), lw=1.0, label=name)
+    for (name, result), color in zip(baselines.items(), _BASELINE_COLORS, strict=False):
+        ax.semilogy(result["t"], np.maximum(base_rotation_angle(result), _FLOOR), color=color, lw=1.0, label=name)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("base rotation angle [rad]")
     ax.set_title("Base attitude change: plan vs baselines")
@@ -52,9 +53,9 @@ def plot_plan_hand(plan: Plan, replayed: SimulationResult, baselines: Mapping[st
         return np.maximum(np.linalg.norm(p - plan.goal_position, axis=1), _FLOOR)
 
     ax2.semilogy(replayed["t"], distance(replayed["ee_position"]), "b-", lw=1.2, label="plan, replayed")
-    for name, result in baselines.items():
+    for (name, result), color in zip(baselines.items(), _BASELINE_COLORS, strict=False):
         if "ee_position" in result:
-            ax2.semilogy(result["t"], distance(result["ee_position"]), lw=1.0, label=name)
+            ax2.semilogy(result["t"], distance(result["ee_position"]), color=color, lw=1.0, label=name)
     ax2.set_ylabel("distance to goal [m]")
     _legend(fig, [ax1, ax2])
     return _save(fig, path)

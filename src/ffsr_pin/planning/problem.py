@@ -106,15 +106,22 @@ class Plan:
     Attributes:
         robot: the robot planned for.
         frame: the goal frame's name.
-        goal_position: ``(3,)`` [m], world. goal_orientation: ``(3, 3)`` or ``None``.
+        goal_position: ``(3,)`` [m], world.
+        goal_orientation: ``(3, 3)`` or ``None``.
         goal_velocity: ``(6,)`` ``[linear; angular]`` [m/s, rad/s] (world axes) or ``None`` (rest at the end).
         velocity_mask: ``(6,)`` which goal-velocity components are costed (``1``) or free (``0``).
         trajectory: the joint motion and its torques (:class:`~ffsr_pin.planning.trajectory.PlannedTrajectory`).
         q_full: ``(N + 1, nq)`` planned full configurations at the knots (base pose, then joints).
         v: ``(N + 1, nv)`` planned velocities (base twist LOCAL, then joint rates).
         torque_limits: ``(n,)`` [N m] (``inf``: unbounded).
-        objective, integrator, step [s], duration [s].
-        iterations, converged, solve_time [s] (wall clock of the solver), cost: the solver's figures.
+        objective: the weights.
+        integrator: the intervals' scheme (:data:`PLAN_INTEGRATORS`).
+        step: ``h`` [s].
+        duration: ``T`` [s].
+        iterations: Box-FDDP iterations.
+        converged: whether it met its stopping criterion.
+        solve_time: wall clock of the solver [s].
+        cost: the final cost.
         gap: largest difference between the solver's states and the rollout of its torques (the states kept
             here: the plan is always dynamically consistent with its torques).
     """

@@ -49,7 +49,13 @@ class PlannedTrajectory(Trajectory):
         tau: torques ``(N, n)`` [N m], ``tau[k]`` held over ``[t_k, t_{k+1})``.
 
     Attributes:
-        n, step, duration (``T = N h`` [s]), knots (``t_k`` ``(N + 1,)``), q, dq, tau.
+        n: joints.
+        step: ``h`` [s].
+        duration: ``T = N h`` [s].
+        knots: ``t_k`` ``(N + 1,)`` [s].
+        q: ``(N + 1, n)``, as given.
+        dq: ``(N + 1, n)``, as given.
+        tau: ``(N, n)``, as given.
         plan: the :class:`~ffsr_pin.planning.problem.Plan` this trajectory belongs to (set by
             :func:`~ffsr_pin.planning.problem.plan_motion`), or ``None``.
     """
