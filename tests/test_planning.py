@@ -248,6 +248,43 @@ def test_the_plan_leaves_the_base_far_stiller_than_the_joint_space_quintic(panda
     assert planned < plain / 10  # measured 1/100
 
 
+def final_frame_state(plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The goal frame's world position, rotation and linear velocity at the plan's last knot (Pinocchio)."""
+    model = plan.robot.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, plan.q_full[-1], plan.v[-1])
+    pin.updateFramePlacements(model, data)
+    frame = model.getFrameId(plan.frame)
+    velocity = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+    return data.oMf[frame].translation.copy(), data.oMf[frame].rotation.copy(), np.array(velocity)
+
+
+def test_a_goal_velocity_is_met_at_the_final_time(panda: ffsr_pin.SpaceRobot, crocoddyl_installed) -> None:
+    from ffsr_pin.planning import plan_motion
+
+    goal = hand_position(panda, PANDA_Q0) + 0.05
+    target = np.array([0.0, 0.0, 0.05])  # [m/s], world
+    plan = plan_motion(panda, goal, 1.0, frame=HAND, q0=PANDA_Q0, goal_velocity=target)
+    position, _, velocity = final_frame_state(plan)
+    assert np.linalg.norm(velocity - target) < 1e-5  # [m/s], measured 3.5e-7 (the target: 5e-2)
+    assert np.linalg.norm(position - goal) < 1e-5
+
+
+@pytest.mark.slow
+def test_a_goal_orientation_is_met(panda: ffsr_pin.SpaceRobot, crocoddyl_installed) -> None:
+    """Slow (about 140 iterations): a 0.2 rad turn of the hand about the world z axis, position +5 cm."""
+    from ffsr_pin.planning import plan_motion
+
+    data = panda.model.createData()
+    pin.framesForwardKinematics(panda.model, data, panda.full_configuration(PANDA_Q0))
+    start = data.oMf[panda.frame_id(HAND)]
+    goal_rotation = pin.exp3(np.array([0.0, 0.0, 0.2])) @ start.rotation
+    plan = plan_motion(panda, start.translation + 0.05, 1.0, frame=HAND, q0=PANDA_Q0, goal_orientation=goal_rotation)
+    position, rotation, _ = final_frame_state(plan)
+    assert np.linalg.norm(pin.log3(goal_rotation.T @ rotation)) < 1e-3  # measured 2.2e-4 rad
+    assert np.linalg.norm(position - start.translation - 0.05) < 1e-4
+
+
 def test_box_fddp_keeps_the_torques_within_given_limits(panda: ffsr_pin.SpaceRobot, panda_plan) -> None:
     from ffsr_pin.planning import plan_figures_of_merit, plan_motion, replay
 
