@@ -99,7 +99,7 @@ class Objective:
         return {name: float(getattr(self, name)) for name in self.__dataclass_fields__}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # identity comparison: the fields are arrays
 class Plan:
     """A solved plan: knots, torques, the joint trajectory any controller can track, and the solver's figures.
 
