@@ -23,8 +23,8 @@ truncation error, and it uses that error as a force when the objective asks for 
 forbids. With Euler steps (error :math:`O(h)`) that happens at once (a trial ended with 32 N s of
 momentum that must be 0); RK4's error is :math:`O(h^4)`. Even RK4 can be pushed: a base-attitude
 objective on a planar two-link arm, which cannot move its hand without turning the base, reached
-17.6 N s at ``h = 0.02`` s. So the plan's own momentum is measured (:attr:`Plan.momentum_drift`,
-flagged above :data:`MOMENTUM_DRIFT_WARNING`), and replaying the plan on the plant
+a momentum of 17.6 (largest component) at ``h = 0.02`` s. So the plan's own momentum is measured
+(:attr:`Plan.momentum_drift`, flagged above :data:`MOMENTUM_DRIFT_WARNING`), and replaying the plan on the plant
 (:mod:`ffsr_pin.planning.replay`) is the check, never the solver's word.
 
 Crocoddyl counts the free flyer only by the joint NAME ``root_joint`` (``StateMultibody``,
