@@ -33,8 +33,9 @@ def batched_weights(theta: np.ndarray, runs: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class WeightLaw:
-    r""":math:`\dot{\hat\theta} = \frac{\eta}{\max(1, \nu_n\lVert\varphi\rVert^2)}\,\varphi\,s^\top - \mu(\hat\theta)`,
-    then projection :math:`\Pi` onto the Frobenius ball :math:`\lVert\hat\theta\rVert_F \le \theta_{max}`.
+    r""":math:`\dot{\hat\theta} = \frac{\eta}{\max(1, \nu_n\lVert\varphi\rVert_F^2/p)}\varphi s^\top - \mu(\hat\theta)`
+    (``p`` rows of features: :math:`\lVert\varphi\rVert_F^2 / p` is the mean squared norm of a row), then the
+    radial projection :math:`\Pi` onto the Frobenius ball :math:`\lVert\hat\theta\rVert_F \le \theta_{max}`.
 
     Attributes:
         eta: :math:`\eta` [N m/(rad/s)/s per unit feature].
@@ -45,7 +46,7 @@ class WeightLaw:
         normalization: :math:`\nu_n \ge 0` (``0``: the paper's gradient). The adaptation loop
             (:math:`\hat f` integrating :math:`s` through the plant's inertia :math:`m`) has the natural frequency
             :math:`\omega_a = (\eta\lVert\varphi\rVert^2/m)^{1/2}`; a sampled loop needs :math:`\omega_a dt`
-            well below 1. The normalization caps :math:`\eta\lVert\varphi\rVert^2` at :math:`\eta/\nu_n`
+            well below 1. The normalization caps :math:`\eta\lVert\varphi\rVert_F^2/p` at :math:`\eta/\nu_n`
             (with :math:`\eta = r\,m` and :math:`\nu_n = r\,dt^2/c^2`: :math:`\omega_a dt \le c`) and leaves
             smaller features alone. It depends on the features only, never on the size of the error.
     """
