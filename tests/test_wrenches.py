@@ -229,6 +229,38 @@ def test_joint_forces_are_the_jacobian_transpose(robot_name: str, role: str, exp
     np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-11 * max(1.0, np.abs(reference).max()))
 
 
+@pytest.mark.parametrize("case", list(CASES))
+def test_world_wrench_is_the_wrench_about_the_origin_and_the_rate_of_the_momentum(robot_name: str, case: str,
+                                                                                  robot_files) -> None:
+    """WrenchSet.world_wrench against two independent computations at a rotated, moving state: Pinocchio's
+    dual action of each frame placement on its wrench (``oMf.act`` for a local wrench, the world-aligned
+    frame at ``p_F`` for a world one), and the rate of change of the total momentum about the world origin
+    along the plant with zero torque (central difference over +-delta of the plant's own step, O(delta^2))."""
+    robot = build_robot(robot_name, robot_files)
+    model, data = robot.model, robot.model.createData()
+    spec = CASES[case]
+    wrenches = make_wrenches(robot, spec)
+    bound = WrenchSet(model, wrenches)
+    state = start_state(robot, seed=9)
+    q_full = configuration.full_configuration(model, state["q0"], state["base_pose0"])
+    v = np.concatenate([0.3 * np.random.default_rng(2).standard_normal(6), state["dq0"]])
+    t = 0.35  # inside every pulse, away from its edges
+    ours = bound.world_wrench(t, q_full, v)
+    pin.framesForwardKinematics(model, data, q_full)
+    reference = pin.Force.Zero()
+    for w, value in zip(wrenches, bound.values(t, 1.0, q_full, v), strict=True):
+        oMf = data.oMf[model.getFrameId(w.frame)]
+        placement = oMf if w.frame_of_expression == "local" else pin.SE3(np.eye(3), oMf.translation)
+        reference += placement.act(pin.Force(value))
+    np.testing.assert_allclose(ours, reference.vector, rtol=0, atol=1e-12 * np.abs(reference.vector).max())
+    delta = 1e-4
+    plant = FreeFloatingPlant(robot, wrenches=wrenches)
+    q_back, v_back = plant.step(t, q_full, v, np.zeros(robot.n), -delta)  # an explicit step runs backward too
+    q_fore, v_fore = plant.step(t, q_full, v, np.zeros(robot.n), delta)
+    rate = (robot.momentum(q_fore, v_fore) - robot.momentum(q_back, v_back)) / (2 * delta)
+    np.testing.assert_allclose(rate, ours, rtol=0, atol=1e-6 * np.abs(ours).max())
+
+
 def test_a_constant_local_wrench_on_a_free_body_matches_the_closed_form(tmp_path, backend: str) -> None:
     """A base (m = 50 kg, I_zz = 4) carrying a wheel (5 kg, axisymmetric about z through the base's centre
     of mass) on a frictionless joint: a local [0, 0, f, 0, 0, tau] on the base spins the base alone,

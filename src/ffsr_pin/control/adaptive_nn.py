@@ -21,7 +21,10 @@ Presets registered in :data:`ffsr_pin.control.registry.CONTROLLERS`:
 
 * ``"paper"`` -- the literal reading with the paper's gains (no safeguard).
 * ``"robust"`` -- the recommended design (see :func:`robust_options`). It USES the nominal model
-  (feedforward and an inertia bound); model-free variants reached the targets only fragilely.
+  (feedforward and an inertia bound).
+* ``"model_free"`` -- ``robust`` without any model (see :func:`model_free_options`): no feedforward,
+  the network learns all of :math:`f`; one stated number, a lower bound of :math:`M^*`'s eigenvalues
+  (``inertia_min``).
 * ``"nn_nominal"`` -- the paper's law and gains plus the nominal feedforward, the network
   learning the residual (see :func:`nn_nominal_options`).
 

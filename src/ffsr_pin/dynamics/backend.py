@@ -9,7 +9,8 @@ or per logged sample:
   :meth:`~DynamicsBackend.inertia_and_coriolis`);
 * the plant step (:meth:`~DynamicsBackend.stepper`): a :class:`Stepper` per
   plant, fed the step's coefficients (:class:`StepCoefficients`, computed once
-  in :mod:`ffsr_pin.sim.loop` from the integrator's Butcher tableau);
+  per integrator and step size by :func:`ffsr_pin.sim.plant.step_coefficients`
+  from the integrator's Butcher tableau);
 * the momentum log (:meth:`~DynamicsBackend.centroidal`).
 
 :class:`PythonBackend` calls :mod:`ffsr_pin.dynamics.reduction` and Pinocchio's Python

@@ -249,7 +249,7 @@ class Phases:
     v: np.ndarray = field(default_factory=lambda: np.zeros(0))
     records: list[dict[str, Any]] = field(default_factory=list)
     segments: list[tuple[int, Any]] = field(default_factory=list)  # (first row, plant) per phase
-    target_rows: list[np.ndarray] = field(default_factory=list)  # per sample: [pose (7); momentum (6); com (3)]
+    target_rows: list[np.ndarray] = field(default_factory=list)  # per sample (17,): [pose 7; momentum 6; com 3; held 1]
     _next: int = 0
     _motion: TargetMotion | None = None
     _held: tuple[str, pin.SE3] | None = None  # (grasp frame, target placement fMt) while captured
@@ -363,7 +363,8 @@ class Phases:
                 self._motion.step(t + sub * h)
 
     def record(self, q_full: np.ndarray) -> None:
-        """Log the target at this sample: pose ``(7,)``, momentum while free ``(6,)``, world centre of mass ``(3,)``."""
+        """Log the target at this sample, one row ``(17,)``: pose ``(7,)``, momentum while free ``(6,)`` (zero while
+        held), world centre of mass ``(3,)`` [m], and ``1.0`` while held by the robot (else ``0.0``)."""
         motion = self._motion
         if motion is None:
             return

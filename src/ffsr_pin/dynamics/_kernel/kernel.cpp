@@ -12,7 +12,7 @@
 //     of mass per logged sample;
 //   * Stepper(backend, load): the plant step. Its coefficients (which combination of [v_k, a_1..a_s]
 //     gives each stage's configuration increment and velocity, and the two base exponentials and new
-//     velocity) are computed in Python (ffsr_pin.simulation.StepCoefficients) and handed over with
+//     velocity) are computed in Python (ffsr_pin.dynamics.backend.StepCoefficients, by ffsr_pin.sim.plant.step_coefficients) and handed over with
 //     set_coefficients; nothing of the Runge-Kutta scheme is written here. RunStep is the step's
 //     sequence of Pinocchio calls for one plant, the one C++ copy of it;
 //   * BatchStepper(backends, load): B plants (a campaign's perturbed models) stepped together, each by
@@ -234,7 +234,7 @@ class Backend {
   Matrix L_m_, ST_, STC_;
 };
 
-// The plant scheme's coefficients (ffsr_pin.simulation.StepCoefficients, computed in Python): row i of
+// The plant scheme's coefficients (ffsr_pin.dynamics.backend.StepCoefficients, computed in Python): row i of
 // tangent, velocity (s, s + 1) combines [v_k, a_1..a_s] into stage i's configuration increment and velocity
 // (row 0 unused: stage 0 is the state itself); offsets (s,): stage times after t; final (3, s + 1): the two
 // base exponentials and the new velocity.
@@ -682,7 +682,7 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       bp::init<const Backend&, bp::object>((bp::arg("backend"), bp::arg("load"))))
       .def("set_coefficients", &Stepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
-           "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
+           "the step's coefficients, computed in Python (ffsr_pin.dynamics.backend.StepCoefficients)")
       .def("set_wrenches", &Stepper::set_wrenches,
            (bp::arg("frames"), bp::arg("world"), bp::arg("values"), bp::arg("constant")),
            "external wrenches on frames: values(t, side, q_full, v) -> (m, 6) per stage, or None and constant (m, 6)")
@@ -693,7 +693,7 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       bp::init<bp::list, bp::object>((bp::arg("backends"), bp::arg("load"))))
       .def("set_coefficients", &BatchStepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
-           "the step's coefficients, computed in Python (ffsr_pin.simulation.StepCoefficients)")
+           "the step's coefficients, computed in Python (ffsr_pin.dynamics.backend.StepCoefficients)")
       .def("step", &BatchStepper::step,
            (bp::arg("t"), bp::arg("Q"), bp::arg("V"), bp::arg("TAU"), bp::arg("active"), bp::arg("bound")),
            "step(t, Q, V, TAU, active, bound) -> (Q', V', healthy, all_healthy)");
