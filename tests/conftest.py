@@ -12,6 +12,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import ffsr_pin
 from ffsr_pin import SpaceRobot
+from ffsr_pin.dynamics import registry
+from ffsr_pin.exceptions import KernelUnavailableError
 from urdf_factory import dual_arm_urdf, random_chain_urdf
 
 ROBOT_NAMES = ["two_link", "panda_on_base", "dual_arm", "random_chain12"]
@@ -58,15 +60,17 @@ def on_backend(robot: SpaceRobot, backend: str) -> SpaceRobot:
     """``robot`` on the named backend: a twin of it (same model, copied) with the backend chosen.
 
     The compiled backend where it cannot be built: a skip (a failure with ``FFSR_PIN_KERNEL=require``,
-    as CI runs, since building it raises there).
+    as CI runs).
     """
     key = (id(robot), backend)
     if key not in _ON_BACKEND:
-        twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source, validate=False)
-        if backend == "python":
-            twin.kernel = None
-        elif twin.kernel is None:
-            pytest.skip("the compiled backend cannot be built on this machine")
+        try:
+            twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source, validate=False,
+                              backend=backend)
+        except KernelUnavailableError as error:
+            if registry.mode() == "require":
+                raise
+            pytest.skip(f"the compiled backend cannot be built on this machine: {error}")
         assert twin.backend.name == backend
         _ON_BACKEND[key] = (robot, twin)  # holding robot keeps its id from being reused
     return _ON_BACKEND[key][1]

@@ -16,7 +16,7 @@ from ffsr_pin.exceptions import FfsrPinError, InvalidRobotError, SingularInertia
 
 PACKAGE = Path(ffsr_pin.__file__).resolve().parent
 #: Error classes still defined beside the code that raises them (owned by other work; see the report).
-DEFINED_ELSEWHERE = {"ffsr_pin.control.parameters.ParameterError", "ffsr_pin.dynamics.kernel._BuildFailed"}
+DEFINED_ELSEWHERE = {"ffsr_pin.control.parameters.ParameterError", "ffsr_pin.dynamics.kernel_build._BuildFailed"}
 
 
 def all_modules() -> list[str]:

@@ -22,9 +22,19 @@ import pytest
 
 import ffsr_pin
 from conftest import on_backend
-from ffsr_pin import FreeFloatingPlant, SpaceRobot, configuration, kernel, reduction, scenarios, simulate
-from ffsr_pin.dynamics.kernel import KernelUnavailableError, KernelUnavailableWarning
-from ffsr_pin.exceptions import FfsrPinError, NonFiniteError, ShapeError, SingularInertiaError
+from ffsr_pin import FreeFloatingPlant, SpaceRobot, configuration, reduction, scenarios, simulate
+from ffsr_pin.dynamics import kernel_build, registry
+from ffsr_pin.dynamics.backend import PythonBatchStepper
+from ffsr_pin.dynamics.compiled import CompiledBatchStepper
+from ffsr_pin.exceptions import (
+    ConfigurationError,
+    FfsrPinError,
+    KernelUnavailableError,
+    KernelUnavailableWarning,
+    NonFiniteError,
+    ShapeError,
+    SingularInertiaError,
+)
 from ffsr_pin.sim.loop import INTEGRATORS, ButcherTableau, step_coefficients
 from ffsr_pin.validation import as_vector
 
@@ -42,9 +52,7 @@ def require_kernel(robot: SpaceRobot) -> None:
 
 def python_twin(robot: SpaceRobot) -> SpaceRobot:
     """The same robot on the pure-Python path."""
-    twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source)
-    twin.kernel = None
-    return twin
+    return SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source, backend="python")
 
 
 def close(actual: np.ndarray, reference: np.ndarray, tolerance: float = ROUNDING) -> None:
@@ -235,15 +243,89 @@ def test_pickled_robot_rebuilds_its_kernel() -> None:
     np.testing.assert_array_equal(copy.generalized_inertia([0.3, 0.4]), robot.generalized_inertia([0.3, 0.4]))
 
 
-def test_kernel_can_be_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
-    robot.kernel = None
+def test_a_robot_names_its_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+    """backend="python" | "compiled" | "auto" on the constructor and the builders; FFSR_PIN_KERNEL only changes
+    what "auto" means; the old switch still works, with a deprecation warning."""
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF, backend="python")
     assert robot.kernel is None and FreeFloatingPlant(robot).backend.name == "python"
+    assert robot.backend_name == "python"
+    auto = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(auto)
+    compiled = SpaceRobot(auto.model.copy(), backend="compiled")
+    assert compiled._backend is not None and compiled.backend.name == "compiled"  # made at construction
+    old = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    with pytest.warns(DeprecationWarning, match="backend='python'"):
+        old.kernel = None
+    assert old.backend.name == "python" and old.backend_name == "python"
     monkeypatch.setenv("FFSR_PIN_KERNEL", "off")
-    assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel is None
+    assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).backend.name == "python"  # "auto" means python
+    assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF, backend="compiled").backend.name == "compiled"  # a name wins
     monkeypatch.setenv("FFSR_PIN_KERNEL", "sometimes")
     with pytest.raises(KernelUnavailableError, match="FFSR_PIN_KERNEL='sometimes'"):
-        kernel.mode()
+        registry.mode()
+    with pytest.raises(ConfigurationError, match="unknown dynamics backend 'fast'; choose from auto, compiled, python"):
+        SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF, backend="fast")
+
+
+def test_the_registry_lists_the_backends_and_copies_keep_theirs() -> None:
+    """Where the kernel builds: both backends available, no reason; a scaled, loaded or perturbed copy runs on
+    the backend of its original (one batch, one backend)."""
+    from ffsr_pin.model.scaling import scaled_arm, with_payload
+    from ffsr_pin.scenario.perturbation import Uncertainty, draw_sample, perturbed_robot
+
+    require_kernel(SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF))
+    listed = ffsr_pin.backends()
+    assert list(listed) == ["compiled", "python"] and ffsr_pin.available_backends() == ["compiled", "python"]
+    assert all(info.available and info.reason is None and info.description for info in listed.values())
+    for name in ("python", "compiled"):
+        robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF, backend=name)
+        payload = pin.Inertia(0.5, np.zeros(3), 0.01 * np.eye(3))
+        copies = [scaled_arm(robot, 1.5), with_payload(robot, robot.end_effector_frame, payload),
+                  perturbed_robot(robot, draw_sample(robot, Uncertainty(link_mass=0.1), seed=0, index=1))]
+        assert [c.backend.name for c in copies] == [name] * 3
+
+
+def test_a_batch_is_stepped_together_only_when_every_run_is_compiled() -> None:
+    """The backend's batch_stepper: one C++ loop when every run is compiled; a batch mixing backends steps each
+    run on its own backend (the numbers of each run's own step, to rounding)."""
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(robot)
+    twin = python_twin(robot)
+    coefficients = step_coefficients(INTEGRATORS["rk4"], 1e-2)
+    rng = np.random.default_rng(8)
+    Q = np.array([robot.full_configuration(rng.standard_normal(2)) for _ in range(2)])
+    V, TAU = rng.standard_normal((2, 8)), rng.standard_normal((2, 2))
+    load = lambda t, q, dq: 0.1 * dq  # noqa: E731 - the same load for one run and (B, n) rows
+    results = {}
+    for pair in ((robot, robot), (robot, twin), (twin, twin)):
+        backends = [r.backend for r in pair]
+        steppers = [b.stepper(load) for b in backends]
+        batch = backends[0].batch_stepper(backends, steppers, load)
+        assert isinstance(batch, CompiledBatchStepper if pair == (robot, robot) else PythonBatchStepper)
+        batch.set_coefficients(coefficients)
+        results[tuple(r.backend.name for r in pair)] = batch.step(0.1, Q, V, TAU, np.ones(2), np.inf)
+    for Q_new, V_new, healthy, all_healthy in results.values():
+        close(Q_new, results["python", "python"][0])
+        close(V_new, results["python", "python"][1])
+        assert all_healthy and healthy.all()
+
+
+def test_a_disturbance_in_another_byte_order_or_layout_is_read_as_numpy_reads_it() -> None:
+    """The compiled step reads what a callback returns through NumPy's own conversion: a big-endian or strided
+    array gives the Python step's numbers (it was read as raw native doubles before)."""
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
+    require_kernel(robot)
+    q_full, v = robot.full_configuration(np.array([0.3, 0.2])), np.r_[np.zeros(6), 0.1, -0.2]
+    forms = {"big-endian": lambda d: np.asarray(d, dtype=">f8"), "strided": lambda d: np.repeat(d, 2)[::2],
+             "list": lambda d: d.tolist()}
+    for name, form in forms.items():
+        load = lambda t, q, dq, form=form: form(0.5 + q - 0.1 * dq)  # noqa: E731
+        steps = [FreeFloatingPlant(r, load).step(0.0, q_full, v, np.zeros(2), 1e-2)
+                 for r in (robot, python_twin(robot))]
+        close(steps[0][0], steps[1][0])
+        close(steps[0][1], steps[1][1])
+        assert np.isfinite(steps[0][1]).all(), name
 
 
 def spherical_and_planar_robot() -> SpaceRobot:
@@ -339,10 +421,11 @@ def test_a_singular_inertia_is_the_same_error_on_both_backends(backend: str) -> 
 
 
 def test_a_failed_compile_falls_back_and_keeps_the_log(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
-    """No working compiler: the Python path runs, one warning names the log; 'require' raises."""
-    monkeypatch.setattr(kernel, "_module", None)
-    monkeypatch.setattr(kernel, "_module_error", None)
-    monkeypatch.setattr(kernel, "_warned", set())
+    """No working compiler: "auto" runs the Python path, one warning names the log; the registry says why;
+    asking for "compiled" by name, or 'require', raises with the reason."""
+    monkeypatch.setattr(kernel_build, "_module", None)
+    monkeypatch.setattr(kernel_build, "_module_error", None)
+    monkeypatch.setattr(registry, "_warned", set())
     monkeypatch.setenv("FFSR_PIN_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CXX", "false")  # a "compiler" that always fails
     monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
@@ -351,6 +434,11 @@ def test_a_failed_compile_falls_back_and_keeps_the_log(monkeypatch: pytest.Monke
         assert robot.kernel is None
     assert list(tmp_path.glob("build-*.log")) and not list(tmp_path.glob("_ffsr_kernel*"))
     assert FreeFloatingPlant(robot).backend.name == "python"
+    compiled = ffsr_pin.backends()["compiled"]
+    assert not compiled.available and "compiling the kernel failed" in str(compiled.reason)
+    assert ffsr_pin.available_backends() == ["python"]
+    with pytest.raises(KernelUnavailableError, match="backend='compiled'.*compiling the kernel failed"):
+        SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF, backend="compiled")
     monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
     with pytest.raises(KernelUnavailableError, match="compiling the kernel failed"):
         SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel  # noqa: B018
@@ -370,11 +458,11 @@ def test_a_failed_build_is_remembered_per_cache_key(monkeypatch: pytest.MonkeyPa
 
     def new_process() -> list[str]:
         """What a new Python process would see (no module loaded, nothing warned yet); the kernel's warnings."""
-        monkeypatch.setattr(kernel, "_module", None)
-        monkeypatch.setattr(kernel, "_module_error", None)
-        monkeypatch.setattr(kernel, "_warned", set())
+        monkeypatch.setattr(kernel_build, "_module", None)
+        monkeypatch.setattr(kernel_build, "_module_error", None)
+        monkeypatch.setattr(registry, "_warned", set())
         caplog.clear()
-        with caplog.at_level(logging.WARNING, logger="ffsr_pin.dynamics.kernel"), \
+        with caplog.at_level(logging.WARNING, logger="ffsr_pin.dynamics.kernel_build"), \
                 pytest.warns(KernelUnavailableWarning) as caught:
             assert SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF).kernel is None
         return [str(w.message) for w in caught if issubclass(w.category, KernelUnavailableWarning)]
@@ -396,9 +484,9 @@ def test_a_failed_build_is_remembered_per_cache_key(monkeypatch: pytest.MonkeyPa
     assert len(second) == 1 and "apt-get install g++" in second[0] and "remembered" in second[0]
 
     source = tmp_path / "kernel.cpp"  # a changed source is a new cache key
-    source.write_text(kernel.SOURCE.read_text() + "\n// changed\n")
-    monkeypatch.setattr(kernel, "SOURCE", source)
-    monkeypatch.setattr(kernel, "CMAKE_LISTS", kernel.CMAKE_LISTS)
+    source.write_text(kernel_build.SOURCE.read_text() + "\n// changed\n")
+    monkeypatch.setattr(kernel_build, "SOURCE", source)
+    monkeypatch.setattr(kernel_build, "CMAKE_LISTS", kernel_build.CMAKE_LISTS)
     new_process()
     assert len(compiler_calls()) > len(tried) and "compiling the kernel" in caplog.text
     tried = compiler_calls()
@@ -429,6 +517,8 @@ def test_the_check_command_compares_the_kernel_and_can_fail() -> None:
     assert [c.status for c in report.checks if c.name == "kernel"] == ["pass"]
 
     class Skewed:  # a kernel whose M* is off by 1e-6 (relative)
+        name = "compiled"
+
         def __init__(self, inner: object) -> None:
             self.inner = inner
 
@@ -471,6 +561,6 @@ def test_an_unwritable_home_cache_falls_back_to_the_temporary_directory(monkeypa
     monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
     monkeypatch.setattr("tempfile.tempdir", None)  # re-read TMPDIR
-    assert kernel.cache_dir().parent == tmp_path / "tmp"
+    assert kernel_build.cache_dir().parent == tmp_path / "tmp"
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "writable"))
-    assert kernel.cache_dir() == tmp_path / "writable" / "ffsr_pin"
+    assert kernel_build.cache_dir() == tmp_path / "writable" / "ffsr_pin"

@@ -245,8 +245,7 @@ def test_momentum_drift_of_an_injected_excursion() -> None:
 def test_the_simulator_sees_an_injected_momentum_drift(monkeypatch: pytest.MonkeyPatch) -> None:
     # Each plant step adds delta to the base's local z velocity: for this planar robot (rotation about z
     # only) that adds m_total delta to the world p_z per step, a drift the diagnostics must report.
-    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF)
-    robot.kernel = None  # the Python plant step, which this test wraps
+    robot = SpaceRobot.from_urdf(ffsr_pin.TWO_LINK_URDF, backend="python")  # the Python plant step, wrapped here
     pd = PDController(2, Kp=20.0, Kd=15.0)
     clean = simulate(robot, pd, paper_trajectory(), t_final=0.1, dt=1e-3)
     assert clean.meta["momentum_drift"] < 1e-9

@@ -8,7 +8,8 @@ The public API: the robot (:class:`SpaceRobot`), the closed loop
 :class:`AdaptiveNNRobustController`, and the PD and computed-torque
 baselines), references, external wrenches on frames (``ffsr_pin.dynamics.wrenches``),
 the result (:class:`SimulationResult`; read one with
-:meth:`SimulationResult.load`) and the error tree. Everything else lives in
+:meth:`SimulationResult.load`), the dynamics backends by name (:func:`backends`,
+:func:`available_backends`; ``SpaceRobot(model, backend=...)``) and the error tree. Everything else lives in
 its module (``ffsr_pin.analysis.metrics``, ``ffsr_pin.scenario.presets``, ``ffsr_pin.viz``...).
 """
 
@@ -21,6 +22,7 @@ from . import control as controllers  # noqa: E402  (the package's name before t
 from .analysis import metrics  # noqa: E402
 from .control import AdaptiveNNRobustController, ComputedTorqueController, Controller, PDController  # noqa: E402
 from .dynamics import wrenches  # noqa: E402
+from .dynamics.registry import available_backends, backends  # noqa: E402
 from .exceptions import (  # noqa: E402
     ConfigurationError,
     FfsrPinError,
@@ -58,6 +60,8 @@ __all__ = [
     "Trajectory",
     "UnknownFrameError",
     "__version__",
+    "available_backends",
+    "backends",
     "control",
     "controllers",
     "disturbances",

@@ -3,6 +3,8 @@
 ``configuration`` (joint coordinates <-> Pinocchio configuration), ``reduction``
 (M*, C*, J*, base twist: pure functions on ``model``/``data``), ``wrenches``
 (external wrenches on frames), ``backend`` (the dynamics-backend protocol and
-its pure-Python implementation) and ``kernel`` (the compiled one). Nothing here
-knows a :class:`~ffsr_pin.model.robot.SpaceRobot`.
+its pure-Python implementation), ``kernel_build`` (building and caching the
+compiled kernel), ``compiled`` (the compiled backend over it) and ``registry``
+(the backends by name: which are available, and why not; ``kernel`` keeps the
+old names). Nothing here knows a :class:`~ffsr_pin.model.robot.SpaceRobot`.
 """

@@ -11,13 +11,15 @@ or per logged sample:
   plant, fed the step's coefficients (:class:`StepCoefficients`, computed once
   per integrator and step size by :func:`ffsr_pin.sim.plant.step_coefficients`
   from the integrator's Butcher tableau);
-* the momentum log (:meth:`~DynamicsBackend.centroidal`).
+* the momentum log (:meth:`~DynamicsBackend.centroidal`);
+* ``B`` plants stepped together (:meth:`~DynamicsBackend.batch_stepper`, :class:`BatchStepper`).
 
 :class:`PythonBackend` calls :mod:`ffsr_pin.dynamics.reduction` and Pinocchio's Python
-bindings; :class:`ffsr_pin.dynamics.kernel.CompiledBackend` runs the same Pinocchio
-algorithms in one C++ call each. :func:`ffsr_pin.dynamics.kernel.select` picks one per robot, once
-(:attr:`ffsr_pin.SpaceRobot.backend`). The step's inputs are validated by the
-caller (:func:`ffsr_pin.simulate`) before dispatch; the reduction's ``q``,
+bindings; :class:`ffsr_pin.dynamics.compiled.CompiledBackend` runs the same Pinocchio
+algorithms in one C++ call each. A robot names its backend (``SpaceRobot(model, backend="auto" |
+"compiled" | "python")``); :mod:`ffsr_pin.dynamics.registry` makes it, once per robot
+(:attr:`ffsr_pin.SpaceRobot.backend`), and lists which are available here and why not.
+The step's inputs are validated by the caller (:func:`ffsr_pin.simulate`) before dispatch; the reduction's ``q``,
 ``dq`` are checked once, by the backend, with the same Python checks on both
 (:func:`~ffsr_pin.dynamics.configuration.coordinates`,
 :func:`~ffsr_pin.validation.as_vector`: the same messages); the compiled one
@@ -35,6 +37,7 @@ torques ``tau`` ``(n,)``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -84,10 +87,27 @@ class Stepper(Protocol):
         ...
 
 
+class BatchStepper(Protocol):
+    """The plant step of ``B`` plants of one robot family (:meth:`DynamicsBackend.batch_stepper`)."""
+
+    def set_coefficients(self, coefficients: StepCoefficients) -> None:
+        """Use ``coefficients`` (one integrator at one step size ``h``) for every run from now on."""
+
+    def step(self, t: float, Q: np.ndarray, V: np.ndarray, TAU: np.ndarray, active: np.ndarray,
+             bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``(Q', V', healthy (B,), all healthy)`` after one step of the states ``Q`` ``(B, nq)``, ``V``
+        ``(B, nv)`` with torques ``TAU`` ``(B, n)`` (new arrays); runs with ``active[b] == 0`` are not stepped
+        (their rows are returned unchanged). ``healthy``: see :meth:`Stepper.step`."""
+        ...
+
+
 class DynamicsBackend(Protocol):
     """The hot paths of one robot (see the module docstring)."""
 
+    #: The backend's name in :mod:`ffsr_pin.dynamics.registry` (``"python"``, ``"compiled"``).
     name: str
+    #: The model it computes for (free-flyer root, zero gravity).
+    model: pin.Model
 
     def inertia(self, q: Any) -> np.ndarray:
         """:math:`M^*` ``(n, n)`` at joint coordinates ``q`` ``(n,)`` (checked: ``ShapeError``, ``NonFiniteError``)."""
@@ -111,6 +131,14 @@ class DynamicsBackend(Protocol):
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
         """``(N, 9)``: per row of ``(N, nq)``, ``(N, nv)``, the centroidal momentum (linear, angular) and the
         centre of mass [m] in the world."""
+        ...
+
+    def batch_stepper(self, backends: Sequence[DynamicsBackend], steppers: Sequence[Stepper],
+                      batched_load: Load) -> BatchStepper:
+        """The plant step of ``B`` runs, run ``b`` on ``backends[b]`` (this backend is ``backends[0]``) with its
+        own plant's stepper ``steppers[b]``; ``batched_load(t, q (B, n), dq (B, n)) -> (B, n)`` is their joint
+        loads stacked (:func:`ffsr_pin.disturbances.stacked_load`, or ``None``). A backend that can step the
+        runs together does; otherwise the runs' own steppers step in turn (the same numbers)."""
         ...
 
 
@@ -161,6 +189,10 @@ class PythonBackend:
 
     def stepper(self, load: Load, wrenches: WrenchSet | None = None) -> PythonStepper:
         return PythonStepper(self.model, load, wrenches)
+
+    def batch_stepper(self, backends: Sequence[DynamicsBackend], steppers: Sequence[Stepper],
+                      batched_load: Load) -> BatchStepper:
+        return PythonBatchStepper(list(steppers))  # each run's own step, in turn: nothing to gain in Python
 
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
         model, data = self.model, self.data
@@ -264,7 +296,7 @@ class PythonStepper:
 class PythonBatchStepper:
     """The plant step of ``B`` plants in Python: each run's own :class:`Stepper` (its load, its model), in turn.
 
-    The interface of the compiled ``BatchStepper`` (:func:`ffsr_pin.dynamics.kernel.batch_stepper`): states as
+    A :class:`BatchStepper` (:meth:`PythonBackend.batch_stepper`): states as
     ``(B, nq)``, ``(B, nv)`` tables, torques ``(B, n)``, and a per-run ``active`` flag (inactive runs are not
     stepped). The step of each run IS its single-run step: nothing of the scheme is repeated here.
     """

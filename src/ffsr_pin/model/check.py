@@ -23,7 +23,7 @@ or m per joint), and each against an independent reference:
   independent of CRBA) is zero.
 * ``generalized_jacobian``: :math:`J^*\dot q = J v` for the chosen frame, and
   equals the frame twist by central differences of its placement.
-* ``kernel``: when the compiled kernel (:mod:`ffsr_pin.dynamics.kernel`) is in use,
+* ``kernel``: when the compiled kernel (:mod:`ffsr_pin.dynamics.compiled`) is in use,
   its :math:`M^*, C^*` equal those of the pure-Python path
   (:mod:`ffsr_pin.dynamics.reduction`). The checks above then test the kernel, since
   they go through the public methods. Without the kernel this check is

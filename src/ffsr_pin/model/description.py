@@ -202,13 +202,16 @@ def _describe(robot: SpaceRobot) -> dict[str, Any] | None:
     return None
 
 
-def robot_from_description(description: dict[str, Any], *, package_dirs: Sequence[str] = ()) -> SpaceRobot:
+def robot_from_description(description: dict[str, Any], *, package_dirs: Sequence[str] = (),
+                           backend: str = "auto") -> SpaceRobot:
     """The :class:`~ffsr_pin.SpaceRobot` of a :func:`describe_robot` description.
 
     A URDF is built from the embedded text, not from the file (which may have moved or changed). Its
     meshes are looked for in ``package_dirs``, then in the recorded folders that exist here, then in
     example-robot-data's share folder; the visuals are loaded at once, and when a mesh is still missing
     a warning lists the missing ones and the robot has no visuals (viewers draw simple shapes).
+
+    ``backend`` names its dynamics backend (see :class:`~ffsr_pin.SpaceRobot`).
 
     Raises:
         InvalidRobotError: an unknown kind, a missing entry, or the robot cannot be built.
@@ -226,7 +229,7 @@ def robot_from_description(description: dict[str, Any], *, package_dirs: Sequenc
                    if description.get(k) is not None}
         robot = SpaceRobot.from_example_robot(str(description["name"]),
                                               mount=None if mount is None else pin.SE3(np.array(mount, dtype=float)),
-                                              **options)
+                                              backend=backend, **options)
     else:
         text, source = str(description["urdf"]), description.get("source")
         recorded = [d for d in description.get("package_dirs", []) if os.path.isdir(d)]
@@ -244,6 +247,6 @@ def robot_from_description(description: dict[str, Any], *, package_dirs: Sequenc
                         ", ".join(missing) or error)
             visuals = pin.GeometryModel()
         robot = SpaceRobot(model, visual_model=visuals, name=description.get("name"), source=source,
-                           package_dirs=dirs)
+                           package_dirs=dirs, backend=backend)
     robot._description = dict(description)  # type: ignore[attr-defined]  # a re-saved result embeds it again
     return robot

@@ -6,8 +6,9 @@ spacecraft base. It is the checked public face of :mod:`ffsr_pin.dynamics.reduct
 every method validates shapes and finiteness, builds the full configuration
 from the manipulator configuration and an optional base pose, and calls the
 reduction. :math:`M^*` and :math:`C^*` go through the robot's dynamics backend
-(:attr:`SpaceRobot.backend`, chosen once: the compiled one of
-:mod:`ffsr_pin.dynamics.kernel` when it is available, else the pure-Python one), which
+(:attr:`SpaceRobot.backend`, named by ``backend="auto" | "compiled" | "python"`` and made once
+by :mod:`ffsr_pin.dynamics.registry`: ``"auto"`` is the compiled one when it is available, else
+the pure-Python one), which
 checks ``q`` and ``dq`` once with the library's checks (the same errors and
 messages on both; the compiled one reads a finite float64 ``(n,)`` array
 without calling Python).
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,8 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..dynamics import backend as backends
-from ..dynamics import configuration, reduction
-from ..dynamics import kernel as compiled
+from ..dynamics import configuration, reduction, registry
 from ..exceptions import (
     ConfigurationError,
     InvalidRobotError,
@@ -98,6 +99,11 @@ class SpaceRobot:
         validate: check every moving body's inertia (default ``True``). The
             joints are always checked (:func:`~ffsr_pin.validation.check_model_joints`):
             a non-unit axis would abort the process, a mimic joint is refused.
+        backend: the dynamics backend, by name (:mod:`ffsr_pin.dynamics.registry`): ``"auto"``
+            (default: the compiled one when it can be built, else the Python one with one warning;
+            ``FFSR_PIN_KERNEL`` can change that for a process), ``"compiled"`` (made at once: raises
+            :class:`~ffsr_pin.exceptions.KernelUnavailableError` with the reason when it cannot be
+            built), ``"python"``.
 
     Attributes:
         model: the Pinocchio model (public; do not mutate after construction;
@@ -107,6 +113,8 @@ class SpaceRobot:
         n: manipulator velocity dimension.
         nq_joints: dimension of the manipulator's part of Pinocchio's configuration
             (``nq - 7``; larger than ``n`` with continuous or spherical joints).
+        backend_name: the backend asked for (``"auto"``, ``"compiled"``, ``"python"``); the one that
+            runs is ``backend.name``.
     """
 
     def __init__(
@@ -118,7 +126,9 @@ class SpaceRobot:
         source: str | None = None,
         package_dirs: Sequence[str] = (),
         validate: bool = True,
+        backend: str = "auto",
     ) -> None:
+        registry.check_backend_name(backend)
         if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
             raise InvalidRobotError(
                 "joint 1 must be a free flyer (the spacecraft base); "
@@ -139,8 +149,11 @@ class SpaceRobot:
         self.package_dirs = list(package_dirs)
         self._visual_model = visual_model
         self._example_robot_args: dict[str, Any] | None = None  # to rebuild visuals after unpickling
-        self._backend: backends.DynamicsBackend | None = None  # chosen on first use
+        self.backend_name = backend  # what was asked for; self.backend.name is what runs
+        self._backend: backends.DynamicsBackend | None = None  # made on first use
         self._check_base_inertia()
+        if backend == "compiled":  # asked for by name: refused here, not at the first use, when it cannot be had
+            self._backend = registry.make_backend(model, backend, self.data)
 
     def __getstate__(self) -> dict[str, Any]:
         # Pickle the model only: data is recreated, visuals (meshes: up to hundreds of MB) rebuilt on demand.
@@ -152,30 +165,34 @@ class SpaceRobot:
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        state.setdefault("backend_name", "auto")  # pickled before robots named their backend
         self.__dict__.update(state)
         self.data = self.model.createData()
 
     @property
     def backend(self) -> backends.DynamicsBackend:
-        """The dynamics backend of this robot (:mod:`ffsr_pin.dynamics.backend`), chosen once, on first use:
-        the compiled one when it can be built (``FFSR_PIN_KERNEL``), else the pure-Python one."""
+        """The dynamics backend of this robot (:mod:`ffsr_pin.dynamics.backend`), made once (on first use for
+        ``"auto"``) from :attr:`backend_name` by :func:`ffsr_pin.dynamics.registry.make_backend`; its
+        ``name`` is the one that runs (``"compiled"`` or ``"python"``)."""
         if self._backend is None:
-            self._backend = compiled.select(self.model, self.data)
+            self._backend = registry.make_backend(self.model, self.backend_name, self.data)
         return self._backend
 
     @property
     def kernel(self) -> backends.DynamicsBackend | None:
-        """The compiled backend when this robot uses it, else ``None`` (pure Python).
-
-        ``robot.kernel = None`` switches this robot to the pure-Python backend.
-        """
+        """The compiled backend when this robot uses it, else ``None`` (pure Python)."""
         chosen = self.backend
-        return None if isinstance(chosen, backends.PythonBackend) else chosen
+        return None if chosen.name == "python" else chosen
 
     @kernel.setter
     def kernel(self, value: None) -> None:
+        """Deprecated: ``robot.kernel = None`` is ``SpaceRobot(..., backend="python")``."""
         if value is not None:
             raise ConfigurationError("SpaceRobot.kernel can only be set to None (the pure-Python path)")
+        warnings.warn("robot.kernel = None is deprecated: build the robot with backend='python' "
+                      "(SpaceRobot(model, backend='python'), SpaceRobot.from_urdf(path, backend='python'))",
+                      DeprecationWarning, stacklevel=2)
+        self.backend_name = "python"
         self._backend = backends.PythonBackend(self.model, self.data)
 
     # ------------------------------------------------------------------ builders
@@ -186,6 +203,7 @@ class SpaceRobot:
         *,
         package_dirs: Sequence[str] | None = None,
         validate: bool = True,
+        backend: str = "auto",
     ) -> SpaceRobot:
         """Load a URDF whose root link is the spacecraft base.
 
@@ -203,6 +221,7 @@ class SpaceRobot:
                 file's directory and its parent).
             validate: check every moving body's inertia. The file's structure
                 (encoding, XML, joint axes) is always checked.
+            backend: the dynamics backend by name (see :class:`SpaceRobot`).
 
         Raises:
             InvalidRobotError: the file is missing, a directory, empty, not
@@ -215,7 +234,7 @@ class SpaceRobot:
         model, _, _ = reduce_locked_joints(build_urdf_model(source), root, (), source=source)
         here = Path(source).resolve().parent
         dirs = list(package_dirs) if package_dirs is not None else [str(here), str(here.parent)]
-        robot = cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate)
+        robot = cls(model, name=model.name, source=source, package_dirs=dirs, validate=validate, backend=backend)
         if validate:
             warn_link_inertias(link_inertia_problems(root, source=source), source=source)
         return robot
@@ -230,6 +249,7 @@ class SpaceRobot:
         base_size: float = DEFAULT_BASE_SIZE,
         mount: pin.SE3 | None = None,
         lock_joints: Sequence[str] | None = None,
+        backend: str = "auto",
     ) -> SpaceRobot:
         """Mount an arm from ``example-robot-data`` on a rigid spacecraft base.
 
@@ -251,6 +271,7 @@ class SpaceRobot:
                 contains one of :data:`GRIPPER_JOINT_KEYWORDS`. Mimic joints
                 and the joints they follow are always locked (warned), as in
                 :meth:`from_urdf`.
+            backend: the dynamics backend by name (see :class:`SpaceRobot`).
 
         Raises:
             InvalidRobotError: unknown robot, invalid base inertia, unknown joint.
@@ -296,7 +317,7 @@ class SpaceRobot:
             lock_joints = [j for j in arm_joints if any(k in j.lower() for k in GRIPPER_JOINT_KEYWORDS)]
         model, visuals, locked = reduce_locked_joints(model, root, lock_joints, source=source, visuals=visuals)
         model.name = base.name
-        robot = cls(model, visual_model=visuals, name=base.name, source=source)
+        robot = cls(model, visual_model=visuals, name=base.name, source=source, backend=backend)
         warn_link_inertias(link_inertia_problems(root, source=loader.df_path), source=source)
         robot._example_robot_args = {"name": name, "base_mass": base_mass, "base_inertia": inertia.tolist(),
                                      "base_size": base_size, "mount": mount, "lock_joints": locked}

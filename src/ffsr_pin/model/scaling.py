@@ -89,7 +89,7 @@ def scaled_arm(robot: SpaceRobot, mass_scale: float, *, name: str | None = None,
     if name is None:
         name = robot.name if mass_scale == 1.0 else f"{robot.name}_mass_x{mass_scale:g}"
     return SpaceRobot(model, name=name, source=robot.source if source is None else source,
-                      package_dirs=robot.package_dirs)
+                      package_dirs=robot.package_dirs, backend=robot.backend.name)  # the backend that runs
 
 
 def with_payload(robot: SpaceRobot, frame: str | int, payload: pin.Inertia, *, remove: bool = False,
@@ -126,6 +126,6 @@ def with_payload(robot: SpaceRobot, frame: str | int, payload: pin.Inertia, *, r
                   what=f"{model.names[joint]} with the payload {'removed' if remove else 'added'}")
     model.inertias[joint] = body
     copy = SpaceRobot(model, visual_model=robot._visual_model, name=name or robot.name, source=robot.source,
-                      package_dirs=robot.package_dirs)
+                      package_dirs=robot.package_dirs, backend=robot.backend.name)
     copy._example_robot_args = robot._example_robot_args
     return copy

@@ -5,8 +5,9 @@ time: each run has its own TRUE plant (a perturbed model of the same topology), 
 disturbance and controller state; they share the trajectory, the control period and the law. Per
 period the reference is sampled once, the law is evaluated once over ``(B, n)`` arrays (a
 controller's :meth:`~ffsr_pin.control.base.Controller.batched` copy: the same code as one run),
-and the plants are stepped in one call (:func:`ffsr_pin.dynamics.kernel.batch_stepper`: a C++ loop over the
-runs with the joint load evaluated once per stage for the batch, or each run's own Python step).
+and the plants are stepped in one call (the backend's
+:meth:`~ffsr_pin.dynamics.backend.DynamicsBackend.batch_stepper`: a C++ loop over the runs with the
+joint load evaluated once per stage for the batch, or each run's own Python step).
 Everything is logged into preallocated ``(B, T, ...)`` tables.
 
 Run ``b`` computes what :func:`ffsr_pin.sim.loop.simulate` computes for it alone, to rounding (the
@@ -27,7 +28,6 @@ import numpy as np
 from ..control.base import Controller
 from ..disturbances import Disturbance, stacked_load
 from ..dynamics import configuration
-from ..dynamics import kernel as compiled
 from ..dynamics.reduction import full_velocity
 from ..exceptions import ConfigurationError, ShapeError, SimulationDiverged
 from ..model.robot import SpaceRobot
@@ -111,8 +111,8 @@ def simulate_batch(
 
     plants = [FreeFloatingPlant(r, d, integrator, joint_friction=joint_friction)
               for r, d in zip(robots, disturbances, strict=True)]
-    stepper = compiled.batch_stepper([p.backend for p in plants], lambda: [p.stepper for p in plants],
-                                     stacked_load([p.load for p in plants]))
+    stepper = plants[0].backend.batch_stepper([p.backend for p in plants], [p.stepper for p in plants],
+                                              stacked_load([p.load for p in plants]))
     h = dt / substeps
     stepper.set_coefficients(step_coefficients(plants[0].tableau, h))  # the Python batch: each run's stepper
 

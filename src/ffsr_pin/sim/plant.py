@@ -36,9 +36,9 @@ number of Python-level calls, so buffers and views are prepared once. Available:
 The scheme's coefficients are computed here, once per integrator and step
 size (:func:`step_coefficients`); the step itself runs in the robot's
 dynamics backend (:mod:`ffsr_pin.dynamics.backend`): in Python, or in one C++ call
-(:mod:`ffsr_pin.dynamics.kernel`, Pinocchio's C++ ``aba`` and ``integrate`` in the
-same sequence). The two agree to rounding (tested); ``robot.kernel = None``
-or ``FFSR_PIN_KERNEL=off`` selects the Python one.
+(:mod:`ffsr_pin.dynamics.compiled`, Pinocchio's C++ ``aba`` and ``integrate`` in the
+same sequence). The two agree to rounding (tested); the robot names its backend
+(``SpaceRobot(model, backend="python")``, :mod:`ffsr_pin.dynamics.registry`).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@
 //     velocity) are computed in Python (ffsr_pin.dynamics.backend.StepCoefficients, by ffsr_pin.sim.plant.step_coefficients) and handed over with
 //     set_coefficients; nothing of the Runge-Kutta scheme is written here. RunStep is the step's
 //     sequence of Pinocchio calls for one plant, the one C++ copy of it;
-//   * BatchStepper(backends, load): B plants (a campaign's perturbed models) stepped together, each by
+//   * BatchStepper(models, load): B plants (a campaign's perturbed models) stepped together, each by
 //     its RunStep, stage by stage, so that the joint load is one Python call per stage for the batch;
 //   * batch_inertia_and_coriolis(backend, Q, DQ): (M*, C*) of B states (a batched controller's nominal model). Stepper.set_wrenches adds
 //     external wrenches on frames (ffsr_pin.wrenches.WrenchSet): their values come from Python (once
@@ -75,6 +75,60 @@ void require(bool condition, const char* message) {
   if (!condition) throw std::invalid_argument(message);
 }
 
+// ---- NumPy interop: the one home of every array this module creates, reads or checks (NumPy's C API
+// through eigenpy's table; bp::object owns every reference). Arrays are read and written in place.
+
+// A new (uninitialized) C-contiguous float64 array of shape (rows,), or (rows, cols) when cols >= 0.
+bp::object new_array(npy_intp rows, npy_intp cols = -1) {
+  npy_intp dims[2] = {rows, cols};
+  return bp::object(bp::handle<>(PyArray_SimpleNew(cols < 0 ? 1 : 2, dims, NPY_DOUBLE)));
+}
+
+// An array whose buffer can be read as it is: float64, aligned, C-contiguous, native byte order.
+bool is_float64_carray(const bp::object& obj) {
+  if (!PyArray_Check(obj.ptr())) return false;
+  auto* a = reinterpret_cast<PyArrayObject*>(obj.ptr());
+  return PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISCARRAY_RO(a) && PyArray_ISNOTSWAPPED(a);
+}
+
+// The shape of an array (the dimensions, in order).
+std::vector<npy_intp> shape_of(const bp::object& array) {
+  auto* a = reinterpret_cast<PyArrayObject*>(array.ptr());
+  return std::vector<npy_intp>(PyArray_DIMS(a), PyArray_DIMS(a) + PyArray_NDIM(a));
+}
+
+// The buffer of an array from new_array or one is_float64_carray accepts, as a (size,) vector or a
+// row-major (rows, cols) matrix.
+Eigen::Map<Vector> vector_of(const bp::object& array, Eigen::Index size) {
+  return Eigen::Map<Vector>(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(array.ptr()))), size);
+}
+Eigen::Map<RowMatrix> matrix_of(const bp::object& array, Eigen::Index rows, Eigen::Index cols) {
+  return Eigen::Map<RowMatrix>(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(array.ptr()))),
+                               rows, cols);
+}
+
+// What a Python callback returned, as an array is_float64_carray accepts of exactly `shape`: itself, or
+// np.asarray(value, float64) made contiguous (a list, another dtype or byte order, a strided view: as NumPy
+// takes it; a scalar stays 0-D, so its shape is refused). Another shape raises the library's ShapeError
+// naming `what`.
+bp::object checked_array(const bp::object& value, const char* what, const std::vector<npy_intp>& shape) {
+  bp::object array = value;
+  if (!is_float64_carray(array)) {
+    static const bp::object* numpy = new bp::object(bp::import("numpy"));  // kept: no destructor after Python
+    array = numpy->attr("asarray")(value, "float64");
+    if (!is_float64_carray(array)) array = numpy->attr("ascontiguousarray")(array);
+  }
+  const std::vector<npy_intp> got = shape_of(array);
+  if (got != shape) {
+    bp::list expected, actual;
+    for (const npy_intp d : shape) expected.append(d);
+    for (const npy_intp d : got) actual.append(d);
+    PyErr_SetObject(shape_error.ptr(), shape_error(what, bp::tuple(expected), bp::tuple(actual)).ptr());
+    bp::throw_error_already_set();
+  }
+  return array;
+}
+
 class Backend {
  public:
   // coordinates(q), rates(dq): the library's Python checks (ffsr_pin.kernel), called only for what is not
@@ -94,8 +148,8 @@ class Backend {
     bp::object q_checked;
     configure(checked(q, coordinates_, q_checked));
     reduce(CRef(q_full_), false);
-    bp::object M_star = new_matrix();
-    write_inertia(matrix_of(M_star));
+    bp::object M_star = new_array(n_, n_);
+    write_inertia(matrix_of(M_star, n_, n_));
     return M_star;
   }
 
@@ -105,8 +159,8 @@ class Backend {
     const double* q_data = checked(q, coordinates_, q_checked);
     const Eigen::Map<const Vector> rates(checked(dq, rates_, dq_checked), n_);
     configure(q_data);
-    bp::object M_star = new_matrix(), C_star = new_matrix();
-    pair(CRef(q_full_), CRef(rates), matrix_of(M_star), matrix_of(C_star));
+    bp::object M_star = new_array(n_, n_), C_star = new_array(n_, n_);
+    pair(CRef(q_full_), CRef(rates), matrix_of(M_star, n_, n_), matrix_of(C_star, n_, n_));
     return bp::make_tuple(M_star, C_star);
   }
 
@@ -144,14 +198,9 @@ class Backend {
   // The n doubles of `value` when it is what the Python check returns unchanged (an aligned, contiguous,
   // native-order float64 array of shape (n,), every entry finite); else nullptr.
   const double* accepted(const bp::object& value) const {
-    if (!PyArray_Check(value.ptr())) return nullptr;
-    auto* a = reinterpret_cast<PyArrayObject*>(value.ptr());
-    if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 || PyArray_DIM(a, 0) != n_ ||
-        !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a)) {
-      return nullptr;
-    }
-    const auto* data = static_cast<const double*>(PyArray_DATA(a));
-    return Eigen::Map<const Vector>(data, n_).allFinite() ? data : nullptr;
+    if (!is_float64_carray(value) || shape_of(value) != std::vector<npy_intp>{n_}) return nullptr;
+    const Eigen::Map<Vector> data = vector_of(value, n_);
+    return data.allFinite() ? data.data() : nullptr;
   }
 
   // Input checked once: accepted() here, or else the Python check (which names the problem and raises, or
@@ -212,17 +261,6 @@ class Backend {
     const Matrix& C = pinocchio::computeCoriolisMatrix(*model_, data_, q_full, CRef(v_));
     STC_.noalias() = ST_ * C;
     C_star.noalias() = STC_ * ST_.transpose();
-  }
-
-  // A new NumPy array (n, n), written in place through matrix_of.
-  bp::object new_matrix() const {
-    npy_intp dims[2] = {n_, n_};
-    return bp::object(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
-  }
-
-  Eigen::Map<RowMatrix> matrix_of(const bp::object& array) const {
-    return Eigen::Map<RowMatrix>(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(array.ptr()))),
-                                 n_, n_);
   }
 
   std::shared_ptr<const pinocchio::Model> model_;
@@ -408,18 +446,11 @@ class Stepper {
     bp::object held;  // keeps the callback's array alive while mapped
     const double* values = wrench_constant_.data();
     if (!wrench_values_.is_none()) {
-      bp::object q_arr = new_array(static_cast<int>(model_->nq)), v_arr = new_array(static_cast<int>(model_->nv));
-      data_of(q_arr) = run_.q_true;
-      data_of(v_arr) = v;
-      held = wrench_values_(t, side, q_arr, v_arr);
-      if (!is_contiguous_double(held)) held = as_contiguous_double(held);
-      auto* array = reinterpret_cast<PyArrayObject*>(held.ptr());
-      if (PyArray_NDIM(array) != 2 || PyArray_DIM(array, 0) != m || PyArray_DIM(array, 1) != 6) {
-        PyErr_SetObject(shape_error.ptr(),
-                        shape_error("wrench values", bp::make_tuple(m, 6), bp::object(held.attr("shape"))).ptr());
-        bp::throw_error_already_set();
-      }
-      values = static_cast<const double*>(PyArray_DATA(array));
+      bp::object q_arr = new_array(model_->nq), v_arr = new_array(model_->nv);
+      vector_of(q_arr, model_->nq) = run_.q_true;
+      vector_of(v_arr, model_->nv) = v;
+      held = checked_array(wrench_values_(t, side, q_arr, v_arr), "wrench values", {m, 6});
+      values = matrix_of(held, m, 6).data();
     }
     if (needs_kinematics_) pinocchio::forwardKinematics(*model_, data_, CRef(run_.q_true));
     for (const int j : wrench_joints_) fext_[j].setZero();
@@ -437,8 +468,6 @@ class Stepper {
   }
 
   // u[6:] = tau - load(t, coordinates(q_full), v[6:]); the load is a Python callable or None.
-  // NumPy's C API (through eigenpy's table) keeps the four callbacks per step cheap; bp::object owns
-  // every reference.
   void joint_force(double t, const CRef& q_full, const CRef& v, const CRef& tau) {
     if (load_.is_none()) {
       run_.u.tail(n_) = tau;
@@ -446,44 +475,15 @@ class Stepper {
     }
     bp::object coords = new_array(n_), rates = new_array(n_);
     if (flat_) {
-      data_of(coords) = q_full.tail(n_);
+      vector_of(coords, n_) = q_full.tail(n_);
     } else {
       tangent_buffer_.resize(model_->nv);
       pinocchio::difference(*model_, run_.neutral, q_full, tangent_buffer_);
-      data_of(coords) = tangent_buffer_.tail(n_);
+      vector_of(coords, n_) = tangent_buffer_.tail(n_);
     }
-    data_of(rates) = v.tail(n_);
-    bp::object d = load_(t, coords, rates);
-    if (!is_contiguous_double(d)) d = as_contiguous_double(d);  // a list, another dtype: as NumPy takes it
-    auto* array = reinterpret_cast<PyArrayObject*>(d.ptr());
-    if (PyArray_NDIM(array) != 1 || PyArray_DIM(array, 0) != n_) {
-      PyErr_SetObject(shape_error.ptr(), shape_error("disturbance", bp::make_tuple(n_), bp::object(d.attr("shape"))).ptr());
-      bp::throw_error_already_set();
-    }
-    run_.u.tail(n_) = tau - Eigen::Map<const Vector>(static_cast<const double*>(PyArray_DATA(array)), n_);
-  }
-
-  static bp::object new_array(int size) {
-    npy_intp dims[1] = {size};
-    return bp::object(bp::handle<>(PyArray_SimpleNew(1, dims, NPY_DOUBLE)));
-  }
-
-  static Eigen::Map<Vector> data_of(const bp::object& array) {
-    auto* a = reinterpret_cast<PyArrayObject*>(array.ptr());
-    return Eigen::Map<Vector>(static_cast<double*>(PyArray_DATA(a)), PyArray_SIZE(a));
-  }
-
-  static bool is_contiguous_double(const bp::object& obj) {
-    if (!PyArray_Check(obj.ptr())) return false;
-    auto* a = reinterpret_cast<PyArrayObject*>(obj.ptr());
-    return PyArray_TYPE(a) == NPY_DOUBLE && PyArray_IS_C_CONTIGUOUS(a);
-  }
-
-  // np.asarray(obj, float64) (a scalar stays 0-D, so its shape is refused), contiguous.
-  static bp::object as_contiguous_double(const bp::object& obj) {
-    static const bp::object* numpy = new bp::object(bp::import("numpy"));  // kept: no destructor after Python
-    bp::object array = numpy->attr("asarray")(obj, "float64");
-    return is_contiguous_double(array) ? array : numpy->attr("ascontiguousarray")(array);
+    vector_of(rates, n_) = v.tail(n_);
+    const bp::object d = checked_array(load_(t, coords, rates), "disturbance", {n_});
+    run_.u.tail(n_) = tau - vector_of(d, n_);
   }
 
   std::shared_ptr<const pinocchio::Model> model_;
@@ -505,7 +505,7 @@ class Stepper {
 };
 
 
-// B plants of one robot family (a campaign's perturbed models: same topology, one Backend each) stepped
+// B plants of one robot family (a campaign's perturbed models: same topology, a copy of each) stepped
 // together, stage by stage, so that the joint load is ONE Python call per stage for the whole batch,
 // load(t, coordinates (B, n), rates (B, n)) -> (B, n), and the rest is a C++ loop over the runs. Per run it
 // is the sequence of Stepper::step (same coefficients, same Pinocchio calls in the same order). The runs
@@ -513,12 +513,12 @@ class Stepper {
 // indexed by, is the same): one scratch space stays in cache instead of B.
 class BatchStepper {
  public:
-  BatchStepper(bp::list backends, bp::object load) : load_(load) {
-    const auto count = bp::len(backends);
-    require(count >= 1, "BatchStepper: at least one backend");
+  BatchStepper(bp::list models, bp::object load) : load_(load) {
+    const auto count = bp::len(models);
+    require(count >= 1, "BatchStepper: at least one model");
     for (bp::ssize_t b = 0; b < count; ++b) {
-      const Backend& backend = bp::extract<const Backend&>(backends[b]);
-      models_.push_back(backend.model());
+      const pinocchio::Model& model = bp::extract<const pinocchio::Model&>(models[b]);
+      models_.push_back(std::make_shared<const pinocchio::Model>(model));  // a copy per run, as a Backend's
       runs_.emplace_back(*models_.back());
     }
     const pinocchio::Model& first = *models_.front();
@@ -594,11 +594,8 @@ class BatchStepper {
       for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = TAU.row(b).transpose();
       return;
     }
-    npy_intp dims[2] = {static_cast<npy_intp>(B), static_cast<npy_intp>(n_)};
-    bp::object coords(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
-    bp::object rates(bp::handle<>(PyArray_SimpleNew(2, dims, NPY_DOUBLE)));
-    Eigen::Map<RowMatrix> C(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(coords.ptr()))), B, n_);
-    Eigen::Map<RowMatrix> R(static_cast<double*>(PyArray_DATA(reinterpret_cast<PyArrayObject*>(rates.ptr()))), B, n_);
+    bp::object coords = new_array(B, n_), rates = new_array(B, n_);
+    Eigen::Map<RowMatrix> C = matrix_of(coords, B, n_), R = matrix_of(rates, B, n_);
     for (Eigen::Index b = 0; b < B; ++b) {
       RunStep& run = runs_[b];
       if (flat_) {
@@ -610,16 +607,8 @@ class BatchStepper {
       }
       R.row(b) = run.velocity.tail(n_).transpose();
     }
-    bp::object d = load_(t, coords, rates);
-    auto* array = reinterpret_cast<PyArrayObject*>(d.ptr());
-    if (!PyArray_Check(d.ptr()) || PyArray_TYPE(array) != NPY_DOUBLE || !PyArray_IS_C_CONTIGUOUS(array) ||
-        PyArray_NDIM(array) != 2 || PyArray_DIM(array, 0) != B || PyArray_DIM(array, 1) != n_) {
-      bp::object shape = PyArray_Check(d.ptr()) ? bp::object(d.attr("shape")) : bp::object(bp::str("not an array"));
-      PyErr_SetObject(shape_error.ptr(),
-                      shape_error("batched disturbance (a C-contiguous float64 array)", bp::make_tuple(B, n_), shape).ptr());
-      bp::throw_error_already_set();
-    }
-    Eigen::Map<const RowMatrix> D(static_cast<const double*>(PyArray_DATA(array)), B, n_);
+    const bp::object d = checked_array(load_(t, coords, rates), "batched disturbance", {B, n_});
+    const Eigen::Map<RowMatrix> D = matrix_of(d, B, n_);
     for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = (TAU.row(b) - D.row(b)).transpose();
   }
 
@@ -689,8 +678,8 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("step", &Stepper::step, (bp::arg("t"), bp::arg("q_full"), bp::arg("v"), bp::arg("tau"), bp::arg("bound")),
            "step(t, q_full, v, tau, max_joint_velocity) -> (q_full', v', healthy)");
   bp::class_<BatchStepper, boost::noncopyable>(
-      "BatchStepper", "The plant step of B plants (one Backend each) together; the load is one call per stage.",
-      bp::init<bp::list, bp::object>((bp::arg("backends"), bp::arg("load"))))
+      "BatchStepper", "The plant step of B plants (one pin.Model each) together; the load is one call per stage.",
+      bp::init<bp::list, bp::object>((bp::arg("models"), bp::arg("load"))))
       .def("set_coefficients", &BatchStepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
            "the step's coefficients, computed in Python (ffsr_pin.dynamics.backend.StepCoefficients)")
