@@ -95,7 +95,6 @@ class CompiledBackend:
     def stepper(self, load: Any, wrenches: WrenchSet | None = None) -> CompiledStepper:
         return CompiledStepper(self._module.Stepper(self._native, load), wrenches)
 
-
     def batch_stepper(self, backends: Sequence[DynamicsBackend], steppers: Sequence[Stepper],
                       batched_load: Any) -> BatchStepper:
         """One C++ loop over the runs when every run is on this backend (the load ``batched_load(t, q (B, n),
@@ -124,7 +123,6 @@ class CompiledBatchStepper:
         Q_new, V_new, healthy, all_healthy = self._native.step(t, Q, V, TAU, active, bound)
         # eigenpy returns a one-row matrix as a vector: the tables keep their (B, .) shape
         return np.reshape(Q_new, Q.shape), np.reshape(V_new, V.shape), healthy, all_healthy
-
 
 
 def compiled_backend(model: pin.Model) -> CompiledBackend:

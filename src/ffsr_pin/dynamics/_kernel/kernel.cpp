@@ -42,6 +42,8 @@
 
 #include <Eigen/Cholesky>
 
+#include <algorithm>
+#include <initializer_list>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -91,10 +93,10 @@ bool is_float64_carray(const bp::object& obj) {
   return PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISCARRAY_RO(a) && PyArray_ISNOTSWAPPED(a);
 }
 
-// The shape of an array (the dimensions, in order).
-std::vector<npy_intp> shape_of(const bp::object& array) {
+// Whether a NumPy array has exactly this shape (no allocation: the reduction's hot path asks it).
+bool has_shape(const bp::object& array, std::initializer_list<npy_intp> shape) {
   auto* a = reinterpret_cast<PyArrayObject*>(array.ptr());
-  return std::vector<npy_intp>(PyArray_DIMS(a), PyArray_DIMS(a) + PyArray_NDIM(a));
+  return PyArray_NDIM(a) == static_cast<int>(shape.size()) && std::equal(shape.begin(), shape.end(), PyArray_DIMS(a));
 }
 
 // The buffer of an array from new_array or one is_float64_carray accepts, as a (size,) vector or a
@@ -111,19 +113,17 @@ Eigen::Map<RowMatrix> matrix_of(const bp::object& array, Eigen::Index rows, Eige
 // np.asarray(value, float64) made contiguous (a list, another dtype or byte order, a strided view: as NumPy
 // takes it; a scalar stays 0-D, so its shape is refused). Another shape raises the library's ShapeError
 // naming `what`.
-bp::object checked_array(const bp::object& value, const char* what, const std::vector<npy_intp>& shape) {
+bp::object checked_array(const bp::object& value, const char* what, std::initializer_list<npy_intp> shape) {
   bp::object array = value;
   if (!is_float64_carray(array)) {
     static const bp::object* numpy = new bp::object(bp::import("numpy"));  // kept: no destructor after Python
     array = numpy->attr("asarray")(value, "float64");
     if (!is_float64_carray(array)) array = numpy->attr("ascontiguousarray")(array);
   }
-  const std::vector<npy_intp> got = shape_of(array);
-  if (got != shape) {
-    bp::list expected, actual;
+  if (!has_shape(array, shape)) {
+    bp::list expected;
     for (const npy_intp d : shape) expected.append(d);
-    for (const npy_intp d : got) actual.append(d);
-    PyErr_SetObject(shape_error.ptr(), shape_error(what, bp::tuple(expected), bp::tuple(actual)).ptr());
+    PyErr_SetObject(shape_error.ptr(), shape_error(what, bp::tuple(expected), bp::object(array.attr("shape"))).ptr());
     bp::throw_error_already_set();
   }
   return array;
@@ -198,7 +198,7 @@ class Backend {
   // The n doubles of `value` when it is what the Python check returns unchanged (an aligned, contiguous,
   // native-order float64 array of shape (n,), every entry finite); else nullptr.
   const double* accepted(const bp::object& value) const {
-    if (!is_float64_carray(value) || shape_of(value) != std::vector<npy_intp>{n_}) return nullptr;
+    if (!is_float64_carray(value) || !has_shape(value, {n_})) return nullptr;
     const Eigen::Map<Vector> data = vector_of(value, n_);
     return data.allFinite() ? data.data() : nullptr;
   }
