@@ -12,6 +12,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import ffsr_pin
 from ffsr_pin import SpaceRobot
+from ffsr_pin.dynamics import registry
+from ffsr_pin.exceptions import KernelUnavailableError
 from urdf_factory import dual_arm_urdf, random_chain_urdf
 
 ROBOT_NAMES = ["two_link", "panda_on_base", "dual_arm", "random_chain12"]
@@ -19,19 +21,23 @@ ROBOT_NAMES = ["two_link", "panda_on_base", "dual_arm", "random_chain12"]
 
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Build the compiled kernel before the first test, saying so on the terminal: pytest captures the
-    library's own log line, and the build takes minutes once per environment (``ffsr_pin.dynamics.kernel``)."""
+    library's own log line, and the build takes minutes once per environment (``ffsr_pin.dynamics.kernel_build``)."""
     import time
 
-    from ffsr_pin.dynamics import kernel
+    from ffsr_pin.dynamics import kernel_build
 
-    if not kernel.build_pending():
+    if registry.mode() == "off" or not kernel_build.build_pending():
         return
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     say = reporter.write_line if reporter is not None else (lambda text: print(text, file=sys.stderr, flush=True))
     say(f"ffsr_pin: building the compiled kernel before the tests, once per environment (1.5 minutes or more; "
-        f"cached in {kernel.cache_dir()}) ...")
+        f"cached in {kernel_build.cache_dir()}) ...")
     start = time.perf_counter()
-    built = kernel.load_module() is not None
+    try:
+        kernel_build.load_module()
+        built = True
+    except KernelUnavailableError:  # the tests say what that means (with FFSR_PIN_KERNEL=require they fail)
+        built = False
     say(f"ffsr_pin: kernel {'built' if built else 'NOT built (the pure-Python path runs)'} in "
         f"{time.perf_counter() - start:.0f} s")
 
@@ -77,15 +83,17 @@ def on_backend(robot: SpaceRobot, backend: str) -> SpaceRobot:
     """``robot`` on the named backend: a twin of it (same model, copied) with the backend chosen.
 
     The compiled backend where it cannot be built: a skip (a failure with ``FFSR_PIN_KERNEL=require``,
-    as CI runs, since building it raises there).
+    as CI runs).
     """
     key = (id(robot), backend)
     if key not in _ON_BACKEND:
-        twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source, validate=False)
-        if backend == "python":
-            twin.kernel = None
-        elif twin.kernel is None:
-            pytest.skip("the compiled backend cannot be built on this machine")
+        try:
+            twin = SpaceRobot(robot.model.copy(), name=robot.name, source=robot.source, validate=False,
+                              backend=backend)
+        except KernelUnavailableError as error:
+            if registry.mode() == "require":
+                raise
+            pytest.skip(f"the compiled backend cannot be built on this machine: {error}")
         assert twin.backend.name == backend
         _ON_BACKEND[key] = (robot, twin)  # holding robot keeps its id from being reused
     return _ON_BACKEND[key][1]
