@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,7 +19,9 @@ import pytest
 from conftest import on_backend
 from ffsr_pin import SpaceRobot, simulate
 from ffsr_pin.campaign import batches
-from ffsr_pin.campaign.options import RunOptions
+from ffsr_pin.campaign.options import NONDETERMINISTIC_COLUMNS, RunOptions
+from ffsr_pin.campaign.scenario import resolve_scenario_and_options
+from ffsr_pin.campaign.statistics import stepping, stepping_text
 from ffsr_pin.control import adaptation, rbf, regressors, robust_terms, shaping
 from ffsr_pin.disturbances import BoundedRandom, Friction, PaperDisturbance, RowwiseLoad, stacked_load
 from ffsr_pin.exceptions import ConfigurationError, FeatureUnavailable, SimulationDiverged
@@ -37,6 +40,7 @@ from ffsr_pin.trajectories import Reference
 from urdf_factory import random_chain_urdf
 
 RTOL = 1e-9
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 #: Arrays whose values are rounding noise around zero (zero total momentum): compared absolutely [kg m/s, kg m^2/s].
 ABSOLUTE = {"momentum": 1e-12}
 BATCHABLE = ["paper", "robust", "model_free", "nn_nominal", "pd", "computed_torque"]
@@ -278,8 +282,11 @@ def test_vectorized_campaign_rows_equal_one_at_a_time(scenario: Scenario) -> Non
     assert [(r["sample"], r["controller"]) for r in alone] == [(r["sample"], r["controller"]) for r in together]
     for a, b in zip(alone, together, strict=True):
         assert a["status"] == b["status"] == "ok"
+        # groups of 3 of 4 samples: the last one alone in its group (and saying so)
+        assert a["stepped"] == 1 and b["stepped"] == (3 if b["sample"] < 3 else 1)
+        assert b["alone_reason"] == (None if b["sample"] < 3 else batches.ONLY_RUN)
         for key, value in a.items():
-            if key in ("wall_time", "cpu_time", "worker"):
+            if key in NONDETERMINISTIC_COLUMNS:
                 continue
             if isinstance(value, float):
                 # momentum_drift is a relative drift at the rounding level: equal to rounding, absolutely
@@ -303,3 +310,79 @@ def test_a_campaign_with_an_unbatchable_law_runs_it_one_at_a_time(scenario: Scen
     for a, b in zip(together, fallback, strict=True):
         assert a["status"] == b["status"] == "ok"
         assert b["rms_error_1"] == pytest.approx(a["rms_error_1"], rel=RTOL)
+        assert (a["stepped"], a["alone_reason"]) == (2, None)
+        assert b["stepped"] == 1 and "no batched form" in b["alone_reason"] and "'pd'" in b["alone_reason"]
+    assert stepping([r["stepped"] for r in fallback], [r["alone_reason"] for r in fallback]) == (
+        0, {fallback[0]["alone_reason"]: 2})
+
+
+def test_record_f_of_a_batch_equals_each_single_run(scenario: Scenario, backend: str) -> None:
+    singles, outcomes = run_both(scenario, "robust", 3, backend, record_f=True)
+    for single, batched in zip(singles, outcomes, strict=True):
+        assert "f" in batched.arrays
+        assert_same_run(single, batched)
+    with pytest.raises(ConfigurationError, match="record_f"):
+        run_both(scenario, "pd", 1, backend, record_f=True)  # pd has no Lambda
+
+
+def spy_on_batches(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The sizes of the batches campaign.run_batch hands to simulate_batch."""
+    sizes: list[int] = []
+
+    def spy(robots: Any, *args: Any, **kwargs: Any) -> Any:
+        sizes.append(len(robots))
+        return simulate_batch(robots, *args, **kwargs)
+
+    monkeypatch.setattr(batches, "simulate_batch", spy)
+    return sizes
+
+
+@pytest.mark.parametrize("record_f", [False, True])
+def test_a_campaign_of_a_scenario_file_steps_its_runs_together(monkeypatch: pytest.MonkeyPatch,
+                                                              record_f: bool) -> None:
+    """A file always states its [simulation] options (record_f among them): they must not send the runs one at a
+    time (the batched path is asserted, not only equal rows), and f is recorded when the file asks for it."""
+    path = EXAMPLES / "paper_two_link.toml"
+    scenario, file_options = resolve_scenario_and_options(path)
+    assert file_options["record_f"] is False and file_options["integrator"] == "rk4"
+    scenario = replace(scenario, t_final=0.3)
+    options = RunOptions(tracking_window=(0.1, 0.3), learning_window=(0.1, 0.3),
+                         simulate_options={**file_options, "record_f": record_f})
+    work = [(i, ["robust", "pd"] if not record_f else ["robust"]) for i in range(3)]
+    sizes = spy_on_batches(monkeypatch)
+    together = batches.run_batch(scenario, Uncertainty(), 5, work, options, vectorize=3)
+    assert sizes == [3] * len(work[0][1])
+    assert [(r["stepped"], r["alone_reason"]) for r in together] == [(3, None)] * len(together)
+    alone = batches.run_batch(scenario, Uncertainty(), 5, work, options, vectorize=1)
+    assert sizes == [3] * len(work[0][1])  # --vectorize 1: simulate, run by run
+    assert {r["alone_reason"] for r in alone} == {batches.alone_reason(scenario, options, 1)}
+    for a, b in zip(alone, together, strict=True):
+        assert a["status"] == b["status"] == "ok"
+        assert (a["model_error_1"] is not None) == (record_f and a["controller"] == "robust")
+        for key, value in a.items():
+            if isinstance(value, float) and key not in NONDETERMINISTIC_COLUMNS:
+                atol = 1e-12 if key == "momentum_drift" else 0.0
+                assert b[key] == pytest.approx(value, rel=RTOL, abs=atol), key
+
+
+def test_a_campaign_says_why_its_runs_were_not_stepped_together(scenario: Scenario,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    from ffsr_pin.wrenches import ConstantWrench
+
+    sizes = spy_on_batches(monkeypatch)
+    push = ConstantWrench("base", [0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    options = RunOptions(tracking_window=(0.1, 0.3), learning_window=(0.1, 0.3),
+                         simulate_options={"wrenches": [push], "integrator": "rk4"})
+    rows = batches.run_batch(scenario, Uncertainty(), 0, [(0, ["pd"]), (1, ["pd"])], options, vectorize=2)
+    assert sizes == [] and [r["stepped"] for r in rows] == [1, 1]
+    why = "simulate option wrenches not taken by the batched loop"
+    assert rows[0]["alone_reason"] == rows[1]["alone_reason"] == why
+    together, alone = stepping([r["stepped"] for r in rows], [r["alone_reason"] for r in rows])
+    assert stepping_text(together, alone) == (
+        "0 stepped together, 2 one at a time (2: simulate option wrenches not taken by the batched loop)")
+    # three runs in groups of two: the last one is alone in its group, and says so
+    rows = batches.run_batch(scenario, Uncertainty(), 0, [(i, ["pd"]) for i in range(3)], RunOptions(), vectorize=2)
+    assert sizes == [2, 1] and [r["stepped"] for r in rows] == [2, 2, 1]
+    assert rows[2]["alone_reason"] == batches.ONLY_RUN
+    assert stepping_text(*stepping([r["stepped"] for r in rows], [r["alone_reason"] for r in rows])) == (
+        f"2 stepped together, 1 one at a time (1: {batches.ONLY_RUN})")

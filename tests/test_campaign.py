@@ -29,6 +29,7 @@ distributed = pytest.importorskip("distributed")
 pa = pytest.importorskip("pyarrow")
 
 from ffsr_pin import campaign, cli  # noqa: E402
+from ffsr_pin.campaign import batches  # noqa: E402
 from ffsr_pin.control import PDController  # noqa: E402
 from ffsr_pin.exceptions import ConfigurationError  # noqa: E402
 from ffsr_pin.scenario.perturbation import (  # noqa: E402
@@ -303,7 +304,7 @@ def test_cli_runs_a_campaign_on_the_builtin_scenario(tmp_path: Path, capsys: pyt
     assert cli.main(["campaign", "paper_two_link", "--samples", "1", "--seed", "3", "--out", str(store),
                      "--controllers", "pd", "--workers", "1", "--vectorize", "2", "--no-progress"]) == 0
     out = capsys.readouterr().out
-    assert "pd" in out and "(--vectorize 2)" in out
+    assert "pd" in out and f"(--vectorize 2: 0 stepped together, 1 one at a time (1: {batches.ONLY_RUN}))" in out
     table = campaign.load_store(store)
     assert pairs(table) == [(0, "pd")] and table.column("status").to_pylist() == ["ok"]
     assert (store / "report" / "report.html").is_file()

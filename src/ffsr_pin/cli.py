@@ -353,7 +353,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         raise FeatureUnavailable(str(error)) from None
     out.result(summary.table())
     out.result(f"{summary.executed} runs executed ({summary.skipped} already stored), {summary.failures} failed, "
-               f"{summary.wall_time:.1f} s (--vectorize {summary.vectorize}); store {summary.store}; "
+               f"{summary.wall_time:.1f} s (--vectorize {summary.vectorize}: {summary.stepping()}); "
+               f"store {summary.store}; "
                f"report {summary.report}")
     if not summary.complete:
         print(f"{PROG}: campaign incomplete: {summary.expected - summary.stored} runs missing "

@@ -49,13 +49,41 @@ def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
 
 
 #: The :func:`~ffsr_pin.sim.loop.simulate` options that the batched loop (:func:`ffsr_pin.sim.batch.simulate_batch`)
-#: also takes; a campaign with any other option runs one at a time.
-BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque"})
+#: also takes; a campaign with any other option runs one at a time (and says so: :func:`alone_reason`).
+BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque",
+                           "record_f", "progress"})
 
 
-def _new_row(index: int, name: str, seed: int, params: dict[str, Any], worker: str) -> dict[str, Any]:
+#: The ``alone_reason`` of a run that took the batched loop in a group of one: no other run of its controller
+#: was left in its task (e.g. the last of ``N`` runs with ``N % vectorize == 1``, or a task of one sample).
+ONLY_RUN = "the only run of its controller left in its task"
+
+
+def alone_reason(scenario: Scenario, options: RunOptions, vectorize: int) -> str | None:
+    """Why the runs of a campaign cannot be stepped together, whatever the controller (``None``: they can).
+
+    The batched loop takes neither events nor a free target, nor the simulate options outside
+    :data:`BATCH_OPTIONS` (e.g. a scenario file's ``[[wrench]]`` tables). The reason is stored with every
+    run (column ``alone_reason``) and counted in the campaign's summary line and report.
+    """
+    if vectorize <= 1:
+        return "--vectorize 1 (one at a time, as asked)"
+    other = sorted(set(options.simulate_options) - BATCH_OPTIONS)
+    if other:
+        return f"simulate option{'s' if len(other) > 1 else ''} {', '.join(other)} not taken by the batched loop"
+    if scenario.events:
+        return "the scenario has events (the batched loop has none)"
+    if scenario.target is not None:
+        return "the scenario has a free target (the batched loop has none)"
+    return None
+
+
+def _new_row(index: int, name: str, seed: int, params: dict[str, Any], worker: str, stepped: int = 1,
+             alone: str | None = None) -> dict[str, Any]:
+    """A run's identity and how it was stepped: ``stepped`` runs advanced together (itself included; ``1``: by
+    :func:`~ffsr_pin.sim.loop.simulate` alone, ``0``: not simulated), ``alone``: why not with others."""
     return {"sample": int(index), "controller": name, "seed": int(seed), **params, "worker": worker,
-            "diverged_time": None, "reason": None}
+            "diverged_time": None, "reason": None, "stepped": int(stepped), "alone_reason": alone}
 
 
 def _finish_row(row: dict[str, Any], outcome: SimulationResult | Exception | None, options: RunOptions, n: int,
@@ -87,8 +115,11 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
 
     With ``vectorize > 1`` the runs of one controller are stepped together, ``vectorize`` at a time
     (:func:`ffsr_pin.sim.batch.simulate_batch`); a controller with no batched form, simulate options the
-    batched loop does not take (:data:`BATCH_OPTIONS`: e.g. wrenches, ``record_f``) or a scenario with
-    events or a target run one at a time. Both give the same rows (to rounding; tested).
+    batched loop does not take (:data:`BATCH_OPTIONS`: e.g. wrenches) or a scenario with events or a
+    target run one at a time. Both give the same rows (to rounding; tested). Every row says how its run
+    was stepped: ``stepped`` (the runs advanced together, itself included; ``1`` alone, ``0`` not
+    simulated) and ``alone_reason`` (why it was not stepped with others; ``None`` when it was, or when
+    its group held it alone because no other run of its controller was left in the batch).
 
     Never raises for a bad run: a divergence, an invalid perturbed plant or
     any other exception becomes a row with ``status`` and ``reason``. A row
@@ -109,9 +140,9 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
         except InvalidRobotError as error:
             samples[index] = (sample, None, str(error))
     rows: dict[tuple[int, str], dict[str, Any]] = {}
-    # the batched loop takes neither events nor a target (a scenario file's), nor other options (wrenches, record_f)
-    batchable = set(options.simulate_options) <= BATCH_OPTIONS and not scenario.events and scenario.target is None
-    if vectorize > 1 and batchable:
+    general = alone_reason(scenario, options, vectorize)  # None: the batched loop can take these runs
+    alone: dict[tuple[int, str], str] = {}  # (sample, controller) -> why it ran one at a time
+    if general is None:
         by_controller: dict[str, list[int]] = {}
         for index, controllers in work:
             for name in controllers:
@@ -119,18 +150,21 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
                     by_controller.setdefault(name, []).append(index)
         for name, indices in by_controller.items():
             for k in range(0, len(indices), vectorize):
-                rows.update(_run_vectorized(scenario, seed, name, indices[k:k + vectorize], samples, options,
-                                            worker, n))
+                group = indices[k:k + vectorize]
+                done, why = _run_vectorized(scenario, seed, name, group, samples, options, worker, n)
+                rows.update(done)
+                alone.update({(index, name): why for index in group if why is not None})
     for index, controllers in work:
         sample, perturbed, plant_error = samples[index]
         for name in controllers:
             if (index, name) in rows:
                 continue
-            row = _new_row(index, name, seed, sample.parameters(), worker)
+            row = _new_row(index, name, seed, sample.parameters(), worker, stepped=1,
+                           alone=alone.get((index, name), general))
             start, cpu_start = time.perf_counter(), time.process_time()
             outcome: SimulationResult | Exception | None = None
             if perturbed is None:
-                row.update(status="invalid_plant", reason=plant_error)
+                row.update(status="invalid_plant", reason=plant_error, stepped=0, alone_reason=None)
             else:
                 try:
                     controller = perturbed_controller(scenario.controller(name), sample)
@@ -146,9 +180,10 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
 
 def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int],
                     samples: dict[int, tuple[Sample, Scenario | None, str | None]], options: RunOptions,
-                    worker: str, n: int) -> dict[tuple[int, str], dict[str, Any]]:
-    """The rows of controller ``name`` on ``indices`` stepped together; ``{}`` when the law has no batched form or
-    the batch fails as a whole (then the caller runs them one at a time, each with its own row)."""
+                    worker: str, n: int) -> tuple[dict[tuple[int, str], dict[str, Any]], str | None]:
+    """``(rows, None)``: the rows of controller ``name`` on ``indices`` stepped together; ``({}, why)`` when the law
+    has no batched form or the batch fails as a whole (then the caller runs them one at a time, each with its own
+    row, and stores ``why`` with them)."""
     chosen = [samples[i] for i in indices]
     plants = [perturbed for _, perturbed, _ in chosen if perturbed is not None]  # indices hold valid plants only
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -158,19 +193,21 @@ def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int]
             [p.robot for p in plants], controller, scenario.trajectory, t_final=scenario.t_final, dt=scenario.dt,
             disturbances=[copy.deepcopy(p.disturbance) for p in plants], q0=np.array([p.q0 for p in plants]),
             dq0=np.array([p.dq0 for p in plants]), **options.simulate_options)
-    except FeatureUnavailable:
-        return {}
+    except FeatureUnavailable as error:
+        return {}, f"no batched form: {error}"
     except Exception as error:  # noqa: BLE001 - e.g. one run's bad disturbance: run them alone, each gets its reason
-        warnings.warn(f"ffsr_pin: the {len(indices)} runs of {name!r} stepped together failed as a whole "
-                      f"({type(error).__name__}: {error}); running them one at a time", RuntimeWarning, stacklevel=2)
-        return {}
+        why = f"stepped together, the batch failed as a whole ({type(error).__name__}: {error})"
+        warnings.warn(f"ffsr_pin: the {len(indices)} runs of {name!r} {why}; running them one at a time",
+                      RuntimeWarning, stacklevel=2)
+        return {}, why
     share = len(indices)
     wall, cpu = (time.perf_counter() - start) / share, (time.process_time() - cpu_start) / share
     out = {}
     for index, (sample, _, _), outcome in zip(indices, chosen, outcomes, strict=True):
-        row = _new_row(index, name, seed, sample.parameters(), worker)
+        row = _new_row(index, name, seed, sample.parameters(), worker, stepped=share,
+                       alone=ONLY_RUN if share == 1 else None)
         out[(index, name)] = _finish_row(row, outcome, options, n, wall, cpu)
-    return out
+    return out, None
 
 
 #: Simulated time [s] of each controller's warm-up run on a fresh worker (see :func:`_warm_up`).

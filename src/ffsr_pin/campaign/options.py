@@ -18,8 +18,10 @@ DEFAULT_SUCCESS_BOUND = 0.1
 PER_JOINT_METRICS = ("rms_error", "max_error", "iae", "max_torque", "torque_variation", "model_error")
 #: Scalar metric columns.
 SCALAR_METRICS = ("torque_energy", "momentum_drift", "final_lambda_hat")
-#: Columns that vary between identical campaigns (excluded when comparing stores).
-NONDETERMINISTIC_COLUMNS = ("wall_time", "cpu_time", "worker")
+#: Columns that vary between campaigns of identical results (excluded when comparing stores): the times, the
+#: worker, and how the run was stepped (``stepped``, ``alone_reason``: they depend on ``--vectorize``, the results do
+#: not).
+NONDETERMINISTIC_COLUMNS = ("wall_time", "cpu_time", "worker", "stepped", "alone_reason")
 #: The statuses a run can end with.
 STATUSES = ("ok", "diverged", "invalid_plant", "error")
 # ---------------------------------------------------------------------------------------------- options

@@ -20,7 +20,7 @@ from .batches import _batches, _default_batch_size, _default_vectorize, _run_bat
 from .options import DEFAULT_SUCCESS_BOUND, RunOptions
 from .report import write_report
 from .scenario import resolve_scenario_and_options
-from .statistics import CampaignSummary, summarize_store
+from .statistics import CampaignSummary, stepping, summarize_store
 from .store import INSTALL_HINT, _finished_pairs, _manifest, _open_store, _require_pyarrow, _write_part, store_schema
 
 #: Dask settings of the embedded cluster's workers: no statistical profiler (it samples the running
@@ -135,7 +135,8 @@ def run_campaign(
 
     payload = pickle.dumps(scenario, protocol=pickle.HIGHEST_PROTOCOL)
     token = hashlib.sha256(payload).hexdigest()
-    executed = failures = lost = 0
+    executed = failures = lost = together = 0
+    alone: dict[str, int] = {}  # reason -> runs of this call that ran one at a time
     cluster = None
     n_workers = 0
     size = lanes = 0
@@ -185,6 +186,10 @@ def run_campaign(
                 _write_part(store_path, rows, schema)
                 executed += len(rows)
                 failures += sum(row["status"] != "ok" for row in rows)
+                stepped, why = stepping([r["stepped"] for r in rows], [r["alone_reason"] for r in rows])
+                together += stepped
+                for reason, count in why.items():
+                    alone[reason] = alone.get(reason, 0) + count
                 if bar is not None:
                     bar.update(len(rows))
                     bar.set_postfix(failures=failures, refresh=False)
@@ -205,4 +210,4 @@ def run_campaign(
         expected=samples * len(controllers), stored=stored, executed=executed, skipped=skipped, failures=failures,
         lost_batches=lost, wall_time=time.perf_counter() - t0, startup_time=t_run - t0 if total_runs else 0.0,
         run_time=run_time, workers=n_workers, batch_size=size, per_controller=per_controller,
-        report=page, warm_up_time=warm_up_time, vectorize=lanes)
+        report=page, warm_up_time=warm_up_time, vectorize=lanes, stepped_together=together, one_at_a_time=alone)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..results import atomic_write_bytes, atomic_write_text
 from .options import STATUSES
-from .statistics import summarize_store
+from .statistics import stepping, summarize_store
 from .store import load_store
 
 
@@ -94,6 +94,16 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
         lines.append(f"| {name} | {s.runs} | {100 * s.success_rate:.1f} % | {s.statuses['ok']} | "
                      f"{s.statuses['diverged']} | {s.statuses['invalid_plant']} | {s.statuses['error']} | "
                      f"{p.get('p50', math.nan):.4g} | {p.get('p95', math.nan):.4g} | {p.get('max', math.nan):.4g} |")
+    unknown = [None] * len(table["sample"])  # a store of an earlier version has no such columns
+    together, alone = stepping(table.get("stepped", unknown), table.get("alone_reason", unknown))
+    lines += ["", "## How the runs were stepped", "",
+              f"{together} runs were stepped together with others (`--vectorize`, "
+              "`ffsr_pin.sim.batch.simulate_batch`), "
+              f"{sum(alone.values())} ran one at a time."]
+    if alone:
+        lines += ["", "| runs one at a time | why |", "|---|---|"]
+        lines += [f"| {count} | {reason.replace('|', '/')} |" for reason, count in
+                  sorted(alone.items(), key=lambda kv: -kv[1])]
     lines += ["", "## Metric percentiles (runs that did not diverge)", ""]
     for name, s in summaries.items():
         lines += [f"### {name}", "", "| metric | p5 | p50 | p95 | max |", "|---|---|---|---|---|"]

@@ -6,7 +6,7 @@ import json
 import math
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +54,9 @@ class CampaignSummary:
             run_time: from the first submission to the last part written [s].
         warm_up_time: the slowest worker's warm-up (part of ``startup_time``) [s].
         workers: worker processes of the cluster; batch_size: samples per task.
-        vectorize: runs stepped together inside a task (1: one at a time).
+        vectorize: runs stepped together inside a task (1: one at a time): what was asked.
+        stepped_together: runs of THIS call that the batched loop advanced together with others: what was done.
+        one_at_a_time: runs of this call that ran alone, counted by the reason they did (:func:`stepping`).
         per_controller: ``name -> ControllerSummary`` over the whole store.
         report: the report page, if written.
     """
@@ -78,6 +80,13 @@ class CampaignSummary:
     report: Path | None = None
     warm_up_time: float = 0.0
     vectorize: int = 1
+    stepped_together: int = 0
+    one_at_a_time: dict[str, int] = field(default_factory=dict)
+
+    def stepping(self) -> str:
+        """How this call's runs were stepped, for the summary line: ``"64 stepped together"``, or with the runs
+        that ran one at a time and why (:func:`stepping_text`)."""
+        return stepping_text(self.stepped_together, self.one_at_a_time)
 
     @property
     def complete(self) -> bool:
@@ -97,6 +106,33 @@ class CampaignSummary:
             lines.append(f"{name:<18} {s.runs:>6} {100 * s.success_rate:>7.1f}% {p.get('p50', math.nan):>11.4g} "
                          f"{p.get('p95', math.nan):>11.4g}  {s.statuses}")
         return "\n".join(lines)
+
+
+def stepping(stepped: Iterable[int | None], reasons: Iterable[str | None]) -> tuple[int, dict[str, int]]:
+    """``(runs stepped together with others, {reason: runs that ran one at a time})`` from the ``stepped`` and
+    ``alone_reason`` columns of a campaign's rows (runs not simulated, ``stepped == 0``, are in neither; a row of
+    an earlier store without the columns counts as ``"not recorded (stored by an earlier version)"``)."""
+    together = 0
+    alone: dict[str, int] = {}
+    for count, reason in zip(stepped, reasons, strict=True):
+        if count is None:
+            reason = "not recorded (stored by an earlier version)"
+        elif count > 1:
+            together += 1
+            continue
+        elif count == 0:
+            continue
+        key = reason or "alone"
+        alone[key] = alone.get(key, 0) + 1
+    return together, alone
+
+
+def stepping_text(together: int, alone: dict[str, int]) -> str:
+    """``"64 stepped together"``, ``"0 stepped together, 64 one at a time (64: REASON)"``, ... (:func:`stepping`)."""
+    if not alone:
+        return f"{together} stepped together"
+    reasons = "; ".join(f"{count}: {reason}" for reason, count in sorted(alone.items(), key=lambda kv: -kv[1]))
+    return f"{together} stepped together, {sum(alone.values())} one at a time ({reasons})"
 
 
 def summarize_store(store: str | os.PathLike[str], controllers: Iterable[str] | None = None,

@@ -52,6 +52,8 @@ def store_schema(scenario: Scenario, uncertainty: Uncertainty) -> pa.Schema:
     fields += [pa.field(f"{m}_{j + 1}", pa.float64()) for m in PER_JOINT_METRICS for j in range(scenario.robot.n)]
     fields += [pa.field(m, pa.float64()) for m in SCALAR_METRICS]
     fields += [pa.field("wall_time", pa.float64()), pa.field("cpu_time", pa.float64()), pa.field("worker", pa.string())]
+    # how the run was stepped (campaign.run_batch): runs advanced together (1: alone, 0: not simulated), and why alone
+    fields += [pa.field("stepped", pa.int64()), pa.field("alone_reason", pa.string())]
     return pa.schema(fields)
 
 
@@ -84,7 +86,8 @@ def load_store(store: str | os.PathLike[str], columns: Sequence[str] | None = No
         manifest = json.loads((Path(store) / "campaign.json").read_text())
         return pa.schema(_schema_from_manifest(manifest)).empty_table()
     cols = None if columns is None else list(dict.fromkeys(["sample", "controller", *columns]))
-    table = pa.concat_tables([pq.read_table(f, columns=cols) for f in files])
+    # parts written by an earlier version may lack later columns (stepped, alone_reason): null there
+    table = pa.concat_tables([pq.read_table(f, columns=cols) for f in files], promote_options="default")
     return table.sort_by([("sample", "ascending"), ("controller", "ascending")])
 
 

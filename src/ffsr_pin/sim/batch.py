@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.base import Controller
+from ..control.base import Controller, tracking_errors
 from ..disturbances import Disturbance, stacked_load
 from ..dynamics import configuration
 from ..dynamics import kernel as compiled
@@ -68,6 +68,7 @@ def simulate_batch(
     joint_friction: bool = False,
     max_joint_velocity: float = 1e3,
     max_torque: float = np.inf,
+    record_f: bool = False,
     progress: bool | None = None,
 ) -> list[RunOutcome]:
     r"""Run ``B = len(robots)`` closed loops together (module docstring); one outcome per run, in order.
@@ -84,6 +85,9 @@ def simulate_batch(
         base_pose0: initial base pose ``(7,)`` of every run (default origin, identity); zero momentum.
         integrator, substeps, joint_friction, max_joint_velocity, max_torque, progress: as for
             :func:`~ffsr_pin.sim.loop.simulate`.
+        record_f: also record each run's TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r` ``(T, n)`` (array ``f``,
+            as :func:`~ffsr_pin.sim.loop.simulate`; needs ``controller.Lambda``): one reduction of run ``b``'s
+            own plant per period and run.
 
     Returns:
         Per run its :class:`~ffsr_pin.results.SimulationResult`, or the
@@ -92,7 +96,7 @@ def simulate_batch(
 
     Raises:
         ConfigurationError: bad timing or options, a controller that is not a batch of ``B``, plants of
-            different sizes.
+            different sizes, ``record_f`` with a controller without ``Lambda``.
         ShapeError: inconsistent dimensions; a controller returning other than ``(B, n)`` torques.
     """
     runs = len(robots)
@@ -105,6 +109,9 @@ def simulate_batch(
         raise ConfigurationError(f"controller {controller.name!r} must be a batch of {runs} runs "
                                  f"(controller.batched({runs})), got batch_size={controller.batch_size}")
     steps = checked_timing(n, controller, trajectory, t_final, dt, substeps)
+    Lambda: Any = getattr(controller, "Lambda", None) if record_f else None
+    if record_f and Lambda is None:
+        raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
     disturbances = [None] * runs if disturbances is None else list(disturbances)
     if len(disturbances) != runs:
         raise ConfigurationError(f"{runs} runs need {runs} disturbances (or None), got {len(disturbances)}")
@@ -129,6 +136,7 @@ def simulate_batch(
     log_q, log_v = np.empty((runs, T, nq)), np.empty((runs, T, nv))
     log_tau, log_coords = np.empty((runs, T, n)), np.empty((runs, T, n))
     log_ref = np.empty((T, 3, n))
+    log_f = np.empty((runs, T, n)) if record_f else None
     logged: dict[str, np.ndarray] = {}
     active = np.ones(runs)  # 1.0: still running (the compiled step reads it as doubles)
     ends = np.full(runs, T)  # rows logged per run
@@ -168,6 +176,11 @@ def simulate_batch(
                     stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
             log_q[:, k], log_v[:, k], log_tau[:, k], log_coords[:, k] = Q, V, tau, coords
             log_ref[k, 0], log_ref[k, 1], log_ref[k, 2] = ref.q, ref.dq, ref.ddq
+            if log_f is not None:  # the TRUE f of each running run, from its own plant (as simulate records it)
+                _, _, _, dq_r, ddq_r = tracking_errors(coords, dq, ref, Lambda)
+                for b in np.flatnonzero(active > 0).tolist():
+                    M, C = plants[b].backend.inertia_and_coriolis(coords[b], dq[b])
+                    log_f[b, k] = M @ ddq_r[b] + C @ dq_r[b]
             for name, value in controller.internals().items():
                 table = logged.get(name)
                 if table is None:
@@ -200,7 +213,8 @@ def simulate_batch(
         result = assemble_result(
             robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[b, :rows], v_table=log_v[b, :rows],
             tau=log_tau[b, :rows], coordinates=log_coords[b, :rows], reference=log_ref[:rows],
-            logged={name: table[b, :rows] for name, table in logged.items()}, f=None,
+            logged={name: table[b, :rows] for name, table in logged.items()},
+            f=None if log_f is None else log_f[b, :rows],
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
                   "wall_time": wall, "controller": controller_name})
         if b in failures:
