@@ -35,6 +35,7 @@ from ..results import SimulationResult
 from ..trajectories import Trajectory
 from ..validation import as_vector
 from .loop import FreeFloatingPlant, _progress_bar, assemble_result, checked_timing, step_coefficients
+from .threads import single_threaded
 
 #: What one run of a batch ends as: its result, or its divergence (``error.partial`` holds the result so far).
 RunOutcome = SimulationResult | SimulationDiverged
@@ -151,6 +152,7 @@ def simulate_batch(
 
     controller.reset()
     bar = _progress_bar(steps, progress)
+    pools = single_threaded()  # small arrays: a BLAS thread pool only fights other processes (threads.py)
     start = time.perf_counter()
     try:
         for k in range(T):
@@ -203,6 +205,7 @@ def simulate_batch(
             if bar is not None:
                 bar.update(1)
     finally:
+        pools.restore_original_limits()
         if bar is not None:
             bar.close()
     wall = (time.perf_counter() - start) / runs

@@ -44,6 +44,7 @@ from .plant import _warn_once
 from .plant import step_coefficients as step_coefficients
 from .plant import urdf_joint_friction as urdf_joint_friction
 from .target import Target
+from .threads import single_threaded
 
 
 def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: np.ndarray,
@@ -350,6 +351,7 @@ def simulate(
     # A controller that observes more than (q, dq) gets its Observation of the TRUE plant (task_space.observation).
     observing = controller if isinstance(controller, ObservingController) else None
     true_robot = robot  # the plant's robot of the current phase (robot: the one the run starts with)
+    pools = single_threaded()  # small arrays: a BLAS thread pool only fights other processes (threads.py)
     start = time.perf_counter()
     try:
         for k in range(steps + 1):
@@ -397,6 +399,7 @@ def simulate(
             if callback is not None:
                 callback(k, t)
     finally:
+        pools.restore_original_limits()
         if bar is not None:
             bar.close()
     return finish(steps + 1, time.perf_counter() - start)
