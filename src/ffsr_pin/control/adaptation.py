@@ -75,8 +75,8 @@ class WeightLaw:
                 power = np.einsum("...pf,...pf->...", phi, phi)
                 eta = eta / np.maximum(1.0, self.normalization * power / phi.shape[-2])
         # shared: outer(phi, s); per joint: column i = phi_i s_i. The gain scales the short s, not the (F, n) product.
-        if phi.ndim == 2:
-            rate = phi.T * (eta * s)
+        if phi.ndim == 2:  # computed as (n, F) and transposed: F innermost, loops F long (n long: 5-10x slower)
+            rate = ((eta * s)[:, None] * phi).T
         else:  # a batch: the product laid out with F innermost in memory, as theta (see batched_weights)
             phi_t = np.swapaxes(phi, -1, -2)
             rate = np.multiply(phi_t, (per_run(eta, 1) * s)[..., None, :],
@@ -90,7 +90,8 @@ class WeightLaw:
     def project(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:
         """``(theta, norm)``: ``theta`` scaled onto the ball if outside, and its Frobenius norm (per run)."""
         if theta.ndim == 2:
-            size = math.sqrt(float(np.vdot(theta, theta)))
+            flat = theta.T if theta.T.flags.c_contiguous else theta  # vdot of a non-C-ordered array copies it
+            size = math.sqrt(float(np.vdot(flat, flat)))
             if size > self.theta_max:
                 theta = theta * (self.theta_max / size)
                 size = self.theta_max

@@ -374,7 +374,9 @@ class AdaptiveNNRobustController(Controller):
         else:
             theta = np.zeros((F, self.n))
         batch = () if self.batch_size is None else (self.batch_size,)
-        self.theta = batched_weights(theta, self.batch_size) if self.batch_size is not None else theta
+        # F innermost in memory, for one run as for a batch: the weight law's loops then run along F (WeightLaw.rate)
+        self.theta = batched_weights(theta, self.batch_size) if self.batch_size is not None else \
+            np.ascontiguousarray(theta.T).T
         self.lambda_hat = np.full(batch, self.lambda0) if batch else self.lambda0
         self.omega = self.omega0  # the same for every run: its law sees no signal
         self.f_hat = np.zeros((*batch, self.n))
