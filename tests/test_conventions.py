@@ -228,3 +228,15 @@ def write(folder: Path, text: str) -> Path:
     path = folder / "robot.urdf"
     path.write_text(text)
     return path
+
+
+def test_an_arm_on_base_from_a_robot_is_the_named_arms_scenario() -> None:
+    """``arm_on_base(robot)`` (a chain of the benchmarks) builds what ``arm_on_base(name)`` builds for that robot."""
+    named = scenarios.arm_on_base("kinova", t_final=0.1)
+    robot = SpaceRobot.from_example_robot("kinova", base_mass=scenarios.DEFAULT_BASE_MASS)
+    given = scenarios.arm_on_base(robot, t_final=0.1)
+    assert given.robot is robot and given.name == f"{robot.name}_on_base"
+    for t in (0.0, 0.05):
+        np.testing.assert_array_equal(given.trajectory.sample(t).q, named.trajectory.sample(t).q)
+    np.testing.assert_array_equal(given.gains["Kd"], named.gains["Kd"])
+    np.testing.assert_array_equal(given.q0, named.q0)

@@ -136,7 +136,7 @@ def perturbed_copy(robot: SpaceRobot, *, mass_scale: float = 1.1, name: str | No
 PANDA_Q0 = (0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8)
 
 
-def arm_on_base(name: str = "panda", *, base_mass: float = DEFAULT_BASE_MASS, amplitude: float = 0.3,
+def arm_on_base(name: str | SpaceRobot = "panda", *, base_mass: float = DEFAULT_BASE_MASS, amplitude: float = 0.3,
                 mass_scale: float = 1.1, q0: Any = None, t_final: float = 10.0, dt: float = 1e-3,
                 seed: int = 0) -> Scenario:
     r"""An ``example-robot-data`` arm on a free-floating base tracking smooth sums of sines.
@@ -152,8 +152,11 @@ def arm_on_base(name: str = "panda", *, base_mass: float = DEFAULT_BASE_MASS, am
     :math:`\bar m = 2` kg m^2 (about the paper robot's mean diagonal inertia), because the paper's
     :math:`K_d = 15` N m s/rad is unstable at 1 kHz on a 0.005 kg m^2 wrist
     (:math:`K_d\,dt/\lambda_{min}(M^*) = 3 > 2`).
+
+    ``name`` may also be a :class:`SpaceRobot` (any arm on a base, e.g. a URDF chain; ``base_mass`` unused).
     """
-    robot = SpaceRobot.from_example_robot(name, base_mass=base_mass)
+    robot = name if isinstance(name, SpaceRobot) else SpaceRobot.from_example_robot(name, base_mass=base_mass)
+    name = robot.name if isinstance(name, SpaceRobot) else name
     n = robot.n
     if q0 is None:
         q0 = np.array(PANDA_Q0) if name == "panda" and n == len(PANDA_Q0) else np.zeros(n)

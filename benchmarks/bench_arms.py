@@ -1,0 +1,153 @@
+"""Per-period cost of the closed loop on real arms: how each preset grows with n, and which term dominates.
+
+For each robot (the paper's two-link arm, spatial chains of 3, 12 and 24 revolute joints, the Kinova
+and the Panda on a base: :func:`ffsr_pin.scenario.presets.arm_on_base`) and each preset, the closed
+loop's cost per control period (``Scenario.run`` over ``--t-final`` s at 1 kHz, RK4) and its terms,
+each timed alone on the same state:
+
+* ``plant``: one compiled RK4 step of the true plant (``FreeFloatingPlant.step``);
+* ``law``: one ``controller.compute`` (after a short run, so adaptive states are not zero);
+* ``observation``: for a task-space law, one ``observe`` of the plant (frames, J*, drift terms);
+* ``reference``: one ``trajectory.sample``;
+* ``rest``: the loop around them (guards, logging, the result's assembly per period).
+
+Runs are interleaved (every robot and preset once per round), best of ``--repeat`` rounds; every BLAS
+pool is at one thread (the library's loops do that themselves; the terms are timed inside
+``threadpool_limits(1)`` alike). Ratios to ``pd`` on the same robot are the figures to read.
+
+With ``--task-space`` it also times ``operational_space`` on ``examples/panda_task_space.toml`` against
+``pd`` on the same arm and file.
+
+    python benchmarks/bench_arms.py [--t-final 0.5] [--repeat 3] [--robots two_link,chain3,...] [--task-space]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import timeit
+import warnings
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from ffsr_pin import SpaceRobot
+from ffsr_pin.control.task_space.observation import ObservingController, observe
+from ffsr_pin.scenario.presets import Scenario, arm_on_base, paper_two_link
+from ffsr_pin.sim.plant import FreeFloatingPlant
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from urdf_factory import random_chain_urdf  # noqa: E402  (the tests' spatial chain on a 200 kg base)
+
+ROBOTS = ("two_link", "chain3", "kinova", "panda", "chain12", "chain24")
+PRESETS = ("pd", "computed_torque", "robust")
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load {one:.2f}/{five:.2f} (1/5 min) on {os.cpu_count()} cores"
+
+
+def scenario(name: str, t_final: float) -> Scenario:
+    if name == "two_link":
+        return replace(paper_two_link(), t_final=t_final)
+    if name.startswith("chain"):
+        folder = Path(tempfile.mkdtemp(prefix="bench_arms_"))
+        path = folder / f"{name}.urdf"
+        path.write_text(random_chain_urdf(int(name[5:])))
+        return arm_on_base(SpaceRobot.from_urdf(path), t_final=t_final)
+    return arm_on_base(name, t_final=t_final)
+
+
+def best(f: Any, number: int) -> float:
+    """Best time of one call [s] over 5 repeats of ``number`` calls."""
+    return min(timeit.repeat(f, number=number, repeat=5)) / number
+
+
+def terms(sc: Scenario, preset: str) -> dict[str, float]:
+    """Each term of a period alone [s], on the state after a short run of ``preset``."""
+    law = sc.controller(preset)
+    warm = replace(sc, t_final=min(sc.t_final, 0.1)).run(law, progress=False)
+    q, dq, t = warm["q"][-1], warm["dq"][-1], float(warm["t"][-1])
+    ref = sc.trajectory.sample(t)
+    plant = FreeFloatingPlant(sc.robot, sc.disturbance, "rk4")
+    plant.prepare(sc.dt)
+    q_full = np.concatenate([warm["base_position"][-1], warm["base_quaternion"][-1], q])
+    v = np.zeros(sc.robot.model.nv)
+    v[6:] = dq
+    tau = warm["tau"][-1]
+    step = plant.stepper.step
+    with threadpool_limits(1):
+        out = {"plant": best(lambda: step(t, q_full, v, tau, 1e3), 500),
+               "reference": best(lambda: sc.trajectory.sample(t), 500), "observation": 0.0}
+        if isinstance(law, ObservingController):  # a task-space law: the observation of the plant, then the law
+            frames = law.observes.frames
+            out["observation"] = best(lambda: observe(sc.robot, q_full, v, frames, t=t, q=q), 200)
+            obs = observe(sc.robot, q_full, v, frames, t=t, q=q)
+            out["law"] = best(lambda: law.compute_observed(t, obs, ref), 200)
+        else:
+            out["law"] = best(lambda: law.compute(t, q, dq, ref), 200)
+        return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--t-final", type=float, default=0.5)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--robots", default=",".join(ROBOTS))
+    parser.add_argument("--presets", default=",".join(PRESETS))
+    parser.add_argument("--task-space", action="store_true", help="operational_space vs pd, panda_task_space.toml")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")  # the arms' URDF friction and limit notices, once per robot
+    robots, presets = args.robots.split(","), args.presets.split(",")
+    cases: dict[tuple[str, str], tuple[Scenario, Any]] = {}
+    for name in robots:
+        sc = scenario(name, args.t_final)
+        for preset in presets:
+            cases[(name, preset)] = (sc, sc.controller(preset))
+    if args.task_space:
+        from ffsr_pin.campaign import resolve_scenario_and_options
+
+        task, options = resolve_scenario_and_options(Path(__file__).resolve().parents[1] / "examples"
+                                                     / "panda_task_space.toml")
+        task = replace(task, t_final=args.t_final)
+        for preset in ("pd", "operational_space"):
+            cases[("panda_task_space", preset)] = (task, task.controller(preset))
+    print(f"per-period cost, {args.t_final} s runs, best of {args.repeat} interleaved rounds; {load()}")
+    period: dict[tuple[str, str], float] = {}
+    for r in range(args.repeat):
+        for key, (sc, law) in cases.items():
+            start = time.perf_counter()
+            sc.run(law, progress=False)
+            seconds = (time.perf_counter() - start) / round(sc.t_final / sc.dt)
+            period[key] = min(period.get(key, np.inf), seconds)
+        print(f"  round {r} done; {load()}")
+    rows = []
+    print("\n| robot | n | preset | us/period | / pd | plant | law | observation | reference | rest | dominant |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for (name, preset), (sc, _) in cases.items():
+        parts = terms(sc, preset)
+        total = period[(name, preset)]
+        parts["rest"] = max(0.0, total - sum(parts.values()))
+        dominant = max(parts, key=lambda k: parts[k])
+        ratio = total / period[(name, "pd")] if (name, "pd") in period else float("nan")
+        rows.append({"robot": name, "n": sc.robot.n, "preset": preset, "period": total, "ratio_to_pd": ratio,
+                     **parts, "dominant": dominant})
+        print(f"| {name} | {sc.robot.n} | {preset} | {1e6 * total:.1f} | {ratio:.2f} | "
+              + " | ".join(f"{1e6 * parts[k]:.1f}" for k in ("plant", "law", "observation", "reference", "rest"))
+              + f" | {dominant} |")
+    print(f"\n{load()}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
