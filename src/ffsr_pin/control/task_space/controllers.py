@@ -35,13 +35,14 @@ Every law logs ``ee_position``, ``ee_position_ref`` ``(3,)``, ``ee_rotation``, `
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg.lapack import dposv
 
 from ...exceptions import ConfigurationError
 from ...trajectories import Reference
@@ -62,7 +63,25 @@ def _task_gain(value: Any, m: int, name: str) -> np.ndarray:
     array = np.asarray(value, dtype=float)
     if array.ndim == 1 and array.shape == (6,) and m == 3:
         array = array[:3]
-    return gain(array if array.ndim else float(array), m, name)
+    return _gain(array, m, name)
+
+
+def _gain(value: Any, n: int, name: str) -> np.ndarray:
+    """:func:`~ffsr_pin.control.base.gain` of ``value`` (read-only), checked once per distinct value: the laws
+    read their gains every control period, and the check (an eigen-decomposition) cost more than the law."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return gain(value, n, name)  # not numbers: gain's own error
+    return _checked_gain(array.shape, tuple(array.ravel().tolist()), n, name)
+
+
+@functools.lru_cache(maxsize=256)
+def _checked_gain(shape: tuple[int, ...], entries: tuple[float, ...], n: int, name: str) -> np.ndarray:
+    array = np.array(entries, dtype=float).reshape(shape)
+    matrix = gain(array if array.ndim else float(array), n, name)
+    matrix.flags.writeable = False  # shared by every call with the same value
+    return matrix
 
 
 class TaskSpaceController(ObservingController):
@@ -276,11 +295,11 @@ class JacobianTransposeController(TaskSpaceController):
         super().__init__(n, frame, posture=posture, posture_gain=0.0)
 
     def _gains(self, m: int) -> tuple[np.ndarray, np.ndarray]:
-        Kp, Kd = gain(self.Kp_linear, 3, "Kp_linear"), gain(self.Kd_linear, 3, "Kd_linear")
+        Kp, Kd = _gain(self.Kp_linear, 3, "Kp_linear"), _gain(self.Kd_linear, 3, "Kd_linear")
         if m == 3:
             return Kp, Kd
         zero = np.zeros((3, 3))
-        Kpa, Kda = gain(self.Kp_angular, 3, "Kp_angular"), gain(self.Kd_angular, 3, "Kd_angular")
+        Kpa, Kda = _gain(self.Kp_angular, 3, "Kp_angular"), _gain(self.Kd_angular, 3, "Kd_angular")
         return np.block([[Kp, zero], [zero, Kpa]]), np.block([[Kd, zero], [zero, Kda]])
 
     def compute_observed(self, t: float, obs: Observation, ref: Reference) -> np.ndarray:
@@ -324,7 +343,10 @@ class OperationalSpaceController(TaskSpaceController):
 
     def task_inertia(self, M: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r"""``(Lambda* (m, m), M*^{-1} J^T (n, m))``."""
-        MinvJT = cho_solve(cho_factor(M), J.T)
+        # one LAPACK Cholesky solve (potrf + potrs, as cho_factor + cho_solve, without their per-call checks)
+        _, MinvJT, info = dposv(M, J.T)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"M* is not positive definite (LAPACK dposv info {info})")
         A = J @ MinvJT
         if self.regularization:
             A = A + self.regularization * np.eye(len(A))
