@@ -16,7 +16,7 @@ pool is at one thread (the library's loops do that themselves; the terms are tim
 ``threadpool_limits(1)`` alike). Ratios to ``pd`` on the same robot are the figures to read.
 
 With ``--task-space`` it also times ``operational_space`` on ``examples/panda_task_space.toml`` against
-``pd`` on the same arm and file.
+joint-space ``pd`` on the same arm (the file's robot, ``arm_on_base``'s path and gains).
 
     python benchmarks/bench_arms.py [--t-final 0.5] [--repeat 3] [--robots two_link,chain3,...] [--task-space]
 """
@@ -119,8 +119,10 @@ def main() -> None:
         task, options = resolve_scenario_and_options(Path(__file__).resolve().parents[1] / "examples"
                                                      / "panda_task_space.toml")
         task = replace(task, t_final=args.t_final)
-        for preset in ("pd", "operational_space"):
-            cases[("panda_task_space", preset)] = (task, task.controller(preset))
+        # joint-space pd on the same arm (the file's robot, 150 kg base): arm_on_base's gains, scaled to the arm
+        joint = arm_on_base(task.robot, t_final=args.t_final)
+        cases[("panda_task_space", "pd")] = (joint, joint.controller("pd"))
+        cases[("panda_task_space", "operational_space")] = (task, task.controller("operational_space"))
     print(f"per-period cost, {args.t_final} s runs, best of {args.repeat} interleaved rounds; {load()}")
     period: dict[tuple[str, str], float] = {}
     for r in range(args.repeat):

@@ -105,7 +105,10 @@ class WeightLaw:
 
     def step(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray, dt: float) -> tuple[np.ndarray, Any]:
         """``(theta_next, its norm)`` after one period ``dt`` [s]."""
-        return self.project(theta + dt * self.rate(theta, phi, s))
+        step = self.rate(theta, phi, s)  # a new array: theta + dt * rate formed in it, one pass fewer
+        step *= dt
+        step += theta
+        return self.project(step)
 
 
 @dataclass(frozen=True)
