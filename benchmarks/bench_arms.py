@@ -66,9 +66,14 @@ def scenario(name: str, t_final: float) -> Scenario:
     return arm_on_base(name, t_final=t_final)
 
 
+#: The clock of every figure: CPU time of this process (``--clock wall``: wall time). On a machine shared with other
+#: jobs the wall clock also counts the time the process waits for a core; its CPU time does not.
+CLOCK = time.process_time
+
+
 def best(f: Any, number: int) -> float:
     """Best time of one call [s] over 5 repeats of ``number`` calls."""
-    return min(timeit.repeat(f, number=number, repeat=5)) / number
+    return min(timeit.repeat(f, number=number, repeat=5, timer=CLOCK)) / number
 
 
 def terms(sc: Scenario, preset: str) -> dict[str, float]:
@@ -104,8 +109,11 @@ def main() -> None:
     parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--presets", default=",".join(PRESETS))
     parser.add_argument("--task-space", action="store_true", help="operational_space vs pd, panda_task_space.toml")
+    parser.add_argument("--clock", choices=["cpu", "wall"], default="cpu", help="process CPU time or wall time")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     warnings.simplefilter("ignore")  # the arms' URDF friction and limit notices, once per robot
     robots, presets = args.robots.split(","), args.presets.split(",")
     cases: dict[tuple[str, str], tuple[Scenario, Any]] = {}
@@ -123,13 +131,14 @@ def main() -> None:
         joint = arm_on_base(task.robot, t_final=args.t_final)
         cases[("panda_task_space", "pd")] = (joint, joint.controller("pd"))
         cases[("panda_task_space", "operational_space")] = (task, task.controller("operational_space"))
-    print(f"per-period cost, {args.t_final} s runs, best of {args.repeat} interleaved rounds; {load()}")
+    print(f"per-period cost ({args.clock} time), {args.t_final} s runs, best of {args.repeat} interleaved rounds; "
+          f"{load()}")
     period: dict[tuple[str, str], float] = {}
     for r in range(args.repeat):
         for key, (sc, law) in cases.items():
-            start = time.perf_counter()
+            start = CLOCK()
             sc.run(law, progress=False)
-            seconds = (time.perf_counter() - start) / round(sc.t_final / sc.dt)
+            seconds = (CLOCK() - start) / round(sc.t_final / sc.dt)
             period[key] = min(period.get(key, np.inf), seconds)
         print(f"  round {r} done; {load()}")
     rows = []
