@@ -40,6 +40,7 @@ from threadpoolctl import threadpool_limits
 
 from ffsr_pin import SpaceRobot
 from ffsr_pin.control.task_space.observation import ObservingController, observe
+from ffsr_pin.dynamics import configuration
 from ffsr_pin.scenario.presets import Scenario, arm_on_base, paper_two_link
 from ffsr_pin.sim.plant import FreeFloatingPlant
 
@@ -84,7 +85,8 @@ def terms(sc: Scenario, preset: str) -> dict[str, float]:
     ref = sc.trajectory.sample(t)
     plant = FreeFloatingPlant(sc.robot, sc.disturbance, "rk4")
     plant.prepare(sc.dt)
-    q_full = np.concatenate([warm["base_position"][-1], warm["base_quaternion"][-1], q])
+    pose = np.concatenate([warm["base_position"][-1], warm["base_quaternion"][-1]])
+    q_full = configuration.full_configuration(sc.robot.model, q, pose)  # continuous joints: (cos, sin)
     v = np.zeros(sc.robot.model.nv)
     v[6:] = dq
     tau = warm["tau"][-1]
