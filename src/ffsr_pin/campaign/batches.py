@@ -118,8 +118,8 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
     batched loop does not take (:data:`BATCH_OPTIONS`: e.g. wrenches) or a scenario with events or a
     target run one at a time. Both give the same rows (to rounding; tested). Every row says how its run
     was stepped: ``stepped`` (the runs advanced together, itself included; ``1`` alone, ``0`` not
-    simulated) and ``alone_reason`` (why it was not stepped with others; ``None`` when it was, or when
-    its group held it alone because no other run of its controller was left in the batch).
+    simulated) and ``alone_reason`` (why it was not stepped with others, e.g. :data:`ONLY_RUN` for a group of
+    one; ``None`` when it was).
 
     Never raises for a bad run: a divergence, an invalid perturbed plant or
     any other exception becomes a row with ``status`` and ``reason``. A row
@@ -194,7 +194,7 @@ def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int]
             disturbances=[copy.deepcopy(p.disturbance) for p in plants], q0=np.array([p.q0 for p in plants]),
             dq0=np.array([p.dq0 for p in plants]), **options.simulate_options)
     except FeatureUnavailable as error:
-        return {}, f"no batched form: {error}"
+        return {}, str(error)  # "controller 'name' (Class) has no batched form; ..."
     except Exception as error:  # noqa: BLE001 - e.g. one run's bad disturbance: run them alone, each gets its reason
         why = f"stepped together, the batch failed as a whole ({type(error).__name__}: {error})"
         warnings.warn(f"ffsr_pin: the {len(indices)} runs of {name!r} {why}; running them one at a time",
