@@ -48,8 +48,10 @@ def test_campaign_report_page_is_rendered_markdown(tmp_path: Path) -> None:
     page = (store / "report" / "report.html").read_text()
     markdown_text = (store / "report" / "index.md").read_text()
     assert "**succeeds**" in markdown_text and "<strong>succeeds</strong>" in page and "**" not in page
-    # the tables: summary, percentiles of pd, worst cases, failed runs
-    assert page.count("<table>") == markdown_text.count("\n|---") == 4
+    # the tables: summary, how the runs were stepped (both one at a time), percentiles of pd, worst cases, failed runs
+    assert page.count("<table>") == markdown_text.count("\n|---") == 5
+    assert "0 runs were stepped together with others" in markdown_text
+    assert "| 2 | --vectorize 1 (one at a time, as asked) |" in markdown_text
     assert "<th>controller</th>" in page and "<td>pd</td>" in page
     assert "a &lt; b &amp; c / d" in page and "a < b" not in page
     assert page.count('src="data:image/png;base64,') == 2 and 'src="max_error.png"' not in page
