@@ -22,6 +22,13 @@ same seeded samples everywhere):
   --samples)`` samples, the one-at-a-time rate ``--samples`` (a per-run rate: it does not depend on
   the count). Interleaved and best of ``--repeat`` like the rest.
 
+``--cli`` measures the command a user types, end to end (wall time of the process: start-up, cluster,
+warm-up, runs, report): ``ffsr-pin campaign FILE --samples N --controllers C --workers 1 --vectorize B``
+for B in ``--cli-lanes`` (default 32 and 1), interleaved, best of ``--repeat``; it checks that every stored
+metric of the stores is the same to 1e-9 (relative) and prints how many runs each store stepped together
+(the ``stepped`` column). ``--cli-full`` times ``ffsr-pin campaign FILE --samples 1000 --controllers
+robust,pd --workers 2`` (default options) the same way.
+
 ``--full`` then runs the 1 000-sample campaign of the full 10 s paper scenario
 for "robust" and "pd" ("computed_torque" if "robust" is not registered) and
 reports its wall time and success rates. A run succeeds when it does not
@@ -31,6 +38,8 @@ for several bounds. The machine's load average is printed with every figure
 
     python benchmarks/bench_campaign.py [--samples 48] [--t-final 2] [--batching] [--vectorized] [--full]
                                         [--vectorize B] [--out DIR]
+    python benchmarks/bench_campaign.py --full-only --cli [--cli-file examples/paper_two_link.toml]
+                                        [--cli-samples 64] [--cli-controllers robust] [--cli-full]
 """
 
 from __future__ import annotations
@@ -42,6 +51,8 @@ import json
 import os
 import pickle
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -226,6 +237,78 @@ def full(args: argparse.Namespace, root: Path) -> dict[str, Any]:
     return out
 
 
+def cli_command() -> list[str]:
+    """``ffsr-pin`` as installed next to this interpreter (what a user types), else ``python -m ffsr_pin.cli``."""
+    script = Path(sys.executable).with_name("ffsr-pin")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "ffsr_pin.cli"]
+
+
+def cli_campaign(arguments: list[str], store: Path) -> float:
+    """Wall time [s] of ``ffsr-pin campaign ARGUMENTS --out STORE --no-progress`` (the whole process)."""
+    shutil.rmtree(store, ignore_errors=True)
+    start = time.perf_counter()
+    done = subprocess.run([*cli_command(), "campaign", *arguments, "--out", str(store), "--no-progress"],
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"ffsr-pin campaign failed ({done.returncode}):\n{done.stdout}\n{done.stderr}")
+    print("    " + done.stdout.strip().splitlines()[-1])  # the summary line
+    return wall
+
+
+def stored_metrics(store: Path) -> dict[str, list[Any]]:
+    table = campaign.load_store(store)
+    return table.drop_columns([c for c in campaign.NONDETERMINISTIC_COLUMNS if c in table.column_names]).to_pydict()
+
+
+def max_relative_difference(a: dict[str, list[Any]], b: dict[str, list[Any]]) -> float:
+    """The largest relative difference of the numeric columns of two stores (``inf`` if they hold other runs)."""
+    if a.keys() != b.keys() or a["sample"] != b["sample"] or a["controller"] != b["controller"]:
+        return float("inf")
+    worst = 0.0
+    for name, column in a.items():
+        for x, y in zip(column, b[name], strict=True):
+            if isinstance(x, float) and isinstance(y, float):
+                scale = max(abs(x), abs(y), 1e-300)
+                # momentum_drift is a relative drift at the rounding level: compared absolutely, as the tests do
+                worst = max(worst, abs(x - y) / (1.0 if name == "momentum_drift" else scale))
+            elif x != y:
+                return float("inf")
+    return worst
+
+
+def cli(args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    base = [args.cli_file, "--samples", str(args.cli_samples), "--controllers", args.cli_controllers, "--workers", "1"]
+    print(f"cli: ffsr-pin campaign {' '.join(base)} --vectorize B, B in {args.cli_lanes}; {load()}")
+    walls: dict[int, list[float]] = {}
+    for r in range(args.repeat):
+        for lanes in args.cli_lanes:
+            walls.setdefault(lanes, []).append(cli_campaign([*base, "--vectorize", str(lanes)], root / f"cli-{lanes}"))
+            print(f"  [{r}] --vectorize {lanes:<4}: {walls[lanes][-1]:7.2f} s end to end  {load()}")
+    best = {lanes: min(w) for lanes, w in walls.items()}
+    stores = {lanes: stored_metrics(root / f"cli-{lanes}") for lanes in args.cli_lanes}
+    one = args.cli_lanes[-1]
+    out: dict[str, Any] = {"command": base, "seconds": walls, "load": load()}
+    for lanes in args.cli_lanes[:-1]:
+        table = campaign.load_store(root / f"cli-{lanes}")
+        stepped = table.column("stepped").to_pylist() if "stepped" in table.column_names else [1] * table.num_rows
+        together = sum(1 for s in stepped if s > 1)  # a store without the column (older versions): unknown, 0
+        diff = max_relative_difference(stores[lanes], stores[one])
+        out[str(lanes)] = {"speedup": best[one] / best[lanes], "max_relative_difference": diff,
+                           "stepped_together": together, "runs": len(stepped)}
+        print(f"  best of {args.repeat}: --vectorize {lanes} {best[lanes]:.2f} s vs --vectorize {one} "
+              f"{best[one]:.2f} s: "
+              f"x{best[one] / best[lanes]:.2f} (floor >= 5); {together} of {len(stepped)} runs stepped together; "
+              f"stored metrics equal to {diff:.1e} (relative)")
+    if args.cli_full:
+        full_args = [args.cli_file, "--samples", "1000", "--controllers", "robust,pd", "--workers", "2"]
+        print(f"cli full: ffsr-pin campaign {' '.join(full_args)}; {load()}")
+        wall = cli_campaign(full_args, root / "cli-full")
+        out["full"] = {"command": full_args, "seconds": wall, "load": load()}
+        print(f"  {wall:.1f} s end to end (floor <= 60 s)  {load()}")
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--samples", type=int, default=48, help="samples of the throughput runs")
@@ -243,6 +326,12 @@ def main() -> None:
     parser.add_argument("--resume", action="store_true", help="resume the --full store in --out")
     parser.add_argument("--out", default=None, help="store of the --full campaign (default: a temporary folder)")
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
+    parser.add_argument("--cli", action="store_true", help="time ffsr-pin campaign FILE --vectorize B end to end")
+    parser.add_argument("--cli-file", default="examples/paper_two_link.toml")
+    parser.add_argument("--cli-samples", type=int, default=64)
+    parser.add_argument("--cli-controllers", default="robust")
+    parser.add_argument("--cli-lanes", type=int, nargs="+", default=[32, 1], help="the last one is the reference")
+    parser.add_argument("--cli-full", action="store_true", help="with --cli: the 1 000-sample campaign, 2 workers")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
     figures: dict[str, Any] = {}
@@ -251,7 +340,9 @@ def main() -> None:
             figures["throughput"] = throughput(args, root)
         if args.vectorized:
             figures["vectorized"] = vectorized(args, root)
-        if args.full or args.full_only:
+        if args.cli:
+            figures["cli"] = cli(args, root)
+        if args.full or (args.full_only and not args.cli):
             figures["full"] = full(args, root)
     finally:
         shutil.rmtree(root, ignore_errors=True)  # the --full store survives only in --out
