@@ -211,8 +211,9 @@ def test_an_observing_controller_that_edits_its_observation_and_reference_change
     start = robot.joint_coordinates(robot.full_configuration(q0))
     pin.forwardKinematics(robot.model, robot.data, robot.full_configuration(q0))
     p0 = pin.updateFramePlacement(robot.model, robot.data, robot.frame_id("end_effector")).translation.copy()
-    # a task reference whose joint reference is held after t = 0.1 s (its dq and ddq then share one array)
-    trajectory = TaskTrajectory(robot, "end_effector", LinePath(p0, p0 + [0.02, 0.01, 0.0], 0.1), None, start,
+    # a task reference whose joint reference is held after t = 0.1 s (its dq and ddq then share one array);
+    # a short line, so that the IK follows it (a faster one is refused as unreachable)
+    trajectory = TaskTrajectory(robot, "end_effector", LinePath(p0, p0 + [0.002, 0.001, 0.0], 0.1), None, start,
                                 t_final=0.1)
 
     class Honest(ObservingVandal):
