@@ -50,7 +50,8 @@ def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
 
 #: The :func:`~ffsr_pin.sim.loop.simulate` options that the batched loop (:func:`ffsr_pin.sim.batch.simulate_batch`)
 #: also takes; a campaign with any other option runs one at a time.
-BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque"})
+BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque",
+                           "torque_limits"})
 
 
 def _new_row(index: int, name: str, seed: int, params: dict[str, Any], worker: str) -> dict[str, Any]:
@@ -157,7 +158,8 @@ def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int]
         outcomes = simulate_batch(
             [p.robot for p in plants], controller, scenario.trajectory, t_final=scenario.t_final, dt=scenario.dt,
             disturbances=[copy.deepcopy(p.disturbance) for p in plants], q0=np.array([p.q0 for p in plants]),
-            dq0=np.array([p.dq0 for p in plants]), **options.simulate_options)
+            dq0=np.array([p.dq0 for p in plants]),
+            **{"torque_limits": scenario.torque_limits, **options.simulate_options})  # as Scenario.run
     except FeatureUnavailable:
         return {}
     except Exception as error:  # noqa: BLE001 - e.g. one run's bad disturbance: run them alone, each gets its reason

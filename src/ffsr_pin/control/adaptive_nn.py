@@ -43,7 +43,7 @@ from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw, bat
 from .base import Controller, gain, tracking_errors
 from .batching import apply_gain, choose, is_scalar, max_abs, maximum
 from .feedforward import ModelFeedforward
-from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, FromScenario, Parameter, check_values
+from .parameters import GAIN_SHAPES, PAPER_GAINS, REQUIRED, TORQUE_LIMIT, FromScenario, Parameter, check_values
 from .rbf import RBFNetwork
 from .registry import register_controller
 from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
@@ -113,6 +113,7 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "(rho lambda-hat / omega)^2", **_CAP),
     Parameter("tau_max", "number", np.inf, "N m", "symmetric saturation of each torque", shapes=((), ("n",)),
               **_CAP),
+    replace(TORQUE_LIMIT, default=None),
     Parameter("adaptation_gate", "number", np.inf, "rad/s", "adapt only while max(|s|_inf, |Lambda e|_inf) <= this",
               **_CAP),
     Parameter("gate_lambda", "boolean", False, "", "the gate also freezes lambda-hat"),
@@ -207,6 +208,12 @@ class AdaptiveNNRobustController(Controller):
             :math:`\max(\omega^2, \omega_{min}^2, (\rho\hat\lambda)^2/k_{max})`. A sampled loop
             needs :math:`(K_d + k)\,dt / \lambda_{min}(M^*) < 2` (docs/control-law.md (i)).
         tau_max: symmetric saturation of each :math:`\tau_i` [N m] (scalar or ``(n,)``).
+        torque_limit: the actuator limits :math:`\bar\tau` [N m] (scalar or ``(n,)``; ``None``: none): the command is
+            saturated at :math:`\min(\tau_{max}, \bar\tau)`. Under any saturation the adaptation does not
+            wind up (conditional integration, ``docs/control-law.md`` "Actuator limits"): with the excess
+            :math:`x = \tau_c - \mathrm{sat}(\tau_c)` of the unsaturated command :math:`\tau_c`, column :math:`i` of
+            :math:`\hat\theta` is frozen while :math:`s_i x_i > 0` (its update would push joint :math:`i` further
+            past its limit), and :math:`\hat\lambda` does not grow while that holds for any joint.
         adaptation_gate: :math:`\hat\theta` (and :math:`\hat\lambda` if ``gate_lambda``) adapt only
             while :math:`z = \max(\lVert s\rVert_\infty, \lVert\Lambda e\rVert_\infty) \le` this value
             [rad/s] (``inf``: always). Including :math:`\Lambda e` keeps the network from learning
@@ -288,6 +295,7 @@ class AdaptiveNNRobustController(Controller):
         omega_min: float = 0.0,
         robust_gain_max: float = np.inf,
         tau_max: float | np.ndarray = np.inf,
+        torque_limit: float | np.ndarray | None = None,
         adaptation_gate: float = np.inf,
         gate_lambda: bool = False,
         gate_on_error: bool = True,
@@ -309,6 +317,10 @@ class AdaptiveNNRobustController(Controller):
         self.Kp = gain(Kp, n, "Kp")
         self.Kd = gain(Kd, n, "Kd")
         tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+        if torque_limit is not None:  # the actuator: the law saturates at the smaller of the two
+            tau_cap = np.minimum(tau_cap, np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,)))
+        self.torque_limit = None if torque_limit is None else np.broadcast_to(
+            np.asarray(torque_limit, dtype=float), (n,)).copy()
         if name is not None:
             self.name = name
         self.epsilon_M, self.eta, self.gamma1, self.gamma2 = float(epsilon_M), float(eta), float(gamma1), float(gamma2)
@@ -423,33 +435,47 @@ class AdaptiveNNRobustController(Controller):
         rho_ = rho(e, de)
         tau = (f_hat + self.sliding(s) + apply_gain(self.Kp, e) + apply_gain(self.Kd, de)
                + self.robust(s, rho_, self.lambda_hat, self.omega))
+        excess = None
         if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
+            command = tau
             tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
+            excess = command - tau  # what the actuator cannot deliver (0 where unsaturated)
         self.f_hat = f_hat
         z: Any = None  # the gate variable, only when there is a gate
         if self.adaptation_gate != np.inf:
             z = max_abs(s)
             if self.gate_on_error:
                 z = maximum(z, max_abs(apply_gain(self.Lambda, e)))
-        self._advance(phi, s, z, rho_)
+        self._advance(phi, s, z, rho_, excess)
         return tau
 
-    def _advance(self, phi: np.ndarray, s: np.ndarray, z: Any, rho: Any) -> None:
+    def _advance(self, phi: np.ndarray, s: np.ndarray, z: Any, rho: Any, excess: np.ndarray | None = None) -> None:
         """Advance theta, lambda_hat, omega over one period (explicit Euler; exact flow for omega).
 
-        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch; ``None``: no gate)."""
+        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch; ``None``: no gate);
+        ``excess`` ``(n,)`` (a batch: ``(B, n)``) the command beyond the saturation (``None``: none), for the
+        conditional integration (class docstring, ``torque_limit``)."""
         dt = float(self.dt)  # type: ignore[arg-type]
         open_gate = True if z is None else z <= self.adaptation_gate
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
+        s_w, stalled = s_a, None
+        if excess is not None:
+            # Conditional integration: theta's column i moves f_hat_i by eta |phi|^2 s_i dt, lambda-hat raises the
+            # robust term k s along s. Neither integrates while that pushes a saturated joint further out.
+            pushing = s_a * excess > 0.0
+            s_w = np.where(pushing, 0.0, s_a)
+            stalled = pushing.any(axis=-1)
         if is_scalar(open_gate):
             if open_gate:
-                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
         else:  # a batch: the closed gates keep their runs' weights
-            theta, weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+            theta, weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
             self.theta = choose(open_gate, theta, self.theta)
             self.weight_norm = np.where(open_gate, weight_norm, self.weight_norm)
         grow = (open_gate or not self.gate_lambda) if is_scalar(open_gate) else open_gate | (not self.gate_lambda)
+        if stalled is not None:
+            grow = (grow and not bool(stalled)) if np.ndim(stalled) == 0 else grow & ~stalled
         self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=grow)
         self.omega = self.omega_law.step(self.omega, dt)
 
@@ -599,7 +625,8 @@ def preset_parameters(options: dict[str, Any]) -> tuple[Parameter, ...]:
     ``robust_gain_fraction``, else no cap); plus the factory's ``use_nominal``,
     ``feedback_gain_fraction`` and ``robust_gain_fraction``.
     """
-    scenario_defaults = {"trajectory": FromScenario("trajectory"), "horizon": FromScenario("t_final")}
+    scenario_defaults = {"trajectory": FromScenario("trajectory"), "horizon": FromScenario("t_final"),
+                         "torque_limit": FromScenario("controller_torque_limits")}
     declared = []
     for p in ADAPTIVE_NN_PARAMETERS + _FACTORY_PARAMETERS:
         if p.name in options:

@@ -5,7 +5,7 @@ Both use the paper's error signals (:func:`~ffsr_pin.control.base.tracking_error
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -16,6 +16,14 @@ from .batching import apply_gain
 from .feedforward import model_force
 
 
+def saturation(limit: Any, n: int) -> np.ndarray | None:
+    """The symmetric limit ``(n,)`` [N m] of a ``torque_limit`` (a number, ``(n,)`` or ``None``: no limit)."""
+    if limit is None:
+        return None
+    cap = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
+    return cap if np.isfinite(cap).any() else None
+
+
 class PDController(Controller):
     r""":math:`\tau = K_p e + K_d \dot e`.
 
@@ -23,18 +31,23 @@ class PDController(Controller):
         n: joints.
         Kp: [N m/rad], scalar, ``(n,)`` or ``(n, n)``.
         Kd: [N m s/rad], same forms.
+        torque_limit: the command is clipped to ``[-limit, limit]`` [N m] (scalar or ``(n,)``; ``None``: not).
     """
 
     name = "pd"
     batchable = True
 
-    def __init__(self, n: int, *, Kp: object, Kd: object) -> None:
+    def __init__(self, n: int, *, Kp: object, Kd: object, torque_limit: Any = None) -> None:
         super().__init__(n)
         self.Kp = gain(Kp, n, "Kp")
         self.Kd = gain(Kd, n, "Kd")
+        self.torque_limit = saturation(torque_limit, n)
 
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
-        return apply_gain(self.Kp, ref.q - q) + apply_gain(self.Kd, ref.dq - dq)
+        tau = apply_gain(self.Kp, ref.q - q) + apply_gain(self.Kd, ref.dq - dq)
+        if self.torque_limit is not None:
+            tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+        return tau
 
 
 class ComputedTorqueController(Controller):
@@ -45,6 +58,7 @@ class ComputedTorqueController(Controller):
         nominal: the model the controller believes in (e.g. the paper's estimates).
         Lambda: :math:`\Lambda` [1/s].
         Kv: :math:`K_v` [N m s/rad].
+        torque_limit: the command is clipped to ``[-limit, limit]`` [N m] (scalar or ``(n,)``; ``None``: not).
 
     Exposes ``f_hat`` (the model term :math:`M^*\ddot q_r + C^*\dot q_r`) for logging.
     """
@@ -53,11 +67,12 @@ class ComputedTorqueController(Controller):
     batchable = True
     log_names: ClassVar[tuple[str, ...]] = ("f_hat",)
 
-    def __init__(self, nominal: SpaceRobot, *, Lambda: object, Kv: object) -> None:
+    def __init__(self, nominal: SpaceRobot, *, Lambda: object, Kv: object, torque_limit: Any = None) -> None:
         super().__init__(nominal.n)
         self.nominal = nominal
         self.Lambda = gain(Lambda, self.n, "Lambda")
         self.Kv = gain(Kv, self.n, "Kv")
+        self.torque_limit = saturation(torque_limit, self.n)
         self.f_hat = np.zeros(self.n)
 
     def reset(self) -> None:
@@ -66,4 +81,7 @@ class ComputedTorqueController(Controller):
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
         _, _, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
         self.f_hat = model_force(self.nominal, q, dq, dq_r, ddq_r)
-        return self.f_hat + apply_gain(self.Kv, s)
+        tau = self.f_hat + apply_gain(self.Kv, s)
+        if self.torque_limit is not None:
+            tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+        return tau

@@ -41,6 +41,7 @@ __all__ = [
     "Parameter",
     "ParameterError",
     "SameAs",
+    "TORQUE_LIMIT",
     "check_values",
     "markdown_table",
     "unknown_key_message",
@@ -423,3 +424,13 @@ def markdown_table(columns: Mapping[str, tuple[Parameter, ...]]) -> str:
                  *(columns[name][i].default_text for name in names), p.description]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(lines)
+
+
+#: ``torque_limit``, declared by every joint-torque preset: the actuator limits the law is told ``(n,)`` [N m]; it
+#: saturates its own command at them (the adaptive presets also stop integrating what the actuator cannot deliver,
+#: ``docs/control-law.md``). Default: the scenario's
+#: (:attr:`ffsr_pin.scenario.presets.Scenario.controller_torque_limits`: the nominal model's URDF effort limits when
+#: the scenario's ``torque_limits`` is ``"urdf"``).
+TORQUE_LIMIT = Parameter("torque_limit", "number", FromScenario("controller_torque_limits"), "N m",
+                         "actuator limit of each torque: the law saturates its command there and does not wind up "
+                         "(none: no limit)", shapes=((), ("n",)), optional=True, low=0.0, strict=True, finite=False)

@@ -27,6 +27,7 @@ from .parameters import (
     GAIN_SHAPES,
     PAPER_GAINS,
     REQUIRED,
+    TORQUE_LIMIT,
     FromScenario,
     Parameter,
     ParameterError,
@@ -234,6 +235,7 @@ def _gain(name: str, unit: str, description: str, default: Any = None) -> Parame
 PD_PARAMETERS: tuple[Parameter, ...] = (
     _gain("Kp", "N m/rad", "proportional gain K_p"),
     _gain("Kd", "N m s/rad", "derivative gain K_d"),
+    TORQUE_LIMIT,
 )
 
 #: ``computed_torque``: :class:`~ffsr_pin.control.baselines.ComputedTorqueController` on ``scenario.nominal``.
@@ -241,18 +243,19 @@ COMPUTED_TORQUE_PARAMETERS: tuple[Parameter, ...] = (
     _gain("Lambda", "1/s", "sliding-surface gain Lambda of s = de + Lambda e"),
     _gain("Kd", "N m s/rad", "derivative gain K_d"),
     _gain("Kv", "N m s/rad", "feedback gain K_v on s (default: K_d)", default=SameAs("Kd")),
+    TORQUE_LIMIT,
 )
 
 
 @register_controller("pd", PD_PARAMETERS)
-def _pd(scenario: Any, *, Kp: Any, Kd: Any) -> Controller:
+def _pd(scenario: Any, *, Kp: Any, Kd: Any, torque_limit: Any) -> Controller:
     from .baselines import PDController
 
-    return PDController(scenario.robot.n, Kp=Kp, Kd=Kd)
+    return PDController(scenario.robot.n, Kp=Kp, Kd=Kd, torque_limit=torque_limit)
 
 
 @register_controller("computed_torque", COMPUTED_TORQUE_PARAMETERS)
-def _computed_torque(scenario: Any, *, Lambda: Any, Kd: Any, Kv: Any) -> Controller:
+def _computed_torque(scenario: Any, *, Lambda: Any, Kd: Any, Kv: Any, torque_limit: Any) -> Controller:
     from .baselines import ComputedTorqueController
 
-    return ComputedTorqueController(scenario.nominal, Lambda=Lambda, Kv=Kv)
+    return ComputedTorqueController(scenario.nominal, Lambda=Lambda, Kv=Kv, torque_limit=torque_limit)

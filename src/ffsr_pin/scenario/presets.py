@@ -49,6 +49,10 @@ class Scenario:
         name: a label.
         target: a free-floating :class:`~ffsr_pin.sim.target.Target`, or ``None``.
         events: the run's :mod:`ffsr_pin.sim.events`, in order (default none).
+        torque_limits: the actuators' limits: ``None``, ``"urdf"`` or ``(n,)`` [N m]
+            (:func:`~ffsr_pin.sim.plant.torque_limits`): :meth:`run` saturates the plant's torque at them
+            (the TRUE robot's for ``"urdf"``), and the presets' ``torque_limit`` defaults to
+            :attr:`controller_torque_limits` (the NOMINAL model's for ``"urdf"``).
     """
 
     robot: SpaceRobot
@@ -63,6 +67,15 @@ class Scenario:
     name: str = "scenario"
     target: Target | None = None
     events: list[Event] = field(default_factory=list)
+    torque_limits: Any = None
+
+    @property
+    def controller_torque_limits(self) -> np.ndarray | None:
+        """The limits ``(n,)`` [N m] a controller is told (:attr:`torque_limits` read on the nominal model: its
+        URDF effort limits for ``"urdf"``), or ``None``."""
+        from ..sim.plant import torque_limits
+
+        return torque_limits(self.nominal, self.torque_limits)
 
     def controller(self, name: str, **overrides: Any) -> Controller:
         """A fresh controller built by the factory registered as ``name``.
@@ -86,6 +99,8 @@ class Scenario:
             options.setdefault("target", self.target)
         if self.events:
             options.setdefault("events", self._resolved(self.events, controller))
+        if self.torque_limits is not None:
+            options.setdefault("torque_limits", self.torque_limits)
         return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
                         disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
 

@@ -35,6 +35,7 @@ from ..results import SimulationResult
 from ..trajectories import Trajectory
 from ..validation import as_vector
 from .loop import FreeFloatingPlant, _progress_bar, assemble_result, checked_timing, step_coefficients
+from .plant import torque_limits as plant_torque_limits
 
 #: What one run of a batch ends as: its result, or its divergence (``error.partial`` holds the result so far).
 RunOutcome = SimulationResult | SimulationDiverged
@@ -69,6 +70,7 @@ def simulate_batch(
     max_joint_velocity: float = 1e3,
     max_torque: float = np.inf,
     progress: bool | None = None,
+    torque_limits: Any = None,
 ) -> list[RunOutcome]:
     r"""Run ``B = len(robots)`` closed loops together (module docstring); one outcome per run, in order.
 
@@ -84,6 +86,7 @@ def simulate_batch(
         base_pose0: initial base pose ``(7,)`` of every run (default origin, identity); zero momentum.
         integrator, substeps, joint_friction, max_joint_velocity, max_torque, progress: as for
             :func:`~ffsr_pin.sim.loop.simulate`.
+        torque_limits: as for :func:`~ffsr_pin.sim.loop.simulate` (``"urdf"``: each run's own robot's).
 
     Returns:
         Per run its :class:`~ffsr_pin.results.SimulationResult`, or the
@@ -105,6 +108,8 @@ def simulate_batch(
         raise ConfigurationError(f"controller {controller.name!r} must be a batch of {runs} runs "
                                  f"(controller.batched({runs})), got batch_size={controller.batch_size}")
     steps = checked_timing(n, controller, trajectory, t_final, dt, substeps)
+    per_run = [plant_torque_limits(r, torque_limits) for r in robots]
+    limits = None if per_run[0] is None else np.array(per_run)  # (runs, n)
     disturbances = [None] * runs if disturbances is None else list(disturbances)
     if len(disturbances) != runs:
         raise ConfigurationError(f"{runs} runs need {runs} disturbances (or None), got {len(disturbances)}")
@@ -128,6 +133,7 @@ def simulate_batch(
     # (runs, T, ...): a run's rows are contiguous, so its result is built without gathering
     log_q, log_v = np.empty((runs, T, nq)), np.empty((runs, T, nv))
     log_tau, log_coords = np.empty((runs, T, n)), np.empty((runs, T, n))
+    log_command = None if limits is None else np.empty((runs, T, n))
     log_ref = np.empty((T, 3, n))
     logged: dict[str, np.ndarray] = {}
     active = np.ones(runs)  # 1.0: still running (the compiled step reads it as doubles)
@@ -166,6 +172,10 @@ def simulate_batch(
                     bad = ~(np.isfinite(tau).all(axis=1) & (np.abs(tau).max(axis=1) <= torque_bound)) & (active > 0)
                 for b in np.flatnonzero(bad).tolist():
                     stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
+            if limits is not None:  # the actuators: the plants get the saturated commands
+                assert log_command is not None
+                log_command[:, k] = tau
+                tau = np.minimum(np.maximum(tau, -limits), limits)
             log_q[:, k], log_v[:, k], log_tau[:, k], log_coords[:, k] = Q, V, tau, coords
             log_ref[k, 0], log_ref[k, 1], log_ref[k, 2] = ref.q, ref.dq, ref.ddq
             for name, value in controller.internals().items():
@@ -202,7 +212,9 @@ def simulate_batch(
             tau=log_tau[b, :rows], coordinates=log_coords[b, :rows], reference=log_ref[:rows],
             logged={name: table[b, :rows] for name, table in logged.items()}, f=None,
             meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
-                  "wall_time": wall, "controller": controller_name})
+                  "wall_time": wall, "controller": controller_name},
+            tau_command=None if log_command is None else log_command[b, :rows],
+            torque_limits=None if limits is None else limits[b])
         if b in failures:
             message, when, quantity = failures[b]
             outcomes.append(SimulationDiverged(message, time=when, quantity=quantity, partial=result))

@@ -42,6 +42,7 @@ from .plant import JointDynamicsWarning as JointDynamicsWarning
 from .plant import WrenchEdgeWarning as WrenchEdgeWarning
 from .plant import _warn_once
 from .plant import step_coefficients as step_coefficients
+from .plant import torque_limits as plant_torque_limits
 from .plant import urdf_joint_friction as urdf_joint_friction
 from .target import Target
 
@@ -50,8 +51,9 @@ def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: 
                            tau: np.ndarray) -> None:
     """Warn (once per robot and message) when a run leaves the URDF's position, velocity or effort limits.
 
-    The plant does not enforce limits (a free-floating manipulator in a study, not a joint driver); a
-    run that stays inside them needs no word, one that leaves them is told which joint, which limit
+    The plant enforces no position or velocity limit (a free-floating manipulator in a study, not a joint
+    driver) and no effort limit unless ``simulate(torque_limits=...)`` asks; a run that stays inside them
+    needs no word, one that leaves them is told which joint, which limit
     and when first. ``t`` ``(T,)`` [s], ``q``, ``dq``, ``tau`` ``(T, n)``.
     """
     model = robot.model
@@ -70,8 +72,10 @@ def _warn_limit_violations(robot: SpaceRobot, t: np.ndarray, q: np.ndarray, dq: 
             if outside.any():
                 left.append(f"{name} {kind} (first at t = {t[np.argmax(outside)]:.4g} s)")
     if left:
+        hint = "; torque_limits='urdf' saturates the torques at the effort limits" if any(
+            "effort" in x for x in left) else ""
         _warn_once(robot, f"the run left the URDF joint limits, which the simulation does not enforce: "
-                          f"{', '.join(left)}")
+                          f"{', '.join(left)}{hint}")
 
 
 def control_periods(t_final: Any, dt: Any) -> int:
@@ -130,7 +134,9 @@ def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloa
                     q_table: np.ndarray, v_table: np.ndarray, tau: np.ndarray, coordinates: np.ndarray,
                     reference: np.ndarray, logged: dict[str, np.ndarray], f: np.ndarray | None, meta: dict[str, Any],
                     target: Target | None = None, target_table: np.ndarray | None = None,
-                    events: list[dict[str, Any]] | None = None, external_wrenches: bool = False) -> SimulationResult:
+                    events: list[dict[str, Any]] | None = None, external_wrenches: bool = False,
+                    tau_command: np.ndarray | None = None, torque_limits: np.ndarray | None = None
+                    ) -> SimulationResult:
     """The :class:`~ffsr_pin.results.SimulationResult` of one run from its logged tables (the one place that
     derives the momentum, centre of mass and drift; :func:`simulate` and :func:`ffsr_pin.sim.batch.simulate_batch`).
 
@@ -149,6 +155,11 @@ def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloa
         external_wrenches: wrenches acted on the robot: its momentum is not conserved, so there is no
             drift figure (``momentum_drift`` and ``momentum_drift_abs`` are ``None``; the impulse-momentum
             theorem is the check then, ``tests/test_wrenches.py``).
+        tau_command, torque_limits: with actuator limits, the controller's commands ``(T, n)`` [N m] (``tau`` is
+            then the applied, saturated torque) and the limits ``(n,)``: the result gets the arrays
+            ``tau_command`` and ``saturated`` ``(T, n)`` (1 where the command reached its limit: the actuator is
+            saturated, whether the plant or the law clipped it) and
+            ``meta["saturated_fraction"]`` ``(n,)`` (its mean per joint) and ``meta["torque_limits"]``.
     """
     rows = len(t)
     centroidal = np.empty((rows, 9))
@@ -182,6 +193,12 @@ def assemble_result(robot: SpaceRobot, *, segments: Sequence[tuple[int, FreeFloa
     arrays.update(logged)
     if f is not None:
         arrays["f"] = f
+    meta = dict(meta)
+    if tau_command is not None and torque_limits is not None:
+        saturated = (np.abs(tau_command) >= torque_limits).astype(float)  # the command reached the limit
+        arrays.update(tau_command=np.ascontiguousarray(tau_command), saturated=saturated)
+        fraction = saturated.mean(axis=0) if rows else np.zeros(len(torque_limits))
+        meta.update(torque_limits=[float(x) for x in torque_limits], saturated_fraction=[float(x) for x in fraction])
     meta = {**meta, "robot": robot.name, "robot_source": robot.source, "nq_joints": robot.nq_joints}
     if external_wrenches:
         meta.update(momentum_drift=None, momentum_drift_abs=None, external_wrenches=True)
@@ -216,6 +233,7 @@ def simulate(
     wrenches: Sequence[FrameWrench] = (),
     events: Sequence[Event] = (),
     target: Target | None = None,
+    torque_limits: Any = None,
 ) -> SimulationResult:
     r"""Run ``controller`` on the full free-floating plant of ``robot`` along ``trajectory``.
 
@@ -237,13 +255,20 @@ def simulate(
             :math:`\tau - d - b\dot q - f_c \tanh(\dot q / v_s)`, :math:`v_s` =
             :data:`COULOMB_SMOOTHING_VELOCITY` (see :class:`FreeFloatingPlant`). Default
             off: the plant warns once that the URDF's values are not simulated. Joint
-            limits are never enforced: a run that leaves one is warned about once.
+            position and velocity limits are never enforced: a run that leaves one is warned
+            about once; torques are limited only by ``torque_limits``.
         max_joint_velocity: divergence bound on ``|dq|`` [rad/s].
         max_torque: divergence bound on ``|tau|`` [N m].
         record_f: also record the TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r`
             (needs ``controller.Lambda``) as array ``f``.
         progress: a progress bar (default: on for long runs on a terminal).
         callback: called as ``callback(k, t)`` after each control period.
+        torque_limits: actuator limits: ``None`` (none), ``"urdf"`` (the TRUE robot's URDF effort limits) or
+            ``(n,)`` [N m] (:func:`~ffsr_pin.sim.plant.torque_limits`). The plant then applies
+            :math:`\mathrm{clip}(\tau_c, -\bar\tau, \bar\tau)` of each command :math:`\tau_c` (the limits of the
+            start, through every event); ``tau`` is the applied torque and the result also has ``tau_command``,
+            ``saturated`` ``(N, n)`` and ``meta["saturated_fraction"]`` (:func:`assemble_result`). The
+            divergence guard ``max_torque`` reads the command.
         wrenches: external wrenches on frames of the robot (:mod:`ffsr_pin.dynamics.wrenches`: constant,
             pulse, sum of sines, a callable), applied by the plant at every integrator stage.
         events: the run's events (:mod:`ffsr_pin.sim.events`: payload change, capture, release, switch),
@@ -267,6 +292,8 @@ def simulate(
     """
     n = robot.n
     steps = checked_timing(n, controller, trajectory, t_final, dt, substeps)
+    limits = plant_torque_limits(robot, torque_limits)
+    low_limits = -limits if limits is not None else limits
     Lambda = getattr(controller, "Lambda", None) if record_f else None
     if record_f and Lambda is None:
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
@@ -302,6 +329,7 @@ def simulate(
     refs: list[Any] = []
     logged: dict[str, list[np.ndarray]] = {name: [] for name in controller.log_names}
     f_rows: list[np.ndarray] = []
+    commands: list[np.ndarray] = []  # with limits: the controller's commands (states hold the applied torques)
 
     def finish(count: int, wall: float) -> SimulationResult:
         rows = len(states)
@@ -320,7 +348,9 @@ def simulate(
                   "wall_time": wall, "controller": controller_name},
             target=target, target_table=None if phases is None or target is None else
             np.array(phases.target_rows, dtype=float).reshape(rows, 17),
-            events=None if phases is None else list(phases.records), external_wrenches=bool(wrenches))
+            events=None if phases is None else list(phases.records), external_wrenches=bool(wrenches),
+            tau_command=None if limits is None else np.array(commands, dtype=float).reshape(rows, n),
+            torque_limits=limits)
 
     def record(t: float, coords: np.ndarray, dq_: np.ndarray, ref: Any, tau: np.ndarray) -> None:
         if not flat:
@@ -376,6 +406,9 @@ def simulate(
                     raise SimulationDiverged(
                         f"controller torque diverged at t = {t:.6g} s (tau = {tau})", time=t, quantity="tau",
                         partial=finish(k, time.perf_counter() - start))
+            if limits is not None:  # the actuator: the plant gets the saturated command
+                commands.append(tau.copy())
+                tau = np.minimum(np.maximum(tau, low_limits), limits)  # type: ignore[arg-type]
             record(t, coords, dq, ref, tau)
             if k == steps:
                 break

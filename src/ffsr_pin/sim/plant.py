@@ -57,7 +57,7 @@ from ..dynamics import configuration
 from ..dynamics.backend import StepCoefficients, checked_load
 from ..dynamics.wrenches import FrameWrench, pulse_edge_problems
 from ..dynamics.wrenches import bind as bind_wrenches
-from ..exceptions import ConfigurationError
+from ..exceptions import ConfigurationError, ShapeError
 from ..model.robot import SpaceRobot
 
 
@@ -89,6 +89,47 @@ class JointDynamicsWarning(UserWarning):
 
 
 _warned: set[str] = set()
+
+
+def torque_limits(robot: SpaceRobot, limits: Any, *, argument: str = "torque_limits") -> np.ndarray | None:
+    r"""The actuator limits :math:`\bar\tau` ``(n,)`` [N m] (``|tau_i| <= bar tau_i``) of ``robot``, or ``None``.
+
+    Args:
+        robot: the robot whose joints they bound (for ``"urdf"``: whose URDF effort limits are read,
+            Pinocchio's ``model.effortLimit``, joint part).
+        limits: ``None`` (no limit), ``"urdf"``, or ``(n,)`` positive numbers (``inf``: that joint unbounded).
+        argument: the name used in the error messages (``"torque_limits"``, ``"simulation.torque_limits"``...).
+
+    Raises:
+        ShapeError: an array of another shape than ``(n,)``.
+        ConfigurationError: a non-positive or NaN entry, another string than ``"urdf"``, or ``"urdf"`` when a
+            joint's URDF states no (finite, positive) effort limit (the joints are named).
+    """
+    if limits is None:
+        return None
+    n = robot.n
+    if isinstance(limits, str):
+        if limits != "urdf":
+            raise ConfigurationError(f"{argument}: expected None, 'urdf' or ({n},) numbers [N m], got {limits!r}")
+        effort = np.array(robot.model.effortLimit[6:], dtype=float)
+        missing = [name for name, value in zip(robot.joint_names, effort, strict=True)
+                   if not (math.isfinite(value) and 0.0 < value < 1e30)]
+        if missing:
+            raise ConfigurationError(f"{argument} = 'urdf': the URDF of {robot.name} states no effort limit for "
+                                     f"{', '.join(missing)}; give the limits as ({n},) numbers [N m]")
+        return effort
+    if isinstance(limits, bool):
+        raise ConfigurationError(f"{argument}: expected None, 'urdf' or ({n},) numbers [N m], got {limits!r}")
+    try:
+        array = np.array(limits, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{argument}: expected None, 'urdf' or ({n},) numbers [N m], got "
+                                 f"{type(limits).__name__}") from None
+    if array.shape != (n,):
+        raise ShapeError(argument, (n,), array.shape)
+    if np.isnan(array).any() or (array <= 0).any():
+        raise ConfigurationError(f"{argument}: every limit must be > 0 N m (inf: unbounded), got {array.tolist()}")
+    return array
 
 
 def urdf_joint_friction(robot: SpaceRobot) -> Friction | None:

@@ -67,6 +67,7 @@ definite, a value out of its declared bounds or an array with the wrong number o
     max_joint_velocity = 1000.0        # [rad/s], divergence bound
     record_f = false                   # also record the TRUE f (needs a controller with Lambda)
     joint_friction = false             # apply the URDF's <dynamics damping friction> in the plant
+    torque_limits = "urdf"             # optional: actuator limits, "urdf" (effort limits) or (n,) [N m]
 
     [target]                           # optional: a free-floating target (ffsr_pin.scenario.files.events)
     [[event]]                          # optional: events during the run (ffsr_pin.scenario.files.events)
@@ -94,7 +95,7 @@ from ...control.parameters import ParameterError, unknown_key_message
 from ...control.registry import CONTROLLERS, PARAMETERS, shared_gains
 from ...disturbances import BoundedRandom, Disturbance, Friction, PaperDisturbance, SumOfDisturbances
 from ...dynamics.wrenches import FRAMES_OF_EXPRESSION, ConstantWrench, FrameWrench, PulseWrench, SineWrench, frame_index
-from ...exceptions import ConfigurationError, FfsrPinError, UnknownFrameError
+from ...exceptions import ConfigurationError, FfsrPinError, ShapeError, UnknownFrameError
 from ...model.description import existing_dirs, package_search_dirs
 from ...model.robot import (
     DEFAULT_BASE_INERTIA,
@@ -106,6 +107,7 @@ from ...model.robot import (
 )
 from ...model.scaling import scaled_arm
 from ...sim.loop import INTEGRATORS, control_periods
+from ...sim.plant import torque_limits
 from ...trajectories import QuinticPointToPoint, SumOfSines, Trajectory, paper_trajectory
 from ..presets import PAPER_GAINS, Scenario
 from .events import build_events, build_target, event_specs, target_spec
@@ -408,7 +410,7 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
                                                                       _switch_gain)
     sim = _table(top["simulation"], "simulation", ctx,
                  ("duration", "control_period", "integrator", "substeps", "max_joint_velocity", "record_f",
-                  "joint_friction"))
+                  "joint_friction", "torque_limits"))
     duration = _number(sim, "duration", "simulation.duration", ctx, positive=True)
     dt = _number(sim, "control_period", "simulation.control_period", ctx, 1e-3, positive=True)
     try:
@@ -420,6 +422,14 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
         flags[key] = sim.get(key, False)
         if not isinstance(flags[key], bool):
             raise ctx.error(f"simulation.{key}", f"expected a boolean, got {_type_name(flags[key])}")
+    limits = sim.get("torque_limits")
+    if limits is not None and limits != "urdf":
+        if isinstance(limits, str):
+            raise ctx.error("simulation.torque_limits", f"expected \"urdf\" or an array [N m], got {limits!r}")
+        limits = _array(limits, "simulation.torque_limits", ctx)
+        if (limits <= 0).any():
+            raise ctx.error("simulation.torque_limits", f"every limit must be > 0 N m, got {limits.tolist()}")
+        limits = limits.tolist()
     spec["simulation"] = {
         "duration": duration,
         "control_period": dt,
@@ -428,6 +438,7 @@ def validate_spec(raw: Mapping[str, Any], *, source: str | os.PathLike[str] | No
         "max_joint_velocity": _number(sim, "max_joint_velocity", "simulation.max_joint_velocity", ctx, 1e3,
                                       positive=True),
         **flags,
+        "torque_limits": limits,
     }
     return spec
 
@@ -623,6 +634,14 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         gains=gains,
         name=spec["name"],
     )
+    limits = spec["simulation"].get("torque_limits")
+    if limits is not None:  # its size, and for "urdf" that both robots state effort limits
+        for which, model in (("robot", robot), ("nominal", nominal)):
+            try:
+                torque_limits(model, limits, argument="simulation.torque_limits")
+            except (ConfigurationError, ShapeError) as error:
+                raise ctx.error("simulation.torque_limits", f"{which}: {error}") from None
+        scenario.torque_limits = limits if limits == "urdf" else np.array(limits, dtype=float)
     if spec.get("target") is not None or spec.get("event"):
         if spec.get("target") is not None:
             scenario.target = build_target(spec["target"], ctx, lambda name: resolve_urdf(name, base_dir))

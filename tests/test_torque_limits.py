@@ -1,0 +1,180 @@
+"""Actuator limits end to end (issue 20): the plant saturates, the result records it, the laws do not wind up."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ffsr_pin import ConfigurationError, metrics, scenarios
+from ffsr_pin.control import AdaptiveNNRobustController
+from ffsr_pin.control.base import Controller
+from ffsr_pin.exceptions import ShapeError
+from ffsr_pin.model.robot import SpaceRobot
+from ffsr_pin.results import SimulationResult
+from ffsr_pin.scenario.files.reader import load_scenario, load_spec, run_options
+from ffsr_pin.sim.batch import simulate_batch
+from ffsr_pin.sim.loop import simulate
+from ffsr_pin.sim.plant import torque_limits
+from ffsr_pin.trajectories import paper_trajectory
+
+LIMITS = np.array([10.0, 5.0])  # [N m], far below what PD asks on the paper path
+
+
+def short(t_final: float = 0.3) -> scenarios.Scenario:
+    return dataclasses.replace(scenarios.paper_two_link(), t_final=t_final)
+
+
+class Replay(Controller):
+    """Plays back recorded torques ``(T, n)``, one row per period (an open-loop controller)."""
+
+    def __init__(self, torques: np.ndarray, dt: float) -> None:
+        super().__init__(torques.shape[1], dt=dt)
+        self.torques, self.k = torques, 0
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: object) -> np.ndarray:
+        tau = self.torques[min(self.k, len(self.torques) - 1)]
+        self.k += 1
+        return tau
+
+
+def test_the_plant_applies_the_clipped_command() -> None:
+    """``tau`` is clip(tau_command), and the plant integrated exactly it: replaying ``tau`` open loop without limits
+    reproduces the run (an independent check of what reached the plant)."""
+    sc = short()
+    r = sc.run("pd", torque_limits=LIMITS, progress=False)
+    command = r["tau_command"]
+    assert (np.abs(command) > LIMITS).any(axis=0).all()  # both joints really clipped
+    np.testing.assert_array_equal(r["tau"], np.clip(command, -LIMITS, LIMITS))
+    replay = simulate(sc.robot, Replay(r["tau"], sc.dt), sc.trajectory, t_final=sc.t_final, dt=sc.dt,
+                      disturbance=sc.disturbance, progress=False)
+    np.testing.assert_allclose(replay["q"], r["q"], rtol=0, atol=1e-12)
+    free = sc.run("pd", progress=False)  # without limits the motion is another
+    assert np.abs(free["q"] - r["q"]).max() > 1e-3
+    assert "tau_command" not in free and "saturated_fraction" not in free.meta
+    # the saturated fraction per joint: the share of samples whose command reached the limit
+    np.testing.assert_array_equal(r["saturated"], (np.abs(command) >= LIMITS).astype(float))
+    np.testing.assert_allclose(r.meta["saturated_fraction"], (np.abs(command) >= LIMITS).mean(axis=0))
+    assert r.meta["torque_limits"] == LIMITS.tolist()
+
+
+def test_batch_saturates_like_one_run(tmp_path: Path) -> None:
+    sc = short()
+    one = sc.run("pd", torque_limits=LIMITS, progress=False)
+    runs = simulate_batch([sc.robot, sc.robot], sc.controller("pd").batched(2), sc.trajectory, t_final=sc.t_final,
+                          dt=sc.dt, disturbances=[sc.disturbance] * 2, torque_limits=LIMITS)
+    for run in runs:
+        assert isinstance(run, SimulationResult)
+        for key in ("q", "tau", "tau_command", "saturated"):
+            np.testing.assert_allclose(run[key], one[key], rtol=0, atol=1e-12)
+        assert run.meta["saturated_fraction"] == one.meta["saturated_fraction"]
+    loaded = SimulationResult.load(one.save(tmp_path / "run.npz"))
+    np.testing.assert_array_equal(loaded["tau_command"], one["tau_command"])
+    assert loaded.meta["saturated_fraction"] == one.meta["saturated_fraction"]
+
+
+def test_urdf_limits_and_bad_limits() -> None:
+    sc = short()
+    np.testing.assert_array_equal(torque_limits(sc.robot, "urdf"), [1000.0, 1000.0])  # two_link.urdf's effort
+    assert torque_limits(sc.robot, None) is None
+    with pytest.raises(ShapeError, match="torque_limits"):
+        sc.run("pd", torque_limits=[1.0, 2.0, 3.0], progress=False)
+    for bad, words in (([1.0, 0.0], "> 0"), ([1.0, -2.0], "> 0"), ([math.nan, 1.0], "> 0"), ("URDF", "'urdf'"),
+                       (True, "'urdf'")):
+        with pytest.raises(ConfigurationError, match=words):
+            sc.run("pd", torque_limits=bad, progress=False)
+    model = sc.robot.model.copy()
+    model.effortLimit[7] = np.inf  # joint2 states no limit
+    unlimited = SpaceRobot(model, name="no_effort")
+    with pytest.raises(ConfigurationError, match="no effort limit for joint2"):
+        torque_limits(unlimited, "urdf")
+
+
+def test_scenario_file_torque_limits(tmp_path: Path) -> None:
+    def write(line: str) -> Path:
+        path = tmp_path / "s.toml"
+        path.write_text(textwrap.dedent(f"""\
+            [robot]
+            urdf = "two_link"
+            [controller]
+            name = "pd"
+            [trajectory]
+            kind = "paper"
+            [simulation]
+            duration = 0.2
+            {line}
+            """))
+        return path
+
+    sc = load_scenario(write('torque_limits = [10.0, 5.0]'))
+    np.testing.assert_array_equal(sc.torque_limits, LIMITS)
+    np.testing.assert_array_equal(sc.controller("pd").torque_limit, LIMITS)  # the law is told by default
+    r = sc.run("pd", **run_options(load_spec(write('torque_limits = [10.0, 5.0]'))), progress=False)
+    assert (np.abs(r["tau"]) <= LIMITS).all() and max(r.meta["saturated_fraction"]) > 0
+    assert load_scenario(write('torque_limits = "urdf"')).controller_torque_limits.tolist() == [1000.0, 1000.0]
+    for line, words in (('torque_limits = [1.0]', "simulation.torque_limits"),
+                        ('torque_limits = [1.0, -1.0]', "simulation.torque_limits"),
+                        ('torque_limits = "max"', "simulation.torque_limits")):
+        with pytest.raises(ConfigurationError, match=words):
+            load_scenario(write(line))
+
+
+def test_every_joint_preset_takes_a_torque_limit() -> None:
+    sc = short()
+    ref = sc.trajectory.sample(0.0)
+    q, dq = ref.q - 1.0, ref.dq - 2.0  # a large error: every law asks for more than 0.5 N m
+    for name in ("pd", "computed_torque", "paper", "robust", "model_free", "nn_nominal"):
+        unblended = {"blend_time": 0.0} if name in ("robust", "model_free") else {}  # the blend starts at the state
+        free = sc.controller(name, **unblended).compute(0.0, q, dq, ref)
+        limited = sc.controller(name, torque_limit=0.5, **unblended).compute(0.0, q, dq, ref)
+        assert np.abs(free).max() > 0.5
+        np.testing.assert_allclose(limited, np.clip(free, -0.5, 0.5), rtol=1e-12, err_msg=name)
+
+
+def test_conditional_integration_freezes_the_pushing_joints() -> None:
+    """Joint 0 saturated with s_0 pushing further out: its weight column and lambda-hat stay; joint 1 learns as
+    without a limit."""
+    traj = paper_trajectory()
+    options = dict(Lambda=6.0, Kp=20.0, Kd=15.0, epsilon_M=0.9, eta=50.0, gamma1=8.0, gamma2=0.1, lambda0=1.0,
+                   nn_input="desired", centres="trajectory", nodes=16, normalize=True, trajectory=traj, horizon=6.3,
+                   initial_weights="zero")
+    ref = traj.sample(0.4)
+    q, dq = ref.q - np.array([0.3, 0.001]), ref.dq - np.array([1.0, 0.0005])  # s_0 > 0 large, s_1 > 0 small
+    free = AdaptiveNNRobustController(2, dt=1e-3, **options)  # type: ignore[arg-type]
+    tau = free.compute(0.4, q, dq, ref)
+    assert tau[0] > 5.0 and abs(tau[1]) < 4.0
+    limited = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], **options)  # type: ignore[arg-type]
+    assert limited.compute(0.4, q, dq, ref)[0] == 5.0
+    assert np.abs(free.theta[:, 0]).max() > 0 and np.abs(limited.theta[:, 0]).max() == 0.0
+    np.testing.assert_array_equal(limited.theta[:, 1], free.theta[:, 1])
+    assert free.lambda_hat > 1.0 and limited.lambda_hat == 1.0
+    # the opposite error (s_0 < 0 while clipped at the upper limit cannot happen here; at the lower limit it
+    # would pull back inside): a command clipped at -5 with s_0 > 0 is not pushing, so it integrates
+    back = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], Kp=20.0, **{
+        k: v for k, v in options.items() if k != "Kp"})  # type: ignore[arg-type]
+    back._advance(np.ones((1, back.regressor.features)), np.array([1.0, 0.0]), None, 1.0,
+                  excess=np.array([-3.0, 0.0]))
+    assert np.abs(back.theta[:, 0]).max() > 0
+
+
+@pytest.mark.slow
+def test_weights_stay_bounded_under_limits_below_the_required_peak() -> None:
+    """Limits at 0.9x the required peak on the paper scenario: told the limits, robust's weights stay within 3x
+    their size without limits; not told (the plant alone saturates) they wind up far beyond."""
+    sc = scenarios.paper_two_link()
+    t = np.arange(int(round(sc.t_final / sc.dt)) + 1) * sc.dt
+    limits = 0.9 * np.abs(metrics.desired_torque(sc.robot, sc.trajectory, t)).max(axis=0)
+    free = sc.run("robust", progress=False)
+    told = sc.run(sc.controller("robust", torque_limit=limits), torque_limits=limits, progress=False)
+    untold = sc.run(sc.controller("robust"), torque_limits=limits, progress=False)
+    size = free["weight_norm"].max()
+    assert told["weight_norm"].max() <= 3.0 * size
+    assert untold["weight_norm"].max() > 10.0 * size
+    assert (np.abs(told["tau"]) <= limits).all() and max(told.meta["saturated_fraction"]) > 0.01
