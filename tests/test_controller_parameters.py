@@ -84,17 +84,19 @@ def test_unknown_option_is_blamed_on_the_option(tmp_path: Path, preset: str) -> 
         assert name in message
 
 
-def test_vector_eta_is_a_configuration_error_naming_eta(tmp_path: Path) -> None:
-    path = scenario_file(tmp_path, "paper", gains="eta = [1.0, 2.0]\n")
-    with pytest.raises(ConfigurationError, match=r": controller\.eta: expected a scalar") as info:
-        config.load_spec(path)  # before: a raw ValueError traceback when the controller was built
+def test_vector_eta_is_per_joint_and_a_wrong_size_names_eta(tmp_path: Path) -> None:
+    """eta may be one per joint (issue 20, the inertia-aware scaling); another size is refused under its name."""
+    path = scenario_file(tmp_path, "paper", gains="eta = [1.0, 2.0, 3.0]\n")
+    with pytest.raises(ConfigurationError, match=r": controller\.eta: has 3 entries, the robot has 2 joints") as info:
+        config.load_scenario(path)  # the robot's joint count is known once it is built
     assert str(info.value).startswith(f"{path}: ")
     scenario = scenarios.paper_two_link()
     with pytest.raises(ConfigurationError, match="^eta: "):
-        scenario.controller("paper", eta=np.array([1.0, 2.0]))
+        scenario.controller("paper", eta=np.array([1.0, 2.0, 3.0]))
     with pytest.raises(ConfigurationError, match="^eta: "):
-        AdaptiveNNRobustController(2, dt=1e-3, Lambda=6, Kp=20, Kd=15, epsilon_M=0.9, eta=[1.0, 2.0], gamma1=8,
+        AdaptiveNNRobustController(2, dt=1e-3, Lambda=6, Kp=20, Kd=15, epsilon_M=0.9, eta=[1.0, -2.0], gamma1=8,
                                    gamma2=0.1)
+    np.testing.assert_array_equal(scenario.controller("paper", eta=np.array([1.0, 2.0])).eta, [1.0, 2.0])
 
 
 @pytest.mark.parametrize(("old", "new", "key"), [("Kp = 20.0", "Kp = 0", "Kp"),
@@ -203,13 +205,15 @@ def test_resolution_override_then_scenario_gains_then_default() -> None:
     np.testing.assert_array_equal(scenario.controller("pd").Kd, 7.0 * np.eye(2))
     scenario.gains["eta"] = 55.0
     assert scenario.controller("paper").eta == 55.0  # a shared gain of paper
-    robust_default = scenario.controller("robust")  # robust's own value: learning_rate x m_min (robust_options)
-    assert robust_default.eta == pytest.approx(2000.0 * min(np.linalg.eigvalsh(scenario.nominal.generalized_inertia(
-        scenario.trajectory.sample(t).q))[0] for t in np.linspace(0.0, scenario.t_final, 41)))
+    robust_default = scenario.controller("robust")  # robust's own value: learning_rate x each joint's inertia
+    inertias = [scenario.nominal.generalized_inertia(scenario.trajectory.sample(t).q)
+                for t in np.linspace(0.0, scenario.t_final, 41)]
+    np.testing.assert_allclose(robust_default.eta, 2000.0 / np.max([np.diag(np.linalg.inv(M)) for M in inertias],
+                                                                   axis=0), rtol=1e-12)
     assert scenario.controller("robust", eta=300.0).eta == 300.0
     robust = scenario.controller("robust", lambda0=12.0, nodes=16)  # 16 < 5^2 grid points: 16 random centres
     assert robust.lambda0 == 12.0 and robust.network.centres.shape[1] == 16 and robust.nominal is scenario.nominal
-    assert np.isfinite(robust.robust_gain_max)  # derived from robust_gain_rate
+    assert np.isfinite(robust.robust_gain_max).all()  # derived from robust_gain_rate (one per joint)
     assert scenario.controller("robust", robust_gain_max=np.inf).robust_gain_max == np.inf
     assert scenario.controller("paper").nominal is None
 

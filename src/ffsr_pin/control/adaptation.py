@@ -37,7 +37,8 @@ class WeightLaw:
     then projection :math:`\Pi` onto the Frobenius ball :math:`\lVert\hat\theta\rVert_F \le \theta_{max}`.
 
     Attributes:
-        eta: :math:`\eta` [N m/(rad/s)/s per unit feature].
+        eta: :math:`\eta` [N m/(rad/s)/s per unit feature]: a number, or ``(n,)`` one per joint (column ``i`` of
+            :math:`\hat\theta` learns at :math:`\eta_i`: the inertia-aware scaling, ``docs/control-law.md``).
         modification: ``"none"``; ``"sigma"``: :math:`\mu = \sigma\hat\theta`; ``"e"``:
             :math:`\mu = \eta\nu\lVert s\rVert\hat\theta` (``gain`` is :math:`\sigma` [1/s] or :math:`\nu` [s/rad]).
         gain: see ``modification``.
@@ -50,7 +51,7 @@ class WeightLaw:
             smaller features alone. It depends on the features only, never on the size of the error.
     """
 
-    eta: float
+    eta: Any
     modification: str = "none"
     gain: float = 0.0
     theta_max: float = math.inf
@@ -60,31 +61,32 @@ class WeightLaw:
         if self.modification not in THETA_MODIFICATIONS:
             raise ConfigurationError(f"theta_modification must be one of {THETA_MODIFICATIONS}, "
                                      f"got {self.modification!r}")
-        if self.eta < 0 or self.gain < 0 or not self.theta_max > 0 or self.normalization < 0:
+        if np.any(np.asarray(self.eta) < 0) or self.gain < 0 or not self.theta_max > 0 or self.normalization < 0:
             raise ConfigurationError("weight law: eta, gain, normalization must be >= 0 and theta_max > 0")
 
     def rate(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
         r""":math:`\dot{\hat\theta}` ``(F, n)`` for ``theta`` ``(F, n)``, features ``phi`` ``(p, F)`` (``p = 1``:
         one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``) and ``s`` ``(n,)``; a batch
         of runs adds a leading axis ``B`` to all three."""
-        eta: Any = self.eta
+        eta: Any = self.eta  # a number or (n,)
         if self.normalization:
             if phi.ndim == 2:
                 eta = eta / max(1.0, self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
             else:
                 power = np.einsum("...pf,...pf->...", phi, phi)
-                eta = eta / np.maximum(1.0, self.normalization * power / phi.shape[-2])
+                divisor = np.maximum(1.0, self.normalization * power / phi.shape[-2])  # (B,)
+                eta = per_run(eta / divisor, 1) if np.ndim(eta) == 0 else eta / divisor[..., None]
         # shared: outer(phi, s); per joint: column i = phi_i s_i. The gain scales the short s, not the (F, n) product.
         if phi.ndim == 2:
             rate = phi.T * (eta * s)
         else:  # a batch: the product laid out with F innermost in memory, as theta (see batched_weights)
             phi_t = np.swapaxes(phi, -1, -2)
-            rate = np.multiply(phi_t, (per_run(eta, 1) * s)[..., None, :],
+            rate = np.multiply(phi_t, (eta * s)[..., None, :],
                                out=np.empty((*theta.shape[:-2], theta.shape[-1], theta.shape[-2])).swapaxes(-1, -2))
         if self.modification == "sigma":
             rate -= self.gain * theta
         elif self.modification == "e":
-            rate -= per_run(self.eta * self.gain * norm(s), 2) * theta
+            rate -= self.eta * self.gain * per_run(norm(s), 2) * theta
         return rate
 
     def project(self, theta: np.ndarray) -> tuple[np.ndarray, Any]:

@@ -65,10 +65,10 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               shapes=GAIN_SHAPES),
     Parameter("Kp", "gain", REQUIRED, "N m/rad", "proportional gain K_p", shapes=GAIN_SHAPES),
     Parameter("Kd", "gain", REQUIRED, "N m s/rad", "derivative gain K_d", shapes=GAIN_SHAPES),
-    Parameter("epsilon_M", "number", REQUIRED, "N m", "gain of the sliding term epsilon_M tanh(s) (16)",
-              **_NONNEGATIVE),
-    Parameter("eta", "number", REQUIRED, "N m/(rad/s)/s", "learning gain of the weights (18), per unit feature",
-              **_NONNEGATIVE),
+    Parameter("epsilon_M", "number", REQUIRED, "N m", "gain of the sliding term epsilon_M tanh(s) (16) (per joint: "
+              "(n,))", shapes=((), ("n",)), **_NONNEGATIVE),
+    Parameter("eta", "number", REQUIRED, "N m/(rad/s)/s", "learning gain of the weights (18), per unit feature (per "
+              "joint: (n,))", shapes=((), ("n",)), **_NONNEGATIVE),
     Parameter("gamma1", "number", REQUIRED, "N m/(rad/s)/s", "adaptation gain of lambda-hat (10)", **_NONNEGATIVE),
     Parameter("gamma2", "number", REQUIRED, "1/s", "decay rate of omega (11)", **_NONNEGATIVE),
     Parameter("lambda0", "number", 0.0, "N m", "lambda-hat(0)", **_NONNEGATIVE),
@@ -110,7 +110,7 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "||s|| > delta", **_NONNEGATIVE),
     Parameter("omega_min", "number", 0.0, "(N m rad/s)^(1/2)", "floor on omega", **_NONNEGATIVE),
     Parameter("robust_gain_max", "number", np.inf, "N m s/rad", "cap k_max on the small-s robust gain "
-              "(rho lambda-hat / omega)^2", **_CAP),
+              "(rho lambda-hat / omega)^2 (per joint: (n,))", shapes=((), ("n",)), **_CAP),
     Parameter("tau_max", "number", np.inf, "N m", "symmetric saturation of each torque", shapes=((), ("n",)),
               **_CAP),
     replace(TORQUE_LIMIT, default=None),
@@ -323,7 +323,9 @@ class AdaptiveNNRobustController(Controller):
             np.asarray(torque_limit, dtype=float), (n,)).copy()
         if name is not None:
             self.name = name
-        self.epsilon_M, self.eta, self.gamma1, self.gamma2 = float(epsilon_M), float(eta), float(gamma1), float(gamma2)
+        # eta, epsilon_M (and robust_gain_max): a number, or one per joint (the inertia-aware scaling)
+        self.epsilon_M, self.eta = _number_or_joints(epsilon_M, n), _number_or_joints(eta, n)
+        self.gamma1, self.gamma2 = float(gamma1), float(gamma2)
         self.lambda0, self.omega0 = float(lambda0), float(omega0)
         self.nn_input = nn_input
         self.tau_max = tau_cap
@@ -349,12 +351,12 @@ class AdaptiveNNRobustController(Controller):
         else:
             self.regressor = RBFRegressor(n, nn_input, centres, nodes, width, width_factor, bias, normalize,
                                           error_scale, trajectory, horizon, int(seed), self.random_range)
-        self.weight_law = WeightLaw(float(eta), theta_modification, float(modification_gain), float(theta_max),
+        self.weight_law = WeightLaw(self.eta, theta_modification, float(modification_gain), float(theta_max),
                                     float(weight_normalization))
         self.lambda_law = LambdaLaw(float(gamma1), float(lambda_dead_zone), float(lambda_leakage), float(lambda_max))
         self.omega_law = OmegaLaw(float(gamma2), float(omega_min))
-        self.robust = RobustTerm(float(robust_gain_max), float(omega_min))
-        self.sliding = SlidingTerm(float(epsilon_M))
+        self.robust = RobustTerm(_number_or_joints(robust_gain_max, n), float(omega_min))
+        self.sliding = SlidingTerm(self.epsilon_M)
         self.shaper = QuinticBlend(float(blend_time))
         self.reset()
 
@@ -480,6 +482,12 @@ class AdaptiveNNRobustController(Controller):
         self.omega = self.omega_law.step(self.omega, dt)
 
 
+def _number_or_joints(value: Any, n: int) -> Any:
+    """A float, or ``(n,)`` floats when ``value`` has one entry per joint (entries all equal: their float)."""
+    array = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    return float(array[0]) if (array == array[0]).all() else array.copy()
+
+
 # ------------------------------------------------------------------- presets
 def paper_options() -> dict[str, Any]:
     """The literal reading: shared input ``[q, dq, dq_r, ddq_r]``, 64 nodes with centres, widths
@@ -510,16 +518,17 @@ def robust_options() -> dict[str, Any]:
       (:class:`~ffsr_pin.control.regressors.StructuredRegressor`: RBFs of :math:`q` on a 5-per-joint
       grid, at most 64 centres, over the range of :math:`q_d` widened by 0.3 rad, times
       :math:`[\ddot q_r, \dot q\otimes\dot q_r, 1]`), zero initial weights;
-    * learning never gated or bounded by the error: :math:`\eta = 2000\,m_{min}` with :math:`m_{min}` the
-      smallest eigenvalue of :math:`M^*_{nom}` along the path (a rate of 2000 1/s per unit feature, whatever the
-      robot), normalized only where the features are large: ``weight_normalization`` :math:`= r\,dt^2/c^2`
+    * learning never gated or bounded by the error: :math:`\eta_i = 2000\,d_i` per joint with :math:`d_i` the
+      inertia joint :math:`i` shows along the path (:func:`_inertia_bounds`: a rate of 2000 1/s per unit feature on
+      every joint, whatever the robot), normalized only where the features are large:
+      ``weight_normalization`` :math:`= r\,\kappa\,dt^2/c^2`
       with ``adaptation_step`` :math:`c = 0.2`, so the sampled adaptation loop's frequency times dt stays
       below 0.2 at EVERY control rate (0.05 at 1 kHz, 1.25 at 200 Hz; on the paper robot at 1 kHz it never
       acts, on the Panda's 57 slots per node it does, see :class:`~ffsr_pin.control.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
-      and its small-``s`` gain capped at :math:`60\,m_{min}` [N m s/rad] (about 50 N m s/rad, 3.3x
-      :math:`K_d`, on the paper robot; never beyond the sampled-data bound): the margin comes from the
-      learned model, not from gain;
+      and its small-``s`` gain capped per joint at :math:`60\,d_i` [N m s/rad] (about 400 and 45 N m s/rad on the
+      paper robot; never beyond the sampled-data bound, ``docs/control-law.md`` "Inertia-aware scaling"): the
+      margin comes from the learned model, not from gain;
     * the PD gains kept within the sampled-data condition (``feedback_gain_fraction``, see
       :func:`_sampled_feedback_gains`; the paper's robot is untouched);
     * a transient shaper (:class:`~ffsr_pin.control.shaping.QuinticBlend` over 1.5 s): the law tracks a
@@ -576,24 +585,34 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
     return Kp, Kd
 
 
-def _inertia_bounds(robot: SpaceRobot | None, inertia_min: float | None, trajectory: Trajectory, horizon: float,
-                    Kd: np.ndarray) -> tuple[float, float]:
-    r"""``(m_min, kd_rate)``: a lower bound of the eigenvalues of :math:`M^*` [kg m^2] and
-    :math:`\max\lambda_{max}(M^{*-1}K_d)` [1/s].
+def _inertia_bounds(robot: SpaceRobot | None, inertia_min: Any, trajectory: Trajectory, horizon: float,
+                    Kd: np.ndarray) -> tuple[Any, float, float]:
+    r"""``(d, kappa, kd_rate)``: the joints' inertias :math:`d` [kg m^2] (a number or ``(n,)``), the metric's
+    :math:`\kappa = \max\lambda_{max}(M^{*-1}D)` and :math:`r_{K_d} = \max\lambda_{max}(M^{*-1}K_d)` [1/s]
+    (``docs/control-law.md``, "Inertia-aware scaling").
 
-    From a stated number ``inertia_min`` (then ``kd_rate`` :math:`= \lambda_{max}(K_d)/m_{min}`, an upper
-    bound), else from the model ``robot`` along the desired path (41 samples over ``[0, horizon]``)."""
+    From the model ``robot`` along the desired path (41 samples over ``[0, horizon]``): :math:`d_i = \min_t
+    1/(M^{*-1})_{ii}`, the inertia joint :math:`i` shows with the other joints free (at most :math:`M^*_{ii}`, at
+    least :math:`\lambda_{min}(M^*)`), and :math:`\kappa`, :math:`r_{K_d}` their values along the path (about 2 on
+    the arms tried, whose :math:`M^*` spans four decades). From a stated ``inertia_min`` (no model): :math:`d`
+    as given, :math:`\kappa = 1` (the statement is the metric) and :math:`r_{K_d} = \lambda_{max}(D^{-1/2}K_d
+    D^{-1/2})` (for a number: :math:`\lambda_{max}(K_d)/d`; per joint with a diagonal :math:`K_d`:
+    :math:`\max_i K_{d,ii}/d_i`)."""
     from scipy.linalg import eigh
 
     if inertia_min is not None:
-        return float(inertia_min), float(np.linalg.eigvalsh(Kd)[-1]) / float(inertia_min)
+        if np.ndim(inertia_min) == 0:
+            return float(inertia_min), 1.0, float(np.linalg.eigvalsh(Kd)[-1]) / float(inertia_min)
+        d = np.asarray(inertia_min, dtype=float)
+        root = 1.0 / np.sqrt(d)
+        return d.copy(), 1.0, float(np.linalg.eigvalsh(Kd * np.outer(root, root))[-1])
     if robot is None:
-        raise ConfigurationError("inertia_min: a model-free preset needs a stated lower bound of M*'s eigenvalues")
-    m_min, kd_rate = np.inf, 0.0
-    for M in _path_inertias(robot, trajectory, horizon):
-        m_min = min(m_min, float(np.linalg.eigvalsh(M)[0]))
-        kd_rate = max(kd_rate, float(eigh(Kd, M, eigvals_only=True)[-1]))
-    return m_min, kd_rate
+        raise ConfigurationError("inertia_min: a model-free preset needs a stated lower bound of M*'s inertias")
+    inertias = _path_inertias(robot, trajectory, horizon)
+    d = np.min([1.0 / np.diag(np.linalg.inv(M)) for M in inertias], axis=0)
+    kappa = max(float(eigh(np.diag(d), M, eigvals_only=True)[-1]) for M in inertias)
+    kd_rate = max(float(eigh(Kd, M, eigvals_only=True)[-1]) for M in inertias)
+    return d, kappa, kd_rate
 
 
 #: Parameters of the presets' factories beyond the constructor's (see :func:`robust_options`).
@@ -603,11 +622,13 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
               "this along the path (none: keep them)", optional=True, **_POSITIVE),
     Parameter("robust_gain_fraction", "number", None, "", "robust_gain_max from the sampled-data bound with this "
               "fraction (none: no bound)", optional=True, **_POSITIVE),
-    Parameter("robust_gain_rate", "number", None, "1/s", "robust_gain_max = this x the inertia bound, at most the "
-              "sampled-data bound (fraction 1); epsilon_M is capped at the same value", optional=True, **_POSITIVE),
-    Parameter("inertia_min", "number", None, "kg m^2", "a stated lower bound of the eigenvalues of M* (none: from "
-              "the nominal model along the path)", optional=True, **_POSITIVE),
-    Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the inertia bound when eta is none",
+    Parameter("robust_gain_rate", "number", None, "1/s", "robust_gain_max = this x the joints' inertias, at most "
+              "the sampled-data bound (fraction 1); epsilon_M is capped at the same value", optional=True,
+              **_POSITIVE),
+    Parameter("inertia_min", "number", None, "kg m^2", "a stated bound of M*: a lower bound of its eigenvalues, or "
+              "per joint (n,) the joints' inertias (none: from the nominal model along the path, per joint)",
+              shapes=((), ("n",)), optional=True, **_POSITIVE),
+    Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the joints' inertias when eta is none",
               optional=True, **_POSITIVE),
     Parameter("adaptation_step", "number", None, "", "c: weight_normalization = learning_rate dt^2 / c^2 when "
               "weight_normalization is none, so the sampled adaptation loop's omega_a dt <= c at any control "
@@ -655,11 +676,8 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
     inertia_min = options.pop("inertia_min")
     learning_rate = options.pop("learning_rate")
     adaptation_step = options.pop("adaptation_step")
-    if options["weight_normalization"] is None:
-        if adaptation_step is None or learning_rate is None:
-            raise ConfigurationError("weight_normalization: give it, or adaptation_step with learning_rate")
-        # nu = r dt^2 / c^2 caps omega_a dt at c (WeightLaw): one sampled-data margin at every control rate.
-        options["weight_normalization"] = float(learning_rate) * scenario.dt ** 2 / float(adaptation_step) ** 2
+    if options["weight_normalization"] is None and (adaptation_step is None or learning_rate is None):
+        raise ConfigurationError("weight_normalization: give it, or adaptation_step with learning_rate")
     model = options["nominal"]
     if feedback_fraction is not None:
         if model is None:
@@ -671,25 +689,31 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
     robust_rate = options.pop("robust_gain_rate")
     needs_bounds = (options["eta"] is None and learning_rate is not None) or robust_rate is not None or (
         options["robust_gain_max"] is None and fraction is not None)
+    kappa = 1.0
     if needs_bounds:
-        # From the NOMINAL model the controller uses, or from the stated number (model-free).
-        m_min, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
-                                         gain(options["Kd"], n, "Kd"))
+        # Per joint, in the metric of the joints' inertias d (docs/control-law.md, "Inertia-aware scaling"): from the
+        # NOMINAL model the controller uses along the path, or from the stated bound (model-free).
+        d, kappa, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
+                                            gain(options["Kd"], n, "Kd"))
+    if options["weight_normalization"] is None:
+        # nu = r kappa dt^2 / c^2 caps omega_a dt at c (WeightLaw; the loop's matrix r |phi|^2 M^-1 D has its largest
+        # eigenvalue r |phi|^2 kappa): one sampled-data margin at every control rate.
+        options["weight_normalization"] = float(learning_rate) * kappa * scenario.dt ** 2 / float(adaptation_step) ** 2
     if options["eta"] is None:  # an explicit eta wins over the learning rate
         if learning_rate is None:
             raise ConfigurationError("eta: give eta or learning_rate")
-        options["eta"] = float(learning_rate) * m_min
+        options["eta"] = float(learning_rate) * d  # every joint learns at the same rate [1/s]
     if options["robust_gain_max"] is None:
         options["robust_gain_max"] = np.inf
         if fraction is not None:  # sampled-data bound, docs/control-law.md (i)
-            options["robust_gain_max"] = sampled_gain_bound(m_min, kd_rate, float(fraction), scenario.dt)
+            options["robust_gain_max"] = sampled_gain_bound(d, kd_rate, float(fraction), scenario.dt, kappa)
         if robust_rate is not None:  # a stated bandwidth, never beyond the sampled-data bound
-            options["robust_gain_max"] = min(float(robust_rate) * m_min,
-                                             sampled_gain_bound(m_min, kd_rate, 1.0, scenario.dt))
+            options["robust_gain_max"] = np.minimum(float(robust_rate) * d,
+                                                    sampled_gain_bound(d, kd_rate, 1.0, scenario.dt, kappa))
     if robust_rate is not None:
         # The sliding term's small-s gain epsilon_M [N m s/rad] counts against the same bandwidth: on a light
         # joint (Kinova's wrist, lambda_min(M*) ~ 1e-4 kg m^2) epsilon_M = 0.9 alone breaks the 1 kHz loop.
-        options["epsilon_M"] = min(float(options["epsilon_M"]), float(robust_rate) * m_min)
+        options["epsilon_M"] = np.minimum(options["epsilon_M"], float(robust_rate) * d)
     return AdaptiveNNRobustController(n, dt=scenario.dt, name=name, **options)
 
 

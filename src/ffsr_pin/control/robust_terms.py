@@ -50,21 +50,36 @@ class RobustTerm:
     r"""Eq. (9) with a floor on :math:`\omega` and a cap :math:`k_{max}` on the small-``s`` gain (module doc).
 
     Attributes:
-        gain_max: :math:`k_{max}` [N m s/rad] (``inf``: no cap).
+        gain_max: :math:`k_{max}` [N m s/rad] (``inf``: no cap): a number, or ``(n,)`` one cap per joint (the
+            inertia-aware scaling, ``docs/control-law.md``): then :math:`w_i^2 = \max(\omega^2, \omega_{min}^2,
+            a^2/k_{max,i})` and joint ``i``'s small-``s`` gain is at most :math:`k_{max,i}`.
         omega_min: floor on :math:`\omega` [(N m rad/s)^{1/2}].
     """
 
-    gain_max: float = math.inf
+    gain_max: Any = math.inf
     omega_min: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.gain_max > 0 or self.omega_min < 0:
+        if not np.all(np.asarray(self.gain_max) > 0) or self.omega_min < 0:
             raise ConfigurationError(f"robust term: gain_max must be > 0 and omega_min >= 0, got "
                                      f"{self.gain_max!r}, {self.omega_min!r}")
+        per_joint = np.ndim(self.gain_max) > 0
+        object.__setattr__(self, "_inverse_caps", 1.0 / np.asarray(self.gain_max, dtype=float) if per_joint else None)
 
     def gain(self, s_norm: Any, a: Any, omega: float) -> Any:
         """The scalar gain :math:`a^2 / (a\\lVert s\\rVert + w^2)` [N m s/rad] (0 when ``a = 0``); per run for
-        ``(B,)`` arrays ``s_norm``, ``a``."""
+        ``(B,)`` arrays ``s_norm``, ``a``; with per-joint caps one per joint, ``(n,)`` (a batch: ``(B, n)``)."""
+        inverse_caps = self._inverse_caps  # type: ignore[attr-defined]
+        if inverse_caps is not None:
+            floor = max(omega * omega, self.omega_min * self.omega_min)
+            if is_scalar(a):
+                if a == 0.0:
+                    return 0.0
+                return (a * a) / (a * s_norm + np.maximum(floor, (a * a) * inverse_caps))
+            a2 = (a * a)[..., None]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                k = a2 / ((a * s_norm)[..., None] + np.maximum(floor, a2 * inverse_caps))
+            return np.where(a2 == 0.0, 0.0, k)
         if is_scalar(a):
             if a == 0.0:
                 return 0.0
@@ -77,28 +92,32 @@ class RobustTerm:
     def __call__(self, s: np.ndarray, rho_: Any, lambda_hat: Any, omega: float) -> np.ndarray:
         r""":math:`\tau_{rc}` ``(n,)`` [N m] for ``s`` ``(n,)``, :math:`\rho`, :math:`\hat\lambda` and
         :math:`\omega` (a batch: ``s`` ``(B, n)``, :math:`\rho, \hat\lambda` ``(B,)``)."""
-        return per_run(self.gain(norm(s), rho_ * lambda_hat, omega), 1) * s
+        k = self.gain(norm(s), rho_ * lambda_hat, omega)
+        return k * s if self._inverse_caps is not None else per_run(k, 1) * s  # type: ignore[attr-defined]
 
 
-def sampled_gain_bound(inertia_min: float, kd_rate: float, fraction: float, dt: float) -> float:
+def sampled_gain_bound(inertia_min: Any, kd_rate: float, fraction: float, dt: float, kappa: float = 1.0) -> Any:
     r"""Cap on the small-``s`` robust gain [N m s/rad] from the sampled-data condition.
 
-    Over one held period the fast loop is :math:`s_{j+1} \approx (I - dt\,M^{*-1}(K_d + kI))s_j`, stable when
-    :math:`dt\,\lambda_{max}(M^{*-1}(K_d + kI)) < 2`. With :math:`\lambda_{max}(M^{-1}(K_d + kI)) \le
-    \lambda_{max}(M^{-1}K_d) + k/\lambda_{min}(M)`: :math:`k_{max} = m_{min}(\text{fraction}/dt - r_{K_d})`;
-    ``fraction = 1`` keeps a factor-2 margin.
+    Over one held period the fast loop is :math:`s_{j+1} \approx (I - dt\,M^{*-1}(K_d + K))s_j`, stable when
+    :math:`dt\,\lambda_{max}(M^{*-1}(K_d + K)) < 2`. In the metric :math:`D = \mathrm{diag}(d_i)` of the joints'
+    inertias, a gain :math:`K = c\,D` has :math:`\lambda_{max}(M^{-1}K) = c\,\kappa` with
+    :math:`\kappa = \max\lambda_{max}(M^{-1}D)`, and :math:`\lambda_{max}(M^{-1}(K_d + K)) \le r_{K_d} + c\kappa`:
+    :math:`k_{max,i} = d_i(\text{fraction}/dt - r_{K_d})/\kappa`; ``fraction = 1`` keeps a factor-2 margin. A
+    scalar :math:`d = m_{min} \le \lambda_{min}(M)` with :math:`\kappa = 1` is the bound with one scalar.
 
     Args:
-        inertia_min: :math:`m_{min}`, a lower bound of the eigenvalues of :math:`M^*` [kg m^2] (a number
-            given by the user, or the smallest along the path of a nominal model).
-        kd_rate: :math:`r_{K_d} = \max\lambda_{max}(M^{*-1}K_d)` [1/s] (an upper bound).
+        inertia_min: :math:`d`: a number (a lower bound of the eigenvalues of :math:`M^*` [kg m^2]) or ``(n,)``
+            per-joint inertias.
+        kd_rate: :math:`r_{K_d} = \max\lambda_{max}(M^{*-1}K_d)` [1/s] along the path.
         fraction, dt: as above; dt [s].
+        kappa: :math:`\kappa` (1 for a scalar lower bound of the eigenvalues).
 
     Raises:
         ConfigurationError: ``K_d`` alone exceeds the bound.
     """
-    k_max = inertia_min * (fraction / dt - kd_rate)
-    if k_max <= 0:
+    k_max = inertia_min * ((fraction / dt - kd_rate) / kappa)
+    if kd_rate * dt >= fraction:
         raise ConfigurationError(f"Kd: dt * lambda_max(M^-1 Kd) = {kd_rate * dt:.3g} leaves no room for the robust "
                                  f"gain under robust_gain_fraction = {fraction}; lower Kd or dt")
     return k_max

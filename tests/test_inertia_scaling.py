@@ -1,0 +1,100 @@
+"""The inertia-aware scaling of the adaptive presets (issue 20): per-joint gains in the joints' inertia metric."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import eigh
+
+from ffsr_pin import ConfigurationError, scenarios
+from ffsr_pin.control import AdaptiveNNRobustController
+from ffsr_pin.control.adaptation import WeightLaw
+from ffsr_pin.control.robust_terms import RobustTerm
+
+GAINS = {"Lambda": 6.0, "Kp": 20.0, "Kd": 15.0, "epsilon_M": 0.9, "eta": 20.0, "gamma1": 8.0, "gamma2": 0.1}
+
+
+def test_per_joint_robust_caps() -> None:
+    """Joint i's small-s gain of (9) is a^2 / (a |s| + max(omega^2, omega_min^2, a^2 / k_max,i)): at most k_max,i."""
+    caps = np.array([5.0, 500.0])
+    term = RobustTerm(caps, omega_min=0.0)
+    a, s = 30.0, np.array([1e-9, -2e-9])
+    w2 = np.maximum(1e-12, a * a / caps)
+    np.testing.assert_allclose(term(s, 1.0, a, 1e-6), a * a / (a * np.linalg.norm(s) + w2) * s, rtol=1e-14)
+    np.testing.assert_allclose(term(s, 1.0, a, 1e-6) / s, caps, rtol=1e-6)
+    # the batch form agrees run by run
+    S = np.array([s, 10 * s, [0.3, 0.1]])
+    lam = np.array([a, 0.0, 2.0])
+    batch = term(S, np.ones(3), lam, 1e-6)
+    for b in range(3):
+        np.testing.assert_allclose(batch[b], term(S[b], 1.0, float(lam[b]), 1e-6), rtol=1e-14)
+
+
+def test_per_joint_learning_rate() -> None:
+    """Column i of theta learns at eta_i: theta_{k+1} - theta_k = dt phi (eta * s)^T, also in a batch."""
+    law = WeightLaw(np.array([2.0, 300.0]), normalization=0.5)
+    phi = np.linspace(0.1, 1.0, 6)[None]
+    s = np.array([0.3, -0.2])
+    scale = 1.0 / max(1.0, 0.5 * float((phi**2).sum()))
+    np.testing.assert_allclose(law.rate(np.zeros((6, 2)), phi, s), np.outer(phi[0], scale * law.eta * s), rtol=1e-14)
+    batch = law.rate(np.zeros((2, 6, 2)), np.stack([phi, 2 * phi]), np.stack([s, s]))
+    np.testing.assert_allclose(batch[1], law.rate(np.zeros((6, 2)), 2 * phi, s), rtol=1e-14)
+    with pytest.raises(ConfigurationError):
+        WeightLaw(np.array([1.0, -1.0]))
+
+
+def test_robust_sizes_every_gain_per_joint() -> None:
+    """robust's eta, robust-gain cap and eps_M are 2000 d, min(60 d, sampled bound) and min(0.9, 60 d) with
+    d_i = min over the path of 1 / (M*_nom^-1)_ii; the normalization uses kappa = max lambda_max(M*^-1 D)."""
+    sc = scenarios.paper_two_link()
+    c = sc.controller("robust")
+    inertias = [sc.nominal.generalized_inertia(sc.trajectory.sample(t).q) for t in np.linspace(0, sc.t_final, 41)]
+    d = np.min([1.0 / np.diag(np.linalg.inv(M)) for M in inertias], axis=0)
+    kappa = max(float(eigh(np.diag(d), M, eigvals_only=True)[-1]) for M in inertias)
+    kd_rate = max(float(eigh(c.Kd, M, eigvals_only=True)[-1]) for M in inertias)
+    np.testing.assert_allclose(c.eta, 2000.0 * d, rtol=1e-12)
+    np.testing.assert_allclose(c.robust_gain_max, np.minimum(60.0 * d, d * (1.0 / sc.dt - kd_rate) / kappa),
+                               rtol=1e-12)
+    np.testing.assert_allclose(c.epsilon_M, np.minimum(0.9, 60.0 * d), rtol=1e-12)
+    assert c.weight_law.normalization == pytest.approx(2000.0 * kappa * sc.dt**2 / 0.2**2, rel=1e-12)
+    assert 1.0 < kappa < 2.5 and d[0] / d[1] > 5  # the paper robot: joint 1 is about 9x heavier than joint 2
+
+
+def test_model_free_per_joint_bound_and_its_sampled_data_check() -> None:
+    """model_free with a stated per-joint bound: eta = 6000 d; the construction check uses lambda_max(D^-1/2 Kd D^-1/2)
+    (per joint K_d,ii / d_i), not lambda_max(Kd) / min(d), which refuses a valid bound."""
+    sc = scenarios.paper_two_link()
+    d = np.array([4.0, 0.5])
+    c = sc.controller("model_free", inertia_min=d)
+    np.testing.assert_allclose(c.eta, 6000.0 * d, rtol=1e-12)
+    np.testing.assert_allclose(c.robust_gain_max, 60.0 * d, rtol=1e-12)
+    Kd = np.array([2000.0, 200.0])  # K_d,ii dt / d_i = 0.5 and 0.4: room left; lambda_max(Kd) dt / min(d) = 4
+    c = sc.controller("model_free", inertia_min=d, Kd=Kd, Kp=Kd)
+    assert np.all(np.isfinite(c.robust_gain_max))
+    with pytest.raises(ConfigurationError, match="leaves no room"):
+        sc.controller("model_free", inertia_min=float(d.min()), Kd=Kd, Kp=Kd, robust_gain_fraction=1.0)
+    scalar = sc.controller("model_free")  # a stated number: unchanged (the paper robot's 0.5 kg m^2)
+    assert scalar.eta == 6000.0 * 0.5 and scalar.robust_gain_max == 60.0 * 0.5
+
+
+def test_vector_gains_run_in_a_batch_as_alone() -> None:
+    sc = scenarios.paper_two_link()
+    law = AdaptiveNNRobustController(2, dt=1e-3, **{**GAINS, "eta": np.array([50.0, 5.0]),
+                                                    "epsilon_M": np.array([0.9, 0.1]),
+                                                    "robust_gain_max": np.array([100.0, 10.0])}, lambda0=5.0,
+                                     omega0=0.1, nn_input="desired", centres="trajectory", nodes=8, normalize=True,
+                                     trajectory=sc.trajectory, horizon=6.3, initial_weights="zero")
+    batch = law.batched(2)
+    ref = sc.trajectory.sample(0.2)
+    Q = np.array([ref.q - 0.01, ref.q + 0.02])
+    dQ = np.array([ref.dq, ref.dq - 0.1])
+    tau = batch.compute(0.2, Q, dQ, ref)
+    for b in range(2):
+        alone = AdaptiveNNRobustController(2, dt=1e-3, **{**GAINS, "eta": np.array([50.0, 5.0]),
+                                                          "epsilon_M": np.array([0.9, 0.1]),
+                                                          "robust_gain_max": np.array([100.0, 10.0])}, lambda0=5.0,
+                                           omega0=0.1, nn_input="desired", centres="trajectory", nodes=8,
+                                           normalize=True, trajectory=sc.trajectory, horizon=6.3,
+                                           initial_weights="zero")
+        np.testing.assert_allclose(tau[b], alone.compute(0.2, Q[b], dQ[b], ref), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(batch.theta[b], alone.theta, rtol=1e-12, atol=1e-15)
