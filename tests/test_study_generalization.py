@@ -96,3 +96,33 @@ def test_quintic_moves_rest_at_each_goal_and_have_exact_derivatives(study) -> No
         for t in (move.t0, move.t0 + move.duration):
             assert np.abs(path.sample(t).dq).max() < 1e-12
     assert np.allclose(path.sample(0.0).q, 0.0) and path.moves[-1].t0 + path.moves[-1].duration < 10.0
+
+
+def test_issue20_parts(study) -> None:  # noqa: ANN001
+    """The chirp's derivatives (central differences), the torque steps, the one-period measurement delay, the
+    hand-written spatial arm, and that every arm/stress case builds."""
+    chirp = study.Chirp(np.array([0.0, 0.5]), np.array([0.6, 0.5]), np.array([0.7, 0.7]), np.array([0.2, 0.2]))
+    h = 1e-5
+    for t in (0.0, 3.3, 9.0):
+        r, up, down = chirp.sample(t), chirp.sample(t + h), chirp.sample(t - h)
+        np.testing.assert_allclose(r.dq, (up.q - down.q) / (2 * h), rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(r.ddq, (up.dq - down.dq) / (2 * h), rtol=1e-7, atol=1e-7)
+    steps = study.TorqueSteps([4.0, 7.0], np.array([[1.0, 2.0], [3.0, 4.0]]))
+    assert steps(3.9, None, None).tolist() == [0.0, 0.0] and steps(4.0, None, None).tolist() == [1.0, 2.0]
+    assert steps(9.0, None, None).tolist() == [3.0, 4.0]
+
+    class Echo(study.Controller):
+        def compute(self, t, q, dq, ref):  # noqa: ANN001, ANN202
+            return np.concatenate([q, dq])[:2]
+
+    delayed = study.MeasurementDelay(Echo(2, dt=1e-3), 1)
+    seen = [delayed.compute(0.0, np.array([k, 0.0]), np.zeros(2), None)[0] for k in range(4)]
+    assert seen == [0.0, 0.0, 1.0, 2.0]  # the first sample until one has passed, then one period late
+    arm = study.spatial_arm()
+    assert arm.n == 3 and np.array(arm.model.effortLimit[6:]).tolist() == [60.0, 60.0, 30.0]
+    for family in ("arm_spatial3", "delay1", "friction", "spin", "chirp", "torque_steps", "limits_0.9"):
+        case = study.build_arm_case(family, 0, 0)
+        start = case.scenario.trajectory.sample(0.0)
+        if family in ("arm_spatial3", "chirp"):  # paths that start in motion, the robot on them
+            assert np.abs(start.dq).max() > 0.05
+            np.testing.assert_array_equal(case.scenario.dq0, start.dq)

@@ -153,7 +153,7 @@ PANDA_Q0 = (0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8)
 
 def arm_on_base(name: str = "panda", *, base_mass: float = DEFAULT_BASE_MASS, amplitude: float = 0.3,
                 mass_scale: float = 1.1, q0: Any = None, t_final: float = 10.0, dt: float = 1e-3,
-                seed: int = 0) -> Scenario:
+                seed: int = 0, robot: SpaceRobot | None = None) -> Scenario:
     r"""An ``example-robot-data`` arm on a free-floating base tracking smooth sums of sines.
 
     Per joint, :math:`q_{d,i}(t) = q_{0,i} + \sum_{k=1}^{2} a_{ik}(1 - \cos\omega_{ik} t)` with
@@ -167,8 +167,12 @@ def arm_on_base(name: str = "panda", *, base_mass: float = DEFAULT_BASE_MASS, am
     :math:`\bar m = 2` kg m^2 (about the paper robot's mean diagonal inertia), because the paper's
     :math:`K_d = 15` N m s/rad is unstable at 1 kHz on a 0.005 kg m^2 wrist
     (:math:`K_d\,dt/\lambda_{min}(M^*) = 3 > 2`).
+
+    ``robot``: an arm already on its base (e.g. one built in Python) instead of ``example-robot-data``'s
+    ``name`` (then ``name`` only labels the scenario and ``base_mass`` is not used).
     """
-    robot = SpaceRobot.from_example_robot(name, base_mass=base_mass)
+    if robot is None:
+        robot = SpaceRobot.from_example_robot(name, base_mass=base_mass)
     n = robot.n
     if q0 is None:
         q0 = np.array(PANDA_Q0) if name == "panda" and n == len(PANDA_Q0) else np.zeros(n)
