@@ -44,9 +44,9 @@ def test_per_joint_learning_rate() -> None:
 
 
 def test_robust_sizes_every_gain_per_joint() -> None:
-    """robust's eta is 2000 d per joint, with d_i = min over the path of 1 / (M*_nom^-1)_ii; its robust-gain cap and
-    eps_M one number from the lightest joint, min(60 d_min, sampled bound) and min(0.9, 60 d_min); the normalization
-    and the sampled-data bound use kappa = max lambda_max(M*^-1 D)."""
+    """robust's eta is 2000 d per joint, with d_i = min over the path of 1 / (M*_nom^-1)_ii; its robust-gain cap
+    min(60 d_i, sampled bound d_i (1/dt - r_Kd) / kappa, 3.3 K_d,ii) and eps_M min(0.9, that cap) per joint; the
+    normalization and the sampled-data bound use kappa = max lambda_max(M*^-1 D)."""
     sc = scenarios.paper_two_link()
     c = sc.controller("robust")
     inertias = [sc.nominal.generalized_inertia(sc.trajectory.sample(t).q) for t in np.linspace(0, sc.t_final, 41)]
@@ -54,9 +54,10 @@ def test_robust_sizes_every_gain_per_joint() -> None:
     kappa = max(float(eigh(np.diag(d), M, eigvals_only=True)[-1]) for M in inertias)
     kd_rate = max(float(eigh(c.Kd, M, eigvals_only=True)[-1]) for M in inertias)
     np.testing.assert_allclose(c.eta, 2000.0 * d, rtol=1e-12)
-    assert c.robust_gain_max == pytest.approx(min(60.0 * d.min(), d.min() * (1.0 / sc.dt - kd_rate) / kappa),
-                                              rel=1e-12)
-    assert c.epsilon_M == pytest.approx(min(0.9, 60.0 * d.min()), rel=1e-12)
+    cap = np.minimum(np.minimum(60.0 * d, d * (1.0 / sc.dt - kd_rate) / kappa), 3.3 * np.diag(c.Kd))
+    np.testing.assert_allclose(c.robust_gain_max, cap, rtol=1e-12)
+    assert cap[0] == pytest.approx(3.3 * 15.0) and cap[1] == pytest.approx(60.0 * d[1])  # each bound binds once
+    np.testing.assert_allclose(c.epsilon_M, np.minimum(0.9, cap), rtol=1e-12)
     assert c.weight_law.normalization == pytest.approx(2000.0 * kappa * sc.dt**2 / 0.2**2, rel=1e-12)
     assert 1.0 < kappa < 2.5 and d[0] / d[1] > 5  # the paper robot: joint 1 is about 9x heavier than joint 2
 
@@ -68,14 +69,14 @@ def test_model_free_per_joint_bound_and_its_sampled_data_check() -> None:
     d = np.array([4.0, 0.5])
     c = sc.controller("model_free", inertia_min=d)
     np.testing.assert_allclose(c.eta, 6000.0 * d, rtol=1e-12)
-    assert c.robust_gain_max == pytest.approx(60.0 * d.min(), rel=1e-12)
+    np.testing.assert_allclose(c.robust_gain_max, np.minimum(60.0 * d, 3.3 * 15.0), rtol=1e-12)
     Kd = np.array([2000.0, 200.0])  # K_d,ii dt / d_i = 0.5 and 0.4: room left; lambda_max(Kd) dt / min(d) = 4
     c = sc.controller("model_free", inertia_min=d, Kd=Kd, Kp=Kd)
     assert np.all(np.isfinite(c.robust_gain_max))
     with pytest.raises(ConfigurationError, match="leaves no room"):
         sc.controller("model_free", inertia_min=float(d.min()), Kd=Kd, Kp=Kd, robust_gain_fraction=1.0)
     scalar = sc.controller("model_free")  # a stated number: unchanged (the paper robot's 0.5 kg m^2)
-    assert scalar.eta == 6000.0 * 0.5 and scalar.robust_gain_max == 60.0 * 0.5
+    assert scalar.eta == 6000.0 * 0.5 and scalar.robust_gain_max == 60.0 * 0.5  # 30 < 3.3 Kd = 49.5
 
 
 def test_vector_gains_run_in_a_batch_as_alone() -> None:

@@ -482,6 +482,10 @@ class AdaptiveNNRobustController(Controller):
         self.omega = self.omega_law.step(self.omega, dt)
 
 
+#: The presets' robust-gain cap is at most this x each joint's K_d (issue 11's 49 / 15 on the paper robot).
+ROBUST_TO_DAMPING = 3.3
+
+
 def _number_or_joints(value: Any, n: int) -> Any:
     """A float, or ``(n,)`` floats when ``value`` has one entry per joint (entries all equal: their float)."""
     array = np.broadcast_to(np.asarray(value, dtype=float), (n,))
@@ -526,9 +530,9 @@ def robust_options() -> dict[str, Any]:
       below 0.2 at EVERY control rate (0.05 at 1 kHz, 1.25 at 200 Hz; on the paper robot at 1 kHz it never
       acts, on the Panda's 57 slots per node it does, see :class:`~ffsr_pin.control.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
-      and its small-``s`` gain capped at :math:`60\,\min_i d_i` [N m s/rad] (45 N m s/rad on the paper robot;
-      never beyond the sampled-data bound, ``docs/control-law.md`` "Inertia-aware scaling"): the margin comes
-      from the learned model, not from gain;
+      and its small-``s`` gain capped per joint at :math:`\min(60\,d_i, 3.3\,K_{d,ii})` [N m s/rad] (50 and 45
+      N m s/rad on the paper robot; never beyond the sampled-data bound, ``docs/control-law.md`` "Inertia-aware
+      scaling"): the margin comes from the learned model, not from gain;
     * the PD gains kept within the sampled-data condition (``feedback_gain_fraction``, see
       :func:`_sampled_feedback_gains`; the paper's robot is untouched);
     * a transient shaper (:class:`~ffsr_pin.control.shaping.QuinticBlend` over 1.5 s): the law tracks a
@@ -703,22 +707,20 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
         if learning_rate is None:
             raise ConfigurationError("eta: give eta or learning_rate")
         options["eta"] = float(learning_rate) * d  # every joint learns at the same rate [1/s]
-    # The robust term's cap is ONE gain, sized by the lightest joint: per joint (60 d_i) it would amplify sensor
-    # noise on the heavy joints (paper robot, 1e-3 rad/s: torque variation 6.6x the required torque's, against 2.2x);
-    # the heavy joints' bandwidth comes from the learned model (eta per joint), not from gain.
-    if needs_bounds:
-        d_min = float(np.min(d))
     if options["robust_gain_max"] is None:
         options["robust_gain_max"] = np.inf
         if fraction is not None:  # sampled-data bound, docs/control-law.md (i)
-            options["robust_gain_max"] = sampled_gain_bound(d_min, kd_rate, float(fraction), scenario.dt, kappa)
-        if robust_rate is not None:  # a stated bandwidth, never beyond the sampled-data bound
-            options["robust_gain_max"] = min(float(robust_rate) * d_min,
-                                             sampled_gain_bound(d_min, kd_rate, 1.0, scenario.dt, kappa))
+            options["robust_gain_max"] = sampled_gain_bound(d, kd_rate, float(fraction), scenario.dt, kappa)
+        if robust_rate is not None:  # a stated bandwidth per joint, never beyond the sampled-data bound, and at most
+            # ROBUST_TO_DAMPING x the joint's K_d: the term multiplies the same noisy s as K_d (60 d_i alone is 400
+            # N m s/rad on the paper robot's heavy joint: sensor noise then moves the torque 6.6x the required's)
+            options["robust_gain_max"] = np.minimum(
+                np.minimum(float(robust_rate) * d, sampled_gain_bound(d, kd_rate, 1.0, scenario.dt, kappa)),
+                ROBUST_TO_DAMPING * np.diag(gain(options["Kd"], n, "Kd")))
     if robust_rate is not None:
         # The sliding term's small-s gain epsilon_M [N m s/rad] counts against the same bandwidth: on a light
         # joint (Kinova's wrist, lambda_min(M*) ~ 1e-4 kg m^2) epsilon_M = 0.9 alone breaks the 1 kHz loop.
-        options["epsilon_M"] = np.minimum(options["epsilon_M"], float(robust_rate) * d_min)
+        options["epsilon_M"] = np.minimum(options["epsilon_M"], options["robust_gain_max"])
     return AdaptiveNNRobustController(n, dt=scenario.dt, name=name, **options)
 
 
