@@ -555,7 +555,7 @@ def test_task_adaptive_nn_validates_its_inner_presets_parameters(tmp_path: Path)
     for inner in ("robust", "paper"):
         alone = scenario.controller(inner)
         inside = scenario.controller("task_adaptive_nn", inner=inner).inner
-        assert inside.name == inner and inside.eta == alone.eta and inside.lambda0 == alone.lambda0
+        assert inside.name == inner and np.array_equal(inside.eta, alone.eta) and inside.lambda0 == alone.lambda0
     path = task_file(tmp_path, "task_adaptive_nn", options='inner = "paper"\nnodes = 8\n')
     spec = load_spec(path)
     built = controller_from_spec(spec, scenario_from_spec(spec, base_dir=path.parent, source=path), source=path)
