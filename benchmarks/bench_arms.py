@@ -63,7 +63,8 @@ def scenario(name: str, t_final: float) -> Scenario:
         folder = Path(tempfile.mkdtemp(prefix="bench_arms_"))
         path = folder / f"{name}.urdf"
         path.write_text(random_chain_urdf(int(name[5:])))
-        return arm_on_base(SpaceRobot.from_urdf(path), t_final=t_final)
+        robot = SpaceRobot.from_urdf(path)
+        return arm_on_base(robot.name, robot=robot, t_final=t_final)
     return arm_on_base(name, t_final=t_final)
 
 
@@ -130,7 +131,7 @@ def main() -> None:
                                                      / "panda_task_space.toml")
         task = replace(task, t_final=args.t_final)
         # joint-space pd on the same arm (the file's robot, 150 kg base): arm_on_base's gains, scaled to the arm
-        joint = arm_on_base(task.robot, t_final=args.t_final)
+        joint = arm_on_base(task.robot.name, robot=task.robot, t_final=args.t_final)
         cases[("panda_task_space", "pd")] = (joint, joint.controller("pd"))
         cases[("panda_task_space", "operational_space")] = (task, task.controller("operational_space"))
     print(f"per-period cost ({args.clock} time), {args.t_final} s runs, best of {args.repeat} interleaved rounds; "

@@ -51,7 +51,7 @@ def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
 #: The :func:`~ffsr_pin.sim.loop.simulate` options that the batched loop (:func:`ffsr_pin.sim.batch.simulate_batch`)
 #: also takes; a campaign with any other option runs one at a time (and says so: :func:`alone_reason`).
 BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque",
-                           "record_f", "progress"})
+                           "record_f", "progress", "torque_limits"})
 
 
 #: The ``alone_reason`` of a run that took the batched loop in a group of one: no other run of its controller
@@ -195,7 +195,8 @@ def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int]
         outcomes = simulate_batch(
             [p.robot for p in plants], controller, scenario.trajectory, t_final=scenario.t_final, dt=scenario.dt,
             disturbances=[copy.deepcopy(p.disturbance) for p in plants], q0=np.array([p.q0 for p in plants]),
-            dq0=np.array([p.dq0 for p in plants]), **options.simulate_options)
+            dq0=np.array([p.dq0 for p in plants]),
+            **{"torque_limits": scenario.torque_limits, **options.simulate_options})  # as Scenario.run
     except FeatureUnavailable as error:
         return {}, str(error)  # "controller 'name' (Class) has no batched form; ..."
     except Exception as error:  # noqa: BLE001 - e.g. one run's bad disturbance: run them alone, each gets its reason

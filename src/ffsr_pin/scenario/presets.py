@@ -49,6 +49,10 @@ class Scenario:
         name: a label.
         target: a free-floating :class:`~ffsr_pin.sim.target.Target`, or ``None``.
         events: the run's :mod:`ffsr_pin.sim.events`, in order (default none).
+        torque_limits: the actuators' limits: ``None``, ``"urdf"`` or ``(n,)`` [N m]
+            (:func:`~ffsr_pin.sim.plant.torque_limits`): :meth:`run` saturates the plant's torque at them
+            (the TRUE robot's for ``"urdf"``), and the presets' ``torque_limit`` defaults to
+            :attr:`controller_torque_limits` (the NOMINAL model's for ``"urdf"``).
     """
 
     robot: SpaceRobot
@@ -63,6 +67,15 @@ class Scenario:
     name: str = "scenario"
     target: Target | None = None
     events: list[Event] = field(default_factory=list)
+    torque_limits: Any = None
+
+    @property
+    def controller_torque_limits(self) -> np.ndarray | None:
+        """The limits ``(n,)`` [N m] a controller is told (:attr:`torque_limits` read on the nominal model: its
+        URDF effort limits for ``"urdf"``), or ``None``."""
+        from ..sim.plant import torque_limits
+
+        return torque_limits(self.nominal, self.torque_limits)
 
     def controller(self, name: str, **overrides: Any) -> Controller:
         """A fresh controller built by the factory registered as ``name``.
@@ -86,6 +99,8 @@ class Scenario:
             options.setdefault("target", self.target)
         if self.events:
             options.setdefault("events", self._resolved(self.events, controller))
+        if self.torque_limits is not None:
+            options.setdefault("torque_limits", self.torque_limits)
         return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
                         disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
 
@@ -136,9 +151,9 @@ def perturbed_copy(robot: SpaceRobot, *, mass_scale: float = 1.1, name: str | No
 PANDA_Q0 = (0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8)
 
 
-def arm_on_base(name: str | SpaceRobot = "panda", *, base_mass: float = DEFAULT_BASE_MASS, amplitude: float = 0.3,
+def arm_on_base(name: str = "panda", *, base_mass: float = DEFAULT_BASE_MASS, amplitude: float = 0.3,
                 mass_scale: float = 1.1, q0: Any = None, t_final: float = 10.0, dt: float = 1e-3,
-                seed: int = 0) -> Scenario:
+                seed: int = 0, robot: SpaceRobot | None = None) -> Scenario:
     r"""An ``example-robot-data`` arm on a free-floating base tracking smooth sums of sines.
 
     Per joint, :math:`q_{d,i}(t) = q_{0,i} + \sum_{k=1}^{2} a_{ik}(1 - \cos\omega_{ik} t)` with
@@ -153,10 +168,11 @@ def arm_on_base(name: str | SpaceRobot = "panda", *, base_mass: float = DEFAULT_
     :math:`K_d = 15` N m s/rad is unstable at 1 kHz on a 0.005 kg m^2 wrist
     (:math:`K_d\,dt/\lambda_{min}(M^*) = 3 > 2`).
 
-    ``name`` may also be a :class:`SpaceRobot` (any arm on a base, e.g. a URDF chain; ``base_mass`` unused).
+    ``robot``: an arm already on its base (e.g. one built in Python) instead of ``example-robot-data``'s
+    ``name`` (then ``name`` only labels the scenario and ``base_mass`` is not used).
     """
-    robot = name if isinstance(name, SpaceRobot) else SpaceRobot.from_example_robot(name, base_mass=base_mass)
-    name = robot.name if isinstance(name, SpaceRobot) else name
+    if robot is None:
+        robot = SpaceRobot.from_example_robot(name, base_mass=base_mass)
     n = robot.n
     if q0 is None:
         q0 = np.array(PANDA_Q0) if name == "panda" and n == len(PANDA_Q0) else np.zeros(n)

@@ -42,6 +42,7 @@ from .loop import (
     controller_failure,
     step_coefficients,
 )
+from .plant import torque_limits as plant_torque_limits
 from .threads import single_threaded
 
 #: What one run of a batch ends as: its result, or its divergence (``error.partial`` holds the result so far).
@@ -78,6 +79,7 @@ def simulate_batch(
     max_torque: float = np.inf,
     record_f: bool = False,
     progress: bool | None = None,
+    torque_limits: Any = None,
 ) -> list[RunOutcome]:
     r"""Run ``B = len(robots)`` closed loops together (module docstring); one outcome per run, in order.
 
@@ -96,6 +98,7 @@ def simulate_batch(
         record_f: also record each run's TRUE :math:`f = M^*\ddot q_r + C^*\dot q_r` ``(T, n)`` (array ``f``,
             as :func:`~ffsr_pin.sim.loop.simulate`; needs ``controller.Lambda``): one reduction of run ``b``'s
             own plant per period and run.
+        torque_limits: as for :func:`~ffsr_pin.sim.loop.simulate` (``"urdf"``: each run's own robot's).
 
     Returns:
         Per run its :class:`~ffsr_pin.results.SimulationResult`, or the
@@ -122,6 +125,8 @@ def simulate_batch(
     Lambda: Any = getattr(controller, "Lambda", None) if record_f else None
     if record_f and Lambda is None:
         raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
+    per_run = [plant_torque_limits(r, torque_limits) for r in robots]
+    limits = None if per_run[0] is None else np.array(per_run)  # (runs, n)
     disturbances = [None] * runs if disturbances is None else list(disturbances)
     if len(disturbances) != runs:
         raise ConfigurationError(f"{runs} runs need {runs} disturbances (or None), got {len(disturbances)}")
@@ -145,6 +150,7 @@ def simulate_batch(
     # (runs, T, ...): a run's rows are contiguous, so its result is built without gathering
     log_q, log_v = np.empty((runs, T, nq)), np.empty((runs, T, nv))
     log_tau, log_coords = np.empty((runs, T, n)), np.empty((runs, T, n))
+    log_command = None if limits is None else np.empty((runs, T, n))
     log_ref = np.empty((T, 3, n))
     log_f = np.empty((runs, T, n)) if record_f else None
     logged: dict[str, np.ndarray] = {}
@@ -170,7 +176,9 @@ def simulate_batch(
                 reference=log_ref[:rows], logged={name: table[b, :rows] for name, table in logged.items()},
                 f=None if log_f is None else log_f[b, :rows],
                 meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
-                      "wall_time": wall, "controller": controller_name}))
+                      "wall_time": wall, "controller": controller_name},
+                tau_command=None if log_command is None else log_command[b, :rows],
+                torque_limits=None if limits is None else limits[b]))
         return out
 
     controller.reset()
@@ -203,6 +211,10 @@ def simulate_batch(
                     bad = ~(np.isfinite(tau).all(axis=1) & (np.abs(tau).max(axis=1) <= torque_bound)) & (active > 0)
                 for b in np.flatnonzero(bad).tolist():
                     stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
+            if limits is not None:  # the actuators: the plants get the saturated commands
+                assert log_command is not None
+                log_command[:, k] = tau
+                tau = np.minimum(np.maximum(tau, -limits), limits)
             log_q[:, k], log_v[:, k], log_tau[:, k], log_coords[:, k] = Q, V, tau, coords
             log_ref[k, 0], log_ref[k, 1], log_ref[k, 2] = ref.q, ref.dq, ref.ddq
             if log_f is not None:  # the TRUE f of each running run, from its own plant (as simulate records it)
