@@ -187,7 +187,7 @@ def describe_robot(robot: SpaceRobot) -> dict[str, Any] | None:
 
 
 def _describe(robot: SpaceRobot) -> dict[str, Any] | None:
-    args = robot._example_robot_args
+    args = robot.example_robot_args
     if args is not None:
         mount = args["mount"]
         return {"kind": "example-robot-data", "name": args["name"], "base_mass": float(args["base_mass"]),
@@ -195,8 +195,8 @@ def _describe(robot: SpaceRobot) -> dict[str, Any] | None:
                 "base_size": float(args["base_size"]),
                 "mount": None if mount is None else np.asarray(mount.homogeneous).tolist(),
                 "lock_joints": None if args["lock_joints"] is None else list(args["lock_joints"])}
-    if robot._urdf_xml is not None:  # loaded from XML text: the text is the description
-        return {"kind": "urdf", "name": robot.name, "source": None, "urdf": robot._urdf_xml,
+    if robot.urdf_text is not None:  # loaded from XML text: the text is the description
+        return {"kind": "urdf", "name": robot.name, "source": None, "urdf": robot.urdf_text,
                 "package_dirs": [os.path.abspath(d) for d in robot.package_dirs]}
     source = robot.source
     if source is not None and source.startswith(_EXAMPLE_PREFIX):

@@ -180,6 +180,40 @@ class SpaceRobot:
             self._urdf_xml = None
 
     @property
+    def urdf_text(self) -> str | None:
+        """The URDF's XML text when the robot was loaded from text (:meth:`from_urdf`), else ``None``."""
+        return self._urdf_xml
+
+    @property
+    def example_robot_args(self) -> dict[str, Any] | None:
+        """How :meth:`from_example_robot` built this robot (its keyword arguments), else ``None``."""
+        return self._example_robot_args
+
+    def with_model(self, model: pin.Model, *, name: str | None = None, source: str | None = None,
+                   same_geometry: bool = False) -> SpaceRobot:
+        """A robot on ``model``, a modified copy of :attr:`model` (other masses, inertias, lengths), that keeps
+        this robot's origin: its source, URDF text, ``package://`` folders and the backend that runs it.
+
+        The one place a robot is derived from another (``scaling.scaled_arm``, ``scaling.with_payload``,
+        ``scenario.perturbation.perturbed_robot``), so what a result embeds (``model.description``) and which
+        backend steps a batch stay those of the original.
+
+        Args:
+            model: the new model (same joints as :attr:`model`).
+            name: default: this robot's name.
+            source: default: this robot's :attr:`source`.
+            same_geometry: ``model`` changed inertias only: keep this robot's visuals (and how to rebuild them).
+        """
+        derived = SpaceRobot(model, visual_model=self._visual_model if same_geometry else None,
+                             name=self.name if name is None else name,
+                             source=self.source if source is None else source, package_dirs=self.package_dirs,
+                             backend=self.backend.name)
+        derived._urdf_xml = self._urdf_xml
+        if same_geometry:
+            derived._example_robot_args = self._example_robot_args
+        return derived
+
+    @property
     def backend(self) -> backends.DynamicsBackend:
         """The dynamics backend of this robot (:mod:`ffsr_pin.dynamics.backend`), made once (on first use for
         ``"auto"``) from :attr:`backend_name` by :func:`ffsr_pin.dynamics.registry.make_backend`; its

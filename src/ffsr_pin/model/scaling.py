@@ -88,10 +88,7 @@ def scaled_arm(robot: SpaceRobot, mass_scale: float, *, name: str | None = None,
         model.inertias[j] = scaled_inertia(robot.model.inertias[j], float(mass_scale))
     if name is None:
         name = robot.name if mass_scale == 1.0 else f"{robot.name}_mass_x{mass_scale:g}"
-    copy = SpaceRobot(model, name=name, source=robot.source if source is None else source,
-                      package_dirs=robot.package_dirs, backend=robot.backend.name)  # the backend that runs
-    copy._urdf_xml = robot._urdf_xml  # described by what it was loaded from (model.description)
-    return copy
+    return robot.with_model(model, name=name, source=source)
 
 
 def with_payload(robot: SpaceRobot, frame: str | int, payload: pin.Inertia, *, remove: bool = False,
@@ -127,8 +124,4 @@ def with_payload(robot: SpaceRobot, frame: str | int, payload: pin.Inertia, *, r
     check_inertia(float(body.mass), np.array(body.inertia),
                   what=f"{model.names[joint]} with the payload {'removed' if remove else 'added'}")
     model.inertias[joint] = body
-    copy = SpaceRobot(model, visual_model=robot._visual_model, name=name or robot.name, source=robot.source,
-                      package_dirs=robot.package_dirs, backend=robot.backend.name)
-    copy._example_robot_args = robot._example_robot_args
-    copy._urdf_xml = robot._urdf_xml
-    return copy
+    return robot.with_model(model, name=name or robot.name, same_geometry=True)

@@ -336,10 +336,7 @@ def perturbed_robot(robot: SpaceRobot, sample: Sample) -> SpaceRobot:
         model.inertias[k + 2] = scaled_inertia(robot.model.inertias[k + 2], float(sample.link_mass_scale[k]),
                                                sample.link_inertia_scale[k], sample.link_com_shift[k],
                                                what=names[k + 2])
-    perturbed = SpaceRobot(model, name=robot.name, source=robot.source, package_dirs=robot.package_dirs,
-                           backend=robot.backend.name)  # the nominal's backend: one batch, one backend
-    perturbed._urdf_xml = robot._urdf_xml  # described by what it was loaded from (model.description)
-    return perturbed
+    return robot.with_model(model)  # the nominal's origin and backend: one batch, one backend
 
 
 def scaled_disturbance(disturbance: Disturbance | None, scale: float) -> Disturbance | None:
