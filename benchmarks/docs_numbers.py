@@ -9,6 +9,7 @@ in a page (the markers of ``ffsr_pin.control.registry.update_docs``, one mechani
 * ``check-two-link`` (docs/cli.md): what ``ffsr-pin check two_link`` prints (about a second);
 * ``reproduction-table`` (docs/reproduction.md): the comparison table of the paper scenario's six
   controllers (examples/two_link.py's runs, about 30 s on one core; wall times left out);
+* ``own-urdf-check`` (docs/tutorials/own-urdf.md): what ``ffsr-pin check`` prints for the tutorial's URDF;
 * ``own-urdf-compare``, ``arm-on-satellite-compare`` (the tutorials): what ``ffsr-pin compare`` prints for the
   tutorial's own URDF and scenario file (taken from the page's code blocks) and for
   examples/panda_on_base.toml (about 40 s; wall times left out).
@@ -25,6 +26,7 @@ import contextlib
 import difflib
 import inspect
 import io
+import os
 import re
 import sys
 from collections.abc import Callable
@@ -59,18 +61,38 @@ def scenario_keys() -> str:
                         _toml_block(inspect.getdoc(events) or "")]).replace("```toml\n\n", "```toml\n") + "\n```"
 
 
-def check_two_link() -> str:
-    """``ffsr-pin check two_link`` as a newcomer sees it (the package path shortened to ``.../ffsr_pin``)."""
+def _check(target: str, folder: Path | None = None) -> str:
+    """What ``ffsr-pin check TARGET`` prints, run in ``folder`` (the package path shortened to ``.../ffsr_pin``)."""
     import ffsr_pin
     from ffsr_pin import cli
 
     stream = io.StringIO()
-    with contextlib.redirect_stdout(stream):
-        code = cli.main(["check", "two_link"])
-    assert code == 0, "the paper's robot fails its check"
+    here = os.getcwd()
+    try:
+        if folder is not None:
+            os.chdir(folder)
+        with contextlib.redirect_stdout(stream):
+            code = cli.main(["check", target])
+    finally:
+        os.chdir(here)
+    assert code == 0, f"{target} fails its check"
     package = str(Path(ffsr_pin.__file__).resolve().parent)
     printed = stream.getvalue().replace(package, ".../ffsr_pin").rstrip()
-    return f"```text\n$ ffsr-pin check two_link\n{printed}\n```"
+    return f"```text\n$ ffsr-pin check {target}\n{printed}\n```"
+
+
+def check_two_link() -> str:
+    """``ffsr-pin check two_link`` as a newcomer sees it."""
+    return _check("two_link")
+
+
+def own_urdf_check() -> str:
+    """The own-URDF tutorial's ``check``, run on the URDF the tutorial itself shows."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        (Path(folder) / "my_robot.urdf").write_text(_code_block("docs/tutorials/own-urdf.md", "xml", "<robot"))
+        return _check("my_robot.urdf", Path(folder))
 
 
 def reproduction_table(figures: Path | None = None) -> str:
@@ -142,6 +164,7 @@ BLOCKS: list[tuple[str, str, Callable[[], str], bool]] = [
     ("docs/cli.md", "scenario-keys", scenario_keys, True),
     ("docs/cli.md", "check-two-link", check_two_link, False),
     ("docs/reproduction.md", "reproduction-table", reproduction_table, False),
+    ("docs/tutorials/own-urdf.md", "own-urdf-check", own_urdf_check, False),
     ("docs/tutorials/own-urdf.md", "own-urdf-compare", own_urdf_compare, False),
     ("docs/tutorials/arm-on-satellite.md", "arm-on-satellite-compare", arm_on_satellite_compare, False),
 ]
