@@ -412,3 +412,85 @@ def test_the_example_plan_file_is_valid() -> None:
     assert spec["simulation"]["duration"] >= spec["plan"]["duration"]
 
 
+
+
+# ---------------------------------------------------------------------------- capture approach
+def test_the_target_prediction_is_the_target_s_motion_in_a_run() -> None:
+    """``predict_grasp`` (the plan's goal) against the grasp point of a run's free target, sample by sample."""
+    from ffsr_pin.sim.target import Target, predict_grasp
+
+    target = Target.box(20.0, [0.3, 0.4, 0.5], pose=[0.7, 0.2, 1.1, 0.0, 0.0, 0.0, 1.0],
+                        twist=[-0.02, -0.05, 0.01, 0.1, 0.3, 0.2], grasp_point=[-0.15, 0.05, 0.0])
+    scenario = config.load_scenario(ROOT / "examples" / "capture_target.toml")
+    result = ffsr_pin.simulate(scenario.robot, scenario.controller("pd"), scenario.trajectory, t_final=0.5, dt=1e-3,
+                               target=target)  # no events: the target stays free
+    rows = result["target_pose"]
+    grasp = np.array([pin.XYZQUATToSE3(pose).act(target.grasp_point) for pose in rows[:, :7]])
+    assert abs(result["t"][-2] - 0.499) < 1e-12
+    position, velocity = predict_grasp(target, 0.499, h=1e-3)
+    assert np.allclose(position, grasp[-2], atol=1e-12)
+    assert np.allclose(velocity, (grasp[-1] - grasp[-3]) / 2e-3, atol=1e-6)  # central difference, O(h^2)
+    with pytest.raises(ConfigurationError, match="not a whole number of steps"):
+        predict_grasp(target, 0.5005, h=1e-3)
+
+
+def test_a_capture_approach_meets_the_target_with_matched_velocity_and_conserves_momentum(
+        tmp_path: Path, capsys, crocoddyl_installed) -> None:
+    """The example replayed: relative velocity at contact from finite differences of the hand's and the grasp
+    point's paths (not the planner's or the record's numbers), momentum of robot + target through the capture,
+    and the record's impulse is the one that changed the robot's velocity, J_f^T iota = H (v+ - v-)."""
+    example = ROOT / "examples" / "plan_capture_approach.toml"
+    out = tmp_path / "out"
+    assert cli.main(["plan", str(example), "--out", str(out), "--quiet", "--no-html"]) == 0
+    printed = capsys.readouterr().out
+    result = ffsr_pin.SimulationResult.load(out / "plan.npz")
+    report = json.loads((out / "metrics.json").read_text())["replay"]["capture"]
+    [record] = [r for r in result.events if r["kind"] == "capture"]
+    t, dt = result["t"], 1e-3
+    k = int(np.searchsorted(t, record["time"] - 1e-9))
+    assert abs(t[k] - 2.0) < 1e-9 and result["target_attached"][k - 1] == 0.0 and result["target_attached"][k] == 1.0
+    grasp_point = np.array(result.meta["target"]["grasp_point"])
+    grasp = np.array([pin.XYZQUATToSE3(pose).act(grasp_point) for pose in result["target_pose"][k - 2:k + 1]])
+    hand = result["ee_position"][k - 2:k + 1]
+    # velocities at t_k just before the impact (positions are continuous through it): second-order backward
+    # differences, v_k = (3 p_k - 4 p_{k-1} + p_{k-2}) / (2 dt) + O(dt^2) (the approach decelerates to the end:
+    # a central difference at t_{k-1} would be off by the acceleration times dt)
+    def rate(p: np.ndarray) -> np.ndarray:
+        return (3 * p[2] - 4 * p[1] + p[0]) / (2 * dt)
+
+    target_speed = np.linalg.norm(rate(grasp))
+    relative = np.linalg.norm(rate(hand) - rate(grasp))
+    assert target_speed > 0.05  # the target does move
+    assert relative <= 0.01 * target_speed
+    assert abs(report["target_velocity"] - target_speed) < 1e-5 and abs(report["relative_velocity"] - relative) < 1e-5
+    assert np.linalg.norm(hand[2] - grasp[2]) < 1e-3
+    momentum = result["momentum"]
+    scale = np.linalg.norm(momentum[0])
+    assert scale > 0.5  # the target's momentum (20 kg at ~5 cm/s): the robot starts at rest
+    assert np.linalg.norm(momentum[k] - momentum[k - 1]) <= 1e-9 * scale
+    assert np.abs(momentum - momentum[0]).max() <= 1e-9 * scale
+    robot = config.load_scenario(example).robot  # the robot before the capture
+    q_full = robot.full_configuration(result["q"][k], np.concatenate([result["base_position"][k],
+                                                                      result["base_quaternion"][k]]))
+    details = record["details"]
+    iota = np.array(details["grasp_impulse"])
+    assert np.allclose(report["grasp_impulse"], iota) and np.linalg.norm(iota) > 0
+    J = pin.computeFrameJacobian(robot.model, robot.model.createData(), q_full, robot.frame_id(details["frame"]),
+                                 pin.LOCAL)
+    H = pin.crba(robot.model, robot.model.createData(), q_full)
+    jump = np.array(details["velocity_after"]) - np.array(details["velocity_before"])
+    assert np.allclose(J.T @ iota, H @ jump, atol=1e-9 * np.linalg.norm(H @ jump))
+    assert (out / "plan_capture_momentum.png").stat().st_size > 1000
+    assert "relative velocity" in printed and "impulse on the hand" in printed
+
+
+def test_a_target_goal_is_validated(tmp_path: Path) -> None:
+    path = write_scenario(tmp_path, **{"goal_position = [1.9, 1.4, 0.0]": 'goal = "target"'})
+    with pytest.raises(ConfigurationError, match="plan.goal: goal = 'target' needs a \\[target\\] table"):
+        config.load_scenario(path)
+    path = write_scenario(tmp_path, **{"goal_position = [1.9, 1.4, 0.0]": 'goal = "target"\ngoal_position = [1, 1, 0]'})
+    with pytest.raises(ConfigurationError, match="plan.goal_position: goal = 'target' sets it"):
+        config.load_spec(path)
+    path = write_scenario(tmp_path, **{"goal_position = [1.9, 1.4, 0.0]": 'goal = "moon"'})
+    with pytest.raises(ConfigurationError, match="plan.goal: 'moon'"):
+        config.load_spec(path)

@@ -386,6 +386,16 @@ def _format_plan(plan: Any, merit: dict[str, Any]) -> str:
                  f"({'within' if merit['within_torque_limits'] else 'BEYOND'} the limits)")
     lines.append(f"momentum drift {merit['momentum_drift']:.2e} (plant); plan vs replay: attitude "
                  f"{merit['plan_vs_replay_attitude']:.2e} rad, frame {merit['plan_vs_replay_frame']:.2e} m")
+    grab = merit.get("capture")
+    if grab is not None:
+        impulse = ", ".join(f"{x:.4g}" for x in grab["grasp_impulse"])
+        lines += [f"capture  at t = {grab['time']:g} s: relative velocity {grab['relative_velocity']:.3e} m/s "
+                  f"({100 * grab['relative_velocity_ratio']:.3g} % of the target's {grab['target_velocity']:.3e} m/s), "
+                  f"contact distance {grab['contact_distance']:.2e} m",
+                  f"         impulse on the hand [{impulse}] [N s, N m s] (LOCAL), energy lost "
+                  f"{grab['energy_lost']:.3e} J",
+                  f"         momentum robot + target: relative change at the capture {grab['momentum_error']:.2e}, "
+                  f"largest change over the run {grab['momentum_drift_run']:.2e}"]
     return "\n".join(lines)
 
 
@@ -421,6 +431,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         baselines["reaction_null_space"] = planning.reaction_null_space_baseline(
             plan, dt=scenario.dt, t_final=scenario.t_final, **options)
     merit = planning.plan_figures_of_merit(plan, result, list(baselines.items()))
+    grab = planning.capture_figures_of_merit(plan, result)
+    if grab is not None:
+        merit["capture"] = grab
     npz = result.save(args.out / "plan.npz")
     metrics_path = _write_json(args.out / "metrics.json", {
         "scenario": scenario.name, "file": str(args.scenario), "controller": label, "feedforward": feedforward,

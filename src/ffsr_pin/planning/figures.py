@@ -2,7 +2,8 @@
 
 * :func:`plot_plan_base_attitude` -- base rotation [rad] over time: planned (knots), replayed, and each baseline;
 * :func:`plot_plan_hand` -- the goal frame's distance to the goal [m] over time, the same runs;
-* :func:`plot_plan_torques` -- replayed and planned torques per joint [N m] against the limits.
+* :func:`plot_plan_torques` -- replayed and planned torques per joint [N m] against the limits;
+* :func:`plot_capture_momentum` -- a capture approach: the momentum of robot plus target through the capture.
 """
 
 from __future__ import annotations
@@ -85,8 +86,30 @@ def plot_plan_torques(plan: Plan, replayed: SimulationResult, path: str | os.Pat
 
 def plan_figures(plan: Plan, replayed: SimulationResult, baselines: Mapping[str, SimulationResult],
                  directory: str | os.PathLike[str]) -> list[Path]:
-    """``plan_base_attitude.png``, ``plan_hand.png`` and ``plan_torques.png`` in ``directory``."""
+    """``plan_base_attitude.png``, ``plan_hand.png`` and ``plan_torques.png`` in ``directory`` (and
+    ``plan_capture_momentum.png`` when the replay captured a target)."""
     out = Path(directory)
-    return [plot_plan_base_attitude(plan, replayed, baselines, out / "plan_base_attitude.png"),
-            plot_plan_hand(plan, replayed, baselines, out / "plan_hand.png"),
-            plot_plan_torques(plan, replayed, out / "plan_torques.png")]
+    paths = [plot_plan_base_attitude(plan, replayed, baselines, out / "plan_base_attitude.png"),
+             plot_plan_hand(plan, replayed, baselines, out / "plan_hand.png"),
+             plot_plan_torques(plan, replayed, out / "plan_torques.png")]
+    captures = [r for r in replayed.events if r["kind"] == "capture"]
+    if captures:
+        paths.append(plot_capture_momentum(replayed, float(captures[0]["time"]), out / "plan_capture_momentum.png"))
+    return paths
+
+
+def plot_capture_momentum(replayed: SimulationResult, capture_time: float, path: str | os.PathLike[str]) -> Path:
+    """Momentum of robot plus target ``[p; L]`` (world, about the origin) minus its first row, over time, with the
+    capture instant marked: what the impact must leave unchanged."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+    change = replayed["momentum"] - replayed["momentum"][0]
+    for i, label in enumerate(("p_x", "p_y", "p_z", "L_x", "L_y", "L_z")):
+        ax.plot(replayed["t"], change[:, i], lw=1.0, ls="-" if i < 3 else "--", label=label)
+    ax.axvline(capture_time, color="k", lw=0.8, ls=":", label="capture")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("momentum change [N s], [N m s]")
+    ax.set_title("Robot + target momentum through the capture (change from t = 0)")
+    ax.grid(alpha=0.3)
+    _legend(fig, [ax])
+    return _save(fig, path)

@@ -243,3 +243,54 @@ def plan_figures_of_merit(plan: Plan, replayed: SimulationResult,
         if "ee_position" in baseline:
             out[f"{name}_goal_error"] = float(np.linalg.norm(baseline["ee_position"][-1] - plan.goal_position))
     return out
+
+
+def capture_figures_of_merit(plan: Plan, replayed: SimulationResult) -> dict[str, Any] | None:
+    r"""The capture of a replay with a ``capture`` event (``None`` without one): how well the plan met the target.
+
+    At the capture's row ``k`` (the configuration is continuous through the impact; the velocity before it is
+    the record's ``velocity_before``) the grasp frame's world velocity :math:`\dot p_f` (Pinocchio,
+    ``LOCAL_WORLD_ALIGNED``, of the robot before the capture) is compared with the target's grasp-point velocity
+    :math:`R_t (v_t + \omega_t \times g)` from the record's ``target_pose`` and ``target_twist``.
+
+    Returns:
+        ``time`` [s], ``frame``, ``relative_velocity`` [m/s] :math:`|\dot p_f - \dot p_g|`, ``target_velocity``
+        [m/s] :math:`|\dot p_g|`, ``relative_velocity_ratio`` (their ratio), ``contact_distance`` [m] (frame origin
+        to grasp point), ``grasp_impulse`` ``(6,)`` [N s, N m s] (on the robot at the grasp, LOCAL),
+        ``impulse_linear`` [N s] (its linear part's norm), ``energy_lost`` [J], ``momentum_before`` and
+        ``momentum_after`` ``(6,)`` (world, robot plus target), ``momentum_error`` (relative, from the record)
+        and ``momentum_drift_run`` [N s, N m s] (largest change of the run's ``momentum`` from its first row:
+        robot plus target, through the capture).
+    """
+    records = [r for r in replayed.events if r["kind"] == "capture"]
+    if not records:
+        return None
+    record = records[0]
+    details, time = record["details"], float(record["time"])
+    row = int(np.searchsorted(replayed["t"], time - 1e-9))
+    robot = plan.robot
+    q_full = robot.full_configuration(replayed["q"][row], np.concatenate([replayed["base_position"][row],
+                                                                          replayed["base_quaternion"][row]]))
+    frame_id = robot.frame_id(details["frame"])
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q_full, np.array(details["velocity_before"]))
+    placement = pin.updateFramePlacement(robot.model, data, frame_id)
+    hand = pin.getFrameVelocity(robot.model, data, frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+    grasp = np.array(replayed.meta["target"]["grasp_point"], dtype=float)
+    oMt = pin.XYZQUATToSE3(np.array(details["target_pose"]))
+    twist = np.array(details["target_twist"])
+    target_velocity = oMt.rotation @ (twist[:3] + np.cross(twist[3:], grasp))
+    relative = float(np.linalg.norm(hand - target_velocity))
+    speed = float(np.linalg.norm(target_velocity))
+    momentum = replayed["momentum"]
+    return {
+        "time": time, "frame": details["frame"], "relative_velocity": relative, "target_velocity": speed,
+        "relative_velocity_ratio": relative / speed if speed > 0 else float("inf"),
+        "contact_distance": float(np.linalg.norm(placement.translation - oMt.act(grasp))),
+        "grasp_impulse": list(details["grasp_impulse"]),
+        "impulse_linear": float(np.linalg.norm(details["grasp_impulse"][:3])),
+        "energy_lost": float(details["energy_lost"]),
+        "momentum_before": list(details["momentum_before"]), "momentum_after": list(details["momentum_after"]),
+        "momentum_error": float(details["momentum_error"]),
+        "momentum_drift_run": float(np.abs(momentum - momentum[0]).max()),
+    }

@@ -29,6 +29,7 @@ from ..dynamics.backend import PythonStepper, StepCoefficients
 from ..exceptions import ConfigurationError, InvalidRobotError
 from ..model.urdf_reading import build_urdf_model
 from ..validation import as_vector, check_inertia, check_urdf_file
+from .plant import INTEGRATORS, step_coefficients
 
 
 @dataclass(frozen=True)
@@ -165,3 +166,30 @@ class TargetMotion:
     def grasp_position(self) -> np.ndarray:
         """World position ``(3,)`` [m] of the grasp point."""
         return np.asarray(pin.XYZQUATToSE3(self.pose).act(self.target.grasp_point))
+
+    def grasp_velocity(self) -> np.ndarray:
+        r"""World velocity ``(3,)`` [m/s] of the grasp point :math:`g`: :math:`R_t (v_t + \omega_t \times g)`
+        (the LOCAL twist moved to the point, rotated to world axes)."""
+        linear, angular = self.twist[:3], self.twist[3:]
+        rotation = pin.XYZQUATToSE3(self.pose).rotation
+        return np.asarray(rotation @ (linear + np.cross(angular, self.target.grasp_point)))
+
+
+def predict_grasp(target: Target, t: float, *, h: float, integrator: str = "rk4") -> tuple[np.ndarray, np.ndarray]:
+    """World position ``(3,)`` [m] and velocity ``(3,)`` [m/s] of ``target``'s grasp point at time ``t`` [s] of
+    its torque-free motion, stepped exactly as a run steps it (:class:`TargetMotion`, step ``h`` [s] of the
+    plant's ``integrator``: a run with control period ``dt`` and ``substeps`` has ``h = dt / substeps``).
+
+    Raises:
+        ConfigurationError: ``t`` not a whole number ``>= 0`` of steps ``h``, or an unknown integrator.
+    """
+    if integrator not in INTEGRATORS:
+        raise ConfigurationError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
+    steps = round(t / h) if (math.isfinite(t) and math.isfinite(h) and h > 0) else -1
+    if steps < 0 or abs(steps * h - t) > 1e-9 * max(t, h):
+        raise ConfigurationError(f"predicting the target at t = {t!r} s: not a whole number of steps h = {h!r} s")
+    motion = TargetMotion(target)
+    motion.prepare(step_coefficients(INTEGRATORS[integrator], h), h)
+    for k in range(steps):
+        motion.step(k * h)
+    return motion.grasp_position(), motion.grasp_velocity()

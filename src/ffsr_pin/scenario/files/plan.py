@@ -9,6 +9,9 @@ r"""The ``[plan]`` table of a scenario file: a motion planned with Crocoddyl ins
                                       #   or a unit quaternion [x, y, z, w] (world)
     # goal_velocity = [0.0, 0.0, 0.0] # [m/s], the frame's world velocity at the end (default: the
                                       #   joints at rest, costed by objective.final_rest)
+    # goal = "target"                 # instead of goal_position / goal_velocity: the [target]'s grasp
+                                      #   point, position and world velocity at t = duration, predicted
+                                      #   by its own torque-free motion (a capture approach)
     duration = 3.0                    # [s], a whole number of steps
     step = 0.025                      # [s], knot spacing (a whole number of control periods)
     max_iterations = 300              # Box-FDDP iterations at most
@@ -40,10 +43,11 @@ import pinocchio as pin
 from ...exceptions import ConfigurationError, FfsrPinError, ShapeError
 from ...model.robot import SpaceRobot
 from ...planning import DEFAULT_STEP, Objective, Plan, plan_motion
+from ...sim.target import Target, predict_grasp
 from .values import _array, _Context, _is_number, _number, _string, _table, _type_name
 
-_PLAN_KEYS = ("frame", "goal_position", "goal_orientation", "goal_velocity", "duration", "step", "max_iterations",
-              "torque_limits", "compare", "objective")
+_PLAN_KEYS = ("frame", "goal", "goal_position", "goal_orientation", "goal_velocity", "duration", "step",
+              "max_iterations", "torque_limits", "compare", "objective")
 #: The baselines ``ffsr-pin plan`` can compare a plan with.
 BASELINES = ("quintic", "reaction_null_space")
 
@@ -59,9 +63,20 @@ def plan_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     """Validate a ``[plan]`` table and fill in its defaults (idempotent)."""
     table = _table(value, "plan", ctx, _PLAN_KEYS)
     out: dict[str, Any] = {"frame": _string(table, "frame", "plan.frame", ctx, None)}
-    if "goal_position" not in table:
-        raise ctx.error("plan.goal_position", "missing (required): the frame's goal [x, y, z] [m], world")
-    out["goal_position"] = _vector(table["goal_position"], 3, "plan.goal_position", ctx)
+    goal = table.get("goal")
+    if goal is not None and goal != "target":
+        raise ctx.error("plan.goal", f"{goal!r}: the only named goal is 'target' (the [target]'s grasp point)")
+    out["goal"] = goal
+    if goal == "target":
+        for key in ("goal_position", "goal_velocity"):
+            if table.get(key) is not None:
+                raise ctx.error(f"plan.{key}", "goal = 'target' sets it (the target's grasp point at the plan's end)")
+        out["goal_position"] = None
+    elif "goal_position" not in table:
+        raise ctx.error("plan.goal_position", "missing (required): the frame's goal [x, y, z] [m], world "
+                                              "(or goal = 'target')")
+    else:
+        out["goal_position"] = _vector(table["goal_position"], 3, "plan.goal_position", ctx)
     orientation = table.get("goal_orientation", "free")
     if isinstance(orientation, str):
         if orientation not in ("free", "hold"):
@@ -108,8 +123,13 @@ def plan_spec(value: Any, ctx: _Context) -> dict[str, Any]:
     return out
 
 
-def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context) -> Plan:
+def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context, *,
+                   target: Target | None = None, h: float | None = None, integrator: str = "rk4") -> Plan:
     """Solve the plan of a validated ``[plan]`` table from ``q0`` at rest (base at the origin, identity).
+
+    With ``goal = "target"`` the goal is ``target``'s grasp point, position and world velocity at the plan's
+    duration, predicted by :func:`~ffsr_pin.sim.target.predict_grasp` with the run's step ``h`` [s] and
+    ``integrator`` (so the prediction is the target's motion in the replay, step for step).
 
     Raises:
         ConfigurationError: ``FILE: plan...: problem`` (an unknown frame, a limit of the wrong size).
@@ -128,12 +148,17 @@ def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, c
         data = robot.model.createData()
         pin.framesForwardKinematics(robot.model, data, robot.full_configuration(q0))
         orientation = data.oMf[robot.frame_id(frame)].rotation.copy()
+    goal, velocity = spec["goal_position"], spec["goal_velocity"]
+    if spec.get("goal") == "target":
+        if target is None:
+            raise ctx.error("plan.goal", "goal = 'target' needs a [target] table")
+        goal, velocity = predict_grasp(target, spec["duration"], h=h or spec["step"], integrator=integrator)
     limits = spec["torque_limits"]
     if isinstance(limits, list) and len(limits) != robot.n:
         raise ctx.error("plan.torque_limits", f"has {len(limits)} entries, the robot has {robot.n} joints")
     try:
-        return plan_motion(robot, spec["goal_position"], spec["duration"], frame=frame,
-                           goal_orientation=orientation, goal_velocity=spec["goal_velocity"], q0=q0,
+        return plan_motion(robot, goal, spec["duration"], frame=frame,
+                           goal_orientation=orientation, goal_velocity=velocity, q0=q0,
                            objective=Objective(**spec["objective"]),
                            torque_limits=None if limits == "urdf" else limits, step=spec["step"],
                            max_iterations=spec["max_iterations"])

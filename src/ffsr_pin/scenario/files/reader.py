@@ -111,6 +111,7 @@ from ...model.robot import (
 from ...model.scaling import scaled_arm
 from ...sim.loop import INTEGRATORS, control_periods
 from ...sim.plant import torque_limits
+from ...sim.target import Target
 from ...trajectories import QuinticPointToPoint, SumOfSines, Trajectory, paper_trajectory
 from ..presets import PAPER_GAINS, Scenario
 from .events import build_events, build_target, event_specs, target_spec
@@ -639,10 +640,12 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
     for key, value in controller["options"].items():  # their joint dimensions, before anything runs
         _controller_option(key, value, ctx, controller["name"], n)
     trajectory: Trajectory
+    target = None if spec.get("target") is None else build_target(spec["target"], ctx,
+                                                                  lambda name: resolve_urdf(name, base_dir))
     if spec.get("plan") is not None:
         if np.any(dq0 != 0.0):
             raise ctx.error("initial.dq", "a [plan] starts at rest: the initial joint rates must be zero")
-        trajectory = _plan_trajectory(spec, robot, q0, ctx)
+        trajectory = _plan_trajectory(spec, robot, q0, ctx, target)
     elif spec.get("task") is not None:
         trajectory = _task_trajectory(spec, robot, q0, ctx)
     else:
@@ -668,8 +671,7 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
                 raise ctx.error("simulation.torque_limits", f"{which}: {error}") from None
         scenario.torque_limits = limits if limits == "urdf" else np.array(limits, dtype=float)
     if spec.get("target") is not None or spec.get("event"):
-        if spec.get("target") is not None:
-            scenario.target = build_target(spec["target"], ctx, lambda name: resolve_urdf(name, base_dir))
+        scenario.target = target
         scenario.events = build_events(spec.get("event") or [], robot, ctx,
                                        lambda part, where: _trajectory(part, n, q0, where))
         if scenario.target is None and any(e["kind"] == "capture" or e["distance"] is not None
@@ -684,11 +686,15 @@ def _task_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray,
     return task_trajectory(spec["task"], robot, q0, spec["simulation"]["duration"], ctx)
 
 
-def _plan_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context) -> Trajectory:
-    """The solved plan's trajectory (``trajectory.plan`` is the :class:`~ffsr_pin.planning.Plan`)."""
+def _plan_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context,
+                     target: Target | None) -> Trajectory:
+    """The solved plan's trajectory (``trajectory.plan`` is the :class:`~ffsr_pin.planning.Plan`); a goal on
+    ``target`` is predicted with the run's own step (control period / substeps) and integrator."""
     from .plan import plan_from_spec
 
-    plan = plan_from_spec(spec["plan"], robot, q0, ctx)
+    sim = spec["simulation"]
+    plan = plan_from_spec(spec["plan"], robot, q0, ctx, target=target,
+                          h=sim["control_period"] / sim["substeps"], integrator=sim["integrator"])
     if plan.duration > spec["simulation"]["duration"] + 1e-12:
         raise ctx.error("simulation.duration", f"{spec['simulation']['duration']:g} s is shorter than the plan "
                                                f"({plan.duration:g} s)")
