@@ -494,3 +494,78 @@ def test_a_target_goal_is_validated(tmp_path: Path) -> None:
     path = write_scenario(tmp_path, **{"goal_position = [1.9, 1.4, 0.0]": 'goal = "moon"'})
     with pytest.raises(ConfigurationError, match="plan.goal: 'moon'"):
         config.load_spec(path)
+
+
+# ---------------------------------------------------------------------------- base thrusters
+def test_base_thrusters_are_bounded_and_their_impulse_is_the_plant_s_momentum_change(
+        panda: ffsr_pin.SpaceRobot, crocoddyl_installed) -> None:
+    """The planned base wrench (bounded per component) applied on the plant: the plant's momentum change equals the
+    integral of that wrench moved to the world origin with the PLANT's own base poses (trapezoid at 1 kHz), and the
+    plan's own impulse; the replay reproduces the plan (a replay without the wrench would miss both)."""
+    from ffsr_pin.planning import Objective, plan_figures_of_merit, plan_motion, replay
+
+    goal = hand_position(panda, PANDA_Q0) + np.array([0.0, 0.0, 0.1])
+    force, torque = 5.0, 2.0
+    plan = plan_motion(panda, goal, 1.0, frame=HAND, q0=PANDA_Q0, thrusters=(force, torque),
+                       objective=Objective(thrust=1e-3))
+    wrench = plan.base_wrench
+    assert wrench is not None and wrench.shape == (len(plan.t) - 1, 6) and plan.converged
+    assert np.abs(wrench[:, :3]).max() <= force * (1 + 1e-9) and np.abs(wrench[:, 3:]).max() <= torque * (1 + 1e-9)
+    assert np.abs(wrench[:, 3:]).max() > 0.5 * torque  # the thrusters are used (here up to the torque bound)
+    result = replay(plan)
+    t, dt = result["t"], 1e-3
+    poses = np.column_stack([result["base_position"], result["base_quaternion"]])
+    held = wrench[np.minimum(((t[:-1] + 1e-9) // plan.step).astype(int), len(wrench) - 1)]  # interval k's value
+    world = [(pin.XYZQUATToSE3(poses[i]).act(pin.Force(held[i])).vector,
+              pin.XYZQUATToSE3(poses[i + 1]).act(pin.Force(held[i])).vector) for i in range(len(t) - 1)
+             if t[i] < plan.duration - 1e-9]
+    impulse = sum(0.5 * dt * (a + b) for a, b in world)
+    change = result["momentum"][-1] - result["momentum"][0]
+    scale = np.linalg.norm(impulse)
+    assert scale > 0.5  # N s / N m s: far above the tolerances below
+    assert np.linalg.norm(change - impulse) <= 1e-6 * scale
+    assert np.linalg.norm(plan.thrust_impulse[-1] - impulse) <= 1e-5 * scale
+    assert plan.momentum_drift < 1e-4
+    merit = plan_figures_of_merit(plan, result)
+    assert merit["goal_error"] < 1e-3 and merit["plan_vs_replay_attitude"] < 1e-6
+
+
+def test_thruster_bounds_are_checked(panda: ffsr_pin.SpaceRobot, crocoddyl_installed) -> None:
+    from ffsr_pin.planning import plan_motion
+
+    for bad in ((0.0, 1.0), (1.0, float("nan")), (1.0,), "strong"):
+        with pytest.raises(ConfigurationError, match="thruster"):
+            plan_motion(panda, [0.5, 0.0, 1.1], 0.5, frame=HAND, q0=PANDA_Q0, thrusters=bad)  # type: ignore[arg-type]
+
+
+def test_plan_command_applies_the_file_s_thrusters_on_the_plant(tmp_path: Path, capsys, crocoddyl_installed) -> None:
+    """``[plan] thrusters``: bounded, recorded (``thrust_plan``), and the replay's momentum changes by exactly their
+    impulse, integrated here from the recorded wrench and the plant's own base poses."""
+    path = write_scenario(tmp_path, compare="[]", **{
+        "step = 0.02": "step = 0.02\nthrusters = { force = 3.0, torque = 1.5 }",
+        "base_attitude = 0.0": "base_attitude = 1e4\nthrust = 1e-3"})
+    out = tmp_path / "out"
+    assert cli.main(["plan", str(path), "--out", str(out), "--quiet", "--no-html", "--no-figures"]) == 0
+    assert "n/a (external wrenches)" in capsys.readouterr().out
+    report = json.loads((out / "metrics.json").read_text())
+    assert report["plan"]["thrusters"] == {"force": 3.0, "torque": 1.5}
+    result = ffsr_pin.SimulationResult.load(out / "plan.npz")
+    thrust, t = result["thrust_plan"], result["t"]
+    assert np.abs(thrust[:, :3]).max() <= 3.0 * (1 + 1e-9) and np.abs(thrust[:, 3:]).max() <= 1.5 * (1 + 1e-9)
+    poses = np.column_stack([result["base_position"], result["base_quaternion"]])
+    impulse = sum(0.5 * (t[i + 1] - t[i]) * (pin.XYZQUATToSE3(poses[i]).act(pin.Force(thrust[i])).vector
+                                             + pin.XYZQUATToSE3(poses[i + 1]).act(pin.Force(thrust[i])).vector)
+                  for i in range(len(t) - 1))
+    change = result["momentum"][-1] - result["momentum"][0]
+    assert np.linalg.norm(impulse) > 0.05
+    assert np.linalg.norm(change - impulse) <= 1e-6 * np.linalg.norm(impulse)
+    assert report["replay"]["goal_error"] < 1e-3
+
+
+def test_the_thrusters_table_is_validated(tmp_path: Path) -> None:
+    for table, message in (("{ force = 3.0 }", "plan.thrusters.torque: missing"),
+                           ("{ force = -1.0, torque = 1.0 }", "plan.thrusters.force"),
+                           ("{ force = 1.0, torque = 1.0, thrust = 2 }", "plan.thrusters.thrust")):
+        path = write_scenario(tmp_path, **{"step = 0.02": f"step = 0.02\nthrusters = {table}"})
+        with pytest.raises(ConfigurationError, match=message):
+            config.load_spec(path)

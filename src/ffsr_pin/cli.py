@@ -384,7 +384,8 @@ def _format_plan(plan: Any, merit: dict[str, Any]) -> str:
                             else "") + ")")
     lines.append(f"torque   largest |tau| / limit {merit['torque_ratio_max']:.3g} "
                  f"({'within' if merit['within_torque_limits'] else 'BEYOND'} the limits)")
-    lines.append(f"momentum drift {merit['momentum_drift']:.2e} (plant); plan vs replay: attitude "
+    drift = "n/a (external wrenches)" if merit["momentum_drift"] is None else f"{merit['momentum_drift']:.2e}"
+    lines.append(f"momentum drift {drift} (plant); plan vs replay: attitude "
                  f"{merit['plan_vs_replay_attitude']:.2e} rad, frame {merit['plan_vs_replay_frame']:.2e} m")
     grab = merit.get("capture")
     if grab is not None:

@@ -79,6 +79,8 @@ class Objective:
         goal_orientation: :math:`w_{ori}` [1/rad^2]: its final orientation error (when one is given).
         goal_velocity: :math:`w_{vel}` [s^2/m^2]: its final velocity error (when one is given).
         final_rest: :math:`w_{rest}` [s^2/rad^2]: the final joint rates (when no goal velocity is given).
+        thrust: :math:`w_{thr}` [1/(N^2 s)], on the base thrusters' wrench :math:`|w_b|^2` (force and torque
+            components alike) when the plan has thrusters (``plan_motion(thrusters=...)``).
     """
 
     base_attitude: float = 1e5
@@ -88,6 +90,7 @@ class Objective:
     goal_orientation: float = 1e3
     goal_velocity: float = 1e3
     final_rest: float = 1e2
+    thrust: float = 1e-2
 
     def __post_init__(self) -> None:
         for name, value in self.as_dict().items():
@@ -124,6 +127,9 @@ class Plan:
         cost: the final cost.
         gap: largest difference between the solver's states and the rollout of its torques (the states kept
             here: the plan is always dynamically consistent with its torques).
+        base_wrench: ``(N, 6)`` ``[force; torque]`` [N, N m] of the base thrusters, in the base frame (LOCAL),
+            held over each interval like ``tau``; ``None`` without thrusters.
+        thrusters: ``(F_max, T_max)`` [N, N m]: the bound on each force / torque component, or ``None``.
     """
 
     robot: SpaceRobot
@@ -145,6 +151,8 @@ class Plan:
     solve_time: float
     cost: float
     gap: float = 0.0
+    base_wrench: np.ndarray | None = None
+    thrusters: tuple[float, float] | None = None
     _cache: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -193,8 +201,23 @@ class Plan:
         return self._cache["momentum"]
 
     @property
+    def thrust_impulse(self) -> np.ndarray:
+        r"""World impulse ``[p; L]`` about the world origin of the base thrusters from ``t = 0`` to each knot
+        ``(N + 1, 6)`` [N s, N m s] (zeros without thrusters): :math:`\int {}^oX_b^{*} w_b\,dt`, each interval by the
+        trapezoid rule on the knots' base poses (its error :math:`O(h^3)` per interval)."""
+        if "thrust_impulse" not in self._cache:
+            impulse = np.zeros((len(self.q_full), 6))
+            if self.base_wrench is not None:
+                for k, wrench in enumerate(self.base_wrench):
+                    ends = [pin.XYZQUATToSE3(self.q_full[j, :7]).act(pin.Force(wrench)).vector for j in (k, k + 1)]
+                    impulse[k + 1] = impulse[k] + 0.5 * self.step * (ends[0] + ends[1])
+            self._cache["thrust_impulse"] = impulse
+        return self._cache["thrust_impulse"]
+
+    @property
     def momentum_drift(self) -> float:
-        r"""The planned momentum's largest change relative to the momentum the arm's motion carries.
+        r"""The planned momentum's largest change (less the thrusters' impulse, :attr:`thrust_impulse`) relative
+        to the momentum the arm's motion carries.
 
         :math:`\max` over the linear and the angular part of :math:`\max_k |h_k - h_0| / \max_k |h_{arm,k}|`,
         with :math:`h_{arm}` the momentum of the planned joint motion with the base held still (what the base
@@ -203,7 +226,7 @@ class Plan:
         """
         arm = np.array([self.robot.momentum(q, np.concatenate([np.zeros(6), v[6:]]))
                         for q, v in zip(self.q_full, self.v, strict=True)])
-        change = self.momentum - self.momentum[0]
+        change = self.momentum - self.momentum[0] - self.thrust_impulse  # what the thrusters did not impart
         drift = []
         for part in (slice(0, 3), slice(3, 6)):
             scale = float(np.linalg.norm(arm[:, part], axis=1).max())
@@ -231,6 +254,7 @@ class Plan:
             "exploits_discretization": self.exploits_discretization,
             "torque_ratio_max": float(np.max(np.abs(self.tau) / self.torque_limits)),
             "objective": self.objective.as_dict(),
+            "thrusters": None if self.thrusters is None else {"force": self.thrusters[0], "torque": self.thrusters[1]},
         }
 
 
@@ -288,6 +312,19 @@ def _goal_velocity(value: Any) -> tuple[np.ndarray | None, np.ndarray]:
     return as_vector(array, 6, "goal_velocity"), np.ones(6)
 
 
+def _thrusters(value: Any) -> np.ndarray | None:
+    """``(6,)`` component bounds ``[F, F, F, T, T, T]`` of ``thrusters = (F_max, T_max)``, or ``None``."""
+    if value is None:
+        return None
+    try:
+        force, torque = (float(x) for x in value)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"thrusters must be (F_max [N], T_max [N m]), got {value!r}") from None
+    if not (force > 0 and torque > 0 and math.isfinite(force) and math.isfinite(torque)):
+        raise ConfigurationError(f"thruster bounds must be finite and > 0, got force {force!r}, torque {torque!r}")
+    return np.array([force] * 3 + [torque] * 3)
+
+
 def plan_motion(
     robot: SpaceRobot,
     goal_position: ArrayLike,
@@ -303,6 +340,7 @@ def plan_motion(
     step: float = DEFAULT_STEP,
     integrator: str = "rk4",
     max_iterations: int = 300,
+    thrusters: tuple[float, float] | None = None,
 ) -> Plan:
     r"""Plan a rest-to-goal motion of ``frame`` to ``goal_position`` in ``duration`` (the module's problem).
 
@@ -321,6 +359,10 @@ def plan_motion(
         step: knot spacing ``h`` [s].
         integrator: one of :data:`PLAN_INTEGRATORS` (``"rk4"``; the others for studies).
         max_iterations: Box-FDDP iterations at most (the plan says whether it converged).
+        thrusters: ``(F_max, T_max)`` [N, N m]: the base also gets a 6-D wrench in its own frame as controls
+            (Crocoddyl's ``ActuationModelFull``: :math:`u = [w_b; \tau]`), each force component bounded by
+            ``F_max`` and each torque component by ``T_max`` (a box, Box-FDDP), costed by ``objective.thrust``.
+            The momentum then changes by the thrusters' impulse. ``None``: the base is unactuated.
 
     Raises:
         FeatureUnavailable, IncompatibleDependency: Crocoddyl missing or unusable with this ``pin``
@@ -349,10 +391,13 @@ def plan_motion(
 
     model = crocoddyl_model(robot)
     state = crocoddyl.StateMultibody(model)
+    thrust_bounds = _thrusters(thrusters)
     actuation = crocoddyl.ActuationModelFloatingBase(state)
-    if actuation.nu != robot.n:  # the root-joint guard: the base must never be actuated
+    if actuation.nu != robot.n:  # the root-joint guard: the base must never be actuated by mistake
         raise InvalidRobotError(f"Crocoddyl's floating-base actuation has nu = {actuation.nu}, the robot has "
                                 f"n = {robot.n} joints: it did not recognize the free flyer", source=robot.source)
+    if thrust_bounds is not None:  # u = [w_b (6, the free flyer's LOCAL force); tau]
+        actuation = crocoddyl.ActuationModelFull(state)
     nu, nv = actuation.nu, model.nv
 
     def state_cost(weights: np.ndarray) -> Any:
@@ -368,8 +413,14 @@ def plan_motion(
         costs.addCost("base_attitude", state_cost(attitude), objective.base_attitude)
         if not terminal:
             costs.addCost("smoothness", state_cost(joint_rates), objective.smoothness)
-            costs.addCost("effort", crocoddyl.CostModelResidual(state, crocoddyl.ResidualModelControl(state, nu)),
-                          objective.effort)
+            if thrust_bounds is None:
+                costs.addCost("effort", crocoddyl.CostModelResidual(
+                    state, crocoddyl.ResidualModelControl(state, nu)), objective.effort)
+            else:  # w_thr |w_b|^2 + w_eff |tau|^2
+                weights = np.concatenate([np.full(6, objective.thrust), np.full(robot.n, objective.effort)])
+                costs.addCost("effort", crocoddyl.CostModelResidual(
+                    state, crocoddyl.ActivationModelWeightedQuad(weights),
+                    crocoddyl.ResidualModelControl(state, nu)), 1.0)
         else:
             costs.addCost("goal_position", crocoddyl.CostModelResidual(
                 state, crocoddyl.ResidualModelFrameTranslation(state, frame_id, goal, nu)), objective.goal_position)
@@ -394,7 +445,8 @@ def plan_motion(
     running = []
     for _ in range(intervals):
         interval = action(False)
-        interval.u_lb, interval.u_ub = -limits, limits
+        bounds = limits if thrust_bounds is None else np.concatenate([thrust_bounds, limits])
+        interval.u_lb, interval.u_ub = -bounds, bounds
         running.append(interval)
     problem = crocoddyl.ShootingProblem(x0, running, action(True))
     solver = crocoddyl.SolverBoxFDDP(problem)
@@ -403,10 +455,12 @@ def plan_motion(
     converged = bool(solver.solve(xs_guess, problem.quasiStatic(xs_guess[:-1]), max_iterations, False))
     solve_time = time.perf_counter() - start
 
-    us = np.array(solver.us)
+    controls = np.array(solver.us)
+    us = controls if thrust_bounds is None else controls[:, 6:]
+    base_wrench = None if thrust_bounds is None else controls[:, :6].copy()
     # The plan is the solver's torques integrated by the problem's own dynamics (Crocoddyl's rollout): FDDP may
     # stop with small gaps between its shooting intervals, which a momentum check would otherwise count.
-    xs = np.array(problem.rollout(list(us)))
+    xs = np.array(problem.rollout(list(controls)))
     gap = float(np.abs(xs - np.array(solver.xs)).max())
     nq = robot.model.nq
     q_full, v = xs[:, :nq], xs[:, nq:]
@@ -416,16 +470,18 @@ def plan_motion(
     data = robot.model.createData()
     base_free = np.zeros(6)
 
-    def acceleration(k: int, u: np.ndarray) -> np.ndarray:
-        return np.array(pin.aba(robot.model, data, q_full[k], v[k], np.concatenate([base_free, u])))[6:]
+    def acceleration(k: int, j: int) -> np.ndarray:  # at knot k under interval j's controls
+        wrench = base_free if base_wrench is None else base_wrench[j]
+        return np.array(pin.aba(robot.model, data, q_full[k], v[k], np.concatenate([wrench, us[j]])))[6:]
 
     trajectory = PlannedTrajectory(step, np.array(q_joints), v[:, 6:],
-                                   [acceleration(k, us[k]) for k in range(intervals)],
-                                   [acceleration(k + 1, us[k]) for k in range(intervals)], us)
+                                   [acceleration(k, k) for k in range(intervals)],
+                                   [acceleration(k + 1, k) for k in range(intervals)], us)
     plan = Plan(robot=robot, frame=frame_name, goal_position=goal, goal_orientation=rotation, goal_velocity=velocity,
                 velocity_mask=mask, trajectory=trajectory, q_full=q_full, v=v, torque_limits=limits,
                 objective=objective, integrator=integrator, step=float(step), duration=intervals * float(step),
                 iterations=int(solver.iter), converged=converged, solve_time=solve_time, cost=float(solver.cost),
-                gap=gap)
+                gap=gap, base_wrench=base_wrench, thrusters=None if thrust_bounds is None else
+                (float(thrust_bounds[0]), float(thrust_bounds[3])))
     trajectory.plan = plan
     return plan

@@ -29,7 +29,8 @@ from ..control.base import Controller
 from ..control.task_space.controllers import ReactionNullSpaceController
 from ..control.task_space.metrics import base_rotation_angle
 from ..control.task_space.paths import LinePath, TaskTrajectory
-from ..exceptions import ConfigurationError
+from ..dynamics.wrenches import EDGE_TOLERANCE, FrameWrench
+from ..exceptions import ConfigurationError, InvalidRobotError, ShapeError
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
 from ..sim.loop import simulate
@@ -82,6 +83,52 @@ class WithFeedforward(Controller):
         if self.inner is not None:
             values.update(self.inner.internals())
         return values
+
+
+class HeldWrench(FrameWrench):
+    r"""A wrench held constant over each interval of a grid: ``values[k]`` ``(6,)`` [N, N m] for
+    :math:`t_k \le t < t_{k+1}`, zero outside ``[t_0, t_N)``; at a knot, the value of the side ``side`` (the
+    plant passes its step's interior), so knots on the plant's step grid are integrated without an edge error.
+    """
+
+    kind = "held"
+
+    def __init__(self, frame: str, knots: np.ndarray, values: np.ndarray, frame_of_expression: str = "local") -> None:
+        super().__init__(frame, frame_of_expression)
+        self.knots, self.values = np.asarray(knots, dtype=float), np.asarray(values, dtype=float)
+        if self.values.shape != (len(self.knots) - 1, 6):
+            raise ShapeError("held wrench values", (len(self.knots) - 1, 6), self.values.shape)
+        self._zero = np.zeros(6)
+
+    def value(self, t: float, q_full: np.ndarray, v: np.ndarray, side: float = 1.0) -> np.ndarray:
+        probe = t + (EDGE_TOLERANCE if side > 0 else -EDGE_TOLERANCE) * max(1.0, abs(t))
+        k = int(np.searchsorted(self.knots, probe, side="right")) - 1
+        return self.values[k] if 0 <= k < len(self.values) else self._zero
+
+    def edges(self) -> tuple[float, ...]:
+        return tuple(float(t) for t in self.knots)
+
+
+def base_body_frame(robot: SpaceRobot) -> str:
+    """The name of the frame at the free flyer (joint 1) with the identity placement: where Pinocchio's free-flyer
+    generalized force acts (a wrench in it, LOCAL, is the base components of Crocoddyl's full actuation).
+
+    Raises:
+        InvalidRobotError: the model has no such frame.
+    """
+    for frame in robot.model.frames:
+        if frame.parentJoint == 1 and frame.placement.isIdentity() and frame.type == pin.FrameType.BODY:
+            return str(frame.name)
+    raise InvalidRobotError("no body frame on the free flyer (joint 1) with the identity placement: nowhere to "
+                            "apply the base thrusters' wrench", source=robot.source)
+
+
+def thruster_wrench(plan: Plan) -> HeldWrench | None:
+    """The plan's base thrusters as a wrench for the plant (:class:`HeldWrench` on :func:`base_body_frame`, LOCAL),
+    ``None`` for a plan without thrusters."""
+    if plan.base_wrench is None:
+        return None
+    return HeldWrench(base_body_frame(plan.robot), plan.t, plan.base_wrench, "local")
 
 
 def inverse_dynamics_torque(robot: SpaceRobot, trajectory: Trajectory) -> Callable[[float], np.ndarray]:
@@ -137,7 +184,8 @@ def replay(plan: Plan, controller: Controller | None = None, *, feedforward: boo
 
     Returns:
         The result, with ``ee_position`` (the goal frame, world [m]), ``q_plan``, ``dq_plan``, ``tau_plan``
-        (the plan on the result's time grid), and ``meta["plan"]`` (:meth:`Plan.summary`),
+        (the plan on the result's time grid; with thrusters ``thrust_plan`` ``(T, 6)``, the base wrench, LOCAL,
+        applied on the plant from each sample on), and ``meta["plan"]`` (:meth:`Plan.summary`),
         ``meta["feedforward"]``.
     """
     _check_grid(plan, dt)
@@ -148,6 +196,9 @@ def replay(plan: Plan, controller: Controller | None = None, *, feedforward: boo
         runner = WithFeedforward(trajectory.torque, controller)
     else:
         runner = controller
+    thrust = thruster_wrench(plan)
+    if thrust is not None:  # the planned base wrench acts on the plant, beside any wrench given
+        options["wrenches"] = [*(options.get("wrenches") or []), thrust]
     result = simulate(plan.robot, runner, trajectory, t_final=_horizon(plan, t_final), dt=dt,
                       q0=trajectory.q[0], dq0=trajectory.dq[0], base_pose0=plan.q_full[0, :7], **options)
     return with_plan(plan, result, feedforward=controller is None or feedforward)
@@ -161,6 +212,10 @@ def with_plan(plan: Plan, result: SimulationResult, *, feedforward: bool) -> Sim
     result.arrays["q_plan"] = np.array([s.q for s in samples])
     result.arrays["dq_plan"] = np.array([s.dq for s in samples])
     result.arrays["tau_plan"] = np.array([trajectory.torque(float(t)) for t in result["t"]])
+    thrust = thruster_wrench(plan)
+    if thrust is not None:  # the base wrench held from each sample on (LOCAL, base frame)
+        result.arrays["thrust_plan"] = np.array([thrust.value(float(t), plan.q_full[0], plan.v[0])
+                                                 for t in result["t"]])
     result.meta["plan"] = plan.summary()
     result.meta["feedforward"] = feedforward
     return result
@@ -208,7 +263,8 @@ def plan_figures_of_merit(plan: Plan, replayed: SimulationResult,
         ``goal_error`` [m] (replayed frame at ``T`` to the goal), ``goal_error_end`` [m] (at the end of the run),
         ``base_rotation_max`` [rad] (replayed, whole run), ``base_rotation_planned`` [rad],
         ``torque_ratio_max`` (largest ``|tau_i| / limit_i`` of the replay), ``within_torque_limits``,
-        ``momentum_drift`` (the plant's relative drift, ``meta["momentum_drift"]`` of the run),
+        ``momentum_drift`` (the plant's relative drift, ``meta["momentum_drift"]`` of the run; ``None`` with
+        thrusters, whose impulse changes it),
         ``plan_vs_replay_attitude`` [rad] and ``plan_vs_replay_frame`` [m] (largest difference at the knots),
         and per baseline ``NAME_base_rotation_max`` [rad] and ``rotation_ratio_NAME`` (replayed / baseline).
     """
@@ -224,6 +280,7 @@ def plan_figures_of_merit(plan: Plan, replayed: SimulationResult,
         plant = pin.Quaternion(replayed["base_quaternion"][index]).toRotationMatrix()
         attitude.append(np.linalg.norm(pin.log3(planned.T @ plant)))
     ratio = np.abs(replayed["tau"]) / plan.torque_limits
+    drift = replayed.meta.get("momentum_drift")
     out: dict[str, Any] = {
         "goal_error": float(np.linalg.norm(replayed["ee_position"][at_end] - plan.goal_position)),
         "goal_error_end": float(np.linalg.norm(replayed["ee_position"][-1] - plan.goal_position)),
@@ -231,7 +288,8 @@ def plan_figures_of_merit(plan: Plan, replayed: SimulationResult,
         "base_rotation_planned": float(plan.base_rotation.max()),
         "torque_ratio_max": float(ratio.max()),
         "within_torque_limits": bool(ratio.max() <= LIMIT_SLACK),
-        "momentum_drift": float(replayed.meta["momentum_drift"]),
+        # None when external wrenches act (thrusters): the plant's momentum is then not conserved (simulate's meta)
+        "momentum_drift": None if drift is None else float(drift),
         "plan_vs_replay_attitude": float(max(attitude)),
         "plan_vs_replay_frame": float(np.linalg.norm(replayed["ee_position"][knots] - plan.frame_position,
                                                      axis=1).max()),

@@ -90,7 +90,8 @@ class Scenario:
         return build_controller(name, self, **overrides)
 
     def run(self, controller: Controller | str, **options: Any) -> SimulationResult:
-        """Simulate this scenario with ``controller`` (an object or a registered name)."""
+        """Simulate this scenario with ``controller`` (an object or a registered name); a planned trajectory with base
+        thrusters (``[plan] thrusters``) adds their planned wrench to ``wrenches``."""
         from ..sim.loop import simulate
 
         if isinstance(controller, str):
@@ -101,6 +102,11 @@ class Scenario:
             options.setdefault("events", self._resolved(self.events, controller))
         if self.torque_limits is not None:
             options.setdefault("torque_limits", self.torque_limits)
+        plan = getattr(self.trajectory, "plan", None)  # a planned motion with base thrusters: they act on the plant
+        if plan is not None and plan.base_wrench is not None:
+            from ..planning.replay import thruster_wrench
+
+            options["wrenches"] = [*(options.get("wrenches") or []), thruster_wrench(plan)]
         return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
                         disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
 

@@ -17,6 +17,9 @@ r"""The ``[plan]`` table of a scenario file: a motion planned with Crocoddyl ins
     max_iterations = 300              # Box-FDDP iterations at most
     torque_limits = "urdf"            # "urdf" (the URDF's effort limits), a number or (n,) [N m]
     compare = ["quintic", "reaction_null_space"]   # baselines ``ffsr-pin plan`` runs (default both)
+    # thrusters = { force = 5.0, torque = 2.0 }   # base thrusters: a 6-D wrench on the base (its frame) as
+                                      #   extra controls, each force component <= force [N], each torque
+                                      #   component <= torque [N m]; costed by objective.thrust (default: none)
 
     [plan.objective]                  # weights (ffsr_pin.planning.Objective); defaults shown
     base_attitude = 1e5
@@ -26,6 +29,7 @@ r"""The ``[plan]`` table of a scenario file: a motion planned with Crocoddyl ins
     goal_orientation = 1e3
     goal_velocity = 1e3
     final_rest = 1e2
+    thrust = 1e-2                     # [1/(N^2 s)], the thrusters' wrench (with thrusters only)
 
 The plan starts from ``[initial].q`` at rest (``[initial].dq`` must be zero). Building the scenario
 solves the plan (:func:`plan_from_spec`); its trajectory is the plan's. The parsing follows
@@ -47,7 +51,7 @@ from ...sim.target import Target, predict_grasp
 from .values import _array, _Context, _is_number, _number, _string, _table, _type_name
 
 _PLAN_KEYS = ("frame", "goal", "goal_position", "goal_orientation", "goal_velocity", "duration", "step",
-              "max_iterations", "torque_limits", "compare", "objective")
+              "max_iterations", "torque_limits", "compare", "objective", "thrusters")
 #: The baselines ``ffsr-pin plan`` can compare a plan with.
 BASELINES = ("quintic", "reaction_null_space")
 
@@ -116,6 +120,17 @@ def plan_spec(value: Any, ctx: _Context) -> dict[str, Any]:
         if name not in BASELINES:
             raise ctx.error("plan.compare", f"unknown baseline {name!r}; choose from {', '.join(BASELINES)}")
     out["compare"] = list(compare)
+    thrusters = table.get("thrusters")
+    if thrusters is None:
+        out["thrusters"] = None
+    else:
+        bounds = _table(thrusters, "plan.thrusters", ctx, ("force", "torque"))
+        for key in ("force", "torque"):
+            if key not in bounds:
+                raise ctx.error(f"plan.thrusters.{key}", "missing (required): the bound per component "
+                                                         "[N] (force) / [N m] (torque)")
+        out["thrusters"] = {key: _number(bounds, key, f"plan.thrusters.{key}", ctx, positive=True)
+                            for key in ("force", "torque")}
     weights = _table(table.get("objective", {}), "plan.objective", ctx, tuple(Objective.__dataclass_fields__))
     defaults = Objective().as_dict()
     out["objective"] = {name: _number(weights, name, f"plan.objective.{name}", ctx, default, nonnegative=True)
@@ -161,6 +176,8 @@ def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, c
                            goal_orientation=orientation, goal_velocity=velocity, q0=q0,
                            objective=Objective(**spec["objective"]),
                            torque_limits=None if limits == "urdf" else limits, step=spec["step"],
-                           max_iterations=spec["max_iterations"])
+                           max_iterations=spec["max_iterations"],
+                           thrusters=None if spec.get("thrusters") is None else
+                           (spec["thrusters"]["force"], spec["thrusters"]["torque"]))
     except (ConfigurationError, ShapeError) as error:
         raise ctx.error("plan", str(error)) from None
