@@ -7,8 +7,8 @@ the dynamics, :math:`\dot v = \mathrm{ABA}(q, v, [0_6; \tau])`). With base thrus
 (``thrusters=(F_max, T_max)``) the control is :math:`u = [w_b; \tau]` ``(6 + n,)``, :math:`w_b` the base's
 wrench in its own frame (``ActuationModelFull``, box-bounded per component, costed
 :math:`h\,w_{thr}|w_b|^2`), and the momentum changes by its impulse (:attr:`Plan.thrust_impulse`).
-``N = T / h`` intervals of a zero-order-hold torque, each integrated by classical Runge-Kutta 4 (``IntegratedActionModelRK``,
-``RKType.four``); Box-FDDP keeps :math:`|\tau_i| \le \tau_{max,i}`. The cost, with the weights
+``N = T / h`` intervals of a zero-order-hold torque, each integrated by classical Runge-Kutta 4
+(``IntegratedActionModelRK``, ``RKType.four``); Box-FDDP keeps :math:`|\tau_i| \le \tau_{max,i}`. The cost, with the weights
 of :class:`Objective` (running terms are integrated over time: Crocoddyl multiplies them by ``h``):
 
 .. math::
