@@ -8,8 +8,9 @@ the dynamics, :math:`\dot v = \mathrm{ABA}(q, v, [0_6; \tau])`). With base thrus
 wrench in its own frame (``ActuationModelFull``, box-bounded per component, costed
 :math:`h\,w_{thr}|w_b|^2`), and the momentum changes by its impulse (:attr:`Plan.thrust_impulse`).
 ``N = T / h`` intervals of a zero-order-hold torque, each integrated by classical Runge-Kutta 4
-(``IntegratedActionModelRK``, ``RKType.four``); Box-FDDP keeps :math:`|\tau_i| \le \tau_{max,i}`. The cost, with the weights
-of :class:`Objective` (running terms are integrated over time: Crocoddyl multiplies them by ``h``):
+(``IntegratedActionModelRK``, ``RKType.four``); Box-FDDP keeps :math:`|\tau_i| \le \tau_{max,i}`.
+The cost, with the weights of :class:`Objective` (running terms are integrated over time: Crocoddyl
+multiplies them by ``h``):
 
 .. math::
 
