@@ -26,7 +26,7 @@ def test_a_submodule_through_an_old_package_is_not_a_second_copy() -> None:
     code = ("import ffsr_pin.controllers.adaptive_nn as a, ffsr_pin.control.adaptive_nn as b, sys;"
             "import ffsr_pin.task_space.paths as p, ffsr_pin.control.task_space.paths as p2;"
             "assert a is b and p is p2, 'duplicate module';"
-            "assert a.AdaptiveNNRobustController.__module__ == 'ffsr_pin.control.adaptive_nn';"
+            "assert a.AdaptiveNNRobustController.__module__ == 'ffsr_pin.control.adaptive_law';"
             "from ffsr_pin.simulation import simulate; from ffsr_pin.sim.loop import simulate as s2;"
             "assert simulate is s2")
     # A fresh interpreter: the old names imported first, before anything loaded the new ones.

@@ -49,7 +49,7 @@ class RBFRegressor:
     ``"per_joint"``: one network per joint on :math:`x_i = [e_i, \dot e_i, q_{di}, \dot q_{di}, \ddot q_{di}]`
     ``(n, 5)``; ``"shared"``: :math:`x = [q, \dot q, \dot q_r, \ddot q_r]` ``(1, 4n)``; ``"desired"``:
     :math:`x = [q_d, \dot q_d, \ddot q_d]` ``(1, 3n)``. The placement options are those of
-    :class:`~ffsr_pin.control.adaptive_nn.AdaptiveNNRobustController`.
+    :class:`~ffsr_pin.control.adaptive_law.AdaptiveNNRobustController`.
     """
 
     def __init__(self, n: int, nn_input: str, centres: str | np.ndarray, nodes: int, width: float | None,

@@ -371,7 +371,7 @@ class TaskSpaceAdaptiveNN(TaskSpaceController):
 
     Args:
         inner: the joint-space controller, e.g. an
-            :class:`~ffsr_pin.control.adaptive_nn.AdaptiveNNRobustController` (not modified).
+            :class:`~ffsr_pin.control.adaptive_law.AdaptiveNNRobustController` (not modified).
         frame: the controlled frame.
         damping, threshold: of :math:`J^\#`.
         posture_gain: :math:`k_0` [1/s].

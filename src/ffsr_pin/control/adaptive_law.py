@@ -1,0 +1,482 @@
+r"""The paper's adaptive RBF neural-network robust controller, eqs. (8)-(18), for any ``n``.
+
+With :math:`e = q_d - q`, :math:`s = \dot e + \Lambda e`, :math:`\dot q_r = \dot q_d + \Lambda e`,
+:math:`\ddot q_r = \ddot q_d + \Lambda \dot e` (all ``(n,)``):
+
+.. math::
+
+    \tau = \hat f + \tau_{SL} + K_p e + K_d \dot e + \tau_{rc}                \quad (17)
+
+    \hat f = \hat\theta^\top \varphi(x)\ [+\ M^*_{nom}(q)\ddot q_r + C^*_{nom}(q,\dot q)\dot q_r]  \quad (14)
+
+    \tau_{SL} = \varepsilon_M \tanh(s)                                        \quad (16)
+
+    \tau_{rc} = \frac{(\rho\hat\lambda)^2}{\rho\hat\lambda\lVert s\rVert + \omega^2}\, s,
+    \quad \rho = \max(1, \lVert e\rVert, \lVert\dot e\rVert)                  \quad (9)
+
+    \dot{\hat\theta} = \eta\, \varphi\, s^\top,\quad \dot{\hat\lambda} = \gamma_1\rho\lVert s\rVert,
+    \quad \dot\omega = -\gamma_2\omega                                        \quad (18), (10), (11)
+
+Its presets (``paper``, ``robust``, ``model_free``, ``nn_nominal``) are built and registered in
+:mod:`ffsr_pin.control.adaptive_nn`.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..exceptions import ConfigurationError
+from ..model.robot import SpaceRobot
+from ..trajectories import Reference, Trajectory
+from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw, batched_weights
+from .base import Controller, gain, tracking_errors
+from .batching import apply_gain, choose, is_scalar, max_abs, maximum
+from .feedforward import ModelFeedforward
+from .parameters import GAIN_SHAPES, REQUIRED, TORQUE_LIMIT, Parameter, check_values
+from .rbf import RBFNetwork
+from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
+from .robust_terms import RobustTerm, SlidingTerm, rho
+from .shaping import QuinticBlend
+
+#: The network inputs: the paper's three RBF readings (:class:`~ffsr_pin.control.regressors.RBFRegressor`)
+#: and the dynamics-structured one (:class:`~ffsr_pin.control.regressors.StructuredRegressor`).
+NN_INPUTS = ("per_joint", "shared", "desired", "structured")
+
+_POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
+_NONNEGATIVE: dict[str, Any] = {"low": 0.0}
+_CAP: dict[str, Any] = {"low": 0.0, "strict": True, "finite": False}  # > 0, inf = no cap
+
+#: The parameters of :class:`AdaptiveNNRobustController` (its keyword arguments beyond ``n``, ``dt``,
+#: ``name``), checked by the constructor; the presets add theirs (:func:`preset_parameters`).
+ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("Lambda", "gain", REQUIRED, "1/s", "sliding-surface gain Lambda of s = de + Lambda e",
+              shapes=GAIN_SHAPES),
+    Parameter("Kp", "gain", REQUIRED, "N m/rad", "proportional gain K_p", shapes=GAIN_SHAPES),
+    Parameter("Kd", "gain", REQUIRED, "N m s/rad", "derivative gain K_d", shapes=GAIN_SHAPES),
+    Parameter("epsilon_M", "number", REQUIRED, "N m", "gain of the sliding term epsilon_M tanh(s) (16) (per joint: "
+              "(n,))", shapes=((), ("n",)), **_NONNEGATIVE),
+    Parameter("eta", "number", REQUIRED, "N m/(rad/s)/s", "learning gain of the weights (18), per unit feature (per "
+              "joint: (n,))", shapes=((), ("n",)), **_NONNEGATIVE),
+    Parameter("gamma1", "number", REQUIRED, "N m/(rad/s)/s", "adaptation gain of lambda-hat (10)", **_NONNEGATIVE),
+    Parameter("gamma2", "number", REQUIRED, "1/s", "decay rate of omega (11)", **_NONNEGATIVE),
+    Parameter("lambda0", "number", 0.0, "N m", "lambda-hat(0)", **_NONNEGATIVE),
+    Parameter("omega0", "number", 1.0, "(N m rad/s)^(1/2)", "omega(0)", **_POSITIVE),
+    Parameter("nn_input", "choice", "shared", "", "network input x: per_joint [e_i, de_i, q_di, dq_di, ddq_di] "
+              "per joint; shared [q, dq, dq_r, ddq_r]; desired [q_d, dq_d, ddq_d]; structured "
+              "psi(q) x [ddq_r, dq x dq_r, 1] "
+              "(the dynamics' structure on the actual state)", choices=NN_INPUTS),
+    Parameter("centres", "choice", "random", "", "centre placement (random in random_range, grid over [-1, 1], "
+              "along the desired path), or explicit centres in scaled units", choices=CENTRE_PLACEMENTS,
+              shapes=(("m", "d"), ("p", "m", "d"))),
+    Parameter("nodes", "integer", 64, "", "node count m (points per input dimension for grid centres)", low=1),
+    Parameter("width", "number", None, "", "RBF width sigma in scaled units; none: random in random_range (random "
+              "centres) or width_factor x the nearest-centre distance", optional=True, **_POSITIVE),
+    Parameter("width_factor", "number", 2.0, "", "widths = width_factor x nearest-centre distance (see width)",
+              **_POSITIVE),
+    Parameter("bias", "boolean", False, "", "append a constant node phi = 1"),
+    Parameter("normalize", "boolean", False, "", "divide each input by its largest magnitude on the desired path "
+              "(or by an explicit positive scale)", shapes=(("d",), ("p", "d")), **_POSITIVE),
+    Parameter("error_scale", "number", (0.1, 1.0), "rad, rad/s", "scales of the error inputs (e, de) of per_joint",
+              shapes=((2,),), **_POSITIVE),
+    Parameter("trajectory", "object", None, "", "the desired trajectory (for path centres and normalization)",
+              cls=Trajectory, optional=True),
+    Parameter("horizon", "number", 10.0, "s", "time span sampled for path centres and scales", **_POSITIVE),
+    Parameter("initial_weights", "choice", "random", "", "initial theta-hat: zero, or uniform in random_range",
+              choices=("zero", "random")),
+    Parameter("random_range", "number", (0.0, 0.01), "", "(low, high) of random centres, widths and weights",
+              shapes=((2,),), increasing=True),
+    Parameter("seed", "integer", 0, "", "seed of every random choice", low=0),
+    Parameter("theta_modification", "choice", "none", "", "weight-law modification: sigma adds -sigma theta-hat, "
+              "e adds -eta nu ||s|| theta-hat", choices=THETA_MODIFICATIONS),
+    Parameter("modification_gain", "number", 0.0, "1/s or s/rad", "sigma (sigma-modification) or nu "
+              "(e-modification)", **_NONNEGATIVE),
+    Parameter("theta_max", "number", np.inf, "N m", "radius of the Frobenius ball theta-hat is projected onto",
+              **_CAP),
+    Parameter("lambda_leakage", "number", 0.0, "1/s", "leakage gamma_l of lambda-hat", **_NONNEGATIVE),
+    Parameter("lambda_max", "number", np.inf, "N m", "cap on lambda-hat", **_CAP),
+    Parameter("lambda_dead_zone", "number", 0.0, "rad/s", "dead zone delta of (10): lambda-hat grows only while "
+              "||s|| > delta", **_NONNEGATIVE),
+    Parameter("omega_min", "number", 0.0, "(N m rad/s)^(1/2)", "floor on omega", **_NONNEGATIVE),
+    Parameter("robust_gain_max", "number", np.inf, "N m s/rad", "cap k_max on the small-s robust gain "
+              "(rho lambda-hat / omega)^2 (per joint: (n,))", shapes=((), ("n",)), **_CAP),
+    Parameter("tau_max", "number", np.inf, "N m", "symmetric saturation of each torque", shapes=((), ("n",)),
+              **_CAP),
+    replace(TORQUE_LIMIT, default=None),
+    Parameter("adaptation_gate", "number", np.inf, "rad/s", "adapt only while max(|s|_inf, |Lambda e|_inf) <= this",
+              **_CAP),
+    Parameter("gate_lambda", "boolean", False, "", "the gate also freezes lambda-hat"),
+    Parameter("gate_on_error", "boolean", True, "", "include |Lambda e|_inf in the gate variable"),
+    Parameter("adaptation_error_bound", "number", np.inf, "rad/s", "the adaptation laws use s clipped to this "
+              "bound", **_CAP),
+    Parameter("nominal", "object", None, "", "a nominal model: adds the feedforward M*_nom ddq_r + C*_nom dq_r",
+              cls=SpaceRobot, optional=True),
+    Parameter("structure_points", "integer", 5, "", "structured: centres of psi(q) per joint on a grid (if "
+              "points^n <= nodes, else nodes random centres in the box)", low=1),
+    Parameter("structure_margin", "number", 0.3, "rad", "structured: the box of psi(q) is the range of q_d "
+              "widened by this each side", **_NONNEGATIVE),
+    Parameter("weight_normalization", "number", 0.0, "", "nu of the normalized weight law eta / (1 + nu "
+              "|phi|^2 / p) (0: the paper's gradient)", **_NONNEGATIVE),
+    Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
+              "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
+)
+
+
+def _number_or_joints(value: Any, n: int) -> Any:
+    """A float, or ``(n,)`` floats when ``value`` has one entry per joint (entries all equal: their float)."""
+    array = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+    return float(array[0]) if (array == array[0]).all() else array.copy()
+
+
+class AdaptiveNNRobustController(Controller):
+    r"""Adaptive RBF-network robust control law (17) for ``n`` joints, sampled at period ``dt``.
+
+    Gains (scalar, ``(n,)`` diagonal or ``(n, n)``, as in the paper):
+
+    Args:
+        n: number of joints.
+        dt: control period [s]; the adaptive states are advanced over one period (below).
+        Lambda: :math:`\Lambda` [1/s].
+        Kp: :math:`K_p` [N m/rad].
+        Kd: :math:`K_d` [N m s/rad].
+        epsilon_M: :math:`\varepsilon_M` [N m], gain of :math:`\tau_{SL} = \varepsilon_M\tanh(s)`
+            (``s`` in rad/s, so the boundary layer is 1 rad/s).
+        eta: :math:`\eta` [N m / (rad/s) / s per unit feature], learning gain of (18).
+        gamma1: :math:`\gamma_1` [N m / (rad/s) / s], adaptation gain of :math:`\hat\lambda` (10).
+        gamma2: :math:`\gamma_2` [1/s], decay rate of :math:`\omega` (11).
+        lambda0: :math:`\hat\lambda(0)` [N m] (default 0).
+        omega0: :math:`\omega(0)` [(N m rad/s)^{1/2}] (default 1).
+
+    Network (the paper leaves ``x`` open; ``docs/control-law.md`` reading (e)):
+
+    Args:
+        nn_input: the input :math:`x`:
+            ``"per_joint"`` -- one network per joint, :math:`x_i = [e_i, \dot e_i, q_{di}, \dot q_{di},
+            \ddot q_{di}]` ``(5,)``, :math:`\hat f_i = \hat\theta_{:,i}^\top\varphi(x_i)`,
+            :math:`\dot{\hat\theta}_{:,i} = \eta\varphi(x_i)s_i`;
+            ``"shared"`` -- one network, :math:`x = [q, \dot q, \dot q_r, \ddot q_r]` ``(4n,)``
+            (the arguments of :math:`f` in (7));
+            ``"desired"`` -- one network, :math:`x = [q_d, \dot q_d, \ddot q_d]` ``(3n,)``
+            (learns :math:`f` along the desired path; the input is known in advance).
+        centres: placement of the ``nodes`` centres :math:`c_j`:
+            ``"random"`` -- uniform in ``random_range`` (the paper's "(0, 0.01)", seeded);
+            ``"grid"`` -- a tensor grid of ``nodes`` points per input dimension over ``[-1, 1]``
+            in scaled units (``nodes**d`` centres; refused beyond 20000);
+            ``"trajectory"`` -- the network input along the desired path (with zero
+            tracking error) at ``nodes`` instants evenly spread over ``[0, horizon]``;
+            or an explicit array ``(m, d)`` / ``(p, m, d)`` in scaled units.
+        nodes: node count ``m`` (points per dimension for ``"grid"``).
+        width: :math:`\sigma_j` in scaled input units: a positive number (all nodes),
+            or ``None``: random in ``random_range`` for ``"random"`` centres (the paper),
+            else ``width_factor`` times each centre's nearest-neighbour distance.
+        width_factor: see ``width``.
+        bias: append a constant node :math:`\varphi_{m+1} = 1` (learns a constant offset).
+        normalize: divide each input component by a scale before the Gaussian: the
+            largest :math:`|x_k|` along the desired path over ``[0, horizon]`` (for the
+            error components of ``"per_joint"``: ``error_scale``). Needs ``trajectory``.
+            ``False``: raw SI units (the paper). An explicit ``(d,)`` or ``(p, d)`` array is
+            also accepted.
+        error_scale: ``(e, de)`` scales [rad, rad/s] of the error inputs of ``"per_joint"``.
+        trajectory: the desired trajectory (for ``"trajectory"`` centres and normalization).
+        horizon: time span [s] sampled for centres and scales.
+        initial_weights: ``"zero"`` or ``"random"`` (uniform in ``random_range``, the paper).
+        random_range: the ``(low, high)`` range of random centres, widths and weights.
+        seed: seed of every random choice (reproducible).
+
+    Safeguards (all off by default, i.e. the literal law):
+
+    Args:
+        theta_modification: ``"none"``; ``"sigma"``: :math:`\dot{\hat\theta} = \eta\varphi s^\top -
+            \sigma\hat\theta`; ``"e"``: :math:`\dot{\hat\theta} = \eta(\varphi s^\top - \nu\lVert s\rVert
+            \hat\theta)`; the gain (:math:`\sigma` [1/s] or :math:`\nu` [s/rad]) is ``modification_gain``.
+        theta_max: projection of :math:`\hat\theta` onto the Frobenius ball of this radius after each
+            update (``inf``: none).
+        lambda_leakage: :math:`\gamma_\ell` [1/s] in :math:`\dot{\hat\lambda} = \gamma_1\rho\lVert s\rVert
+            - \gamma_\ell\hat\lambda`.
+        lambda_max: cap on :math:`\hat\lambda` [N m].
+        lambda_dead_zone: :math:`\delta` [rad/s]: (10) becomes
+            :math:`\dot{\hat\lambda} = \gamma_1\rho\max(0, \lVert s\rVert - \delta)`, so that the residual
+            :math:`\lVert s\rVert` left by the approximation error does not drive :math:`\hat\lambda` up forever.
+        omega_min: floor on :math:`\omega`.
+        robust_gain_max: cap :math:`k_{max}` [N m s/rad] on the small-``s`` gain of (9),
+            :math:`k = (\rho\hat\lambda)^2/\omega^2`: :math:`\omega^2` is replaced by
+            :math:`\max(\omega^2, \omega_{min}^2, (\rho\hat\lambda)^2/k_{max})`. A sampled loop
+            needs :math:`(K_d + k)\,dt / \lambda_{min}(M^*) < 2` (docs/control-law.md (i)).
+        tau_max: symmetric saturation of each :math:`\tau_i` [N m] (scalar or ``(n,)``).
+        torque_limit: the actuator limits :math:`\bar\tau` [N m] (scalar or ``(n,)``; ``None``: none): the command is
+            saturated at :math:`\min(\tau_{max}, \bar\tau)`. Under any saturation the adaptation does not
+            wind up (conditional integration, ``docs/control-law.md`` "Actuator limits"): with the excess
+            :math:`x = \tau_c - \mathrm{sat}(\tau_c)` of the unsaturated command :math:`\tau_c`, column :math:`i` of
+            :math:`\hat\theta` is frozen while :math:`s_i x_i > 0` (its update would push joint :math:`i` further
+            past its limit), and :math:`\hat\lambda` does not grow while that holds for any joint.
+        adaptation_gate: :math:`\hat\theta` (and :math:`\hat\lambda` if ``gate_lambda``) adapt only
+            while :math:`z = \max(\lVert s\rVert_\infty, \lVert\Lambda e\rVert_\infty) \le` this value
+            [rad/s] (``inf``: always). Including :math:`\Lambda e` keeps the network from learning
+            while the state is far from the path even when :math:`s` is small (on the sliding surface).
+        gate_on_error: include :math:`\lVert\Lambda e\rVert_\infty` in the gate variable (default ``True``;
+            ``False``: :math:`z = \lVert s\rVert_\infty`).
+        gate_lambda: whether the gate also freezes :math:`\hat\lambda` (default ``False``).
+        adaptation_error_bound: the adaptation laws use :math:`\mathrm{sat}(s)` clipped element-wise
+            to this bound [rad/s] instead of ``s`` (``inf``: none).
+        nominal: a nominal model; if given, :math:`\hat f` includes the feedforward
+            :math:`M^*_{nom}(q)\ddot q_r + C^*_{nom}(q,\dot q)\dot q_r` and the network learns the residual.
+
+    Parts added by issue 11 (off by default):
+
+    Args:
+        structure_points, structure_margin: for ``nn_input = "structured"``
+            (:class:`~ffsr_pin.control.regressors.StructuredRegressor`): grid points per joint of
+            :math:`\psi(q)` (``nodes`` random centres when ``points**n > nodes``) and the margin [rad]
+            around the range of :math:`q_d`.
+        weight_normalization: :math:`\nu_n` of :class:`~ffsr_pin.control.adaptation.WeightLaw`.
+        blend_time: duration [s] of the transient shaper
+            (:class:`~ffsr_pin.control.shaping.QuinticBlend`; ``0``: none).
+
+    Discretization over one period :math:`[t_k, t_k + dt)`: the torque uses the states at
+    :math:`t_k`; then, with every right-hand side evaluated at :math:`t_k` (explicit Euler),
+    :math:`\hat\theta_{k+1} = \Pi(\hat\theta_k + dt\,\dot{\hat\theta}_k)`,
+    :math:`\hat\lambda_{k+1} = \min(\lambda_{max}, \max(0, \hat\lambda_k + dt\,\dot{\hat\lambda}_k))`,
+    and :math:`\omega_{k+1} = \max(\omega_{min}, \omega_k e^{-\gamma_2 dt})` (the exact flow of (11)).
+
+    Raises:
+        ConfigurationError: an argument outside its declaration in :data:`ADAPTIVE_NN_PARAMETERS`
+            (type, shape, bounds; the message names it), or an inconsistent combination.
+
+    Attributes (inspectable state, logged through ``log_names``):
+        theta: :math:`\hat\theta` ``(F, n)`` with ``F = m (+1)`` features.
+        lambda_hat, omega: scalars.
+        f_hat: the whole model-based estimate of :math:`f` at the last call ``(n,)`` [N m].
+        weight_norm: :math:`\lVert\hat\theta\rVert_F`.
+        network: the :class:`~ffsr_pin.control.rbf.RBFNetwork`.
+    """
+
+    name = "adaptive_nn"
+    log_names: ClassVar[tuple[str, ...]] = ("f_hat", "lambda_hat", "omega", "weight_norm")
+    batchable = True
+
+    def __init__(
+        self,
+        n: int,
+        *,
+        dt: float,
+        Lambda: object,
+        Kp: object,
+        Kd: object,
+        epsilon_M: float,
+        eta: float,
+        gamma1: float,
+        gamma2: float,
+        lambda0: float = 0.0,
+        omega0: float = 1.0,
+        nn_input: str = "shared",
+        centres: str | np.ndarray = "random",
+        nodes: int = 64,
+        width: float | None = None,
+        width_factor: float = 2.0,
+        bias: bool = False,
+        normalize: bool | np.ndarray = False,
+        error_scale: tuple[float, float] = (0.1, 1.0),
+        trajectory: Trajectory | None = None,
+        horizon: float = 10.0,
+        initial_weights: str = "random",
+        random_range: tuple[float, float] = (0.0, 0.01),
+        seed: int = 0,
+        theta_modification: str = "none",
+        modification_gain: float = 0.0,
+        theta_max: float = np.inf,
+        lambda_leakage: float = 0.0,
+        lambda_max: float = np.inf,
+        lambda_dead_zone: float = 0.0,
+        omega_min: float = 0.0,
+        robust_gain_max: float = np.inf,
+        tau_max: float | np.ndarray = np.inf,
+        torque_limit: float | np.ndarray | None = None,
+        adaptation_gate: float = np.inf,
+        gate_lambda: bool = False,
+        gate_on_error: bool = True,
+        adaptation_error_bound: float = np.inf,
+        nominal: SpaceRobot | None = None,
+        structure_points: int = 5,
+        structure_margin: float = 0.3,
+        weight_normalization: float = 0.0,
+        blend_time: float = 0.0,
+        name: str | None = None,
+    ) -> None:
+        arguments = dict(locals())  # the keyword arguments, checked against ADAPTIVE_NN_PARAMETERS
+        super().__init__(n, dt=dt)
+        if dt is None:
+            raise ConfigurationError("dt: the adaptive controller needs its control period")
+        check_values(ADAPTIVE_NN_PARAMETERS, {p.name: arguments[p.name] for p in ADAPTIVE_NN_PARAMETERS}, n,
+                     what="parameter of the adaptive controller")
+        self.Lambda = gain(Lambda, n, "Lambda")
+        self.Kp = gain(Kp, n, "Kp")
+        self.Kd = gain(Kd, n, "Kd")
+        tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+        if torque_limit is not None:  # the actuator: the law saturates at the smaller of the two
+            tau_cap = np.minimum(tau_cap, np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,)))
+        self.torque_limit = None if torque_limit is None else np.broadcast_to(
+            np.asarray(torque_limit, dtype=float), (n,)).copy()
+        if name is not None:
+            self.name = name
+        # eta, epsilon_M (and robust_gain_max): a number, or one per joint (the inertia-aware scaling)
+        self.epsilon_M, self.eta = _number_or_joints(epsilon_M, n), _number_or_joints(eta, n)
+        self.gamma1, self.gamma2 = float(gamma1), float(gamma2)
+        self.lambda0, self.omega0 = float(lambda0), float(omega0)
+        self.nn_input = nn_input
+        self.tau_max = tau_cap
+        self._tau_min = -tau_cap
+        self._saturated = bool(np.isfinite(tau_cap).any())
+        self.adaptation_gate, self.gate_lambda = float(adaptation_gate), bool(gate_lambda)
+        self.gate_on_error = bool(gate_on_error)
+        self.adaptation_error_bound = float(adaptation_error_bound)
+        self.initial_weights, self.seed = initial_weights, int(seed)
+        self.random_range = (float(random_range[0]), float(random_range[1]))
+        # The parts (each its own tested object; see the modules they come from).
+        self.nominal = nominal
+        self.feedforward = None if nominal is None else ModelFeedforward(nominal, n)
+        if nominal is not None:
+            self.log_names = (*type(self).log_names, "f_nominal")  # type: ignore[misc]
+        self.regressor: RBFRegressor | StructuredRegressor
+        if nn_input == "structured":
+            if trajectory is None:
+                raise ConfigurationError("trajectory: needed for nn_input='structured' (the box of q it covers)")
+            self.regressor = StructuredRegressor.for_trajectory(
+                n, trajectory, horizon, margin=float(structure_margin), points=int(structure_points),
+                max_nodes=int(nodes), width_factor=float(width_factor), seed=int(seed))
+        else:
+            self.regressor = RBFRegressor(n, nn_input, centres, nodes, width, width_factor, bias, normalize,
+                                          error_scale, trajectory, horizon, int(seed), self.random_range)
+        self.weight_law = WeightLaw(self.eta, theta_modification, float(modification_gain), float(theta_max),
+                                    float(weight_normalization))
+        self.lambda_law = LambdaLaw(float(gamma1), float(lambda_dead_zone), float(lambda_leakage), float(lambda_max))
+        self.omega_law = OmegaLaw(float(gamma2), float(omega_min))
+        self.robust = RobustTerm(_number_or_joints(robust_gain_max, n), float(omega_min))
+        self.sliding = SlidingTerm(self.epsilon_M)
+        self.shaper = QuinticBlend(float(blend_time))
+        self.reset()
+
+    # ------------------------------------------------------------------ parts
+    # The safeguards' values, read from the parts that own them (one home each).
+    robust_gain_max = property(lambda self: self.robust.gain_max, doc="k_max of the robust term [N m s/rad]")
+    omega_min = property(lambda self: self.omega_law.omega_min, doc="floor on omega")
+    theta_max = property(lambda self: self.weight_law.theta_max, doc="projection radius of theta-hat")
+    theta_modification = property(lambda self: self.weight_law.modification, doc="weight-law modification")
+    modification_gain = property(lambda self: self.weight_law.gain, doc="sigma or nu of the modification")
+    lambda_max = property(lambda self: self.lambda_law.lambda_max, doc="cap on lambda-hat [N m]")
+    lambda_leakage = property(lambda self: self.lambda_law.leakage, doc="leakage of lambda-hat [1/s]")
+    lambda_dead_zone = property(lambda self: self.lambda_law.dead_zone, doc="dead zone of (10) [rad/s]")
+
+    @property
+    def network(self) -> RBFNetwork:
+        """The RBF network of the regressor (for a structured regressor: :math:`\\psi(q)`)."""
+        return self.regressor.network
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Initial weights (zero or seeded random), :math:`\\hat\\lambda(0)`, :math:`\\omega(0)`, the shaper
+        (for a batch: the same initial state for every run)."""
+        F = self.regressor.features
+        if self.initial_weights == "random":
+            rng = np.random.default_rng([self.seed, 1])
+            low, high = self.random_range
+            theta = rng.uniform(low, high, size=(F, self.n))
+        else:
+            theta = np.zeros((F, self.n))
+        batch = () if self.batch_size is None else (self.batch_size,)
+        # F innermost in memory, for one run as for a batch: the weight law's loops then run along F (WeightLaw.rate)
+        self.theta = batched_weights(theta, self.batch_size) if self.batch_size is not None else \
+            np.ascontiguousarray(theta.T).T
+        self.lambda_hat = np.full(batch, self.lambda0) if batch else self.lambda0
+        self.omega = self.omega0  # the same for every run: its law sees no signal
+        self.f_hat = np.zeros((*batch, self.n))
+        self.f_nominal = np.zeros((*batch, self.n))
+        norm = float(np.linalg.norm(theta))
+        self.weight_norm = np.full(batch, norm) if batch else norm
+        self.shaper.reset()
+
+    def _own_parts(self) -> None:
+        self.shaper = copy.copy(self.shaper)  # its offset is per run (fixed at the first call)
+
+    def state(self) -> dict[str, Any]:
+        """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``."""
+        return {"theta": self.theta.copy(), "lambda_hat": self.lambda_hat, "omega": self.omega}
+
+    # ------------------------------------------------------------------ terms
+    rho = staticmethod(rho)
+
+    def robust_term(self, s: np.ndarray, rho: float) -> np.ndarray:
+        r""":math:`\tau_{rc}` (9) at the current :math:`\hat\lambda, \omega` ``(n,)`` [N m]
+        (:class:`~ffsr_pin.control.robust_terms.RobustTerm`)."""
+        return self.robust(s, rho, self.lambda_hat, self.omega)
+
+    def sliding_term(self, s: np.ndarray) -> np.ndarray:
+        r""":math:`\tau_{SL} = \varepsilon_M \tanh(s)` (16) ``(n,)`` [N m]."""
+        return self.sliding(s)
+
+    def network_output(self, phi: np.ndarray) -> np.ndarray:
+        r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)``."""
+        return network_output(phi, self.theta)
+
+    def weight_rate(self, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
+        r""":math:`\dot{\hat\theta}` ``(F, n)`` from (18) with the chosen modification (``s`` as used by the law)."""
+        return self.weight_law.rate(self.theta, phi, s)
+
+    # ---------------------------------------------------------------- control
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
+        # One implementation for one run (q, dq (n,)) and a batch (B, n): see controllers.batching.
+        ref = self.shaper(t, q, dq, ref)
+        e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
+        phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
+        f_hat = self.network_output(phi)
+        if self.feedforward is not None:
+            self.f_nominal = self.feedforward(q, dq, dq_r, ddq_r)
+            f_hat = f_hat + self.f_nominal
+        rho_ = rho(e, de)
+        tau = (f_hat + self.sliding(s) + apply_gain(self.Kp, e) + apply_gain(self.Kd, de)
+               + self.robust(s, rho_, self.lambda_hat, self.omega))
+        excess = None
+        if self._saturated:  # two ufuncs: np.clip's Python-level wrapper costs several times more
+            command = tau
+            tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
+            excess = command - tau  # what the actuator cannot deliver (0 where unsaturated)
+        self.f_hat = f_hat
+        z: Any = None  # the gate variable, only when there is a gate
+        if self.adaptation_gate != np.inf:
+            z = max_abs(s)
+            if self.gate_on_error:
+                z = maximum(z, max_abs(apply_gain(self.Lambda, e)))
+        self._advance(phi, s, z, rho_, excess)
+        return tau
+
+    def _advance(self, phi: np.ndarray, s: np.ndarray, z: Any, rho: Any, excess: np.ndarray | None = None) -> None:
+        """Advance theta, lambda_hat, omega over one period (explicit Euler; exact flow for omega).
+
+        ``z`` is the gate variable ``max(|s|_inf, |Lambda e|_inf)`` (per run for a batch; ``None``: no gate);
+        ``excess`` ``(n,)`` (a batch: ``(B, n)``) the command beyond the saturation (``None``: none), for the
+        conditional integration (class docstring, ``torque_limit``)."""
+        dt = float(self.dt)  # type: ignore[arg-type]
+        open_gate = True if z is None else z <= self.adaptation_gate
+        bound = self.adaptation_error_bound
+        s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
+        s_w, stalled = s_a, None
+        if excess is not None:
+            # Conditional integration: theta's column i moves f_hat_i by eta |phi|^2 s_i dt, lambda-hat raises the
+            # robust term k s along s. Neither integrates while that pushes a saturated joint further out.
+            pushing = s_a * excess > 0.0
+            s_w = np.where(pushing, 0.0, s_a)
+            stalled = pushing.any(axis=-1)
+        if is_scalar(open_gate):
+            if open_gate:
+                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
+        else:  # a batch: the closed gates keep their runs' weights
+            theta, weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
+            self.theta = choose(open_gate, theta, self.theta)
+            self.weight_norm = np.where(open_gate, weight_norm, self.weight_norm)
+        grow = (open_gate or not self.gate_lambda) if is_scalar(open_gate) else open_gate | (not self.gate_lambda)
+        if stalled is not None:
+            grow = (grow and not bool(stalled)) if np.ndim(stalled) == 0 else grow & ~stalled
+        self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=grow)
+        self.omega = self.omega_law.step(self.omega, dt)
