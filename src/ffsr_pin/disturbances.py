@@ -97,6 +97,11 @@ class PaperDisturbance(Disturbance):
         return stacked
 
 
+#: ``v_s`` [rad/s], the width of the smoothed sign of Coulomb friction by default (:class:`Friction`, a scenario
+#: file's ``[disturbance] smoothing_velocity``).
+COULOMB_SMOOTHING_VELOCITY = 1e-2
+
+
 class Friction(Disturbance):
     r"""Smooth viscous plus Coulomb friction :math:`d = b \dot q + f_c \tanh(\dot q / v_s)`.
 
@@ -107,7 +112,7 @@ class Friction(Disturbance):
     """
 
     def __init__(self, viscous: float | np.ndarray = 0.0, coulomb: float | np.ndarray = 0.0,
-                 smoothing_velocity: float = 1e-2) -> None:
+                 smoothing_velocity: float = COULOMB_SMOOTHING_VELOCITY) -> None:
         if smoothing_velocity <= 0:
             raise ConfigurationError("friction smoothing_velocity must be positive")
         self.viscous = np.asarray(viscous, dtype=float)

@@ -80,6 +80,13 @@ DEFAULT_BASE_MASS = 500.0
 DEFAULT_BASE_INERTIA = (100.0, 100.0, 100.0)
 DEFAULT_BASE_SIZE = 1.0
 
+
+def default_mount(base_size: float = DEFAULT_BASE_SIZE) -> pin.SE3:
+    """Where an example-robot-data arm's root sits on its base by default (:meth:`SpaceRobot.from_example_robot`,
+    a scenario file's ``[robot] mount``): the centre of the top face of the base cube of edge ``base_size``
+    [m], ``z = base_size / 2``, axes aligned with the base frame."""
+    return pin.SE3(np.eye(3), np.array([0.0, 0.0, base_size / 2]))
+
 #: Condition number of H_b above which the momentum reduction is refused.
 MAX_BASE_CONDITION = 1e12
 
@@ -321,7 +328,7 @@ class SpaceRobot:
             base_inertia: base rotational inertia about its centre of mass
                 [kg m^2], ``(3,)`` principal moments or ``(3, 3)``.
             base_size: edge of the cube drawn for the base [m] (visual only).
-            mount: pose of the arm's root in the base frame (default: on the
+            mount: pose of the arm's root in the base frame (default: :func:`default_mount`, on the
                 top face, ``z = base_size / 2``).
             lock_joints: joint names to lock; default: every joint whose name
                 contains one of :data:`GRIPPER_JOINT_KEYWORDS`. Mimic joints
@@ -359,7 +366,7 @@ class SpaceRobot:
                                  coal.Box(base_size, base_size, base_size))
         box.meshColor = np.array([0.75, 0.75, 0.8, 1.0])
         base_visuals.addGeometryObject(box)
-        mount = mount if mount is not None else pin.SE3(np.eye(3), np.array([0.0, 0.0, base_size / 2]))
+        mount = mount if mount is not None else default_mount(base_size)
         try:
             model, visuals = pin.appendModel(base, arm.model, base_visuals, arm.visual_model, base_frame, mount)
         except ValueError as error:
