@@ -3,9 +3,9 @@
 Each generated block sits between ``<!-- BEGIN generated: NAME (...) -->`` and ``<!-- END generated: NAME -->``
 in a page (the markers of ``ffsr_pin.control.registry.update_docs``, one mechanism for every generated block):
 
-* ``scenario-keys`` (docs/cli.md): every table and key of a scenario file, from the TOML blocks the readers
-  declare in their docstrings (``scenario.files.reader``, ``.task``, ``.events``), whose completeness
-  ``tests/test_docs_numbers.py`` checks against the keys the readers accept (cheap);
+* ``scenario-keys`` (docs/cli.md): every table and key of a scenario file, written from the declared schema
+  (``ffsr_pin.scenario.files.reader.key_list``: the tables of ``scenario.files.schema``), whose completeness
+  ``tests/test_docs_numbers.py`` checks against the keys the reader accepts (cheap);
 * ``check-two-link`` (docs/cli.md): what ``ffsr-pin check two_link`` prints (about a second);
 * ``reproduction-table`` (docs/reproduction.md): the comparison table of the paper scenario's six
   controllers (examples/two_link.py's runs, about 30 s on one core; wall times left out);
@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import difflib
-import inspect
 import io
 import os
 import re
@@ -38,27 +37,11 @@ ROBUST_FIGURES = ["fig1_model", "fig2_tracking_joint1", "fig3_tracking_joint2", 
                   "fig5_torque_joint2", "errors", "base"]
 
 
-def _toml_block(docstring: str) -> str:
-    """The first ``.. code-block:: toml`` of a reST docstring, dedented."""
-    lines = docstring.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.strip() == ".. code-block:: toml") + 1
-    body: list[str] = []
-    for line in lines[start:]:
-        if line.strip() and not line.startswith("    "):
-            break
-        body.append(line[4:])
-    return "\n".join(body).strip("\n")
-
-
 def scenario_keys() -> str:
-    """Every table and key of a scenario file: the readers' declared TOML blocks, in file order."""
-    from ffsr_pin.scenario.files import events, reader, task
+    """Every table and key of a scenario file: the declared schema's key list, in file order."""
+    from ffsr_pin.scenario.files.reader import key_list
 
-    main = _toml_block(inspect.getdoc(reader) or "")
-    # the reader's block names [task], [target] and [[event]] in one line each: the modules that read them say more
-    main = re.sub(r"^\[target\].*\n\[\[event\]\].*$", "", main, flags=re.M).rstrip()
-    return "\n\n".join(["```toml", main, _toml_block(inspect.getdoc(task) or ""),
-                        _toml_block(inspect.getdoc(events) or "")]).replace("```toml\n\n", "```toml\n") + "\n```"
+    return "```toml\n" + key_list() + "\n```"
 
 
 def _check(target: str, folder: Path | None = None) -> str:

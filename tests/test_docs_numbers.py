@@ -10,22 +10,22 @@ from typing import Any
 import docs_numbers
 import pytest
 
-from ffsr_pin.scenario.files import events, reader, task
+from ffsr_pin.scenario.files import reader, schema
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def accepted_keys(monkeypatch: pytest.MonkeyPatch) -> dict[str, set[str]]:
-    """``table -> keys its reader accepts``, recorded while every example file is read."""
+    """``table -> keys its reader accepts``, recorded while every example file is read (every table goes through
+    the schema's one reader)."""
     seen: dict[str, set[str]] = {}
-    for module in (reader, task, events):
-        original = module._table
+    original = schema.check_table
 
-        def record(value: Any, key: str, ctx: Any, allowed: tuple[str, ...], _original: Any = original) -> Any:
-            seen.setdefault(re.sub(r"\[\d+\]", "", key) or "(top level)", set()).update(allowed)
-            return _original(value, key, ctx, allowed)
+    def record(value: Any, key: str, ctx: Any, allowed: tuple[str, ...]) -> Any:
+        seen.setdefault(re.sub(r"\[\d+\]", "", key) or "(top level)", set()).update(allowed)
+        return original(value, key, ctx, allowed)
 
-        monkeypatch.setattr(module, "_table", record)
+    monkeypatch.setattr(schema, "check_table", record)
     for path in sorted((ROOT / "examples").glob("*.toml")):
         reader.load_spec(path)
     return seen
@@ -38,7 +38,7 @@ def test_the_key_list_names_every_key_the_readers_accept(monkeypatch: pytest.Mon
         assert table in keys, f"no example file has a {table} table"
     missing = {f"{table}.{key}" for table, names in keys.items() for key in names
                if not re.search(rf"(^|[^A-Za-z_]){re.escape(key)}([^A-Za-z_]|$)", block, flags=re.M)}
-    assert not missing, f"keys the readers accept but the docstrings' TOML blocks do not name: {sorted(missing)}"
+    assert not missing, f"keys the readers accept but the generated key list does not name: {sorted(missing)}"
     for table in ("[task]", "[task.path]", "[target]", "[[event]]", "[[wrench]]", "[simulation]"):
         assert table in block
 

@@ -1,35 +1,18 @@
 r"""The ``[plan]`` table of a scenario file: a motion planned with Crocoddyl instead of ``[trajectory]``.
 
+Declared in :data:`PLAN` (with :data:`OBJECTIVE`, the weights of :class:`~ffsr_pin.planning.Objective`, and
+:data:`THRUSTERS`; :mod:`ffsr_pin.scenario.files.schema`, listed in ``docs/cli.md``), the defaults read from
+:func:`~ffsr_pin.planning.plan_motion`:
+
 .. code-block:: toml
 
     [plan]
     frame = "panda_hand_tcp"          # the goal frame (default: SpaceRobot.end_effector_frame)
-    goal_position = [0.64, 0.2, 1.14] # [m], world (the base starts at the origin, identity)
-    goal_orientation = "free"         # "free" (default), "hold" (the frame's initial orientation),
-                                      #   or a unit quaternion [x, y, z, w] (world)
-    # goal_velocity = [0.0, 0.0, 0.0] # [m/s], the frame's world velocity at the end (default: the
-                                      #   joints at rest, costed by objective.final_rest)
-    # goal = "target"                 # instead of goal_position / goal_velocity: the [target]'s grasp
-                                      #   point, position and world velocity at t = duration, predicted
-                                      #   by its own torque-free motion (a capture approach)
+    goal_position = [0.64, 0.2, 1.14] # [m], world (or goal = "target": the [target]'s grasp point)
     duration = 3.0                    # [s], a whole number of steps
-    step = 0.025                      # [s], knot spacing (a whole number of control periods)
-    max_iterations = 300              # Box-FDDP iterations at most
-    torque_limits = "urdf"            # "urdf" (the URDF's effort limits), a number or (n,) [N m]
-    compare = ["quintic", "reaction_null_space"]   # baselines ``ffsr-pin plan`` runs (default both)
-    # thrusters = { force = 5.0, torque = 2.0 }   # base thrusters: a 6-D wrench on the base (its frame) as
-                                      #   extra controls, each force component <= force [N], each torque
-                                      #   component <= torque [N m]; costed by objective.thrust (default: none)
 
-    [plan.objective]                  # weights (ffsr_pin.planning.Objective); defaults shown
+    [plan.objective]                  # weights (ffsr_pin.planning.Objective)
     base_attitude = 1e5
-    smoothness = 1e-2
-    effort = 1e-4
-    goal_position = 1e5
-    goal_orientation = 1e3
-    goal_velocity = 1e3
-    final_rest = 1e2
-    thrust = 1e-2                     # [1/(N^2 s)], the thrusters' wrench (with thrusters only)
 
 The plan starts from ``[initial].q`` at rest (``[initial].dq`` must be zero). Building the scenario
 solves the plan (:func:`plan_from_spec`); its trajectory is the plan's. The parsing follows
@@ -46,99 +29,48 @@ import pinocchio as pin
 
 from ...exceptions import ConfigurationError, FfsrPinError, ShapeError
 from ...model.robot import SpaceRobot
-from ...planning import DEFAULT_STEP, Objective, Plan, plan_motion
+from ...planning import Objective, Plan, plan_motion
 from ...sim.target import Target, predict_grasp
-from .values import _array, _Context, _is_number, _number, _string, _table, _type_name
+from .schema import Key, Table, default_of, read_table
+from .values import Context
 
-_PLAN_KEYS = ("frame", "goal", "goal_position", "goal_orientation", "goal_velocity", "duration", "step",
-              "max_iterations", "torque_limits", "compare", "objective", "thrusters")
 #: The baselines ``ffsr-pin plan`` can compare a plan with.
 BASELINES = ("quintic", "reaction_null_space")
 
 
-def _vector(value: Any, size: int, path: str, ctx: _Context) -> list[float]:
-    array = _array(value, path, ctx)
-    if array.shape != (size,):
-        raise ctx.error(path, f"expected {size} numbers, got {array.size}")
-    return [float(x) for x in array]
-
-
-def plan_spec(value: Any, ctx: _Context) -> dict[str, Any]:
-    """Validate a ``[plan]`` table and fill in its defaults (idempotent)."""
-    table = _table(value, "plan", ctx, _PLAN_KEYS)
-    out: dict[str, Any] = {"frame": _string(table, "frame", "plan.frame", ctx, None)}
-    goal = table.get("goal")
-    if goal is not None and goal != "target":
-        raise ctx.error("plan.goal", f"{goal!r}: the only named goal is 'target' (the [target]'s grasp point)")
-    out["goal"] = goal
-    if goal == "target":
+def _goal(out: dict[str, Any], path: str, ctx: Context) -> None:
+    """``goal = "target"`` sets the goal position and velocity; otherwise a goal position is required."""
+    if out["goal"] == "target":
         for key in ("goal_position", "goal_velocity"):
-            if table.get(key) is not None:
-                raise ctx.error(f"plan.{key}", "goal = 'target' sets it (the target's grasp point at the plan's end)")
-        out["goal_position"] = None
-    elif "goal_position" not in table:
-        raise ctx.error("plan.goal_position", "missing (required): the frame's goal [x, y, z] [m], world "
-                                              "(or goal = 'target')")
-    else:
-        out["goal_position"] = _vector(table["goal_position"], 3, "plan.goal_position", ctx)
-    orientation = table.get("goal_orientation", "free")
-    if isinstance(orientation, str):
-        if orientation not in ("free", "hold"):
-            raise ctx.error("plan.goal_orientation", f"{orientation!r} is not one of free, hold (or [x, y, z, w])")
-        out["goal_orientation"] = orientation
-    else:
-        quaternion = np.array(_vector(orientation, 4, "plan.goal_orientation", ctx))
-        if not abs(np.linalg.norm(quaternion) - 1.0) < 1e-6:
-            raise ctx.error("plan.goal_orientation", f"a unit quaternion [x, y, z, w] is needed, norm "
-                                                     f"{np.linalg.norm(quaternion):.6g}")
-        out["goal_orientation"] = quaternion.tolist()
-    velocity = table.get("goal_velocity")
-    out["goal_velocity"] = None if velocity is None else _vector(velocity, 3, "plan.goal_velocity", ctx)
-    out["duration"] = _number(table, "duration", "plan.duration", ctx, positive=True)
-    out["step"] = _number(table, "step", "plan.step", ctx, DEFAULT_STEP, positive=True)
+            if out[key] is not None:
+                raise ctx.error(f"{path}.{key}", "goal = 'target' sets it (the target's grasp point at the plan's end)")
+    elif out["goal_position"] is None:
+        raise ctx.error(f"{path}.goal_position", "missing (required): the frame's goal [x, y, z] [m], world "
+                                                 "(or goal = 'target')")
+    quaternion = out["goal_orientation"]
+    if not isinstance(quaternion, str) and not abs(np.linalg.norm(quaternion) - 1.0) < 1e-6:
+        raise ctx.error(f"{path}.goal_orientation", f"a unit quaternion [x, y, z, w] is needed, norm "
+                                                    f"{np.linalg.norm(quaternion):.6g}")
+
+
+def _whole_steps(out: dict[str, Any], path: str, ctx: Context) -> None:
     intervals = round(out["duration"] / out["step"])
     if intervals < 1 or abs(intervals * out["step"] - out["duration"]) > 1e-9 * out["duration"]:
-        raise ctx.error("plan.duration", f"{out['duration']:g} s is not a whole number of steps {out['step']:g} s")
-    out["max_iterations"] = _number(table, "max_iterations", "plan.max_iterations", ctx, 300, integer=True,
-                                    positive=True)
-    limits = table.get("torque_limits", "urdf")
-    if isinstance(limits, str):
-        if limits != "urdf":
-            raise ctx.error("plan.torque_limits", f"{limits!r}: expected 'urdf', a number or one per joint [N m]")
-        out["torque_limits"] = "urdf"
-    elif _is_number(limits):
-        out["torque_limits"] = _number(table, "torque_limits", "plan.torque_limits", ctx, positive=True)
-    else:
-        array = _array(limits, "plan.torque_limits", ctx)
-        if not (array > 0).all():
-            raise ctx.error("plan.torque_limits", f"every limit must be > 0, got {array.tolist()}")
-        out["torque_limits"] = array.tolist()
-    compare = table.get("compare", list(BASELINES))
-    if not (isinstance(compare, list) and all(isinstance(c, str) for c in compare)):
-        raise ctx.error("plan.compare", f"expected an array of names, got {_type_name(compare)}")
-    for name in compare:
-        if name not in BASELINES:
-            raise ctx.error("plan.compare", f"unknown baseline {name!r}; choose from {', '.join(BASELINES)}")
-    out["compare"] = list(compare)
-    thrusters = table.get("thrusters")
-    if thrusters is None:
-        out["thrusters"] = None
-    else:
-        bounds = _table(thrusters, "plan.thrusters", ctx, ("force", "torque"))
-        for key in ("force", "torque"):
-            if key not in bounds:
-                raise ctx.error(f"plan.thrusters.{key}", "missing (required): the bound per component "
-                                                         "[N] (force) / [N m] (torque)")
-        out["thrusters"] = {key: _number(bounds, key, f"plan.thrusters.{key}", ctx, positive=True)
-                            for key in ("force", "torque")}
-    weights = _table(table.get("objective", {}), "plan.objective", ctx, tuple(Objective.__dataclass_fields__))
-    defaults = Objective().as_dict()
-    out["objective"] = {name: _number(weights, name, f"plan.objective.{name}", ctx, default, nonnegative=True)
-                        for name, default in defaults.items()}
-    return out
+        raise ctx.error(f"{path}.duration", f"{out['duration']:g} s is not a whole number of steps {out['step']:g} s")
 
 
-def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: _Context, *,
+OBJECTIVE = Table("plan.objective", tuple(
+    Key(name, "number", default, doc="weight (ffsr_pin.planning.Objective)", sign="nonnegative")
+    for name, default in Objective().as_dict().items()),
+    "the weights of ffsr_pin.planning.Objective")
+THRUSTERS = Table("plan.thrusters", tuple(
+    Key(name, "number", unit=unit, doc=f"bound on each {name} component", sign="positive", example=example,
+        missing="missing (required): the bound per component [N] (force) / [N m] (torque)")
+    for name, unit, example in (("force", "N", 5.0), ("torque", "N m", 2.0))),
+    "base thrusters: a 6-D wrench on the base (its frame) as extra controls, costed by objective.thrust")
+_PLAN = plan_motion
+
+def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, ctx: Context, *,
                    target: Target | None = None, h: float | None = None, integrator: str = "rk4") -> Plan:
     """Solve the plan of a validated ``[plan]`` table from ``q0`` at rest (base at the origin, identity).
 
@@ -181,3 +113,32 @@ def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, c
                            (spec["thrusters"]["force"], spec["thrusters"]["torque"]))
     except (ConfigurationError, ShapeError) as error:
         raise ctx.error("plan", str(error)) from None
+
+
+PLAN = Table("plan", (
+    Key("frame", "string", None, doc="the goal frame (default: SpaceRobot.end_effector_frame)"),
+    Key("goal", "string", None, doc="instead of goal_position / goal_velocity: the [target]'s grasp point at "
+        "t = duration, predicted by its own motion", choices=("target",)),
+    Key("goal_position", "array", None, "m", "world (the base starts at the origin, identity)", shapes=((3,),),
+        example=[0.64, 0.2, 1.14]),
+    Key("goal_orientation", "array", "free", doc="\"hold\": the frame's initial one; or a unit quaternion "
+        "[x, y, z, w], world", words=("free", "hold"), shapes=((4,),)),
+    Key("goal_velocity", "array", None, "m/s", "the frame's world velocity at the end (default: at rest)",
+        shapes=((3,),)),
+    Key("duration", "number", unit="s", doc="a whole number of steps", sign="positive", example=3.0),
+    Key("step", "number", default_of(_PLAN, "step"), "s", "knot spacing (a whole number of control periods)",
+        sign="positive"),
+    Key("max_iterations", "integer", default_of(_PLAN, "max_iterations"), doc="Box-FDDP iterations at most",
+        sign="positive"),
+    Key("torque_limits", "array", "urdf", "N m", "a number or (n,) (or the URDF's effort limits)",
+        words=("urdf",), sign="positive", shapes=((), ("n",)), entry="limit"),
+    Key("compare", "strings", list(BASELINES), doc="baselines ffsr-pin plan runs", choices=BASELINES,
+        entry="baseline"),
+    Key("objective", "table", {}, table=OBJECTIVE),
+    Key("thrusters", "table", None, table=THRUSTERS),
+), "instead of [trajectory]: a motion planned with Crocoddyl (the plan extra)", (_goal, _whole_steps), plan_from_spec)
+
+
+def plan_spec(value: Any, ctx: Context) -> dict[str, Any]:
+    """Validate a ``[plan]`` table and fill in its defaults (idempotent)."""
+    return read_table(PLAN, value, "plan", ctx)

@@ -1,25 +1,17 @@
 r"""The ``[task]`` table of a scenario file: a task-space reference instead of ``[trajectory]``.
 
+Declared in :data:`TASK` (with :data:`PATH` and :data:`ROTATION`; :mod:`ffsr_pin.scenario.files.schema`,
+listed in ``docs/cli.md``), the IK defaults read from :func:`~ffsr_pin.control.task_space.paths.inverse_kinematics`:
+
 .. code-block:: toml
 
     [task]
     frame = "panda_hand_tcp"         # default: SpaceRobot.end_effector_frame
-    orientation = "hold"             # "hold": keep the initial orientation (a 6-D pose task);
-                                     # "free": position only (3-D task);
-                                     # or { axis = [0, 0, 1], angle = 0.5 }: rotate by angle [rad] about
-                                     #   a world axis along the path's timing law (geodesic on SO(3))
-    ik_step = 0.002                  # [s], step of the IK that gives the joint reference
-    ik_gain = 50.0                   # [1/s], its error feedback
-    ik_damping = 0.001               # its damped least squares
-    ik_tolerance = 0.01              # [m], farthest the IK's frame may stay from the path (else refused)
-    ik_angular_tolerance = 0.05      # [rad], largest orientation error of a pose task's IK (else refused)
+    orientation = "hold"             # "hold" (6-D pose task), "free" (3-D) or { axis = [0, 0, 1], angle = 0.5 }
 
     [task.path]                      # relative to the frame's initial position
-    kind = "circle"                  # "line" or "circle"
+    kind = "circle"                  # "line" (displacement) or "circle" (radius, axis, start_direction, angle)
     duration = 6.0                   # [s], quintic timing law
-    t0 = 0.5                         # [s], start time
-    # line:   displacement = [dx, dy, dz] [m]
-    # circle: radius [m], axis (normal), start_direction (centre -> initial position), angle [rad] (2 pi)
 
 The initial pose is the frame's at ``[initial].q`` with the base at the origin (what
 ``ffsr-pin simulate`` starts from). The parsing follows :mod:`ffsr_pin.scenario.files.reader` (``FILE: KEY: problem``).
@@ -35,84 +27,55 @@ import numpy as np
 import pinocchio as pin
 
 from ...control.task_space.paths import (
-    IK_ANGULAR_TOLERANCE,
-    IK_TOLERANCE,
     CartesianPath,
     CirclePath,
     LinePath,
     SlerpOrientation,
     TaskTrajectory,
+    inverse_kinematics,
 )
 from ...exceptions import FfsrPinError
 from ...model.robot import SpaceRobot
-from .values import _array, _Context, _number, _string, _table, _type_name
+from .schema import REQUIRED, Key, Table, default_of, read_table
+from .values import Context
 
 PATH_KINDS = ("line", "circle")
-_TASK_KEYS = ("frame", "orientation", "path", "ik_step", "ik_gain", "ik_damping", "ik_tolerance",
-              "ik_angular_tolerance")
-_PATH_KEYS = {"line": ("kind", "duration", "t0", "displacement"),
-              "circle": ("kind", "duration", "t0", "radius", "axis", "start_direction", "angle")}
+_IK = inverse_kinematics
 
 
-def _vector3(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = None) -> list[float]:
-    value = table.get(key, default)
-    if value is None:
-        raise ctx.error(path, "missing (required)")
-    array = _array(value, path, ctx)
-    if array.shape != (3,):
-        raise ctx.error(path, f"expected 3 numbers, got {array.size}")
-    if key in ("axis", "start_direction") and not np.linalg.norm(array) > 0:
-        raise ctx.error(path, "must be a nonzero vector")
-    return [float(x) for x in array]
-
-
-def task_spec(value: Any, ctx: _Context) -> dict[str, Any]:
-    """Validate a ``[task]`` table and fill in its defaults (idempotent)."""
-    table = _table(value, "task", ctx, _TASK_KEYS)
-    out: dict[str, Any] = {"frame": _string(table, "frame", "task.frame", ctx, None)}
-    orientation = table.get("orientation", "hold")
-    if isinstance(orientation, str):
-        if orientation not in ("hold", "free"):
-            raise ctx.error("task.orientation", f"{orientation!r} is not one of hold, free (or a table)")
-        out["orientation"] = orientation
-    elif isinstance(orientation, Mapping):
-        rotation = _table(orientation, "task.orientation", ctx, ("axis", "angle"))
-        out["orientation"] = {"axis": _vector3(rotation, "axis", "task.orientation.axis", ctx),
-                              "angle": _number(rotation, "angle", "task.orientation.angle", ctx)}
-    else:
-        raise ctx.error("task.orientation", f"expected a string or a table, got {_type_name(orientation)}")
-    out["ik_step"] = _number(table, "ik_step", "task.ik_step", ctx, 2e-3, positive=True)
-    out["ik_gain"] = _number(table, "ik_gain", "task.ik_gain", ctx, 50.0, nonnegative=True)
-    out["ik_damping"] = _number(table, "ik_damping", "task.ik_damping", ctx, 1e-3, nonnegative=True)
-    out["ik_tolerance"] = _number(table, "ik_tolerance", "task.ik_tolerance", ctx, IK_TOLERANCE, positive=True)
-    out["ik_angular_tolerance"] = _number(table, "ik_angular_tolerance", "task.ik_angular_tolerance", ctx,
-                                          IK_ANGULAR_TOLERANCE, positive=True)
-    if "path" not in table:
-        raise ctx.error("task.path", "missing [task.path] table (required)")
-    raw_path = table["path"]
-    if not isinstance(raw_path, Mapping):
-        raise ctx.error("task.path", f"expected a table, got {_type_name(raw_path)}")
-    kind = _string(raw_path, "kind", "task.path.kind", ctx, choices=PATH_KINDS)
-    path_table = _table(raw_path, "task.path", ctx, _PATH_KEYS[kind])
-    path: dict[str, Any] = {"kind": kind,
-                            "duration": _number(path_table, "duration", "task.path.duration", ctx, positive=True),
-                            "t0": _number(path_table, "t0", "task.path.t0", ctx, 0.0, nonnegative=True)}
-    if kind == "line":
-        path["displacement"] = _vector3(path_table, "displacement", "task.path.displacement", ctx)
-    else:
-        path["radius"] = _number(path_table, "radius", "task.path.radius", ctx, positive=True)
-        path["axis"] = _vector3(path_table, "axis", "task.path.axis", ctx)
-        path["start_direction"] = _vector3(path_table, "start_direction", "task.path.start_direction", ctx)
-        axis, direction = np.array(path["axis"]), np.array(path["start_direction"])
+def _not_parallel(out: dict[str, Any], path: str, ctx: Context) -> None:
+    if out["kind"] == "circle":
+        axis, direction = np.array(out["axis"]), np.array(out["start_direction"])
         if np.linalg.norm(np.cross(axis, direction)) < 1e-9 * np.linalg.norm(axis) * np.linalg.norm(direction):
-            raise ctx.error("task.path.start_direction", "is parallel to the axis")
-        path["angle"] = _number(path_table, "angle", "task.path.angle", ctx, 2 * math.pi)
-    out["path"] = path
-    return out
+            raise ctx.error(f"{path}.start_direction", "is parallel to the axis")
 
+
+def _vector(name: str, doc: str, kinds: tuple[str, ...], **options: Any) -> Key:
+    return Key(name, "array", REQUIRED, "m" if name == "displacement" else "", doc, shapes=((3,),), kinds=kinds,
+               **options)
+
+
+PATH = Table("task.path", (
+    Key("kind", "string", doc="the path, relative to the frame's initial position", choices=PATH_KINDS,
+        example="circle"),
+    Key("duration", "number", unit="s", doc="quintic timing law", sign="positive", example=6.0),
+    Key("t0", "number", 0.0, "s", "start time", sign="nonnegative"),
+    _vector("displacement", "[dx, dy, dz]", ("line",)),
+    Key("radius", "number", unit="m", doc="", sign="positive", kinds=("circle",), example=0.1),
+    _vector("axis", "the circle's normal", ("circle",), sign="nonzero", example=[0.0, 0.0, 1.0]),
+    _vector("start_direction", "centre -> initial position", ("circle",), sign="nonzero",
+            example=[1.0, 0.0, 0.0]),
+    Key("angle", "number", 2 * math.pi, "rad", "swept", kinds=("circle",)),
+), "relative to the frame's initial position", (_not_parallel,))
+
+ROTATION = Table("task.orientation", (
+    Key("axis", "array", unit="", doc="a world axis", shapes=((3,),), sign="nonzero", example=[0.0, 0.0, 1.0]),
+    Key("angle", "number", unit="rad", doc="rotated by along the path's timing law (geodesic on SO(3))",
+        example=0.5),
+), "instead of \"hold\" / \"free\": a rotation about a world axis")
 
 def task_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, t_final: float,
-                    ctx: _Context) -> TaskTrajectory:
+                    ctx: Context) -> TaskTrajectory:
     """The :class:`~ffsr_pin.control.task_space.paths.TaskTrajectory` of a validated ``[task]`` table."""
     frame = spec["frame"] or robot.end_effector_frame
     try:
@@ -146,3 +109,24 @@ def task_trajectory(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, 
                               angular_tolerance=spec["ik_angular_tolerance"])
     except FfsrPinError as error:
         raise ctx.error("task", str(error)) from None
+
+
+TASK = Table("task", (
+    Key("frame", "string", None, doc="default: SpaceRobot.end_effector_frame", example="panda_hand_tcp"),
+    Key("orientation", "table", "hold", doc="\"hold\": the initial orientation (6-D pose task); \"free\": "
+        "position only (3-D)", words=("hold", "free"), table=ROTATION, example="hold"),
+    Key("ik_step", "number", default_of(_IK, "step"), "s", "step of the IK that gives the joint reference",
+        sign="positive"),
+    Key("ik_gain", "number", default_of(_IK, "gain"), "1/s", "its error feedback", sign="nonnegative"),
+    Key("ik_damping", "number", default_of(_IK, "damping"), doc="its damped least squares", sign="nonnegative"),
+    Key("ik_tolerance", "number", default_of(_IK, "tolerance"), "m",
+        "farthest the IK's frame may stay from the path (else refused)", sign="positive"),
+    Key("ik_angular_tolerance", "number", default_of(_IK, "angular_tolerance"), "rad",
+        "largest orientation error of a pose task's IK (else refused)", sign="positive"),
+    Key("path", "table", table=PATH, missing="missing [task.path] table (required)"),
+), "instead of [trajectory]: a task-space reference", builder=task_trajectory)
+
+
+def task_spec(value: Any, ctx: Context) -> dict[str, Any]:
+    """Validate a ``[task]`` table and fill in its defaults (idempotent)."""
+    return read_table(TASK, value, "task", ctx)

@@ -1,9 +1,8 @@
 """Reading the values of a scenario file (TOML) with messages that name the file and the key.
 
-The shared checks of :mod:`ffsr_pin.scenario.files.reader` and :mod:`ffsr_pin.scenario.files.task`:
-a table's allowed keys, strings with choices, finite numbers, rectangular
-arrays. Each failure is a :class:`~ffsr_pin.exceptions.ConfigurationError`
-``FILE: KEY: problem``.
+The checks of single values that the schema's reader (:mod:`ffsr_pin.scenario.files.schema`) applies by
+each key's declaration: a table's allowed keys, strings with choices, finite numbers, rectangular arrays.
+Each failure is a :class:`~ffsr_pin.exceptions.ConfigurationError` ``FILE: KEY: problem``.
 """
 
 from __future__ import annotations
@@ -19,7 +18,7 @@ from ...exceptions import ConfigurationError
 _REQUIRED = object()
 
 
-class _Context:
+class Context:
     """Where a value comes from, for messages: ``FILE: KEY: problem``."""
 
     def __init__(self, source: str | None) -> None:
@@ -30,25 +29,25 @@ class _Context:
         return ConfigurationError(f"{prefix}{key}: {message}")
 
 
-def _type_name(value: Any) -> str:
+def type_name(value: Any) -> str:
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
             dict: "a table"}.get(type(value), type(value).__name__)
 
 
-def _is_number(value: Any) -> bool:
+def is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _table(value: Any, key: str, ctx: _Context, allowed: tuple[str, ...]) -> dict[str, Any]:
+def check_table(value: Any, key: str, ctx: Context, allowed: tuple[str, ...]) -> dict[str, Any]:
     if not isinstance(value, Mapping):
-        raise ctx.error(key, f"expected a table, got {_type_name(value)}")
+        raise ctx.error(key, f"expected a table, got {type_name(value)}")
     for name in value:
         if name not in allowed:
             raise ctx.error(f"{key}.{name}" if key else name, unknown_key_message(name, allowed, "key"))
     return dict(value)
 
 
-def _string(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = _REQUIRED,
+def read_string(table: Mapping[str, Any], key: str, path: str, ctx: Context, default: Any = _REQUIRED,
             choices: tuple[str, ...] | None = None) -> Any:
     value = table.get(key, default)
     if value is _REQUIRED:
@@ -56,13 +55,13 @@ def _string(table: Mapping[str, Any], key: str, path: str, ctx: _Context, defaul
     if value is None:
         return None
     if not isinstance(value, str):
-        raise ctx.error(path, f"expected a string, got {_type_name(value)}")
+        raise ctx.error(path, f"expected a string, got {type_name(value)}")
     if choices is not None and value not in choices:
         raise ctx.error(path, f"{value!r} is not one of {', '.join(choices)}")
     return value
 
 
-def _number(table: Mapping[str, Any], key: str, path: str, ctx: _Context, default: Any = _REQUIRED, *,
+def read_number(table: Mapping[str, Any], key: str, path: str, ctx: Context, default: Any = _REQUIRED, *,
             positive: bool = False, nonnegative: bool = False, integer: bool = False) -> Any:
     value = table.get(key, default)
     if value is _REQUIRED:
@@ -70,9 +69,9 @@ def _number(table: Mapping[str, Any], key: str, path: str, ctx: _Context, defaul
     if value is None:
         return None
     if integer and not (isinstance(value, int) and not isinstance(value, bool)):
-        raise ctx.error(path, f"expected an integer, got {_type_name(value)}")
-    if not _is_number(value):
-        raise ctx.error(path, f"expected a number, got {_type_name(value)}")
+        raise ctx.error(path, f"expected an integer, got {type_name(value)}")
+    if not is_number(value):
+        raise ctx.error(path, f"expected a number, got {type_name(value)}")
     if not np.isfinite(value):
         raise ctx.error(path, f"must be finite, got {value}")
     if positive and not value > 0:
@@ -82,10 +81,10 @@ def _number(table: Mapping[str, Any], key: str, path: str, ctx: _Context, defaul
     return int(value) if integer else float(value)
 
 
-def _array(value: Any, path: str, ctx: _Context, *, ndim: tuple[int, ...] = (1,)) -> np.ndarray:
+def read_array(value: Any, path: str, ctx: Context, *, ndim: tuple[int, ...] = (1,)) -> np.ndarray:
     """A finite float array from a TOML array (of arrays), checked for type and rectangularity."""
     if not isinstance(value, list):
-        raise ctx.error(path, f"expected an array, got {_type_name(value)}")
+        raise ctx.error(path, f"expected an array, got {type_name(value)}")
     rows = value if value and isinstance(value[0], list) else None
     if rows is not None:
         if 2 not in ndim:
@@ -98,23 +97,14 @@ def _array(value: Any, path: str, ctx: _Context, *, ndim: tuple[int, ...] = (1,)
             raise ctx.error(path, "expected an array of arrays (a matrix)")
         flat = value
     for x in flat:
-        if not _is_number(x):
-            raise ctx.error(path, f"expected numbers, found {_type_name(x)}")
+        if not is_number(x):
+            raise ctx.error(path, f"expected numbers, found {type_name(x)}")
     array = np.array(value, dtype=float)
     if not np.isfinite(array).all():
         raise ctx.error(path, "must be finite")
     return array
 
 
-def _vector_or_number(value: Any, path: str, ctx: _Context, *, nonnegative: bool = False) -> float | np.ndarray:
-    if _is_number(value):
-        return _number({"v": value}, "v", path, ctx, nonnegative=nonnegative)
-    array = _array(value, path, ctx)
-    if nonnegative and (array < 0).any():
-        raise ctx.error(path, f"must not be negative, got {array.tolist()}")
-    return array
-
-
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
     """A nested list for an array (what TOML gives), so that a validated spec validates again."""
     return value.tolist() if isinstance(value, np.ndarray) else value
