@@ -31,7 +31,7 @@ from ...exceptions import ConfigurationError, FfsrPinError, ShapeError
 from ...model.robot import SpaceRobot
 from ...planning import Objective, Plan, plan_motion
 from ...sim.target import Target, predict_grasp
-from .schema import Key, Table, default_of, read_table
+from .schema import Key, Table, default_of, joint_arrays, read_table
 from .values import Context
 
 #: The baselines ``ffsr-pin plan`` can compare a plan with.
@@ -100,14 +100,12 @@ def plan_from_spec(spec: Mapping[str, Any], robot: SpaceRobot, q0: np.ndarray, c
         if target is None:
             raise ctx.error("plan.goal", "goal = 'target' needs a [target] table")
         goal, velocity = predict_grasp(target, spec["duration"], h=h or spec["step"], integrator=integrator)
-    limits = spec["torque_limits"]
-    if isinstance(limits, list) and len(limits) != robot.n:
-        raise ctx.error("plan.torque_limits", f"has {len(limits)} entries, the robot has {robot.n} joints")
+    limits = joint_arrays(PLAN, spec, robot.n, "plan", ctx)["torque_limits"]  # (n,): one per joint
     try:
         return plan_motion(robot, goal, spec["duration"], frame=frame,
                            goal_orientation=orientation, goal_velocity=velocity, q0=q0,
                            objective=Objective(**spec["objective"]),
-                           torque_limits=None if limits == "urdf" else limits, step=spec["step"],
+                           torque_limits=None if isinstance(limits, str) else limits, step=spec["step"],
                            max_iterations=spec["max_iterations"],
                            thrusters=None if spec.get("thrusters") is None else
                            (spec["thrusters"]["force"], spec["thrusters"]["torque"]))
