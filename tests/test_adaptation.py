@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from ffsr_pin.control.adaptation import LambdaLaw, OmegaLaw, WeightLaw, batched_weights
+from ffsr_pin.control.regressors import KroneckerFeatures
 from ffsr_pin.exceptions import ConfigurationError
 
 STEP = 1e-13
@@ -36,14 +37,15 @@ def reference_weight_step(law: WeightLaw, theta: np.ndarray, phi: np.ndarray, s:
     features, joints = theta.shape
     rows = phi.shape[0]
     power = sum(float(phi[r, f]) ** 2 for r in range(rows) for f in range(features))
-    eta = law.eta / max(1.0, law.normalization * power / rows)
+    etas = [float(x) for x in np.broadcast_to(law.eta, (joints,))]  # a number or one per joint
     s_norm = math.sqrt(sum(float(x) ** 2 for x in s))
     new = np.empty_like(theta)
     for f in range(features):
         for i in range(joints):
             row = 0 if rows == 1 else i
+            eta = etas[i] / max(1.0, law.normalization * power / rows)
             mu = {"none": 0.0, "sigma": law.gain * theta[f, i],
-                  "e": law.eta * law.gain * s_norm * theta[f, i]}[law.modification]
+                  "e": etas[i] * law.gain * s_norm * theta[f, i]}[law.modification]
             new[f, i] = theta[f, i] + dt * (eta * phi[row, f] * s[i] - mu)
     size = math.sqrt(sum(float(x) ** 2 for x in new.ravel()))
     if size > law.theta_max:
@@ -232,3 +234,34 @@ def test_omega_decays_exactly_and_stops_at_its_floor() -> None:
         omega = OmegaLaw(0.1).step(omega, 0.2)
     assert omega == pytest.approx(math.exp(-0.2), rel=1e-14)  # a flow: steps compose exactly
     assert OmegaLaw(0.1, omega_min=0.5).step(0.6, 100.0) == 0.5
+
+
+# ------------------------------------------------------------------ factored (Kronecker) features, one run
+@pytest.mark.parametrize("joints", [1, 2, 3, 7])
+@pytest.mark.parametrize("name", list(LAWS))
+def test_a_step_with_factored_features_is_the_formula_on_their_product(name: str, joints: int) -> None:
+    r"""Features :math:`\varphi = \psi\otimes u` kept as their factors (``KroneckerFeatures``: the structured
+    network of one run) step the weights as the element-wise formula on the product :math:`\varphi`, in place
+    in the law's layout (``theta.T`` C-contiguous), and from any other layout into a copy."""
+    rng = np.random.default_rng(joints)
+    base = LAWS[name]
+    law = WeightLaw(40.0 * rng.uniform(0.5, 2.0, size=joints), base.modification, base.gain, base.theta_max,
+                    base.normalization)  # per-joint eta (the presets' inertia-aware scaling)
+    psi, u, dt = rng.uniform(0.5, 1.0, size=5), 2.0 * rng.normal(size=joints + joints**2 + 1), 2e-2
+    phi = np.multiply.outer(psi, u).reshape(1, -1)
+    theta, s = rng.normal(size=(phi.shape[1], joints)), rng.normal(size=joints)
+    expected, expected_size = reference_weight_step(law, theta, phi, s, dt)
+    stored = np.array(theta.T, order="C").T  # a copy in the law's layout: updated in place
+    new, size = law.step(stored, KroneckerFeatures(psi, u), s, dt)
+    close(new, expected)
+    assert size == pytest.approx(expected_size, rel=STEP)
+    assert np.shares_memory(new, stored) == (size < law.theta_max)  # projected: scaled into a new array
+    if law.theta_max == math.inf:
+        close(stored, expected)
+    if joints > 1:  # another layout (one column is both): the step works on a copy, the argument is left alone
+        c_ordered = np.array(theta, order="C")
+        new, _ = law.step(c_ordered, KroneckerFeatures(psi, u), s, dt)
+        close(new, expected)
+        np.testing.assert_array_equal(c_ordered, theta)
+    if law.normalization:  # the case is one where the normalization acts (else it tests nothing)
+        assert law.normalization * float(np.vdot(phi, phi)) > 1.0

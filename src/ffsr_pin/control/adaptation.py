@@ -18,6 +18,7 @@ import numpy as np
 
 from ..exceptions import ConfigurationError
 from .batching import is_scalar, norm, per_run
+from .regressors import KroneckerFeatures
 
 THETA_MODIFICATIONS = ("none", "sigma", "e")
 
@@ -65,10 +66,13 @@ class WeightLaw:
         if np.any(np.asarray(self.eta) < 0) or self.gain < 0 or not self.theta_max > 0 or self.normalization < 0:
             raise ConfigurationError("weight law: eta, gain, normalization must be >= 0 and theta_max > 0")
 
-    def rate(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray) -> np.ndarray:
+    def rate(self, theta: np.ndarray, phi: Any, s: np.ndarray) -> np.ndarray:
         r""":math:`\dot{\hat\theta}` ``(F, n)`` for ``theta`` ``(F, n)``, features ``phi`` ``(p, F)`` (``p = 1``:
-        one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``) and ``s`` ``(n,)``; a batch
-        of runs adds a leading axis ``B`` to all three."""
+        one network shared by the joints; ``p = n``: column ``i`` uses ``phi[i]``; or
+        :class:`~ffsr_pin.control.regressors.KroneckerFeatures`) and ``s`` ``(n,)``; a batch of runs adds a
+        leading axis ``B`` to all three."""
+        if isinstance(phi, KroneckerFeatures):
+            phi = phi.dense()
         eta: Any = self.eta  # a number or (n,)
         if self.normalization:
             if phi.ndim == 2:
@@ -106,12 +110,39 @@ class WeightLaw:
             size = np.minimum(size, self.theta_max)
         return theta, size
 
-    def step(self, theta: np.ndarray, phi: np.ndarray, s: np.ndarray, dt: float) -> tuple[np.ndarray, Any]:
-        """``(theta_next, its norm)`` after one period ``dt`` [s]."""
+    def step(self, theta: np.ndarray, phi: Any, s: np.ndarray, dt: float) -> tuple[np.ndarray, Any]:
+        """``(theta_next, its norm)`` after one period ``dt`` [s].
+
+        With :class:`~ffsr_pin.control.regressors.KroneckerFeatures` (one run) ``theta`` is updated IN PLACE when
+        ``theta.T`` is C-contiguous (the law's layout; else a copy in that layout is), by :meth:`step_kronecker`.
+        """
+        if isinstance(phi, KroneckerFeatures):
+            return self.step_kronecker(theta, phi, s, dt)
         step = self.rate(theta, phi, s)  # a new array: theta + dt * rate formed in it, one pass fewer
         step *= dt
         step += theta
         return self.project(step)
+
+
+    def step_kronecker(self, theta: np.ndarray, phi: KroneckerFeatures, s: np.ndarray,
+                       dt: float) -> tuple[np.ndarray, Any]:
+        r""":meth:`step` of one run with features :math:`\varphi = \psi\otimes u`, never forming :math:`\varphi`
+        nor the ``(F, n)`` rate: the modification as a scaling of :math:`\hat\theta` (sigma: :math:`1 - dt\,\sigma`;
+        e: column :math:`i` by :math:`1 - dt\,\eta_i\nu\lVert s\rVert`), then :math:`\hat\theta \mathrel{+}=
+        \varphi\,(dt\,\eta' s)^\top` as one rank-one update of its blocks (``KroneckerFeatures.add_outer``), with
+        :math:`\eta' = \eta / \max(1, \nu_n\lVert\psi\rVert^2\lVert u\rVert^2)`; the projection as in
+        :meth:`project`. ``theta`` ``(F, n)`` is updated in place when ``theta.T`` is C-contiguous."""
+        if not theta.T.flags.c_contiguous or not theta.flags.writeable:
+            theta = np.ascontiguousarray(theta.T).T  # the layout the rank-one update runs in (a copy)
+        eta: Any = self.eta
+        if self.normalization:
+            eta = eta / max(1.0, self.normalization * phi.squared_norm())  # p = 1: one row of features
+        if self.modification == "sigma":
+            theta *= 1.0 - dt * self.gain
+        elif self.modification == "e":
+            theta *= 1.0 - dt * self.eta * self.gain * math.sqrt(float(s @ s))
+        phi.add_outer(theta, (dt * eta) * s)
+        return self.project(theta)
 
 
 @dataclass(frozen=True)

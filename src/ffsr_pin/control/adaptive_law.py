@@ -429,7 +429,10 @@ class AdaptiveNNRobustController(Controller):
         # One implementation for one run (q, dq (n,)) and a batch (B, n): see controllers.batching.
         ref = self.shaper(t, q, dq, ref)
         e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
-        phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
+        if q.ndim == 1 and isinstance(self.regressor, StructuredRegressor):
+            phi: Any = self.regressor.kronecker(q, dq, dq_r, ddq_r)  # psi(q) x u kept factored (KroneckerFeatures)
+        else:
+            phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
         f_hat = self.network_output(phi)
         if self.feedforward is not None:
             self.f_nominal = self.feedforward(q, dq, dq_r, ddq_r)

@@ -84,17 +84,19 @@ class RBFNetwork:
         # Pre-scaled constants for the fused evaluation: -|x/s - c|^2 / sigma^2.
         self._inv_scale = (1.0 / s)[:, None, :]
         self._inv_w2 = 1.0 / w**2
+        self._minus_inv_w2 = -self._inv_w2
         self._out = np.ones((p, self.features))
 
     def __call__(self, x: ArrayLike) -> np.ndarray:
         r"""Features :math:`\varphi` ``(p, features)`` for inputs ``x`` ``(p, d)`` (or ``(d,)`` when ``p = 1``);
         a batch of runs, ``x`` ``(B, p, d)``, gives ``(B, p, features)``."""
         x = np.asarray(x, dtype=float)
-        if x.ndim <= 2:
-            xs = x.reshape(self.groups, 1, self.dim) * self._inv_scale
-            diff = xs - self.centres
+        if x.ndim <= 2:  # one run: in place where it can be (each NumPy call costs more than its numbers here)
+            diff = x.reshape(self.groups, 1, self.dim) * self._inv_scale - self.centres
+            exponent = np.einsum("pmd,pmd->pm", diff, diff)
+            exponent *= self._minus_inv_w2  # -(|x/s - c|^2) / sigma^2, the same numbers as negating first
             out = self._out.copy()
-            np.exp(-np.einsum("pmd,pmd->pm", diff, diff) * self._inv_w2, out=out[:, : self.nodes])
+            np.exp(exponent, out=out[:, : self.nodes])
             return out
         if x.shape[-2:] != (self.groups, self.dim):
             raise ShapeError("RBF input of a batch", (-1, self.groups, self.dim), x.shape)

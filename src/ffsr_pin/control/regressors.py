@@ -16,7 +16,10 @@ joint ``i`` reads row ``i`` (:func:`network_output`).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from scipy.linalg.blas import dger
 
 from ..exceptions import ConfigurationError
 from ..trajectories import Reference, Trajectory
@@ -27,9 +30,56 @@ NN_INPUTS = ("per_joint", "shared", "desired")
 CENTRE_PLACEMENTS = ("random", "grid", "trajectory")
 
 
-def network_output(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)`` and weights
-    ``theta`` ``(F, n)``; per run for a batch (``(B, p, F)``, ``(B, F, n)`` -> ``(B, n)``)."""
+class KroneckerFeatures:
+    r"""The features :math:`\varphi = \psi\otimes u` ``(1, F)`` of ONE run, kept as their two factors.
+
+    :math:`\psi` ``(M,)`` and :math:`u` ``(S,)``, ``F = M S``, feature ``j S + k`` is :math:`\psi_j u_k` (the
+    layout of :meth:`dense`). With the weights :math:`\hat\theta` ``(F, n)`` read as ``n`` blocks
+    :math:`\Theta_i` ``(M, S)``, :math:`(\hat\theta^\top\varphi)_i = \psi^\top\Theta_i u` and the update
+    :math:`\hat\theta \mathrel{+}= \varphi a^\top` is the rank-one :math:`\Theta_i \mathrel{+}= a_i\psi u^\top`:
+    the ``F``-long :math:`\varphi` is never formed (on the Panda ``F = 65 \times 57 = 3705``), and
+    :math:`\lVert\varphi\rVert^2 = \lVert\psi\rVert^2\lVert u\rVert^2`.
+    """
+
+    __slots__ = ("psi", "slots")
+
+    def __init__(self, psi: np.ndarray, slots: np.ndarray) -> None:
+        self.psi, self.slots = psi, slots
+
+    def dense(self) -> np.ndarray:
+        """:math:`\varphi` ``(1, F)``."""
+        return np.multiply.outer(self.psi, self.slots).reshape(1, -1)
+
+    def squared_norm(self) -> float:
+        r""":math:`\lVert\varphi\rVert^2 = \lVert\psi\rVert^2\lVert u\rVert^2`."""
+        return float(self.psi @ self.psi) * float(self.slots @ self.slots)
+
+    def blocks(self, theta: np.ndarray) -> np.ndarray:
+        """``theta`` ``(F, n)`` as ``(n M, S)``: row ``i M + j`` holds the weights of ``psi_j u`` of joint ``i`` (a view
+        when ``theta.T`` is C-contiguous, the layout the law keeps; else a copy)."""
+        return theta.T.reshape(-1, self.slots.size)
+
+    def output(self, theta: np.ndarray) -> np.ndarray:
+        r""":math:`\hat\theta^\top\varphi` ``(n,)`` for weights ``theta`` ``(F, n)``: two matrix-vector products."""
+        return (self.blocks(theta) @ self.slots).reshape(theta.shape[1], -1) @ self.psi
+
+    def add_outer(self, theta: np.ndarray, a: np.ndarray) -> None:
+        r"""``theta += phi a^T`` IN PLACE for ``theta`` ``(F, n)`` with ``theta.T`` C-contiguous and ``a`` ``(n,)``:
+        one rank-one BLAS update of the ``(n M, S)`` blocks."""
+        if not theta.T.flags.c_contiguous:
+            raise ValueError("KroneckerFeatures.add_outer: theta.T must be C-contiguous (it is updated in place)")
+        blocks = self.blocks(theta).T  # (S, n M), Fortran-ordered: dger updates it in place, += u (a x psi)^T
+        updated = dger(1.0, self.slots, np.multiply.outer(a, self.psi).ravel(), a=blocks, overwrite_a=True)
+        if not np.may_share_memory(updated, blocks):  # a BLAS wrapper that copied after all: write it back
+            blocks[...] = updated
+
+
+def network_output(phi: Any, theta: np.ndarray) -> np.ndarray:
+    r""":math:`\hat\theta^\top\varphi` ``(n,)`` [N m] for features ``phi`` ``(p, F)`` (or
+    :class:`KroneckerFeatures`) and weights ``theta`` ``(F, n)``; per run for a batch (``(B, p, F)``,
+    ``(B, F, n)`` -> ``(B, n)``)."""
+    if isinstance(phi, KroneckerFeatures):
+        return phi.output(theta)
     if phi.ndim == 2:
         if phi.shape[0] == 1:
             return phi[0] @ theta
@@ -188,8 +238,13 @@ class StructuredRegressor:
         r"""The slot vector :math:`[\ddot q_r/a,\ (\dot q\otimes\dot q_r)/v^2,\ 1]` ``(n + n^2 + 1,)`` (a batch:
         ``(B, n + n^2 + 1)``)."""
         v = dq * self._inv_v
-        if v.ndim == 1:
-            return np.concatenate([ddq_r * self._inv_a, np.outer(v, dq_r * self._inv_v).ravel(), (1.0,)])
+        if v.ndim == 1:  # filled in place: a concatenate and np.outer's Python wrapper cost more than the numbers
+            n = self.n
+            u = np.empty(self.slots)
+            np.multiply(ddq_r, self._inv_a, out=u[:n])
+            np.multiply.outer(v, dq_r * self._inv_v, out=u[n:-1].reshape(n, n))
+            u[-1] = 1.0
+            return u
         batch = v.shape[:-1]
         products = (v[..., :, None] * (dq_r * self._inv_v)[..., None, :]).reshape(*batch, self.n * self.n)
         return np.concatenate([ddq_r * self._inv_a, products, np.ones((*batch, 1))], axis=-1)
@@ -199,11 +254,15 @@ class StructuredRegressor:
         """Features ``(1, F)`` (a batch: ``(B, 1, F)``; ``e, de, ref`` unused: the input is the actual state and
         the reference rates)."""
         if q.ndim == 1:
-            psi = self.network(q)[0]
-            return np.multiply.outer(psi, self.signals(dq, dq_r, ddq_r)).reshape(1, -1)
+            return self.kronecker(q, dq, dq_r, ddq_r).dense()
         psi = self.network(q[:, None, :])[:, 0]  # (B, m + 1)
         slots = self.signals(dq, dq_r, ddq_r)  # (B, S)
         return (psi[:, :, None] * slots[:, None, :]).reshape(len(q), 1, -1)
+
+    def kronecker(self, q: np.ndarray, dq: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray) -> KroneckerFeatures:
+        r"""The features of ONE run (all arguments ``(n,)``) as their factors :math:`\psi(q)` and the slots (what
+        :meth:`__call__` returns densely)."""
+        return KroneckerFeatures(self.network(q)[0], self.signals(dq, dq_r, ddq_r))
 
     @classmethod
     def for_trajectory(cls, n: int, trajectory: Trajectory, horizon: float, *, margin: float = 0.3,

@@ -16,6 +16,11 @@ import numpy as np
 from ..exceptions import ConfigurationError
 from ..trajectories import Reference
 
+# d/dtau of sum_k c_k tau^k: the exponents and the factors of the rate and the acceleration (made once, not per call)
+_EXPONENTS = np.arange(6.0)
+_RATE_FACTORS = np.arange(1.0, 6.0)
+_ACCELERATION_FACTORS = np.arange(2.0, 6.0) * np.arange(1.0, 5.0)
+
 
 def quintic_to_rest(d0: np.ndarray, v0: np.ndarray, a0: np.ndarray, T: float) -> np.ndarray:
     r"""Coefficients ``(6, n)`` of :math:`\delta(\tau) = \sum_k c_k\tau^k` with :math:`\delta(0) = d_0`,
@@ -57,13 +62,13 @@ class QuinticBlend:
             return ref
         c = self.coefficients
         assert c is not None
-        powers = tau ** np.arange(6)
+        powers = tau ** _EXPONENTS
         if c.ndim == 2:
             d = powers @ c
-            v = (np.arange(1, 6) * powers[:5]) @ c[1:]
-            a = (np.arange(2, 6) * np.arange(1, 5) * powers[:4]) @ c[2:]
+            v = (_RATE_FACTORS * powers[:5]) @ c[1:]
+            a = (_ACCELERATION_FACTORS * powers[:4]) @ c[2:]
         else:  # a batch: coefficients (6, B, n)
             d = np.tensordot(powers, c, axes=1)
-            v = np.tensordot(np.arange(1, 6) * powers[:5], c[1:], axes=1)
-            a = np.tensordot(np.arange(2, 6) * np.arange(1, 5) * powers[:4], c[2:], axes=1)
+            v = np.tensordot(_RATE_FACTORS * powers[:5], c[1:], axes=1)
+            a = np.tensordot(_ACCELERATION_FACTORS * powers[:4], c[2:], axes=1)
         return Reference(ref.q - d, ref.dq - v, ref.ddq - a)
