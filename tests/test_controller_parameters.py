@@ -7,6 +7,7 @@ scenario files with one mistake each.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import re
 from pathlib import Path
@@ -16,6 +17,7 @@ import pytest
 
 from ffsr_pin import ConfigurationError, config, scenarios
 from ffsr_pin.control import registry
+from ffsr_pin.control.adaptive_law import AdaptiveNNOptions
 from ffsr_pin.control.adaptive_nn import ADAPTIVE_NN_PARAMETERS, AdaptiveNNRobustController
 from ffsr_pin.control.parameters import REQUIRED, ParameterError
 
@@ -185,14 +187,17 @@ def test_a_spec_edited_after_reading_is_still_blamed_on_the_right_key(tmp_path: 
 
 
 # ------------------------------------------------------------------ the declarations are the truth
-def test_adaptive_declaration_is_the_constructors_signature() -> None:
-    signature = inspect.signature(AdaptiveNNRobustController.__init__).parameters
-    names = [k for k in signature if k not in ("self", "n", "dt", "name")]
-    assert [p.name for p in ADAPTIVE_NN_PARAMETERS] == names
+def test_adaptive_declaration_is_the_constructors_options() -> None:
+    """The constructor's keywords beyond n, dt, name are the fields of its options object, generated from the
+    declaration (issue 21: no signature copy), with the declared defaults."""
+    assert list(inspect.signature(AdaptiveNNRobustController.__init__).parameters) == ["self", "n", "dt", "name",
+                                                                                       "parameters"]
+    fields = {f.name: f for f in dataclasses.fields(AdaptiveNNOptions)}
+    assert [p.name for p in ADAPTIVE_NN_PARAMETERS] == list(fields)
     for p in ADAPTIVE_NN_PARAMETERS:
-        default = signature[p.name].default
+        default = fields[p.name].default
         if p.default is REQUIRED:
-            assert default is inspect.Parameter.empty, p.name
+            assert default is dataclasses.MISSING, p.name
         else:
             assert np.array_equal(np.asarray(p.default, dtype=object), np.asarray(default, dtype=object)), p.name
 

@@ -24,7 +24,8 @@ Its presets (``paper``, ``robust``, ``model_free``, ``nn_nominal``) are built an
 from __future__ import annotations
 
 import copy
-from dataclasses import replace
+from collections.abc import Mapping
+from dataclasses import field, make_dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -36,7 +37,7 @@ from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw, bat
 from .base import Controller, gain, tracking_errors
 from .batching import apply_gain, choose, is_scalar, max_abs, maximum
 from .feedforward import ModelFeedforward
-from .parameters import GAIN_SHAPES, REQUIRED, TORQUE_LIMIT, Parameter, check_values
+from .parameters import GAIN_SHAPES, REQUIRED, TORQUE_LIMIT, Parameter, ParameterError, check_values
 from .rbf import RBFNetwork
 from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
 from .robust_terms import RobustTerm, SlidingTerm, rho
@@ -123,6 +124,39 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
               "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
 )
+
+
+
+def _declared_field(parameter: Parameter) -> tuple[str, Any] | tuple[str, Any, Any]:
+    """A dataclass field of a declared parameter: no default for a required one, else its declared default."""
+    if parameter.default is REQUIRED:
+        return (parameter.name, Any)
+    return (parameter.name, Any, field(default=parameter.default))
+
+
+#: The checked parameters of one :class:`AdaptiveNNRobustController`: a frozen dataclass GENERATED from
+#: :data:`ADAPTIVE_NN_PARAMETERS` (one keyword-only field per declared parameter, in its order, with its declared
+#: default; the required ones have none), so that the declaration is the only list of the law's parameters. Build
+#: one with :func:`adaptive_nn_options` (which checks the values); the controller keeps its own as ``options``.
+AdaptiveNNOptions: Any = make_dataclass("AdaptiveNNOptions", [_declared_field(p) for p in ADAPTIVE_NN_PARAMETERS],
+                                        frozen=True, kw_only=True)
+AdaptiveNNOptions.__module__ = __name__  # (make_dataclass's module= needs Python 3.12)
+
+
+def adaptive_nn_options(n: int, values: Mapping[str, Any]) -> Any:
+    """The :data:`AdaptiveNNOptions` of a law of ``n`` joints: ``values`` and the declared defaults of the parameters
+    not in it, each checked (and normalized: floats, arrays) by its declaration in :data:`ADAPTIVE_NN_PARAMETERS`.
+
+    Raises:
+        ParameterError: a name that is not declared (the message lists the declared ones, with a close match), a
+            value outside its declaration, or a required parameter missing (the message names each).
+    """
+    missing = [p.name for p in ADAPTIVE_NN_PARAMETERS if p.default is REQUIRED and p.name not in values]
+    if missing:
+        raise ParameterError(", ".join(missing), "must be given (required parameters of the adaptive controller)")
+    defaults = {p.name: p.default for p in ADAPTIVE_NN_PARAMETERS if p.default is not REQUIRED}
+    return AdaptiveNNOptions(**check_values(ADAPTIVE_NN_PARAMETERS, {**defaults, **values}, n,
+                                            what="parameter of the adaptive controller"))
 
 
 def _number_or_joints(value: Any, n: int) -> Any:
@@ -241,9 +275,14 @@ class AdaptiveNNRobustController(Controller):
     :math:`\hat\lambda_{k+1} = \min(\lambda_{max}, \max(0, \hat\lambda_k + dt\,\dot{\hat\lambda}_k))`,
     and :math:`\omega_{k+1} = \max(\omega_{min}, \omega_k e^{-\gamma_2 dt})` (the exact flow of (11)).
 
+    The keyword arguments beyond ``n``, ``dt`` and ``name`` are exactly the parameters declared in
+    :data:`ADAPTIVE_NN_PARAMETERS` (their defaults are the declared ones); they are checked into an
+    :data:`AdaptiveNNOptions`, kept as ``options``.
+
     Raises:
         ConfigurationError: an argument outside its declaration in :data:`ADAPTIVE_NN_PARAMETERS`
-            (type, shape, bounds; the message names it), or an inconsistent combination.
+            (an unknown name, type, shape, bounds, a required one missing; the message names it), or an
+            inconsistent combination.
 
     Attributes (inspectable state, logged through ``log_names``):
         theta: :math:`\hat\theta` ``(F, n)`` with ``F = m (+1)`` features.
@@ -257,105 +296,59 @@ class AdaptiveNNRobustController(Controller):
     log_names: ClassVar[tuple[str, ...]] = ("f_hat", "lambda_hat", "omega", "weight_norm")
     batchable = True
 
-    def __init__(
-        self,
-        n: int,
-        *,
-        dt: float,
-        Lambda: object,
-        Kp: object,
-        Kd: object,
-        epsilon_M: float,
-        eta: float,
-        gamma1: float,
-        gamma2: float,
-        lambda0: float = 0.0,
-        omega0: float = 1.0,
-        nn_input: str = "shared",
-        centres: str | np.ndarray = "random",
-        nodes: int = 64,
-        width: float | None = None,
-        width_factor: float = 2.0,
-        bias: bool = False,
-        normalize: bool | np.ndarray = False,
-        error_scale: tuple[float, float] = (0.1, 1.0),
-        trajectory: Trajectory | None = None,
-        horizon: float = 10.0,
-        initial_weights: str = "random",
-        random_range: tuple[float, float] = (0.0, 0.01),
-        seed: int = 0,
-        theta_modification: str = "none",
-        modification_gain: float = 0.0,
-        theta_max: float = np.inf,
-        lambda_leakage: float = 0.0,
-        lambda_max: float = np.inf,
-        lambda_dead_zone: float = 0.0,
-        omega_min: float = 0.0,
-        robust_gain_max: float = np.inf,
-        tau_max: float | np.ndarray = np.inf,
-        torque_limit: float | np.ndarray | None = None,
-        adaptation_gate: float = np.inf,
-        gate_lambda: bool = False,
-        gate_on_error: bool = True,
-        adaptation_error_bound: float = np.inf,
-        nominal: SpaceRobot | None = None,
-        structure_points: int = 5,
-        structure_margin: float = 0.3,
-        weight_normalization: float = 0.0,
-        blend_time: float = 0.0,
-        name: str | None = None,
-    ) -> None:
-        arguments = dict(locals())  # the keyword arguments, checked against ADAPTIVE_NN_PARAMETERS
+    def __init__(self, n: int, *, dt: float, name: str | None = None, **parameters: Any) -> None:
         super().__init__(n, dt=dt)
         if dt is None:
             raise ConfigurationError("dt: the adaptive controller needs its control period")
-        check_values(ADAPTIVE_NN_PARAMETERS, {p.name: arguments[p.name] for p in ADAPTIVE_NN_PARAMETERS}, n,
-                     what="parameter of the adaptive controller")
-        self.Lambda = gain(Lambda, n, "Lambda")
-        self.Kp = gain(Kp, n, "Kp")
-        self.Kd = gain(Kd, n, "Kd")
-        tau_cap = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
-        if torque_limit is not None:  # the actuator: the law saturates at the smaller of the two
-            tau_cap = np.minimum(tau_cap, np.broadcast_to(np.asarray(torque_limit, dtype=float), (n,)))
-        self.torque_limit = None if torque_limit is None else np.broadcast_to(
-            np.asarray(torque_limit, dtype=float), (n,)).copy()
+        #: The checked parameters (:data:`AdaptiveNNOptions`), read below and kept for inspection.
+        self.options = o = adaptive_nn_options(n, parameters)
+        self.Lambda = gain(o.Lambda, n, "Lambda")
+        self.Kp = gain(o.Kp, n, "Kp")
+        self.Kd = gain(o.Kd, n, "Kd")
+        tau_cap = np.broadcast_to(np.asarray(o.tau_max, dtype=float), (n,)).copy()
+        if o.torque_limit is not None:  # the actuator: the law saturates at the smaller of the two
+            tau_cap = np.minimum(tau_cap, np.broadcast_to(np.asarray(o.torque_limit, dtype=float), (n,)))
+        self.torque_limit = None if o.torque_limit is None else np.broadcast_to(
+            np.asarray(o.torque_limit, dtype=float), (n,)).copy()
         if name is not None:
             self.name = name
         # eta, epsilon_M (and robust_gain_max): a number, or one per joint (the inertia-aware scaling)
-        self.epsilon_M, self.eta = _number_or_joints(epsilon_M, n), _number_or_joints(eta, n)
-        self.gamma1, self.gamma2 = float(gamma1), float(gamma2)
-        self.lambda0, self.omega0 = float(lambda0), float(omega0)
-        self.nn_input = nn_input
+        self.epsilon_M, self.eta = _number_or_joints(o.epsilon_M, n), _number_or_joints(o.eta, n)
+        self.gamma1, self.gamma2 = float(o.gamma1), float(o.gamma2)
+        self.lambda0, self.omega0 = float(o.lambda0), float(o.omega0)
+        self.nn_input = o.nn_input
         self.tau_max = tau_cap
         self._tau_min = -tau_cap
         self._saturated = bool(np.isfinite(tau_cap).any())
-        self.adaptation_gate, self.gate_lambda = float(adaptation_gate), bool(gate_lambda)
-        self.gate_on_error = bool(gate_on_error)
-        self.adaptation_error_bound = float(adaptation_error_bound)
-        self.initial_weights, self.seed = initial_weights, int(seed)
-        self.random_range = (float(random_range[0]), float(random_range[1]))
+        self.adaptation_gate, self.gate_lambda = float(o.adaptation_gate), bool(o.gate_lambda)
+        self.gate_on_error = bool(o.gate_on_error)
+        self.adaptation_error_bound = float(o.adaptation_error_bound)
+        self.initial_weights, self.seed = o.initial_weights, int(o.seed)
+        self.random_range = (float(o.random_range[0]), float(o.random_range[1]))
         # The parts (each its own tested object; see the modules they come from).
-        self.nominal = nominal
-        self.feedforward = None if nominal is None else ModelFeedforward(nominal, n)
-        if nominal is not None:
+        self.nominal = o.nominal
+        self.feedforward = None if o.nominal is None else ModelFeedforward(o.nominal, n)
+        if o.nominal is not None:
             self.log_names = (*type(self).log_names, "f_nominal")  # type: ignore[misc]
         self.regressor: RBFRegressor | StructuredRegressor
-        if nn_input == "structured":
-            if trajectory is None:
+        if o.nn_input == "structured":
+            if o.trajectory is None:
                 raise ConfigurationError("trajectory: needed for nn_input='structured' (the box of q it covers)")
             self.regressor = StructuredRegressor.for_trajectory(
-                n, trajectory, horizon, margin=float(structure_margin), points=int(structure_points),
-                max_nodes=int(nodes), width_factor=float(width_factor), seed=int(seed))
+                n, o.trajectory, o.horizon, margin=float(o.structure_margin), points=int(o.structure_points),
+                max_nodes=int(o.nodes), width_factor=float(o.width_factor), seed=int(o.seed))
         else:
-            self.regressor = RBFRegressor(n, nn_input, centres, nodes, width, width_factor, bias, normalize,
-                                          error_scale, trajectory, horizon, int(seed), self.random_range)
-        self.weight_law = WeightLaw(self.eta, theta_modification, float(modification_gain), float(theta_max),
-                                    float(weight_normalization))
-        self.lambda_law = LambdaLaw(float(gamma1), float(lambda_dead_zone), float(lambda_leakage), float(lambda_max))
-        self.omega_law = OmegaLaw(float(gamma2), float(omega_min))
-        self.robust = RobustTerm(_number_or_joints(robust_gain_max, n), float(omega_min))
+            self.regressor = RBFRegressor(n, o.nn_input, o.centres, o.nodes, o.width, o.width_factor, o.bias,
+                                          o.normalize, o.error_scale, o.trajectory, o.horizon, int(o.seed),
+                                          self.random_range)
+        self.weight_law = WeightLaw(self.eta, o.theta_modification, float(o.modification_gain), float(o.theta_max),
+                                    float(o.weight_normalization))
+        self.lambda_law = LambdaLaw(float(o.gamma1), float(o.lambda_dead_zone), float(o.lambda_leakage),
+                                    float(o.lambda_max))
+        self.omega_law = OmegaLaw(float(o.gamma2), float(o.omega_min))
+        self.robust = RobustTerm(_number_or_joints(o.robust_gain_max, n), float(o.omega_min))
         self.sliding = SlidingTerm(self.epsilon_M)
-        self.shaper = QuinticBlend(float(blend_time))
+        self.shaper = QuinticBlend(float(o.blend_time))
         self.reset()
 
     # ------------------------------------------------------------------ parts
