@@ -139,7 +139,7 @@ def _declared_field(parameter: Parameter) -> tuple[str, Any] | tuple[str, Any, A
 #: default; the required ones have none), so that the declaration is the only list of the law's parameters. Build
 #: one with :func:`adaptive_nn_options` (which checks the values); the controller keeps its own as ``options``.
 AdaptiveNNOptions: Any = make_dataclass("AdaptiveNNOptions", [_declared_field(p) for p in ADAPTIVE_NN_PARAMETERS],
-                                        frozen=True, kw_only=True)
+                                        frozen=True, kw_only=True, eq=False)  # eq: fields hold arrays
 AdaptiveNNOptions.__module__ = __name__  # (make_dataclass's module= needs Python 3.12)
 
 
