@@ -123,7 +123,6 @@ class WeightLaw:
         step += theta
         return self.project(step)
 
-
     def step_kronecker(self, theta: np.ndarray, phi: KroneckerFeatures, s: np.ndarray,
                        dt: float) -> tuple[np.ndarray, Any]:
         r""":meth:`step` of one run with features :math:`\varphi = \psi\otimes u`, never forming :math:`\varphi`

@@ -47,7 +47,7 @@ class KroneckerFeatures:
         self.psi, self.slots = psi, slots
 
     def dense(self) -> np.ndarray:
-        """:math:`\varphi` ``(1, F)``."""
+        r""":math:`\varphi` ``(1, F)``."""
         return np.multiply.outer(self.psi, self.slots).reshape(1, -1)
 
     def squared_norm(self) -> float:
