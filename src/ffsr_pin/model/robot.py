@@ -54,7 +54,6 @@ from ..exceptions import (
 from ..validation import (
     URDF_TEXT_LABEL,
     as_vector,
-    check_inertia,
     check_model_inertias,
     check_model_joints,
     check_urdf_file,
@@ -65,6 +64,8 @@ from ..validation import (
     robot_frames,
     warn_link_inertias,
 )
+from .mounting import GRIPPER_JOINT_KEYWORDS as GRIPPER_JOINT_KEYWORDS  # re-exported: from_example_robot's default
+from .mounting import mount_example_robot
 from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
 
 _URDF_DIR = Path(__file__).resolve().parent / "urdf"
@@ -82,9 +83,6 @@ DEFAULT_BASE_SIZE = 1.0
 
 #: Condition number of H_b above which the momentum reduction is refused.
 MAX_BASE_CONDITION = 1e12
-
-#: Substrings of joint names locked by default when mounting an example-robot-data arm.
-GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
 
 #: Name tokens that mark an end-effector frame among those on the longest chain's tip (whole tokens:
 #: "ee" matches ``ee_link`` but not ``wheel_left_link`` or ``screen``).
@@ -332,51 +330,11 @@ class SpaceRobot:
         Raises:
             InvalidRobotError: unknown robot, invalid base inertia, unknown joint.
         """
-        import coal
-        import example_robot_data
-
-        inertia = np.asarray(base_inertia, dtype=float)
-        inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
-        check_inertia(float(base_mass), inertia, what="base")
-        try:
-            loader = example_robot_data.robots_loader.loader(name)
-        except (ValueError, KeyError, ImportError) as error:
-            raise InvalidRobotError(
-                f"example-robot-data has no robot {name!r} ({error}); "
-                f"some names: {', '.join(sorted(example_robot_data.robots_loader.ROBOTS)[:40])}"
-            ) from None
-        arm = loader.robot
-        if arm.model.joints[1].shortname() == "JointModelFreeFlyer":
-            raise InvalidRobotError(f"{name!r} is a floating-base robot, not an arm to mount")
-
-        base = pin.Model()
-        base.name = f"{name}_on_base"
-        joint = base.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
-        base.appendBodyToJoint(joint, pin.Inertia(float(base_mass), np.zeros(3), inertia), pin.SE3.Identity())
-        base_frame = base.addBodyFrame("spacecraft_base", joint, pin.SE3.Identity(), 0)
-        base_visuals = pin.GeometryModel()
-        box = pin.GeometryObject("base_box", base_frame, joint, pin.SE3.Identity(),
-                                 coal.Box(base_size, base_size, base_size))
-        box.meshColor = np.array([0.75, 0.75, 0.8, 1.0])
-        base_visuals.addGeometryObject(box)
-        mount = mount if mount is not None else pin.SE3(np.eye(3), np.array([0.0, 0.0, base_size / 2]))
-        try:
-            model, visuals = pin.appendModel(base, arm.model, base_visuals, arm.visual_model, base_frame, mount)
-        except ValueError as error:
-            raise InvalidRobotError(f"cannot mount {name!r} on a base: {error}") from None
-
-        # The arm's URDF: its mimic joints and the links that are unphysical before merging (same rule as from_urdf).
-        source = f"example-robot-data:{name}"
-        root = check_urdf_file(loader.df_path)
-        if lock_joints is None:
-            arm_joints = [model.names[j] for j in range(2, model.njoints)]
-            lock_joints = [j for j in arm_joints if any(k in j.lower() for k in GRIPPER_JOINT_KEYWORDS)]
-        model, visuals, locked = reduce_locked_joints(model, root, lock_joints, source=source, visuals=visuals)
-        model.name = base.name
-        robot = cls(model, visual_model=visuals, name=base.name, source=source, backend=backend)
-        warn_link_inertias(link_inertia_problems(root, source=loader.df_path), source=source)
-        robot._example_robot_args = {"name": name, "base_mass": base_mass, "base_inertia": inertia.tolist(),
-                                     "base_size": base_size, "mount": mount, "lock_joints": locked}
+        arm = mount_example_robot(name, base_mass=base_mass, base_inertia=base_inertia, base_size=base_size,
+                                  mount=mount, lock_joints=lock_joints)
+        robot = cls(arm.model, visual_model=arm.visuals, name=arm.model.name, source=arm.source, backend=backend)
+        warn_link_inertias(link_inertia_problems(arm.urdf_root, source=arm.urdf), source=arm.source)
+        robot._example_robot_args = arm.arguments
         return robot
 
     # ------------------------------------------------------------------ helpers
