@@ -375,6 +375,53 @@ def plan_motion(
     """
     crocoddyl = require_crocoddyl()
     objective = objective or Objective()
+    intervals = _intervals(duration, step, integrator, max_iterations)
+    frame_name = frame if frame is not None else robot.end_effector_frame
+    frame_id = robot.frame_id(frame_name)
+    position = as_vector(goal_position, 3, "goal_position")
+    rotation = None if goal_orientation is None else _rotation(goal_orientation)
+    velocity, mask = _goal_velocity(goal_velocity)
+    goal = _Goal(frame_id, position, rotation, velocity, mask)
+    limits = torque_limits_of(robot, torque_limits)
+    q_start = robot.neutral() if q0 is None else configuration.coordinates(robot.model, q0)
+    x0 = np.concatenate([robot.full_configuration(q_start, base_pose), np.zeros(robot.model.nv)])
+
+    state = crocoddyl.StateMultibody(crocoddyl_model(robot))
+    thrust_bounds = _thrusters(thrusters)
+    knots = _Knots(crocoddyl, state, _actuation(crocoddyl, state, robot, thrust_bounds), x0, goal, objective,
+                   thrust_bounds, robot.n, integrator, step)
+    running = []
+    for _ in range(intervals):
+        interval = knots.action(False)
+        bounds = limits if thrust_bounds is None else np.concatenate([thrust_bounds, limits])
+        interval.u_lb, interval.u_ub = -bounds, bounds
+        running.append(interval)
+    problem = crocoddyl.ShootingProblem(x0, running, knots.action(True))
+    solver = crocoddyl.SolverBoxFDDP(problem)
+    xs_guess = [x0] * (intervals + 1)
+    start = time.perf_counter()
+    converged = bool(solver.solve(xs_guess, problem.quasiStatic(xs_guess[:-1]), max_iterations, False))
+    solve_time = time.perf_counter() - start
+
+    controls = np.array(solver.us)
+    base_wrench = None if thrust_bounds is None else controls[:, :6].copy()
+    # The plan is the solver's torques integrated by the problem's own dynamics (Crocoddyl's rollout): FDDP may
+    # stop with small gaps between its shooting intervals, which a momentum check would otherwise count.
+    xs = np.array(problem.rollout(list(controls)))
+    gap = float(np.abs(xs - np.array(solver.xs)).max())
+    trajectory, q_full, v = _replayed(robot, step, q_start, xs, controls, base_wrench)
+    plan = Plan(robot=robot, frame=frame_name, goal_position=goal.position, goal_orientation=goal.rotation,
+                goal_velocity=velocity, velocity_mask=mask, trajectory=trajectory, q_full=q_full, v=v,
+                torque_limits=limits, objective=objective, integrator=integrator, step=float(step),
+                duration=intervals * float(step), iterations=int(solver.iter), converged=converged,
+                solve_time=solve_time, cost=float(solver.cost), gap=gap, base_wrench=base_wrench,
+                thrusters=None if thrust_bounds is None else (float(thrust_bounds[0]), float(thrust_bounds[3])))
+    trajectory.plan = plan
+    return plan
+
+
+def _intervals(duration: float, step: float, integrator: str, max_iterations: int) -> int:
+    """The number of intervals ``T / h`` of the plan, once its arguments are checked."""
     if integrator not in PLAN_INTEGRATORS:
         raise ConfigurationError(f"unknown plan integrator {integrator!r}; choose from {', '.join(PLAN_INTEGRATORS)}")
     if not (math.isfinite(step) and step > 0 and math.isfinite(duration) and duration > 0):
@@ -384,89 +431,107 @@ def plan_motion(
         raise ConfigurationError(f"the plan's duration {duration:g} s is not a whole number of steps {step:g} s")
     if not (isinstance(max_iterations, int) and max_iterations >= 1):
         raise ConfigurationError(f"max_iterations must be a positive integer, got {max_iterations!r}")
-    frame_name = frame if frame is not None else robot.end_effector_frame
-    frame_id = robot.frame_id(frame_name)
-    goal = as_vector(goal_position, 3, "goal_position")
-    rotation = None if goal_orientation is None else _rotation(goal_orientation)
-    velocity, mask = _goal_velocity(goal_velocity)
-    limits = torque_limits_of(robot, torque_limits)
-    q_start = robot.neutral() if q0 is None else configuration.coordinates(robot.model, q0)
-    x0 = np.concatenate([robot.full_configuration(q_start, base_pose), np.zeros(robot.model.nv)])
+    return intervals
 
-    model = crocoddyl_model(robot)
-    state = crocoddyl.StateMultibody(model)
-    thrust_bounds = _thrusters(thrusters)
+
+def _actuation(crocoddyl: Any, state: Any, robot: SpaceRobot, thrust_bounds: np.ndarray | None) -> Any:
+    """The joints' torques as controls (``nu = n``), with the base's 6-D thruster wrench first when
+    ``thrust_bounds`` is given (``u = [w_b (6, the free flyer's LOCAL force); tau]``)."""
     actuation = crocoddyl.ActuationModelFloatingBase(state)
     if actuation.nu != robot.n:  # the root-joint guard: the base must never be actuated by mistake
         raise InvalidRobotError(f"Crocoddyl's floating-base actuation has nu = {actuation.nu}, the robot has "
                                 f"n = {robot.n} joints: it did not recognize the free flyer", source=robot.source)
-    if thrust_bounds is not None:  # u = [w_b (6, the free flyer's LOCAL force); tau]
-        actuation = crocoddyl.ActuationModelFull(state)
-    nu, nv = actuation.nu, model.nv
+    return actuation if thrust_bounds is None else crocoddyl.ActuationModelFull(state)
 
-    def state_cost(weights: np.ndarray) -> Any:
+
+@dataclass(frozen=True, eq=False)
+class _Goal:
+    """Where the plan ends: the frame's index, position ``(3,)`` [m], rotation ``(3, 3)`` or ``None`` (free),
+    velocity ``(6,)`` or ``None`` (at rest) and the mask of its costed components ``(6,)``."""
+
+    frame_id: int
+    position: np.ndarray
+    rotation: np.ndarray | None
+    velocity: np.ndarray | None
+    mask: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Knots:
+    """The action models of the shooting problem: the costs of :class:`Objective` on Crocoddyl's free-floating
+    forward dynamics, integrated over one step ``h`` (running knots) or none (the terminal knot)."""
+
+    crocoddyl: Any
+    state: Any
+    actuation: Any
+    x0: np.ndarray
+    goal: _Goal
+    objective: Objective
+    thrust_bounds: np.ndarray | None
+    n: int
+    integrator: str
+    step: float
+
+    def state_cost(self, weights: np.ndarray) -> Any:
+        """A weighted squared difference of the state to ``x0``."""
+        crocoddyl, state = self.crocoddyl, self.state
         activation = crocoddyl.ActivationModelWeightedQuad(weights)
-        return crocoddyl.CostModelResidual(state, activation, crocoddyl.ResidualModelState(state, x0, nu))
+        return crocoddyl.CostModelResidual(state, activation,
+                                           crocoddyl.ResidualModelState(state, self.x0, self.actuation.nu))
 
-    attitude, joint_rates = np.zeros(2 * nv), np.zeros(2 * nv)
-    attitude[3:6] = 1.0  # the rotation part of the base's SE(3) difference: log(R_b0^T R_b)
-    joint_rates[nv + 6:] = 1.0
-
-    def action(terminal: bool) -> Any:
-        costs = crocoddyl.CostModelSum(state, nu)
-        costs.addCost("base_attitude", state_cost(attitude), objective.base_attitude)
-        if not terminal:
-            costs.addCost("smoothness", state_cost(joint_rates), objective.smoothness)
-            if thrust_bounds is None:
-                costs.addCost("effort", crocoddyl.CostModelResidual(
-                    state, crocoddyl.ResidualModelControl(state, nu)), objective.effort)
-            else:  # w_thr |w_b|^2 + w_eff |tau|^2
-                weights = np.concatenate([np.full(6, objective.thrust), np.full(robot.n, objective.effort)])
-                costs.addCost("effort", crocoddyl.CostModelResidual(
-                    state, crocoddyl.ActivationModelWeightedQuad(weights),
-                    crocoddyl.ResidualModelControl(state, nu)), 1.0)
-        else:
-            costs.addCost("goal_position", crocoddyl.CostModelResidual(
-                state, crocoddyl.ResidualModelFrameTranslation(state, frame_id, goal, nu)), objective.goal_position)
-            if rotation is not None:
-                costs.addCost("goal_orientation", crocoddyl.CostModelResidual(
-                    state, crocoddyl.ResidualModelFrameRotation(state, frame_id, rotation, nu)),
-                    objective.goal_orientation)
-            if velocity is not None:
-                residual = crocoddyl.ResidualModelFrameVelocity(state, frame_id, pin.Motion(velocity),
-                                                                pin.LOCAL_WORLD_ALIGNED, nu)
-                costs.addCost("goal_velocity", crocoddyl.CostModelResidual(
-                    state, crocoddyl.ActivationModelWeightedQuad(mask), residual), objective.goal_velocity)
-            else:
-                costs.addCost("final_rest", state_cost(joint_rates), objective.final_rest)
-        dynamics = crocoddyl.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
-        h = 0.0 if terminal else step
-        if integrator == "euler":
+    def action(self, terminal: bool) -> Any:
+        """A running knot's action model (``terminal=False``) or the terminal one."""
+        crocoddyl, nv = self.crocoddyl, self.state.nv
+        attitude, joint_rates = np.zeros(2 * nv), np.zeros(2 * nv)
+        attitude[3:6] = 1.0  # the rotation part of the base's SE(3) difference: log(R_b0^T R_b)
+        joint_rates[nv + 6:] = 1.0
+        costs = crocoddyl.CostModelSum(self.state, self.actuation.nu)
+        costs.addCost("base_attitude", self.state_cost(attitude), self.objective.base_attitude)
+        (self._terminal_costs if terminal else self._running_costs)(costs, joint_rates)
+        dynamics = crocoddyl.DifferentialActionModelFreeFwdDynamics(self.state, self.actuation, costs)
+        h = 0.0 if terminal else self.step
+        if self.integrator == "euler":
             return crocoddyl.IntegratedActionModelEuler(dynamics, h)
-        kind = {"rk2": crocoddyl.RKType.two, "rk3": crocoddyl.RKType.three, "rk4": crocoddyl.RKType.four}[integrator]
+        kind = {"rk2": crocoddyl.RKType.two, "rk3": crocoddyl.RKType.three,
+                "rk4": crocoddyl.RKType.four}[self.integrator]
         return crocoddyl.IntegratedActionModelRK(dynamics, kind, h)
 
-    running = []
-    for _ in range(intervals):
-        interval = action(False)
-        bounds = limits if thrust_bounds is None else np.concatenate([thrust_bounds, limits])
-        interval.u_lb, interval.u_ub = -bounds, bounds
-        running.append(interval)
-    problem = crocoddyl.ShootingProblem(x0, running, action(True))
-    solver = crocoddyl.SolverBoxFDDP(problem)
-    xs_guess = [x0] * (intervals + 1)
-    start = time.perf_counter()
-    converged = bool(solver.solve(xs_guess, problem.quasiStatic(xs_guess[:-1]), max_iterations, False))
-    solve_time = time.perf_counter() - start
+    def _running_costs(self, costs: Any, joint_rates: np.ndarray) -> None:
+        crocoddyl, state, nu, objective = self.crocoddyl, self.state, self.actuation.nu, self.objective
+        costs.addCost("smoothness", self.state_cost(joint_rates), objective.smoothness)
+        if self.thrust_bounds is None:
+            costs.addCost("effort", crocoddyl.CostModelResidual(
+                state, crocoddyl.ResidualModelControl(state, nu)), objective.effort)
+        else:  # w_thr |w_b|^2 + w_eff |tau|^2
+            weights = np.concatenate([np.full(6, objective.thrust), np.full(self.n, objective.effort)])
+            costs.addCost("effort", crocoddyl.CostModelResidual(
+                state, crocoddyl.ActivationModelWeightedQuad(weights),
+                crocoddyl.ResidualModelControl(state, nu)), 1.0)
 
-    controls = np.array(solver.us)
-    us = controls if thrust_bounds is None else controls[:, 6:]
-    base_wrench = None if thrust_bounds is None else controls[:, :6].copy()
-    # The plan is the solver's torques integrated by the problem's own dynamics (Crocoddyl's rollout): FDDP may
-    # stop with small gaps between its shooting intervals, which a momentum check would otherwise count.
-    xs = np.array(problem.rollout(list(controls)))
-    gap = float(np.abs(xs - np.array(solver.xs)).max())
-    nq = robot.model.nq
+    def _terminal_costs(self, costs: Any, joint_rates: np.ndarray) -> None:
+        crocoddyl, state, nu, objective, goal = self.crocoddyl, self.state, self.actuation.nu, self.objective, self.goal
+        costs.addCost("goal_position", crocoddyl.CostModelResidual(
+            state, crocoddyl.ResidualModelFrameTranslation(state, goal.frame_id, goal.position, nu)),
+            objective.goal_position)
+        if goal.rotation is not None:
+            costs.addCost("goal_orientation", crocoddyl.CostModelResidual(
+                state, crocoddyl.ResidualModelFrameRotation(state, goal.frame_id, goal.rotation, nu)),
+                objective.goal_orientation)
+        if goal.velocity is not None:
+            residual = crocoddyl.ResidualModelFrameVelocity(state, goal.frame_id, pin.Motion(goal.velocity),
+                                                            pin.LOCAL_WORLD_ALIGNED, nu)
+            costs.addCost("goal_velocity", crocoddyl.CostModelResidual(
+                state, crocoddyl.ActivationModelWeightedQuad(goal.mask), residual), objective.goal_velocity)
+        else:
+            costs.addCost("final_rest", self.state_cost(joint_rates), objective.final_rest)
+
+
+def _replayed(robot: SpaceRobot, step: float, q_start: np.ndarray, xs: np.ndarray, controls: np.ndarray,
+              base_wrench: np.ndarray | None) -> tuple[PlannedTrajectory, np.ndarray, np.ndarray]:
+    """The planned trajectory of the rolled-out states ``xs`` ``(N + 1, nq + nv)`` under ``controls``
+    ``(N, nu)``, with the full configurations ``(N + 1, nq)`` and velocities ``(N + 1, nv)``."""
+    us = controls if base_wrench is None else controls[:, 6:]
+    nq, intervals = robot.model.nq, len(controls)
     q_full, v = xs[:, :nq], xs[:, nq:]
     q_joints = [q_start]
     for q in q_full[1:]:
@@ -481,11 +546,4 @@ def plan_motion(
     trajectory = PlannedTrajectory(step, np.array(q_joints), v[:, 6:],
                                    [acceleration(k, k) for k in range(intervals)],
                                    [acceleration(k + 1, k) for k in range(intervals)], us)
-    plan = Plan(robot=robot, frame=frame_name, goal_position=goal, goal_orientation=rotation, goal_velocity=velocity,
-                velocity_mask=mask, trajectory=trajectory, q_full=q_full, v=v, torque_limits=limits,
-                objective=objective, integrator=integrator, step=float(step), duration=intervals * float(step),
-                iterations=int(solver.iter), converged=converged, solve_time=solve_time, cost=float(solver.cost),
-                gap=gap, base_wrench=base_wrench, thrusters=None if thrust_bounds is None else
-                (float(thrust_bounds[0]), float(thrust_bounds[3])))
-    trajectory.plan = plan
-    return plan
+    return trajectory, q_full, v
