@@ -100,6 +100,33 @@ def mujoco_capture(robot_model: Any, merged_model: Any, qpos: np.ndarray, qvel: 
     return np.linalg.solve(M_merged, M_robot @ qvel + jacp.T @ p + jacr.T @ L_c)
 
 
+def after_capture(robot: ffsr_pin.SpaceRobot, q_full: np.ndarray, v: np.ndarray, merged_mj: mujoco.MjModel,
+                  qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """:data:`DURATION` at :data:`DT` from the post-capture state on both (RK4; the same torque held over each
+    period): ffsr_pin's plant of the augmented ``robot`` from ``(q_full, v)`` and ``mj_step`` of ``merged_mj``
+    from ``(qpos, qvel)``. Returns ffsr_pin's final ``(q_full, v)`` and the largest differences."""
+    plant = FreeFloatingPlant(robot, None, "rk4")
+    plant.prepare(DT)
+    data = mujoco.MjData(merged_mj)
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    q_ours, v_ours = q_full, v
+    worst = {"q": 0.0, "dq": 0.0, "base_position": 0.0, "base_quaternion": 0.0}
+    steps = int(round(DURATION / DT))
+    for k in range(steps):
+        t = k * DT
+        tau = np.array([2.0 * np.sin(3 * t), -1.0 * np.cos(2 * t)])
+        q_ours, v_ours = plant.step(t, q_ours, v_ours, tau, DT)
+        data.qfrc_applied[6:] = tau
+        mujoco.mj_step(merged_mj, data)
+        mj_q, mj_v = to_mujoco(q_ours, v_ours)
+        quat = mj_q[3:7] * np.sign(mj_q[3:7] @ data.qpos[3:7])
+        worst["q"] = max(worst["q"], float(np.abs(mj_q[7:] - data.qpos[7:]).max()))
+        worst["dq"] = max(worst["dq"], float(np.abs(mj_v[6:] - data.qvel[6:]).max()))
+        worst["base_position"] = max(worst["base_position"], float(np.abs(mj_q[:3] - data.qpos[:3]).max()))
+        worst["base_quaternion"] = max(worst["base_quaternion"], float(np.abs(quat - data.qpos[3:7]).max()))
+    return q_ours, v_ours, worst
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", help="also write the figures as JSON")
@@ -128,25 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     _, ours_plus = to_mujoco(q_full, out.v)
     impact_diff = float(np.abs(qvel_plus - ours_plus).max())
 
-    plant = FreeFloatingPlant(out.robot, None, "rk4")
-    plant.prepare(DT)
-    data = mujoco.MjData(merged_mj)
-    data.qpos[:], data.qvel[:] = qpos, qvel_plus
-    q_ours, v_ours = q_full, out.v
-    worst = {"q": 0.0, "dq": 0.0, "base_position": 0.0, "base_quaternion": 0.0}
-    steps = int(round(DURATION / DT))
-    for k in range(steps):
-        t = k * DT
-        tau = np.array([2.0 * np.sin(3 * t), -1.0 * np.cos(2 * t)])
-        q_ours, v_ours = plant.step(t, q_ours, v_ours, tau, DT)
-        data.qfrc_applied[6:] = tau
-        mujoco.mj_step(merged_mj, data)
-        mj_q, mj_v = to_mujoco(q_ours, v_ours)
-        quat = mj_q[3:7] * np.sign(mj_q[3:7] @ data.qpos[3:7])
-        worst["q"] = max(worst["q"], float(np.abs(mj_q[7:] - data.qpos[7:]).max()))
-        worst["dq"] = max(worst["dq"], float(np.abs(mj_v[6:] - data.qvel[6:]).max()))
-        worst["base_position"] = max(worst["base_position"], float(np.abs(mj_q[:3] - data.qpos[:3]).max()))
-        worst["base_quaternion"] = max(worst["base_quaternion"], float(np.abs(quat - data.qpos[3:7]).max()))
+    q_ours, v_ours, worst = after_capture(out.robot, q_full, out.v, merged_mj, qpos, qvel_plus)
 
     before = out.momentum_before
     after_run = ffsr_pin.sim.capture.robot_momentum(out.robot, q_ours, v_ours)

@@ -747,7 +747,7 @@ def code_version() -> str:
         return "unknown"
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="output folder (table.md, study.json, raw/)")
     parser.add_argument("--quick", action="store_true", help="one small case per family, 1 s runs, 2 samples")
@@ -761,6 +761,54 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--table-only", action="store_true",
                         help="only rewrite OUT/table.md from OUT/raw (no run; study.json's meta kept)")
     parser.add_argument("--arm-cases", type=int, default=3, help="seeded cases per arm or stress family (issue 20)")
+    return parser
+
+
+def run_case_families(args: argparse.Namespace, families: list[str], presets: list[str], raw: Path,
+                      start: float) -> None:
+    """The seeded cases of every family but ``plant``, in a process pool: ``raw/<family>.json``."""
+    tasks = [(f, i) for f in families if f != "plant" for i in range(case_count(f, args.quick))]
+    if not tasks:
+        return
+    by_family: dict[str, list[dict[str, Any]]] = {f: [] for f in families if f != "plant"}
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = {pool.submit(run_case, f, i, args.quick, args.seed, presets): (f, i) for f, i in tasks}
+        for done, future in enumerate(as_completed(futures), 1):
+            family, index = futures[future]
+            rows = future.result()
+            by_family[family].extend(rows)
+            summary = ", ".join(f"{r['preset']} {1e3 * r['max_error']:.2f}" for r in rows)
+            print(f"[{done}/{len(tasks)} cases, {time.perf_counter() - start:.0f} s] {family} {index}: "
+                  f"max|e| [mrad] {summary}", flush=True)
+    for family, rows in by_family.items():
+        rows.sort(key=lambda r: (r["case"], presets.index(r["preset"])))
+        atomic_write_text(raw / f"{family}.json", json.dumps(rows, indent=1, default=float))
+
+
+def write_study(args: argparse.Namespace, argv: list[str] | None, presets: list[str], samples: int,
+                start: float) -> None:
+    """``OUT/table.md`` and ``OUT/study.json`` (the meta and every run) from ``OUT/raw``."""
+    everything = []
+    for family in FAMILIES:
+        path = args.out / "raw" / f"{family}.json"
+        if path.exists():
+            everything.extend(json.loads(path.read_text()))
+    present = [f for f in FAMILIES if any(r["family"] == f for r in everything)]
+    text = table(everything, present, presets)
+    command = "python benchmarks/study_generalization.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    meta = {"code": code_version(), "command": command, "mode": "quick" if args.quick else "full",
+            "seed": args.seed, "plant_samples": samples, "presets": presets, "families": present,
+            "wall_time": time.perf_counter() - start, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "targets": PAPER_RUN_LIMITS, "plant_uncertainty": PLANT_UNCERTAINTY.as_dict()}
+    atomic_write_text(args.out / "table.md", text)
+    atomic_write_text(args.out / "study.json", json.dumps({"meta": meta, "runs": everything}, indent=1,
+                                                          default=float))
+    print(text)
+    print(f"wrote {args.out / 'table.md'} and {args.out / 'study.json'} in {meta['wall_time']:.0f} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     registered = set(available_controllers())
     presets = [p for p in (args.presets.split(",") if args.presets else PRESETS) if p in registered]
@@ -793,48 +841,15 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     print(f"presets {presets}; families {families}; {'quick' if args.quick else 'full'}; "
           f"{args.workers} workers; code {code_version()}", flush=True)
-
-    tasks = [(f, i) for f in families if f != "plant" for i in range(case_count(f, args.quick))]
-    if tasks:
-        by_family: dict[str, list[dict[str, Any]]] = {f: [] for f in families if f != "plant"}
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = {pool.submit(run_case, f, i, args.quick, args.seed, presets): (f, i) for f, i in tasks}
-            for done, future in enumerate(as_completed(futures), 1):
-                family, index = futures[future]
-                rows = future.result()
-                by_family[family].extend(rows)
-                summary = ", ".join(f"{r['preset']} {1e3 * r['max_error']:.2f}" for r in rows)
-                print(f"[{done}/{len(tasks)} cases, {time.perf_counter() - start:.0f} s] {family} {index}: "
-                      f"max|e| [mrad] {summary}", flush=True)
-        for family, rows in by_family.items():
-            rows.sort(key=lambda r: (r["case"], presets.index(r["preset"])))
-            atomic_write_text(raw / f"{family}.json", json.dumps(rows, indent=1, default=float))
+    run_case_families(args, families, presets, raw, start)
     if "plant" in families:
         rows = run_plant_family(args.out, samples, args.seed, presets, args.quick, args.workers)
         atomic_write_text(raw / "plant.json", json.dumps(rows, indent=1, default=float))
         if not args.keep_series:
             for store in (args.out / "plant_store").glob("*/series"):
                 shutil.rmtree(store)
-
-    everything = []
-    for family in FAMILIES:
-        path = raw / f"{family}.json"
-        if path.exists():
-            everything.extend(json.loads(path.read_text()))
-    present = [f for f in FAMILIES if any(r["family"] == f for r in everything)]
-    text = table(everything, present, presets)
-    command = "python benchmarks/study_generalization.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    meta = {"code": code_version(), "command": command, "mode": "quick" if args.quick else "full",
-            "seed": args.seed, "plant_samples": samples, "presets": presets, "families": present,
-            "wall_time": time.perf_counter() - start, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "targets": PAPER_RUN_LIMITS, "plant_uncertainty": PLANT_UNCERTAINTY.as_dict()}
-    atomic_write_text(args.out / "table.md", text)
-    atomic_write_text(args.out / "study.json", json.dumps({"meta": meta, "runs": everything}, indent=1,
-                                                          default=float))
-    print(text)
-    print(f"wrote {args.out / 'table.md'} and {args.out / 'study.json'} in {meta['wall_time']:.0f} s")
+    write_study(args, argv, presets, samples, start)
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
