@@ -31,8 +31,6 @@ How they are drawn, as a control paper prints them:
 
 from __future__ import annotations
 
-import io
-import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -42,63 +40,25 @@ import numpy as np
 
 from ..control.task_space.metrics import SETTLE_FRACTION
 from ..exceptions import ConfigurationError
-from ..results import SimulationResult, atomic_write_bytes
+from ..results import SimulationResult
 from . import metrics
+from .figure_style import TIME_LABEL as TIME_LABEL  # re-exported: the time axis of every figure
 
-TIME_LABEL = "time t [s]"
+# The figure helpers under this module's own names: its figures save through `_save` (the figure tests wrap it to
+# see every figure a public function draws).
+from .figure_style import outside_legend as _legend
+from .figure_style import panel_figure as _figure
+from .figure_style import pyplot as _pyplot
+from .figure_style import save_png as _save
+
 #: The recommended preset: drawn on top of the others, in black, in the comparison figures.
 RECOMMENDED = "robust"
 #: Percentile of |e| over the tracking window that sets the bottom of an error axis (see the module doc).
 ERROR_FLOOR_PERCENTILE = 5.0
 
 
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    _pyplot().close(fig)
-    data = buffer.getvalue()
-    return atomic_write_bytes(path, lambda handle: handle.write(data), suffix=".png")
-
-
 def _label(result: SimulationResult, label: str | None) -> str:
     return label if label is not None else str(result.meta.get("controller", "controller"))
-
-
-def _figure(panels: int, *, width: float = 7.0, panel_height: float = 2.1,
-            title: str | None = None) -> tuple[Any, list[Any]]:
-    """A figure with ``panels`` axes in a grid (one column up to three, else two), constrained layout.
-
-    Returns the figure and the ``panels`` axes in reading order (unused grid cells removed).
-    """
-    plt = _pyplot()
-    cols = 1 if panels <= 3 else 2
-    rows = math.ceil(panels / cols)
-    fig, grid = plt.subplots(rows, cols, sharex=True, squeeze=False, layout="constrained",
-                             figsize=(width if cols == 1 else 1.6 * width, panel_height * rows + 0.9))
-    axes = list(grid.ravel())
-    for ax in axes[panels:]:
-        ax.remove()
-    axes = axes[:panels]
-    for ax in axes:
-        ax.grid(alpha=0.3, which="both")
-    for ax in axes[-cols:]:
-        ax.set_xlabel(TIME_LABEL)
-        ax.xaxis.set_tick_params(labelbottom=True)
-    if cols == 2 and panels % 2 == 1 and panels > 1:  # the last row is half empty: label the panel above it too
-        axes[-2].set_xlabel(TIME_LABEL)
-        axes[-2].xaxis.set_tick_params(labelbottom=True)
-    if title:
-        fig.suptitle(title)
-    return fig, axes
 
 
 def _mark_events(results: Sequence[SimulationResult], axes: Sequence[Any]) -> None:
@@ -110,17 +70,6 @@ def _mark_events(results: Sequence[SimulationResult], axes: Sequence[Any]) -> No
     for t_event, kind in sorted(seen):
         for ax in axes:
             ax.axvline(t_event, color="0.35", ls=":", lw=1.0, label=f"event: {kind}")
-
-
-def _legend(fig: Any, axes: Sequence[Any]) -> None:
-    """One legend for the figure, outside (below) the axes, with the labelled lines of all panels."""
-    seen: dict[str, Any] = {}
-    for ax in axes:
-        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
-            seen.setdefault(text, handle)
-    if seen:
-        fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=min(len(seen), 5), fontsize=8,
-                   frameon=False)
 
 
 def _error_limits(results: Sequence[SimulationResult], errors: Sequence[np.ndarray]) -> tuple[float, float]:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.plots import _figure, _legend, _pyplot, _save
+from ..analysis.figure_style import outside_legend, panel_figure, pyplot, save_png
 from ..control.task_space.metrics import base_rotation_angle
 from ..results import SimulationResult
 from .problem import Plan
@@ -26,7 +26,7 @@ _BASELINE_COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple")  # the p
 def plot_plan_base_attitude(plan: Plan, replayed: SimulationResult, baselines: Mapping[str, SimulationResult],
                             path: str | os.PathLike[str]) -> Path:
     """Base rotation ``|log(R_b(0)^T R_b(t))|`` [rad] (log scale): the plan's knots, its replay, the baselines."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     ax.semilogy(replayed["t"], np.maximum(base_rotation_angle(replayed), _FLOOR), "b-", lw=1.2, label="plan, replayed")
     ax.semilogy(plan.t, np.maximum(plan.base_rotation, _FLOOR), "k.", ms=3, label="plan, predicted (knots)")
@@ -36,14 +36,14 @@ def plot_plan_base_attitude(plan: Plan, replayed: SimulationResult, baselines: M
     ax.set_ylabel("base rotation angle [rad]")
     ax.set_title("Base attitude change: plan vs baselines")
     ax.grid(alpha=0.3, which="both")
-    _legend(fig, [ax])
-    return _save(fig, path)
+    outside_legend(fig, [ax])
+    return save_png(fig, path)
 
 
 def plot_plan_hand(plan: Plan, replayed: SimulationResult, baselines: Mapping[str, SimulationResult],
                    path: str | os.PathLike[str]) -> Path:
     """The goal frame: world position [m] (replayed, planned knots) and distance to the goal [m] (log scale)."""
-    fig, (ax1, ax2) = _figure(2, title=f"Frame {plan.frame!r}: path and distance to the goal")
+    fig, (ax1, ax2) = panel_figure(2, title=f"Frame {plan.frame!r}: path and distance to the goal")
     for k, axis in enumerate("xyz"):
         ax1.plot(replayed["t"], replayed["ee_position"][:, k], lw=1.0, label=f"{axis} replayed")
         ax1.plot(plan.t, plan.frame_position[:, k], "k.", ms=2)
@@ -58,15 +58,15 @@ def plot_plan_hand(plan: Plan, replayed: SimulationResult, baselines: Mapping[st
         if "ee_position" in result:
             ax2.semilogy(result["t"], distance(result["ee_position"]), color=color, lw=1.0, label=name)
     ax2.set_ylabel("distance to goal [m]")
-    _legend(fig, [ax1, ax2])
-    return _save(fig, path)
+    outside_legend(fig, [ax1, ax2])
+    return save_png(fig, path)
 
 
 def plot_plan_torques(plan: Plan, replayed: SimulationResult, path: str | os.PathLike[str]) -> Path:
     """Torque of every joint [N m]: replayed, planned (held over each interval), and the limits (dashed; a limit
     more than three times the largest torque is written in the panel instead)."""
     n = plan.trajectory.n
-    fig, axes = _figure(n, title="Joint torques against the limits")
+    fig, axes = panel_figure(n, title="Joint torques against the limits")
     edges = np.append(plan.t[:-1], plan.t[-1])
     for i, ax in enumerate(axes):
         ax.plot(replayed["t"], replayed["tau"][:, i], "b-", lw=0.8, label="replayed")
@@ -80,8 +80,8 @@ def plot_plan_torques(plan: Plan, replayed: SimulationResult, path: str | os.Pat
             ax.text(0.99, 0.95, f"limit ±{limit:g} N m (off scale)", transform=ax.transAxes, ha="right", va="top",
                     fontsize=7, color="r")
         ax.set_ylabel(rf"$\tau_{{{i + 1}}}$ [N m]")
-    _legend(fig, axes)
-    return _save(fig, path)
+    outside_legend(fig, axes)
+    return save_png(fig, path)
 
 
 def plan_figures(plan: Plan, replayed: SimulationResult, baselines: Mapping[str, SimulationResult],
@@ -101,7 +101,7 @@ def plan_figures(plan: Plan, replayed: SimulationResult, baselines: Mapping[str,
 def plot_capture_momentum(replayed: SimulationResult, capture_time: float, path: str | os.PathLike[str]) -> Path:
     """Momentum of robot plus target ``[p; L]`` (world, about the origin) minus its first row, over time, with the
     capture instant marked: what the impact must leave unchanged."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     change = replayed["momentum"] - replayed["momentum"][0]
     for i, label in enumerate(("p_x", "p_y", "p_z", "L_x", "L_y", "L_z")):
@@ -111,5 +111,5 @@ def plot_capture_momentum(replayed: SimulationResult, capture_time: float, path:
     ax.set_ylabel("momentum change [N s], [N m s]")
     ax.set_title("Robot + target momentum through the capture (change from t = 0)")
     ax.grid(alpha=0.3)
-    _legend(fig, [ax])
-    return _save(fig, path)
+    outside_legend(fig, [ax])
+    return save_png(fig, path)
