@@ -57,11 +57,16 @@ from ..exceptions import VisualizationError
 from .configurations import default_end_effector_frames, display_configuration, full_configurations, robot_for_result
 from .export import export_html, render_html
 from .geometry import fallback_visual_model
-from .live import SERVER_START_TIMEOUT, MeshcatViewer, exit_on_sigterm, view_result
-from .live import _serve as _serve  # the server subprocess runs `from ffsr_pin.viz import _serve`
-from .recorder import _SceneRecorder as _SceneRecorder
+from .live import SERVER_START_TIMEOUT, MeshcatViewer, exit_on_sigterm, serve, view_result
+from .recorder import SceneRecorder
 from .sampling import DEFAULT_FPS, FPS_RANGE, Playback, sample_result
-from .scene import _robot_visualizer as _robot_visualizer
+from .scene import robot_visualizer
+
+# The former private names: the server subprocess runs `from ffsr_pin.viz import _serve` (its command line is how
+# the live-view tests find it), and tests record scenes through the other two.
+_serve = serve
+_SceneRecorder = SceneRecorder
+_robot_visualizer = robot_visualizer
 
 __all__ = [
     "DEFAULT_FPS",

@@ -15,9 +15,9 @@ from ..exceptions import ConfigurationError, VisualizationError
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult, atomic_write_text
 from .configurations import robot_for_result
-from .recorder import _import_meshcat, _SceneRecorder
+from .recorder import SceneRecorder, import_meshcat
 from .sampling import DEFAULT_FPS, sample_result
-from .scene import ACTUAL_COLOR, DESIRED_COLOR, REFERENCE_COLOR, _build_scene
+from .scene import ACTUAL_COLOR, DESIRED_COLOR, REFERENCE_COLOR, build_scene
 
 log = logging.getLogger("ffsr_pin.viz")
 
@@ -69,7 +69,7 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 
 
 def _meshcat_js() -> str:
-    meshcat = _import_meshcat()
+    meshcat = import_meshcat()
 
     path = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
     try:
@@ -82,12 +82,12 @@ def render_html(robot: SpaceRobot, result: SimulationResult, *, fps: float = DEF
                 frames: Sequence[str] | str | None = None, trails: bool = True, loop: bool = True,
                 title: str | None = None) -> tuple[str, dict[str, Any]]:
     """The playback page as text, and its metadata (see :func:`export_html`)."""
-    meshcat = _import_meshcat()
+    meshcat = import_meshcat()
 
     playback = sample_result(robot, result, fps=fps, frames=frames)
-    recorder = _SceneRecorder()
+    recorder = SceneRecorder()
     viewer = meshcat.Visualizer(window=recorder)
-    _build_scene(robot, viewer, playback, trails=trails, loop=loop)
+    build_scene(robot, viewer, playback, trails=trails, loop=loop)
     commands = [base64.b64encode(c).decode("ascii") for c in recorder.commands()]
     controller = result.meta.get("controller")
     heading = title or " - ".join(str(x) for x in (robot.name, controller) if x)

@@ -52,7 +52,7 @@ def fallback_visual_model(model: pin.Model) -> pin.GeometryModel:
         geom.addGeometryObject(obj)
 
     inertia = model.inertias[1]
-    sides = _equivalent_box(float(inertia.mass), np.array(inertia.inertia), radius, scale)
+    sides = equivalent_box(float(inertia.mass), np.array(inertia.inertia), radius, scale)
     moments, axes = np.linalg.eigh(np.array(inertia.inertia))
     if np.linalg.det(axes) < 0:
         axes[:, 0] *= -1
@@ -81,7 +81,7 @@ def _parent_frame(model: pin.Model, joint: int) -> int:
     return 0
 
 
-def _equivalent_box(mass: float, inertia: np.ndarray, radius: float, scale: float) -> np.ndarray:
+def equivalent_box(mass: float, inertia: np.ndarray, radius: float, scale: float) -> np.ndarray:
     """Sides ``(3,)`` [m] of the uniform box of ``mass`` with the principal moments of ``inertia``."""
     moments = np.linalg.eigvalsh(inertia)
     if mass <= 0:

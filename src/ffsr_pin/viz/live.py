@@ -20,15 +20,15 @@ from ..exceptions import ConfigurationError, VisualizationError
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
 from .configurations import display_configuration, robot_for_result
-from .recorder import _import_meshcat
+from .recorder import import_meshcat
 from .sampling import DEFAULT_FPS, sample_result
-from .scene import ACTUAL_COLOR, DESIRED_COLOR, ROOT, _build_scene, _reference_line, _robot_visualizer, _trail_objects
+from .scene import ACTUAL_COLOR, DESIRED_COLOR, ROOT, build_scene, reference_line, robot_visualizer, trail_objects
 
 #: Seconds to wait for the meshcat server subprocess to announce its URLs.
 SERVER_START_TIMEOUT = 30.0
 
 
-def _serve(parent_pid: int) -> None:  # pragma: no cover - runs in the server subprocess
+def serve(parent_pid: int) -> None:  # pragma: no cover - runs in the server subprocess
     """Entry point of the server subprocess: meshcat's ZMQ/websocket bridge, HTTP on 127.0.0.1 only.
 
     Changes to meshcat's bridge (0.3.2):
@@ -140,7 +140,7 @@ class MeshcatViewer:
     """A live meshcat viewer of a :class:`SpaceRobot` (server on 127.0.0.1 only).
 
     Starts meshcat's server in a subprocess whose web server listens on the
-    loopback interface only (see :func:`_serve` for what it changes in
+    loopback interface only (see :func:`serve` for what it changes in
     meshcat's server), connects to it and loads the robot (Pinocchio's
     MeshcatVisualizer; simple shapes for a robot without visuals). Nothing is
     printed: the URL is :attr:`url`. Use as a context manager or call
@@ -168,7 +168,7 @@ class MeshcatViewer:
     """
 
     def __init__(self, robot: SpaceRobot, *, zmq_url: str | None = None) -> None:
-        meshcat = _import_meshcat()
+        meshcat = import_meshcat()
 
         self.robot = robot
         self._process: subprocess.Popen[bytes] | None = None
@@ -179,7 +179,7 @@ class MeshcatViewer:
             self.viewer = meshcat.Visualizer(zmq_url=zmq_url)
         self.url: str = self.viewer.url()
         self.zmq_url = zmq_url
-        self.visualizer = _robot_visualizer(robot, self.viewer)
+        self.visualizer = robot_visualizer(robot, self.viewer)
         self._trail_nodes: list[str] = []
         self.animation_duration: float | None = None
         self.display(robot.full_configuration(robot.neutral()))
@@ -286,7 +286,7 @@ class MeshcatViewer:
         playback = sample_result(self.robot, result, fps=fps, frames=frames)
         self.viewer.delete()
         self._trail_nodes = []
-        self.visualizer = _build_scene(self.robot, self.viewer, playback, trails=trails, loop=loop, speed=speed)
+        self.visualizer = build_scene(self.robot, self.viewer, playback, trails=trails, loop=loop, speed=speed)
         self.animation_duration = playback.duration / speed
         return self.animation_duration
 
@@ -310,12 +310,12 @@ class MeshcatViewer:
         playback = sample_result(self.robot, result, fps=fps, frames=frames, fps_range=(10.0, 60.0))
         self.clear_trails()
         if trails and playback.reference is not None:
-            self._trail_nodes.append(_reference_line(self.viewer, playback.reference))
+            self._trail_nodes.append(reference_line(self.viewer, playback.reference))
         if trails:
             for label, paths, color in (("actual", playback.actual, ACTUAL_COLOR),
                                         ("desired", playback.desired, DESIRED_COLOR)):
                 for frame, points in paths.items():
-                    self._trail_nodes += [n for n, _ in _trail_objects(self.viewer, f"{label}_{frame}",
+                    self._trail_nodes += [n for n, _ in trail_objects(self.viewer, f"{label}_{frame}",
                                                                        points, color, chunks=1)]
         start = time.perf_counter()
         for k, q_full in enumerate(playback.q_full):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 
-def _import_meshcat() -> Any:
+def import_meshcat() -> Any:
     """``meshcat`` (silencing the DeprecationWarning its server module raises on import with pyzmq >= 17)."""
     import warnings
 
@@ -17,7 +17,7 @@ def _import_meshcat() -> Any:
     return meshcat
 
 
-class _SceneRecorder:
+class SceneRecorder:
     """A meshcat "window" that records commands (as meshcat's server does) instead of sending them.
 
     Keeps meshcat's scene tree (last object, properties and transform of each

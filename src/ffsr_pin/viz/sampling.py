@@ -132,9 +132,9 @@ def _target(result: SimulationResult, index: np.ndarray) -> tuple[np.ndarray | N
     described = result.meta.get("target") or {}
     mass = float(described.get("mass", 1.0))
     inertia = np.asarray(described.get("inertia", np.eye(3) * mass * 0.02), dtype=float)
-    from .geometry import _equivalent_box
+    from .geometry import equivalent_box
 
-    sides = _equivalent_box(mass, inertia, 0.01, 10.0)
+    sides = equivalent_box(mass, inertia, 0.01, 10.0)
     return poses[index], sides, np.asarray(described.get("com", np.zeros(3)), dtype=float)
 
 
@@ -148,7 +148,7 @@ def _frame_positions(robot: SpaceRobot, q_full: np.ndarray, ids: dict[str, int])
     return out
 
 
-def _joint_positions(robot: SpaceRobot, q_full: np.ndarray) -> np.ndarray:
+def joint_positions(robot: SpaceRobot, q_full: np.ndarray) -> np.ndarray:
     """World positions ``(K * njoints, 3)`` [m] of every joint origin at each configuration."""
     data = robot.model.createData()
     points = []

@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from ..model.robot import SpaceRobot
 from .geometry import fallback_visual_model
-from .sampling import Playback, _joint_positions
+from .sampling import Playback, joint_positions
 
 if TYPE_CHECKING:  # pragma: no cover
     import meshcat
@@ -26,7 +26,7 @@ ROOT = "ffsr"  # meshcat node of this package's own objects (trails, markers, re
 _REPEAT_FOREVER = 1_000_000  # meshcat/three.js repetitions for a looping animation
 
 
-def _robot_visualizer(robot: SpaceRobot, viewer: meshcat.Visualizer) -> Any:
+def robot_visualizer(robot: SpaceRobot, viewer: meshcat.Visualizer) -> Any:
     """Pinocchio's MeshcatVisualizer for ``robot`` (fallback shapes without visuals), loaded in ``viewer``."""
     import warnings
 
@@ -83,7 +83,7 @@ def _base_size(vis: Any) -> float:
     return float(max(sizes, default=0.5))
 
 
-def _trail_objects(viewer: meshcat.Visualizer, name: str, points: np.ndarray, color: int, *,
+def trail_objects(viewer: meshcat.Visualizer, name: str, points: np.ndarray, color: int, *,
                    chunks: int) -> list[tuple[str, int]]:
     """Draw ``points`` ``(K, 3)`` as ``chunks`` line pieces; returns ``(node, first frame)`` of each."""
     import meshcat.geometry as mg
@@ -99,7 +99,7 @@ def _trail_objects(viewer: meshcat.Visualizer, name: str, points: np.ndarray, co
     return pieces
 
 
-def _reference_line(viewer: meshcat.Visualizer, points: np.ndarray) -> str:
+def reference_line(viewer: meshcat.Visualizer, points: np.ndarray) -> str:
     """Draw the task-space reference path ``points`` ``(K, 3)`` [m] as one static line; returns its node."""
     import meshcat.geometry as mg
 
@@ -138,7 +138,7 @@ def _target_box(viewer: meshcat.Visualizer, playback: Playback) -> tuple[str | N
     return node, transforms
 
 
-def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playback, *, trails: bool,
+def build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playback, *, trails: bool,
                  loop: bool, speed: float = 1.0) -> Any:
     """Robot, trails and markers into ``viewer``, plus the meshcat animation of ``playback``.
 
@@ -147,11 +147,11 @@ def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playba
     """
     from meshcat.animation import Animation
 
-    vis = _robot_visualizer(robot, viewer)
+    vis = robot_visualizer(robot, viewer)
     vis.display(playback.q_full[0])
     base = _base_size(vis)
     all_points = [playback.q_full[:, :3], *playback.actual.values(), *playback.desired.values(),
-                  _joint_positions(robot, playback.q_full[:: max(1, len(playback.q_full) // 12)])]
+                  joint_positions(robot, playback.q_full[:: max(1, len(playback.q_full) // 12)])]
     if playback.reference is not None:
         all_points.append(playback.reference)
     _frame_camera(viewer, np.vstack(all_points), base)
@@ -162,12 +162,12 @@ def _build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playba
     markers: list[tuple[str, np.ndarray]] = []
     target_node, target_transforms = _target_box(viewer, playback)
     if trails and playback.reference is not None:
-        _reference_line(viewer, playback.reference)
+        reference_line(viewer, playback.reference)
     if trails:
         for label, paths, color in (("actual", playback.actual, ACTUAL_COLOR),
                                     ("desired", playback.desired, DESIRED_COLOR)):
             for frame, points in paths.items():
-                pieces += _trail_objects(viewer, f"{label}_{frame}", points, color, chunks=_TRAIL_CHUNKS)
+                pieces += trail_objects(viewer, f"{label}_{frame}", points, color, chunks=_TRAIL_CHUNKS)
                 node = _marker(viewer, f"{label}_{frame}", color, radius * (1.0 if label == "actual" else 0.8))
                 viewer[node].set_transform(_translation(points[0]))
                 markers.append((node, points))
