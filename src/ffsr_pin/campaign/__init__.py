@@ -63,10 +63,10 @@ from .orchestration import run_campaign
 from .report import write_report
 from .scenario import load_uncertainty, resolve_scenario, resolve_scenario_and_options
 from .statistics import CampaignSummary, ControllerSummary, summarize_store
-from .store import STORE_FORMAT, load_store, part_files, store_schema
-from .store import _manifest as _manifest
-from .store import _open_store as _open_store
-from .store import _write_part as _write_part
+from .store import STORE_FORMAT, load_store, make_manifest, open_store, part_files, store_schema, write_part
+
+# what the benchmarks and tests call in-process by the store's former private names
+_manifest, _open_store, _write_part = make_manifest, open_store, write_part
 
 __all__ = [
     "DEFAULT_SUCCESS_BOUND",

@@ -33,7 +33,8 @@ STORE_FORMAT = 2
 INSTALL_HINT = 'campaigns need Dask and pyarrow: pip install "ffsr-pin[campaign]"'
 
 
-def _require_pyarrow() -> Any:
+def require_pyarrow() -> Any:
+    """The ``pyarrow`` module (with its Parquet part), or an ``ImportError`` naming the campaign extra."""
     try:
         import pyarrow as pa
         import pyarrow.parquet  # noqa: F401
@@ -44,7 +45,7 @@ def _require_pyarrow() -> Any:
 
 def store_schema(scenario: Scenario, uncertainty: Uncertainty) -> pa.Schema:
     """The Parquet schema of a campaign's rows (fixed by the robot's links and joints)."""
-    pa = _require_pyarrow()
+    pa = require_pyarrow()
     params = draw_sample(scenario.robot, uncertainty, 0, 0).parameters()
     fields = [pa.field("sample", pa.int64(), nullable=False), pa.field("controller", pa.string(), nullable=False),
               pa.field("seed", pa.int64(), nullable=False), pa.field("status", pa.string(), nullable=False),
@@ -111,7 +112,7 @@ def load_store(store: str | os.PathLike[str], columns: Sequence[str] | None = No
     Raises:
         CampaignStoreError: no store there, or a damaged manifest or part file (named).
     """
-    pa = _require_pyarrow()
+    pa = require_pyarrow()
     manifest = read_manifest(store)
     files = part_files(store)
     if not files:
@@ -123,11 +124,12 @@ def load_store(store: str | os.PathLike[str], columns: Sequence[str] | None = No
 
 
 def _schema_from_manifest(manifest: dict[str, Any]) -> list[Any]:
-    pa = _require_pyarrow()
+    pa = require_pyarrow()
     return [pa.field(name, pa.type_for_alias(kind)) for name, kind in manifest["columns"]]
 
 
-def _finished_pairs(store: Path) -> set[tuple[int, str]]:
+def finished_pairs(store: Path) -> set[tuple[int, str]]:
+    """The ``(sample, controller)`` pairs the part files of ``store`` hold (a resume runs the others)."""
     done: set[tuple[int, str]] = set()
     for f in part_files(store):
         table = _read_part(f, ["sample", "controller"])
@@ -135,8 +137,10 @@ def _finished_pairs(store: Path) -> set[tuple[int, str]]:
     return done
 
 
-def _write_part(store: Path, rows: list[dict[str, Any]], schema: pa.Schema) -> Path:
-    pa = _require_pyarrow()
+def write_part(store: Path, rows: list[dict[str, Any]], schema: pa.Schema) -> Path:
+    """Write ``rows`` (one batch) as one new Parquet part file of ``store``, atomically; a row's ``_series`` (its
+    time series) goes to ``series/<controller>/sample-NNNNNN.npz``. Returns the part's path."""
+    pa = require_pyarrow()
     import pyarrow.parquet as pq
 
     for row in rows:
@@ -155,8 +159,9 @@ def _write_part(store: Path, rows: list[dict[str, Any]], schema: pa.Schema) -> P
     return atomic_write_bytes(path, write)
 
 
-def _manifest(scenario: Scenario, uncertainty: Uncertainty, seed: int, samples: int, controllers: Sequence[str],
-              options: RunOptions, schema: pa.Schema) -> dict[str, Any]:
+def make_manifest(scenario: Scenario, uncertainty: Uncertainty, seed: int, samples: int, controllers: Sequence[str],
+                  options: RunOptions, schema: pa.Schema) -> dict[str, Any]:
+    """The campaign's ``campaign.json``: what its runs are (a resume must match it, :func:`open_store`)."""
     tracking, learning = options.windows(scenario.t_final)
     return {
         "format": STORE_FORMAT,
@@ -196,7 +201,10 @@ def _run_differences(old: dict[str, Any], new: dict[str, Any], controllers: set[
     return [f"{p}: stored {_short(old.get(p, _ABSENT))}, now {_short(new.get(p, _ABSENT))}" for p in paths]
 
 
-def _open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str, Any]:
+def open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str, Any]:
+    """Write ``manifest`` as ``store``'s ``campaign.json`` and return the one the runs follow: a store holding
+    runs is refused unless ``resume``; a resume must match the stored manifest (the differences are named) and
+    merges it with this one (the larger sample count, the controllers of both)."""
     path = store / "campaign.json"
     if path.is_file():
         old = read_manifest(store)
@@ -225,3 +233,8 @@ def _open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str
             manifest["runs"] = {**old["runs"], **manifest["runs"]}  # the controllers of both runs described
     atomic_write_text(path, json.dumps(manifest, indent=2))
     return manifest
+
+
+# The former private names, which campaign/orchestration.py imports until it uses the public ones above.
+_require_pyarrow, _finished_pairs, _write_part = require_pyarrow, finished_pairs, write_part
+_manifest, _open_store = make_manifest, open_store
