@@ -179,11 +179,9 @@ def describe_robot(robot: SpaceRobot) -> dict[str, Any] | None:
     A robot derived from a loaded one (a mass-scaled nominal model, a campaign's perturbed plant) is
     described by what it was loaded from: the same kinematics and meshes, the loaded masses.
     """
-    own = getattr(robot, "_description", None)
-    if own is None:
-        own = _describe(robot)
-        robot._description = own  # type: ignore[attr-defined]  # once per robot: what it was loaded as
-    return own
+    if robot.embedded_description is None:
+        robot.embedded_description = _describe(robot)  # once per robot: what it was loaded as
+    return robot.embedded_description
 
 
 def _describe(robot: SpaceRobot) -> dict[str, Any] | None:
@@ -252,5 +250,5 @@ def robot_from_description(description: dict[str, Any], *, package_dirs: Sequenc
             visuals = pin.GeometryModel()
         robot = SpaceRobot(model, visual_model=visuals, name=description.get("name"), source=source,
                            package_dirs=dirs, backend=backend)
-    robot._description = dict(description)  # type: ignore[attr-defined]  # a re-saved result embeds it again
+    robot.embedded_description = dict(description)  # a re-saved result embeds it again
     return robot

@@ -117,6 +117,9 @@ class SpaceRobot:
             (``nq - 7``; larger than ``n`` with continuous or spherical joints).
         backend_name: the backend asked for (``"auto"``, ``"compiled"``, ``"python"``); the one that
             runs is ``backend.name``.
+        embedded_description: what a result embeds to rebuild this robot, kept once made
+            (:func:`~ffsr_pin.model.description.describe_robot`; set by
+            :func:`~ffsr_pin.model.description.robot_from_description`); ``None`` until then.
     """
 
     def __init__(
@@ -155,6 +158,7 @@ class SpaceRobot:
         self._urdf_xml: str | None = None  # the URDF's text when loaded from text, not a file (from_urdf)
         self._backend: backends.DynamicsBackend | None = None  # made on first use
         self._frames = robot_frames(model)  # name -> index of the frames that move with the robot
+        self.embedded_description: dict[str, Any] | None = None  # made on first use (model.description)
         self._check_base_inertia()
         if backend == "compiled":  # asked for by name: refused here, not at the first use, when it cannot be had
             self._backend = registry.make_backend(model, backend, self.data)
@@ -171,6 +175,7 @@ class SpaceRobot:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         state.setdefault("backend_name", "auto")  # pickled before robots named their backend
+        state.setdefault("embedded_description", state.pop("_description", None))  # its former, private name
         self.__dict__.update(state)
         self.data = self.model.createData()
         if "_frames" not in state:  # pickled by an earlier version
