@@ -20,22 +20,10 @@ import pytest
 
 import ffsr_pin
 from ffsr_pin import ConfigurationError, cli, config
+from scenario_factory import scenario_toml
 from urdf_factory import TRIANGLE_STL, inertial_xml, meshed_urdf, random_chain_urdf
 
-SHORT = """
-name = "short"
-[robot]
-urdf = "two_link"
-[controller]
-name = "pd"
-[trajectory]
-kind = "paper"
-[disturbance]
-kind = "paper"
-[simulation]
-duration = 0.05
-control_period = 0.001
-"""
+SHORT = scenario_toml(name="short", disturbance=True, duration=0.05)
 
 NUMERICAL = {"P1", "P2", "coriolis_bias", "forward_dynamics", "momentum", "generalized_jacobian"}
 

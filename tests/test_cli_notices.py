@@ -11,17 +11,9 @@ import pytest
 import ffsr_pin
 from ffsr_pin import cli
 from ffsr_pin.sim import plant
+from scenario_factory import scenario_toml
 
-SCENARIO = """
-[robot]
-urdf = "damped.urdf"
-[controller]
-name = "pd"
-[trajectory]
-kind = "paper"
-[simulation]
-duration = 0.02
-"""
+SCENARIO = scenario_toml(urdf="damped.urdf", duration=0.02, control_period=None)
 
 
 @pytest.fixture

@@ -16,24 +16,13 @@ import pytest
 
 import ffsr_pin
 from ffsr_pin import ConfigurationError, config, scenarios
+from scenario_factory import PD_GAINS, scenario_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_two_link.toml"
 PANDA = ROOT / "examples" / "panda_on_base.toml"
 
-MINIMAL = """
-[robot]
-urdf = "two_link"
-[controller]
-name = "pd"
-Kp = 20.0
-Kd = 15.0
-[trajectory]
-kind = "paper"
-[simulation]
-duration = 0.1
-control_period = 0.001
-"""
+MINIMAL = scenario_toml(controller_lines=PD_GAINS, duration=0.1)
 
 
 def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:

@@ -18,24 +18,13 @@ from ffsr_pin import ConfigurationError, config, scenarios
 from ffsr_pin.control import registry
 from ffsr_pin.control.adaptive_nn import ADAPTIVE_NN_PARAMETERS, AdaptiveNNRobustController
 from ffsr_pin.control.parameters import REQUIRED, ParameterError
+from scenario_factory import PD_GAINS, scenario_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "ffsr_pin"
 PRESETS = ["paper", "robust", "nn_nominal", "pd", "computed_torque"]
 
-BASE = """
-[robot]
-urdf = "two_link"
-[controller]
-name = "NAME"
-Kp = 20.0
-Kd = 15.0
-[trajectory]
-kind = "paper"
-[simulation]
-duration = 0.1
-control_period = 0.001
-"""
+BASE = scenario_toml(controller="NAME", controller_lines=PD_GAINS, duration=0.1)
 
 
 def scenario_file(tmp_path: Path, name: str = "pd", gains: str = "", options: str = "") -> Path:

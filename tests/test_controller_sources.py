@@ -18,6 +18,7 @@ import pytest
 from ffsr_pin import ConfigurationError, cli
 from ffsr_pin.control import registry
 from ffsr_pin.scenario.files import reader
+from scenario_factory import scenario_toml
 
 CONTROLLER_FILE = '''
 from typing import Any, ClassVar
@@ -58,19 +59,8 @@ class NoFactory(Controller):
         return np.zeros(self.n)
 '''
 
-SCENARIO = """
-[robot]
-urdf = "two_link"
-[controller]
-name = "{controller}"
-Kp = 30.0
-[controller.options]
-inertia = {inertia}
-[trajectory]
-kind = "paper"
-[simulation]
-duration = 0.05
-"""
+SCENARIO = scenario_toml(controller="{controller}", duration=0.05, control_period=None,
+                         controller_lines="Kp = 30.0\n[controller.options]\ninertia = {inertia}\n")
 
 
 @pytest.fixture(autouse=True)

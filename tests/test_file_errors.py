@@ -21,19 +21,9 @@ import ffsr_pin
 from ffsr_pin import cli
 from ffsr_pin.exceptions import ConfigurationError, ResultFileError
 from ffsr_pin.model.check import check_robot
+from scenario_factory import scenario_toml
 
-SHORT = """
-name = "short"
-[robot]
-urdf = "two_link"
-[controller]
-name = "pd"
-[trajectory]
-kind = "paper"
-[simulation]
-duration = 0.02
-control_period = 0.001
-"""
+SHORT = scenario_toml(name="short", duration=0.02)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str]:

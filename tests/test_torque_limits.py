@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +20,7 @@ from ffsr_pin.sim.batch import simulate_batch
 from ffsr_pin.sim.loop import simulate
 from ffsr_pin.sim.plant import torque_limits
 from ffsr_pin.trajectories import paper_trajectory
+from scenario_factory import scenario_toml
 
 LIMITS = np.array([10.0, 5.0])  # [N m], far below what PD asks on the paper path
 
@@ -100,17 +100,7 @@ def test_urdf_limits_and_bad_limits() -> None:
 def test_scenario_file_torque_limits(tmp_path: Path) -> None:
     def write(line: str) -> Path:
         path = tmp_path / "s.toml"
-        path.write_text(textwrap.dedent(f"""\
-            [robot]
-            urdf = "two_link"
-            [controller]
-            name = "pd"
-            [trajectory]
-            kind = "paper"
-            [simulation]
-            duration = 0.2
-            {line}
-            """))
+        path.write_text(scenario_toml(duration=0.2, control_period=None) + f"{line}\n")
         return path
 
     sc = load_scenario(write('torque_limits = [10.0, 5.0]'))

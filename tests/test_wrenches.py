@@ -27,6 +27,7 @@ from ffsr_pin.dynamics.wrenches import ConstantWrench, FunctionWrench, PulseWren
 from ffsr_pin.exceptions import ConfigurationError, NonFiniteError, ScheduleWarning, ShapeError, UnknownFrameError
 from ffsr_pin.sim.loop import FreeFloatingPlant, WrenchEdgeWarning
 from ffsr_pin.trajectories import Reference, paper_trajectory
+from scenario_factory import PD_GAINS, scenario_toml
 from test_simulation import rotor_urdf
 
 pytestmark = pytest.mark.filterwarnings("ignore::ffsr_pin.sim.loop.JointDynamicsWarning")  # URDF damping, limits
@@ -364,19 +365,7 @@ def test_a_pulse_edge_inside_a_step_is_warned_about(two_link_robot: SpaceRobot) 
 
 
 # ------------------------------------------------------------------------------------------------ scenario files
-SCENARIO = """
-[robot]
-urdf = "two_link"
-[controller]
-name = "pd"
-Kp = 20.0
-Kd = 15.0
-[trajectory]
-kind = "paper"
-[simulation]
-duration = 0.5
-control_period = 0.001
-"""
+SCENARIO = scenario_toml(controller_lines=PD_GAINS, duration=0.5)
 
 WRENCH_TABLES = """
 [[wrench]]
