@@ -60,17 +60,20 @@ def warnings_as_notices(quiet: bool) -> Iterator[None]:
 
 
 def one_line(error: BaseException) -> str:
+    """The message of ``error`` on one line (its type's name when it has none)."""
     return " ".join(str(error).split()) or type(error).__name__
 
 
 def write_json(path: Path, payload: Any) -> Path:
+    """Write ``payload`` as indented JSON at ``path``, atomically (NumPy values as plain numbers)."""
     from ..results import atomic_write_text
 
     return atomic_write_text(path, json.dumps(payload, indent=2, default=json_default) + "\n")
 
 
 def progress_option(args: argparse.Namespace) -> bool | None:
-    return False if args.quiet else None  # None: a bar on a terminal for long runs
+    """The ``progress`` argument of a run: ``False`` with ``--quiet``, else ``None`` (a bar on a terminal)."""
+    return False if args.quiet else None
 
 
 def package_dir_option(args: argparse.Namespace) -> list[str]:
@@ -82,6 +85,7 @@ def package_dir_option(args: argparse.Namespace) -> list[str]:
 
 
 def add_package_dir(parser: argparse.ArgumentParser) -> None:
+    """Add the repeatable ``--package-dir DIR`` option to a subcommand's ``parser``."""
     parser.add_argument("--package-dir", action="append", default=[], metavar="DIR",
                         help="a folder where package:// meshes are looked for (repeatable; searched before the "
                              "URDF's folder, its parent and example-robot-data's share folder)")
@@ -108,5 +112,6 @@ def output_folder(folder: Path) -> Path:
 
 
 def notice_paths(paths: list[Path], out: Output) -> None:
+    """One ``wrote PATH`` notice per path."""
     for path in paths:
         out.notice(f"wrote {path}")

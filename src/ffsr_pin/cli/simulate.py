@@ -25,6 +25,8 @@ from .common import (
 
 
 def load_scenario(path: Path, args: argparse.Namespace) -> tuple[dict[str, Any], Any]:
+    """The scenario file ``path``: its checked spec and the :class:`~ffsr_pin.scenario.presets.Scenario` it builds
+    (its robot's meshes looked for in ``--package-dir`` first)."""
     from ..scenario.files import reader as config
 
     spec = config.load_spec(path)
@@ -34,7 +36,9 @@ def load_scenario(path: Path, args: argparse.Namespace) -> tuple[dict[str, Any],
 
 
 def run_scenario(spec: dict[str, Any], scenario: Any, name: str | None, path: Path, out_dir: Path,
-         args: argparse.Namespace, out: Output) -> tuple[str, Any]:
+                 args: argparse.Namespace, out: Output) -> tuple[str, Any]:
+    """Run ``scenario`` with the controller ``name`` (``None``: the file's); returns its label and the result. A run
+    that stops (divergence, a refused event) writes what it computed to ``out_dir/<label>.partial.npz`` first."""
     from ..scenario.files import reader as config
 
     controller = config.controller_from_spec(spec, scenario, name, source=path)
@@ -120,7 +124,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             summaries[label]["task"] = task_summary(result)
     write_tables(args.out, scenario.name, summaries)
     write_json(args.out / "metrics.json", {"scenario": scenario.name, "file": str(args.scenario),
-                                             "controllers": summaries})
+                                            "controllers": summaries})
     if not args.no_figures:
         from ..analysis import plots
 

@@ -316,7 +316,7 @@ class MeshcatViewer:
                                         ("desired", playback.desired, DESIRED_COLOR)):
                 for frame, points in paths.items():
                     self._trail_nodes += [n for n, _ in trail_objects(self.viewer, f"{label}_{frame}",
-                                                                       points, color, chunks=1)]
+                                                                      points, color, chunks=1)]
         start = time.perf_counter()
         for k, q_full in enumerate(playback.q_full):
             due = (playback.times[k] - playback.times[0]) / speed

@@ -84,7 +84,7 @@ def _base_size(vis: Any) -> float:
 
 
 def trail_objects(viewer: meshcat.Visualizer, name: str, points: np.ndarray, color: int, *,
-                   chunks: int) -> list[tuple[str, int]]:
+                  chunks: int) -> list[tuple[str, int]]:
     """Draw ``points`` ``(K, 3)`` as ``chunks`` line pieces; returns ``(node, first frame)`` of each."""
     import meshcat.geometry as mg
 
@@ -139,7 +139,7 @@ def _target_box(viewer: meshcat.Visualizer, playback: Playback) -> tuple[str | N
 
 
 def build_scene(robot: SpaceRobot, viewer: meshcat.Visualizer, playback: Playback, *, trails: bool,
-                 loop: bool, speed: float = 1.0) -> Any:
+                loop: bool, speed: float = 1.0) -> Any:
     """Robot, trails and markers into ``viewer``, plus the meshcat animation of ``playback``.
 
     The browser plays the animation itself at ``speed`` times real time
