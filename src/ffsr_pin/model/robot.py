@@ -54,7 +54,6 @@ from ..exceptions import (
 from ..validation import (
     URDF_TEXT_LABEL,
     as_vector,
-    check_inertia,
     check_model_inertias,
     check_model_joints,
     check_urdf_file,
@@ -65,6 +64,12 @@ from ..validation import (
     robot_frames,
     warn_link_inertias,
 )
+from .mounting import DEFAULT_BASE_INERTIA as DEFAULT_BASE_INERTIA  # re-exported
+from .mounting import DEFAULT_BASE_MASS as DEFAULT_BASE_MASS  # re-exported
+from .mounting import DEFAULT_BASE_SIZE as DEFAULT_BASE_SIZE  # re-exported
+from .mounting import GRIPPER_JOINT_KEYWORDS as GRIPPER_JOINT_KEYWORDS  # re-exported: from_example_robot's default
+from .mounting import default_mount as default_mount  # re-exported (scenario files)
+from .mounting import mount_example_robot
 from .urdf_reading import build_urdf_model, build_visuals, reduce_locked_joints
 
 _URDF_DIR = Path(__file__).resolve().parent / "urdf"
@@ -73,25 +78,8 @@ TWO_LINK_URDF: str = str(_URDF_DIR / "two_link.urdf")
 #: The paper's two-link robot with the paper's estimated (nominal) parameters.
 TWO_LINK_NOMINAL_URDF: str = str(_URDF_DIR / "two_link_nominal.urdf")
 
-#: The base an example-robot-data arm is mounted on by default (:meth:`SpaceRobot.from_example_robot`,
-#: a scenario file's ``[robot]`` table, ``ffsr-pin check --example-robot``): mass [kg], principal
-#: moments about its centre of mass [kg m^2], edge of the drawn cube [m].
-DEFAULT_BASE_MASS = 500.0
-DEFAULT_BASE_INERTIA = (100.0, 100.0, 100.0)
-DEFAULT_BASE_SIZE = 1.0
-
-
-def default_mount(base_size: float = DEFAULT_BASE_SIZE) -> pin.SE3:
-    """Where an example-robot-data arm's root sits on its base by default (:meth:`SpaceRobot.from_example_robot`,
-    a scenario file's ``[robot] mount``): the centre of the top face of the base cube of edge ``base_size``
-    [m], ``z = base_size / 2``, axes aligned with the base frame."""
-    return pin.SE3(np.eye(3), np.array([0.0, 0.0, base_size / 2]))
-
 #: Condition number of H_b above which the momentum reduction is refused.
 MAX_BASE_CONDITION = 1e12
-
-#: Substrings of joint names locked by default when mounting an example-robot-data arm.
-GRIPPER_JOINT_KEYWORDS = ("finger", "gripper", "hand", "jaw")
 
 #: Name tokens that mark an end-effector frame among those on the longest chain's tip (whole tokens:
 #: "ee" matches ``ee_link`` but not ``wheel_left_link`` or ``screen``).
@@ -126,6 +114,9 @@ class SpaceRobot:
             (``nq - 7``; larger than ``n`` with continuous or spherical joints).
         backend_name: the backend asked for (``"auto"``, ``"compiled"``, ``"python"``); the one that
             runs is ``backend.name``.
+        embedded_description: what a result embeds to rebuild this robot, kept once made
+            (:func:`~ffsr_pin.model.description.describe_robot`; set by
+            :func:`~ffsr_pin.model.description.robot_from_description`); ``None`` until then.
     """
 
     def __init__(
@@ -164,6 +155,7 @@ class SpaceRobot:
         self._urdf_xml: str | None = None  # the URDF's text when loaded from text, not a file (from_urdf)
         self._backend: backends.DynamicsBackend | None = None  # made on first use
         self._frames = robot_frames(model)  # name -> index of the frames that move with the robot
+        self.embedded_description: dict[str, Any] | None = None  # made on first use (model.description)
         self._check_base_inertia()
         if backend == "compiled":  # asked for by name: refused here, not at the first use, when it cannot be had
             self._backend = registry.make_backend(model, backend, self.data)
@@ -180,6 +172,7 @@ class SpaceRobot:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         state.setdefault("backend_name", "auto")  # pickled before robots named their backend
+        state.setdefault("embedded_description", state.pop("_description", None))  # its former, private name
         self.__dict__.update(state)
         self.data = self.model.createData()
         if "_frames" not in state:  # pickled by an earlier version
@@ -339,51 +332,11 @@ class SpaceRobot:
         Raises:
             InvalidRobotError: unknown robot, invalid base inertia, unknown joint.
         """
-        import coal
-        import example_robot_data
-
-        inertia = np.asarray(base_inertia, dtype=float)
-        inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
-        check_inertia(float(base_mass), inertia, what="base")
-        try:
-            loader = example_robot_data.robots_loader.loader(name)
-        except (ValueError, KeyError, ImportError) as error:
-            raise InvalidRobotError(
-                f"example-robot-data has no robot {name!r} ({error}); "
-                f"some names: {', '.join(sorted(example_robot_data.robots_loader.ROBOTS)[:40])}"
-            ) from None
-        arm = loader.robot
-        if arm.model.joints[1].shortname() == "JointModelFreeFlyer":
-            raise InvalidRobotError(f"{name!r} is a floating-base robot, not an arm to mount")
-
-        base = pin.Model()
-        base.name = f"{name}_on_base"
-        joint = base.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
-        base.appendBodyToJoint(joint, pin.Inertia(float(base_mass), np.zeros(3), inertia), pin.SE3.Identity())
-        base_frame = base.addBodyFrame("spacecraft_base", joint, pin.SE3.Identity(), 0)
-        base_visuals = pin.GeometryModel()
-        box = pin.GeometryObject("base_box", base_frame, joint, pin.SE3.Identity(),
-                                 coal.Box(base_size, base_size, base_size))
-        box.meshColor = np.array([0.75, 0.75, 0.8, 1.0])
-        base_visuals.addGeometryObject(box)
-        mount = mount if mount is not None else default_mount(base_size)
-        try:
-            model, visuals = pin.appendModel(base, arm.model, base_visuals, arm.visual_model, base_frame, mount)
-        except ValueError as error:
-            raise InvalidRobotError(f"cannot mount {name!r} on a base: {error}") from None
-
-        # The arm's URDF: its mimic joints and the links that are unphysical before merging (same rule as from_urdf).
-        source = f"example-robot-data:{name}"
-        root = check_urdf_file(loader.df_path)
-        if lock_joints is None:
-            arm_joints = [model.names[j] for j in range(2, model.njoints)]
-            lock_joints = [j for j in arm_joints if any(k in j.lower() for k in GRIPPER_JOINT_KEYWORDS)]
-        model, visuals, locked = reduce_locked_joints(model, root, lock_joints, source=source, visuals=visuals)
-        model.name = base.name
-        robot = cls(model, visual_model=visuals, name=base.name, source=source, backend=backend)
-        warn_link_inertias(link_inertia_problems(root, source=loader.df_path), source=source)
-        robot._example_robot_args = {"name": name, "base_mass": base_mass, "base_inertia": inertia.tolist(),
-                                     "base_size": base_size, "mount": mount, "lock_joints": locked}
+        arm = mount_example_robot(name, base_mass=base_mass, base_inertia=base_inertia, base_size=base_size,
+                                  mount=mount, lock_joints=lock_joints)
+        robot = cls(arm.model, visual_model=arm.visuals, name=arm.model.name, source=arm.source, backend=backend)
+        warn_link_inertias(link_inertia_problems(arm.urdf_root, source=arm.urdf), source=arm.source)
+        robot._example_robot_args = arm.arguments
         return robot
 
     # ------------------------------------------------------------------ helpers
