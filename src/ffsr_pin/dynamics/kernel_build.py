@@ -1,9 +1,9 @@
 r"""Building the compiled kernel: finding the tools, compiling ``_kernel/`` with CMake, the cache.
 
-``_kernel/kernel.cpp`` (the compiled backend's C++, :mod:`ffsr_pin.dynamics.compiled` is its
-Python adapter) is a Boost.Python extension, as the extensions of the stack-of-tasks ecosystem
-are: it takes the ``pin.Model`` object itself and NumPy arrays through eigenpy. It is built on
-first use with CMake from the package configs that the installed wheels ship
+``_kernel/kernel.cpp`` and the headers beside it (the compiled backend's C++, one translation
+unit; :mod:`ffsr_pin.dynamics.compiled` is its Python adapter) is a Boost.Python extension, as the
+extensions of the stack-of-tasks ecosystem are: it takes the ``pin.Model`` object itself and NumPy
+arrays through eigenpy. It is built on first use with CMake from the package configs that the installed wheels ship
 (``find_package(pinocchio)``, ``find_package(eigenpy)`` under ``site-packages/cmeel.prefix``),
 against exactly the installed ``pin``; see ``docs/performance.md`` for why on first use rather
 than at install time. The build goes to :func:`cache_dir` (``$FFSR_PIN_CACHE_DIR``, default
@@ -49,6 +49,8 @@ from ..exceptions import KernelUnavailableError, ShapeError, SingularInertiaErro
 
 SOURCE = Path(__file__).with_name("_kernel") / "kernel.cpp"
 CMAKE_LISTS = SOURCE.with_name("CMakeLists.txt")
+#: The headers ``kernel.cpp`` includes (one concept each, one translation unit): beside it, in the cache key.
+HEADERS = tuple(sorted(SOURCE.parent.glob("*.hpp")))
 MODULE_NAME = "_ffsr_kernel"
 #: What the one warning of a failed build says to do about it.
 INSTALL_HINT = ("to get the fast path install a C++ compiler (e.g. `apt-get install g++`, or build-essential) "
@@ -90,7 +92,8 @@ def _prefix() -> Path:
 
 def _key() -> str:
     """The cache key: sources, versions, and the Pinocchio installation it links to (one per environment)."""
-    text = "|".join((SOURCE.read_text(), CMAKE_LISTS.read_text(), pin.__version__, np.__version__, sys.version,
+    sources = [SOURCE.read_text(), CMAKE_LISTS.read_text(), *(f"{h.name}\n{h.read_text()}" for h in HEADERS)]
+    text = "|".join((*sources, pin.__version__, np.__version__, sys.version,
                      str(Path(pin.__file__).resolve()), str(sysconfig.get_config_var("EXT_SUFFIX"))))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -196,6 +199,8 @@ def _compile(target: Path, log: Path) -> None:
     sources.mkdir(parents=True)
     shutil.copyfile(SOURCE, sources / "kernel.cpp")
     shutil.copyfile(CMAKE_LISTS, sources / "CMakeLists.txt")
+    for header in HEADERS:
+        shutil.copyfile(header, sources / header.name)
     commands = [[cmake, "-S", str(sources), "-B", str(build / "out"), *_generator(), "-DCMAKE_BUILD_TYPE=Release",
                  f"-DCMAKE_PREFIX_PATH={prefix}", f"-DCMAKE_CXX_COMPILER={compiler}",
                  f"-DPython_EXECUTABLE={sys.executable}"],
