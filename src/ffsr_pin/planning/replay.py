@@ -26,9 +26,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.base import Controller
-from ..control.task_space.controllers import ReactionNullSpaceController
 from ..control.task_space.metrics import base_rotation_angle
 from ..control.task_space.paths import LinePath, TaskTrajectory
+from ..control.task_space.reaction_null_space import ReactionNullSpaceController
 from ..dynamics.wrenches import EDGE_TOLERANCE, FrameWrench
 from ..exceptions import ConfigurationError, InvalidRobotError, ShapeError
 from ..model.robot import SpaceRobot

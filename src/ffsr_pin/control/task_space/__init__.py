@@ -5,14 +5,15 @@ Importing this package registers the presets ``resolved_rate``, ``reaction_null_
 ``jacobian_transpose``, ``operational_space`` and ``task_adaptive_nn``.
 """
 
-from .controllers import (
-    JacobianTransposeController,
-    OperationalSpaceController,
-    ReactionNullSpaceController,
-    ResolvedRateController,
-    TaskSpaceAdaptiveNN,
-    TaskSpaceController,
-)
+# The laws register their presets on import, one module each, in the registry's listing order: kept as written.
+# isort: off
+from .resolved_rate import ResolvedRateController
+from .reaction_null_space import ReactionNullSpaceController
+from .jacobian_transpose import JacobianTransposeController
+from .operational_space import OperationalSpaceController
+from .task_adaptive_nn import TaskSpaceAdaptiveNN
+# isort: on
+from .law import TaskSpaceController
 from .metrics import base_rotation_angle, task_summary
 from .observation import (
     FrameObservation,
