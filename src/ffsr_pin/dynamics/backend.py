@@ -12,6 +12,8 @@ or per logged sample:
   per integrator and step size by :func:`ffsr_pin.sim.plant.step_coefficients`
   from the integrator's Butcher tableau);
 * the momentum log (:meth:`~DynamicsBackend.centroidal`);
+* a task-space observation's terms at the full state (:meth:`~DynamicsBackend.observation`: :math:`M^*`,
+  :math:`c^*`, :math:`J_b^*`, and per frame its placement, twist, :math:`J^*` and drift);
 * ``B`` plants stepped together (:meth:`~DynamicsBackend.batch_stepper`, :class:`BatchStepper`).
 
 :class:`PythonBackend` calls :mod:`ffsr_pin.dynamics.reduction` and Pinocchio's Python
@@ -51,6 +53,13 @@ from .wrenches import WrenchSet
 
 #: A joint load ``d(t, q, dq)`` ``(n,)`` [N m] subtracted from the torque, or ``None``.
 Load = Any
+#: One frame of a task-space observation (:meth:`DynamicsBackend.observation`): its origin ``(3,)`` [m] and
+#: rotation ``(3, 3)`` in the world, its twist ``(6,)``, :math:`J^*` ``(6, n)`` and drift ``(6,)`` (the classical
+#: acceleration at :math:`\ddot q = 0`), ``[linear; angular]`` in ``LOCAL_WORLD_ALIGNED``.
+FrameTerms = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+#: A task-space observation's terms: :math:`M^*` ``(n, n)``, :math:`c^*` ``(n,)`` [N m], :math:`J_b^*` ``(6, n)``
+#: (LOCAL base frame), the base rotation ``(3, 3)`` in the world, and one :data:`FrameTerms` per frame.
+ObservationTerms = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[FrameTerms]]
 
 
 @dataclass(frozen=True)
@@ -128,6 +137,13 @@ class DynamicsBackend(Protocol):
         ``None``)."""
         ...
 
+    def observation(self, q_full: np.ndarray, v: np.ndarray, frame_ids: Sequence[int]) -> ObservationTerms:
+        """The terms of a task-space observation (:func:`ffsr_pin.control.task_space.observation.observe`) at the
+        full state ``q_full`` ``(nq,)`` (unit blocks normalized), ``v`` ``(nv,)`` (any momentum), for the frames
+        ``frame_ids``, in one call: :func:`ffsr_pin.dynamics.reduction.task_space_terms` and each frame's placement
+        and twist (new arrays; inputs checked by the caller)."""
+        ...
+
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
         """``(N, 9)``: per row of ``(N, nq)``, ``(N, nv)``, the centroidal momentum (linear, angular) and the
         centre of mass [m] in the world."""
@@ -197,6 +213,17 @@ class PythonBackend:
     def batch_stepper(self, backends: Sequence[DynamicsBackend], steppers: Sequence[Stepper],
                       batched_load: Load) -> BatchStepper:
         return PythonBatchStepper(list(steppers))  # each run's own step, in turn: nothing to gain in Python
+
+    def observation(self, q_full: np.ndarray, v: np.ndarray, frame_ids: Sequence[int]) -> ObservationTerms:
+        model, data = self.model, self.data
+        terms = reduction.task_space_terms(model, data, q_full, v, list(frame_ids))
+        frames: list[FrameTerms] = []
+        for frame_id, J, drift in zip(frame_ids, terms.jacobians, terms.drifts, strict=True):
+            placement = data.oMf[frame_id]  # updated by task_space_terms at q_full
+            twist = pin.getFrameVelocity(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED).vector.copy()
+            frames.append((placement.translation.copy(), placement.rotation.copy(), twist, J, drift))
+        rotation = pin.Quaternion(q_full[3:7].copy()).toRotationMatrix()
+        return terms.M, terms.bias, terms.base_jacobian, rotation, frames
 
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
         model, data = self.model, self.data

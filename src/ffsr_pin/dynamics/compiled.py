@@ -5,7 +5,8 @@ For small robots the cost of the pure-Python backend
 (about 0.4 us per Pinocchio call, 0.3-1 us per small NumPy call), not the
 arithmetic. ``_kernel/kernel.cpp`` runs the same sequence of Pinocchio
 algorithms (``crba``, ``computeCoriolisMatrix``, ``aba``, ``integrate``,
-``computeCentroidalMomentum``) in one C++ call per operation, with the
+``computeCentroidalMomentum``, and the task-space observation's ``rnea``, ``computeJointJacobians``,
+``forwardKinematics`` and frame terms) in one C++ call per operation, with the
 reduction's linear algebra (a Cholesky factor, two triangular products) in
 Eigen and the plant step's coefficients handed over from Python
 (:class:`ffsr_pin.dynamics.backend.StepCoefficients`).
@@ -82,6 +83,8 @@ class CompiledBackend:
         self._native = module.Backend(model, coordinates, rates)
         self.inertia = self._native.inertia
         self.inertia_and_coriolis = self._native.inertia_and_coriolis
+        self._observer = module.Observer(self._native)
+        self.observation = self._observer.observe  # (M*, c*, J_b*, R_base, [frame terms]): one C++ call
 
     def centroidal(self, q_table: np.ndarray, v_table: np.ndarray) -> np.ndarray:
         # eigenpy returns a one-row matrix as a vector; the protocol's table is (N, 9)

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import ConfigurationError, ShapeError
-from ..validation import as_vector
+from ..validation import as_vector, is_checked_vector
 
 #: Largest ``| |u| - 1 |`` of a unit-norm block of a configuration that is normalized without a word;
 #: beyond it the configuration is refused. 1e-2 admits quaternions rounded to three digits.
@@ -61,9 +61,14 @@ def normalized_configuration(model: pin.Model, q_full: Any, argument: str = "q_f
         ConfigurationError: a block whose norm is farther than :data:`UNIT_NORM_TOLERANCE` from 1
             (the error names the joint and the norm).
     """
-    q_full = as_vector(q_full, model.nq, argument)
+    if not is_checked_vector(q_full, model.nq):
+        q_full = as_vector(q_full, model.nq, argument)
     with np.errstate(invalid="ignore", divide="ignore"):
         normalized = pin.normalize(model, q_full.copy())
+    # The per-step path (a plant's state): Pinocchio's test of every unit block, | |u| - 1 | < tolerance, is the
+    # rule below, so nothing is to be refused; otherwise the loop finds the block and names it.
+    if pin.isNormalized(model, q_full, UNIT_NORM_TOLERANCE):
+        return normalized
     neutral = pin.neutral(model)
     for j in range(1, model.njoints):
         joint = model.joints[j]

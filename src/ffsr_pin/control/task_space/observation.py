@@ -30,13 +30,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
-from ...dynamics import configuration, reduction
+from ...dynamics import configuration
 from ...exceptions import ConfigurationError, UnknownFrameError
 from ...model.robot import SpaceRobot
 from ...trajectories import Reference
-from ...validation import as_vector
+from ...validation import as_vector, is_checked_vector
 from ..base import Controller
 
 
@@ -126,21 +125,20 @@ def observe(robot: SpaceRobot, q_full: Any, v: Any, frames: Sequence[str] = (), 
     """
     model = robot.model
     q_full = configuration.normalized_configuration(model, q_full)
-    v = as_vector(v, model.nv, "v")
-    coords = robot.joint_coordinates(q_full) if q is None else as_vector(q, robot.n, "q").copy()
+    if not is_checked_vector(v, model.nv):  # the per-step path: a plant's state, already checked
+        v = as_vector(v, model.nv, "v")
+    if q is None:
+        coords = robot.joint_coordinates(q_full)
+    else:
+        coords = (q if is_checked_vector(q, robot.n) else as_vector(q, robot.n, "q")).copy()
     ids = [robot.frame_id(name) for name in frames]
-    data = robot.data
-    terms = reduction.task_space_terms(model, data, q_full, v, ids)
-    observed = {}
-    for name, frame_id, J, drift in zip(frames, ids, terms.jacobians, terms.drifts, strict=True):
-        placement = data.oMf[frame_id]
-        twist = pin.getFrameVelocity(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED).vector.copy()
-        observed[name] = FrameObservation(name, placement.translation.copy(), placement.rotation.copy(), twist,
-                                          J, drift)
-    pose = q_full[:7].copy()
-    return Observation(t=float(t), q=coords, dq=v[6:].copy(), base_pose=pose,
-                       base_rotation=pin.Quaternion(pose[3:]).toRotationMatrix(), base_twist=v[:6].copy(),
-                       base_jacobian=terms.base_jacobian, M=terms.M, bias=terms.bias, frames=observed)
+    # one call of the robot's dynamics backend (the compiled one: one C++ call; the Python one: Pinocchio's
+    # bindings through reduction.task_space_terms)
+    M, bias, base_jacobian, base_rotation, terms = robot.backend.observation(q_full, v, ids)
+    observed = {name: FrameObservation(name, *frame) for name, frame in zip(frames, terms, strict=True)}
+    return Observation(t=float(t), q=coords, dq=v[6:].copy(), base_pose=q_full[:7].copy(),
+                       base_rotation=base_rotation, base_twist=v[:6].copy(), base_jacobian=base_jacobian, M=M,
+                       bias=bias, frames=observed)
 
 
 class ObservingController(Controller):

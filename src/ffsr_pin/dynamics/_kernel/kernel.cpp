@@ -9,6 +9,8 @@
 //     Backend.inertia(q), Backend.inertia_and_coriolis(q, dq) at joint coordinates q (n,) (crba, a
 //     Cholesky factor of H, computeCoriolisMatrix at the zero-momentum velocity, C* = S^T C S), and
 //     Backend.centroidal(q_table, v_table) -> (N, 9), the momentum log;
+//   * observation.hpp, Observer(backend): the task-space observation at the full state in one call
+//     (M*, c*, J_b*, and per frame its placement, twist, J* and drift);
 //   * run_step.hpp: the step's coefficients (ffsr_pin.dynamics.backend.StepCoefficients, computed in
 //     Python) and RunStep, the step's sequence of Pinocchio calls for one plant, its one C++ copy;
 //   * stepper.hpp, Stepper(backend, load): the plant step of one plant, with its joint load and external
@@ -24,6 +26,7 @@
 #include "numpy_interop.hpp"
 
 #include "batch.hpp"
+#include "observation.hpp"
 #include "reduction.hpp"
 #include "run_step.hpp"
 #include "stepper.hpp"
@@ -48,6 +51,11 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
            "(M*, C*) at zero momentum, joint coordinates q (n,) and rates dq (n,)")
       .def("centroidal", &Backend::centroidal, (bp::arg("q_table"), bp::arg("v_table")),
            "(N, 9): [h_G linear, angular | com] per row");
+  bp::class_<Observer, boost::noncopyable>(
+      "Observer", "The task-space observation of a Backend's model at a full state, in one call.",
+      bp::init<const Backend&>(bp::arg("backend")))
+      .def("observe", &Observer::observe, (bp::arg("q_full"), bp::arg("v"), bp::arg("frames")),
+           "observe(q_full, v, frames) -> (M*, c*, J_b*, R_base, [(position, rotation, twist, J*, drift)])");
   bp::class_<Stepper, boost::noncopyable>(
       "Stepper", "The plant step over a Backend's model with its own buffers and joint load (callable or None).",
       bp::init<const Backend&, bp::object>((bp::arg("backend"), bp::arg("load"))))
