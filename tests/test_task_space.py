@@ -501,7 +501,7 @@ def test_python_api_refuses_an_unknown_keyword_of_a_task_preset(preset: str) -> 
 def test_task_declarations_are_the_constructors_signatures() -> None:
     import inspect
 
-    from ffsr_pin.control.parameters import FromPreset
+    from ffsr_pin.control.parameters import FromPreset, FromScenario
     from ffsr_pin.control.registry import PARAMETERS
     from ffsr_pin.control.task_space import JacobianTransposeController
 
@@ -511,7 +511,9 @@ def test_task_declarations_are_the_constructors_signatures() -> None:
         signature = inspect.signature(cls.__init__).parameters
         keywords = {k: v.default for k, v in signature.items() if v.kind is inspect.Parameter.KEYWORD_ONLY
                     and k != "dt"}
-        declared = {p.name: p.default for p in PARAMETERS[preset] or () if not isinstance(p.default, FromPreset)}
+        # a default the scenario gives (FromScenario: torque_limit) is the constructor's None
+        declared = {p.name: None if isinstance(p.default, FromScenario) else p.default
+                    for p in PARAMETERS[preset] or () if not isinstance(p.default, FromPreset)}
         declared.pop("inner", None)  # the factory's: which preset to build (the constructor takes the controller)
         assert declared == keywords, preset
     signature = inspect.signature(ReactionNullSpaceController.__init__).parameters

@@ -13,6 +13,7 @@ import pytest
 from ffsr_pin import ConfigurationError, metrics, scenarios
 from ffsr_pin.control import AdaptiveNNRobustController
 from ffsr_pin.control.base import Controller
+from ffsr_pin.control.task_space.observation import Observation, observe
 from ffsr_pin.exceptions import ShapeError
 from ffsr_pin.model.robot import SpaceRobot
 from ffsr_pin.results import SimulationResult
@@ -20,7 +21,7 @@ from ffsr_pin.scenario.files.reader import load_scenario, load_spec, run_options
 from ffsr_pin.sim.batch import simulate_batch
 from ffsr_pin.sim.loop import simulate
 from ffsr_pin.sim.plant import torque_limits
-from ffsr_pin.trajectories import paper_trajectory
+from ffsr_pin.trajectories import Reference, paper_trajectory
 
 LIMITS = np.array([10.0, 5.0])  # [N m], far below what PD asks on the paper path
 
@@ -178,3 +179,68 @@ def test_weights_stay_bounded_under_limits_below_the_required_peak() -> None:
     assert told["weight_norm"].max() <= 3.0 * size
     assert untold["weight_norm"].max() > 10.0 * size
     assert (np.abs(told["tau"]) <= limits).all() and max(told.meta["saturated_fraction"]) > 0.01
+
+
+# ---------------------------------------------------------------------------- task-space presets
+TASK_PRESETS = ("resolved_rate", "reaction_null_space", "jacobian_transpose", "operational_space")
+_TASK: dict[str, scenarios.Scenario] = {}
+
+
+def task_scenario() -> scenarios.Scenario:
+    """examples/panda_task_space.toml (cached: building it runs the IK of its path)."""
+    if "panda" not in _TASK:
+        _TASK["panda"] = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "panda_task_space.toml")
+    return _TASK["panda"]
+
+
+def task_observation(sc: scenarios.Scenario, frame: str) -> tuple[Observation, Reference]:
+    """The observation at the scenario's initial state, and the reference 2 s later (a large task error)."""
+    robot = sc.robot
+    q0 = sc.trajectory.sample(0.0).q
+    obs = observe(robot, robot.full_configuration(q0), np.zeros(robot.model.nv), [frame], q=q0)
+    return obs, sc.trajectory.sample(2.0)
+
+
+@pytest.mark.parametrize("preset", TASK_PRESETS)
+def test_every_task_space_preset_takes_a_torque_limit(preset: str) -> None:
+    """As the joint presets: the command is the unlimited law's clipped at the limit, given by name or by default
+    the scenario's (``controller_torque_limits``: the nominal model's URDF limits for ``"urdf"``)."""
+    sc = task_scenario()
+    free = sc.controller(preset)
+    assert free.torque_limit is None  # the file sets no limit
+    obs, ref = task_observation(sc, free.frame)
+    tau = free.compute_observed(0.0, obs, ref)
+    limit = 0.5 * np.abs(tau).max()  # the largest torques clipped, not all
+    limited = sc.controller(preset, torque_limit=limit)
+    clipped = limited.compute_observed(0.0, obs, ref)
+    assert (np.abs(tau) > limit).any() and (np.abs(tau) < limit).any()
+    np.testing.assert_allclose(clipped, np.clip(tau, -limit, limit), rtol=1e-12, atol=1e-12, err_msg=preset)
+    urdf = dataclasses.replace(sc, torque_limits="urdf")
+    told = urdf.controller(preset)
+    np.testing.assert_array_equal(told.torque_limit, urdf.controller_torque_limits)
+    assert np.isfinite(told.torque_limit).all()
+    per_joint = np.linspace(1.0, 2.0, sc.robot.n)
+    np.testing.assert_array_equal(dataclasses.replace(sc, torque_limits=per_joint).controller(preset).torque_limit,
+                                  per_joint)
+
+
+def test_task_adaptive_nn_tells_its_inner_law_the_limit_and_the_inner_law_does_not_wind_up() -> None:
+    """task_adaptive_nn passes ``torque_limit`` (by name, or the scenario's by default) to its inner joint law,
+    which saturates and freezes the weight columns of the joints it pushes against the limit."""
+    sc = task_scenario()
+    urdf = dataclasses.replace(sc, torque_limits="urdf")
+    np.testing.assert_array_equal(urdf.controller("task_adaptive_nn").inner.torque_limit,
+                                  urdf.controller_torque_limits)
+    free = sc.controller("task_adaptive_nn", blend_time=0.0)
+    obs, ref = task_observation(sc, free.frame)
+    theta0 = free.inner.theta.copy()
+    tau = free.compute_observed(0.0, obs, ref)
+    limit = 0.5 * np.abs(tau).max()
+    limited = sc.controller("task_adaptive_nn", blend_time=0.0, torque_limit=limit)
+    clipped = limited.compute_observed(0.0, obs, ref)
+    np.testing.assert_allclose(clipped, np.clip(tau, -limit, limit), rtol=1e-12, atol=1e-12)
+    over = np.abs(tau) > limit
+    moved_free = np.abs(free.inner.theta - theta0).max(axis=0) > 0
+    moved_limited = np.abs(limited.inner.theta - theta0).max(axis=0) > 0
+    assert (over & moved_free & ~moved_limited).any()  # a pushing joint: learns without the limit, not with it
+    np.testing.assert_array_equal(limited.inner.theta[:, ~over], free.inner.theta[:, ~over])

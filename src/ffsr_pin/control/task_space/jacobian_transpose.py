@@ -14,7 +14,7 @@ import numpy as np
 
 from ...trajectories import Reference
 from ..base import Controller
-from ..parameters import Parameter, check_values
+from ..parameters import TORQUE_LIMIT, Parameter, check_values
 from ..registry import register_controller
 from .law import TaskSpaceController, cached_gain
 from .observation import Observation
@@ -35,21 +35,22 @@ class JacobianTransposeController(TaskSpaceController):
         Kp_angular, Kd_angular: angular rows [N m/rad, N m s/rad], scalar or ``(3,)`` (pose task only).
         null_damping: :math:`D_0` [N m s/rad]; null_stiffness: :math:`K_0` [N m/rad].
         projector_damping: constant :math:`\lambda` of the :math:`J^\#` of the null-space projector.
+        torque_limit: see :class:`~ffsr_pin.control.task_space.law.TaskSpaceController`.
     """
 
     name = "jacobian_transpose"
 
     def __init__(self, n: int, frame: str, *, Kp_linear: Any = 2000.0, Kd_linear: Any = 100.0,
                  Kp_angular: Any = 20.0, Kd_angular: Any = 1.0, null_damping: float = 1.0, null_stiffness: float = 0.0,
-                 projector_damping: float = 0.01, posture: Any = None) -> None:
+                 projector_damping: float = 0.01, posture: Any = None, torque_limit: Any = None) -> None:
         check_values(JACOBIAN_TRANSPOSE_PARAMETERS, {
             "Kp_linear": Kp_linear, "Kd_linear": Kd_linear, "Kp_angular": Kp_angular, "Kd_angular": Kd_angular,
             "null_damping": null_damping, "null_stiffness": null_stiffness, "projector_damping": projector_damping,
-            "posture": posture}, n)
+            "posture": posture, "torque_limit": torque_limit}, n)
         self.Kp_linear, self.Kd_linear, self.Kp_angular, self.Kd_angular = Kp_linear, Kd_linear, Kp_angular, Kd_angular
         self.null_damping, self.null_stiffness = float(null_damping), float(null_stiffness)
         self.projector_damping = float(projector_damping)
-        super().__init__(n, frame, posture=posture, posture_gain=0.0)
+        super().__init__(n, frame, posture=posture, posture_gain=0.0, torque_limit=torque_limit)
 
     def _gains(self, m: int) -> tuple[np.ndarray, np.ndarray]:
         Kp, Kd = cached_gain(self.Kp_linear, 3, "Kp_linear"), cached_gain(self.Kd_linear, 3, "Kd_linear")
@@ -66,7 +67,7 @@ class JacobianTransposeController(TaskSpaceController):
         assert self.posture is not None
         tau0 = self.null_stiffness * (self.posture - obs.q) - self.null_damping * obs.dq
         Jinv = damped_pseudo_inverse(J, self.projector_damping)
-        return J.T @ force + obs.bias + tau0 - J.T @ (Jinv.T @ tau0)
+        return self.saturate(J.T @ force + obs.bias + tau0 - J.T @ (Jinv.T @ tau0))
 
 
 
@@ -82,7 +83,7 @@ JACOBIAN_TRANSPOSE_PARAMETERS: tuple[Parameter, ...] = (
               "space", **NONNEGATIVE),
     Parameter("projector_damping", "number", 0.01, "units of J", "constant damping of the J# of the null-space "
               "projector", **NONNEGATIVE),
-    POSTURE,
+    POSTURE, TORQUE_LIMIT,
 )
 
 

@@ -1,5 +1,5 @@
 r"""The shared part of the task-space laws: :class:`TaskSpaceController` (the observed frame, the task error,
-the logged internals) and the task gains read every control period.
+the logged internals, the actuator limit) and the task gains read every control period.
 
 The laws themselves, one module each (``docs/task-space.md``): :mod:`.resolved_rate`,
 :mod:`.reaction_null_space`, :mod:`.jacobian_transpose`, :mod:`.operational_space`,
@@ -23,6 +23,7 @@ from ...exceptions import ConfigurationError
 from ...trajectories import Reference
 from ...validation import as_vector
 from ..base import gain
+from ..baselines import saturation
 from .observation import FrameObservation, Observation, ObservationRequest, ObservingController
 from .paths import TaskReference, task_error
 
@@ -57,7 +58,8 @@ def _checked_gain(shape: tuple[int, ...], entries: tuple[float, ...], n: int, na
 
 
 class TaskSpaceController(ObservingController):
-    """Shared part of the task-space laws: the observed frame, the task error and the logged internals.
+    """Shared part of the task-space laws: the observed frame, the task error, the logged internals and the
+    actuator limit.
 
     The subclasses check their keyword arguments against the declarations of their presets
     (:data:`~ffsr_pin.control.task_space.resolved_rate.RESOLVED_RATE_PARAMETERS`, ...; a bad value raises
@@ -69,13 +71,16 @@ class TaskSpaceController(ObservingController):
         dt: control period [s] (``None``: memoryless law).
         posture: the null-space posture ``q_0`` ``(n,)`` (default: the first observed ``q``).
         posture_gain: :math:`k_0` [1/s] of the null-space task.
+        torque_limit: the actuator limit of each joint [N m] (scalar or ``(n,)``; ``None``: none): the law's command
+            is saturated there (:meth:`saturate`; the laws of this package integrate nothing, so nothing winds
+            up; ``task_adaptive_nn``'s inner joint law saturates and stops its adaptation itself).
     """
 
     log_names: ClassVar[tuple[str, ...]] = ("ee_position", "ee_position_ref", "ee_rotation", "ee_rotation_ref",
                                             "task_error")
 
     def __init__(self, n: int, frame: str, *, dt: float | None = None, posture: Any = None,
-                 posture_gain: float = 1.0) -> None:
+                 posture_gain: float = 1.0, torque_limit: Any = None) -> None:
         super().__init__(n, dt=dt)
         if not isinstance(frame, str):
             raise ConfigurationError(f"frame must be a frame name, got {frame!r}")
@@ -83,6 +88,7 @@ class TaskSpaceController(ObservingController):
         self.observes = ObservationRequest(frames=(frame,))
         self.posture_given = None if posture is None else as_vector(posture, n, "posture").copy()
         self.posture_gain = float(posture_gain)
+        self.torque_limit = saturation(torque_limit, n)  # (n,) or None
         self.reset()
 
     def reset(self) -> None:
@@ -92,6 +98,12 @@ class TaskSpaceController(ObservingController):
         self.ee_rotation = _NAN_ROTATION.copy()
         self.ee_rotation_ref = _NAN_ROTATION.copy()
         self.task_error = math.nan
+
+    def saturate(self, tau: np.ndarray) -> np.ndarray:
+        """The command ``tau`` ``(n,)`` [N m] clipped to ``[-torque_limit, torque_limit]`` (unchanged without one)."""
+        if self.torque_limit is None:
+            return tau
+        return np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
 
     def _task(self, obs: Observation, ref: Reference) -> tuple[TaskReference, FrameObservation, np.ndarray,
                                                               np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ from scipy.linalg.lapack import dposv
 
 from ...trajectories import Reference
 from ..base import Controller
-from ..parameters import Parameter, check_values
+from ..parameters import TORQUE_LIMIT, Parameter, check_values
 from ..registry import register_controller
 from .law import TaskSpaceController, task_gain
 from .observation import Observation
@@ -34,6 +34,7 @@ class OperationalSpaceController(TaskSpaceController):
         regularization: :math:`\lambda^2` added to :math:`J M^{*-1} J^T` before inverting (0: the exact
             :math:`\Lambda^*`; > 0 bounds :math:`\Lambda^*` near singularities at the price of
             an acceleration error there).
+        torque_limit: see :class:`~ffsr_pin.control.task_space.law.TaskSpaceController`.
     """
 
     name = "operational_space"
@@ -41,14 +42,15 @@ class OperationalSpaceController(TaskSpaceController):
 
     def __init__(self, n: int, frame: str, *, Kp_task: Any = 400.0, Kd_task: Any = 40.0,
                  posture_stiffness: float = 10.0, posture_damping: float = 5.0, regularization: float = 0.0,
-                 posture: Any = None) -> None:
+                 posture: Any = None, torque_limit: Any = None) -> None:
         check_values(OPERATIONAL_SPACE_PARAMETERS, {
             "Kp_task": Kp_task, "Kd_task": Kd_task, "posture_stiffness": posture_stiffness,
-            "posture_damping": posture_damping, "regularization": regularization, "posture": posture}, n)
+            "posture_damping": posture_damping, "regularization": regularization, "posture": posture,
+            "torque_limit": torque_limit}, n)
         self.Kp_task, self.Kd_task = Kp_task, Kd_task
         self.posture_stiffness = float(posture_stiffness)
         self.posture_damping, self.regularization = float(posture_damping), float(regularization)
-        super().__init__(n, frame, posture=posture, posture_gain=posture_stiffness)
+        super().__init__(n, frame, posture=posture, posture_gain=posture_stiffness, torque_limit=torque_limit)
 
     def reset(self) -> None:
         super().reset()
@@ -76,7 +78,7 @@ class OperationalSpaceController(TaskSpaceController):
         assert self.posture is not None
         tau0 = obs.M @ (self.posture_stiffness * (self.posture - obs.q) - self.posture_damping * obs.dq)
         Jbar = MinvJT @ Lam  # dynamically consistent inverse (n, m)
-        return J.T @ F + obs.bias + tau0 - J.T @ (Jbar.T @ tau0)
+        return self.saturate(J.T @ F + obs.bias + tau0 - J.T @ (Jbar.T @ tau0))
 
 
 
@@ -91,7 +93,7 @@ OPERATIONAL_SPACE_PARAMETERS: tuple[Parameter, ...] = (
               **NONNEGATIVE),
     Parameter("regularization", "number", 0.0, "", "added to J M*^-1 J^T before inverting (0: the exact "
               "Lambda*; > 0 bounds Lambda* near singularities)", **NONNEGATIVE),
-    POSTURE,
+    POSTURE, TORQUE_LIMIT,
 )
 
 

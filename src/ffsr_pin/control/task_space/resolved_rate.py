@@ -17,7 +17,7 @@ import numpy as np
 from ...exceptions import ConfigurationError
 from ...trajectories import Reference
 from ..base import Controller
-from ..parameters import Parameter, check_values
+from ..parameters import TORQUE_LIMIT, Parameter, check_values
 from ..registry import register_controller
 from .law import TaskSpaceController, task_gain
 from .observation import Observation
@@ -37,6 +37,7 @@ class ResolvedRateController(TaskSpaceController):
         threshold: :math:`\epsilon`, smallest singular value of :math:`J` below which damping starts
             (0: constant damping :math:`\lambda`).
         feedforward: use the backward-difference :math:`\ddot q_{ff}`.
+        torque_limit: see :class:`~ffsr_pin.control.task_space.law.TaskSpaceController`.
     """
 
     name = "resolved_rate"
@@ -44,16 +45,17 @@ class ResolvedRateController(TaskSpaceController):
 
     def __init__(self, n: int, frame: str, *, dt: float, rate_gain: Any = 20.0, velocity_gain: float = 50.0,
                  damping: float = 0.05, threshold: float = 0.05, feedforward: bool = True,
-                 posture: Any = None, posture_gain: float = 1.0) -> None:
+                 posture: Any = None, posture_gain: float = 1.0, torque_limit: Any = None) -> None:
         if dt is None:
             raise ConfigurationError("dt: resolved-rate control needs its control period (feed-forward)")
         checked = check_values(RESOLVED_RATE_PARAMETERS, {
             "rate_gain": rate_gain, "velocity_gain": velocity_gain, "damping": damping, "threshold": threshold,
-            "feedforward": feedforward, "posture": posture, "posture_gain": posture_gain}, n)
+            "feedforward": feedforward, "posture": posture, "posture_gain": posture_gain,
+            "torque_limit": torque_limit}, n)
         self.rate_gain = checked["rate_gain"]
         self.velocity_gain = float(velocity_gain)
         self.damping, self.threshold, self.feedforward = float(damping), float(threshold), bool(feedforward)
-        super().__init__(n, frame, dt=dt, posture=posture, posture_gain=posture_gain)
+        super().__init__(n, frame, dt=dt, posture=posture, posture_gain=posture_gain, torque_limit=torque_limit)
 
     def reset(self) -> None:
         super().reset()
@@ -76,7 +78,7 @@ class ResolvedRateController(TaskSpaceController):
             ddq += (dq_c - self._previous) / self.dt
         self._previous = dq_c
         self.dq_command = dq_c
-        return obs.M @ ddq + obs.bias
+        return self.saturate(obs.M @ ddq + obs.bias)
 
 
 
@@ -85,7 +87,7 @@ RESOLVED_RATE_PARAMETERS: tuple[Parameter, ...] = (
     RATE_GAIN, VELOCITY_GAIN, DAMPING, THRESHOLD,
     Parameter("feedforward", "boolean", True, "", "add the backward difference of the rate command as "
               "acceleration feed-forward"),
-    POSTURE, POSTURE_GAIN,
+    POSTURE, POSTURE_GAIN, TORQUE_LIMIT,
 )
 
 
