@@ -90,7 +90,7 @@ def test_the_compiled_robot_never_takes_the_python_path(monkeypatch: pytest.Monk
     start = observe(python, compiled.full_configuration(q0), np.zeros(robot.model.nv), [frame]).frame(frame)
     path = LinePath(start.position, start.position + [0.0, 0.01, 0.0], duration=0.04, t0=0.0)
     trajectory = TaskTrajectory(compiled, frame, path, SlerpOrientation(start.rotation, start.rotation, 1.0), q0,
-                                t_final=0.05)  # its inverse kinematics runs the reduction: built before
+                                t_final=0.05)
     monkeypatch.setattr(reduction, "task_space_terms", disabled)
     monkeypatch.setattr(backends.PythonBackend, "observation", disabled)
     q_full, v = random_state(robot, np.random.default_rng(3))

@@ -33,6 +33,8 @@ _NAN_ROTATION = np.full((3, 3), np.nan)
 def task_gain(value: Any, m: int, name: str) -> np.ndarray:
     """A task gain ``(m, m)`` diagonal from a scalar, or ``(6,)`` / ``(m,)`` entries (a 6-vector serves a
     position task with its first three)."""
+    if type(value) is float:  # the per-step path of a scalar gain: no array to build
+        return _checked_gain((), (value,), m, name)
     array = np.asarray(value, dtype=float)
     if array.ndim == 1 and array.shape == (6,) and m == 3:
         array = array[:3]
@@ -42,6 +44,8 @@ def task_gain(value: Any, m: int, name: str) -> np.ndarray:
 def cached_gain(value: Any, n: int, name: str) -> np.ndarray:
     """:func:`~ffsr_pin.control.base.gain` of ``value`` (read-only), checked once per distinct value: the laws
     read their gains every control period, and the check (an eigen-decomposition) cost more than the law."""
+    if type(value) is float:  # the per-step path of a scalar gain: no array to build
+        return _checked_gain((), (value,), n, name)
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -122,7 +126,7 @@ class TaskSpaceController(ObservingController):
         self.ee_position, self.ee_position_ref = frame.position, ref.position
         self.ee_rotation = frame.rotation
         self.ee_rotation_ref = _NAN_ROTATION if ref.rotation is None else ref.rotation
-        self.task_error = float(np.linalg.norm(e))
+        self.task_error = math.sqrt(float(e @ e))
         return ref, frame, frame.jacobian[:m], e, frame.twist[:m]
 
     def _posture_rate(self, obs: Observation) -> np.ndarray:

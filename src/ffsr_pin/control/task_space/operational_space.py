@@ -56,8 +56,8 @@ class OperationalSpaceController(TaskSpaceController):
         super().reset()
         self.task_acceleration_command = np.full(6, np.nan)
 
-    def task_inertia(self, M: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r"""``(Lambda* (m, m), M*^{-1} J^T (n, m))``."""
+    def _projected(self, M: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r"""``(M*^{-1} J^T (n, m), J M*^{-1} J^T (m, m) + regularization I)``."""
         # one LAPACK Cholesky solve (potrf + potrs, as cho_factor + cho_solve, without their per-call checks)
         _, MinvJT, info = dposv(M, J.T)
         if info != 0:
@@ -65,6 +65,11 @@ class OperationalSpaceController(TaskSpaceController):
         A = J @ MinvJT
         if self.regularization:
             A = A + self.regularization * np.eye(len(A))
+        return MinvJT, A
+
+    def task_inertia(self, M: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r"""``(Lambda* (m, m), M*^{-1} J^T (n, m))``."""
+        MinvJT, A = self._projected(M, J)
         return np.linalg.inv(A), MinvJT
 
     def compute_observed(self, t: float, obs: Observation, ref: Reference) -> np.ndarray:
@@ -72,14 +77,18 @@ class OperationalSpaceController(TaskSpaceController):
         m = len(e)
         a_cmd = (task_ref.task_acceleration + task_gain(self.Kd_task, m, "Kd_task") @ (task_ref.twist - xdot)
                  + task_gain(self.Kp_task, m, "Kp_task") @ e)
-        self.task_acceleration_command = np.concatenate([a_cmd, np.full(6 - m, np.nan)])
-        Lam, MinvJT = self.task_inertia(obs.M, J)
-        F = Lam @ (a_cmd - frame.drift[:m])
+        self.task_acceleration_command = a_cmd if m == 6 else np.concatenate([a_cmd, np.full(6 - m, np.nan)])
         assert self.posture is not None
-        tau0 = obs.M @ (self.posture_stiffness * (self.posture - obs.q) - self.posture_damping * obs.dq)
-        Jbar = MinvJT @ Lam  # dynamically consistent inverse (n, m)
-        return self.saturate(J.T @ F + obs.bias + tau0 - J.T @ (Jbar.T @ tau0))
-
+        posture = self.posture_stiffness * (self.posture - obs.q) - self.posture_damping * obs.dq  # (n,) [rad/s^2]
+        tau0 = obs.M @ posture
+        # J^T F + N_d^T tau0 with F = Lambda* (a_cmd - drift) and N_d^T = I - J^T Jbar^T, Jbar^T = Lambda* J M*^-1:
+        # J^T Lambda* (a_cmd - drift - J posture) + tau0, one solve with A = Lambda*^-1 instead of its inverse.
+        MinvJT, A = self._projected(obs.M, J)
+        rhs = a_cmd - frame.drift[:m] - J @ posture
+        _, y, info = dposv(A, rhs)
+        if info != 0:  # A numerically not positive definite (at a singularity): LU, which raises if singular
+            y = np.linalg.solve(A, rhs)
+        return self.saturate(J.T @ y + obs.bias + tau0)
 
 
 #: ``operational_space``: :class:`OperationalSpaceController`.

@@ -26,6 +26,7 @@ gives :math:`q_d, \dot q_d, \ddot q_d`.
 
 from __future__ import annotations
 
+import bisect
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -34,7 +35,6 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ...dynamics import reduction
 from ...exceptions import ConfigurationError
 from ...model.robot import SpaceRobot
 from ...trajectories import Reference, Trajectory
@@ -121,10 +121,12 @@ class CirclePath(CartesianPath):
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, ds, dds = quintic_timing(t, self.duration, self.t0)
         theta, dtheta, ddtheta = self.angle * s, self.angle * ds, self.angle * dds
-        radial = math.cos(theta) * self.u + math.sin(theta) * self.w
-        tangent = -math.sin(theta) * self.u + math.cos(theta) * self.w
-        r = self.radius
-        return self.centre + r * radial, r * dtheta * tangent, r * ddtheta * tangent - r * dtheta**2 * radial
+        c, sn, r = math.cos(theta), math.sin(theta), self.radius
+        # radial = c u + sn w, tangent = -sn u + c w: the three rows in the basis [u; w] (one product)
+        weights = np.array([[r * c, r * sn], [-r * dtheta * sn, r * dtheta * c],
+                            [-r * (ddtheta * sn + dtheta * dtheta * c), r * (ddtheta * c - dtheta * dtheta * sn)]])
+        rows = weights @ np.array([self.u, self.w])
+        return self.centre + rows[0], rows[1], rows[2]
 
 
 class SlerpOrientation:
@@ -142,6 +144,8 @@ class SlerpOrientation:
         self.duration, self.t0 = _positive(duration, "duration"), float(t0)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self.axis_angle.any():  # a held orientation (start == goal)
+            return self.start.copy(), np.zeros(3), np.zeros(3)
         s, ds, dds = quintic_timing(t, self.duration, self.t0)
         return self.start @ pin.exp3(s * self.axis_angle), ds * self.world_axis_angle, dds * self.world_axis_angle
 
@@ -287,8 +291,8 @@ def path_deviation(
         at ``times[k]``. The IK stops at the first non-finite state (the later rows repeat the last finite
         coordinates; their deviation is ``inf``).
     """
-    model, data = robot.model, robot.data
-    frame_id = robot.frame_id(frame)
+    model, backend = robot.model, robot.backend
+    ids = [robot.frame_id(frame)]
     q = as_vector(q0, robot.n, "q0").copy()
     rest = q.copy()
     q_full = robot.full_configuration(q, base_pose0)
@@ -302,32 +306,42 @@ def path_deviation(
             rows[k:] = rows[k - 1]
             break
         rows[k] = q
-        terms = reduction.task_space_terms(model, data, q_full, zero_v, [frame_id])
-        placement = data.oMf[frame_id]
+        # one call of the robot's backend: the frame's placement, J* and J_b* (compiled: one C++ call)
+        _, _, base_jacobian, _, ((translation, rotation, _, jacobian, _),) = backend.observation(q_full, zero_v, ids)
         ref = _sample(frame, position, orientation, float(t), q, q, q)
-        error = task_error(placement.translation, placement.rotation, ref)
+        error = task_error(translation, rotation, ref)
         deviation[k] = np.linalg.norm(error[:3]), np.linalg.norm(error[3:])
         if k == count:
             break
         m = ref.dimension
-        J = terms.jacobians[0][:m]
+        J = jacobian[:m]
         Jinv = damped_pseudo_inverse(J, damping)
         dq = Jinv @ (ref.twist + gain * error)
         dq += posture_gain * (rest - q - Jinv @ (J @ (rest - q)))
-        v = np.concatenate([terms.base_jacobian @ dq, dq])
+        v = np.concatenate([base_jacobian @ dq, dq])
         q_full = pin.integrate(model, q_full, v * step)
         q = robot.joint_coordinates(q_full, near=q + dq * step)
     return times, rows, deviation
 
 
 def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
-            q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> TaskReference:
+            q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, read_only: bool = False) -> TaskReference:
+    """The reference at ``t``; ``read_only``: every array a read-only view (the paths' own arrays untouched)."""
     p, dp, ddp = position.sample(t)
     if orientation is None:
-        zero = np.zeros(3)
-        return TaskReference(q, dq, ddq, frame, p, dp, ddp, None, zero, zero)
-    R, w, dw = orientation.sample(t)
+        R, w, dw = None, np.zeros(3), np.zeros(3)
+    else:
+        R, w, dw = orientation.sample(t)
+    if read_only:
+        q, dq, ddq, p, dp, ddp, w, dw = (_read_only(a) for a in (q, dq, ddq, p, dp, ddp, w, dw))
+        R = None if R is None else _read_only(R)
     return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    view = np.asarray(array).view()
+    view.flags.writeable = False
+    return view
 
 
 class TaskTrajectory(Trajectory):
@@ -366,8 +380,15 @@ class TaskTrajectory(Trajectory):
         self.deviation = {"position": float(deviation[:, 0].max()), "orientation": float(deviation[:, 1].max())}
         from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs 0.2 s at `import ffsr_pin`
 
-        self._spline = CubicSpline(self.times, self.q_table, axis=0, bc_type="clamped")
-        self._d1, self._d2 = self._spline.derivative(1), self._spline.derivative(2)
+        spline = CubicSpline(self.times, self.q_table, axis=0, bc_type="clamped")
+        # its pieces, evaluated here per sample (three scipy calls cost more than the task-space law): on piece i,
+        # [q; dq; ddq] (3, n) = pieces[i] @ [x^3, x^2, x, 1] with x = t - x_i
+        c0, c1, c2, c3 = spline.c  # (T - 1, n) each: q = c0 x^3 + c1 x^2 + c2 x + c3
+        zero = np.zeros_like(c0)
+        self._breaks: list[float] = spline.x.tolist()
+        self._pieces = np.ascontiguousarray(np.stack([np.stack([c0, c1, c2, c3], axis=-1),
+                                                      np.stack([zero, 3.0 * c0, 2.0 * c1, c2], axis=-1),
+                                                      np.stack([zero, zero, 6.0 * c0, 2.0 * c1], axis=-1)], axis=1))
 
     @property
     def dimension(self) -> int:
@@ -375,9 +396,14 @@ class TaskTrajectory(Trajectory):
         return 3 if self.orientation is None else 6
 
     def sample(self, t: float) -> TaskReference:
-        tc = min(max(t, 0.0), float(self.times[-1]))
-        held = tc != t
-        q = self._spline(tc)
-        zero = np.zeros(self.n)
-        dq, ddq = (zero, zero) if held else (self._d1(tc), self._d2(tc))
-        return _sample(self.frame, self.position, self.orientation, t, q, dq, ddq)
+        """The reference at ``t`` [s]: the joint reference (the IK's cubic spline, held outside ``[0, t_final]``)
+        and the task's. Its arrays are read-only (new each call), as the library's joint trajectories make
+        theirs: the loop hands it to the controller as it is."""
+        breaks = self._breaks
+        tc = min(max(t, 0.0), breaks[-1])
+        i = min(max(bisect.bisect_right(breaks, tc) - 1, 0), len(breaks) - 2)  # x_i <= tc < x_{i+1} (last: <=)
+        x = tc - breaks[i]
+        joint = self._pieces[i] @ np.array([x * x * x, x * x, x, 1.0])  # (3, n): q, dq, ddq
+        if tc != t:  # held
+            joint[1:] = 0.0
+        return _sample(self.frame, self.position, self.orientation, t, joint[0], joint[1], joint[2], read_only=True)
