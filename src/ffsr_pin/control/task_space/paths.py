@@ -105,6 +105,7 @@ class CirclePath(CartesianPath):
         direction = as_vector(start_direction, 3, "start_direction")
         self.u = _unit(direction - (direction @ self.axis) * self.axis, "start_direction (normal to axis)")
         self.w = np.cross(self.axis, self.u)
+        self._basis = np.array([self.u, self.w])  # (2, 3)
         self.angle = float(angle)
         self.duration, self.t0 = _positive(duration, "duration"), float(t0)
 
@@ -125,7 +126,7 @@ class CirclePath(CartesianPath):
         # radial = c u + sn w, tangent = -sn u + c w: the three rows in the basis [u; w] (one product)
         weights = np.array([[r * c, r * sn], [-r * dtheta * sn, r * dtheta * c],
                             [-r * (ddtheta * sn + dtheta * dtheta * c), r * (ddtheta * c - dtheta * dtheta * sn)]])
-        rows = weights @ np.array([self.u, self.w])
+        rows = weights @ self._basis
         return self.centre + rows[0], rows[1], rows[2]
 
 
@@ -326,14 +327,15 @@ def path_deviation(
 
 def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
             q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, read_only: bool = False) -> TaskReference:
-    """The reference at ``t``; ``read_only``: every array a read-only view (the paths' own arrays untouched)."""
+    """The reference at ``t``; ``read_only``: the paths' arrays as read-only views (their own arrays untouched;
+    ``q``, ``dq``, ``ddq`` are the caller's to make read-only)."""
     p, dp, ddp = position.sample(t)
     if orientation is None:
         R, w, dw = None, np.zeros(3), np.zeros(3)
     else:
         R, w, dw = orientation.sample(t)
-    if read_only:
-        q, dq, ddq, p, dp, ddp, w, dw = (_read_only(a) for a in (q, dq, ddq, p, dp, ddp, w, dw))
+    if read_only:  # the path's arrays as read-only views (q, dq, ddq: the caller's)
+        p, dp, ddp, w, dw = (_read_only(a) for a in (p, dp, ddp, w, dw))
         R = None if R is None else _read_only(R)
     return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
 
@@ -406,4 +408,5 @@ class TaskTrajectory(Trajectory):
         joint = self._pieces[i] @ np.array([x * x * x, x * x, x, 1.0])  # (3, n): q, dq, ddq
         if tc != t:  # held
             joint[1:] = 0.0
+        joint.flags.writeable = False  # new here: its rows are read-only views
         return _sample(self.frame, self.position, self.orientation, t, joint[0], joint[1], joint[2], read_only=True)
