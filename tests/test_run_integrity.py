@@ -190,16 +190,18 @@ def test_a_batched_controller_that_edits_its_arguments_in_place_changes_no_plant
 
 
 class ObservingVandal(ObservingController):
-    """A task-space-style law on the observation, then it scribbles over the observation and the reference."""
+    """A task-space-style law on the observation, then it scribbles over the observation (and, with
+    ``edit_ref``, over the reference)."""
 
     observes = ObservationRequest(frames=("end_effector",))
+    edit_ref = False
 
     def compute_observed(self, t: float, obs: Observation, ref: Reference) -> np.ndarray:
         tau = 20.0 * (ref.q - obs.q) + 5.0 * (ref.dq - obs.dq) - 0.1 * obs.frame("end_effector").twist[:2]
         for array in (obs.q, obs.dq, obs.base_pose, obs.base_twist, obs.M, obs.bias,
                       obs.frame("end_effector").position, obs.frame("end_effector").twist):
             array[...] = np.nan
-        for value in vars(ref).values():
+        for value in vars(ref).values() if self.edit_ref else ():
             if isinstance(value, np.ndarray):
                 value[...] = 1e3
         return tau
@@ -225,6 +227,11 @@ def test_an_observing_controller_that_edits_its_observation_and_reference_change
     vandal = simulate(robot, ObservingVandal(2), trajectory, **options)
     assert_same_run(vandal, honest)
     assert np.all(np.isfinite(vandal.q))
+    # a task trajectory hands out read-only samples, as the library's joint trajectories: the edit is refused
+    ref_vandal = ObservingVandal(2)
+    ref_vandal.edit_ref = True
+    with pytest.raises(ControllerError, match=r"raised ValueError at t = 0 s .*read-only.*ref\.q\.copy\(\)"):
+        simulate(robot, ref_vandal, trajectory, **options)
 
 
 def test_an_event_condition_that_edits_what_it_sees_changes_nothing() -> None:
