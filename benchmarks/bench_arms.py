@@ -15,8 +15,8 @@ Runs are interleaved (every robot and preset once per round), best of ``--repeat
 pool is at one thread (the library's loops do that themselves; the terms are timed inside
 ``threadpool_limits(1)`` alike). Ratios to ``pd`` on the same robot are the figures to read.
 
-With ``--task-space`` it also times ``operational_space`` on ``examples/panda_task_space.toml`` against
-joint-space ``pd`` on the same arm (the file's robot, ``arm_on_base``'s path and gains).
+With ``--task-space`` it also times ``operational_space`` on ``examples/panda_task_space.toml`` and on its
+Kinova version against joint-space ``pd`` on the same arm (the file's robot, ``arm_on_base``'s path and gains).
 
     python benchmarks/bench_arms.py [--t-final 0.5] [--repeat 3] [--robots two_link,chain3,...] [--task-space]
 """
@@ -105,6 +105,37 @@ def terms(sc: Scenario, preset: str) -> dict[str, float]:
         return out
 
 
+#: The Kinova's version of examples/panda_task_space.toml: its start posture (continuous joints beyond pi) and a
+#: circle it reaches from there.
+KINOVA_TASK = {'example = "panda"': 'example = "kinova"', "q = [0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8]":
+               "q = [0.3, 2.9, 1.3, -2.07, 1.4, 3.0]", "radius = 0.1 ": "radius = 0.03 "}
+
+
+def task_space_cases(t_final: float) -> dict[tuple[str, str], tuple[Scenario, Any]]:
+    """``operational_space`` on examples/panda_task_space.toml and on its Kinova version, each with joint-space
+    ``pd`` on the same arm (the file's robot and base: ``arm_on_base``'s path and gains, scaled to the arm)."""
+    from ffsr_pin.campaign import resolve_scenario_and_options
+
+    text = (Path(__file__).resolve().parents[1] / "examples" / "panda_task_space.toml").read_text()
+    kinova = text
+    for old, new in KINOVA_TASK.items():
+        assert old in kinova, old
+        kinova = kinova.replace(old, new)
+    robot = SpaceRobot.from_example_robot("kinova")
+    kinova = kinova.replace('frame = "panda_hand_tcp"', f'frame = "{robot.end_effector_frame}"')
+    folder = Path(tempfile.mkdtemp(prefix="bench_arms_"))
+    cases: dict[tuple[str, str], tuple[Scenario, Any]] = {}
+    for name, body in (("panda_task_space", text), ("kinova_task_space", kinova)):
+        path = folder / f"{name}.toml"
+        path.write_text(body)
+        task, _ = resolve_scenario_and_options(path)
+        task = replace(task, t_final=t_final)
+        joint = arm_on_base(task.robot.name, robot=task.robot, t_final=t_final)
+        cases[(name, "pd")] = (joint, joint.controller("pd"))
+        cases[(name, "operational_space")] = (task, task.controller("operational_space"))
+    return cases
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--t-final", type=float, default=0.5)
@@ -125,15 +156,7 @@ def main() -> None:
         for preset in presets:
             cases[(name, preset)] = (sc, sc.controller(preset))
     if args.task_space:
-        from ffsr_pin.campaign import resolve_scenario_and_options
-
-        task, options = resolve_scenario_and_options(Path(__file__).resolve().parents[1] / "examples"
-                                                     / "panda_task_space.toml")
-        task = replace(task, t_final=args.t_final)
-        # joint-space pd on the same arm (the file's robot, 150 kg base): arm_on_base's gains, scaled to the arm
-        joint = arm_on_base(task.robot.name, robot=task.robot, t_final=args.t_final)
-        cases[("panda_task_space", "pd")] = (joint, joint.controller("pd"))
-        cases[("panda_task_space", "operational_space")] = (task, task.controller("operational_space"))
+        cases.update(task_space_cases(args.t_final))
     print(f"per-period cost ({args.clock} time), {args.t_final} s runs, best of {args.repeat} interleaved rounds; "
           f"{load()}")
     period: dict[tuple[str, str], float] = {}
