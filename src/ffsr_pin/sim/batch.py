@@ -12,7 +12,8 @@ Everything is logged into preallocated ``(B, T, ...)`` tables.
 
 Run ``b`` computes what :func:`ffsr_pin.sim.loop.simulate` computes for it alone, to rounding (the
 same plant scheme, :func:`~ffsr_pin.sim.loop.step_coefficients`, the same law, the same result
-assembly, :func:`~ffsr_pin.sim.loop.assemble_result`). A run that diverges stops alone: it is
+assembly, :func:`~ffsr_pin.sim.record.assemble_result`; the guard and the divergence messages of
+:mod:`ffsr_pin.sim.core`). A run that diverges stops alone: it is
 returned as a :class:`~ffsr_pin.exceptions.SimulationDiverged` with its time, reason and partial
 result, and the others go on.
 """
@@ -25,24 +26,20 @@ from typing import Any
 
 import numpy as np
 
-from ..control.base import Controller, tracking_errors
+from ..control.base import Controller
 from ..disturbances import Disturbance, stacked_load
 from ..dynamics import configuration
 from ..dynamics.reduction import full_velocity
-from ..exceptions import ConfigurationError, ShapeError, SimulationDiverged
+from ..exceptions import ConfigurationError, ControllerError, ShapeError, SimulationDiverged
 from ..model.robot import SpaceRobot
 from ..results import SimulationResult
-from ..trajectories import Trajectory, guarded
+from ..trajectories import Trajectory
 from ..validation import as_vector
-from .loop import (
-    FreeFloatingPlant,
-    _progress_bar,
-    assemble_result,
-    checked_timing,
-    controller_failure,
-    step_coefficients,
-)
+from .core import Divergence, Guard, Law, checked_timing, progress_bar, torque_divergence
+from .options import DEFAULT_MAX_JOINT_VELOCITY, SimOptions, call_options
+from .plant import FreeFloatingPlant, step_coefficients
 from .plant import torque_limits as plant_torque_limits
+from .record import RunLog, assemble_result
 from .threads import single_threaded
 
 #: What one run of a batch ends as: its result, or its divergence (``error.partial`` holds the result so far).
@@ -75,11 +72,12 @@ def simulate_batch(
     integrator: str = "rk4",
     substeps: int = 1,
     joint_friction: bool = False,
-    max_joint_velocity: float = 1e3,
+    max_joint_velocity: float = DEFAULT_MAX_JOINT_VELOCITY,
     max_torque: float = np.inf,
     record_f: bool = False,
     progress: bool | None = None,
     torque_limits: Any = None,
+    options: SimOptions | None = None,
 ) -> list[RunOutcome]:
     r"""Run ``B = len(robots)`` closed loops together (module docstring); one outcome per run, in order.
 
@@ -99,6 +97,8 @@ def simulate_batch(
             as :func:`~ffsr_pin.sim.loop.simulate`; needs ``controller.Lambda``): one reduction of run ``b``'s
             own plant per period and run.
         torque_limits: as for :func:`~ffsr_pin.sim.loop.simulate` (``"urdf"``: each run's own robot's).
+        options: a :class:`~ffsr_pin.sim.options.SimOptions` instead of the option keywords (then left at their
+            defaults); it may use only the options the batched loop takes (:data:`~ffsr_pin.sim.options.BATCHED`).
 
     Returns:
         Per run its :class:`~ffsr_pin.results.SimulationResult`, or the
@@ -106,157 +106,155 @@ def simulate_batch(
         of a run is its share (1/B) of the batch's loop.
 
     Raises:
-        ConfigurationError: bad timing or options, a controller that is not a batch of ``B``, plants of
-            different sizes, ``record_f`` with a controller without ``Lambda``.
+        ConfigurationError: bad timing or options (one the batched loop does not take, named), a controller
+            that is not a batch of ``B``, plants of different sizes, ``record_f`` with a controller without
+            ``Lambda``.
         ShapeError: inconsistent dimensions; a controller returning other than ``(B, n)`` torques.
         ControllerError: the controller raised (it stops every run); ``error.partial`` is the list of the
             runs' results up to then. The controller gets copies of the states and the reference.
     """
-    runs = len(robots)
-    if runs < 1:
-        raise ConfigurationError("a batch needs at least one robot")
-    n, nq, nv = robots[0].n, robots[0].model.nq, robots[0].model.nv
-    if any((r.model.nq, r.model.nv) != (nq, nv) for r in robots):
-        raise ConfigurationError("the robots of a batch must share one topology (nq, nv)")
-    if controller.batch_size != runs:
-        raise ConfigurationError(f"controller {controller.name!r} must be a batch of {runs} runs "
-                                 f"(controller.batched({runs})), got batch_size={controller.batch_size}")
-    steps = checked_timing(n, controller, trajectory, t_final, dt, substeps)
-    Lambda: Any = getattr(controller, "Lambda", None) if record_f else None
-    if record_f and Lambda is None:
-        raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
-    per_run = [plant_torque_limits(r, torque_limits) for r in robots]
-    limits = None if per_run[0] is None else np.array(per_run)  # (runs, n)
-    disturbances = [None] * runs if disturbances is None else list(disturbances)
-    if len(disturbances) != runs:
-        raise ConfigurationError(f"{runs} runs need {runs} disturbances (or None), got {len(disturbances)}")
+    options = call_options(options, {
+        "integrator": integrator, "substeps": substeps, "joint_friction": joint_friction,
+        "torque_limits": torque_limits, "max_joint_velocity": max_joint_velocity, "max_torque": max_torque,
+        "record_f": record_f, "progress": progress})
+    not_taken = options.not_batched()
+    if not_taken:
+        raise ConfigurationError(f"the batched loop does not take the option(s) {', '.join(not_taken)} "
+                                 "(simulate does: run them one at a time)")
+    batch = BatchLoop(robots, controller, trajectory, t_final, dt, disturbances, options)
+    return batch.run(*batch.initial_state(q0, dq0, base_pose0))
 
-    plants = [FreeFloatingPlant(r, d, integrator, joint_friction=joint_friction)
-              for r, d in zip(robots, disturbances, strict=True)]
-    stepper = plants[0].backend.batch_stepper([p.backend for p in plants], [p.stepper for p in plants],
-                                              stacked_load([p.load for p in plants]))
-    h = dt / substeps
-    stepper.set_coefficients(step_coefficients(plants[0].tableau, h))  # the Python batch: each run's stepper
 
-    coords = _rows(q0, runs, n, "q0")
-    rates = _rows(dq0, runs, n, "dq0")
-    pose = configuration.base_pose(base_pose0, "base_pose0")
-    Q = np.array([configuration.full_configuration(r.model, c, pose, argument="q0")
-                  for r, c in zip(robots, coords, strict=True)])
-    V = np.array([full_velocity(r.model, r.data, q, dq, None) for r, q, dq in zip(robots, Q, rates, strict=True)])
-    flat = all(p._flat_joints for p in plants)
+class BatchLoop:
+    """One call of :func:`simulate_batch`: its checked set-up, its log and its loop (not a public API)."""
 
-    T = steps + 1
-    # (runs, T, ...): a run's rows are contiguous, so its result is built without gathering
-    log_q, log_v = np.empty((runs, T, nq)), np.empty((runs, T, nv))
-    log_tau, log_coords = np.empty((runs, T, n)), np.empty((runs, T, n))
-    log_command = None if limits is None else np.empty((runs, T, n))
-    log_ref = np.empty((T, 3, n))
-    log_f = np.empty((runs, T, n)) if record_f else None
-    logged: dict[str, np.ndarray] = {}
-    active = np.ones(runs)  # 1.0: still running (the compiled step reads it as doubles)
-    ends = np.full(runs, T)  # rows logged per run
-    failures: dict[int, tuple[str, float, str]] = {}  # run -> (message, time, quantity)
-    controller_name = getattr(controller, "name", type(controller).__name__)
-    torque_bound = max_torque
+    def __init__(self, robots: Sequence[SpaceRobot], controller: Controller, trajectory: Trajectory, t_final: float,
+                 dt: float, disturbances: Sequence[Disturbance | None] | None, options: SimOptions) -> None:
+        runs = self.runs = len(robots)
+        if runs < 1:
+            raise ConfigurationError("a batch needs at least one robot")
+        n, nq, nv = robots[0].n, robots[0].model.nq, robots[0].model.nv
+        if any((r.model.nq, r.model.nv) != (nq, nv) for r in robots):
+            raise ConfigurationError("the robots of a batch must share one topology (nq, nv)")
+        if controller.batch_size != runs:
+            raise ConfigurationError(f"controller {controller.name!r} must be a batch of {runs} runs "
+                                     f"(controller.batched({runs})), got batch_size={controller.batch_size}")
+        self.steps = checked_timing(n, controller, trajectory, t_final, dt, options.substeps)
+        self.robots, self.controller, self.trajectory, self.options = list(robots), controller, trajectory, options
+        self.t_final, self.dt, self.h = t_final, dt, dt / options.substeps
+        self.Lambda: Any = getattr(controller, "Lambda", None) if options.record_f else None
+        if options.record_f and self.Lambda is None:
+            raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
+        per_run = [plant_torque_limits(r, options.torque_limits) for r in robots]
+        self.limits = None if per_run[0] is None else np.array(per_run)  # (runs, n)
+        disturbances = [None] * runs if disturbances is None else list(disturbances)
+        if len(disturbances) != runs:
+            raise ConfigurationError(f"{runs} runs need {runs} disturbances (or None), got {len(disturbances)}")
+        self.plants = [FreeFloatingPlant(r, d, options.integrator, joint_friction=options.joint_friction)
+                       for r, d in zip(robots, disturbances, strict=True)]
+        self.stepper = self.plants[0].backend.batch_stepper(
+            [p.backend for p in self.plants], [p.stepper for p in self.plants],
+            stacked_load([p.load for p in self.plants]))
+        self.stepper.set_coefficients(step_coefficients(self.plants[0].tableau, self.h))
+        self.flat = all(p.flat_joints for p in self.plants)
+        self.law = Law(controller)
+        self.guard = Guard((runs, n), options.max_torque, options.max_joint_velocity, self.law.name,
+                           limits=self.limits is not None)
+        self.log = RunLog(runs, self.steps + 1, nq, nv, n, coordinates=True, commands=self.limits is not None,
+                          f=options.record_f, batch=True)
+        self.active = np.ones(runs)  # 1.0: still running (the compiled step reads it as doubles)
+        self.ends = np.full(runs, self.steps + 1)  # rows logged per run
+        self.failures: dict[int, Divergence] = {}
 
-    def stop(b: int, rows: int, message: str, when: float, quantity: str) -> None:
-        active[b] = 0.0
-        ends[b] = rows
-        failures[b] = (message, when, quantity)
+    def initial_state(self, q0: Any, dq0: Any, base_pose0: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Q (B, nq), V (B, nv), coordinates (B, n))`` of the start (zero momentum)."""
+        runs, n = self.runs, self.robots[0].n
+        coords, rates = _rows(q0, runs, n, "q0"), _rows(dq0, runs, n, "dq0")
+        pose = configuration.base_pose(base_pose0, "base_pose0")
+        Q = np.array([configuration.full_configuration(r.model, c, pose, argument="q0")
+                      for r, c in zip(self.robots, coords, strict=True)])
+        V = np.array([full_velocity(r.model, r.data, q, dq, None) for r, q, dq in zip(self.robots, Q, rates,
+                                                                                       strict=True)])
+        return Q, V, coords
 
-    def results(limit: int, wall: float) -> list[SimulationResult]:
-        """Each run's result from its logged rows, at most ``limit`` of them."""
-        out = []
-        for b, robot in enumerate(robots):
-            rows = min(int(ends[b]), limit)
-            out.append(assemble_result(
-                robot, segments=[(0, plants[b])], t=np.arange(rows) * dt, q_table=log_q[b, :rows],
-                v_table=log_v[b, :rows], tau=log_tau[b, :rows], coordinates=log_coords[b, :rows],
-                reference=log_ref[:rows], logged={name: table[b, :rows] for name, table in logged.items()},
-                f=None if log_f is None else log_f[b, :rows],
-                meta={"dt": dt, "t_final": t_final, "integrator": integrator, "substeps": substeps, "steps": rows,
-                      "wall_time": wall, "controller": controller_name},
-                tau_command=None if log_command is None else log_command[b, :rows],
-                torque_limits=None if limits is None else limits[b]))
-        return out
-
-    controller.reset()
-    bar = _progress_bar(steps, progress)
-    pools = single_threaded()  # small arrays: a BLAS thread pool only fights other processes (threads.py)
-    start = time.perf_counter()
-    try:
-        for k in range(T):
-            t = k * dt
-            if flat:
-                coords = Q[:, 7:]
+    def run(self, Q: np.ndarray, V: np.ndarray, coords: np.ndarray) -> list[RunOutcome]:
+        """Every run from ``(Q, V)``: one outcome per run (a law that raises stops them all: ControllerError)."""
+        self.controller.reset()
+        bar = progress_bar(self.steps, self.options.progress)
+        pools = single_threaded()  # small arrays: a BLAS thread pool only fights other processes (threads.py)
+        start = time.perf_counter()
+        try:
+            self.periods(Q, V, coords, bar)
+        except ControllerError as error:  # every run up to then
+            error.partial = self.results((time.perf_counter() - start) / self.runs)
+            raise
+        finally:
+            pools.restore_original_limits()
+            if bar is not None:
+                bar.close()
+        outcomes: list[RunOutcome] = []
+        for b, result in enumerate(self.results((time.perf_counter() - start) / self.runs)):
+            if b in self.failures:
+                message, when, quantity = self.failures[b]
+                outcomes.append(SimulationDiverged(message, time=when, quantity=quantity, partial=result))
             else:
-                coords = np.array([p.joint_coordinates(q, near=c) for p, q, c in zip(plants, Q, coords, strict=True)])
+                outcomes.append(result)
+        return outcomes
+
+    def stop(self, b: int, rows: int, divergence: Divergence) -> None:
+        """Run ``b`` stops with ``rows`` rows logged: its state is frozen, its torque no longer applied."""
+        self.active[b] = 0.0
+        self.ends[b] = rows
+        self.failures[b] = divergence
+        self.law.quiet = True  # a stopped run's frozen state may make its (unused) numbers overflow
+
+    def periods(self, Q: np.ndarray, V: np.ndarray, coords: np.ndarray, bar: Any) -> None:
+        """The control periods of every run together."""
+        dt, h, steps, substeps = self.dt, self.h, self.steps, self.options.substeps
+        vmax, limits, log, law, active = self.options.max_joint_velocity, self.limits, self.log, self.law, self.active
+        backends, command, guard = [p.backend for p in self.plants], None, self.guard
+        for k in range(steps + 1):
+            t = k * dt
+            coords = Q[:, 7:] if self.flat else np.array([p.joint_coordinates(q, near=c)
+                                                          for p, q, c in zip(self.plants, Q, coords, strict=True)])
             dq = V[:, 6:]
-            ref = trajectory.sample(t)
-            try:  # the law gets copies (as in simulate): editing them in place must not move the plants
-                if failures:  # a stopped run's frozen state may make its (unused) numbers overflow
-                    with np.errstate(all="ignore"):
-                        tau = np.asarray(controller.compute(t, coords.copy(), dq.copy(), guarded(ref)), dtype=float)
-                else:
-                    tau = np.asarray(controller.compute(t, coords.copy(), dq.copy(), guarded(ref)), dtype=float)
-            except Exception as error:  # noqa: BLE001 - user code: stop with what was simulated, say who and when
-                raise controller_failure(controller_name, t, error,
-                                         results(k, (time.perf_counter() - start) / runs)) from error
-            if tau.shape != (runs, n):
-                raise ShapeError(f"tau returned by controller {controller_name}.compute at t = {t:.6g} s",
-                                 (runs, n), tau.shape)
-            if not np.abs(tau).max() <= torque_bound:  # the cheap guard (NaN fails it); then per run
-                with np.errstate(invalid="ignore"):
-                    bad = ~(np.isfinite(tau).all(axis=1) & (np.abs(tau).max(axis=1) <= torque_bound)) & (active > 0)
-                for b in np.flatnonzero(bad).tolist():
-                    stop(b, k, f"controller torque diverged at t = {t:.6g} s (tau = {tau[b]})", t, "tau")
+            ref = self.trajectory.sample(t)
+            tau = law(t, Q, V, coords, dq, ref)
+            if guard.every_period or k == steps or tau.shape != guard.shape:
+                for b in guard.torque_failures(t, tau):
+                    if active[b] > 0:
+                        self.stop(b, k, torque_divergence(t, tau[b]))
             if limits is not None:  # the actuators: the plants get the saturated commands
-                assert log_command is not None
-                log_command[:, k] = tau
-                tau = np.minimum(np.maximum(tau, -limits), limits)
-            log_q[:, k], log_v[:, k], log_tau[:, k], log_coords[:, k] = Q, V, tau, coords
-            log_ref[k, 0], log_ref[k, 1], log_ref[k, 2] = ref.q, ref.dq, ref.ddq
-            if log_f is not None:  # the TRUE f of each running run, from its own plant (as simulate records it)
-                _, _, _, dq_r, ddq_r = tracking_errors(coords, dq, ref, Lambda)
-                for b in np.flatnonzero(active > 0).tolist():
-                    M, C = plants[b].backend.inertia_and_coriolis(coords[b], dq[b])
-                    log_f[b, k] = M @ ddq_r[b] + C @ dq_r[b]
-            for name, value in controller.internals().items():
-                table = logged.get(name)
-                if table is None:
-                    shape = np.shape(value)
-                    table = logged[name] = np.empty((shape[0], T, *shape[1:]))
-                table[:, k] = value
+                command, tau = tau, np.minimum(np.maximum(tau, -limits), limits)
+            log.record(k, Q, V, tau, ref, coords, command)
+            if self.Lambda is not None:  # the TRUE f of each running run, from its own plant
+                log.record_f(k, backends, coords, dq, ref, self.Lambda, np.flatnonzero(active > 0).tolist())
+            log.record_internals(k, self.controller.internals())
             if k == steps:
                 break
-            tau_held = np.where(active[:, None] > 0, tau, 0.0) if failures else tau  # a stopped run's may be NaN
+            held = np.where(active[:, None] > 0, tau, 0.0) if self.failures else tau  # a stopped run's may be NaN
             for sub in range(substeps):
-                Q, V, healthy, all_healthy = stepper.step(t + sub * h, Q, V, tau_held, active, max_joint_velocity)
+                Q, V, healthy, all_healthy = self.stepper.step(t + sub * h, Q, V, held, active, vmax)
             if not all_healthy:
                 for b in np.flatnonzero((np.asarray(healthy) == 0) & (active > 0)).tolist():
-                    if not (np.isfinite(V[b]).all() and np.isfinite(Q[b]).all()):
-                        stop(b, k + 1, f"state became non-finite at t = {t + dt:.6g} s", t + dt, "state")
-                    else:
-                        stop(b, k + 1, f"joint velocity |dq| = {np.abs(V[b, 6:]).max():.3g} exceeded "
-                                       f"{max_joint_velocity:g} rad/s at t = {t + dt:.6g} s", t + dt, "dq")
-                    Q[b], V[b] = log_q[b, k], log_v[b, k]  # frozen at its last good state
+                    divergence, kept = guard.step_failure(t, dt, tau[b], Q[b], V[b])  # the torque's or the state's
+                    self.stop(b, k + kept, divergence)
+                    Q[b], V[b] = log.q[b, k], log.v[b, k]  # frozen at its last good state
             if bar is not None:
                 bar.update(1)
-    finally:
-        pools.restore_original_limits()
-        if bar is not None:
-            bar.close()
-    wall = (time.perf_counter() - start) / runs
 
-    outcomes: list[RunOutcome] = []
-    for b, result in enumerate(results(T, wall)):
-        if b in failures:
-            message, when, quantity = failures[b]
-            outcomes.append(SimulationDiverged(message, time=when, quantity=quantity, partial=result))
-        else:
-            outcomes.append(result)
-    return outcomes
+    def results(self, wall: float) -> list[SimulationResult]:
+        """Each run's result from its logged rows (at most those recorded); ``wall`` [s]: each run's share."""
+        out = []
+        options = self.options
+        for b, robot in enumerate(self.robots):
+            rows = min(int(self.ends[b]), self.log.recorded)
+            out.append(assemble_result(
+                robot, segments=[(0, self.plants[b])], t=np.arange(rows) * self.dt, **self.log.columns(b, rows),
+                meta={"dt": self.dt, "t_final": self.t_final, "integrator": options.integrator,
+                      "substeps": options.substeps, "steps": rows, "wall_time": wall, "controller": self.law.name},
+                torque_limits=None if self.limits is None else self.limits[b]))
+        return out
 
 
 __all__ = ["RunOutcome", "simulate_batch"]

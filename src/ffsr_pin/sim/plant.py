@@ -151,7 +151,7 @@ def urdf_joint_friction(robot: SpaceRobot) -> Friction | None:
     return Friction(viscous=viscous, coulomb=coulomb, smoothing_velocity=COULOMB_SMOOTHING_VELOCITY)
 
 
-def _warn_once(robot: SpaceRobot, message: str, file_message: str | None = None) -> None:
+def warn_once(robot: SpaceRobot, message: str, file_message: str | None = None) -> None:
     """One :class:`JointDynamicsWarning` per robot and message; ``file_message``: the advice in a scenario file's
     terms (what ``ffsr-pin`` shows)."""
     text = f"ffsr_pin: {robot.name}: {message}"
@@ -173,7 +173,7 @@ def _warn_unsimulated_joint_dynamics(robot: SpaceRobot, joint_friction: bool) ->
             unsimulated.append(f"{name} (damping {damping.max():g}, friction {friction.max():g})")
     if unsimulated:
         what = f"the URDF joint damping and friction of {', '.join(unsimulated)} are not simulated"
-        _warn_once(robot, f"{what}; pass joint_friction=True to simulate() to apply them",
+        warn_once(robot, f"{what}; pass joint_friction=True to simulate() to apply them",
                    f"{what}; set [simulation] joint_friction = true in the scenario file to apply them")
 
 
@@ -261,6 +261,7 @@ class FreeFloatingPlant:
         load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
             ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
         wrenches: the :class:`~ffsr_pin.dynamics.wrenches.WrenchSet` bound to the model, or ``None``.
+        flat_joints: no continuous joint: the joint coordinates are ``q_full[7:]`` itself.
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
@@ -279,7 +280,7 @@ class FreeFloatingPlant:
         self.tableau = INTEGRATORS[integrator]
         self.integrator = integrator
         self._neutral = pin.neutral(self.model)
-        self._flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
+        self.flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
         self.wrenches = bind_wrenches(self.model, wrenches)
         self.backend = robot.backend
         self.stepper = self.backend.stepper(self.load, self.wrenches)
@@ -291,7 +292,7 @@ class FreeFloatingPlant:
         The simulator's own states are normalized by ``pin.integrate``, so the unchecked form
         (:func:`ffsr_pin.dynamics.configuration.coordinates_of_normalized`) is used.
         """
-        if self._flat_joints:
+        if self.flat_joints:
             return q_full[7:]
         return configuration.coordinates_of_normalized(self.model, q_full, near, neutral=self._neutral)
 
