@@ -32,6 +32,7 @@ from ..scenario.perturbation import (
 )
 from ..scenario.presets import Scenario
 from ..sim.batch import simulate_batch
+from ..sim.options import BATCHED
 from .options import RunOptions, run_metrics, run_succeeded
 
 _SCENARIO_CACHE: dict[str, Scenario] = {}
@@ -49,9 +50,9 @@ def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
 
 
 #: The :func:`~ffsr_pin.sim.loop.simulate` options that the batched loop (:func:`ffsr_pin.sim.batch.simulate_batch`)
-#: also takes; a campaign with any other option runs one at a time (and says so: :func:`alone_reason`).
-BATCH_OPTIONS = frozenset({"integrator", "substeps", "joint_friction", "max_joint_velocity", "max_torque",
-                           "record_f", "progress", "torque_limits"})
+#: also takes (:data:`ffsr_pin.sim.options.BATCHED`, declared on the options' fields); a campaign using any other
+#: option runs one at a time (and says so: :func:`alone_reason`).
+BATCH_OPTIONS = BATCHED
 
 
 #: The ``alone_reason`` of a run that took the batched loop in a group of one: no other run of its controller
@@ -63,12 +64,13 @@ def alone_reason(scenario: Scenario, options: RunOptions, vectorize: int) -> str
     """Why the runs of a campaign cannot be stepped together, whatever the controller (``None``: they can).
 
     The batched loop takes neither events nor a free target, nor the simulate options outside
-    :data:`BATCH_OPTIONS` (e.g. a scenario file's ``[[wrench]]`` tables). The reason is stored with every
+    :data:`BATCH_OPTIONS` in use (the scenario's own and the campaign's, e.g. a scenario file's ``[[wrench]]``
+    tables or a plan's base thrusters). The reason is stored with every
     run (column ``alone_reason``) and counted in the campaign's summary line and report.
     """
     if vectorize <= 1:
         return "--vectorize 1 (one at a time, as asked)"
-    other = sorted(set(options.simulate_options) - BATCH_OPTIONS)
+    other = scenario.run_options(options.simulate_options).not_batched()
     if other:
         return f"simulate option{'s' if len(other) > 1 else ''} {', '.join(other)} not taken by the batched loop"
     if scenario.events:
@@ -173,7 +175,7 @@ def run_batch(scenario: Scenario, uncertainty: Uncertainty, seed: int, work: Seq
                     controller = perturbed_controller(scenario.controller(name), sample)
                     # each run its own copy of the disturbance: no run sees state left by another
                     fresh = replace(perturbed, disturbance=copy.deepcopy(perturbed.disturbance))
-                    outcome = fresh.run(controller, **options.simulate_options)
+                    outcome = fresh.run(controller, options.simulate_options)
                 except Exception as error:  # noqa: BLE001 - a campaign records, never dies of, one bad run
                     outcome = error
             rows[(index, name)] = _finish_row(row, outcome, options, n, time.perf_counter() - start,
@@ -195,8 +197,7 @@ def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int]
         outcomes = simulate_batch(
             [p.robot for p in plants], controller, scenario.trajectory, t_final=scenario.t_final, dt=scenario.dt,
             disturbances=[copy.deepcopy(p.disturbance) for p in plants], q0=np.array([p.q0 for p in plants]),
-            dq0=np.array([p.dq0 for p in plants]),
-            **{"torque_limits": scenario.torque_limits, **options.simulate_options})  # as Scenario.run
+            dq0=np.array([p.dq0 for p in plants]), options=scenario.run_options(options.simulate_options))
     except FeatureUnavailable as error:
         return {}, str(error)  # "controller 'name' (Class) has no batched form; ..."
     except Exception as error:  # noqa: BLE001 - e.g. one run's bad disturbance: run them alone, each gets its reason

@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from ..analysis import metrics
 from ..results import SimulationResult
+from ..sim.options import SimOptions
 
 #: Default success bound on ``max_j max_t |e_j|`` over the tracking window [rad].
 DEFAULT_SUCCESS_BOUND = 0.1
@@ -38,14 +38,21 @@ class RunOptions:
         success_bound: a run succeeds when it does not diverge and
             ``max_j max_{t in window} |e_j(t)| <= success_bound`` [rad] (:func:`run_succeeded`).
         save_series: also store each run's full time series (``.npz``).
-        simulate_options: keyword options passed to :func:`~ffsr_pin.sim.loop.simulate`.
+        simulate_options: how every run is stepped, a :class:`~ffsr_pin.sim.options.SimOptions` (over the
+            scenario's own, :meth:`~ffsr_pin.scenario.presets.Scenario.run_options`); a mapping of its option
+            names is made one (checked: an unknown name or a bad value is refused, named).
     """
 
     tracking_window: metrics.Window | tuple[float, float] | None = None
     learning_window: metrics.Window | tuple[float, float] | None = None
     success_bound: float = DEFAULT_SUCCESS_BOUND
     save_series: bool = False
-    simulate_options: dict[str, Any] = field(default_factory=dict)
+    simulate_options: SimOptions = field(default_factory=SimOptions)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.simulate_options, SimOptions):
+            object.__setattr__(self, "simulate_options",
+                               SimOptions.from_mapping(self.simulate_options, where="simulate_options"))
 
     @property
     def tracking(self) -> metrics.Window:

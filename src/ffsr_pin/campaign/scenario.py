@@ -20,6 +20,7 @@ from ..exceptions import ConfigurationError
 from ..model.robot import SpaceRobot
 from ..scenario.perturbation import Uncertainty
 from ..scenario.presets import Scenario
+from ..sim.options import SimOptions
 
 
 def resolve_scenario(scenario_or_path: Scenario | str | os.PathLike[str]) -> Scenario:
@@ -76,7 +77,7 @@ def load_uncertainty(option: str | None) -> Uncertainty | None:
 INLINE_ARRAY = 8
 
 
-def describe_runs(scenario: Scenario, simulate_options: Mapping[str, Any],
+def describe_runs(scenario: Scenario, simulate_options: SimOptions | Mapping[str, Any],
                   controllers: Sequence[str]) -> dict[str, Any]:
     """Everything the runs of a campaign compute with, flattened to ``{"path.to[0].leaf": value}``.
 
@@ -87,7 +88,9 @@ def describe_runs(scenario: Scenario, simulate_options: Mapping[str, Any],
     every parameter it runs with). It describes the resolved OBJECTS, not the file that made them, through
     :func:`describe_value`: an option or attribute added later is part of it without being listed anywhere.
     """
-    tree = {"scenario": scenario, "simulate_options": dict(simulate_options),
+    # the scenario's own options are described with the campaign's, as the runs take them (Scenario.run_options)
+    given = scenario.options.merged(SimOptions.from_mapping(simulate_options)).given()
+    tree = {"scenario": scenario, "simulate_options": given,
             "controllers": {name: scenario.controller(name) for name in controllers}}
     out: dict[str, Any] = {}
 
@@ -101,7 +104,9 @@ def describe_runs(scenario: Scenario, simulate_options: Mapping[str, Any],
         else:
             out[path] = node
 
-    walk(describe_value(tree), "")
+    described = describe_value(tree)
+    described["scenario"].pop("options", None)  # in "simulate_options"
+    walk(described, "")
     return out
 
 

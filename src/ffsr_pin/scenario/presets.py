@@ -8,6 +8,7 @@ and :func:`register_controller`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -21,6 +22,8 @@ from ..model.robot import DEFAULT_BASE_MASS, TWO_LINK_NOMINAL_URDF, TWO_LINK_URD
 from ..model.scaling import scaled_arm
 from ..results import SimulationResult
 from ..sim.events import Event, Switch
+from ..sim.options import NAMES as OPTION_NAMES
+from ..sim.options import SimOptions
 from ..sim.target import Target
 from ..trajectories import SumOfSines, Trajectory, paper_trajectory
 
@@ -53,6 +56,9 @@ class Scenario:
             (:func:`~ffsr_pin.sim.plant.torque_limits`): :meth:`run` saturates the plant's torque at them
             (the TRUE robot's for ``"urdf"``), and the presets' ``torque_limit`` defaults to
             :attr:`controller_torque_limits` (the NOMINAL model's for ``"urdf"``).
+        options: how its runs are stepped (:class:`~ffsr_pin.sim.options.SimOptions`: a scenario file's
+            ``[simulation]`` and ``[[wrench]]`` options); :meth:`run_options` adds the torque limits and the
+            caller's own.
     """
 
     robot: SpaceRobot
@@ -68,6 +74,7 @@ class Scenario:
     target: Target | None = None
     events: list[Event] = field(default_factory=list)
     torque_limits: Any = None
+    options: SimOptions = field(default_factory=SimOptions)
 
     @property
     def controller_torque_limits(self) -> np.ndarray | None:
@@ -89,27 +96,43 @@ class Scenario:
         """
         return build_controller(name, self, **overrides)
 
-    def run(self, controller: Controller | str, **options: Any) -> SimulationResult:
-        """Simulate this scenario with ``controller`` (an object or a registered name); a planned trajectory with base
-        thrusters (``[plan] thrusters``) adds their planned wrench to ``wrenches``."""
-        from ..sim.loop import simulate
+    def run_options(self, options: SimOptions | Mapping[str, Any] | None = None, **keywords: Any) -> SimOptions:
+        """The options of a run of this scenario: its :attr:`torque_limits` (when set), its own :attr:`options`,
+        then ``options`` and ``keywords`` over them (names of :class:`~ffsr_pin.sim.options.SimOptions`); a planned
+        trajectory with base thrusters (``[plan] thrusters``) adds their planned wrench to ``wrenches``.
 
-        if isinstance(controller, str):
-            controller = self.controller(controller)
-        if self.target is not None:
-            options.setdefault("target", self.target)
-        if self.events:
-            options.setdefault("events", self._resolved(self.events, controller))
-        if self.torque_limits is not None:
-            options.setdefault("torque_limits", self.torque_limits)
+        Raises:
+            ConfigurationError: an unknown option name or a bad value (named).
+        """
+        merged = SimOptions() if self.torque_limits is None else SimOptions.from_mapping(
+            {"torque_limits": self.torque_limits})
+        merged = merged.merged(self.options).merged(SimOptions.from_mapping(options)).merged(keywords)
         plan = getattr(self.trajectory, "plan", None)  # a planned motion with base thrusters: they act on the plant
         if plan is not None and plan.base_wrench is not None:
             from ..planning.replay import thruster_wrench
 
-            options["wrenches"] = [*(options.get("wrenches") or []), thruster_wrench(plan)]
-        return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
-                        disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, **options)
+            thrusters = thruster_wrench(plan)
+            assert thrusters is not None  # the plan has a base wrench
+            merged = merged.merged({"wrenches": (*merged.wrenches, thrusters)})
+        return merged
 
+    def run(self, controller: Controller | str, options: SimOptions | Mapping[str, Any] | None = None,
+            **keywords: Any) -> SimulationResult:
+        """Simulate this scenario with ``controller`` (an object or a registered name), with :meth:`run_options`
+        of ``options`` and the option ``keywords``; the other keywords (``events``, ``target``) go to
+        :func:`~ffsr_pin.sim.loop.simulate` over the scenario's own."""
+        from ..sim.loop import simulate
+
+        if isinstance(controller, str):
+            controller = self.controller(controller)
+        rest = {key: value for key, value in keywords.items() if key not in OPTION_NAMES}
+        if self.target is not None:
+            rest.setdefault("target", self.target)
+        if self.events:
+            rest.setdefault("events", self._resolved(self.events, controller))
+        run_options = self.run_options(options, **{k: v for k, v in keywords.items() if k in OPTION_NAMES})
+        return simulate(self.robot, controller, self.trajectory, t_final=self.t_final, dt=self.dt,
+                        disturbance=self.disturbance, q0=self.q0, dq0=self.dq0, options=run_options, **rest)
 
     def _resolved(self, events: list[Event], controller: Controller) -> list[Event]:
         """``events`` with each switch of gains given the running preset rebuilt with those gains."""

@@ -148,7 +148,11 @@ def simulate(
         "torque_limits": torque_limits, "max_joint_velocity": max_joint_velocity, "max_torque": max_torque,
         "record_f": record_f, "progress": progress, "wrenches": wrenches, "callback": callback})
     run = ClosedLoop(robot, controller, trajectory, t_final, dt, disturbance, options, events, target)
-    return run.run(*run.initial_state(q0, dq0, base_pose0, momentum0))
+    check_pulse_schedule(options.wrenches, t_final)  # a pulse outside the run: refused; partly outside: warned
+    result = run.run(*run.initial_state(q0, dq0, base_pose0, momentum0))
+    if run.phases is not None:
+        run.phases.warn_not_fired(result.meta)  # events that never fired: in the result and a ScheduleWarning
+    return result
 
 
 class ClosedLoop:
@@ -166,7 +170,6 @@ class ClosedLoop:
         if options.record_f and self.Lambda is None:
             raise ConfigurationError("record_f needs a controller with a 'Lambda' attribute")
         events = check_events(events, robot, controller, trajectory, target, t_final)
-        check_pulse_schedule(options.wrenches, t_final)  # a pulse outside the run: refused; partly outside: warned
         if target is not None and not isinstance(target, Target):
             raise ConfigurationError(f"target must be an ffsr_pin.sim.target.Target, got {type(target).__name__}")
         self.target = target
@@ -220,10 +223,7 @@ class ClosedLoop:
             pools.restore_original_limits()
             if bar is not None:
                 bar.close()
-        result = self.finish(time.perf_counter() - start)
-        if self.phases is not None:
-            self.phases.warn_not_fired(result.meta)  # events that never fired: in the result and a ScheduleWarning
-        return result
+        return self.finish(time.perf_counter() - start)
 
     def periods(self, q_full: np.ndarray, v: np.ndarray, coords: np.ndarray, bar: Any) -> None:
         """The control periods (the hot path: locals only; what the run does not use is one ``is None`` test)."""

@@ -110,6 +110,7 @@ from ...model.robot import (
 )
 from ...model.scaling import scaled_arm
 from ...sim.loop import INTEGRATORS, control_periods
+from ...sim.options import SimOptions
 from ...sim.plant import torque_limits
 from ...sim.target import Target
 from ...trajectories import QuinticPointToPoint, SumOfSines, Trajectory, paper_trajectory
@@ -660,7 +661,7 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         q0=q0,
         dq0=dq0,
         gains=gains,
-        name=spec["name"],
+        name=spec["name"], options=SimOptions.from_mapping(run_options(spec), where="simulation"),  # [simulation]
     )
     limits = spec["simulation"].get("torque_limits")
     if limits is not None:  # its size, and for "urdf" that both robots state effort limits
