@@ -160,3 +160,35 @@ def test_a_nan_torque_is_the_torques_divergence_whether_checked_every_period_or_
     lazy, checked = outcomes[math.inf][1].partial, outcomes[1e300][1].partial  # type: ignore[union-attr]
     for key, array in lazy.arrays.items():
         np.testing.assert_array_equal(checked.arrays[key], array, err_msg=key)
+
+
+# ---------------------------------------------------------------------------------------------- release beside capture
+def test_a_release_undoes_a_capture_of_a_target_moving_with_the_frame() -> None:
+    """A target that already moves rigidly with the grasp frame is captured with no impulse; releasing it at the same
+    instant gives back its pose and twist, the robot's inertia and velocity, and keeps the momentum."""
+    import pinocchio as pin
+
+    from ffsr_pin.sim.capture import capture, release
+
+    robot = scenarios.paper_two_link().robot
+    rng = np.random.default_rng(4)
+    q_full = pin.integrate(robot.model, pin.neutral(robot.model), rng.normal(size=robot.model.nv))
+    v = rng.normal(size=robot.model.nv)
+    frame = robot.end_effector_frame
+    frame_id = robot.frame_id(frame)
+    pin.forwardKinematics(robot.model, robot.data, q_full)
+    oMf = pin.SE3(pin.updateFramePlacement(robot.model, robot.data, frame_id))
+    fMt = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0.05, 0.1, -0.02]))
+    inertia = pin.Inertia.FromBox(5.0, 0.2, 0.3, 0.4)
+    frame_twist = pin.Motion(pin.computeFrameJacobian(robot.model, robot.data, q_full, frame_id, pin.LOCAL) @ v)
+    pose, twist = pin.SE3ToXYZQUAT(oMf * fMt), fMt.actInv(frame_twist).vector
+    held = capture(robot, q_full, v, frame, inertia, pose, twist)
+    np.testing.assert_allclose(held.velocity_jump, 0.0, atol=1e-10)
+    assert abs(held.energy_lost) < 1e-10
+    let_go = release(held.robot, q_full, held.v, frame, held.placement, inertia)
+    np.testing.assert_allclose(let_go.pose, pose, atol=1e-12)
+    np.testing.assert_allclose(let_go.twist, twist, atol=1e-10)
+    np.testing.assert_allclose(let_go.momentum_after, let_go.momentum_before, atol=1e-10)
+    assert let_go.robot.total_mass == pytest.approx(robot.total_mass, rel=1e-12)
+    np.testing.assert_allclose(pin.crba(let_go.robot.model, let_go.robot.data, q_full),
+                               pin.crba(robot.model, robot.data, q_full), atol=1e-10)

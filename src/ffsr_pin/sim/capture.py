@@ -1,4 +1,4 @@
-r"""Capture of a free-floating target: a perfectly inelastic impact through the grasp.
+r"""Capture of a free-floating target, a perfectly inelastic impact through the grasp, and its release.
 
 The model. At the capture instant the target (inertia :math:`I_t` in its frame ``t``, pose
 ``oMt``, LOCAL twist :math:`V_t`) becomes rigidly attached to the robot's grasp frame ``f``
@@ -27,6 +27,12 @@ increase: with :math:`w = (v, V_t^f)` and the mass metric :math:`M = \mathrm{dia
 :math:`w^+` is the :math:`M`-orthogonal projection of :math:`w^-` onto the attached motions
 (:math:`V_t^f = J_f v`), so the energy lost is :math:`\tfrac12 \lVert w^- - w^+ \rVert_M^2 \ge 0`, the
 kinetic energy of the velocity jump of robot and target.
+
+The release (:func:`release`) is the capture undone with no impulse: the configuration and the robot's
+velocity :math:`v` are unchanged, the target's inertia is taken off the grasp frame's body (payload changes
+made since the capture stay), and the target leaves with the twist of the frame that held it,
+:math:`V_t = {}^tX_f J_f v` at the pose :math:`{}^oM_t = {}^oM_f\,{}^fM_t`. The momentum of robot plus target
+is then unchanged (the robot's :math:`H v` loses exactly the target's :math:`I_t V_t`).
 """
 
 from __future__ import annotations
@@ -131,3 +137,51 @@ def capture(robot: SpaceRobot, q_full: np.ndarray, v: np.ndarray, frame: str | i
         kinetic_energy_before=0.5 * float(v @ H @ v) + kinetic_energy(inertia, twist),
         kinetic_energy_after=0.5 * float(v_plus @ H_aug @ v_plus),
         momentum_before=before, momentum_after=after)
+
+
+@dataclass(frozen=True)
+class ReleaseOutcome:
+    """What a release does (module docstring).
+
+    Attributes:
+        robot: the robot without the target; same topology.
+        pose: ``(7,)`` the target's pose at the release; twist: ``(6,)`` its LOCAL twist (the frame's motion).
+        kinetic_energy: [J] the target's, leaving.
+        momentum_before, momentum_after: ``(6,)`` world ``[p; L]`` about the world origin, robot plus target.
+    """
+
+    robot: SpaceRobot
+    pose: np.ndarray
+    twist: np.ndarray
+    kinetic_energy: float
+    momentum_before: np.ndarray
+    momentum_after: np.ndarray
+
+    def details(self) -> dict[str, Any]:
+        """The JSON-serializable record of the event (``result.events[i]["details"]``)."""
+        scale = max(float(np.linalg.norm(self.momentum_before)), 1e-300)
+        return {"target_pose": self.pose.tolist(), "target_twist": self.twist.tolist(),
+                "target_kinetic_energy": self.kinetic_energy, "momentum_before": self.momentum_before.tolist(),
+                "momentum_after": self.momentum_after.tolist(),
+                "momentum_error": float(np.linalg.norm(self.momentum_after - self.momentum_before)) / scale}
+
+
+def release(robot: SpaceRobot, q_full: np.ndarray, v: np.ndarray, frame: str, placement: pin.SE3,
+            inertia: pin.Inertia) -> ReleaseOutcome:
+    """The robot at ``(q_full, v)``, holding a target of ``inertia`` on ``frame`` at ``placement`` (:math:`{}^fM_t`,
+    :attr:`CaptureOutcome.placement`), lets it go with no impulse (module docstring).
+
+    Raises:
+        UnknownFrameError: ``frame`` is not a frame of ``robot``.
+    """
+    without = with_payload(robot, frame, placement.act(inertia), remove=True)
+    frame_id = without.frame_id(frame)
+    model, data = without.model, without.data
+    pin.forwardKinematics(model, data, q_full)
+    oMt = pin.updateFramePlacement(model, data, frame_id) * placement
+    V_f = pin.Motion(pin.computeFrameJacobian(model, data, q_full, frame_id, pin.LOCAL) @ v)
+    pose, twist = pin.SE3ToXYZQUAT(oMt), placement.actInv(V_f).vector
+    return ReleaseOutcome(
+        robot=without, pose=pose, twist=twist, kinetic_energy=kinetic_energy(inertia, twist),
+        momentum_before=robot_momentum(robot, q_full, v),
+        momentum_after=robot_momentum(without, q_full, v) + spatial_momentum(inertia, pose, twist))

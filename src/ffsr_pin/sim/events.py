@@ -57,8 +57,8 @@ from ..exceptions import ConfigurationError, EventError, ScheduleWarning, ShapeE
 from ..model.robot import SpaceRobot
 from ..model.scaling import with_payload
 from ..trajectories import Trajectory
-from .capture import capture, robot_momentum
-from .target import Target, TargetMotion, kinetic_energy
+from .capture import capture, release, robot_momentum
+from .target import Target, TargetMotion
 
 
 @dataclass(frozen=True)
@@ -125,9 +125,28 @@ class When:
 Condition = TargetWithin | When
 
 
+@dataclass
+class EventChecks:
+    """What :func:`check_events` knows at an event of the sequence: the run's robot, controller, trajectory,
+    target and duration [s], the event's place ``index`` and whether the target is held there (``holding``, since
+    ``events[held_since]``)."""
+
+    robot: SpaceRobot
+    controller: Controller
+    trajectory: Trajectory
+    target: Target | None
+    t_final: float
+    index: int = 0
+    holding: bool = False
+    held_since: int = -1
+
+
 @dataclass(frozen=True, kw_only=True)
 class Event:
-    """Base of the events: fires at ``at`` [s] or when ``when`` first holds (exactly one of them)."""
+    """Base of the events: fires at ``at`` [s] or when ``when`` first holds (exactly one of them).
+
+    Each kind checks itself before the run (:meth:`check`) and applies itself when it fires (:meth:`apply`).
+    """
 
     at: float | None = None
     when: Condition | None = None
@@ -139,6 +158,16 @@ class Event:
             return self.when.describe()
         return {"at": self.at}
 
+    def check(self, name: str, checks: EventChecks) -> None:
+        """Refuse what this event cannot do at its place in the sequence (``name``: ``events[i]``), before the run."""
+
+    def apply(self, phases: Phases, t: float, q_full: np.ndarray, v: np.ndarray, rows: int,
+              index: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """Fire at the sample ``t`` [s] of state ``(q_full, v)`` (``rows`` logged so far; ``index``: ``events[i]``):
+        the velocity after the event and what it did (the record's details). A new robot is a new phase
+        (:meth:`Phases.new_phase`)."""
+        raise NotImplementedError(f"{type(self).__name__} does not say what it does")
+
 
 @dataclass(frozen=True, kw_only=True)
 class PayloadChange(Event):
@@ -148,6 +177,26 @@ class PayloadChange(Event):
     payload: pin.Inertia
     remove: bool = False
     kind = "payload"
+
+    def check(self, name: str, checks: EventChecks) -> None:
+        checks.robot.frame_id(self.frame)
+        if not isinstance(self.payload, pin.Inertia):
+            raise ConfigurationError(f"{name} (payload): 'payload' must be a pinocchio.Inertia")
+
+    def apply(self, phases: Phases, t: float, q_full: np.ndarray, v: np.ndarray, rows: int,
+              index: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """The momentum is kept: the base twist recomputed for the new inertia (module docstring)."""
+        before = robot_momentum(phases.robot, q_full, v)
+        robot = with_payload(phases.robot, self.frame, self.payload, remove=self.remove)
+        v_new = full_velocity(robot.model, robot.data, q_full, v[6:].copy(), before)
+        after = robot_momentum(robot, q_full, v_new)
+        payload = self.payload
+        phases.new_phase(robot, rows)
+        return v_new, {"frame": self.frame, "remove": self.remove, "mass": float(payload.mass),
+                       "com": np.array(payload.lever).tolist(), "inertia": np.array(payload.inertia).tolist(),
+                       "velocity_before": v.tolist(), "velocity_after": v_new.tolist(),
+                       "momentum_before": before.tolist(), "momentum_after": after.tolist(),
+                       "momentum_error": _relative(before, after)}
 
 
 #: Default largest distance [m] from the grasp frame's origin to the target's grasp point at a capture: a rigid
@@ -168,12 +217,62 @@ class Capture(Event):
     reach: float = DEFAULT_CAPTURE_REACH
     kind = "capture"
 
+    def check(self, name: str, checks: EventChecks) -> None:
+        if checks.target is None:
+            raise ConfigurationError(f"{name} (capture): a capture needs a target (target=...)")
+        if checks.holding:
+            raise ConfigurationError(f"{name} (capture): the target is already captured (release it first)")
+        frame = self.frame or checks.robot.end_effector_frame
+        checks.robot.frame_id(frame)
+        if not (isinstance(self.reach, (int, float)) and math.isfinite(self.reach) and self.reach > 0):
+            raise ConfigurationError(f"{name} (capture): 'reach' must be > 0 [m], got {self.reach!r}")
+        if isinstance(self.when, TargetWithin) and self.when.frame == frame and self.when.distance > self.reach:
+            raise ConfigurationError(
+                f"{name} (capture): its trigger fires with the target up to {self.when.distance:g} m from "
+                f"{frame!r}, beyond the capture's reach of {self.reach:g} m; lower the distance or raise 'reach'")
+        checks.holding, checks.held_since = True, checks.index
+
+    def apply(self, phases: Phases, t: float, q_full: np.ndarray, v: np.ndarray, rows: int,
+              index: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """A perfectly inelastic impact (:func:`ffsr_pin.sim.capture.capture`); refused beyond ``reach``."""
+        motion = phases.motion
+        assert motion is not None  # checked before the run
+        frame = self.frame or phases.robot.end_effector_frame
+        gap = frame_distance(phases.robot, q_full, frame, motion.grasp_position())
+        if gap > self.reach:
+            raise EventError(f"events[{index}] (capture) at t = {t:.6g} s: the target's grasp point is {gap:.4g} m "
+                             f"from {frame!r}, beyond the capture's reach of {self.reach:g} m: nothing to grasp; "
+                             "trigger the capture by distance, or raise 'reach'", time=t, event=index)
+        outcome = capture(phases.robot, q_full, v, frame, motion.target.inertia, motion.pose, motion.twist)
+        details = {"frame": frame, "target_pose": motion.pose.tolist(), "target_twist": motion.twist.tolist(),
+                   **outcome.details()}
+        phases.held = (frame, outcome.placement)
+        phases.new_phase(outcome.robot, rows)
+        return outcome.v, details
+
 
 @dataclass(frozen=True, kw_only=True)
 class Release(Event):
     """Let go of the captured target (no impulse)."""
 
     kind = "release"
+
+    def check(self, name: str, checks: EventChecks) -> None:
+        if not checks.holding:
+            raise ConfigurationError(f"{name} (release): nothing is captured at this point of the sequence")
+        checks.holding = False
+
+    def apply(self, phases: Phases, t: float, q_full: np.ndarray, v: np.ndarray, rows: int,
+              index: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """No impulse (:func:`ffsr_pin.sim.capture.release`): the target leaves with the frame's motion."""
+        motion, held = phases.motion, phases.held
+        assert motion is not None and held is not None  # checked before the run
+        frame, placement = held
+        outcome = release(phases.robot, q_full, v, frame, placement, motion.target.inertia)
+        motion.pose, motion.twist = outcome.pose, outcome.twist
+        phases.held = None
+        phases.new_phase(outcome.robot, rows)
+        return v, {"frame": frame, "velocity": v.tolist(), **outcome.details()}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -190,83 +289,84 @@ class Switch(Event):
     gains: Mapping[str, Any] | None = None
     kind = "switch"
 
+    def check(self, name: str, checks: EventChecks) -> None:
+        if self.gains is not None and self.controller is None:
+            raise ConfigurationError(f"{name} (switch): a switch of gains is built by Scenario.run (the preset "
+                                     "rebuilt with them); with simulate, give the new controller")
+        if self.controller is None and self.trajectory is None:
+            raise ConfigurationError(f"{name} (switch): give a controller, a trajectory or both")
+        new, first = self.controller, checks.controller
+        if new is not None:
+            if new.n != first.n:
+                raise ShapeError(f"{name}.controller", (first.n,), (new.n,))
+            if new.dt is not None and first.dt is not None and abs(new.dt - first.dt) > 1e-12:
+                raise ConfigurationError(f"{name}: the controller was built for dt={new.dt}, the run uses "
+                                         f"dt={first.dt}")
+            if tuple(new.log_names) != tuple(first.log_names):
+                raise ConfigurationError(f"{name}: the new controller logs {list(new.log_names)}, the first "
+                                         f"{list(first.log_names)}: a result has one set of arrays")
+        if self.trajectory is not None and self.trajectory.n != checks.trajectory.n:
+            raise ShapeError(f"{name}.trajectory", (checks.trajectory.n,), (self.trajectory.n,))
+
+    def apply(self, phases: Phases, t: float, q_full: np.ndarray, v: np.ndarray, rows: int,
+              index: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """The new controller (reset) and/or trajectory; the state is unchanged."""
+        details: dict[str, Any] = {}
+        if self.controller is not None:
+            phases.controller = self.controller
+            phases.controller.reset()
+            details["controller"] = getattr(self.controller, "name", type(self.controller).__name__)
+        if self.gains is not None:
+            details["gains"] = {key: np.asarray(value).tolist() for key, value in self.gains.items()}
+        if self.trajectory is not None:
+            phases.trajectory = self.trajectory
+            details["trajectory"] = type(self.trajectory).__name__
+        return v, details
+
 
 def check_events(events: Sequence[Event], robot: SpaceRobot, controller: Controller, trajectory: Trajectory,
                   target: Target | None, t_final: float) -> list[Event]:
-    """The events of a run, checked: what can be refused before the run is (each problem names ``events[i]``).
+    """The events of a run, checked: what can be refused before the run is (each problem names ``events[i]``):
+    the trigger (:func:`check_trigger`), then what the kind can do there (:meth:`Event.check`).
 
     Raises:
         ConfigurationError, ShapeError, UnknownFrameError: naming the event.
     """
     checked = list(events)
-    holding = False
-    held_since = -1  # the capture holding the target at this point of the sequence
+    checks = EventChecks(robot, controller, trajectory, target, t_final)
     for i, event in enumerate(checked):
         name = f"events[{i}]"
         if not isinstance(event, Event):
             raise ConfigurationError(f"{name}: expected an ffsr_pin.sim.events event, got {type(event).__name__}")
-        if (event.at is None) == (event.when is None):
-            raise ConfigurationError(f"{name} ({event.kind}): give exactly one of 'at' (a time) or 'when' "
-                                     "(a condition)")
-        if event.at is not None and not (isinstance(event.at, (int, float)) and math.isfinite(event.at)
-                                         and 0.0 <= event.at <= t_final):
-            raise ConfigurationError(f"{name} ({event.kind}): 'at' must be a time in [0, t_final={t_final:g}] s, "
-                                     f"got {event.at!r}")
-        if isinstance(event.when, TargetWithin):
-            if target is None:
-                raise ConfigurationError(f"{name} ({event.kind}): the condition 'target_within' needs a target")
-            robot.frame_id(event.when.frame)
-            if not (math.isfinite(event.when.distance) and event.when.distance > 0):
-                raise ConfigurationError(f"{name}: the distance must be > 0 [m], got {event.when.distance!r}")
-            if holding:
-                raise ConfigurationError(
-                    f"{name} ({event.kind}): its trigger (the target within {event.when.distance:g} m) can never "
-                    f"hold: the target is held from events[{held_since}] (capture) on, and a held target has no "
-                    "distance to close; trigger it by time ('at')")
-        elif event.when is not None and not isinstance(event.when, When):
-            raise ConfigurationError(f"{name}: 'when' must be a TargetWithin or When, got {type(event.when).__name__}")
-        if isinstance(event, PayloadChange):
-            robot.frame_id(event.frame)
-            if not isinstance(event.payload, pin.Inertia):
-                raise ConfigurationError(f"{name} (payload): 'payload' must be a pinocchio.Inertia")
-        elif isinstance(event, Capture):
-            if target is None:
-                raise ConfigurationError(f"{name} (capture): a capture needs a target (target=...)")
-            if holding:
-                raise ConfigurationError(f"{name} (capture): the target is already captured (release it first)")
-            frame = event.frame or robot.end_effector_frame
-            robot.frame_id(frame)
-            if not (isinstance(event.reach, (int, float)) and math.isfinite(event.reach) and event.reach > 0):
-                raise ConfigurationError(f"{name} (capture): 'reach' must be > 0 [m], got {event.reach!r}")
-            if (isinstance(event.when, TargetWithin) and event.when.frame == frame
-                    and event.when.distance > event.reach):
-                raise ConfigurationError(
-                    f"{name} (capture): its trigger fires with the target up to {event.when.distance:g} m from "
-                    f"{frame!r}, beyond the capture's reach of {event.reach:g} m; lower the distance or raise 'reach'")
-            holding, held_since = True, i
-        elif isinstance(event, Release):
-            if not holding:
-                raise ConfigurationError(f"{name} (release): nothing is captured at this point of the sequence")
-            holding = False
-        elif isinstance(event, Switch):
-            if event.gains is not None and event.controller is None:
-                raise ConfigurationError(f"{name} (switch): a switch of gains is built by Scenario.run (the preset "
-                                         "rebuilt with them); with simulate, give the new controller")
-            if event.controller is None and event.trajectory is None:
-                raise ConfigurationError(f"{name} (switch): give a controller, a trajectory or both")
-            new = event.controller
-            if new is not None:
-                if new.n != controller.n:
-                    raise ShapeError(f"{name}.controller", (controller.n,), (new.n,))
-                if new.dt is not None and controller.dt is not None and abs(new.dt - controller.dt) > 1e-12:
-                    raise ConfigurationError(f"{name}: the controller was built for dt={new.dt}, the run uses "
-                                             f"dt={controller.dt}")
-                if tuple(new.log_names) != tuple(controller.log_names):
-                    raise ConfigurationError(f"{name}: the new controller logs {list(new.log_names)}, the first "
-                                             f"{list(controller.log_names)}: a result has one set of arrays")
-            if event.trajectory is not None and event.trajectory.n != trajectory.n:
-                raise ShapeError(f"{name}.trajectory", (trajectory.n,), (event.trajectory.n,))
+        checks.index = i
+        check_trigger(event, name, checks)
+        event.check(name, checks)
     return checked
+
+
+def check_trigger(event: Event, name: str, checks: EventChecks) -> None:
+    """Refuse the trigger of ``event`` (``name``: ``events[i]``): not exactly one of ``at`` and ``when``, a time
+    outside the run, a distance trigger without a target, with a bad distance, or while the target is held."""
+    if (event.at is None) == (event.when is None):
+        raise ConfigurationError(f"{name} ({event.kind}): give exactly one of 'at' (a time) or 'when' "
+                                 "(a condition)")
+    if event.at is not None and not (isinstance(event.at, (int, float)) and math.isfinite(event.at)
+                                     and 0.0 <= event.at <= checks.t_final):
+        raise ConfigurationError(f"{name} ({event.kind}): 'at' must be a time in [0, t_final={checks.t_final:g}] s, "
+                                 f"got {event.at!r}")
+    if isinstance(event.when, TargetWithin):
+        if checks.target is None:
+            raise ConfigurationError(f"{name} ({event.kind}): the condition 'target_within' needs a target")
+        checks.robot.frame_id(event.when.frame)
+        if not (math.isfinite(event.when.distance) and event.when.distance > 0):
+            raise ConfigurationError(f"{name}: the distance must be > 0 [m], got {event.when.distance!r}")
+        if checks.holding:
+            raise ConfigurationError(
+                f"{name} ({event.kind}): its trigger (the target within {event.when.distance:g} m) can never "
+                f"hold: the target is held from events[{checks.held_since}] (capture) on, and a held target has no "
+                "distance to close; trigger it by time ('at')")
+    elif event.when is not None and not isinstance(event.when, When):
+        raise ConfigurationError(f"{name}: 'when' must be a TargetWithin or When, got {type(event.when).__name__}")
 
 
 def _relative(before: np.ndarray, after: np.ndarray) -> float:
@@ -294,23 +394,23 @@ class Phases:
     segments: list[tuple[int, Any]] = field(default_factory=list)  # (first row, plant) per phase
     target_rows: list[np.ndarray] = field(default_factory=list)  # per sample (17,): [pose 7; momentum 6; com 3; held 1]
     _next: int = 0
-    _motion: TargetMotion | None = None
-    _held: tuple[str, pin.SE3] | None = None  # (grasp frame, target placement fMt) while captured
+    motion: TargetMotion | None = None  # the free target's motion (None: no target)
+    held: tuple[str, pin.SE3] | None = None  # (grasp frame, target placement fMt) while captured
     _closest: dict[int, tuple[float, float]] = field(default_factory=dict)  # distance trigger: (gap [m], t [s])
 
     def __post_init__(self) -> None:
         self.segments.append((0, self.plant))
         if self.target is not None:
-            self._motion = TargetMotion(self.target)
+            self.motion = TargetMotion(self.target)
 
     def prepare(self, coefficients: Any, h: float) -> None:
         """The plant's step coefficients, for the target's motion."""
-        if self._motion is not None:
-            self._motion.prepare(coefficients, h)
+        if self.motion is not None:
+            self.motion.prepare(coefficients, h)
 
     def _view(self, t: float, q_full: np.ndarray, v: np.ndarray) -> EventView:
-        motion = self._motion
-        free = motion is not None and self._held is None
+        motion = self.motion
+        free = motion is not None and self.held is None
         # copies: a condition that edits what it sees must not move the plant or the target
         return EventView(t, self.robot, q_full.copy(), v.copy(),
                          None if not free else motion.pose.copy(),  # type: ignore[union-attr]
@@ -339,7 +439,8 @@ class Phases:
             self.q_full, self.v = q_full, v
         return fired
 
-    def _new_phase(self, robot: SpaceRobot, rows: int) -> None:
+    def new_phase(self, robot: SpaceRobot, rows: int) -> None:
+        """From row ``rows`` on, the plant of ``robot`` (an event that changed the robot)."""
         self.robot = robot
         self.plant = self.make_plant(robot)
         if self.segments and self.segments[-1][0] == rows:
@@ -379,79 +480,20 @@ class Phases:
 
     def _fire(self, event: Event, t: float, q_full: np.ndarray, v: np.ndarray,
               rows: int, index: int) -> tuple[np.ndarray, np.ndarray]:
-        details: dict[str, Any] = {"trigger": event.trigger()}
-        if isinstance(event, PayloadChange):
-            before = robot_momentum(self.robot, q_full, v)
-            robot = with_payload(self.robot, event.frame, event.payload, remove=event.remove)
-            v_new = full_velocity(robot.model, robot.data, q_full, v[6:].copy(), before)
-            after = robot_momentum(robot, q_full, v_new)
-            payload = event.payload
-            details.update(frame=event.frame, remove=event.remove, mass=float(payload.mass),
-                           com=np.array(payload.lever).tolist(), inertia=np.array(payload.inertia).tolist(),
-                           velocity_before=v.tolist(), velocity_after=v_new.tolist(),
-                           momentum_before=before.tolist(), momentum_after=after.tolist(),
-                           momentum_error=_relative(before, after))
-            self._new_phase(robot, rows)
-            v = v_new
-        elif isinstance(event, Capture):
-            motion = self._motion
-            assert motion is not None  # checked before the run
-            frame = event.frame or self.robot.end_effector_frame
-            gap = frame_distance(self.robot, q_full, frame, motion.grasp_position())
-            if gap > event.reach:
-                raise EventError(f"events[{index}] (capture) at t = {t:.6g} s: the target's grasp point is {gap:.4g} m "
-                                 f"from {frame!r}, beyond the capture's reach of {event.reach:g} m: nothing to grasp; "
-                                 "trigger the capture by distance, or raise 'reach'", time=t, event=index)
-            outcome = capture(self.robot, q_full, v, frame, motion.target.inertia, motion.pose, motion.twist)
-            details.update(frame=frame, target_pose=motion.pose.tolist(), target_twist=motion.twist.tolist(),
-                           **outcome.details())
-            self._held = (frame, outcome.placement)
-            self._new_phase(outcome.robot, rows)
-            v = outcome.v
-        elif isinstance(event, Release):
-            motion, held = self._motion, self._held
-            assert motion is not None and held is not None  # checked before the run
-            frame, fMt = held
-            # the robot without the target (payload changes since the capture kept)
-            robot = with_payload(self.robot, frame, fMt.act(motion.target.inertia), remove=True)
-            frame_id = robot.frame_id(frame)
-            pin.forwardKinematics(robot.model, robot.data, q_full)
-            oMt = pin.updateFramePlacement(robot.model, robot.data, frame_id) * fMt
-            V_f = pin.Motion(pin.computeFrameJacobian(robot.model, robot.data, q_full, frame_id, pin.LOCAL) @ v)
-            motion.pose = pin.SE3ToXYZQUAT(oMt)
-            motion.twist = fMt.actInv(V_f).vector
-            before = robot_momentum(self.robot, q_full, v)
-            after = robot_momentum(robot, q_full, v) + motion.momentum()
-            details.update(frame=frame, velocity=v.tolist(), target_pose=motion.pose.tolist(),
-                           target_twist=motion.twist.tolist(),
-                           target_kinetic_energy=kinetic_energy(motion.target.inertia, motion.twist),
-                           momentum_before=before.tolist(), momentum_after=after.tolist(),
-                           momentum_error=_relative(before, after))
-            self._held = None
-            self._new_phase(robot, rows)
-        elif isinstance(event, Switch):
-            if event.controller is not None:
-                self.controller = event.controller
-                self.controller.reset()
-                details["controller"] = getattr(event.controller, "name", type(event.controller).__name__)
-            if event.gains is not None:
-                details["gains"] = {key: np.asarray(value).tolist() for key, value in event.gains.items()}
-            if event.trajectory is not None:
-                self.trajectory = event.trajectory
-                details["trajectory"] = type(event.trajectory).__name__
-        self.records.append({"time": t, "kind": event.kind, "details": details})
+        v, details = event.apply(self, t, q_full, v, rows, index)  # each kind applies itself
+        self.records.append({"time": t, "kind": event.kind, "details": {"trigger": event.trigger(), **details}})
         return q_full, v
 
     def step_target(self, t: float, h: float, substeps: int) -> None:
         """Advance a free target over one control period (``substeps`` steps of ``h`` [s] from ``t``)."""
-        if self._motion is not None and self._held is None:
+        if self.motion is not None and self.held is None:
             for sub in range(substeps):
-                self._motion.step(t + sub * h)
+                self.motion.step(t + sub * h)
 
     def target_finite(self) -> bool:
         """``False`` when the free target's pose or twist is no longer finite (its motion diverged)."""
-        motion = self._motion
-        if motion is None or self._held is not None:
+        motion = self.motion
+        if motion is None or self.held is not None:
             return True
         pose, twist = motion.pose, motion.twist
         return bool(np.isfinite(pose).all() and np.isfinite(twist).all())
@@ -459,17 +501,17 @@ class Phases:
     def record(self, q_full: np.ndarray) -> None:
         """Log the target at this sample, one row ``(17,)``: pose ``(7,)``, momentum while free ``(6,)`` (zero while
         held), world centre of mass ``(3,)`` [m], and ``1.0`` while held by the robot (else ``0.0``)."""
-        motion = self._motion
+        motion = self.motion
         if motion is None:
             return
-        if self._held is None:
+        if self.held is None:
             pose, momentum = motion.pose, motion.momentum()
         else:  # attached: the pose follows the frame; its momentum is in the (augmented) robot's
-            frame, fMt = self._held
+            frame, fMt = self.held
             robot = self.robot
             pin.forwardKinematics(robot.model, robot.data, q_full)
             pose = pin.SE3ToXYZQUAT(pin.updateFramePlacement(robot.model, robot.data, robot.frame_id(frame)) * fMt)
             momentum = np.zeros(6)
         com = pin.XYZQUATToSE3(pose).act(np.array(motion.target.inertia.lever))
-        self.target_rows.append(np.concatenate((pose, momentum, com, [0.0 if self._held is None else 1.0])))
+        self.target_rows.append(np.concatenate((pose, momentum, com, [0.0 if self.held is None else 1.0])))
 
