@@ -36,6 +36,7 @@ from .model.robot import TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot  # noq
 from .results import SimulationResult  # noqa: E402
 from .scenario import presets as scenarios  # noqa: E402
 from .sim.loop import FreeFloatingPlant, simulate  # noqa: E402
+from .sim.options import SimOptions  # noqa: E402
 from .trajectories import Reference, Trajectory  # noqa: E402
 
 __version__ = "0.1.0"
@@ -54,6 +55,7 @@ __all__ = [
     "PDController",
     "Reference",
     "ShapeError",
+    "SimOptions",
     "SimulationDiverged",
     "SimulationResult",
     "SpaceRobot",
