@@ -160,6 +160,7 @@ class RunLog:
         # by row: (rows, ...) for one run, (rows, runs, ...) for a batch, so that row k is one assignment
         self._q, self._v, self._tau = self._by_row(self.q), self._by_row(self.v), self._by_row(self.tau)
         self._coords, self._command = self._by_row(self.coords), self._by_row(self.command)
+        self._ref_q, self._ref_dq, self._ref_ddq = self.ref[:, 0], self.ref[:, 1], self.ref[:, 2]
         self._internals: dict[str, np.ndarray] = {}
 
     def _by_row(self, table: np.ndarray | None) -> Any:
@@ -172,8 +173,9 @@ class RunLog:
         self._q[k] = q
         self._v[k] = v
         self._tau[k] = tau
-        row = self.ref[k]
-        row[0], row[1], row[2] = ref.q, ref.dq, ref.ddq
+        self._ref_q[k] = ref.q
+        self._ref_dq[k] = ref.dq
+        self._ref_ddq[k] = ref.ddq
         if self._coords is not None:
             self._coords[k] = coords
         if self._command is not None:
