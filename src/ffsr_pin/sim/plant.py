@@ -261,7 +261,8 @@ class FreeFloatingPlant:
         load: what the joints' torque is reduced by, ``load(t, q, dq)`` ``(n,)`` [N m]:
             ``disturbance``, or with ``joint_friction`` the disturbance plus the friction; ``None``: nothing.
         wrenches: the :class:`~ffsr_pin.dynamics.wrenches.WrenchSet` bound to the model, or ``None``.
-        flat_joints: no continuous joint: the joint coordinates are ``q_full[7:]`` itself.
+        flat_joints: ``True`` when the joint coordinates ``q`` are Pinocchio's own (no continuous joint):
+            ``q_full[7:]``, no conversion.
     """
 
     def __init__(self, robot: SpaceRobot, disturbance: Disturbance | None = None,
