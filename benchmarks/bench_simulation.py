@@ -21,10 +21,13 @@ loaded machine slows both sides alike):
 
 Usage::
 
-    python benchmarks/bench_simulation.py [--quick] [--json PATH]
+    python benchmarks/bench_simulation.py [--quick] [--clock wall|cpu] [--json PATH]
 
-``--quick`` shortens every run (for CI smoke tests); ``--json PATH`` also writes
-the figures as JSON. Needs the ``bench`` extra (``pip install -e '.[bench]'``).
+``--quick`` shortens every run (for CI smoke tests); ``--clock cpu`` times the
+closed loops in this process's CPU time (``time.process_time``) instead of wall
+time: on a machine loaded by other processes the ratios then do not count the
+time either loop waited for a core; ``--json PATH`` also writes the figures as JSON.
+Needs the ``bench`` extra (``pip install -e '.[bench]'``).
 """
 
 from __future__ import annotations
@@ -98,14 +101,19 @@ def mujoco_loop(scenario: scenarios.Scenario, controller: Any, model: Any, *, t_
     return {"t": np.array(times), "q": table[:, :n], "dq": table[:, n:2 * n], "tau": table[:, 2 * n:3 * n]}
 
 
+#: The clock of :func:`best_of` (``--clock``): wall time, or this process's CPU time.
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+_clock = CLOCKS["wall"]
+
+
 def best_of(functions: dict[str, Any], repeats: int) -> dict[str, float]:
-    """Best wall time [s] of each zero-argument function, calls interleaved round-robin."""
+    """Best time [s] (wall or CPU, ``--clock``) of each zero-argument function, calls interleaved round-robin."""
     best = {name: np.inf for name in functions}
     for _ in range(repeats):
         for name, function in functions.items():
-            start = time.perf_counter()
+            start = _clock()
             function()
-            best[name] = min(best[name], time.perf_counter() - start)
+            best[name] = min(best[name], _clock() - start)
     return best
 
 
@@ -213,8 +221,12 @@ def machine() -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="short runs, few repeats (smoke test)")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                        help="time the closed loops in wall time (default) or this process's CPU time")
     parser.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     args = parser.parse_args(argv)
+    global _clock
+    _clock = CLOCKS[args.clock]
 
     scenario = scenarios.paper_two_link()
     model = mujoco_model(ffsr_pin.TWO_LINK_URDF, scenario.dt)
@@ -227,7 +239,8 @@ def main(argv: list[str] | None = None) -> int:
           f"pinocchio {info['pinocchio']}, mujoco {info['mujoco']}, numpy {info['numpy']}")
 
     loop = closed_loop(scenario, model, t_loop, loop_repeats)
-    print(f"\nClosed loop, paper scenario ({t_loop:g} s at {1 / scenario.dt:g} Hz, RK4), best of {loop_repeats}")
+    print(f"\nClosed loop, paper scenario ({t_loop:g} s at {1 / scenario.dt:g} Hz, RK4), best of {loop_repeats} "
+          f"({args.clock} time)")
     print(f"{'controller':<16}{'disturbance':<12}{'ours [s]':>10}{'MuJoCo [s]':>12}{'ours us/step':>14}"
           f"{'MuJoCo us/step':>16}{'ratio':>8}{'max |dq| [rad]':>16}")
     for row in loop:
@@ -251,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{row['joint_error_rad']:>19.2e}{row['base_pose_error']:>17.2e}{row['momentum_drift']:>16.2e}")
 
     if args.json:
-        payload = {"machine": info, "quick": args.quick, "closed_loop": loop, "plant_step": step,
+        payload = {"machine": info, "quick": args.quick, "clock": args.clock, "closed_loop": loop, "plant_step": step,
                    "work_precision": wp}
         with open(args.json, "w") as handle:
             json.dump(payload, handle, indent=2)
