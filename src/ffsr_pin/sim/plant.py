@@ -282,7 +282,6 @@ class FreeFloatingPlant:
         self.integrator = integrator
         self._neutral = pin.neutral(self.model)
         self.flat_joints = robot.nq_joints == robot.n  # no continuous joint: coordinates are q itself
-        self._flat_joints = self.flat_joints  # the former name, read by sim/loop.py and sim/batch.py until they move
         self.wrenches = bind_wrenches(self.model, wrenches)
         self.backend = robot.backend
         self.stepper = self.backend.stepper(self.load, self.wrenches)
@@ -326,4 +325,3 @@ class FreeFloatingPlant:
         return q_new, v_new
 
 
-_warn_once = warn_once  # the former name, which sim/loop.py imports until it uses warn_once

@@ -46,6 +46,7 @@ from ...control.registry import CONTROLLERS, PARAMETERS, is_reference, resolve_c
 from ...dynamics.wrenches import frame_index
 from ...exceptions import ConfigurationError, FfsrPinError, ShapeError, UnknownFrameError
 from ...model.robot import SpaceRobot
+from ...sim.options import SimOptions
 from ...sim.plant import torque_limits
 from ...sim.target import Target
 from ...trajectories import Trajectory
@@ -350,7 +351,8 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
     scenario = Scenario(robot=robot, nominal=nominal, trajectory=_reference(spec, robot, q0, dq0, ctx, target),
                         disturbance=disturbance_from_parts(spec["disturbance"], n, ctx),
                         t_final=spec["simulation"]["duration"], dt=spec["simulation"]["control_period"],
-                        q0=q0, dq0=dq0, gains=gains, name=spec["name"])
+                        q0=q0, dq0=dq0, gains=gains, name=spec["name"],
+                        options=SimOptions.from_mapping(run_options(spec), where="simulation"))
     joint_arrays(SIMULATION, spec["simulation"], n, "simulation", ctx)
     limits = spec["simulation"]["torque_limits"]
     if limits is not None:
