@@ -31,6 +31,7 @@ pa = pytest.importorskip("pyarrow")
 from ffsr_pin import campaign, cli  # noqa: E402
 from ffsr_pin.campaign import batches  # noqa: E402
 from ffsr_pin.control import PDController  # noqa: E402
+from ffsr_pin.control.registry import build_controller  # noqa: E402
 from ffsr_pin.exceptions import ConfigurationError  # noqa: E402
 from ffsr_pin.scenario.perturbation import (  # noqa: E402
     PerturbedController,
@@ -346,6 +347,41 @@ def test_a_scenario_files_simulation_options_and_wrenches_reach_every_run(tmp_pa
     without = run_metrics(plain, window, window)["max_error_1"]
     assert expected is not None and without is not None and abs(expected - without) > 1e-6 * abs(without)
     assert table.column("max_error_1").to_pylist() == pytest.approx([expected] * 2, rel=1e-12)
+
+
+def test_a_scenario_files_controller_options_reach_every_run(tmp_path: Path, cluster: Any) -> None:
+    """A file's [controller.options] build the controller the file names in a campaign, as `ffsr-pin simulate` builds
+    it (config.controller_from_spec), stepped together or alone; the other controllers keep their defaults."""
+    text = (Path(__file__).resolve().parents[1] / "examples" / "paper_two_link.toml").read_text()
+    text = text.replace("duration = 10.0", "duration = 0.2").replace('name = "paper"', 'name = "robust"')
+    text += "\n[controller.options]\nblend_time = 0.5\nrobust_gain_rate = 30.0\n"  # robust's defaults: 1.5 s, 60 1/s
+    path = tmp_path / "options.toml"
+    path.write_text(text)
+    from ffsr_pin import config
+    from ffsr_pin.campaign.options import run_metrics
+
+    spec = config.load_spec(path)
+    scenario = config.scenario_from_spec(spec, base_dir=tmp_path, source=path)
+    window = (0.0, 0.2)
+
+    def expected(controller: Any) -> float:
+        value = run_metrics(scenario.run(controller, **config.run_options(spec)), window, window)["max_error_1"]
+        assert value is not None
+        return value
+
+    with_options = expected(config.controller_from_spec(spec, scenario))
+    defaults = expected(build_controller("robust", scenario))
+    assert abs(with_options - defaults) > 1e-6 * abs(defaults)  # the options change the runs
+    for vectorize in (1, 2):
+        store = tmp_path / f"store-{vectorize}"
+        campaign.run_campaign(path, samples=2, seed=0, controllers=["robust", "pd"], store=store,
+                              scheduler=cluster.scheduler_address, uncertainty=Uncertainty.none(),
+                              tracking_window=window, vectorize=vectorize, progress=False, report=False)
+        table = campaign.load_store(store).to_pydict()
+        got = {(s, c): e for s, c, e in zip(table["sample"], table["controller"], table["max_error_1"], strict=True)}
+        assert [got[(i, "robust")] for i in range(2)] == pytest.approx([with_options] * 2, rel=1e-12)
+        assert [got[(i, "pd")] for i in range(2)] == pytest.approx([expected(scenario.controller("pd"))] * 2,
+                                                                   rel=1e-12)
 
 
 def test_perturbed_scenario_keeps_the_nominal_model(base_scenario: Scenario) -> None:

@@ -101,7 +101,11 @@ def describe_runs(scenario: Scenario, simulate_options: Mapping[str, Any],
         else:
             out[path] = node
 
-    walk(describe_value(tree), "")
+    described = describe_value(tree)
+    # a file's [controller.options] are in the controllers' descriptions (every parameter they run with): not twice,
+    # so that stores made before scenarios carried them still resume
+    described["scenario"].pop("controller_options", None)
+    walk(described, "")
     return out
 
 

@@ -15,7 +15,13 @@ import numpy as np
 
 from ..control.base import Controller
 from ..control.parameters import PAPER_GAINS
-from ..control.registry import CONTROLLERS, available_controllers, build_controller, register_controller
+from ..control.registry import (
+    CONTROLLERS,
+    available_controllers,
+    build_controller,
+    register_controller,
+    resolve_controller,
+)
 from ..disturbances import Disturbance, PaperDisturbance
 from ..model.robot import DEFAULT_BASE_MASS, TWO_LINK_NOMINAL_URDF, TWO_LINK_URDF, SpaceRobot
 from ..model.scaling import scaled_arm
@@ -53,6 +59,9 @@ class Scenario:
             (:func:`~ffsr_pin.sim.plant.torque_limits`): :meth:`run` saturates the plant's torque at them
             (the TRUE robot's for ``"urdf"``), and the presets' ``torque_limit`` defaults to
             :attr:`controller_torque_limits` (the NOMINAL model's for ``"urdf"``).
+        controller_options: declared parameters of named controllers, ``{name: {parameter: value}}`` (a scenario
+            file's ``[controller.options]``, for the controller the file names): :meth:`controller` builds that
+            controller with them, its ``overrides`` over them.
     """
 
     robot: SpaceRobot
@@ -68,6 +77,7 @@ class Scenario:
     target: Target | None = None
     events: list[Event] = field(default_factory=list)
     torque_limits: Any = None
+    controller_options: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def controller_torque_limits(self) -> np.ndarray | None:
@@ -80,13 +90,15 @@ class Scenario:
     def controller(self, name: str, **overrides: Any) -> Controller:
         """A fresh controller built by the factory registered as ``name``.
 
-        ``overrides`` are the preset's declared parameters (``docs/controllers.md``); the shared
-        gains default to :attr:`gains`.
+        ``overrides`` are the preset's declared parameters (``docs/controllers.md``), over the scenario's own
+        :attr:`controller_options` of ``name``; the shared gains default to :attr:`gains`.
 
         Raises:
             ConfigurationError: unknown name; an override the preset does not declare (the
                 message lists the declared ones) or a bad value (named).
         """
+        if self.controller_options:  # keyed by the registered name (a module:Class reference resolves to it)
+            overrides = {**self.controller_options.get(resolve_controller(name), {}), **overrides}
         return build_controller(name, self, **overrides)
 
     def run(self, controller: Controller | str, **options: Any) -> SimulationResult:
