@@ -42,7 +42,6 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
 
     store = Path(store)
     manifest = read_manifest(store)
@@ -61,9 +60,31 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
         atomic_write_bytes(folder / name, lambda handle: handle.write(buffer.getvalue()))
         figures.append((name, caption))
 
+    save(_error_figure(plt, table, summaries, n, bound), "max_error.png",
+         "Distribution of the worst-joint tracking error (runs that did not diverge), the same bins for every "
+         "controller.")
+    save(_outcome_figure(plt, summaries), "outcomes.png", "Outcome of every run per controller.")
+    lines = [*_summary_lines(manifest, summaries, bound), *_stepping_lines(table), *_percentile_lines(summaries),
+             *_worst_case_lines(manifest, table, summaries, n), *_failure_lines(table), "", "## Figures", ""]
+    for name, caption in figures:
+        lines += [f"![{caption}]({name})", "", caption, ""]
+    page = atomic_write_text(folder / "index.md", "\n".join(lines))
+    atomic_write_text(folder / "report.html", render_html(lines, folder))
+    return page
+
+
+def _worst_error(table: dict[str, list[Any]], n: int, i: int) -> float:
+    """Run ``i``'s worst-joint ``max_error`` [rad]."""
+    return max(table[f"max_error_{j + 1}"][i] for j in range(n))
+
+
+def _error_figure(plt: Any, table: dict[str, list[Any]], summaries: dict[str, Any], n: int, bound: float) -> Any:
+    """Histogram of log10 of the worst-joint ``max_error`` [mrad] per controller (runs that did not diverge)."""
+    from matplotlib.ticker import MaxNLocator
+
     worst_by_controller = {}
     for name in summaries:
-        worst = [max(table[f"max_error_{j + 1}"][i] for j in range(n)) for i in range(len(table["sample"]))
+        worst = [_worst_error(table, n, i) for i in range(len(table["sample"]))
                  if table["controller"][i] == name and table["status"][i] == "ok"]
         if worst:
             worst_by_controller[name] = np.log10(np.maximum(1e3 * np.asarray(worst), 1e-9))  # [mrad]
@@ -80,8 +101,12 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
     ax.set_ylabel("runs")
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: no 0.5 runs
     fig.legend(loc="outside lower center", ncol=4, fontsize=8, frameon=False)  # off the data
-    save(fig, "max_error.png", "Distribution of the worst-joint tracking error (runs that did not diverge), "
-                               "the same bins for every controller.")
+    return fig
+
+
+def _outcome_figure(plt: Any, summaries: dict[str, Any]) -> Any:
+    """Stacked bars of the runs' outcomes (success, error above the bound, each failure status) per controller."""
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(7, 3.5), layout="constrained")
     names = list(summaries)
@@ -101,8 +126,11 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
     ax.set_ylabel("runs")
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     fig.legend(loc="outside right center", fontsize=8, frameon=False)
-    save(fig, "outcomes.png", "Outcome of every run per controller.")
+    return fig
 
+
+def _summary_lines(manifest: dict[str, Any], summaries: dict[str, Any], bound: float) -> list[str]:
+    """The title, the campaign's description and the table of outcomes per controller."""
     lines = [f"# Campaign report: {manifest['scenario']}", "",
              f"Seed {manifest['seed']}, {manifest['samples']} samples, "
              f"controllers {', '.join(manifest['controllers'])}; "
@@ -117,17 +145,27 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
                      f"{s.statuses['diverged']} | {s.statuses['invalid_plant']} | {s.statuses['error']} | "
                      f"{1e3 * p.get('p50', math.nan):.4g} | {1e3 * p.get('p95', math.nan):.4g} | "
                      f"{1e3 * p.get('max', math.nan):.4g} |")
+    return lines
+
+
+def _stepping_lines(table: dict[str, list[Any]]) -> list[str]:
+    """How many runs were stepped together, and why the others ran one at a time."""
     unknown = [None] * len(table["sample"])  # a store of an earlier version has no such columns
     together, alone = stepping(table.get("stepped", unknown), table.get("alone_reason", unknown))
-    lines += ["", "## How the runs were stepped", "",
-              f"{together} runs were stepped together with others (`--vectorize`, "
-              "`ffsr_pin.sim.batch.simulate_batch`), "
-              f"{sum(alone.values())} ran one at a time."]
+    lines = ["", "## How the runs were stepped", "",
+             f"{together} runs were stepped together with others (`--vectorize`, "
+             "`ffsr_pin.sim.batch.simulate_batch`), "
+             f"{sum(alone.values())} ran one at a time."]
     if alone:
         lines += ["", "| runs one at a time | why |", "|---|---|"]
         lines += [f"| {count} | {reason.replace('|', '/')} |" for reason, count in
                   sorted(alone.items(), key=lambda kv: -kv[1])]
-    lines += ["", "## Metric percentiles (runs that did not diverge)", ""]
+    return lines
+
+
+def _percentile_lines(summaries: dict[str, Any]) -> list[str]:
+    """The percentiles of every metric per controller, in the metrics' units."""
+    lines = ["", "## Metric percentiles (runs that did not diverge)", ""]
     for name, s in summaries.items():
         lines += [f"### {name}", "", "| metric | unit | p5 | p50 | p95 | max |", "|---|---|---|---|---|---|"]
         for metric, p in s.percentiles.items():
@@ -135,7 +173,13 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
             lines.append(f"| {metric} | {unit} | {scale * p['p5']:.4g} | {scale * p['p50']:.4g} | "
                          f"{scale * p['p95']:.4g} | {scale * p['max']:.4g} |")
         lines.append("")
-    lines += ["## Worst cases", ""]
+    return lines
+
+
+def _worst_case_lines(manifest: dict[str, Any], table: dict[str, list[Any]], summaries: dict[str, Any],
+                      n: int) -> list[str]:
+    """The worst runs of every controller with their drawn masses, disturbance and delay."""
+    lines = ["## Worst cases", ""]
     param_cols = [c for c, _ in manifest["columns"] if c.startswith(("link_mass", "base_mass", "disturbance",
                                                                        "delay"))]
     lines += ["| controller | sample | worst max e [mrad] | " + " | ".join(param_cols) + " |",
@@ -144,22 +188,21 @@ def write_report(store: str | os.PathLike[str], *, success_bound: float | None =
     for name, s in summaries.items():
         for sample in s.worst:
             i = where[(sample, name)]
-            worst = max(table[f"max_error_{j + 1}"][i] for j in range(n))
             values = " | ".join(f"{table[c][i]:.4g}" for c in param_cols)
-            lines.append(f"| {name} | {sample} | {1e3 * worst:.4g} | {values} |")
+            lines.append(f"| {name} | {sample} | {1e3 * _worst_error(table, n, i):.4g} | {values} |")
+    return lines
+
+
+def _failure_lines(table: dict[str, list[Any]]) -> list[str]:
+    """The first 20 runs that did not end ``ok``, with their reasons (none: no lines)."""
     failed = [i for i in range(len(table["sample"])) if table["status"][i] != "ok"][:20]
-    if failed:
-        lines += ["", "## Failed runs (first 20)", "", "| controller | sample | status | reason |", "|---|---|---|---|"]
-        for i in failed:
-            reason = (table["reason"][i] or "").replace("|", "/")
-            lines.append(f"| {table['controller'][i]} | {table['sample'][i]} | {table['status'][i]} | {reason} |")
-    lines += ["", "## Figures", ""]
-    for name, caption in figures:
-        lines += [f"![{caption}]({name})", "", caption, ""]
-    text = "\n".join(lines)
-    page = atomic_write_text(folder / "index.md", text)
-    atomic_write_text(folder / "report.html", render_html(lines, folder))
-    return page
+    if not failed:
+        return []
+    lines = ["", "## Failed runs (first 20)", "", "| controller | sample | status | reason |", "|---|---|---|---|"]
+    for i in failed:
+        reason = (table["reason"][i] or "").replace("|", "/")
+        lines.append(f"| {table['controller'][i]} | {table['sample'][i]} | {table['status'][i]} | {reason} |")
+    return lines
 
 
 def render_html(lines: list[str], folder: Path) -> str:
