@@ -27,7 +27,9 @@ warm-up, runs, report): ``ffsr-pin campaign FILE --samples N --controllers C --w
 for B in ``--cli-lanes`` (default 32 and 1), interleaved, best of ``--repeat``; it checks that every stored
 metric of the stores is the same to 1e-9 (relative) and prints how many runs each store stepped together
 (the ``stepped`` column). ``--cli-full`` times ``ffsr-pin campaign FILE --samples 1000 --controllers
-robust,pd --workers 2`` (default options) the same way.
+robust,pd --workers 2`` (default options) the same way, and reports its CPU time too (user + system of the
+command and its workers: what it costs whatever else the machine runs); ``--cli-full-samples 100`` runs it scaled
+down, ``--cli-full-only`` skips the ``--vectorize`` comparison.
 
 ``--full`` then runs the 1 000-sample campaign of the full 10 s paper scenario
 for "robust" and "pd" ("computed_torque" if "robust" is not registered) and
@@ -40,6 +42,7 @@ for several bounds. The machine's load average is printed with every figure
                                         [--vectorize B] [--out DIR]
     python benchmarks/bench_campaign.py --full-only --cli [--cli-file examples/paper_two_link.toml]
                                         [--cli-samples 64] [--cli-controllers robust] [--cli-full]
+    python benchmarks/bench_campaign.py --full-only --cli --cli-full-only [--cli-full-samples 100]
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ import hashlib
 import json
 import os
 import pickle
+import resource
 import shutil
 import subprocess
 import sys
@@ -245,15 +249,24 @@ def cli_command() -> list[str]:
 
 def cli_campaign(arguments: list[str], store: Path) -> float:
     """Wall time [s] of ``ffsr-pin campaign ARGUMENTS --out STORE --no-progress`` (the whole process)."""
+    return cli_campaign_cpu(arguments, store)[0]
+
+
+def cli_campaign_cpu(arguments: list[str], store: Path) -> tuple[float, float]:
+    """``(wall, cpu)`` [s] of ``ffsr-pin campaign ARGUMENTS --out STORE --no-progress``: the CPU time is user plus
+    system of the process and of every process it waited for (the embedded cluster's workers), as
+    ``/usr/bin/time`` counts it: what the command costs whatever else the machine runs."""
     shutil.rmtree(store, ignore_errors=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run([*cli_command(), "campaign", *arguments, "--out", str(store), "--no-progress"],
                           capture_output=True, text=True)
     wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise SystemExit(f"ffsr-pin campaign failed ({done.returncode}):\n{done.stdout}\n{done.stderr}")
     print("    " + done.stdout.strip().splitlines()[-1])  # the summary line
-    return wall
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def stored_metrics(store: Path) -> dict[str, list[Any]]:
@@ -278,6 +291,8 @@ def max_relative_difference(a: dict[str, list[Any]], b: dict[str, list[Any]]) ->
 
 
 def cli(args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    if args.cli_full_only:
+        return {"full": cli_full(args, root)}
     base = [args.cli_file, "--samples", str(args.cli_samples), "--controllers", args.cli_controllers, "--workers", "1"]
     print(f"cli: ffsr-pin campaign {' '.join(base)} --vectorize B, B in {args.cli_lanes}; {load()}")
     walls: dict[int, list[float]] = {}
@@ -301,12 +316,21 @@ def cli(args: argparse.Namespace, root: Path) -> dict[str, Any]:
               f"x{best[one] / best[lanes]:.2f} (floor >= 5); {together} of {len(stepped)} runs stepped together; "
               f"stored metrics equal to {diff:.1e} (relative)")
     if args.cli_full:
-        full_args = [args.cli_file, "--samples", "1000", "--controllers", "robust,pd", "--workers", "2"]
-        print(f"cli full: ffsr-pin campaign {' '.join(full_args)}; {load()}")
-        wall = cli_campaign(full_args, root / "cli-full")
-        out["full"] = {"command": full_args, "seconds": wall, "load": load()}
-        print(f"  {wall:.1f} s end to end (floor <= 60 s)  {load()}")
+        out["full"] = cli_full(args, root)
     return out
+
+
+def cli_full(args: argparse.Namespace, root: Path) -> dict[str, Any]:
+    """``ffsr-pin campaign FILE --samples N --controllers robust,pd --workers 2`` (default options; N =
+    ``--cli-full-samples``, 1 000 for the floor): wall and CPU time of the whole command, with the load."""
+    full_args = [args.cli_file, "--samples", str(args.cli_full_samples), "--controllers", "robust,pd",
+                 "--workers", "2"]
+    start_load = load()
+    print(f"cli full: ffsr-pin campaign {' '.join(full_args)}; {start_load}")
+    wall, cpu = cli_campaign_cpu(full_args, root / "cli-full")
+    floor = " (floor <= 60 s)" if args.cli_full_samples == 1000 else ""
+    print(f"  {wall:.1f} s end to end{floor}, {cpu:.1f} CPU-s (user + system, the workers included)  {load()}")
+    return {"command": full_args, "seconds": wall, "cpu_seconds": cpu, "load_before": start_load, "load": load()}
 
 
 def main() -> None:
@@ -332,6 +356,9 @@ def main() -> None:
     parser.add_argument("--cli-controllers", default="robust")
     parser.add_argument("--cli-lanes", type=int, nargs="+", default=[32, 1], help="the last one is the reference")
     parser.add_argument("--cli-full", action="store_true", help="with --cli: the 1 000-sample campaign, 2 workers")
+    parser.add_argument("--cli-full-samples", type=int, default=1000,
+                        help="samples of --cli-full (e.g. 100 to iterate; the floor is on 1000)")
+    parser.add_argument("--cli-full-only", action="store_true", help="with --cli: only the --cli-full campaign")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
     figures: dict[str, Any] = {}
