@@ -55,13 +55,13 @@ class Scenario:
         name: a label.
         target: a free-floating :class:`~ffsr_pin.sim.target.Target`, or ``None``.
         events: the run's :mod:`ffsr_pin.sim.events`, in order (default none).
+        controller_options: declared parameters of named controllers, ``{name: {parameter: value}}`` (a scenario
+            file's ``[controller.options]``, for the controller the file names): :meth:`controller` builds that
+            controller with them, its ``overrides`` over them.
         torque_limits: the actuators' limits: ``None``, ``"urdf"`` or ``(n,)`` [N m]
             (:func:`~ffsr_pin.sim.plant.torque_limits`): :meth:`run` saturates the plant's torque at them
             (the TRUE robot's for ``"urdf"``), and the presets' ``torque_limit`` defaults to
             :attr:`controller_torque_limits` (the NOMINAL model's for ``"urdf"``).
-        controller_options: declared parameters of named controllers, ``{name: {parameter: value}}`` (a scenario
-            file's ``[controller.options]``, for the controller the file names): :meth:`controller` builds that
-            controller with them, its ``overrides`` over them.
     """
 
     robot: SpaceRobot
@@ -76,8 +76,8 @@ class Scenario:
     name: str = "scenario"
     target: Target | None = None
     events: list[Event] = field(default_factory=list)
-    torque_limits: Any = None
     controller_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    torque_limits: Any = None
 
     @property
     def controller_torque_limits(self) -> np.ndarray | None:

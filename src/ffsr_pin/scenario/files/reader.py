@@ -661,9 +661,9 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
         dq0=dq0,
         gains=gains,
         name=spec["name"],
-        # the named controller's [controller.options]: every controller the scenario builds under that name has them
-        controller_options={controller["name"]: dict(controller["options"])} if controller["options"] else {},
     )
+    if controller["options"]:  # the named controller's [controller.options]: it is built with them under that name
+        scenario.controller_options = {controller["name"]: dict(controller["options"])}
     limits = spec["simulation"].get("torque_limits")
     if limits is not None:  # its size, and for "urdf" that both robots state effort limits
         for which, model in (("robot", robot), ("nominal", nominal)):
