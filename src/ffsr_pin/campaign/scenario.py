@@ -106,6 +106,9 @@ def describe_runs(scenario: Scenario, simulate_options: SimOptions | Mapping[str
 
     described = describe_value(tree)
     described["scenario"].pop("options", None)  # in "simulate_options"
+    # a file's [controller.options] are in the controllers' descriptions (every parameter they run with): not twice,
+    # so that stores made before scenarios carried them still resume
+    described["scenario"].pop("controller_options", None)
     walk(described, "")
     return out
 

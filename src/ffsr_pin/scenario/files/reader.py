@@ -353,6 +353,8 @@ def scenario_from_spec(spec: Mapping[str, Any], *, base_dir: str | os.PathLike[s
                         t_final=spec["simulation"]["duration"], dt=spec["simulation"]["control_period"],
                         q0=q0, dq0=dq0, gains=gains, name=spec["name"],
                         options=SimOptions.from_mapping(run_options(spec), where="simulation"))
+    if spec["controller"]["options"]:  # the named controller's [controller.options]: built with them under that name
+        scenario.controller_options = {spec["controller"]["name"]: dict(spec["controller"]["options"])}
     joint_arrays(SIMULATION, spec["simulation"], n, "simulation", ctx)
     limits = spec["simulation"]["torque_limits"]
     if limits is not None:
