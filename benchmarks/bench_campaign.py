@@ -11,7 +11,7 @@ same seeded samples everywhere):
 * parallel efficiency ``rate(2) / (2 rate(1))`` (target >= 85 %) and the
   overhead of the Dask path over the plain loop on one core (target <= 10 %);
 * every worker (and the plain loop) is warmed before the clock starts
-  (``campaign._warm_up``: imports, the scenario, a short run per controller),
+  (``campaign.warm_up``: imports, the scenario, a short run per controller),
   as a long campaign amortizes it; the warm-up is reported with the start-up;
 * repetitions are interleaved (plain, 1 worker, 2 workers, plain, ...) and each
   figure is the best of ``--repeat`` (default 2);
@@ -77,8 +77,8 @@ def load() -> str:
 def plain_loop(scenario: Scenario, samples: int, controllers: list[str], store: Path, batch: int) -> float:
     """The same work without Dask, in this process, as a worker does it. Seconds of the steady-state loop.
 
-    Same scenario unpickling (``campaign._scenario_from_bytes``), same warm-up
-    (``campaign._warm_up``, off the clock as on the workers), then the same
+    Same scenario unpickling (``campaign.scenario_from_bytes``), same warm-up
+    (``campaign.warm_up``, off the clock as on the workers), then the same
     batches through ``run_batch`` (rows, metrics) and the same Parquet part writes.
     """
     uncertainty = Uncertainty()
@@ -86,13 +86,13 @@ def plain_loop(scenario: Scenario, samples: int, controllers: list[str], store: 
     options = campaign.RunOptions()
     payload = pickle.dumps(scenario, protocol=pickle.HIGHEST_PROTOCOL)
     token = hashlib.sha256(payload).hexdigest()
-    campaign._warm_up(token, payload, uncertainty, 0, controllers, options)
+    campaign.warm_up(token, payload, uncertainty, 0, controllers, options)
     (store / "runs").mkdir(parents=True)
     start = time.perf_counter()
     for first in range(0, samples, batch):
         work = [(i, controllers) for i in range(first, min(samples, first + batch))]
-        rows = campaign._run_batch_task(token, payload, uncertainty, 0, work, options)
-        campaign._write_part(store, rows, schema)
+        rows = campaign.run_batch_task(token, payload, uncertainty, 0, work, options)
+        campaign.write_part(store, rows, schema)
     return time.perf_counter() - start
 
 
@@ -118,7 +118,7 @@ def throughput(args: argparse.Namespace, root: Path) -> dict[str, Any]:
     scenario = dataclasses.replace(paper_two_link(), t_final=args.t_final)
     controllers = ["pd"]
     runs = args.samples * len(controllers)
-    batch = campaign._default_batch_size(args.samples, 2)
+    batch = campaign.default_batch_size(args.samples, 2)
     out: dict[str, Any] = {"samples": args.samples, "t_final": args.t_final, "controllers": controllers}
     print(f"throughput: {runs} runs of {args.t_final} s (pd), batch {batch} samples/task; {load()}")
 

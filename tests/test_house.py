@@ -13,8 +13,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 import ffsr_pin
 
 PACKAGE = Path(ffsr_pin.__file__).resolve().parent
@@ -22,10 +20,6 @@ MAX_FILE_LINES = 600
 MAX_BODY_LINES = 60
 MAX_ROOT_MODULES = 12
 SOURCE_SUFFIXES = (".py", ".cpp", ".hpp", ".h")
-
-#: Why the size floors may still fail on this branch: the rooms other work packages of issue 21 are splitting.
-PENDING = "rooms being split by other work packages of issue 21 (sim/loop, sim/batch, sim/events, campaign, " \
-          "scenario/files, control/adaptive_nn, dynamics/_kernel); the lead removes this mark once they land"
 
 
 def sources(root: Path = PACKAGE) -> list[Path]:
@@ -93,13 +87,11 @@ def private_crossings(root: Path = PACKAGE) -> list[str]:
     return found
 
 
-@pytest.mark.xfail(strict=False, reason=PENDING)
 def test_no_source_file_is_over_600_lines() -> None:
     found = long_files()
     assert not found, f"source files over {MAX_FILE_LINES} lines:\n" + "\n".join(found)
 
 
-@pytest.mark.xfail(strict=False, reason=PENDING)
 def test_no_function_body_is_over_60_lines() -> None:
     found = long_functions()
     assert not found, f"function bodies over {MAX_BODY_LINES} lines (docstring excluded):\n" + "\n".join(found)
@@ -110,7 +102,6 @@ def test_the_package_root_holds_at_most_12_modules() -> None:
     assert len(modules) <= MAX_ROOT_MODULES, f"{len(modules)} modules at the package root: {modules}"
 
 
-@pytest.mark.xfail(strict=False, reason=PENDING)
 def test_no_private_name_crosses_modules() -> None:
     found = private_crossings()
     assert not found, "private names taken from another module:\n" + "\n".join(found)

@@ -300,8 +300,8 @@ def test_campaign_success_just_inside_and_just_outside_the_bound(tmp_path: Path)
     # the store's summary recomputes success with the same rule
     schema = campaign.store_schema(scenario, Uncertainty())
     store = tmp_path / "store"
-    campaign._open_store(store, campaign._manifest(scenario, Uncertainty(), 3, 1, ["pd"], options, schema), False)
-    campaign._write_part(store, [row], schema)
+    campaign.open_store(store, campaign.make_manifest(scenario, Uncertainty(), 3, 1, ["pd"], options, schema), False)
+    campaign.write_part(store, [row], schema)
     for factor, successes in [(1 + 1e-9, 1), (1.0, 1), (1 - 1e-9, 0)]:
         summary = campaign.summarize_store(store, ["pd"], success_bound=worst * factor)
         assert summary["pd"].successes == successes, factor

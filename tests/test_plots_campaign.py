@@ -43,8 +43,8 @@ def test_campaign_report_page_is_rendered_markdown(tmp_path: Path) -> None:
     failed = dict(row, sample=1, status="error", success=False, reason="ValueError: a < b & c | d")
     schema = campaign.store_schema(scenario, Uncertainty())
     store = tmp_path / "store"
-    campaign._open_store(store, campaign._manifest(scenario, Uncertainty(), 3, 2, ["pd"], options, schema), False)
-    campaign._write_part(store, [row, failed], schema)
+    campaign.open_store(store, campaign.make_manifest(scenario, Uncertainty(), 3, 2, ["pd"], options, schema), False)
+    campaign.write_part(store, [row, failed], schema)
     campaign.write_report(store)
     page = (store / "report" / "report.html").read_text()
     markdown_text = (store / "report" / "index.md").read_text()
@@ -74,9 +74,9 @@ def test_campaign_report_speaks_in_mrad_with_shared_bins_and_only_the_outcomes_t
             for i, error in enumerate(errors)]
     schema = campaign.store_schema(scenario, Uncertainty())
     store = tmp_path / "store"
-    campaign._open_store(store, campaign._manifest(scenario, Uncertainty(), 3, 3, ["pd", "robust"], options, schema),
+    campaign.open_store(store, campaign.make_manifest(scenario, Uncertainty(), 3, 3, ["pd", "robust"], options, schema),
                          False)
-    campaign._write_part(store, rows, schema)
+    campaign.write_part(store, rows, schema)
     figures: list[Any] = []
     close = plt.close
     monkeypatch.setattr(plt, "close", lambda fig=None: (figures.append(fig), close(fig)))

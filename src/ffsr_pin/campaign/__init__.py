@@ -42,13 +42,9 @@ runs), :mod:`~ffsr_pin.campaign.store` (the Parquet store and resume),
 ``ffsr-pin campaign`` (:mod:`ffsr_pin.cli`).
 """
 
-from .batches import WARM_UP_TIME, run_batch
-
-# used in-process by the benchmarks and tests (what a worker does, without Dask)
-from .batches import _default_batch_size as _default_batch_size
-from .batches import _run_batch_task as _run_batch_task
-from .batches import _scenario_from_bytes as _scenario_from_bytes
-from .batches import _warm_up as _warm_up
+# run_batch_task, warm_up, scenario_from_bytes, default_batch_size: what a worker does, also called in-process by
+# the benchmarks and tests (without Dask)
+from .batches import WARM_UP_TIME, default_batch_size, run_batch, run_batch_task, scenario_from_bytes, warm_up
 from .options import (
     DEFAULT_SUCCESS_BOUND,
     NONDETERMINISTIC_COLUMNS,
@@ -65,9 +61,6 @@ from .scenario import load_uncertainty, resolve_scenario, resolve_scenario_and_o
 from .statistics import CampaignSummary, ControllerSummary, summarize_store
 from .store import STORE_FORMAT, load_store, make_manifest, open_store, part_files, store_schema, write_part
 
-# what the benchmarks and tests call in-process by the store's former private names
-_manifest, _open_store, _write_part = make_manifest, open_store, write_part
-
 __all__ = [
     "DEFAULT_SUCCESS_BOUND",
     "NONDETERMINISTIC_COLUMNS",
@@ -79,16 +72,23 @@ __all__ = [
     "CampaignSummary",
     "ControllerSummary",
     "RunOptions",
+    "default_batch_size",
     "load_store",
     "load_uncertainty",
+    "make_manifest",
+    "open_store",
     "part_files",
     "resolve_scenario",
     "resolve_scenario_and_options",
     "run_batch",
+    "run_batch_task",
     "run_campaign",
     "run_metrics",
     "run_succeeded",
+    "scenario_from_bytes",
     "store_schema",
     "summarize_store",
+    "warm_up",
+    "write_part",
     "write_report",
 ]

@@ -38,7 +38,7 @@ from .options import RunOptions, run_metrics, run_succeeded
 _SCENARIO_CACHE: dict[str, Scenario] = {}
 
 
-def _scenario_from_bytes(token: str, payload: bytes) -> Scenario:
+def scenario_from_bytes(token: str, payload: bytes) -> Scenario:
     """Unpickle the scenario once per worker process (the Pinocchio models are then reused)."""
     scenario = _SCENARIO_CACHE.get(token)
     if scenario is None:
@@ -215,12 +215,12 @@ def _run_vectorized(scenario: Scenario, seed: int, name: str, indices: list[int]
     return out, None
 
 
-#: Simulated time [s] of each controller's warm-up run on a fresh worker (see :func:`_warm_up`).
+#: Simulated time [s] of each controller's warm-up run on a fresh worker (see :func:`warm_up`).
 WARM_UP_TIME = 1.0
 _WARMED: set[str] = set()
 
 
-def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, controllers: list[str],
+def warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, controllers: list[str],
              options: RunOptions, vectorize: int = 1) -> float:
     """Warm a worker before the campaign's clock starts; returns the seconds it took (0 if already warm).
 
@@ -235,7 +235,7 @@ def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, co
     from .. import control as _controllers  # noqa: F401  (importing controllers registers every preset)
     from ..sim import loop as simulation  # noqa: F401
 
-    scenario = _scenario_from_bytes(token, payload)
+    scenario = scenario_from_bytes(token, payload)
     if token in _WARMED:
         return 0.0
     _WARMED.add(token)
@@ -246,18 +246,18 @@ def _warm_up(token: str, payload: bytes, uncertainty: Uncertainty, seed: int, co
     return time.perf_counter() - start
 
 
-def _run_batch_task(token: str, payload: bytes, uncertainty: Uncertainty, seed: int,
+def run_batch_task(token: str, payload: bytes, uncertainty: Uncertainty, seed: int,
                     work: list[tuple[int, list[str]]], options: RunOptions, vectorize: int = 1) -> list[dict[str, Any]]:
     """The Dask task: :func:`run_batch` on the worker's cached scenario."""
-    return run_batch(_scenario_from_bytes(token, payload), uncertainty, seed, work, options, vectorize)
+    return run_batch(scenario_from_bytes(token, payload), uncertainty, seed, work, options, vectorize)
 
 
-def _batches(todo: dict[int, list[str]], batch_size: int) -> list[list[tuple[int, list[str]]]]:
+def split_into_batches(todo: dict[int, list[str]], batch_size: int) -> list[list[tuple[int, list[str]]]]:
     items = sorted(todo.items())
     return [items[k:k + batch_size] for k in range(0, len(items), batch_size)]
 
 
-def _default_batch_size(samples: int, workers: int) -> int:
+def default_batch_size(samples: int, workers: int) -> int:
     # Enough tasks for balance (>= 4 per worker) and for losing little to a killed worker, at most 8 samples each.
     return max(1, min(8, samples // max(1, 4 * workers)))
 
@@ -267,7 +267,7 @@ def _default_batch_size(samples: int, workers: int) -> int:
 MAX_DEFAULT_VECTORIZE = 128
 
 
-def _default_vectorize(samples: int, workers: int) -> int:
+def default_vectorize(samples: int, workers: int) -> int:
     # Runs stepped together: as many as keep >= 2 tasks per worker (balance, little lost to a killed worker),
     # at most MAX_DEFAULT_VECTORIZE.
     return max(1, min(MAX_DEFAULT_VECTORIZE, samples // max(1, 2 * workers)))

@@ -18,12 +18,12 @@ from ..exceptions import ConfigurationError
 from ..scenario.perturbation import Uncertainty
 from ..scenario.presets import Scenario
 from ..sim.options import SimOptions
-from .batches import _batches, _default_batch_size, _default_vectorize, _run_batch_task, _warm_up
+from .batches import default_batch_size, default_vectorize, run_batch_task, split_into_batches, warm_up
 from .options import DEFAULT_SUCCESS_BOUND, RunOptions
 from .report import write_report
 from .scenario import resolve_scenario_and_options
 from .statistics import CampaignSummary, stepping, summarize_store
-from .store import INSTALL_HINT, _finished_pairs, _manifest, _open_store, _require_pyarrow, _write_part, store_schema
+from .store import INSTALL_HINT, finished_pairs, make_manifest, open_store, require_pyarrow, store_schema, write_part
 
 #: Dask settings of the embedded cluster's workers: no statistical profiler (it samples the running
 #: task's stack every 10 ms, holding the GIL) and slower housekeeping ticks; runs are seconds long.
@@ -106,12 +106,12 @@ def run_campaign(
                          simulate_options=SimOptions.from_mapping(file_options).merged(
                              SimOptions.from_mapping(simulate_options, where="simulate_options")))
     options.check(scenario.t_final, scenario.dt)  # a window too short for the runs: refused before any run
-    _require_pyarrow()
+    require_pyarrow()
     _require_dask()
     store_path = Path(store)
     schema = store_schema(scenario, uncertainty)
-    done = _finished_pairs(store_path)  # first: a damaged part file is refused before the manifest is rewritten
-    manifest = _open_store(store_path, _manifest(scenario, uncertainty, seed, samples, controllers, options, schema),
+    done = finished_pairs(store_path)  # first: a damaged part file is refused before the manifest is rewritten
+    manifest = open_store(store_path, make_manifest(scenario, uncertainty, seed, samples, controllers, options, schema),
                            resume)
     todo = {index: missing for index in range(int(samples))
             if (missing := [c for c in controllers if (index, c) not in done])}
@@ -121,7 +121,7 @@ def run_campaign(
                          scheduler=scheduler, workers=workers, vectorize=vectorize, batch_size=batch_size,
                          progress=progress, on_batch=on_batch)
     per_controller = summarize_store(store_path, controllers)
-    stored = len(_finished_pairs(store_path) & {(i, c) for i in range(samples) for c in controllers})
+    stored = len(finished_pairs(store_path) & {(i, c) for i in range(samples) for c in controllers})
     page = write_report(store_path) if report else None
     t_run = tally.t_run if todo else time.perf_counter()
     return CampaignSummary(
@@ -217,9 +217,9 @@ def _execute(scenario: Scenario, todo: dict[int, list[str]], campaign: _Campaign
         client = Client(scheduler)
     try:
         tally.workers = len(client.scheduler_info().get("workers", {})) or tally.workers
-        tally.lanes = int(vectorize) if vectorize is not None else _default_vectorize(len(todo), max(1, tally.workers))
+        tally.lanes = int(vectorize) if vectorize is not None else default_vectorize(len(todo), max(1, tally.workers))
         tally.size = batch_size or (tally.lanes if tally.lanes > 1 else
-                                    _default_batch_size(len(todo), max(1, tally.workers)))
+                                    default_batch_size(len(todo), max(1, tally.workers)))
         _submit_and_write(client, scenario, todo, campaign, tally, progress, on_batch)
     finally:
         client.close()
@@ -238,7 +238,7 @@ def _submit_and_write(client: Any, scenario: Scenario, todo: dict[int, list[str]
     total = sum(len(c) for c in todo.values())
     # Warm every worker (imports, the scenario, a short run per controller) off the clock of the runs,
     # in its task thread: one pinned task per worker.
-    warm = [client.submit(_warm_up, token, payload, campaign.uncertainty, campaign.seed, campaign.controllers,
+    warm = [client.submit(warm_up, token, payload, campaign.uncertainty, campaign.seed, campaign.controllers,
                           campaign.options, tally.lanes, workers=[address], allow_other_workers=False, pure=False,
                           key=f"ffsr-warm-up-{uuid.uuid4().hex[:8]}")
             for address in client.scheduler_info().get("workers", {})]
@@ -246,10 +246,10 @@ def _submit_and_write(client: Any, scenario: Scenario, todo: dict[int, list[str]
     for f in warm:
         f.release()
     tally.t_run = time.perf_counter()
-    futures = [client.submit(_run_batch_task, token, payload, campaign.uncertainty, campaign.seed,
+    futures = [client.submit(run_batch_task, token, payload, campaign.uncertainty, campaign.seed,
                              [(i, list(c)) for i, c in batch], campaign.options, tally.lanes, pure=False,
                              key=f"ffsr-campaign-{batch[0][0]:06d}-{uuid.uuid4().hex[:8]}")
-               for batch in _batches(todo, tally.size)]
+               for batch in split_into_batches(todo, tally.size)]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -264,7 +264,7 @@ def _submit_and_write(client: Any, scenario: Scenario, todo: dict[int, list[str]
                 future.release()
                 continue
             future.release()
-            _write_part(campaign.store, rows, campaign.schema)
+            write_part(campaign.store, rows, campaign.schema)
             tally.add(rows)
             if bar is not None:
                 bar.update(len(rows))

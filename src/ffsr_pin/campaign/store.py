@@ -233,8 +233,3 @@ def open_store(store: Path, manifest: dict[str, Any], resume: bool) -> dict[str,
             manifest["runs"] = {**old["runs"], **manifest["runs"]}  # the controllers of both runs described
     atomic_write_text(path, json.dumps(manifest, indent=2))
     return manifest
-
-
-# The former private names, which campaign/orchestration.py imports until it uses the public ones above.
-_require_pyarrow, _finished_pairs, _write_part = require_pyarrow, finished_pairs, write_part
-_manifest, _open_store = make_manifest, open_store
