@@ -18,7 +18,7 @@ from ffsr_pin import metrics, scenarios
 from ffsr_pin.control.adaptation import LambdaLaw, OmegaLaw, WeightLaw
 from ffsr_pin.control.regressors import StructuredRegressor, network_output
 from ffsr_pin.control.robust_terms import RobustTerm, sampled_gain_bound
-from ffsr_pin.control.shaping import QuinticBlend
+from ffsr_pin.control.shaping import QuinticBlend, RecoveryBlend
 from ffsr_pin.exceptions import ConfigurationError
 from ffsr_pin.model.robot import SpaceRobot
 from ffsr_pin.results import SimulationResult
@@ -163,6 +163,44 @@ def test_quintic_blend_starts_at_the_state_and_joins_the_path() -> None:
     assert QuinticBlend(0.0)(0.0, q0, dq0, traj.sample(0.0)).q is not None
     with pytest.raises(ConfigurationError, match="blend_time"):
         QuinticBlend(-1.0)
+
+
+def test_the_recovery_blend_restarts_at_the_state_and_rejoins_the_reference() -> None:
+    """No offset before a restart; at the restart the reference is the measured state (at the reference's
+    acceleration); it is the reference again from t0 + T on; its derivatives are consistent (central
+    differences); in a batch only the restarted runs move, each as alone."""
+    traj = paper_trajectory()
+    blend = RecoveryBlend(0.25)
+    before = traj.sample(1.0)
+    assert blend(1.0, before) is before
+    q, dq = traj.sample(2.0).q + np.array([0.03, -0.01]), traj.sample(2.0).dq + np.array([-0.2, 0.1])
+    blend.restart(2.0, q, dq, traj.sample(2.0))
+    r0 = blend(2.0, traj.sample(2.0))
+    np.testing.assert_allclose(r0.q, q, atol=1e-15)
+    np.testing.assert_allclose(r0.dq, dq, atol=1e-14)
+    np.testing.assert_allclose(r0.ddq, traj.sample(2.0).ddq, atol=1e-12)
+    for t in (2.25, 2.5):
+        r, d = blend(t, traj.sample(t)), traj.sample(t)
+        for a, b in ((r.q, d.q), (r.dq, d.dq), (r.ddq, d.ddq)):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+    h, t = 1e-5, 2.1
+    mid, plus, minus = (blend(x, traj.sample(x)) for x in (t, t + h, t - h))
+    np.testing.assert_allclose((plus.q - minus.q) / (2 * h), mid.dq, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose((plus.dq - minus.dq) / (2 * h), mid.ddq, rtol=1e-6, atol=1e-6)
+    # a batch of three: runs 0 and 2 restarted at 2.0 s, run 1 never
+    batch = RecoveryBlend(0.25)
+    Q, dQ = np.stack([q, q + 0.01, q - 0.02]), np.stack([dq, dq, dq + 0.05])
+    batch.restart(2.0, Q, dQ, traj.sample(2.0), np.array([True, False, True]))
+    for b in (0, 2):
+        alone = RecoveryBlend(0.25)
+        alone.restart(2.0, Q[b], dQ[b], traj.sample(2.0))
+        for x in (2.0, 2.1, 2.3):  # (at 2.3 s no run is recovering: the shared reference, (n,))
+            mine, own = batch(x, traj.sample(x)), alone(x, traj.sample(x))
+            np.testing.assert_allclose(np.broadcast_to(mine.q, Q.shape)[b], own.q, atol=1e-14)
+            np.testing.assert_allclose(np.broadcast_to(mine.ddq, Q.shape)[b], own.ddq, atol=1e-10)
+    np.testing.assert_array_equal(batch(2.1, traj.sample(2.1)).q[1], traj.sample(2.1).q)
+    with pytest.raises(ConfigurationError, match="recovery_time"):
+        RecoveryBlend(0.0)
 
 
 # ------------------------------------------------------------------ learning metric

@@ -178,3 +178,50 @@ def test_weights_stay_bounded_under_limits_below_the_required_peak() -> None:
     assert told["weight_norm"].max() <= 3.0 * size
     assert untold["weight_norm"].max() > 10.0 * size
     assert (np.abs(told["tau"]) <= limits).all() and max(told.meta["saturated_fraction"]) > 0.01
+
+
+def test_the_reference_restarts_at_the_first_period_after_clipping() -> None:
+    """The hedge: while clipped the recovery waits; at the first period after the first unclipped one (the
+    falling edge seen) the reference restarts at the measured state; without any saturation there is none."""
+    traj = paper_trajectory()
+    options = dict(Lambda=6.0, Kp=20.0, Kd=15.0, epsilon_M=0.9, eta=50.0, gamma1=8.0, gamma2=0.1,
+                   nn_input="desired", centres="trajectory", nodes=16, normalize=True, trajectory=traj, horizon=6.3,
+                   initial_weights="zero", recovery_time=0.25)
+    assert AdaptiveNNRobustController(2, dt=1e-3, **options).recovery is None  # type: ignore[arg-type]
+    law = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], **options)  # type: ignore[arg-type]
+    far = np.array([0.3, 0.001])  # joint 0 clipped
+    for k, offset in enumerate((far, far, np.zeros(2))):
+        t = 0.4 + k * 1e-3
+        law.compute(t, traj.sample(t).q - offset, traj.sample(t).dq, traj.sample(t))
+        assert law.recovery.coefficients is None  # type: ignore[union-attr]
+    t = 0.403
+    ref = traj.sample(t)
+    q, dq = ref.q - np.array([0.02, 0.0]), ref.dq - np.array([0.1, 0.0])
+    law.compute(t, q, dq, ref)
+    assert law.recovery.t0 == t  # type: ignore[union-attr]
+    np.testing.assert_allclose(law.recovery(t, ref).q, q, atol=1e-15)  # type: ignore[union-attr]
+    np.testing.assert_allclose(law.recovery(t, ref).dq, dq, atol=1e-14)  # type: ignore[union-attr]
+
+
+@pytest.mark.slow
+def test_after_clipping_the_error_is_gone_within_the_quiet_window() -> None:
+    """Limits at 0.9x the required peak on the paper scenario, with the reference hedge: max|e| <= 2 mrad at every
+    sample from 3 s on with no clipping in the previous 0.3 s (0.19 mrad), under half of it without the hedge,
+    where the lag left by the clipping (about 30 mrad) decays at Lambda = 6 1/s (1.5 mrad); the weights within 3x
+    their size without limits."""
+    sc = scenarios.paper_two_link()
+    t = np.arange(int(round(sc.t_final / sc.dt)) + 1) * sc.dt
+    limits = 0.9 * np.abs(metrics.desired_torque(sc.robot, sc.trajectory, t)).max(axis=0)
+
+    def run(recovery_time: float) -> tuple[float, float]:
+        r = sc.run(sc.controller("robust", torque_limit=limits, recovery_time=recovery_time), torque_limits=limits,
+                   progress=False)
+        clipped = (np.abs(r["tau_command"]) >= limits).any(axis=1).astype(float)
+        recent = np.convolve(clipped, np.ones(int(round(0.3 / sc.dt)) + 1))[:len(clipped)] > 0
+        quiet = ~recent & (r["t"] >= 3.0)
+        assert quiet.sum() > 0.5 * (r["t"] >= 3.0).sum()
+        return float(np.abs(r["q_ref"] - r["q"])[quiet].max()), float(r["weight_norm"].max())
+
+    (hedged, weights), (plain, _) = run(0.25), run(0.0)
+    assert hedged <= 2e-3 and hedged < 0.5 * plain
+    assert weights <= 3.0 * sc.run("robust", progress=False)["weight_norm"].max()

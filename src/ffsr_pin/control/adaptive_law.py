@@ -40,7 +40,7 @@ from .parameters import GAIN_SHAPES, REQUIRED, TORQUE_LIMIT, Parameter, check_va
 from .rbf import RBFNetwork
 from .regressors import CENTRE_PLACEMENTS, RBFRegressor, StructuredRegressor, network_output
 from .robust_terms import RobustTerm, SlidingTerm, rho
-from .shaping import QuinticBlend
+from .shaping import QuinticBlend, RecoveryBlend
 
 #: The network inputs: the paper's three RBF readings (:class:`~ffsr_pin.control.regressors.RBFRegressor`)
 #: and the dynamics-structured one (:class:`~ffsr_pin.control.regressors.StructuredRegressor`).
@@ -122,6 +122,9 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "|phi|^2 / p) (0: the paper's gradient)", **_NONNEGATIVE),
     Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
               "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
+    Parameter("recovery_time", "number", 0.0, "s", "reference hedge under torque limits: after clipping the "
+              "reference restarts at the measured state and rejoins the path over this time (0: none)",
+              **_NONNEGATIVE),
 )
 
 
@@ -234,6 +237,10 @@ class AdaptiveNNRobustController(Controller):
         weight_normalization: :math:`\nu_n` of :class:`~ffsr_pin.control.adaptation.WeightLaw`.
         blend_time: duration [s] of the transient shaper
             (:class:`~ffsr_pin.control.shaping.QuinticBlend`; ``0``: none).
+        recovery_time: under a saturation (``tau_max`` or ``torque_limit``), duration [s] of the reference hedge
+            (:class:`~ffsr_pin.control.shaping.RecoveryBlend`): at the first period without clipping after a
+            clipped one the reference restarts at the measured state and rejoins the path over this time
+            (``0``: none; without a saturation it never acts).
 
     Discretization over one period :math:`[t_k, t_k + dt)`: the torque uses the states at
     :math:`t_k`; then, with every right-hand side evaluated at :math:`t_k` (explicit Euler),
@@ -303,6 +310,7 @@ class AdaptiveNNRobustController(Controller):
         structure_margin: float = 0.3,
         weight_normalization: float = 0.0,
         blend_time: float = 0.0,
+        recovery_time: float = 0.0,
         name: str | None = None,
     ) -> None:
         arguments = dict(locals())  # the keyword arguments, checked against ADAPTIVE_NN_PARAMETERS
@@ -356,6 +364,8 @@ class AdaptiveNNRobustController(Controller):
         self.robust = RobustTerm(_number_or_joints(robust_gain_max, n), float(omega_min))
         self.sliding = SlidingTerm(self.epsilon_M)
         self.shaper = QuinticBlend(float(blend_time))
+        # the reference hedge exists only where the command can be clipped (no cost otherwise)
+        self.recovery = RecoveryBlend(float(recovery_time)) if recovery_time > 0 and self._saturated else None
         self.reset()
 
     # ------------------------------------------------------------------ parts
@@ -396,9 +406,14 @@ class AdaptiveNNRobustController(Controller):
         norm = float(np.linalg.norm(theta))
         self.weight_norm = np.full(batch, norm) if batch else norm
         self.shaper.reset()
+        if self.recovery is not None:
+            self.recovery.reset()
+        # clipped in the last period and in the one before (per run): a falling edge restarts the recovery
+        self._clipped = self._clipped_before = np.zeros(batch, dtype=bool) if batch else np.False_
 
     def _own_parts(self) -> None:
         self.shaper = copy.copy(self.shaper)  # its offset is per run (fixed at the first call)
+        self.recovery = copy.copy(self.recovery)
 
     def state(self) -> dict[str, Any]:
         """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``."""
@@ -428,6 +443,11 @@ class AdaptiveNNRobustController(Controller):
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference) -> np.ndarray:
         # One implementation for one run (q, dq (n,)) and a batch (B, n): see controllers.batching.
         ref = self.shaper(t, q, dq, ref)
+        if self.recovery is not None:
+            released = self._clipped_before & ~self._clipped  # clipped two periods ago, not in the last one
+            if np.any(released):
+                self.recovery.restart(t, q, dq, ref, released)
+            ref = self.recovery(t, ref)
         e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
         phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
         f_hat = self.network_output(phi)
@@ -442,6 +462,7 @@ class AdaptiveNNRobustController(Controller):
             command = tau
             tau = np.minimum(np.maximum(tau, self._tau_min), self.tau_max)
             excess = command - tau  # what the actuator cannot deliver (0 where unsaturated)
+            self._clipped_before, self._clipped = self._clipped, (excess != 0.0).any(axis=-1)
         self.f_hat = f_hat
         z: Any = None  # the gate variable, only when there is a gate
         if self.adaptation_gate != np.inf:

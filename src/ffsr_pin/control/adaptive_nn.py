@@ -55,7 +55,7 @@ def _generalizing_options() -> dict[str, Any]:
         "initial_weights": "zero", "eta": None, "learning_rate": 2000.0,
         "weight_normalization": None, "adaptation_step": 0.2,
         "lambda0": 30.0, "lambda_dead_zone": 0.05, "omega0": 0.1,
-        "robust_gain_rate": 60.0, "blend_time": 1.5,
+        "robust_gain_rate": 60.0, "blend_time": 1.5, "recovery_time": 0.25,
     }
 
 
@@ -85,6 +85,9 @@ def robust_options() -> dict[str, Any]:
       :func:`_sampled_feedback_gains`; the paper's robot is untouched);
     * a transient shaper (:class:`~ffsr_pin.control.shaping.QuinticBlend` over 1.5 s): the law tracks a
       reference steered from the initial state onto the desired path.
+    * under torque limits, the reference hedge (:class:`~ffsr_pin.control.shaping.RecoveryBlend` over 0.25 s):
+      after a clipped period the reference restarts at the measured state and rejoins the path, so the lag the
+      actuator left is removed in 0.25 s instead of decaying at :math:`\Lambda`.
     """
     return {**_generalizing_options(), "feedback_gain_fraction": 0.5, "use_nominal": True}
 

@@ -67,3 +67,62 @@ class QuinticBlend:
             v = np.tensordot(np.arange(1, 6) * powers[:5], c[1:], axes=1)
             a = np.tensordot(np.arange(2, 6) * np.arange(1, 5) * powers[:4], c[2:], axes=1)
         return Reference(ref.q - d, ref.dq - v, ref.ddq - a)
+
+
+class RecoveryBlend:
+    r"""The reference re-joined to the desired path after the actuator's limits let go (the reference hedge).
+
+    While the torque is clipped the plant falls behind by what the actuator could not deliver; that error is not
+    the law's to learn (the weights are frozen meanwhile, conditional integration) and, tracked as it stands, it
+    decays only at the sliding surface's rate :math:`\Lambda`. At the first period without clipping after a
+    clipped one, :meth:`restart` moves the reference onto the measured state, :math:`q_r^\star = q_r - \delta`
+    with :math:`\delta(0) = q_r - q`, :math:`\dot\delta(0) = \dot q_r - \dot q`, :math:`\ddot\delta(0) = 0`, and
+    joins it back to :math:`q_r` along the quintic of :func:`quintic_to_rest` over ``duration`` [s]: the lag the
+    actuator left is then removed on a stated time, not at :math:`\Lambda` (``docs/control-law.md``, "Actuator
+    limits"). ``q_r`` is the reference handed in (the desired path, or the initial blend's). Per run for a batch.
+    """
+
+    def __init__(self, duration: float) -> None:
+        if not duration > 0:
+            raise ConfigurationError(f"recovery_time must be > 0 s, got {duration!r}")
+        self.duration = float(duration)
+        self.reset()
+
+    def reset(self) -> None:
+        """No offset (the reference handed in, unchanged, until the next :meth:`restart`)."""
+        self.t0: float | np.ndarray = -np.inf
+        self.coefficients: np.ndarray | None = None
+
+    def restart(self, t: float, q: np.ndarray, dq: np.ndarray, ref: Reference, runs: object = True) -> None:
+        """Start the offset from the measured ``q, dq`` at ``t`` [s]; for a batch (``q`` ``(B, n)``) only in the
+        runs where ``runs`` ``(B,)`` is true."""
+        c = quintic_to_rest(np.asarray(ref.q - q, dtype=float), np.asarray(ref.dq - dq, dtype=float),
+                            np.zeros(q.shape[-1]), self.duration)
+        if q.ndim == 1:
+            self.t0, self.coefficients = float(t), c
+            return
+        if self.coefficients is None:
+            self.t0, self.coefficients = np.full(q.shape[0], -np.inf), np.zeros_like(c)
+        which = np.asarray(runs, dtype=bool)
+        self.coefficients[:, which] = c[:, which]
+        np.asarray(self.t0)[which] = float(t)
+
+    def __call__(self, t: float, ref: Reference) -> Reference:
+        """The reference to track at ``t`` [s]: ``ref`` minus the offset while a recovery runs."""
+        c = self.coefficients
+        if c is None:
+            return ref
+        tau = float(t) - self.t0
+        active = tau < self.duration
+        if not np.any(active):
+            return ref
+        k = np.arange(6)
+        if c.ndim == 2:
+            powers = tau ** k
+        else:  # a batch: one time since the restart per run (finished or never started runs: a zero offset)
+            powers = (np.where(active, tau, 0.0)[None] ** k[:, None]) * active
+        weights = k.reshape(-1, *([1] * (powers.ndim - 1)))  # k, broadcast against powers
+        d = np.einsum("k...,k...n->...n", powers, c)
+        v = np.einsum("k...,k...n->...n", weights[1:] * powers[:5], c[1:])
+        a = np.einsum("k...,k...n->...n", weights[2:] * weights[1:5] * powers[:4], c[2:])
+        return Reference(ref.q - d, ref.dq - v, ref.ddq - a)
