@@ -16,6 +16,7 @@ from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py (conftest pu
 
 from ffsr_pin import metrics, scenarios
 from ffsr_pin.control.adaptation import LambdaLaw, OmegaLaw, WeightLaw
+from ffsr_pin.control.adaptive_nn import model_free_options
 from ffsr_pin.control.regressors import StructuredRegressor, network_output
 from ffsr_pin.control.robust_terms import RobustTerm, sampled_gain_bound
 from ffsr_pin.control.shaping import QuinticBlend, RecoveryBlend
@@ -285,4 +286,5 @@ def test_model_free_needs_no_model_but_a_stated_bound() -> None:
     assert "f_nominal" not in controller.log_names
     # eta and the robust cap follow the stated inertia bound
     other = scenario.controller("model_free", inertia_min=1.0)
-    assert other.eta == pytest.approx(2 * controller.eta) and controller.eta == pytest.approx(6000.0 * 0.5)
+    assert other.eta == pytest.approx(2 * controller.eta)
+    assert controller.eta == pytest.approx(model_free_options()["learning_rate"] * 0.5)

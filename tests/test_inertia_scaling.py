@@ -9,6 +9,7 @@ from scipy.linalg import eigh
 from ffsr_pin import ConfigurationError, scenarios
 from ffsr_pin.control import AdaptiveNNRobustController
 from ffsr_pin.control.adaptation import WeightLaw
+from ffsr_pin.control.adaptive_nn import model_free_options
 from ffsr_pin.control.robust_terms import RobustTerm
 
 GAINS = {"Lambda": 6.0, "Kp": 20.0, "Kd": 15.0, "epsilon_M": 0.9, "eta": 20.0, "gamma1": 8.0, "gamma2": 0.1}
@@ -63,12 +64,14 @@ def test_robust_sizes_every_gain_per_joint() -> None:
 
 
 def test_model_free_per_joint_bound_and_its_sampled_data_check() -> None:
-    """model_free with a stated per-joint bound: eta = 6000 d; the construction check uses lambda_max(D^-1/2 Kd D^-1/2)
-    (per joint K_d,ii / d_i), not lambda_max(Kd) / min(d), which refuses a valid bound."""
+    """model_free with a stated per-joint bound: eta = learning_rate x d; the construction check uses
+    lambda_max(D^-1/2 Kd D^-1/2) (per joint K_d,ii / d_i), not lambda_max(Kd) / min(d), which refuses a valid
+    bound."""
     sc = scenarios.paper_two_link()
     d = np.array([4.0, 0.5])
     c = sc.controller("model_free", inertia_min=d)
-    np.testing.assert_allclose(c.eta, 6000.0 * d, rtol=1e-12)
+    rate = model_free_options()["learning_rate"]
+    np.testing.assert_allclose(c.eta, rate * d, rtol=1e-12)
     np.testing.assert_allclose(c.robust_gain_max, np.minimum(60.0 * d, 3.3 * 15.0), rtol=1e-12)
     Kd = np.array([2000.0, 200.0])  # K_d,ii dt / d_i = 0.5 and 0.4: room left; lambda_max(Kd) dt / min(d) = 4
     c = sc.controller("model_free", inertia_min=d, Kd=Kd, Kp=Kd)
@@ -76,7 +79,7 @@ def test_model_free_per_joint_bound_and_its_sampled_data_check() -> None:
     with pytest.raises(ConfigurationError, match="leaves no room"):
         sc.controller("model_free", inertia_min=float(d.min()), Kd=Kd, Kp=Kd, robust_gain_fraction=1.0)
     scalar = sc.controller("model_free")  # a stated number: unchanged (the paper robot's 0.5 kg m^2)
-    assert scalar.eta == 6000.0 * 0.5 and scalar.robust_gain_max == 60.0 * 0.5  # 30 < 3.3 Kd = 49.5
+    assert scalar.eta == rate * 0.5 and scalar.robust_gain_max == 60.0 * 0.5  # 30 < 3.3 Kd = 49.5
 
 
 def test_vector_gains_run_in_a_batch_as_alone() -> None:
