@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import warnings
+import zlib
 from typing import Any
 
 import numpy as np
@@ -112,7 +113,7 @@ def cases(family: str, samples: int, seed: int) -> list[tuple[scenarios.Scenario
     base = scenarios.paper_two_link()
     if family == "paper":
         return [(base, {})]
-    rng = np.random.default_rng([seed, hash(family) % 1000])
+    rng = np.random.default_rng([seed, zlib.crc32(family.encode()) % 1000])  # not hash(): salted per process
     out = []
     for _ in range(samples if family in ("plant", "paths", "noise") else 1):
         sc = scenarios.paper_two_link()
