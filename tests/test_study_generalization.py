@@ -34,6 +34,11 @@ def study():  # noqa: ANN201 - the module object
     return module
 
 
+@pytest.fixture(scope="module")
+def arms(study):  # noqa: ANN001, ANN201 - benchmarks/study_arms.py, imported by the study from beside it
+    return sys.modules["study_arms"]
+
+
 def test_quick_study_writes_its_table_and_raw_figures(study, tmp_path: Path) -> None:  # noqa: ANN001
     pytest.importorskip("distributed")
     pytest.importorskip("pyarrow")
@@ -98,31 +103,53 @@ def test_quintic_moves_rest_at_each_goal_and_have_exact_derivatives(study) -> No
     assert np.allclose(path.sample(0.0).q, 0.0) and path.moves[-1].t0 + path.moves[-1].duration < 10.0
 
 
-def test_issue20_parts(study) -> None:  # noqa: ANN001
+def test_issue20_parts(arms) -> None:  # noqa: ANN001
     """The chirp's derivatives (central differences), the torque steps, the one-period measurement delay, the
     hand-written spatial arm, and that every arm/stress case builds."""
-    chirp = study.Chirp(np.array([0.0, 0.5]), np.array([0.6, 0.5]), np.array([0.7, 0.7]), np.array([0.2, 0.2]))
+    chirp = arms.Chirp(np.array([0.0, 0.5]), np.array([0.6, 0.5]), np.array([0.7, 0.7]), np.array([0.2, 0.2]))
     h = 1e-5
     for t in (0.0, 3.3, 9.0):
         r, up, down = chirp.sample(t), chirp.sample(t + h), chirp.sample(t - h)
         np.testing.assert_allclose(r.dq, (up.q - down.q) / (2 * h), rtol=1e-7, atol=1e-8)
         np.testing.assert_allclose(r.ddq, (up.dq - down.dq) / (2 * h), rtol=1e-7, atol=1e-7)
-    steps = study.TorqueSteps([4.0, 7.0], np.array([[1.0, 2.0], [3.0, 4.0]]))
+    steps = arms.TorqueSteps([4.0, 7.0], np.array([[1.0, 2.0], [3.0, 4.0]]))
     assert steps(3.9, None, None).tolist() == [0.0, 0.0] and steps(4.0, None, None).tolist() == [1.0, 2.0]
     assert steps(9.0, None, None).tolist() == [3.0, 4.0]
 
-    class Echo(study.Controller):
+    class Echo(arms.Controller):
         def compute(self, t, q, dq, ref):  # noqa: ANN001, ANN202
             return np.concatenate([q, dq])[:2]
 
-    delayed = study.MeasurementDelay(Echo(2, dt=1e-3), 1)
+    delayed = arms.MeasurementDelay(Echo(2, dt=1e-3), 1)
     seen = [delayed.compute(0.0, np.array([k, 0.0]), np.zeros(2), None)[0] for k in range(4)]
     assert seen == [0.0, 0.0, 1.0, 2.0]  # the first sample until one has passed, then one period late
-    arm = study.spatial_arm()
+    arm = arms.spatial_arm()
     assert arm.n == 3 and np.array(arm.model.effortLimit[6:]).tolist() == [60.0, 60.0, 30.0]
     for family in ("arm_spatial3", "delay1", "friction", "spin", "chirp", "torque_steps", "limits_0.9"):
-        case = study.build_arm_case(family, 0, 0)
+        case = arms.build_arm_case(family, 0, 0)
         start = case.scenario.trajectory.sample(0.0)
         if family in ("arm_spatial3", "chirp"):  # paths that start in motion, the robot on them
             assert np.abs(start.dq).max() > 0.05
             np.testing.assert_array_equal(case.scenario.dq0, start.dq)
+
+
+def test_the_quiet_window_and_the_limits_cases(arms) -> None:  # noqa: ANN001
+    """The quiet window counts only samples of [3 s, end] with nothing over the limit in the previous 0.3 s; the
+    limits families' cases past the first are seeded +/-30 % plants (the first is the paper scenario)."""
+    dt = 0.01
+    t = np.arange(0.0, 5.0 + dt / 2, dt)
+    over = np.zeros(len(t), dtype=bool)
+    over[int(round(3.5 / dt))] = True  # one clipped sample at 3.5 s
+    quiet = arms.quiet_samples(over, t, dt)
+    assert not quiet[t < 3.0 - 1e-9].any()
+    assert quiet[(t >= 3.0 - 1e-9) & (t < 3.5 - 1e-9)].all()  # before the clip
+    assert not quiet[(t >= 3.5 - 1e-9) & (t <= 3.8 + 1e-9)].any()  # the clip and the 0.3 s after it
+    assert quiet[t > 3.8 + 1e-9].all()
+    paper, second, again = (arms.build_arm_case("limits_0.9", k, 0) for k in (0, 1, 1))
+    assert paper.scenario.robot.total_mass == scenarios.paper_two_link().robot.total_mass
+    assert second.scenario.robot.total_mass != paper.scenario.robot.total_mass and second.limit_factor == 0.9
+    assert again.scenario.robot.total_mass == second.scenario.robot.total_mass  # seeded
+    # a run clipped all the time measures nothing and does not meet the floor
+    row = {"status": "ok", "family": "limits_0.9", "preset": "robust", "weight_ratio": 1.0,
+           "quiet_error": float("nan")}
+    assert not arms.arm_success(row) and arms.arm_success({**row, "quiet_error": 1e-3})
