@@ -17,6 +17,7 @@ from ffsr_pin.exceptions import ShapeError
 from ffsr_pin.model.robot import SpaceRobot
 from ffsr_pin.results import SimulationResult
 from ffsr_pin.scenario.files.reader import load_scenario, load_spec, run_options
+from ffsr_pin.scenario.perturbation import Uncertainty, draw_sample, perturbed_robot
 from ffsr_pin.sim.batch import simulate_batch
 from ffsr_pin.sim.loop import simulate
 from ffsr_pin.sim.plant import torque_limits
@@ -225,3 +226,26 @@ def test_after_clipping_the_error_is_gone_within_the_quiet_window() -> None:
     (hedged, weights), (plain, _) = run(0.25), run(0.0)
     assert hedged <= 2e-3 and hedged < 0.5 * plain
     assert weights <= 3.0 * sc.run("robust", progress=False)["weight_norm"].max()
+
+
+
+def test_a_batch_hedges_each_run_as_alone() -> None:
+    """robust under limits, two plants stepped together: each run is its run alone to rounding, the reference
+    hedge included (its restarts per run); the limits make both runs clip and be released."""
+    sc = short(1.5)
+    sample = draw_sample(sc.robot, dataclasses.replace(Uncertainty.none(), link_mass=0.3, link_inertia=0.3), 0, 3)
+    plants = [sc.robot, perturbed_robot(sc.robot, sample)]
+    limits = np.array([60.0, 25.0])
+    law = sc.controller("robust", torque_limit=limits)
+    alone, restarts = [], []
+    for plant in plants:
+        alone.append(simulate(plant, law, sc.trajectory, t_final=sc.t_final, dt=sc.dt, disturbance=sc.disturbance,
+                              q0=sc.q0, dq0=sc.dq0, torque_limits=limits, progress=False))
+        assert 0.0 < max(alone[-1].meta["saturated_fraction"]) < 1.0
+        restarts.append(law.recovery.t0)  # type: ignore[union-attr]
+    assert np.isfinite(restarts).all() and restarts[0] != restarts[1]  # released, each at its own time
+    runs = simulate_batch(plants, law.batched(2), sc.trajectory, t_final=sc.t_final, dt=sc.dt,
+                          disturbances=[sc.disturbance] * 2, q0=sc.q0, dq0=sc.dq0, torque_limits=limits)
+    for run, one in zip(runs, alone, strict=True):
+        assert isinstance(run, SimulationResult)
+        np.testing.assert_allclose(run["tau"], one["tau"], rtol=1e-9, atol=1e-9)
