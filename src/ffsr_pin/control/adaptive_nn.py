@@ -73,8 +73,8 @@ def robust_options() -> dict[str, Any]:
     * learning never gated or bounded by the error: :math:`\eta_i = 2000\,d_i` per joint with :math:`d_i` the
       inertia joint :math:`i` shows along the path (:func:`_inertia_bounds`: a rate of 2000 1/s per unit feature on
       every joint, whatever the robot), normalized only where the features are large:
-      ``weight_normalization`` :math:`= r\,dt^2/c^2`
-      with ``adaptation_step`` :math:`c = 0.2`, so each joint's sampled adaptation loop's frequency times dt stays
+      ``weight_normalization`` :math:`= r\,\kappa\,dt^2/c^2`
+      with ``adaptation_step`` :math:`c = 0.2`, so the sampled adaptation loop's frequency times dt stays
       below 0.2 at EVERY control rate (0.05 at 1 kHz, 1.25 at 200 Hz; on the paper robot at 1 kHz it never
       acts, on the Panda's 57 slots per node it does, see :class:`~ffsr_pin.control.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
@@ -252,10 +252,9 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
         d, kappa, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
                                             gain(options["Kd"], n, "Kd"))
     if options["weight_normalization"] is None:
-        # nu = r dt^2 / c^2 caps each joint's own adaptation loop at omega_ii dt <= c (WeightLaw; the diagonal of
-        # M^-1 D is <= 1 by the choice of d); the coupled fastest mode is then <= sqrt(kappa) c. Not r kappa dt^2/c^2:
-        # that halved every joint's learning wherever it acts (docs/control-law.md, "Inertia-aware scaling").
-        options["weight_normalization"] = float(learning_rate) * scenario.dt ** 2 / float(adaptation_step) ** 2
+        # nu = r kappa dt^2 / c^2 caps omega_a dt at c (WeightLaw; the loop's matrix r |phi|^2 M^-1 D has its largest
+        # eigenvalue r |phi|^2 kappa): one sampled-data margin at every control rate.
+        options["weight_normalization"] = float(learning_rate) * kappa * scenario.dt ** 2 / float(adaptation_step) ** 2
     if options["eta"] is None:  # an explicit eta wins over the learning rate
         if learning_rate is None:
             raise ConfigurationError("eta: give eta or learning_rate")
