@@ -207,9 +207,9 @@ def test_the_reference_restarts_at_the_first_period_after_clipping() -> None:
 @pytest.mark.slow
 def test_after_clipping_the_error_is_gone_within_the_quiet_window() -> None:
     """Limits at 0.9x the required peak on the paper scenario, with the reference hedge: max|e| <= 2 mrad at every
-    sample from 3 s on with no clipping in the previous 0.3 s (0.19 mrad), under half of it without the hedge,
-    where the lag left by the clipping (about 30 mrad) decays at Lambda = 6 1/s (1.5 mrad); the weights within 3x
-    their size without limits."""
+    sample from 3 s on with no clipping in the previous 0.3 s (0.39 mrad), under half of it without the hedge,
+    where the lag left by the clipping (about 30 mrad) decays at Lambda = 6 1/s (4.4 mrad); the weights within 3x
+    their size without limits (1.85x)."""
     sc = scenarios.paper_two_link()
     t = np.arange(int(round(sc.t_final / sc.dt)) + 1) * sc.dt
     limits = 0.9 * np.abs(metrics.desired_torque(sc.robot, sc.trajectory, t)).max(axis=0)
