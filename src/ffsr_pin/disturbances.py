@@ -11,6 +11,12 @@ are a function of the constructor's arguments that do not change (see
 (:func:`ffsr_pin.scenario.perturbation.scaled_disturbance`,
 :func:`ffsr_pin.campaign.run_batch`), so a user's disturbance that does keep
 state cannot make one run depend on another.
+
+The known parametric kinds (:class:`PaperDisturbance`, :class:`Friction` and their sums) also describe
+themselves as a :class:`NativeLoad` (:meth:`Disturbance.native`): the compiled plant step then evaluates
+them in C++ at every stage instead of calling Python four times per RK4 step; any other disturbance is
+called back. A run says which path its load took (``result.meta["joint_load"]``: ``"native"``,
+``"callback"`` or ``"none"``).
 """
 
 from __future__ import annotations
@@ -18,11 +24,66 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .exceptions import ConfigurationError, ShapeError
+
+
+@dataclass(frozen=True)
+class NativeLoad:
+    r"""A joint load of the one declared form that the compiled plant step evaluates itself, in C++, at
+    every integrator stage (no Python call per stage):
+
+    .. math:: d_i = \sin t\,(P_i q_i \dot q_i + S_i) + Q_i q_i + V_i \dot q_i
+              + \sum_k C_{k,i} \tanh(\dot q_i / w_k)
+
+    Attributes:
+        coefficients: ``(4 + K, n)``, the rows ``[P; S; Q; V; C_1; ...; C_K]`` (units of ``d`` [N m] over
+            those of their factors).
+        widths: ``(K,)``, the ``w_k`` [rad/s] > 0 of the smoothed signs.
+    """
+
+    coefficients: np.ndarray
+    widths: np.ndarray
+
+    @classmethod
+    def of(cls, n: int, *, product: Any = 0.0, sine: Any = 0.0, position: Any = 0.0, velocity: Any = 0.0,
+           smoothed_sign: Sequence[tuple[Any, float]] = ()) -> NativeLoad | None:
+        """The form with these coefficients (each a scalar or ``(n,)``; ``smoothed_sign``: ``(C_k, w_k)`` pairs),
+        ``None`` when one does not broadcast to ``(n,)`` (the callback then reports it as it always did)."""
+        try:
+            rows = [np.broadcast_to(np.asarray(c, dtype=float), (n,))
+                    for c in (product, sine, position, velocity, *(c for c, _ in smoothed_sign))]
+        except ValueError:
+            return None
+        return cls(np.array(rows, dtype=float), np.array([w for _, w in smoothed_sign], dtype=float))
+
+    def __add__(self, other: NativeLoad) -> NativeLoad:
+        """The sum of two loads: the first four rows add, the smoothed signs are kept side by side."""
+        head = self.coefficients[:4] + other.coefficients[:4]
+        return NativeLoad(np.vstack([head, self.coefficients[4:], other.coefficients[4:]]),
+                          np.concatenate([self.widths, other.widths]))
+
+
+def native_load(load: Any, n: int) -> NativeLoad | None:
+    """``load``'s :class:`NativeLoad` over ``n`` joints (its ``native(n)``), or ``None`` when it has none.
+
+    Only a class that defines ``native`` together with its ``__call__`` is trusted: a subclass that overrides
+    ``__call__`` alone (another formula) keeps the Python callback. The form is read once, when a plant is
+    built: a disturbance's parameters are fixed during a run (module docstring).
+    """
+    if load is None:
+        return None
+    mro = type(load).__mro__
+    owner_call = next((k for k in mro if "__call__" in vars(k)), None)
+    owner_native = next((k for k in mro if "native" in vars(k)), None)
+    if owner_native is None or owner_call is not owner_native:
+        return None
+    form: NativeLoad | None = load.native(n)
+    return form
 
 
 class Disturbance(ABC):
@@ -34,6 +95,11 @@ class Disturbance(ABC):
 
     def __add__(self, other: Disturbance) -> Disturbance:
         return SumOfDisturbances([self, other])
+
+    def native(self, n: int) -> NativeLoad | None:
+        """This disturbance over ``n`` joints as a :class:`NativeLoad` (evaluated by the compiled plant step
+        without a Python call), or ``None``: no such form, the step calls ``self`` at every stage."""
+        return None
 
     @classmethod
     def stack(cls, parts: Sequence[Any]) -> Any:
@@ -52,6 +118,15 @@ class SumOfDisturbances(Disturbance):
         total = self.parts[0](t, q, dq)
         for part in self.parts[1:]:
             total = total + part(t, q, dq)
+        return total
+
+    def native(self, n: int) -> NativeLoad | None:
+        forms = [native_load(part, n) for part in self.parts]
+        if any(form is None for form in forms):
+            return None
+        total = forms[0]
+        for form in forms[1:]:
+            total = total + form  # type: ignore[operator]  # None excluded above
         return total
 
     @classmethod
@@ -88,6 +163,11 @@ class PaperDisturbance(Disturbance):
             return (self.amplitude * math.sin(t)) * q * dq  # math.sin: a scalar, no numpy call
         return q + dq + self.amplitude * np.sin(t)
 
+    def native(self, n: int) -> NativeLoad | None:
+        if self.reading == "product":
+            return NativeLoad.of(n, product=self.amplitude)
+        return NativeLoad.of(n, sine=self.amplitude, position=1.0, velocity=1.0)
+
     @classmethod
     def stack(cls, parts: Sequence[Any]) -> Any:
         if len({p.reading for p in parts}) != 1:
@@ -121,6 +201,9 @@ class Friction(Disturbance):
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         return self.viscous * dq + self.coulomb * np.tanh(dq / self.smoothing_velocity)
+
+    def native(self, n: int) -> NativeLoad | None:
+        return NativeLoad.of(n, velocity=self.viscous, smoothed_sign=[(self.coulomb, self.smoothing_velocity)])
 
     @classmethod
     def stack(cls, parts: Sequence[Any]) -> Any:

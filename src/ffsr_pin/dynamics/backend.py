@@ -83,6 +83,11 @@ class StepCoefficients:
 class Stepper(Protocol):
     """The plant step of one :class:`~ffsr_pin.FreeFloatingPlant` (its own buffers, its joint load)."""
 
+    #: Which path the joint load takes: ``"native"`` (evaluated by the compiled step itself, a
+    #: :class:`~ffsr_pin.disturbances.NativeLoad`), ``"callback"`` (the Python load called at every stage) or
+    #: ``"none"`` (no load).
+    joint_load: str
+
     def set_coefficients(self, coefficients: StepCoefficients) -> None:
         """Use ``coefficients`` (one integrator at one step size ``h``) from now on."""
 
@@ -98,6 +103,9 @@ class Stepper(Protocol):
 
 class BatchStepper(Protocol):
     """The plant step of ``B`` plants of one robot family (:meth:`DynamicsBackend.batch_stepper`)."""
+
+    #: Which path the runs' joint loads take (see :attr:`Stepper.joint_load`).
+    joint_load: str
 
     def set_coefficients(self, coefficients: StepCoefficients) -> None:
         """Use ``coefficients`` (one integrator at one step size ``h``) for every run from now on."""
@@ -156,6 +164,12 @@ class DynamicsBackend(Protocol):
         loads stacked (:func:`ffsr_pin.disturbances.stacked_load`, or ``None``). A backend that can step the
         runs together does; otherwise the runs' own steppers step in turn (the same numbers)."""
         ...
+
+
+def combined_joint_load(paths: Sequence[str]) -> str:
+    """The path of several steppers' loads (:attr:`Stepper.joint_load`): ``"callback"`` when one calls Python,
+    else ``"native"`` when one is native, else ``"none"``."""
+    return "callback" if "callback" in paths else "native" if "native" in paths else "none"
 
 
 def checked_load(load: Load, t: float, q: np.ndarray, dq: np.ndarray) -> Any:
@@ -255,6 +269,7 @@ class PythonStepper:
 
     def __init__(self, model: pin.Model, load: Load, wrenches: WrenchSet | None = None) -> None:
         self.model, self.data, self.load = model, model.createData(), load
+        self.joint_load = "none" if load is None else "callback"
         self.wrenches = wrenches
         nv = model.nv
         self._u = np.zeros(nv)
@@ -334,6 +349,7 @@ class PythonBatchStepper:
 
     def __init__(self, steppers: list[Stepper]) -> None:
         self.steppers = steppers
+        self.joint_load = combined_joint_load([stepper.joint_load for stepper in steppers])
 
     def set_coefficients(self, coefficients: StepCoefficients) -> None:
         for stepper in self.steppers:

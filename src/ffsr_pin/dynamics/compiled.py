@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ..disturbances import NativeLoad, native_load
 from ..exceptions import KernelUnavailableError
 from ..validation import as_vector
 from . import configuration, kernel_build
@@ -41,11 +42,20 @@ class CompiledStepper:
     ``wrenches`` (:class:`ffsr_pin.dynamics.wrenches.WrenchSet`): the C++ step transforms them into Pinocchio's
     ``fext`` at each stage's true configuration; their values come from ``WrenchSet.values`` (one
     callback per stage), or once when they are all constant.
+
+    Attributes:
+        native_load: the joint load's :class:`~ffsr_pin.disturbances.NativeLoad`, which the C++ step evaluates
+            itself (no Python call per stage), or ``None``.
+        joint_load: which path the load takes: ``"native"``, ``"callback"`` (the Python load at every stage: a
+            load with no native form) or ``"none"`` (no load).
     """
 
-    def __init__(self, native: Any, wrenches: WrenchSet | None = None) -> None:
+    def __init__(self, native: Any, wrenches: WrenchSet | None = None, *, native_load: NativeLoad | None = None,
+                 joint_load: str = "none") -> None:
         self._native = native
         self.wrenches = wrenches
+        self.native_load = native_load
+        self.joint_load = joint_load
         if wrenches is not None:
             # the values once when constant (evaluated at binding), else per stage by the callback
             constant = np.array(wrenches.values(0.0, 1.0, np.zeros(0), np.zeros(0)) if wrenches.constant
@@ -96,25 +106,44 @@ class CompiledBackend:
         return np.reshape(M, (-1, n, n)), np.reshape(C, (-1, n, n))
 
     def stepper(self, load: Any, wrenches: WrenchSet | None = None) -> CompiledStepper:
-        return CompiledStepper(self._module.Stepper(self._native, load), wrenches)
+        """The plant's C++ step; a load with a native form (:func:`ffsr_pin.disturbances.native_load`) is
+        evaluated in C++, any other by calling it at every stage (the stepper's ``joint_load`` says which)."""
+        form = native_load(load, self.model.nv - 6)
+        native = self._module.Stepper(self._native, None if form is not None else load)
+        if form is not None:
+            native.set_native_load(form.coefficients, form.widths)
+        joint_load = "none" if load is None else "native" if form is not None else "callback"
+        return CompiledStepper(native, wrenches, native_load=form, joint_load=joint_load)
 
     def batch_stepper(self, backends: Sequence[DynamicsBackend], steppers: Sequence[Stepper],
                       batched_load: Any) -> BatchStepper:
-        """One C++ loop over the runs when every run is on this backend (the load ``batched_load(t, q (B, n),
-        dq (B, n)) -> (B, n)`` once per stage), else the runs' own steppers in turn (a batch mixing backends:
-        each run still steps on its own)."""
+        """One C++ loop over the runs when every run is on this backend, else the runs' own steppers in turn (a
+        batch mixing backends: each run still steps on its own). In the loop, the runs' loads are evaluated in
+        C++ when each has a native form or none (their ``NativeLoad``), else by ``batched_load(t, q (B, n),
+        dq (B, n)) -> (B, n)`` once per stage; the batch stepper's ``joint_load`` says which."""
         if any(b.name != self.name for b in backends):
             return PythonBatchStepper(list(steppers))
-        return CompiledBatchStepper(self._module.BatchStepper([b.model for b in backends], batched_load))
+        models = [b.model for b in backends]
+        paths = [getattr(s, "joint_load", "callback") for s in steppers]
+        if "callback" in paths or "native" not in paths:
+            return CompiledBatchStepper(self._module.BatchStepper(models, batched_load),
+                                        "none" if batched_load is None else "callback")
+        native = self._module.BatchStepper(models, None)
+        zero = NativeLoad(np.zeros((4, self.model.nv - 6)), np.zeros(0))  # a run with no load: d = 0
+        forms: list[NativeLoad] = [getattr(s, "native_load", None) or zero for s in steppers]
+        native.set_native_loads([f.coefficients for f in forms], [f.widths for f in forms])
+        return CompiledBatchStepper(native, "native")
 
 
 class CompiledBatchStepper:
     """``B`` plants stepped in one C++ call (the interface of
     :class:`ffsr_pin.dynamics.backend.PythonBatchStepper`); the
-    joint load is one call per stage with ``(B, n)`` arrays (:func:`ffsr_pin.disturbances.stacked_load`)."""
+    joint load is evaluated in C++ (``joint_load == "native"``: every run's ``NativeLoad``) or is one call per
+    stage with ``(B, n)`` arrays (``"callback"``, :func:`ffsr_pin.disturbances.stacked_load`), or ``"none"``."""
 
-    def __init__(self, native: Any) -> None:
+    def __init__(self, native: Any, joint_load: str = "none") -> None:
         self._native = native
+        self.joint_load = joint_load
 
     def set_coefficients(self, coefficients: StepCoefficients) -> None:
         self._native.set_coefficients(coefficients.tangent, coefficients.velocity, coefficients.offsets,

@@ -24,6 +24,7 @@ from ..control.base import Controller
 from ..control.task_space.paths import TaskTrajectory
 from ..disturbances import Disturbance
 from ..dynamics import configuration
+from ..dynamics.backend import combined_joint_load
 from ..dynamics.reduction import full_velocity
 from ..dynamics.wrenches import FrameWrench, check_pulse_schedule
 from ..exceptions import ConfigurationError, EventError, SimulationDiverged
@@ -286,11 +287,13 @@ class ClosedLoop:
         """The result of the rows recorded so far (``wall``: the loop's wall time [s])."""
         rows, phases, trajectory = self.log.recorded, self.phases, self.trajectory
         ik_deviation = getattr(trajectory, "deviation", None) if isinstance(trajectory, TaskTrajectory) else None
+        segments = [(0, self.plant)] if phases is None else phases.segments
         return assemble_result(
-            self.robot, segments=[(0, self.plant)] if phases is None else phases.segments, t=np.arange(rows) * self.dt,
-            **self.log.columns(0, rows),
+            self.robot, segments=segments, t=np.arange(rows) * self.dt, **self.log.columns(0, rows),
             meta={"dt": self.dt, "t_final": self.t_final, "integrator": self.options.integrator,
                   "substeps": self.options.substeps, "steps": rows, "wall_time": wall, "controller": self.law.name,
+                  # the disturbance's path in the plant step: "native" (C++), "callback" (Python per stage), "none"
+                  "joint_load": combined_joint_load([plant.stepper.joint_load for _, plant in segments]),
                   # a task-space reference: how far its IK stays from the path (control.task_space.paths)
                   **({"ik_deviation": ik_deviation} if ik_deviation is not None else {})},
             target=self.target, target_table=None if phases is None or self.target is None else

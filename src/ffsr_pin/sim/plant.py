@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..disturbances import Disturbance, Friction, RowwiseLoad, stacked_load
+from ..disturbances import Disturbance, Friction, NativeLoad, RowwiseLoad, native_load, stacked_load
 from ..dynamics import configuration
 from ..dynamics.backend import StepCoefficients, checked_load
 from ..dynamics.wrenches import FrameWrench, pulse_edge_problems
@@ -193,6 +193,14 @@ class _JointLoad:
         if self.disturbance is not None:
             load = load + checked_load(self.disturbance, t, q, dq)
         return load
+
+    def native(self, n: int) -> NativeLoad | None:
+        """The friction plus the disturbance as one :class:`~ffsr_pin.disturbances.NativeLoad`, when both have one."""
+        friction = native_load(self.friction, n)
+        if self.disturbance is None or friction is None:
+            return friction
+        disturbance = native_load(self.disturbance, n)
+        return None if disturbance is None else friction + disturbance
 
     @classmethod
     def stack(cls, parts: list[_JointLoad]) -> Any:

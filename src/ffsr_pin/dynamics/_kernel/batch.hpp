@@ -2,6 +2,7 @@
 // robot (batch_inertia_and_coriolis, a batched controller's nominal model).
 #pragma once
 
+#include "native_load.hpp"
 #include "numpy_interop.hpp"
 #include "reduction.hpp"
 #include "run_step.hpp"
@@ -49,6 +50,20 @@ class BatchStepper {
     for (RunStep& run : runs_) run.resize(coefficients_.stages(), nv_);
   }
 
+  // every run's joint load as a NativeLoad (coefficients[b], widths[b]; see native_load.hpp), evaluated here
+  // instead of the batched callback
+  void set_native_loads(bp::list coefficients, bp::list widths) {
+    const auto B = static_cast<bp::ssize_t>(runs_.size());
+    require(bp::len(coefficients) == B && bp::len(widths) == B, "set_native_loads: one load per run");
+    natives_.assign(runs_.size(), NativeLoad());
+    for (bp::ssize_t b = 0; b < B; ++b) {
+      const RowMatrix rows = bp::extract<RowMatrix>(coefficients[b]);
+      const Vector w = bp::extract<Vector>(widths[b]);
+      natives_[b].set(rows, w, n_);
+    }
+    load_ = bp::object();
+  }
+
   // step(t, Q (B, nq), V (B, nv), TAU (B, n), active (B,), bound) -> (Q', V', healthy (B,), all_healthy):
   // runs with active[b] == 0 are not stepped (their rows are returned unchanged, healthy). Per run the
   // sequence of Stepper::step (RunStep), stage by stage across the runs.
@@ -92,10 +107,19 @@ class BatchStepper {
   }
 
  private:
-  // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call, at each
+  // u_b[6:] = tau_b - load(t, coordinates (B, n), rates (B, n))[b] for every run, one Python call (or each
+  // run's NativeLoad, no call), at each
   // run's stage configuration and velocity (an inactive run's are its frozen state: finite, unused).
   void joint_forces(double t, const CRowRef& TAU) {
     const Eigen::Index B = static_cast<Eigen::Index>(runs_.size());
+    if (!natives_.empty()) {
+      for (Eigen::Index b = 0; b < B; ++b) {
+        coordinates(b, coordinates_);
+        natives_[b].evaluate(t, coordinates_, runs_[b].velocity.tail(n_), load_value_);
+        runs_[b].u.tail(n_) = TAU.row(b).transpose() - load_value_;
+      }
+      return;
+    }
     if (load_.is_none()) {
       for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = TAU.row(b).transpose();
       return;
@@ -103,19 +127,25 @@ class BatchStepper {
     bp::object coords = new_array(B, n_), rates = new_array(B, n_);
     Eigen::Map<RowMatrix> C = matrix_of(coords, B, n_), R = matrix_of(rates, B, n_);
     for (Eigen::Index b = 0; b < B; ++b) {
-      RunStep& run = runs_[b];
-      if (flat_) {
-        C.row(b) = run.q_stage.tail(n_).transpose();
-      } else {
-        tangent_.resize(nv_);
-        pinocchio::difference(*models_[b], run.neutral, run.q_stage, tangent_);
-        C.row(b) = tangent_.tail(n_).transpose();
-      }
-      R.row(b) = run.velocity.tail(n_).transpose();
+      coordinates(b, coordinates_);
+      C.row(b) = coordinates_.transpose();
+      R.row(b) = runs_[b].velocity.tail(n_).transpose();
     }
     const bp::object d = checked_array(load_(t, coords, rates), "batched disturbance", {B, n_});
     const Eigen::Map<RowMatrix> D = matrix_of(d, B, n_);
     for (Eigen::Index b = 0; b < B; ++b) runs_[b].u.tail(n_) = (TAU.row(b) - D.row(b)).transpose();
+  }
+
+  // run b's joint coordinates (n,) at its stage configuration
+  void coordinates(Eigen::Index b, Vector& out) {
+    const RunStep& run = runs_[b];
+    if (flat_) {
+      out = run.q_stage.tail(n_);
+    } else {
+      tangent_.resize(nv_);
+      pinocchio::difference(*models_[b], run.neutral, run.q_stage, tangent_);
+      out = tangent_.tail(n_);
+    }
   }
 
   std::vector<std::shared_ptr<const pinocchio::Model>> models_;
@@ -125,7 +155,8 @@ class BatchStepper {
   Eigen::Index nq_ = 0, nv_ = 0, n_ = 0;
   bool flat_ = true;
   Coefficients coefficients_;
-  Vector tangent_;
+  Vector tangent_, coordinates_, load_value_;
+  std::vector<NativeLoad> natives_;  // one per run (set_native_loads), or empty: the callback load_
 };
 
 // (M*, C*) of B states of one robot: ((B, n * n), (B, n * n)), rows the row-major (n, n) matrices.

@@ -13,6 +13,8 @@
 //     (M*, c*, J_b*, and per frame its placement, twist, J* and drift);
 //   * run_step.hpp: the step's coefficients (ffsr_pin.dynamics.backend.StepCoefficients, computed in
 //     Python) and RunStep, the step's sequence of Pinocchio calls for one plant, its one C++ copy;
+//   * native_load.hpp: NativeLoad, a joint load of one declared form (ffsr_pin.disturbances.NativeLoad)
+//     evaluated in C++ instead of a Python call per stage;
 //   * stepper.hpp, Stepper(backend, load): the plant step of one plant, with its joint load and external
 //     wrenches on frames (ffsr_pin.dynamics.wrenches.WrenchSet);
 //   * batch.hpp, BatchStepper(models, load): B plants (a campaign's perturbed models) stepped together,
@@ -62,6 +64,8 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("set_coefficients", &Stepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
            "the step's coefficients, computed in Python (ffsr_pin.dynamics.backend.StepCoefficients)")
+      .def("set_native_load", &Stepper::set_native_load, (bp::arg("coefficients"), bp::arg("widths")),
+           "the joint load as a NativeLoad (coefficients (4 + K, n), widths (K,)), evaluated in C++")
       .def("set_wrenches", &Stepper::set_wrenches,
            (bp::arg("frames"), bp::arg("world"), bp::arg("values"), bp::arg("constant")),
            "external wrenches on frames: values(t, side, q_full, v) -> (m, 6) per stage, or None and constant (m, 6)")
@@ -73,6 +77,8 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("set_coefficients", &BatchStepper::set_coefficients,
            (bp::arg("tangent"), bp::arg("velocity"), bp::arg("offsets"), bp::arg("final")),
            "the step's coefficients, computed in Python (ffsr_pin.dynamics.backend.StepCoefficients)")
+      .def("set_native_loads", &BatchStepper::set_native_loads, (bp::arg("coefficients"), bp::arg("widths")),
+           "every run's joint load as a NativeLoad (lists of (4 + K, n) and (K,) arrays), evaluated in C++")
       .def("step", &BatchStepper::step,
            (bp::arg("t"), bp::arg("Q"), bp::arg("V"), bp::arg("TAU"), bp::arg("active"), bp::arg("bound")),
            "step(t, Q, V, TAU, active, bound) -> (Q', V', healthy, all_healthy)");

@@ -1,10 +1,11 @@
 // The plant step of one plant (Stepper): a RunStep over a Backend's model (shared, not copied) with its
-// own data and buffers, its joint load (a Python callable or None) and external wrenches on frames
+// own data and buffers, its joint load (a Python callable, a NativeLoad, or None) and external wrenches on frames
 // (ffsr_pin.dynamics.wrenches.WrenchSet): their values come from Python (once when constant, else one
 // callback per stage); their transformation into Pinocchio's fext (one force per joint, LOCAL frame) at
 // the stage's TRUE configuration is done here.
 #pragma once
 
+#include "native_load.hpp"
 #include "numpy_interop.hpp"
 #include "reduction.hpp"
 #include "run_step.hpp"
@@ -28,6 +29,12 @@ class Stepper {
                         const CRowRef& final_map) {
     coefficients_.set(tangent, velocity, offsets, final_map);
     run_.resize(coefficients_.stages(), model_->nv);
+  }
+
+  // the joint load as a NativeLoad (see native_load.hpp), evaluated here instead of the callback
+  void set_native_load(const CRowRef& coefficients, const CRef& widths) {
+    native_.set(coefficients, widths, n_);
+    load_ = bp::object();
   }
 
   // frames (m,) frame indices, world (m,) bools (world-expressed, else local), values: a callable
@@ -116,20 +123,26 @@ class Stepper {
     }
   }
 
-  // u[6:] = tau - load(t, coordinates(q_full), v[6:]); the load is a Python callable or None.
+  // u[6:] = tau - load(t, coordinates(q_full), v[6:]); the load is a NativeLoad, a Python callable or None.
   void joint_force(double t, const CRef& q_full, const CRef& v, const CRef& tau) {
-    if (load_.is_none()) {
+    if (!native_.active() && load_.is_none()) {
       run_.u.tail(n_) = tau;
       return;
     }
-    bp::object coords = new_array(n_), rates = new_array(n_);
     if (flat_) {
-      vector_of(coords, n_) = q_full.tail(n_);
+      coordinates_ = q_full.tail(n_);
     } else {
       tangent_buffer_.resize(model_->nv);
       pinocchio::difference(*model_, run_.neutral, q_full, tangent_buffer_);
-      vector_of(coords, n_) = tangent_buffer_.tail(n_);
+      coordinates_ = tangent_buffer_.tail(n_);
     }
+    if (native_.active()) {
+      native_.evaluate(t, coordinates_, v.tail(n_), load_value_);
+      run_.u.tail(n_) = tau - load_value_;
+      return;
+    }
+    bp::object coords = new_array(n_), rates = new_array(n_);
+    vector_of(coords, n_) = coordinates_;
     vector_of(rates, n_) = v.tail(n_);
     const bp::object d = checked_array(load_(t, coords, rates), "disturbance", {n_});
     run_.u.tail(n_) = tau - vector_of(d, n_);
@@ -142,7 +155,8 @@ class Stepper {
   bool flat_;
   RunStep run_;
   Coefficients coefficients_;
-  Vector tangent_buffer_;
+  Vector tangent_buffer_, coordinates_, load_value_;
+  NativeLoad native_;
   // External wrenches (set_wrenches): parent joint, frame placement in it, world-expressed or local.
   bool has_wrenches_ = false, needs_kinematics_ = false;
   std::vector<int> wrench_joints_;
