@@ -129,7 +129,9 @@ def unknown_key_message(key: str, allowed: Iterable[str], what: str = "key") -> 
     return f"{message} (did you mean {close[0]!r}?)" if close else message
 
 
-def _type_name(value: Any) -> str:
+def type_name(value: Any) -> str:
+    """How a message names the kind of ``value``: ``"a boolean"``, ``"an integer"``, ``"a number"``, ``"a string"``,
+    ``"an array"``, ``"a table"``, else its type's name (the one rule of controller parameters and scenario files)."""
     if isinstance(value, (bool, np.bool_)):
         return "a boolean"
     if isinstance(value, numbers.Integral):
@@ -224,7 +226,7 @@ class Parameter:
         if self.kind == "object":
             assert self.cls is not None
             if not isinstance(value, self.cls):
-                raise self._error(f"expected a {self.cls.__name__} (set from Python only), got {_type_name(value)}")
+                raise self._error(f"expected a {self.cls.__name__} (set from Python only), got {type_name(value)}")
             return value
         if self.kind == "boolean" and isinstance(value, (bool, np.bool_)):
             return bool(value)
@@ -234,13 +236,13 @@ class Parameter:
             return value
         if self.kind == "integer":
             if not (isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))):
-                raise self._error(f"expected an integer, got {_type_name(value)}")
+                raise self._error(f"expected an integer, got {type_name(value)}")
             self._check_bounds(np.array([float(value)]), value)
             return int(value)
         numeric_shapes = self.shapes if self.kind in ("gain", "number") else tuple(s for s in self.shapes if s)
         if not numeric_shapes:
             expected = {"boolean": "a boolean (true or false)", "choice": f"one of {', '.join(self.choices)}"}
-            raise self._error(f"expected {expected[self.kind]}, got {_type_name(value)}")
+            raise self._error(f"expected {expected[self.kind]}, got {type_name(value)}")
         return self._check_array(value, numeric_shapes, n)
 
     def _error(self, problem: str) -> ParameterError:
@@ -251,8 +253,8 @@ class Parameter:
         if isinstance(value, (str, bytes, Mapping, bool, np.bool_)) or not (
                 _is_real(value) or isinstance(value, (list, tuple, np.ndarray))):
             if self.kind == "gain":
-                raise self._error(f"a gain must be a number, an array or a matrix, got {_type_name(value)}")
-            raise self._error(f"expected numbers: {accepted}, got {_type_name(value)}")
+                raise self._error(f"a gain must be a number, an array or a matrix, got {type_name(value)}")
+            raise self._error(f"expected numbers: {accepted}, got {type_name(value)}")
         try:
             array = np.asarray(value, dtype=float)
         except (TypeError, ValueError):

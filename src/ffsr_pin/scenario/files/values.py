@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ...control.parameters import type_name as type_name  # the one rule, re-exported for the readers
 from ...control.parameters import unknown_key_message
 from ...exceptions import ConfigurationError
 
@@ -27,11 +28,6 @@ class Context:
     def error(self, key: str, message: str) -> ConfigurationError:
         prefix = f"{self.source}: " if self.source else ""
         return ConfigurationError(f"{prefix}{key}: {message}")
-
-
-def type_name(value: Any) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-            dict: "a table"}.get(type(value), type(value).__name__)
 
 
 def is_number(value: Any) -> bool:
