@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 
 from ..control.base import Controller
-from ..control.task_space.observation import ObservingController, observe
+from ..control.task_space.observation import ObservingController, observed_state
+from ..dynamics.configuration import normalized_plant_state
 from ..exceptions import ConfigurationError, ControllerError, ShapeError
 from ..model.robot import SpaceRobot
 from ..trajectories import Reference, Trajectory, guarded
@@ -102,6 +103,8 @@ class Law:
         self.robot = robot  # the TRUE robot of the phase (an observing controller's observation; None: a batch)
         self.observing = controller if robot is not None and isinstance(controller, ObservingController) else None
         self.quiet = False
+        self.frames: tuple[str, ...] | None = None  # the observed frames and their indices (self.observation)
+        self.ids: list[int] = []
 
     def __call__(self, t: float, q_full: np.ndarray, v: np.ndarray, coords: np.ndarray, dq: np.ndarray,
                  ref: Reference) -> np.ndarray:
@@ -109,7 +112,7 @@ class Law:
         joint coordinates, continuous angles unwrapped; ``dq`` the joint rates)."""
         observing = self.observing
         if observing is not None:  # (its errors are the library's: outside the guard of the user's code)
-            obs = observe(self.robot, q_full, v, observing.observes.frames, t=t, q=coords)  # type: ignore[arg-type]
+            obs = self.observation(observing, t, q_full, v, coords)
         try:
             if observing is not None:
                 return np.asarray(observing.compute_observed(t, obs, guarded(ref)), dtype=float)
@@ -119,6 +122,18 @@ class Law:
             return np.asarray(self.controller.compute(t, coords.copy(), dq.copy(), guarded(ref)), dtype=float)
         except Exception as error:  # noqa: BLE001 - user code: stop with what was simulated, say who and when
             raise controller_failure(self.name, t, error, None) from error
+
+
+    def observation(self, observing: ObservingController, t: float, q_full: np.ndarray, v: np.ndarray,
+                    coords: np.ndarray) -> Any:
+        """The observation of the plant's state (checked by the plant's guard: the checks of
+        :func:`~ffsr_pin.control.task_space.observation.observe` are not repeated; its frames are resolved once)."""
+        frames, robot = observing.observes.frames, self.robot
+        assert robot is not None
+        if frames != self.frames:  # the first period (or a law that changed its request)
+            self.frames, self.ids = tuple(frames), [robot.frame_id(name) for name in frames]
+        return observed_state(robot, normalized_plant_state(robot.model, q_full), v, self.frames, self.ids, t=t,
+                              q=coords.copy())
 
 
 def torque_divergence(t: float, tau: np.ndarray) -> Divergence:

@@ -277,7 +277,10 @@ class ClosedLoop:
                       plant: FreeFloatingPlant, controller: Controller) -> None:
         """Row ``k`` of what only some runs log: the controller's internals, the TRUE ``f``, the target."""
         if controller.log_names:
-            self.log.record_internals(k, controller.internals())
+            if type(controller).internals is Controller.internals and controller.batch_size is None:
+                self.log.record_attributes(k, controller, controller.log_names)  # what internals() returns
+            else:
+                self.log.record_internals(k, controller.internals())
         if self.Lambda is not None:
             self.log.record_f(k, [plant.backend], coords, dq, ref, self.Lambda, (0,))
         if self.phases is not None:

@@ -162,6 +162,8 @@ class RunLog:
         self._coords, self._command = self._by_row(self.coords), self._by_row(self.command)
         self._ref_q, self._ref_dq, self._ref_ddq = self.ref[:, 0], self.ref[:, 1], self.ref[:, 2]
         self._internals: dict[str, np.ndarray] = {}
+        self._attribute_names: tuple[str, ...] | None = None  # record_attributes: the names and their row tables
+        self._attribute_tables: list[tuple[np.ndarray, str]] = []
 
     def _by_row(self, table: np.ndarray | None) -> Any:
         return None if table is None else table.swapaxes(0, 1) if self.batch else table[0]
@@ -191,6 +193,18 @@ class RunLog:
                 self.internals[name] = np.empty((self.runs, self._rows, *shape))
                 table = self._internals[name] = self._by_row(self.internals[name])
             table[k] = value
+
+    def record_attributes(self, k: int, source: Any, names: tuple[str, ...]) -> None:
+        """Write row ``k`` of the internals ``names`` of one run, each the attribute of that name of ``source`` (the
+        controller): what :meth:`record_internals` writes of ``{name: np.asarray(getattr(source, name), float)}``,
+        without building that dict each period (each value is converted to float by the assignment)."""
+        if names != self._attribute_names:  # the first row (or a new controller's names): the tables made
+            self.record_internals(k, {name: np.asarray(getattr(source, name), dtype=float) for name in names})
+            self._attribute_names = names
+            self._attribute_tables = [(self._internals[name], name) for name in names]
+            return
+        for table, name in self._attribute_tables:
+            table[k] = getattr(source, name)
 
     def record_f(self, k: int, backends: Sequence[Any], coords: np.ndarray, dq: np.ndarray, ref: Reference,
                  Lambda: Any, running: Sequence[int]) -> None:

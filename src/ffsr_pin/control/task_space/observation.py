@@ -125,18 +125,30 @@ def observe(robot: SpaceRobot, q_full: Any, v: Any, frames: Sequence[str] = (), 
     """
     model = robot.model
     q_full = configuration.normalized_configuration(model, q_full)
-    if not is_checked_vector(v, model.nv):  # the per-step path: a plant's state, already checked
+    if not is_checked_vector(v, model.nv):
         v = as_vector(v, model.nv, "v")
     if q is None:
         coords = robot.joint_coordinates(q_full)
     else:
         coords = (q if is_checked_vector(q, robot.n) else as_vector(q, robot.n, "q")).copy()
-    ids = [robot.frame_id(name) for name in frames]
+    return observed_state(robot, q_full, v, tuple(frames), [robot.frame_id(name) for name in frames], t=t, q=coords)
+
+
+def observed_state(robot: SpaceRobot, q_full: np.ndarray, v: np.ndarray, frames: tuple[str, ...],
+                   ids: Sequence[int], *, t: float, q: np.ndarray) -> Observation:
+    """The :class:`Observation` of a state already checked: what :func:`observe` builds once it has checked its
+    input, and what a loop builds each period from its plant's state (whose guard has checked it: finite, of the
+    model's sizes, unit blocks normalized).
+
+    Args:
+        q_full: ``(nq,)`` normalized; v: ``(nv,)``; q: the joint coordinates ``(n,)``, the observation's own (not
+            copied here); frames, ids: the observed frames and their indices (:meth:`SpaceRobot.frame_id`).
+    """
     # one call of the robot's dynamics backend (the compiled one: one C++ call; the Python one: Pinocchio's
     # bindings through reduction.task_space_terms)
     M, bias, base_jacobian, base_rotation, terms = robot.backend.observation(q_full, v, ids)
     observed = {name: FrameObservation(name, *frame) for name, frame in zip(frames, terms, strict=True)}
-    return Observation(t=float(t), q=coords, dq=v[6:].copy(), base_pose=q_full[:7].copy(),
+    return Observation(t=float(t), q=q, dq=v[6:].copy(), base_pose=q_full[:7].copy(),
                        base_rotation=base_rotation, base_twist=v[:6].copy(), base_jacobian=base_jacobian, M=M,
                        bias=bias, frames=observed)
 

@@ -327,23 +327,27 @@ def path_deviation(
 
 def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
             q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, read_only: bool = False) -> TaskReference:
-    """The reference at ``t``; ``read_only``: the paths' arrays as read-only views (their own arrays untouched;
-    ``q``, ``dq``, ``ddq`` are the caller's to make read-only)."""
+    """The reference at ``t``; ``read_only``: the paths' arrays copied into one new read-only buffer whose rows the
+    reference holds (the paths' own arrays untouched; ``q``, ``dq``, ``ddq`` are the caller's to make read-only)."""
     p, dp, ddp = position.sample(t)
     if orientation is None:
-        R, w, dw = None, np.zeros(3), np.zeros(3)
+        R, w, dw = None, _ZERO3, _ZERO3
     else:
         R, w, dw = orientation.sample(t)
-    if read_only:  # the path's arrays as read-only views (q, dq, ddq: the caller's)
-        p, dp, ddp, w, dw = (_read_only(a) for a in (p, dp, ddp, w, dw))
-        R = None if R is None else _read_only(R)
+    if read_only:  # one copy and one flag per sample (not a view per array): rows p, dp, ddp, w, dw[, R (3)]
+        parts = (p, dp, ddp, w, dw) if R is None else (p, dp, ddp, w, dw, np.ravel(R))
+        task = np.concatenate(parts).reshape(-1, 3)
+        task.flags.writeable = False  # new here: its rows are read-only views
+        p, dp, ddp, w, dw = task[0], task[1], task[2], task[3], task[4]
+        R = None if R is None else task[5:]
+    elif orientation is None:
+        w, dw = np.zeros(3), np.zeros(3)
     return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
 
 
-def _read_only(array: np.ndarray) -> np.ndarray:
-    view = np.asarray(array).view()
-    view.flags.writeable = False
-    return view
+#: The angular terms of a position-only task (read-only: copied into a sample's buffer, or replaced by new zeros).
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 class TaskTrajectory(Trajectory):
