@@ -25,7 +25,7 @@ import json
 import math
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -361,16 +361,14 @@ def arm_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_arm_study(out: Path, families: Sequence[str], cases: int, seed: int, presets: Sequence[str],
-                  workers: int) -> str:
-    """The arm and stress families (``OUT/raw/FAMILY.json`` each) and their table (``OUT/arms_table.md``)."""
-    raw = out / "raw"
-    raw.mkdir(parents=True, exist_ok=True)
-    tasks = [(f, i) for f in families for i in range(arm_case_count(f, cases))]
-    by_family: dict[str, list[dict[str, Any]]] = {f: [] for f in families}
-    start = time.perf_counter()
+def run_in_pool(work: Callable[..., list[dict[str, Any]]], extra: tuple[Any, ...], tasks: Sequence[tuple[str, int]],
+                workers: int, raw: Path, order: Callable[[dict[str, Any]], Any], start: float) -> None:
+    """``work(family, index, *extra)`` (its rows) for every ``(family, index)`` of ``tasks`` in a process pool of
+    ``workers``, a line per finished case (wall time since ``start`` [s]); then ``raw/<family>.json``, the rows of
+    each family sorted by ``order``. The one runner of both studies' seeded cases."""
+    by_family: dict[str, list[dict[str, Any]]] = {f: [] for f, _ in tasks}
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_arm_case, f, i, seed, presets): (f, i) for f, i in tasks}
+        futures = {pool.submit(work, f, i, *extra): (f, i) for f, i in tasks}
         for done, future in enumerate(as_completed(futures), 1):
             family, index = futures[future]
             rows = future.result()
@@ -379,8 +377,18 @@ def run_arm_study(out: Path, families: Sequence[str], cases: int, seed: int, pre
             print(f"[{done}/{len(tasks)} cases, {time.perf_counter() - start:.0f} s] {family} {index}: "
                   f"max|e| [mrad] {summary}", flush=True)
     for family, rows in by_family.items():
-        rows.sort(key=lambda r: (r["case"], r["preset"]))
+        rows.sort(key=order)
         atomic_write_text(raw / f"{family}.json", json.dumps(rows, indent=1, default=float))
+
+
+def run_arm_study(out: Path, families: Sequence[str], cases: int, seed: int, presets: Sequence[str],
+                  workers: int) -> str:
+    """The arm and stress families (``OUT/raw/FAMILY.json`` each) and their table (``OUT/arms_table.md``)."""
+    raw = out / "raw"
+    raw.mkdir(parents=True, exist_ok=True)
+    tasks = [(f, i) for f in families for i in range(arm_case_count(f, cases))]
+    run_in_pool(run_arm_case, (seed, presets), tasks, workers, raw, lambda r: (r["case"], r["preset"]),
+                time.perf_counter())
     everything = [r for f in ARM_FAMILIES + STRESS_FAMILIES if (raw / f"{f}.json").exists()
                   for r in json.loads((raw / f"{f}.json").read_text())]
     text = arm_table(everything)

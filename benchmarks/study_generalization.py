@@ -64,7 +64,6 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +77,7 @@ from study_arms import (  # benchmarks/study_arms.py: issue 20's families, and t
     Shifted,
     quintic_moves,
     run_arm_study,
+    run_in_pool,
 )
 
 from ffsr_pin import metrics, scenarios
@@ -453,19 +453,8 @@ def run_case_families(args: argparse.Namespace, families: list[str], presets: li
     tasks = [(f, i) for f in families if f != "plant" for i in range(case_count(f, args.quick))]
     if not tasks:
         return
-    by_family: dict[str, list[dict[str, Any]]] = {f: [] for f in families if f != "plant"}
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = {pool.submit(run_case, f, i, args.quick, args.seed, presets): (f, i) for f, i in tasks}
-        for done, future in enumerate(as_completed(futures), 1):
-            family, index = futures[future]
-            rows = future.result()
-            by_family[family].extend(rows)
-            summary = ", ".join(f"{r['preset']} {1e3 * r['max_error']:.2f}" for r in rows)
-            print(f"[{done}/{len(tasks)} cases, {time.perf_counter() - start:.0f} s] {family} {index}: "
-                  f"max|e| [mrad] {summary}", flush=True)
-    for family, rows in by_family.items():
-        rows.sort(key=lambda r: (r["case"], presets.index(r["preset"])))
-        atomic_write_text(raw / f"{family}.json", json.dumps(rows, indent=1, default=float))
+    run_in_pool(run_case, (args.quick, args.seed, presets), tasks, args.workers, raw,
+                lambda r: (r["case"], presets.index(r["preset"])), start)
 
 
 def write_study(args: argparse.Namespace, argv: list[str] | None, presets: list[str], samples: int,
