@@ -35,12 +35,11 @@ from ..model.robot import SpaceRobot
 from ..results import SimulationResult
 from ..trajectories import Trajectory
 from ..validation import as_vector
-from .core import Divergence, Guard, Law, checked_timing, progress_bar, torque_divergence
+from .core import Divergence, Guard, Law, checked_timing, running, torque_divergence
 from .options import DEFAULT_MAX_JOINT_VELOCITY, SimOptions, call_options
 from .plant import FreeFloatingPlant, step_coefficients
 from .plant import torque_limits as plant_torque_limits
 from .record import RunLog, assemble_result
-from .threads import single_threaded
 
 #: What one run of a batch ends as: its result, or its divergence (``error.partial`` holds the result so far).
 RunOutcome = SimulationResult | SimulationDiverged
@@ -179,19 +178,13 @@ class BatchLoop:
 
     def run(self, Q: np.ndarray, V: np.ndarray, coords: np.ndarray) -> list[RunOutcome]:
         """Every run from ``(Q, V)``: one outcome per run (a law that raises stops them all: ControllerError)."""
-        self.controller.reset()
-        bar = progress_bar(self.steps, self.options.progress)
-        pools = single_threaded()  # small arrays: a BLAS thread pool only fights other processes (threads.py)
-        start = time.perf_counter()
-        try:
-            self.periods(Q, V, coords, bar)
-        except ControllerError as error:  # every run up to then
-            error.partial = self.results((time.perf_counter() - start) / self.runs)
-            raise
-        finally:
-            pools.restore_original_limits()
-            if bar is not None:
-                bar.close()
+        with running(self.controller, self.steps, self.options.progress) as bar:
+            start = time.perf_counter()
+            try:
+                self.periods(Q, V, coords, bar)
+            except ControllerError as error:  # every run up to then
+                error.partial = self.results((time.perf_counter() - start) / self.runs)
+                raise
         outcomes: list[RunOutcome] = []
         for b, result in enumerate(self.results((time.perf_counter() - start) / self.runs)):
             if b in self.failures:

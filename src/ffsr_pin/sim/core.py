@@ -14,6 +14,8 @@ import math
 import os
 import sys
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,7 @@ from ..dynamics.configuration import normalized_plant_state
 from ..exceptions import ConfigurationError, ControllerError, ShapeError
 from ..model.robot import SpaceRobot
 from ..trajectories import Reference, Trajectory, guarded
+from .threads import single_threaded
 
 #: What stopped a run: ``(message, time [s], quantity)``, the fields of a
 #: :class:`~ffsr_pin.exceptions.SimulationDiverged`.
@@ -215,5 +218,22 @@ def progress_bar(total: int, enabled: bool | None) -> Any:
     return tqdm(total=total, unit="step", desc="simulate", leave=False, mininterval=0.5)
 
 
+@contextmanager
+def running(controller: Controller, steps: int, progress: bool | None) -> Iterator[Any]:
+    """What both loops hold around their control periods: the controller reset, the progress bar of ``steps``
+    periods (:func:`progress_bar`, yielded, or ``None``), every BLAS/OpenMP pool at one thread (small arrays: a
+    thread pool only fights other processes, :mod:`ffsr_pin.sim.threads`); the pools given back and the bar closed
+    however the periods end."""
+    controller.reset()
+    bar = progress_bar(steps, progress)
+    pools = single_threaded()
+    try:
+        yield bar
+    finally:
+        pools.restore_original_limits()
+        if bar is not None:
+            bar.close()
+
+
 __all__ = ["Divergence", "Guard", "Law", "checked_timing", "control_periods", "controller_failure",
-           "progress_bar", "state_divergence", "target_divergence", "torque_divergence"]
+           "progress_bar", "running", "state_divergence", "target_divergence", "torque_divergence"]

@@ -32,7 +32,7 @@ from ..model.robot import SpaceRobot
 from ..results import SimulationResult
 from ..trajectories import Trajectory
 from ..validation import as_vector
-from .core import Guard, Law, progress_bar, target_divergence, torque_divergence
+from .core import Guard, Law, running, target_divergence, torque_divergence
 from .core import checked_timing as checked_timing  # re-exported: the callers that import them from this module
 from .core import control_periods as control_periods
 from .core import controller_failure as controller_failure
@@ -50,7 +50,6 @@ from .plant import urdf_joint_friction as urdf_joint_friction
 from .record import RunLog
 from .record import assemble_result as assemble_result
 from .target import Target
-from .threads import single_threaded
 
 
 def simulate(
@@ -210,20 +209,14 @@ class ClosedLoop:
     def run(self, q_full: np.ndarray, v: np.ndarray, coords: np.ndarray) -> SimulationResult:
         """The run from ``(q_full, v)`` (``coords``: its joint coordinates): its result, or the divergence that
         stopped it with ``partial`` filled in."""
-        self.controller.reset()
-        bar = progress_bar(self.steps, self.options.progress)
-        pools = single_threaded()  # small arrays: a BLAS thread pool only fights other processes (threads.py)
-        start = time.perf_counter()
-        try:
-            self.periods(q_full, v, coords, bar)
-        except (SimulationDiverged, EventError) as error:  # the result up to the last good sample
-            if error.partial is None:
-                error.partial = self.finish(time.perf_counter() - start)
-            raise
-        finally:
-            pools.restore_original_limits()
-            if bar is not None:
-                bar.close()
+        with running(self.controller, self.steps, self.options.progress) as bar:
+            start = time.perf_counter()
+            try:
+                self.periods(q_full, v, coords, bar)
+            except (SimulationDiverged, EventError) as error:  # the result up to the last good sample
+                if error.partial is None:
+                    error.partial = self.finish(time.perf_counter() - start)
+                raise
         return self.finish(time.perf_counter() - start)
 
     def periods(self, q_full: np.ndarray, v: np.ndarray, coords: np.ndarray, bar: Any) -> None:
