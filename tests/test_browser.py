@@ -108,9 +108,10 @@ def _orange_pixels(image: np.ndarray) -> int:
     return int(np.sum((r > 140) & (r - b > 90) & (g > 0.35 * r) & (g < 0.8 * r)))
 
 
+PLAYBACK_CLOCK = "viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0)"  # [s] of the result
 TRAILS_SCRIPT = """() => {
     const trails = viewer.scene_tree.find(["meshcat", "ffsr", "trails"]);
-    const clock = viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0);
+    const clock = """ + PLAYBACK_CLOCK + """;
     const shown = {};
     for (const [name, tree] of Object.entries(trails.children)) {
         shown[name] = Object.keys(tree.children).sort().map(piece => tree.children[piece].object.visible);
@@ -131,7 +132,7 @@ def test_trails_grow_while_the_playback_plays_by_itself(browser_page: tuple[Any,
     no piece was ever shown while playing.)"""
     page, errors = browser_page
     assert page.evaluate("viewer.animator.playing")
-    page.wait_for_function("viewer.animator.actions.reduce((a, b) => Math.max(a, b.time), 0) > 3.0",
+    page.wait_for_function(f"{PLAYBACK_CLOCK} > 3.0",
                            timeout=TIMEOUT_MS)
     clock, shown = page.evaluate(TRAILS_SCRIPT)
     page.add_style_tag(content="#ffsr-overlay, .dg.main { display: none !important; }")
@@ -223,7 +224,9 @@ def test_live_view_command_moves_in_chromium(playwright: Any, tmp_path: Path) ->
                                    timeout=TIMEOUT_MS)
             page.add_style_tag(content=".dg.main { display: none !important; }")  # the scene's pixels only
             before, shot_before = _visual_positions(page, names), page.screenshot()
-            page.wait_for_timeout(1500)
+            # 1.5 s of PLAYBACK time, not of wall time: a loaded machine renders fewer frames, not a slower robot
+            start, _ = page.evaluate(TRAILS_SCRIPT)
+            page.wait_for_function(f"{PLAYBACK_CLOCK} >= {start + 1.5}", timeout=TIMEOUT_MS)
             after, shot_after = _visual_positions(page, names), page.screenshot()
             clock, shown = page.evaluate(TRAILS_SCRIPT)  # while it plays: the trails passed so far are shown
         finally:
@@ -235,11 +238,11 @@ def test_live_view_command_moves_in_chromium(playwright: Any, tmp_path: Path) ->
         assert errors == [], errors
         assert shown and all(sum(visible) >= 5 for visible in shown.values()), (clock, shown)
         moved = float(np.abs(after - before).max())
-        assert moved > 1e-2, f"the robot did not move in 1.5 s (largest change {moved:.2e} m)"
+        assert moved > 1e-2, f"the robot did not move in 1.5 s of playback (largest change {moved:.2e} m)"
         for image in (early, late):
             assert _orange_pixels(image) >= MIN_ROBOT_PIXELS, f"robot not visible ({_orange_pixels(image)} px)"
         changed = int(np.sum(np.abs(early - late).max(axis=2) > 40))
-        assert changed >= MIN_CHANGED_PIXELS, f"only {changed} pixels differ 1.5 s apart"
+        assert changed >= MIN_CHANGED_PIXELS, f"only {changed} pixels differ 1.5 s of playback apart"
 
         command.process.send_signal(signal.SIGTERM)
         command.process.wait(timeout=20)
