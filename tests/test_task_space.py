@@ -270,6 +270,27 @@ def test_slerp_orientation_is_the_geodesic_with_world_angular_velocity() -> None
         SlerpOrientation(2 * R0, R1, 1.0)
 
 
+def test_a_held_orientation_is_exactly_its_start_at_every_instant() -> None:
+    """``goal == start`` is decided once (``held``): R is the start bitwise and the rates are exact zeros, though the
+    rotation vector log(R0^T R0) of the same rotation is not exactly zero in floating point (a slerp by it would
+    move R by rounding). Through the [task] table's ``orientation = "hold"`` too, in the sampled reference."""
+    R0 = pin.exp3(np.random.default_rng(8).standard_normal(3))
+    assert np.array(pin.log3(R0.T @ R0)).any()  # the float test it replaces: not zero for this R0
+    held = SlerpOrientation(R0, R0.copy(), 1.0, 0.1)
+    moving = SlerpOrientation(R0, pin.exp3(np.array([0.0, 0.0, 1e-3])) @ R0, 1.0)
+    assert held.held and not moving.held
+    for t in (0.0, 0.35, 0.6, 2.0):
+        R, w, dw = held.sample(t)
+        assert np.array_equal(R, R0) and not w.any() and not dw.any()
+    trajectory = load_scenario(ROOT / "examples" / "panda_task_space.toml").trajectory
+    assert isinstance(trajectory, TaskTrajectory) and trajectory.orientation is not None
+    assert trajectory.orientation.held
+    for t in (0.0, 1.3, 7.9):
+        ref = trajectory.sample(t)
+        assert np.array_equal(ref.rotation, trajectory.orientation.start)
+        assert not ref.angular_velocity.any() and not ref.angular_acceleration.any()
+
+
 @pytest.mark.parametrize("name", ARMS)
 def test_joint_reference_from_ik_moves_the_frame_along_the_path_on_the_free_floating_robot(name: str) -> None:
     """Computed torque on the TRUE model tracking the IK's joint reference puts the EE on the Cartesian path."""

@@ -41,6 +41,16 @@ def task_gain(value: Any, m: int, name: str) -> np.ndarray:
     return cached_gain(array, m, name)
 
 
+def task_gain_product(value: Any, x: np.ndarray, name: str) -> np.ndarray:
+    """``task_gain(value, m, name) @ x`` ``(m,)`` for ``x`` ``(m,)``: a scalar gain (checked as :func:`task_gain`
+    checks it) as the product by that scalar, bitwise what the product by its diagonal matrix gives for a finite
+    ``x`` (one rounded product per entry, the other terms exact zeros), without the matrix product's per-call cost."""
+    matrix = task_gain(value, len(x), name)
+    if type(value) is float:
+        return value * x
+    return matrix.dot(x)
+
+
 def cached_gain(value: Any, n: int, name: str) -> np.ndarray:
     """:func:`~ffsr_pin.control.base.gain` of ``value`` (read-only), checked once per distinct value: the laws
     read their gains every control period, and the check (an eigen-decomposition) cost more than the law."""
@@ -126,7 +136,7 @@ class TaskSpaceController(ObservingController):
         self.ee_position, self.ee_position_ref = frame.position, ref.position
         self.ee_rotation = frame.rotation
         self.ee_rotation_ref = _NAN_ROTATION if ref.rotation is None else ref.rotation
-        self.task_error = math.sqrt(float(e @ e))
+        self.task_error = math.sqrt(e.dot(e))  # (a NumPy float: math.sqrt takes it as it is)
         return ref, frame, frame.jacobian[:m], e, frame.twist[:m]
 
     def _posture_rate(self, obs: Observation) -> np.ndarray:

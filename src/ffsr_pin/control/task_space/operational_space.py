@@ -20,7 +20,7 @@ from ...trajectories import Reference
 from ..base import Controller
 from ..parameters import TORQUE_LIMIT, Parameter, check_values
 from ..registry import register_controller
-from .law import TaskSpaceController, task_gain
+from .law import TaskSpaceController, task_gain_product
 from .observation import Observation
 from .task_parameters import NONNEGATIVE, POSTURE, TASK_GAIN_SHAPES, task_frame, task_sized
 
@@ -62,7 +62,7 @@ class OperationalSpaceController(TaskSpaceController):
         _, MinvJT, info = dposv(M, J.T)
         if info != 0:
             raise np.linalg.LinAlgError(f"M* is not positive definite (LAPACK dposv info {info})")
-        A = J @ MinvJT
+        A = J.dot(MinvJT)  # (ndarray.dot: the BLAS call of @, without the ufunc's per-call cost; bitwise the same)
         if self.regularization:
             A = A + self.regularization * np.eye(len(A))
         return MinvJT, A
@@ -75,20 +75,21 @@ class OperationalSpaceController(TaskSpaceController):
     def compute_observed(self, t: float, obs: Observation, ref: Reference) -> np.ndarray:
         task_ref, frame, J, e, xdot = self._task(obs, ref)
         m = len(e)
-        a_cmd = (task_ref.task_acceleration + task_gain(self.Kd_task, m, "Kd_task") @ (task_ref.twist - xdot)
-                 + task_gain(self.Kp_task, m, "Kp_task") @ e)
+        a_cmd = (task_ref.task_acceleration + task_gain_product(self.Kd_task, task_ref.twist - xdot, "Kd_task")
+                 + task_gain_product(self.Kp_task, e, "Kp_task"))
         self.task_acceleration_command = a_cmd if m == 6 else np.concatenate([a_cmd, np.full(6 - m, np.nan)])
         assert self.posture is not None
         posture = self.posture_stiffness * (self.posture - obs.q) - self.posture_damping * obs.dq  # (n,) [rad/s^2]
-        tau0 = obs.M @ posture
+        M = obs.M
+        tau0 = M.dot(posture)  # (ndarray.dot here: the BLAS calls of @, bitwise, at a fraction of its per-call cost)
         # J^T F + N_d^T tau0 with F = Lambda* (a_cmd - drift) and N_d^T = I - J^T Jbar^T, Jbar^T = Lambda* J M*^-1:
         # J^T Lambda* (a_cmd - drift - J posture) + tau0, one solve with A = Lambda*^-1 instead of its inverse.
-        MinvJT, A = self._projected(obs.M, J)
-        rhs = a_cmd - frame.drift[:m] - J @ posture
+        _, A = self._projected(M, J)
+        rhs = a_cmd - frame.drift[:m] - J.dot(posture)
         _, y, info = dposv(A, rhs)
         if info != 0:  # A numerically not positive definite (at a singularity): LU, which raises if singular
             y = np.linalg.solve(A, rhs)
-        return self.saturate(J.T @ y + obs.bias + tau0)
+        return self.saturate(y.dot(J) + obs.bias + tau0)  # y J = J^T y
 
 
 #: ``operational_space``: :class:`OperationalSpaceController`.

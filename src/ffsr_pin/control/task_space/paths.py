@@ -133,19 +133,25 @@ class CirclePath(CartesianPath):
 class SlerpOrientation:
     r"""Geodesic on SO(3) from ``start`` to ``goal`` (``(3, 3)`` rotations) with quintic timing.
 
-    ``start == goal`` holds a constant orientation. ``sample(t)`` gives
-    ``(R (3, 3), omega (3,), domega (3,))``, angular velocity and acceleration in world axes.
+    ``sample(t)`` gives ``(R (3, 3), omega (3,), domega (3,))``, angular velocity and acceleration in world axes.
+
+    Attributes:
+        held: ``goal`` equals ``start`` (element for element): a constant orientation, ``R = start`` exactly and zero
+            rates at every ``t``. Decided here, once: the rotation vector :math:`\log(R_0^T R_0)` is not exactly zero
+            in floating point (``~1e-16``), and a slerp by it would move ``R`` by rounding at every sample.
     """
 
     def __init__(self, start: Any, goal: Any, duration: float, t0: float = 0.0) -> None:
         self.start = _rotation(start, "start")
         self.goal = _rotation(goal, "goal")
-        self.axis_angle = np.array(pin.log3(self.start.T @ self.goal))  # body-axis rotation vector
+        self.held = bool(np.array_equal(self.start, self.goal))
+        # body-axis rotation vector (a held orientation: exactly zero)
+        self.axis_angle = np.zeros(3) if self.held else np.array(pin.log3(self.start.T @ self.goal))
         self.world_axis_angle = self.start @ self.axis_angle
         self.duration, self.t0 = _positive(duration, "duration"), float(t0)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if not self.axis_angle.any():  # a held orientation (start == goal)
+        if self.held:
             return self.start.copy(), np.zeros(3), np.zeros(3)
         s, ds, dds = quintic_timing(t, self.duration, self.t0)
         return self.start @ pin.exp3(s * self.axis_angle), ds * self.world_axis_angle, dds * self.world_axis_angle
@@ -203,7 +209,7 @@ def task_error(position: np.ndarray, rotation: np.ndarray, ref: TaskReference) -
     e_p = ref.position - position
     if ref.rotation is None:
         return e_p
-    return np.concatenate([e_p, pin.log3(ref.rotation @ rotation.T)])
+    return np.concatenate([e_p, pin.log3(ref.rotation.dot(rotation.T))])  # (.dot: @'s BLAS call, bitwise)
 
 
 def damped_pseudo_inverse(J: np.ndarray, damping: float, threshold: float = 0.0) -> np.ndarray:
@@ -332,10 +338,12 @@ def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation |
     p, dp, ddp = position.sample(t)
     if orientation is None:
         R, w, dw = None, _ZERO3, _ZERO3
+    elif read_only and orientation.held:  # its own start and zero rates, copied into the buffer below
+        R, w, dw = orientation.start, _ZERO3, _ZERO3
     else:
         R, w, dw = orientation.sample(t)
     if read_only:  # one copy and one flag per sample (not a view per array): rows p, dp, ddp, w, dw[, R (3)]
-        parts = (p, dp, ddp, w, dw) if R is None else (p, dp, ddp, w, dw, np.ravel(R))
+        parts = (p, dp, ddp, w, dw) if R is None else (p, dp, ddp, w, dw, R.ravel())
         task = np.concatenate(parts).reshape(-1, 3)
         task.flags.writeable = False  # new here: its rows are read-only views
         p, dp, ddp, w, dw = task[0], task[1], task[2], task[3], task[4]
