@@ -4,6 +4,7 @@ state without re-checking it, the controller's internals recorded attribute by a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -14,8 +15,8 @@ import pytest
 
 from ffsr_pin import scenarios, simulate
 from ffsr_pin.control.task_space import OperationalSpaceController
-from ffsr_pin.control.task_space.observation import Observation, observe
-from ffsr_pin.control.task_space.paths import CirclePath, LinePath, SlerpOrientation, TaskTrajectory
+from ffsr_pin.control.task_space.observation import FrameObservation, Observation, observe
+from ffsr_pin.control.task_space.paths import CirclePath, LinePath, SlerpOrientation, TaskReference, TaskTrajectory
 from ffsr_pin.scenario.files.reader import load_scenario
 from ffsr_pin.sim.record import RunLog
 from ffsr_pin.trajectories import Reference
@@ -54,8 +55,19 @@ def test_a_task_sample_holds_the_paths_own_values_read_only_and_leaves_the_paths
         for got, want in ((ref.position, p), (ref.velocity, dp), (ref.acceleration, ddp),
                           (ref.angular_velocity, w), (ref.angular_acceleration, dw)):
             assert got.shape == want.shape and np.array_equal(got, want)  # bitwise: copied, not recomputed
+        # [linear; angular]: the cached views of the sample's buffer are the concatenations (the properties'
+        # definition); a position task's are its linear parts themselves
+        if posed:
+            assert np.array_equal(ref.twist, np.concatenate([dp, w]))
+            assert np.array_equal(ref.task_acceleration, np.concatenate([ddp, dw]))
+        else:
+            assert ref.twist is ref.velocity and ref.task_acceleration is ref.acceleration
+        # built field by field at once (not through __init__): every field of the dataclass, and nothing else but
+        # the two cached properties
+        assert set(vars(ref)) - {"twist", "task_acceleration"} == {f.name for f in dataclasses.fields(TaskReference)}
         arrays = [ref.q, ref.dq, ref.ddq, ref.position, ref.velocity, ref.acceleration, ref.angular_velocity,
-                  ref.angular_acceleration] + ([] if ref.rotation is None else [ref.rotation])
+                  ref.angular_acceleration, ref.twist, ref.task_acceleration] + (
+                      [] if ref.rotation is None else [ref.rotation])
         for array in arrays:
             assert not array.flags.writeable
             with pytest.raises(ValueError, match="read-only"):
@@ -97,6 +109,8 @@ def test_the_loops_observation_is_observe_of_the_recorded_state() -> None:
         velocity = np.concatenate([seen.base_twist, seen.dq])
         want = observe(robot, q_full[k], velocity, ("end_effector",), t=result.t[k], q=result.q[k])
         assert np.array_equal(seen.dq, result.dq[k])  # (its base pose: the recorded one normalized, as observe's)
+        assert set(vars(seen)) == {f.name for f in dataclasses.fields(Observation)}  # built field by field at once
+        assert set(vars(seen.frame("end_effector"))) == {f.name for f in dataclasses.fields(FrameObservation)}
         for name in ("q", "dq", "base_pose", "base_rotation", "base_twist", "base_jacobian", "M", "bias"):
             assert np.array_equal(getattr(seen, name), getattr(want, name)), name
         for name in ("position", "rotation", "twist", "jacobian", "drift"):

@@ -33,7 +33,8 @@ def test_a_task_trajectory_samples_its_ik_spline_and_hands_out_read_only_arrays(
         assert not ref.dq.any() and not ref.ddq.any()
     ref = trajectory.sample(1.0)
     arrays = [v for v in ref.__dict__.values() if isinstance(v, np.ndarray)]
-    assert len(arrays) == 9 and not any(a.flags.writeable for a in arrays)
+    # the nine array fields and the two cached [linear; angular] views (twist, task_acceleration)
+    assert len(arrays) == 11 and not any(a.flags.writeable for a in arrays)
     assert guarded(ref) is ref
     with pytest.raises(ValueError, match="read-only"):
         ref.position[0] = 0.0

@@ -147,10 +147,20 @@ def observed_state(robot: SpaceRobot, q_full: np.ndarray, v: np.ndarray, frames:
     # one call of the robot's dynamics backend (the compiled one: one C++ call; the Python one: Pinocchio's
     # bindings through reduction.task_space_terms)
     M, bias, base_jacobian, base_rotation, terms = robot.backend.observation(q_full, v, ids)
-    observed = {name: FrameObservation(name, *frame) for name, frame in zip(frames, terms, strict=True)}
-    return Observation(t=float(t), q=q, dq=v[6:].copy(), base_pose=q_full[:7].copy(),
-                       base_rotation=base_rotation, base_twist=v[:6].copy(), base_jacobian=base_jacobian, M=M,
-                       bias=bias, frames=observed)
+    # The frozen dataclasses' fields set at once (their __init__ sets them one by one through object.__setattr__, a
+    # tenth of a period's Python), as trajectories.own_copy sets a reference's; the joint rates and the base twist
+    # are the two parts of one copy of v.
+    observed = {}
+    for name, (position, rotation, twist, jacobian, drift) in zip(frames, terms, strict=True):
+        observed[name] = frame = object.__new__(FrameObservation)
+        frame.__dict__.update(name=name, position=position, rotation=rotation, twist=twist, jacobian=jacobian,
+                              drift=drift)
+    velocity = v.copy()
+    observation = object.__new__(Observation)
+    observation.__dict__.update(t=float(t), q=q, dq=velocity[6:], base_pose=q_full[:7].copy(),
+                                base_rotation=base_rotation, base_twist=velocity[:6], base_jacobian=base_jacobian,
+                                M=M, bias=bias, frames=observed)
+    return observation
 
 
 class ObservingController(Controller):

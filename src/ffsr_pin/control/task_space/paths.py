@@ -27,6 +27,7 @@ gives :math:`q_d, \dot q_d, \ddot q_d`.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -126,7 +127,7 @@ class CirclePath(CartesianPath):
         # radial = c u + sn w, tangent = -sn u + c w: the three rows in the basis [u; w] (one product)
         weights = np.array([[r * c, r * sn], [-r * dtheta * sn, r * dtheta * c],
                             [-r * (ddtheta * sn + dtheta * dtheta * c), r * (ddtheta * c - dtheta * dtheta * sn)]])
-        rows = weights @ self._basis
+        rows = weights.dot(self._basis)  # (ndarray.dot: @'s BLAS call, bitwise, without its per-call cost)
         return self.centre + rows[0], rows[1], rows[2]
 
 
@@ -190,12 +191,13 @@ class TaskReference(Reference):
         """6 for a pose task, 3 for a position-only task."""
         return 3 if self.rotation is None else 6
 
-    @property
+    # (cached: a TaskTrajectory's sample holds them already, as views of its buffer; see _sample)
+    @functools.cached_property
     def twist(self) -> np.ndarray:
         """Desired ``[linear; angular]`` velocity, ``(dimension,)``."""
         return self.velocity if self.rotation is None else np.concatenate([self.velocity, self.angular_velocity])
 
-    @property
+    @functools.cached_property
     def task_acceleration(self) -> np.ndarray:
         """Desired ``[linear; angular]`` acceleration, ``(dimension,)``."""
         if self.rotation is None:
@@ -333,7 +335,7 @@ def path_deviation(
 
 def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
             q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, read_only: bool = False) -> TaskReference:
-    """The reference at ``t``; ``read_only``: the paths' arrays copied into one new read-only buffer whose rows the
+    """The reference at ``t``; ``read_only``: the paths' arrays copied into one new read-only buffer whose parts the
     reference holds (the paths' own arrays untouched; ``q``, ``dq``, ``ddq`` are the caller's to make read-only)."""
     p, dp, ddp = position.sample(t)
     if orientation is None:
@@ -342,15 +344,23 @@ def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation |
         R, w, dw = orientation.start, _ZERO3, _ZERO3
     else:
         R, w, dw = orientation.sample(t)
-    if read_only:  # one copy and one flag per sample (not a view per array): rows p, dp, ddp, w, dw[, R (3)]
-        parts = (p, dp, ddp, w, dw) if R is None else (p, dp, ddp, w, dw, R.ravel())
-        task = np.concatenate(parts).reshape(-1, 3)
-        task.flags.writeable = False  # new here: its rows are read-only views
-        p, dp, ddp, w, dw = task[0], task[1], task[2], task[3], task[4]
-        R = None if R is None else task[5:]
-    elif orientation is None:
-        w, dw = np.zeros(3), np.zeros(3)
-    return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
+    if not read_only:
+        if orientation is None:
+            w, dw = np.zeros(3), np.zeros(3)
+        return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
+    # one copy and one flag per sample (not a view per array): [p, dp, w, ddp, dw(, R)] (15,) or (24,), so that the
+    # twist [dp; w] and the task acceleration [ddp; dw] of a pose task are views of it too (no array built for them)
+    task = np.concatenate((p, dp, w, ddp, dw) if R is None else (p, dp, w, ddp, dw, R.ravel()))
+    task.flags.writeable = False  # new here: its parts are read-only views
+    # the frozen dataclass's fields set at once, as own_copy sets them (its __init__ sets them one by one through
+    # object.__setattr__, which cost more than the rest of the sample), with its cached twist and task acceleration
+    ref = object.__new__(TaskReference)
+    ref.__dict__.update(q=q, dq=dq, ddq=ddq, frame=frame, position=task[0:3], velocity=task[3:6],
+                        acceleration=task[9:12], rotation=None if R is None else task[15:24].reshape(3, 3),
+                        angular_velocity=task[6:9], angular_acceleration=task[12:15])
+    if R is not None:  # (a position task's are its velocity and acceleration: the properties return them)
+        ref.__dict__.update(twist=task[3:9], task_acceleration=task[9:15])
+    return ref
 
 
 #: The angular terms of a position-only task (read-only: copied into a sample's buffer, or replaced by new zeros).
@@ -396,13 +406,14 @@ class TaskTrajectory(Trajectory):
 
         spline = CubicSpline(self.times, self.q_table, axis=0, bc_type="clamped")
         # its pieces, evaluated here per sample (three scipy calls cost more than the task-space law): on piece i,
-        # [q; dq; ddq] (3, n) = pieces[i] @ [x^3, x^2, x, 1] with x = t - x_i
+        # [q; dq; ddq] (3 n,) = pieces[i] (3 n, 4) @ [x^3, x^2, x, 1] with x = t - x_i (one matrix-vector product)
         c0, c1, c2, c3 = spline.c  # (T - 1, n) each: q = c0 x^3 + c1 x^2 + c2 x + c3
         zero = np.zeros_like(c0)
         self._breaks: list[float] = spline.x.tolist()
         self._pieces = np.ascontiguousarray(np.stack([np.stack([c0, c1, c2, c3], axis=-1),
                                                       np.stack([zero, 3.0 * c0, 2.0 * c1, c2], axis=-1),
-                                                      np.stack([zero, zero, 6.0 * c0, 2.0 * c1], axis=-1)], axis=1))
+                                                      np.stack([zero, zero, 6.0 * c0, 2.0 * c1], axis=-1)],
+                                                     axis=1)).reshape(len(c0), 3 * self.n, 4)
 
     @property
     def dimension(self) -> int:
@@ -417,7 +428,7 @@ class TaskTrajectory(Trajectory):
         tc = min(max(t, 0.0), breaks[-1])
         i = min(max(bisect.bisect_right(breaks, tc) - 1, 0), len(breaks) - 2)  # x_i <= tc < x_{i+1} (last: <=)
         x = tc - breaks[i]
-        joint = self._pieces[i] @ np.array([x * x * x, x * x, x, 1.0])  # (3, n): q, dq, ddq
+        joint = self._pieces[i].dot(np.array([x * x * x, x * x, x, 1.0])).reshape(3, self.n)  # q, dq, ddq
         if tc != t:  # held
             joint[1:] = 0.0
         joint.flags.writeable = False  # new here: its rows are read-only views
