@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from ffsr_pin.control.task_space import (
     task_summary,
 )
 from ffsr_pin.control.task_space.paths import IK_TOLERANCE
+from ffsr_pin.exceptions import FfsrPinError
 from ffsr_pin.scenario.files.reader import load_scenario, load_spec, validate_spec
 from ffsr_pin.sim.loop import FreeFloatingPlant
 from urdf_factory import random_chain_urdf
@@ -597,6 +599,24 @@ def test_a_position_task_gain_is_refused_for_a_pose_task_under_its_name() -> Non
             scenario.controller(preset, **{key: [1.0, 2.0, 3.0]})
     assert np.allclose(task_scenario().controller("resolved_rate", rate_gain=[1.0, 2.0, 3.0]).rate_gain,
                        [1.0, 2.0, 3.0])  # fine for the position task
+
+
+def test_a_task_gain_product_is_the_gain_matrix_times_the_vector_bitwise() -> None:
+    """A valid scalar gain is multiplied as a scalar, any other through its matrix: both give task_gain(...) @ x
+    exactly (finite x over many magnitudes), and a bad gain is refused with task_gain's error."""
+    from ffsr_pin.control.task_space.law import task_gain, task_gain_product
+
+    rng = np.random.default_rng(22)
+    for m in (3, 6):
+        for value in (40.0, 1e-7, 3.3e5, rng.uniform(0.1, 100.0, 6), rng.uniform(0.1, 100.0, m), 7):
+            for _ in range(200):
+                x = rng.standard_normal(m) * 10.0 ** rng.uniform(-12, 12, m)
+                assert np.array_equal(task_gain_product(value, x, "Kp_task"), task_gain(value, m, "Kp_task") @ x)
+    for bad in (-1.0, 0.0, math.nan, math.inf):
+        with pytest.raises(FfsrPinError) as want:
+            task_gain(bad, 6, "Kp_task")
+        with pytest.raises(type(want.value), match=re.escape(str(want.value))):
+            task_gain_product(bad, np.ones(6), "Kp_task")
 
 
 def test_an_option_may_not_reuse_a_shared_gains_name_with_another_meaning() -> None:

@@ -130,7 +130,8 @@ class Law:
     def observation(self, observing: ObservingController, t: float, q_full: np.ndarray, v: np.ndarray,
                     coords: np.ndarray) -> Any:
         """The observation of the plant's state (checked by the plant's guard: the checks of
-        :func:`~ffsr_pin.control.task_space.observation.observe` are not repeated; its frames are resolved once)."""
+        :func:`~ffsr_pin.control.task_space.observation.observe` are not repeated; its frames are resolved once),
+        made of new arrays (the normalized configuration and the coordinates: copies the observation owns)."""
         frames, robot = observing.observes.frames, self.robot
         assert robot is not None
         if frames != self.frames:  # the first period (or a law that changed its request)

@@ -42,13 +42,13 @@ def task_gain(value: Any, m: int, name: str) -> np.ndarray:
 
 
 def task_gain_product(value: Any, x: np.ndarray, name: str) -> np.ndarray:
-    """``task_gain(value, m, name) @ x`` ``(m,)`` for ``x`` ``(m,)``: a scalar gain (checked as :func:`task_gain`
-    checks it) as the product by that scalar, bitwise what the product by its diagonal matrix gives for a finite
-    ``x`` (one rounded product per entry, the other terms exact zeros), without the matrix product's per-call cost."""
-    matrix = task_gain(value, len(x), name)
-    if type(value) is float:
+    """``task_gain(value, m, name) @ x`` ``(m,)`` for ``x`` ``(m,)``. A valid scalar gain (positive and finite: what
+    :func:`task_gain` checks of a scalar) is the product by that scalar, bitwise what the product by its diagonal
+    matrix gives for a finite ``x`` (one rounded product per entry, the other terms exact zeros), without building
+    or looking up the matrix; any other value goes through :func:`task_gain` (and its error, if it is not a gain)."""
+    if type(value) is float and 0.0 < value < math.inf:
         return value * x
-    return matrix.dot(x)
+    return task_gain(value, len(x), name).dot(x)
 
 
 def cached_gain(value: Any, n: int, name: str) -> np.ndarray:
@@ -137,6 +137,8 @@ class TaskSpaceController(ObservingController):
         self.ee_rotation = frame.rotation
         self.ee_rotation_ref = _NAN_ROTATION if ref.rotation is None else ref.rotation
         self.task_error = math.sqrt(e.dot(e))  # (a NumPy float: math.sqrt takes it as it is)
+        if m == 6:  # a pose task: all rows (no view to make)
+            return ref, frame, frame.jacobian, e, frame.twist
         return ref, frame, frame.jacobian[:m], e, frame.twist[:m]
 
     def _posture_rate(self, obs: Observation) -> np.ndarray:

@@ -141,8 +141,9 @@ def observed_state(robot: SpaceRobot, q_full: np.ndarray, v: np.ndarray, frames:
     model's sizes, unit blocks normalized).
 
     Args:
-        q_full: ``(nq,)`` normalized; v: ``(nv,)``; q: the joint coordinates ``(n,)``, the observation's own (not
-            copied here); frames, ids: the observed frames and their indices (:meth:`SpaceRobot.frame_id`).
+        q_full: ``(nq,)`` normalized, the observation's own (its base pose is a view of it: not copied here); v:
+            ``(nv,)``; q: the joint coordinates ``(n,)``, the observation's own (not copied here); frames, ids: the
+            observed frames and their indices (:meth:`SpaceRobot.frame_id`).
     """
     # one call of the robot's dynamics backend (the compiled one: one C++ call; the Python one: Pinocchio's
     # bindings through reduction.task_space_terms)
@@ -157,7 +158,7 @@ def observed_state(robot: SpaceRobot, q_full: np.ndarray, v: np.ndarray, frames:
                               drift=drift)
     velocity = v.copy()
     observation = object.__new__(Observation)
-    observation.__dict__.update(t=float(t), q=q, dq=velocity[6:], base_pose=q_full[:7].copy(),
+    observation.__dict__.update(t=float(t), q=q, dq=velocity[6:], base_pose=q_full[:7],
                                 base_rotation=base_rotation, base_twist=velocity[:6], base_jacobian=base_jacobian,
                                 M=M, bias=bias, frames=observed)
     return observation

@@ -85,7 +85,7 @@ class OperationalSpaceController(TaskSpaceController):
         # J^T F + N_d^T tau0 with F = Lambda* (a_cmd - drift) and N_d^T = I - J^T Jbar^T, Jbar^T = Lambda* J M*^-1:
         # J^T Lambda* (a_cmd - drift - J posture) + tau0, one solve with A = Lambda*^-1 instead of its inverse.
         _, A = self._projected(M, J)
-        rhs = a_cmd - frame.drift[:m] - J.dot(posture)
+        rhs = a_cmd - (frame.drift if m == 6 else frame.drift[:m]) - J.dot(posture)
         _, y, info = dposv(A, rhs)
         if info != 0:  # A numerically not positive definite (at a singularity): LU, which raises if singular
             y = np.linalg.solve(A, rhs)

@@ -428,8 +428,10 @@ class TaskTrajectory(Trajectory):
         tc = min(max(t, 0.0), breaks[-1])
         i = min(max(bisect.bisect_right(breaks, tc) - 1, 0), len(breaks) - 2)  # x_i <= tc < x_{i+1} (last: <=)
         x = tc - breaks[i]
-        joint = self._pieces[i].dot(np.array([x * x * x, x * x, x, 1.0])).reshape(3, self.n)  # q, dq, ddq
+        joint = self._pieces[i].dot(np.array([x * x * x, x * x, x, 1.0]))  # (3 n,): q, dq, ddq
+        n = self.n
         if tc != t:  # held
-            joint[1:] = 0.0
-        joint.flags.writeable = False  # new here: its rows are read-only views
-        return _sample(self.frame, self.position, self.orientation, t, joint[0], joint[1], joint[2], read_only=True)
+            joint[n:] = 0.0
+        joint.flags.writeable = False  # new here: its parts are read-only views
+        return _sample(self.frame, self.position, self.orientation, t, joint[:n], joint[n:2 * n], joint[2 * n:],
+                       read_only=True)
