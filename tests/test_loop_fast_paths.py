@@ -142,3 +142,22 @@ def test_internals_recorded_attribute_by_attribute_equal_those_of_internals(monk
     assert np.isnan(fast.ee_rotation_ref).all()  # a position task: NaN rotations, recorded as such
     assert math.isfinite(float(fast.task_error[-1]))
     assert np.array_equal(fast.q, general.q) and np.array_equal(fast.tau, general.tau)
+
+
+def test_the_loops_normalized_state_is_a_new_array_and_leaves_the_plants_state_alone() -> None:
+    """normalized_plant_state (the loop's per-period path) is bitwise normalized_configuration (the checked one) and
+    neither writes into the plant's state nor shares memory with it (it relies on Pinocchio's normalize returning a
+    new vector)."""
+    from ffsr_pin.dynamics.configuration import normalized_configuration, normalized_plant_state
+
+    robot = load_scenario(ROOT / "examples" / "panda_task_space.toml").robot
+    rng = np.random.default_rng(22)
+    quaternion = pin.Quaternion(pin.exp3(rng.standard_normal(3))).coeffs()  # [x, y, z, w]
+    q_full = robot.full_configuration(rng.uniform(-1.0, 1.0, robot.n),
+                                      np.concatenate([rng.standard_normal(3), quaternion]))
+    q_full[3:7] *= 1.0 + 3e-9  # a unit block off by rounding, as integration leaves it
+    state = q_full.copy()
+    normalized = normalized_plant_state(robot.model, q_full)
+    assert np.array_equal(q_full, state) and not np.shares_memory(normalized, q_full)
+    assert np.array_equal(normalized, normalized_configuration(robot.model, q_full))
+    assert not np.array_equal(normalized, q_full)  # it did normalize

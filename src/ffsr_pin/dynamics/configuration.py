@@ -96,7 +96,7 @@ def normalized_plant_state(model: pin.Model, q_full: np.ndarray) -> np.ndarray:
     """A plant's configuration ``(nq,)`` with its unit blocks normalized (a new array, bitwise what
     :func:`normalized_configuration` returns for it): the per-period path of a loop, whose plant's guard has
     checked the state (a finite float64 ``(nq,)``, unit blocks integrated on their manifold); nothing is checked."""
-    return pin.normalize(model, q_full.copy())
+    return pin.normalize(model, q_full)  # Pinocchio's binding returns a new vector and leaves its argument alone
 
 
 def base_pose(pose: Any, argument: str = "base_pose") -> np.ndarray:
