@@ -75,6 +75,19 @@ class CartesianPath(ABC):
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(p, dp, ddp)``, each ``(3,)`` [m, m/s, m/s^2], at time ``t`` [s]."""
 
+    def sample_values(self, t: float) -> list[float]:
+        """:meth:`sample`'s numbers as one list ``[p; dp; ddp]`` (9 floats): what a :class:`TaskTrajectory` copies
+        into its sample's buffer. The library's paths compute them as floats (per entry the same arithmetic as
+        :meth:`sample`, which is made from them) without a NumPy call per 3-vector."""
+        p, dp, ddp = self.sample(t)
+        return [*p.tolist(), *dp.tolist(), *ddp.tolist()]
+
+
+def _from_values(values: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(p, dp, ddp)`` ``(3,)`` each of :meth:`CartesianPath.sample_values`'s list (views of one new array)."""
+    array = np.array(values)
+    return array[0:3], array[3:6], array[6:9]
+
 
 class LinePath(CartesianPath):
     """Straight line from ``start`` to ``goal`` (``(3,)`` [m]) over ``duration`` [s] from ``t0``, quintic timing."""
@@ -82,11 +95,15 @@ class LinePath(CartesianPath):
     def __init__(self, start: Any, goal: Any, duration: float, t0: float = 0.0) -> None:
         self.start, self.goal = as_vector(start, 3, "start").copy(), as_vector(goal, 3, "goal").copy()
         self.duration, self.t0 = _positive(duration, "duration"), float(t0)
+        self._start, self._delta = self.start.tolist(), (self.goal - self.start).tolist()
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _from_values(self.sample_values(t))
+
+    def sample_values(self, t: float) -> list[float]:
         s, ds, dds = quintic_timing(t, self.duration, self.t0)
-        delta = self.goal - self.start
-        return self.start + s * delta, ds * delta, dds * delta
+        (x, y, z), (dx, dy, dz) = self._start, self._delta  # p = start + s (goal - start)
+        return [x + s * dx, y + s * dy, z + s * dz, ds * dx, ds * dy, ds * dz, dds * dx, dds * dy, dds * dz]
 
 
 class CirclePath(CartesianPath):
@@ -106,7 +123,7 @@ class CirclePath(CartesianPath):
         direction = as_vector(start_direction, 3, "start_direction")
         self.u = _unit(direction - (direction @ self.axis) * self.axis, "start_direction (normal to axis)")
         self.w = np.cross(self.axis, self.u)
-        self._basis = np.array([self.u, self.w])  # (2, 3)
+        self._floats = (*self.centre.tolist(), *self.u.tolist(), *self.w.tolist())  # (sample_values)
         self.angle = float(angle)
         self.duration, self.t0 = _positive(duration, "duration"), float(t0)
 
@@ -121,14 +138,20 @@ class CirclePath(CartesianPath):
         return cls(centre, radius, axis_u, u, duration, angle=angle, t0=t0)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _from_values(self.sample_values(t))
+
+    def sample_values(self, t: float) -> list[float]:
         s, ds, dds = quintic_timing(t, self.duration, self.t0)
         theta, dtheta, ddtheta = self.angle * s, self.angle * ds, self.angle * dds
         c, sn, r = math.cos(theta), math.sin(theta), self.radius
-        # radial = c u + sn w, tangent = -sn u + c w: the three rows in the basis [u; w] (one product)
-        weights = np.array([[r * c, r * sn], [-r * dtheta * sn, r * dtheta * c],
-                            [-r * (ddtheta * sn + dtheta * dtheta * c), r * (ddtheta * c - dtheta * dtheta * sn)]])
-        rows = weights.dot(self._basis)  # (ndarray.dot: @'s BLAS call, bitwise, without its per-call cost)
-        return self.centre + rows[0], rows[1], rows[2]
+        # radial = c u + sn w, tangent = -sn u + c w: each row a u + b w
+        a, b = r * c, r * sn  # p - centre
+        da, db = -r * dtheta * sn, r * dtheta * c  # dp
+        dda, ddb = -r * (ddtheta * sn + dtheta * dtheta * c), r * (ddtheta * c - dtheta * dtheta * sn)  # ddp
+        cx, cy, cz, ux, uy, uz, wx, wy, wz = self._floats
+        return [cx + (a * ux + b * wx), cy + (a * uy + b * wy), cz + (a * uz + b * wz),
+                da * ux + db * wx, da * uy + db * wy, da * uz + db * wz,
+                dda * ux + ddb * wx, dda * uy + ddb * wy, dda * uz + ddb * wz]
 
 
 class SlerpOrientation:
@@ -150,12 +173,21 @@ class SlerpOrientation:
         self.axis_angle = np.zeros(3) if self.held else np.array(pin.log3(self.start.T @ self.goal))
         self.world_axis_angle = self.start @ self.axis_angle
         self.duration, self.t0 = _positive(duration, "duration"), float(t0)
+        self._held_values = [0.0] * 6 + self.start.ravel().tolist()  # (sample_values of a held orientation)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self.held:
             return self.start.copy(), np.zeros(3), np.zeros(3)
         s, ds, dds = quintic_timing(t, self.duration, self.t0)
         return self.start @ pin.exp3(s * self.axis_angle), ds * self.world_axis_angle, dds * self.world_axis_angle
+
+    def sample_values(self, t: float) -> list[float]:
+        """:meth:`sample`'s numbers as one list ``[omega; domega; R]`` (15 floats, ``R`` by rows): what a
+        :class:`TaskTrajectory` copies into its sample's buffer (a held orientation's: made once)."""
+        if self.held:
+            return self._held_values.copy()
+        R, w, dw = self.sample(t)
+        return [*w.tolist(), *dw.tolist(), *R.ravel().tolist()]
 
 
 def _rotation(value: Any, name: str) -> np.ndarray:
@@ -335,37 +367,27 @@ def path_deviation(
 
 def _sample(frame: str, position: CartesianPath, orientation: SlerpOrientation | None, t: float,
             q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, *, read_only: bool = False) -> TaskReference:
-    """The reference at ``t``; ``read_only``: the paths' arrays copied into one new read-only buffer whose parts the
-    reference holds (the paths' own arrays untouched; ``q``, ``dq``, ``ddq`` are the caller's to make read-only)."""
-    p, dp, ddp = position.sample(t)
-    if orientation is None:
-        R, w, dw = None, _ZERO3, _ZERO3
-    elif read_only and orientation.held:  # its own start and zero rates, copied into the buffer below
-        R, w, dw = orientation.start, _ZERO3, _ZERO3
-    else:
-        R, w, dw = orientation.sample(t)
+    """The reference at ``t``; ``read_only``: the paths' values (``sample_values``) in one new read-only buffer whose
+    parts the reference holds (``q``, ``dq``, ``ddq`` are the caller's to make read-only)."""
     if not read_only:
-        if orientation is None:
-            w, dw = np.zeros(3), np.zeros(3)
+        p, dp, ddp = position.sample(t)
+        R, w, dw = (None, np.zeros(3), np.zeros(3)) if orientation is None else orientation.sample(t)
         return TaskReference(q, dq, ddq, frame, p, dp, ddp, R, w, dw)
-    # one copy and one flag per sample (not a view per array): [p, dp, w, ddp, dw(, R)] (15,) or (24,), so that the
-    # twist [dp; w] and the task acceleration [ddp; dw] of a pose task are views of it too (no array built for them)
-    task = np.concatenate((p, dp, w, ddp, dw) if R is None else (p, dp, w, ddp, dw, R.ravel()))
+    # one new array and one flag per sample (not a view per array), made of the paths' values: [p, dp, w, ddp, dw(, R)]
+    # (15,) or (24,), so that the twist [dp; w] and the task acceleration [ddp; dw] of a pose task are views of it too
+    values = position.sample_values(t)
+    angular = [0.0] * 6 if orientation is None else orientation.sample_values(t)
+    task = np.array(values[:6] + angular[:3] + values[6:] + angular[3:])
     task.flags.writeable = False  # new here: its parts are read-only views
     # the frozen dataclass's fields set at once, as own_copy sets them (its __init__ sets them one by one through
     # object.__setattr__, which cost more than the rest of the sample), with its cached twist and task acceleration
     ref = object.__new__(TaskReference)
     ref.__dict__.update(q=q, dq=dq, ddq=ddq, frame=frame, position=task[0:3], velocity=task[3:6],
-                        acceleration=task[9:12], rotation=None if R is None else task[15:24].reshape(3, 3),
+                        acceleration=task[9:12], rotation=None if orientation is None else task[15:24].reshape(3, 3),
                         angular_velocity=task[6:9], angular_acceleration=task[12:15])
-    if R is not None:  # (a position task's are its velocity and acceleration: the properties return them)
+    if orientation is not None:  # (a position task's are its velocity and acceleration: the properties return them)
         ref.__dict__.update(twist=task[3:9], task_acceleration=task[9:15])
     return ref
-
-
-#: The angular terms of a position-only task (read-only: copied into a sample's buffer, or replaced by new zeros).
-_ZERO3 = np.zeros(3)
-_ZERO3.flags.writeable = False
 
 
 class TaskTrajectory(Trajectory):
