@@ -16,6 +16,8 @@ import pytest
 from ffsr_pin.control import regressors
 from ffsr_pin.control.adaptive_law import AdaptiveNNRobustController
 from ffsr_pin.control.regressors import KroneckerFeatures, StructuredRegressor
+from ffsr_pin.dynamics import registry
+from ffsr_pin.exceptions import KernelUnavailableError
 from ffsr_pin.trajectories import SumOfSines
 
 GAINS = {"Lambda": 6.0, "Kp": 20.0, "Kd": 15.0, "epsilon_M": 0.9, "gamma1": 8.0, "gamma2": 0.1}
@@ -71,15 +73,26 @@ def _law(n: int, **options: object) -> AdaptiveNNRobustController:
                                      {"theta_modification": "sigma", "modification_gain": 2.0}],
                          ids=["normalized", "e, projected", "sigma"])
 @pytest.mark.parametrize("n", [2, 3, 5])
+@pytest.mark.parametrize("network_backend", ["python", "compiled"])
 def test_the_law_with_factored_features_computes_what_the_dense_batch_of_one_computes(
-        n: int, options: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+        n: int, options: dict, network_backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Thirty periods on random states: torques, weights and their norm of the one-run law (factored features,
-    weights updated in place) equal those of the same law as a batch of one run (dense features)."""
+    weights updated in place; in NumPy or in the compiled kernel, tests/test_compiled_network.py) equal those of the
+    same law as a batch of one run (dense features)."""
     updates = []
-    original = KroneckerFeatures.add_outer
-    monkeypatch.setattr(KroneckerFeatures, "add_outer", lambda self, theta, a: updates.append(1) or
-                        original(self, theta, a))
-    alone, batch = _law(n, **options), _law(n, **options).batched(1)
+    try:
+        alone, batch = _law(n, network_backend=network_backend, **options), _law(n, **options).batched(1)
+    except KernelUnavailableError as error:  # no kernel here: a skip (a failure with FFSR_PIN_KERNEL=require)
+        if registry.mode() == "require":
+            raise
+        pytest.skip(f"the compiled kernel cannot be built on this machine: {error}")
+    if network_backend == "python":
+        original = KroneckerFeatures.add_outer
+        monkeypatch.setattr(KroneckerFeatures, "add_outer", lambda self, theta, a: updates.append(1) or
+                            original(self, theta, a))
+    else:  # the compiled network's update, spied on this law's own object
+        compiled = alone.compiled_network.add_outer
+        alone.compiled_network.add_outer = lambda theta, a: updates.append(1) or compiled(theta, a)
     rng = np.random.default_rng(100 + n)
     desired = SumOfSines(np.full((n, 1), 0.3), np.full((n, 1), 1.0))
     for k in range(30):

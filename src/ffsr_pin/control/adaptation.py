@@ -18,6 +18,7 @@ import numpy as np
 
 from ..exceptions import ConfigurationError
 from .batching import is_scalar, norm, per_run
+from .compiled_network import CompiledKronecker
 from .regressors import KroneckerFeatures
 
 THETA_MODIFICATIONS = ("none", "sigma", "e")
@@ -98,11 +99,7 @@ class WeightLaw:
         """``(theta, norm)``: ``theta`` scaled onto the ball if outside, and its Frobenius norm (per run)."""
         if theta.ndim == 2:
             flat = theta.T if theta.T.flags.c_contiguous else theta  # vdot of a non-C-ordered array copies it
-            size = math.sqrt(float(np.vdot(flat, flat)))
-            if size > self.theta_max:
-                theta = theta * (self.theta_max / size)
-                size = self.theta_max
-            return theta, size
+            return self.onto_ball(theta, math.sqrt(float(np.vdot(flat, flat))))
         size = np.sqrt(np.einsum("...fn,...fn->...", theta, theta))
         if self.theta_max < math.inf:
             factor = np.minimum(1.0, self.theta_max / np.maximum(size, 1e-300))
@@ -110,29 +107,37 @@ class WeightLaw:
             size = np.minimum(size, self.theta_max)
         return theta, size
 
+    def onto_ball(self, theta: np.ndarray, size: float) -> tuple[np.ndarray, float]:
+        """:meth:`project` of one run's ``theta`` ``(F, n)`` whose Frobenius norm ``size`` is known."""
+        if size > self.theta_max:
+            return theta * (self.theta_max / size), self.theta_max
+        return theta, size
+
     def step(self, theta: np.ndarray, phi: Any, s: np.ndarray, dt: float) -> tuple[np.ndarray, Any]:
         """``(theta_next, its norm)`` after one period ``dt`` [s].
 
-        With :class:`~ffsr_pin.control.regressors.KroneckerFeatures` (one run) ``theta`` is updated IN PLACE when
+        With :class:`~ffsr_pin.control.regressors.KroneckerFeatures` or
+        :class:`~ffsr_pin.control.compiled_network.CompiledKronecker` (one run) ``theta`` is updated IN PLACE when
         ``theta.T`` is C-contiguous (the law's layout; else a copy in that layout is), by :meth:`step_kronecker`.
         """
-        if isinstance(phi, KroneckerFeatures):
+        if isinstance(phi, (KroneckerFeatures, CompiledKronecker)):
             return self.step_kronecker(theta, phi, s, dt)
         step = self.rate(theta, phi, s)  # a new array: theta + dt * rate formed in it, one pass fewer
         step *= dt
         step += theta
         return self.project(step)
 
-    def step_kronecker(self, theta: np.ndarray, phi: KroneckerFeatures, s: np.ndarray,
+    def step_kronecker(self, theta: np.ndarray, phi: KroneckerFeatures | CompiledKronecker, s: np.ndarray,
                        dt: float) -> tuple[np.ndarray, Any]:
         r""":meth:`step` of one run with features :math:`\varphi = \psi\otimes u`, never forming :math:`\varphi`
         nor the ``(F, n)`` rate: the modification as a scaling of :math:`\hat\theta` (sigma: :math:`1 - dt\,\sigma`;
         e: column :math:`i` by :math:`1 - dt\,\eta_i\nu\lVert s\rVert`), then :math:`\hat\theta \mathrel{+}=
         \varphi\,(dt\,\eta' s)^\top` as one rank-one update of its blocks (``KroneckerFeatures.add_outer``), with
         :math:`\eta' = \eta / \max(1, \nu_n\lVert\psi\rVert^2\lVert u\rVert^2)`; the projection as in
-        :meth:`project`. ``theta`` ``(F, n)`` is updated in place when ``theta.T`` is C-contiguous."""
+        :meth:`project` (the compiled features sum the norm in the update's pass). ``theta`` ``(F, n)`` is updated in
+        place when ``theta.T`` is C-contiguous."""
         if not theta.T.flags.c_contiguous or not theta.flags.writeable:
-            theta = np.ascontiguousarray(theta.T).T  # the layout the rank-one update runs in (a copy)
+            theta = theta.T.copy(order="C").T  # the layout the rank-one update runs in, writeable (a copy)
         eta: Any = self.eta
         if self.normalization:
             eta = eta / max(1.0, self.normalization * phi.squared_norm())  # p = 1: one row of features
@@ -140,7 +145,10 @@ class WeightLaw:
             theta *= 1.0 - dt * self.gain
         elif self.modification == "e":
             theta *= 1.0 - dt * self.eta * self.gain * math.sqrt(float(s @ s))
-        phi.add_outer(theta, (dt * eta) * s)
+        a = (dt * eta) * s
+        if isinstance(phi, CompiledKronecker):
+            return self.onto_ball(theta, math.sqrt(phi.add_outer(theta, a)))
+        phi.add_outer(theta, a)
         return self.project(theta)
 
 

@@ -36,6 +36,7 @@ from ..trajectories import Reference, Trajectory
 from .adaptation import THETA_MODIFICATIONS, LambdaLaw, OmegaLaw, WeightLaw, batched_weights
 from .base import Controller, gain, tracking_errors
 from .batching import apply_gain, choose, is_scalar, max_abs, maximum
+from .compiled_network import NETWORK_BACKENDS, compiled_network
 from .feedforward import ModelFeedforward
 from .parameters import GAIN_SHAPES, REQUIRED, TORQUE_LIMIT, Parameter, ParameterError, check_values
 from .rbf import RBFNetwork
@@ -123,6 +124,10 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "|phi|^2 / p) (0: the paper's gradient)", **_NONNEGATIVE),
     Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
               "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
+    Parameter("network_backend", "choice", "auto", "", "where the structured network of one run is evaluated and "
+              "updated: compiled (the kernel, one call each), python (NumPy, the reference), auto (compiled when the "
+              "kernel is available, as FFSR_PIN_KERNEL says); the law's network_path says which it took",
+              choices=NETWORK_BACKENDS),
     Parameter("recovery_time", "number", 0.0, "s", "reference hedge under torque limits: after clipping the "
               "reference restarts at the measured state and rejoins the path over this time (0: none)",
               **_NONNEGATIVE),
@@ -276,6 +281,15 @@ class AdaptiveNNRobustController(Controller):
             clipped one the reference restarts at the measured state and rejoins the path over this time
             (``0``: none; without a saturation it never acts).
 
+    Speed (issue 22; the numbers are the same to rounding):
+
+    Args:
+        network_backend: where one run's structured network runs: ``"compiled"``
+            (:class:`~ffsr_pin.control.compiled_network.CompiledKronecker`: features, output, weight update and its
+            norm in two C++ calls), ``"python"`` (NumPy, the reference) or ``"auto"`` (compiled where the kernel
+            loads, as ``FFSR_PIN_KERNEL`` says). :attr:`network_path` and :meth:`paths` say which it took (a batch
+            of runs and the RBF readings: always Python).
+
     Discretization over one period :math:`[t_k, t_k + dt)`: the torque uses the states at
     :math:`t_k`; then, with every right-hand side evaluated at :math:`t_k` (explicit Euler),
     :math:`\hat\theta_{k+1} = \Pi(\hat\theta_k + dt\,\dot{\hat\theta}_k)`,
@@ -348,6 +362,8 @@ class AdaptiveNNRobustController(Controller):
             self.regressor = RBFRegressor(n, o.nn_input, o.centres, o.nodes, o.width, o.width_factor, o.bias,
                                           o.normalize, o.error_scale, o.trajectory, o.horizon, int(o.seed),
                                           self.random_range)
+        #: The structured network of one run in C++ (None: NumPy) and why (``paths()``).
+        self.compiled_network, self._network_reason = compiled_network(self.regressor, o.network_backend)
         self.weight_law = WeightLaw(self.eta, o.theta_modification, float(o.modification_gain), float(o.theta_max),
                                     float(o.weight_normalization))
         self.lambda_law = LambdaLaw(float(o.gamma1), float(o.lambda_dead_zone), float(o.lambda_leakage),
@@ -370,6 +386,17 @@ class AdaptiveNNRobustController(Controller):
     lambda_max = property(lambda self: self.lambda_law.lambda_max, doc="cap on lambda-hat [N m]")
     lambda_leakage = property(lambda self: self.lambda_law.leakage, doc="leakage of lambda-hat [1/s]")
     lambda_dead_zone = property(lambda self: self.lambda_law.dead_zone, doc="dead zone of (10) [rad/s]")
+
+    @property
+    def network_path(self) -> str:
+        """Where the network runs: ``"compiled"`` (one run of a structured network with the kernel) or ``"python"``."""
+        return "compiled" if self.compiled_network is not None and self.batch_size is None else "python"
+
+    def paths(self) -> dict[str, str]:
+        """``{"network": network_path, "network_reason": why}`` (a result's ``meta["controller_paths"]``)."""
+        reason = "a batch of runs (the batched law is NumPy's)" if self.batch_size is not None and \
+            self.compiled_network is not None else self._network_reason
+        return {"network": self.network_path, "network_reason": reason}
 
     @property
     def network(self) -> RBFNetwork:
@@ -408,8 +435,9 @@ class AdaptiveNNRobustController(Controller):
         self.recovery = copy.copy(self.recovery)
 
     def state(self) -> dict[str, Any]:
-        """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``."""
-        return {"theta": self.theta.copy(), "lambda_hat": self.lambda_hat, "omega": self.omega}
+        """The adaptive state (copies): ``theta`` ``(F, n)``, ``lambda_hat``, ``omega``, and ``network_path``."""
+        return {"theta": self.theta.copy(), "lambda_hat": self.lambda_hat, "omega": self.omega,
+                "network_path": self.network_path}
 
     # ------------------------------------------------------------------ terms
     rho = staticmethod(rho)
@@ -441,11 +469,15 @@ class AdaptiveNNRobustController(Controller):
                 self.recovery.restart(t, q, dq, ref, released)
             ref = self.recovery(t, ref)
         e, de, s, dq_r, ddq_r = tracking_errors(q, dq, ref, self.Lambda)
-        if q.ndim == 1 and isinstance(self.regressor, StructuredRegressor):
-            phi: Any = self.regressor.kronecker(q, dq, dq_r, ddq_r)  # psi(q) x u kept factored (KroneckerFeatures)
+        if q.ndim == 1 and self.compiled_network is not None:
+            phi: Any = self.compiled_network  # this period's psi(q) x u, held in C++ until the weight step
+            f_hat = phi.evaluate(self.theta, q, dq, dq_r, ddq_r)
         else:
-            phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
-        f_hat = self.network_output(phi)
+            if q.ndim == 1 and isinstance(self.regressor, StructuredRegressor):
+                phi = self.regressor.kronecker(q, dq, dq_r, ddq_r)  # psi(q) x u kept factored (KroneckerFeatures)
+            else:
+                phi = self.regressor(q, dq, e, de, dq_r, ddq_r, ref)
+            f_hat = self.network_output(phi)
         if self.feedforward is not None:
             self.f_nominal = self.feedforward(q, dq, dq_r, ddq_r)
             f_hat = f_hat + self.f_nominal

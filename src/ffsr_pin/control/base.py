@@ -67,6 +67,11 @@ class Controller(ABC):
             values = {k: np.broadcast_to(v, (self.batch_size,)) if v.ndim == 0 else v for k, v in values.items()}
         return values
 
+    def paths(self) -> dict[str, str]:
+        """Which implementation each part of the law took, where a part has several (the adaptive law's network:
+        ``{"network": "compiled", ...}``); a result's ``meta["controller_paths"]``. None here: ``{}``."""
+        return {}
+
     def batched(self, size: int) -> Controller:
         """A fresh copy of this law (same parameters, initial state) that advances ``size`` runs together.
 
@@ -117,6 +122,9 @@ class ControllerWrapper(Controller):
 
     def internals(self) -> dict[str, np.ndarray]:
         return self.inner.internals()
+
+    def paths(self) -> dict[str, str]:
+        return self.inner.paths()
 
     def __getattr__(self, name: str) -> Any:
         if name.startswith("_") or "inner" not in self.__dict__:

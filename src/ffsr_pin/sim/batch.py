@@ -246,6 +246,7 @@ class BatchLoop:
                 robot, segments=[(0, self.plants[b])], t=np.arange(rows) * self.dt, **self.log.columns(b, rows),
                 meta={"dt": self.dt, "t_final": self.t_final, "integrator": options.integrator,
                       "substeps": options.substeps, "steps": rows, "wall_time": wall, "controller": self.law.name,
+                      "controller_paths": self.law.paths(),  # e.g. the adaptive law's network: compiled or python
                       "joint_load": self.stepper.joint_load},
                 torque_limits=None if self.limits is None else self.limits[b]))
         return out

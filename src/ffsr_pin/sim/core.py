@@ -126,6 +126,11 @@ class Law:
         except Exception as error:  # noqa: BLE001 - user code: stop with what was simulated, say who and when
             raise controller_failure(self.name, t, error, None) from error
 
+    def paths(self) -> dict[str, str]:
+        """Which implementation each part of the controller took (:meth:`~ffsr_pin.control.base.Controller.paths`;
+        ``{}`` for a law without the method)."""
+        paths = getattr(self.controller, "paths", None)
+        return dict(paths()) if paths is not None else {}
 
     def observation(self, observing: ObservingController, t: float, q_full: np.ndarray, v: np.ndarray,
                     coords: np.ndarray) -> Any:

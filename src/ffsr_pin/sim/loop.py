@@ -288,6 +288,7 @@ class ClosedLoop:
             self.robot, segments=segments, t=np.arange(rows) * self.dt, **self.log.columns(0, rows),
             meta={"dt": self.dt, "t_final": self.t_final, "integrator": self.options.integrator,
                   "substeps": self.options.substeps, "steps": rows, "wall_time": wall, "controller": self.law.name,
+                  "controller_paths": self.law.paths(),  # e.g. the adaptive law's network: compiled or python
                   # the disturbance's path in the plant step: "native" (C++), "callback" (Python per stage), "none"
                   "joint_load": combined_joint_load([plant.stepper.joint_load for _, plant in segments]),
                   # a task-space reference: how far its IK stays from the path (control.task_space.paths)

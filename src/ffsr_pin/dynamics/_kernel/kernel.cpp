@@ -17,6 +17,8 @@
 //     evaluated in C++ instead of a Python call per stage;
 //   * stepper.hpp, Stepper(backend, load): the plant step of one plant, with its joint load and external
 //     wrenches on frames (ffsr_pin.dynamics.wrenches.WrenchSet);
+//   * kronecker.hpp, KroneckerNetwork(...): the structured network's hot path of one run (the features
+//     psi (x) u, theta^T phi, the rank-one weight update in place with its norm) in two calls;
 //   * batch.hpp, BatchStepper(models, load): B plants (a campaign's perturbed models) stepped together,
 //     stage by stage, so that the joint load is one Python call per stage for the batch; and
 //     batch_inertia_and_coriolis(backend, Q, DQ): (M*, C*) of B states.
@@ -28,6 +30,7 @@
 #include "numpy_interop.hpp"
 
 #include "batch.hpp"
+#include "kronecker.hpp"
 #include "observation.hpp"
 #include "reduction.hpp"
 #include "run_step.hpp"
@@ -82,6 +85,18 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("step", &BatchStepper::step,
            (bp::arg("t"), bp::arg("Q"), bp::arg("V"), bp::arg("TAU"), bp::arg("active"), bp::arg("bound")),
            "step(t, Q, V, TAU, active, bound) -> (Q', V', healthy, all_healthy)");
+  bp::class_<KroneckerNetwork, boost::noncopyable>(
+      "KroneckerNetwork", "The structured network's features, output and weight update of one run (kronecker.hpp).",
+      bp::init<const CRowRef&, const CRef&, const CRef&, const CRef&, const CRef&>(
+          (bp::arg("centres"), bp::arg("inv_scale"), bp::arg("minus_inv_w2"), bp::arg("inv_a"), bp::arg("inv_v"))))
+      .def("output", &KroneckerNetwork::output,
+           (bp::arg("theta"), bp::arg("q"), bp::arg("dq"), bp::arg("dq_r"), bp::arg("ddq_r")),
+           "theta^T phi (n,) at (q, dq, dq_r, ddq_r); keeps psi(q) and the slots u")
+      .def("add_outer", &KroneckerNetwork::add_outer, (bp::arg("theta"), bp::arg("a")),
+           "theta += phi a^T in place (the last output's phi); returns |theta|_F^2 after it")
+      .def("squared_norm", &KroneckerNetwork::squared_norm, "|phi|^2 = |psi|^2 |u|^2 of the last output")
+      .def("psi", &KroneckerNetwork::psi, "psi(q) (M,) of the last output (a copy)")
+      .def("slots", &KroneckerNetwork::slots, "the slots u (S,) of the last output (a copy)");
   bp::def("batch_inertia_and_coriolis", &batch_inertia_and_coriolis,
           (bp::arg("backend"), bp::arg("Q"), bp::arg("DQ")), "((B, n n), (B, n n)): M*, C* per row");
 }

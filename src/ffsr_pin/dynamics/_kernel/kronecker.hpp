@@ -1,0 +1,127 @@
+// The structured network's hot path of one run (KroneckerNetwork): what ffsr_pin.control.regressors
+// (StructuredRegressor.kronecker, KroneckerFeatures.output / add_outer) and WeightLaw.project compute with
+// some twenty NumPy and BLAS calls per control period, in two C++ calls and two passes over the weights:
+//   * output(theta, q, dq, dq_r, ddq_r): the features' two factors, psi (M,) = [exp(-|q/h - c_j|^2 / sigma_j^2),
+//     1] and the slots u (S,) = [ddq_r / a, (dq / v) x (dq_r / v), 1] (kept), and theta^T phi (n,) =
+//     psi^T Theta_i u per joint, phi = psi (x) u never formed;
+//   * add_outer(theta, a): theta += phi a^T IN PLACE (Theta_i += u (a_i psi)^T, the rank-one update of
+//     KroneckerFeatures.add_outer) and, in the same pass, |theta|_F^2 after it (WeightLaw.project's norm).
+// theta (F, n), F = M S, is the law's array: float64, Fortran-ordered (theta.T C-contiguous: joint i's block
+// Theta_i (M, S) row-major at offset i M S), aligned; add_outer also needs it writeable. The law keeps that
+// layout (WeightLaw.step_kronecker); anything else is refused (ValueError), never copied here.
+// Each number is the same product or sum of the Python path; only the order of the sums differs (the
+// results agree to rounding: tests/test_compiled_network.py).
+#pragma once
+
+#include "numpy_interop.hpp"
+
+#include <cmath>
+
+namespace ffsr {
+
+class KroneckerNetwork {
+ public:
+  // centres (M - 1, n) of psi in scaled units, inv_scale (n,) = 1 / h, minus_inv_w2 (M - 1,) = -1 / sigma^2,
+  // inv_a (n,) = 1 / a, inv_v (n,) = 1 / v: the constants of StructuredRegressor and its RBFNetwork.
+  KroneckerNetwork(const CRowRef& centres, const CRef& inv_scale, const CRef& minus_inv_w2, const CRef& inv_a,
+                   const CRef& inv_v)
+      : centres_(centres), inv_scale_(inv_scale), minus_inv_w2_(minus_inv_w2), inv_a_(inv_a), inv_v_(inv_v),
+        n_(centres.cols()), nodes_(centres.rows()) {
+    require(inv_scale.size() == n_ && inv_a.size() == n_ && inv_v.size() == n_ && minus_inv_w2.size() == nodes_,
+            "KroneckerNetwork: centres (m, n), inv_scale (n,), minus_inv_w2 (m,), inv_a (n,), inv_v (n,) expected");
+    psi_ = Vector::Ones(nodes_ + 1);  // the constant node stays 1
+    slots_ = Vector::Ones(n_ + n_ * n_ + 1);
+    x_ = Vector::Zero(n_);
+    w_ = Vector::Zero(n_);
+    rows_ = Vector::Zero(n_ * (nodes_ + 1));
+  }
+
+  // theta^T phi (n,) at the state (q, dq) with reference rates (dq_r, ddq_r), all (n,); keeps psi and u.
+  bp::object output(const bp::object& theta, const bp::object& q, const bp::object& dq, const bp::object& dq_r,
+                    const bp::object& ddq_r) {
+    const Eigen::Index n = n_, M = nodes_ + 1, S = slots_.size();
+    // each an (n,) float64 array read in place (anything else: NumPy's conversion, or the library's ShapeError)
+    const bp::object q_a = checked_array(q, "q", {n}), dq_a = checked_array(dq, "dq", {n}),
+                     dq_r_a = checked_array(dq_r, "dq_r", {n}), ddq_r_a = checked_array(ddq_r, "ddq_r", {n});
+    features(vector_of(q_a, n), vector_of(dq_a, n), vector_of(dq_r_a, n), vector_of(ddq_r_a, n));
+    const double* weights = weights_of(theta, false);
+    // (Theta_i u)_j for every row of the (n M, S) blocks, then psi^T per joint: KroneckerFeatures.output's order
+    const Eigen::Map<const RowMatrix> blocks(weights, n * M, S);
+    rows_.noalias() = blocks * slots_;
+    bp::object out = new_array(n);
+    auto y = vector_of(out, n);
+    for (Eigen::Index i = 0; i < n; ++i) y[i] = rows_.segment(i * M, M).dot(psi_);
+    return out;
+  }
+
+  // theta += phi a^T in place for a (n,) (Theta_i += u (a_i psi)^T), with the psi and u of the last output;
+  // returns |theta|_F^2 after the update, summed in the same pass.
+  double add_outer(const bp::object& theta, const bp::object& a) {
+    const Eigen::Index n = n_, M = nodes_ + 1, S = slots_.size();
+    const bp::object a_checked = checked_array(a, "a", {n});
+    const auto gains = vector_of(a_checked, n);
+    double* weights = weights_of(theta, true);
+    double squares = 0.0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      for (Eigen::Index j = 0; j < M; ++j) {
+        Eigen::Map<Vector> row(weights + (i * M + j) * S, S);
+        row += slots_ * (gains[i] * psi_[j]);  // u_k (a_i psi_j): dger's products on (a x psi)
+        squares += row.squaredNorm();           // the row while it is in cache: no second pass
+      }
+    }
+    return squares;
+  }
+
+  // |phi|^2 = |psi|^2 |u|^2 of the last output (KroneckerFeatures.squared_norm).
+  double squared_norm() const { return psi_.squaredNorm() * slots_.squaredNorm(); }
+
+  // Copies of the last output's factors psi (M,) and u (S,) (for tests and the Python path's objects).
+  bp::object psi() const { return copy_of(psi_); }
+  bp::object slots() const { return copy_of(slots_); }
+
+ private:
+  // psi(q) and the slots u: RBFNetwork.__call__ and StructuredRegressor.signals, number by number.
+  void features(const Eigen::Map<Vector>& q, const Eigen::Map<Vector>& dq, const Eigen::Map<Vector>& dq_r,
+                const Eigen::Map<Vector>& ddq_r) {
+    const Eigen::Index n = n_;
+    x_ = q.cwiseProduct(inv_scale_);
+    for (Eigen::Index j = 0; j < nodes_; ++j) {
+      double sum = 0.0;
+      for (Eigen::Index d = 0; d < n; ++d) {
+        const double diff = x_[d] - centres_(j, d);
+        sum += diff * diff;
+      }
+      psi_[j] = std::exp(sum * minus_inv_w2_[j]);
+    }
+    slots_.head(n) = ddq_r.cwiseProduct(inv_a_);
+    x_ = dq.cwiseProduct(inv_v_);
+    w_ = dq_r.cwiseProduct(inv_v_);
+    for (Eigen::Index i = 0; i < n; ++i)
+      for (Eigen::Index k = 0; k < n; ++k) slots_[n + i * n + k] = x_[i] * w_[k];
+  }
+
+  // The buffer of the weights (F, n) in the law's layout (header comment), or ValueError.
+  double* weights_of(const bp::object& theta, bool write) const {
+    const Eigen::Index F = (nodes_ + 1) * slots_.size();
+    auto* a = reinterpret_cast<PyArrayObject*>(theta.ptr());
+    require(PyArray_Check(theta.ptr()) && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_NDIM(a) == 2 &&
+                PyArray_DIMS(a)[0] == F && PyArray_DIMS(a)[1] == n_ && PyArray_IS_F_CONTIGUOUS(a) &&
+                PyArray_ISALIGNED(a) && PyArray_ISNOTSWAPPED(a) && (!write || PyArray_ISWRITEABLE(a)),
+            "KroneckerNetwork: theta must be a float64 (F, n) array with theta.T C-contiguous (and writeable to "
+            "update)");
+    return static_cast<double*>(PyArray_DATA(a));
+  }
+
+  static bp::object copy_of(const Vector& v) {
+    bp::object out = new_array(v.size());
+    vector_of(out, v.size()) = v;
+    return out;
+  }
+
+  const RowMatrix centres_;
+  const Vector inv_scale_, minus_inv_w2_, inv_a_, inv_v_;
+  const Eigen::Index n_, nodes_;
+  Vector psi_, slots_, x_, w_, rows_;
+};
+
+}  // namespace ffsr
