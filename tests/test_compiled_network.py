@@ -12,15 +12,18 @@ from __future__ import annotations
 
 import copy
 import pickle
+import platform
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from conftest import on_backend
 from ffsr_pin.control.adaptation import WeightLaw
 from ffsr_pin.control.compiled_network import CompiledKronecker
 from ffsr_pin.dynamics import kernel_build, registry
-from ffsr_pin.exceptions import KernelUnavailableError
+from ffsr_pin.exceptions import KernelUnavailableError, ShapeError
 from ffsr_pin.scenario import presets as scenarios
 
 RTOL = 1e-12
@@ -69,6 +72,47 @@ def test_each_call_equals_the_python_path() -> None:
         phi.add_outer(reference, a)
         assert _relative(theta, reference) <= 1e-15
         assert squares == pytest.approx(float(np.vdot(reference, reference)), rel=1e-13)
+
+
+def test_the_wide_passes_equal_the_eigen_ones() -> None:
+    """The AVX2 passes over the weights (the default where the CPU has it) and Eigen's: the same update to the last
+    bit (the same multiply and add), output and norm to rounding; the wide ones are the default on an AVX2 CPU."""
+    _, law = _panda_law(network_backend="compiled")
+    compiled = law.compiled_network
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file() and platform.machine() == "x86_64":
+        assert compiled.wide == (" avx2" in cpuinfo.read_text())
+    if not compiled.wide:
+        pytest.skip("no AVX2 on this CPU: only the Eigen passes run")
+    rng = np.random.default_rng(4)
+    thetas = [np.ascontiguousarray(rng.uniform(-1.0, 1.0, (law.regressor.features, law.n)).T).T]
+    thetas.append(thetas[0].copy(order="F"))
+    for _ in range(3):
+        q, dq, dq_r, ddq_r = (rng.uniform(-1.5, 1.5, law.n) for _ in range(4))
+        a = rng.standard_normal(law.n)
+        outs, norms = [], []
+        for wide, theta in zip((True, False), thetas, strict=True):
+            compiled.wide = wide
+            outs.append(compiled.evaluate(theta, q, dq, dq_r, ddq_r))
+            norms.append(compiled.add_outer(theta, a))
+        assert _relative(outs[0], outs[1]) <= 1e-14 and norms[0] == pytest.approx(norms[1], rel=1e-14)
+        assert np.array_equal(thetas[0], thetas[1])
+
+
+def test_the_model_feedforward_is_one_call_on_both_backends() -> None:
+    """``model_force`` (M* ddq_r + C* dq_r): the compiled backend's one call equals the Python backend's formula at
+    random states of the Panda, and refuses a rate of the wrong shape with the library's ShapeError."""
+    robot = scenarios.arm_on_base("panda", t_final=0.3).nominal
+    python, compiled = on_backend(robot, "python").backend, on_backend(robot, "compiled").backend
+    assert (python.name, compiled.name) == ("python", "compiled")
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        q, dq, dq_r, ddq_r = (rng.uniform(-1.5, 1.5, robot.n) for _ in range(4))
+        M, C = python.inertia_and_coriolis(q, dq)
+        assert _relative(compiled.model_force(q, dq, dq_r, ddq_r), M @ ddq_r + C @ dq_r) <= RTOL
+        assert _relative(python.model_force(q, dq, dq_r, ddq_r), M @ ddq_r + C @ dq_r) == 0.0
+    with pytest.raises(ShapeError, match="dq_r"):
+        compiled.model_force(q, dq, np.zeros(robot.n + 1), ddq_r)
 
 
 def test_a_weight_layout_it_cannot_update_in_place_is_refused() -> None:

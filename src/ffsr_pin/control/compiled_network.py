@@ -56,6 +56,17 @@ class CompiledKronecker:
         self.evaluate, self.add_outer = native.output, native.add_outer
         self.squared_norm, self.psi, self.slots = native.squared_norm, native.psi, native.slots
 
+    @property
+    def wide(self) -> bool:
+        """Whether the two passes over the weights run 4 doubles wide (AVX2, the default where the CPU has it;
+        else Eigen's). Settable (true is kept only where the CPU has AVX2): the two give the same numbers to
+        rounding (the order of the sums)."""
+        return bool(self._native.wide)
+
+    @wide.setter
+    def wide(self, value: bool) -> None:
+        self._native.wide = bool(value)
+
     def __getstate__(self) -> dict[str, Any]:
         return {"constants": self._constants}
 

@@ -54,6 +54,8 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("inertia", &Backend::inertia, bp::arg("q"), "M* (n, n) at joint coordinates q (n,)")
       .def("inertia_and_coriolis", &Backend::inertia_and_coriolis, (bp::arg("q"), bp::arg("dq")),
            "(M*, C*) at zero momentum, joint coordinates q (n,) and rates dq (n,)")
+      .def("model_force", &Backend::model_force, (bp::arg("q"), bp::arg("dq"), bp::arg("dq_r"), bp::arg("ddq_r")),
+           "M* ddq_r + C* dq_r (n,) at zero momentum (a controller's model feedforward)")
       .def("centroidal", &Backend::centroidal, (bp::arg("q_table"), bp::arg("v_table")),
            "(N, 9): [h_G linear, angular | com] per row");
   bp::class_<Observer, boost::noncopyable>(
@@ -94,6 +96,8 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
            "theta^T phi (n,) at (q, dq, dq_r, ddq_r); keeps psi(q) and the slots u")
       .def("add_outer", &KroneckerNetwork::add_outer, (bp::arg("theta"), bp::arg("a")),
            "theta += phi a^T in place (the last output's phi); returns |theta|_F^2 after it")
+      .add_property("wide", &KroneckerNetwork::wide, &KroneckerNetwork::set_wide,
+                    "the passes over the weights 4 doubles wide (AVX2, where the CPU has it)")
       .def("squared_norm", &KroneckerNetwork::squared_norm, "|phi|^2 = |psi|^2 |u|^2 of the last output")
       .def("psi", &KroneckerNetwork::psi, "psi(q) (M,) of the last output (a copy)")
       .def("slots", &KroneckerNetwork::slots, "the slots u (S,) of the last output (a copy)");

@@ -10,14 +10,91 @@
 // Theta_i (M, S) row-major at offset i M S), aligned; add_outer also needs it writeable. The law keeps that
 // layout (WeightLaw.step_kronecker); anything else is refused (ValueError), never copied here.
 // Each number is the same product or sum of the Python path; only the order of the sums differs (the
-// results agree to rounding: tests/test_compiled_network.py).
+// results agree to rounding: tests/test_compiled_network.py). The two passes over the weights (26 000 numbers
+// on the Panda) run 4 doubles wide where the CPU has AVX2 (checked at run time: the module itself is built for
+// the baseline x86-64; no FMA, so each update is the same multiply and add as on the Eigen path).
 #pragma once
 
 #include "numpy_interop.hpp"
 
 #include <cmath>
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define FFSR_HAVE_AVX2_PATH 1
+#endif
+
 namespace ffsr {
+
+#ifdef FFSR_HAVE_AVX2_PATH
+inline bool cpu_has_avx2() { return __builtin_cpu_supports("avx2"); }
+
+__attribute__((target("avx2"))) inline double lanes_sum(__m256d x) {
+  alignas(32) double lanes[4];
+  _mm256_store_pd(lanes, x);
+  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+}
+
+// out[r] = w_r . u for the R rows (S,) of w, row-major: four rows at a time (independent sums).
+__attribute__((target("avx2"))) inline void rows_dot_avx2(const double* w, const double* u, double* out,
+                                                          Eigen::Index R, Eigen::Index S) {
+  const Eigen::Index V = S - S % 4;
+  Eigen::Index r = 0;
+  for (; r + 4 <= R; r += 4) {
+    const double* row = w + r * S;
+    __m256d a0 = _mm256_setzero_pd(), a1 = a0, a2 = a0, a3 = a0;
+    for (Eigen::Index k = 0; k < V; k += 4) {
+      const __m256d x = _mm256_loadu_pd(u + k);
+      a0 = _mm256_add_pd(a0, _mm256_mul_pd(_mm256_loadu_pd(row + k), x));
+      a1 = _mm256_add_pd(a1, _mm256_mul_pd(_mm256_loadu_pd(row + S + k), x));
+      a2 = _mm256_add_pd(a2, _mm256_mul_pd(_mm256_loadu_pd(row + 2 * S + k), x));
+      a3 = _mm256_add_pd(a3, _mm256_mul_pd(_mm256_loadu_pd(row + 3 * S + k), x));
+    }
+    double t[4] = {lanes_sum(a0), lanes_sum(a1), lanes_sum(a2), lanes_sum(a3)};
+    for (Eigen::Index k = V; k < S; ++k)
+      for (int m = 0; m < 4; ++m) t[m] += row[m * S + k] * u[k];
+    for (int m = 0; m < 4; ++m) out[r + m] = t[m];
+  }
+  for (; r < R; ++r) {
+    double sum = 0.0;
+    for (Eigen::Index k = 0; k < S; ++k) sum += w[r * S + k] * u[k];
+    out[r] = sum;
+  }
+}
+
+// Row r of w (R, S) += u * b[r]; returns the sum of the squares of the updated rows (two running sums).
+__attribute__((target("avx2"))) inline double rank_one_avx2(double* w, const double* u, const double* b,
+                                                            Eigen::Index R, Eigen::Index S) {
+  const Eigen::Index V = S - S % 4;
+  __m256d s0 = _mm256_setzero_pd(), s1 = s0;
+  double tail = 0.0;
+  for (Eigen::Index r = 0; r < R; ++r) {
+    double* row = w + r * S;
+    const __m256d f = _mm256_set1_pd(b[r]);
+    Eigen::Index k = 0;
+    for (; k + 8 <= V; k += 8) {
+      const __m256d x = _mm256_add_pd(_mm256_loadu_pd(row + k), _mm256_mul_pd(_mm256_loadu_pd(u + k), f));
+      const __m256d y = _mm256_add_pd(_mm256_loadu_pd(row + k + 4), _mm256_mul_pd(_mm256_loadu_pd(u + k + 4), f));
+      _mm256_storeu_pd(row + k, x);
+      _mm256_storeu_pd(row + k + 4, y);
+      s0 = _mm256_add_pd(s0, _mm256_mul_pd(x, x));
+      s1 = _mm256_add_pd(s1, _mm256_mul_pd(y, y));
+    }
+    for (; k < V; k += 4) {
+      const __m256d x = _mm256_add_pd(_mm256_loadu_pd(row + k), _mm256_mul_pd(_mm256_loadu_pd(u + k), f));
+      _mm256_storeu_pd(row + k, x);
+      s0 = _mm256_add_pd(s0, _mm256_mul_pd(x, x));
+    }
+    for (; k < S; ++k) {
+      row[k] += u[k] * b[r];
+      tail += row[k] * row[k];
+    }
+  }
+  return lanes_sum(_mm256_add_pd(s0, s1)) + tail;
+}
+#else
+inline bool cpu_has_avx2() { return false; }
+#endif
 
 class KroneckerNetwork {
  public:
@@ -34,7 +111,14 @@ class KroneckerNetwork {
     x_ = Vector::Zero(n_);
     w_ = Vector::Zero(n_);
     rows_ = Vector::Zero(n_ * (nodes_ + 1));
+    factors_ = Vector::Zero(n_ * (nodes_ + 1));
+    wide_ = cpu_has_avx2();
   }
+
+  // Whether the passes over the weights run 4 wide (AVX2; the default where the CPU has it). Setting it true on a
+  // CPU without AVX2 keeps it false (tests compare both paths).
+  bool wide() const { return wide_; }
+  void set_wide(bool wide) { wide_ = wide && cpu_has_avx2(); }
 
   // theta^T phi (n,) at the state (q, dq) with reference rates (dq_r, ddq_r), all (n,); keeps psi and u.
   bp::object output(const bp::object& theta, const bp::object& q, const bp::object& dq, const bp::object& dq_r,
@@ -46,8 +130,15 @@ class KroneckerNetwork {
     features(vector_of(q_a, n), vector_of(dq_a, n), vector_of(dq_r_a, n), vector_of(ddq_r_a, n));
     const double* weights = weights_of(theta, false);
     // (Theta_i u)_j for every row of the (n M, S) blocks, then psi^T per joint: KroneckerFeatures.output's order
-    const Eigen::Map<const RowMatrix> blocks(weights, n * M, S);
-    rows_.noalias() = blocks * slots_;
+#ifdef FFSR_HAVE_AVX2_PATH
+    if (wide_) {
+      rows_dot_avx2(weights, slots_.data(), rows_.data(), n * M, S);
+    } else
+#endif
+    {
+      const Eigen::Map<const RowMatrix> blocks(weights, n * M, S);
+      rows_.noalias() = blocks * slots_;
+    }
     bp::object out = new_array(n);
     auto y = vector_of(out, n);
     for (Eigen::Index i = 0; i < n; ++i) y[i] = rows_.segment(i * M, M).dot(psi_);
@@ -61,13 +152,16 @@ class KroneckerNetwork {
     const bp::object a_checked = checked_array(a, "a", {n});
     const auto gains = vector_of(a_checked, n);
     double* weights = weights_of(theta, true);
+    for (Eigen::Index i = 0; i < n; ++i)  // (a x psi)_ij, row i M + j's factor: dger's products on (a x psi)
+      factors_.segment(i * M, M) = psi_ * gains[i];
+#ifdef FFSR_HAVE_AVX2_PATH
+    if (wide_) return rank_one_avx2(weights, slots_.data(), factors_.data(), n * M, S);
+#endif
     double squares = 0.0;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      for (Eigen::Index j = 0; j < M; ++j) {
-        Eigen::Map<Vector> row(weights + (i * M + j) * S, S);
-        row += slots_ * (gains[i] * psi_[j]);  // u_k (a_i psi_j): dger's products on (a x psi)
-        squares += row.squaredNorm();           // the row while it is in cache: no second pass
-      }
+    for (Eigen::Index r = 0; r < n * M; ++r) {
+      Eigen::Map<Vector> row(weights + r * S, S);
+      row += slots_ * factors_[r];   // u_k (a_i psi_j)
+      squares += row.squaredNorm();  // the row while it is in cache: no second pass
     }
     return squares;
   }
@@ -121,7 +215,8 @@ class KroneckerNetwork {
   const RowMatrix centres_;
   const Vector inv_scale_, minus_inv_w2_, inv_a_, inv_v_;
   const Eigen::Index n_, nodes_;
-  Vector psi_, slots_, x_, w_, rows_;
+  Vector psi_, slots_, x_, w_, rows_, factors_;
+  bool wide_ = false;
 };
 
 }  // namespace ffsr
