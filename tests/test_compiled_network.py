@@ -74,6 +74,30 @@ def test_each_call_equals_the_python_path() -> None:
         assert squares == pytest.approx(float(np.vdot(reference, reference)), rel=1e-13)
 
 
+@pytest.mark.parametrize("options", [{}, {"theta_modification": "sigma", "modification_gain": 2.0},
+                                     {"theta_modification": "e", "modification_gain": 0.5, "theta_max": 0.5}],
+                         ids=["normalized", "sigma", "e, projected"])
+def test_the_compiled_weight_step_equals_the_python_one(options: dict) -> None:
+    """``CompiledKronecker.step`` (the whole weight step in C++) against ``WeightLaw.step_kronecker`` on Python
+    features, period after period at random states, for the Panda's normalized law and the modifications."""
+    _, law = _panda_law(network_backend="compiled", **options)
+    weight_law, compiled, regressor = law.weight_law, law.compiled_network, law.regressor
+    assert compiled.weight_law is weight_law
+    rng = np.random.default_rng(8)
+    theta = np.ascontiguousarray(rng.uniform(-0.05, 0.05, (regressor.features, law.n)).T).T
+    reference = theta.copy(order="F")
+    projected = 0
+    for _ in range(6):
+        q, dq, dq_r, ddq_r = (rng.uniform(-1.5, 1.5, law.n) for _ in range(4))
+        s = rng.standard_normal(law.n) * 50.0
+        compiled.evaluate(theta, q, dq, dq_r, ddq_r)
+        theta, size = weight_law.step_kronecker(theta, compiled, s, 1e-3)
+        reference, expected = weight_law.step_kronecker(reference, regressor.kronecker(q, dq, dq_r, ddq_r), s, 1e-3)
+        assert _relative(theta, reference) <= 1e-13 and size == pytest.approx(expected, rel=1e-13)
+        projected += size == weight_law.theta_max
+    assert projected > 0 if "theta_max" in options else projected == 0
+
+
 def test_the_wide_passes_equal_the_eigen_ones() -> None:
     """The AVX2 passes over the weights (the default where the CPU has it) and Eigen's: the same update to the last
     bit (the same multiply and add), output and norm to rounding; the wide ones are the default on an AVX2 CPU."""

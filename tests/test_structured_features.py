@@ -90,9 +90,9 @@ def test_the_law_with_factored_features_computes_what_the_dense_batch_of_one_com
         original = KroneckerFeatures.add_outer
         monkeypatch.setattr(KroneckerFeatures, "add_outer", lambda self, theta, a: updates.append(1) or
                             original(self, theta, a))
-    else:  # the compiled network's update, spied on this law's own object
-        compiled = alone.compiled_network.add_outer
-        alone.compiled_network.add_outer = lambda theta, a: updates.append(1) or compiled(theta, a)
+    else:  # the compiled network's weight step (the whole of it in C++), spied on this law's own object
+        compiled = alone.compiled_network.step
+        alone.compiled_network.step = lambda theta, s, dt: updates.append(1) or compiled(theta, s, dt)
     rng = np.random.default_rng(100 + n)
     desired = SumOfSines(np.full((n, 1), 0.3), np.full((n, 1), 1.0))
     for k in range(30):

@@ -134,10 +134,14 @@ class WeightLaw:
         e: column :math:`i` by :math:`1 - dt\,\eta_i\nu\lVert s\rVert`), then :math:`\hat\theta \mathrel{+}=
         \varphi\,(dt\,\eta' s)^\top` as one rank-one update of its blocks (``KroneckerFeatures.add_outer``), with
         :math:`\eta' = \eta / \max(1, \nu_n\lVert\psi\rVert^2\lVert u\rVert^2)`; the projection as in
-        :meth:`project` (the compiled features sum the norm in the update's pass). ``theta`` ``(F, n)`` is updated in
-        place when ``theta.T`` is C-contiguous."""
-        if not theta.T.flags.c_contiguous or not theta.flags.writeable:
+        :meth:`project` (the compiled features sum the norm in the update's pass; for their own weight law they run the
+        whole step, :meth:`~ffsr_pin.control.compiled_network.CompiledKronecker.step`). ``theta`` ``(F, n)`` is
+        updated in place when ``theta.T`` is C-contiguous."""
+        flags = theta.flags  # (F, n) with theta.T C-contiguous: theta Fortran-ordered
+        if not (flags.f_contiguous and flags.writeable):
             theta = theta.T.copy(order="C").T  # the layout the rank-one update runs in, writeable (a copy)
+        if isinstance(phi, CompiledKronecker) and phi.weight_law is self:
+            return theta, phi.step(theta, s, dt)  # all of the below in one C++ call, operation by operation
         eta: Any = self.eta
         if self.normalization:
             eta = eta / max(1.0, self.normalization * phi.squared_norm())  # p = 1: one row of features

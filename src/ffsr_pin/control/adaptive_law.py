@@ -362,10 +362,11 @@ class AdaptiveNNRobustController(Controller):
             self.regressor = RBFRegressor(n, o.nn_input, o.centres, o.nodes, o.width, o.width_factor, o.bias,
                                           o.normalize, o.error_scale, o.trajectory, o.horizon, int(o.seed),
                                           self.random_range)
-        #: The structured network of one run in C++ (None: NumPy) and why (``paths()``).
-        self.compiled_network, self._network_reason = compiled_network(self.regressor, o.network_backend)
         self.weight_law = WeightLaw(self.eta, o.theta_modification, float(o.modification_gain), float(o.theta_max),
                                     float(o.weight_normalization))
+        #: The structured network of one run and its weight step in C++ (None: NumPy) and why (``paths()``).
+        self.compiled_network, self._network_reason = compiled_network(self.regressor, self.weight_law,
+                                                                       o.network_backend)
         self.lambda_law = LambdaLaw(float(o.gamma1), float(o.lambda_dead_zone), float(o.lambda_leakage),
                                     float(o.lambda_max))
         self.omega_law = OmegaLaw(float(o.gamma2), float(o.omega_min))

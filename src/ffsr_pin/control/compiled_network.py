@@ -21,6 +21,9 @@ from ..dynamics import kernel_build, registry
 from ..exceptions import KernelUnavailableError
 from .regressors import StructuredRegressor
 
+#: The weight-law modifications in the kernel's codes (``KroneckerNetwork.set_weight_law``).
+MODIFICATION_CODES = {"none": 0, "sigma": 1, "e": 2}
+
 #: The choices of ``network_backend``: ``"auto"`` follows ``FFSR_PIN_KERNEL`` as a robot's ``backend="auto"``
 #: does (:mod:`ffsr_pin.dynamics.registry`).
 NETWORK_BACKENDS = ("auto", "compiled", "python")
@@ -30,19 +33,25 @@ class CompiledKronecker:
     r"""The features :math:`\varphi = \psi(q)\otimes u` of one run held in C++, with the two operations the law needs.
 
     Built from the constants of ``regressor`` (its centres, input scale and widths, signal scales: the same numbers
-    the Python path uses). Between :meth:`evaluate` and :meth:`add_outer` the C++ object holds this period's
-    :math:`\psi` and :math:`u`; a copy or a pickle builds its own (a fresh C++ object from the constants).
+    the Python path uses) and of ``weight_law`` (the law :meth:`step` runs). Between :meth:`evaluate` and
+    :meth:`add_outer` / :meth:`step` the C++ object holds this period's :math:`\psi` and :math:`u`; a copy or a
+    pickle builds its own (a fresh C++ object from the constants).
 
     Methods (the C++ ones, no Python frame):
         evaluate(theta, q, dq, dq_r, ddq_r) -> ``(n,)``: :math:`\hat\theta^\top\varphi` for weights ``theta``
             ``(F, n)`` (``theta.T`` C-contiguous, the law's layout) at ``(n,)`` arrays.
         add_outer(theta, a) -> float: :math:`\hat\theta \mathrel{+}= \varphi a^\top` in place, ``a`` ``(n,)``;
             returns :math:`\lVert\hat\theta\rVert_F^2` after it.
+        step(theta, s, dt) -> float: ``weight_law.step_kronecker(theta, self, s, dt)`` in place, in the same
+            operations (the normalized gain, the modification, the update, the projection); returns
+            :math:`\lVert\hat\theta\rVert_F` after it.
         squared_norm() -> float: :math:`\lVert\varphi\rVert^2 = \lVert\psi\rVert^2\lVert u\rVert^2`.
         psi(), slots(): copies of the last :math:`\psi` ``(M,)`` and :math:`u` ``(S,)``.
     """
 
-    def __init__(self, regressor: StructuredRegressor, module: Any) -> None:
+    def __init__(self, regressor: StructuredRegressor, weight_law: Any, module: Any) -> None:
+        # weight_law: a control.adaptation.WeightLaw (not imported: adaptation imports this module)
+        self.weight_law = weight_law
         network = regressor.network
         # the constants exactly as RBFNetwork and StructuredRegressor form theirs (the same divisions)
         self._constants = (np.ascontiguousarray(network.centres[0]), np.ascontiguousarray(1.0 / network.scale[0]),
@@ -52,8 +61,12 @@ class CompiledKronecker:
 
     def _bind(self, module: Any) -> None:
         native = module.KroneckerNetwork(*self._constants)
+        law = self.weight_law
+        native.set_weight_law(np.broadcast_to(np.asarray(law.eta, dtype=float), (len(self._constants[1]),)).copy(),
+                              float(law.normalization), MODIFICATION_CODES[law.modification], float(law.gain),
+                              float(law.theta_max))
         self._native = native
-        self.evaluate, self.add_outer = native.output, native.add_outer
+        self.evaluate, self.add_outer, self.step = native.output, native.add_outer, native.step
         self.squared_norm, self.psi, self.slots = native.squared_norm, native.psi, native.slots
 
     @property
@@ -68,15 +81,16 @@ class CompiledKronecker:
         self._native.wide = bool(value)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"constants": self._constants}
+        return {"constants": self._constants, "weight_law": self.weight_law}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self._constants = state["constants"]
+        self._constants, self.weight_law = state["constants"], state["weight_law"]
         self._bind(kernel_build.load_module())
 
 
-def compiled_network(regressor: object, choice: str) -> tuple[CompiledKronecker | None, str]:
-    """``(network, reason)``: the compiled network for ``regressor`` under ``network_backend = choice``, or ``None``
+def compiled_network(regressor: object, weight_law: Any, choice: str) -> tuple[CompiledKronecker | None, str]:
+    """``(network, reason)``: the compiled network for ``regressor`` and ``weight_law`` under ``network_backend =
+    choice``, or ``None``
     and why the law runs its network in Python (a structured regressor only: the RBF readings have no compiled
     form). A reason is also returned when the network is compiled (``"compiled"``).
 
@@ -92,7 +106,7 @@ def compiled_network(regressor: object, choice: str) -> tuple[CompiledKronecker 
     if wanted == "python":
         return None, "FFSR_PIN_KERNEL=off"
     try:
-        return CompiledKronecker(regressor, kernel_build.load_module()), "compiled"
+        return CompiledKronecker(regressor, weight_law, kernel_build.load_module()), "compiled"
     except KernelUnavailableError as error:
         if wanted == "compiled":
             what = "network_backend='compiled'" if choice == "compiled" else "FFSR_PIN_KERNEL=require"

@@ -5,7 +5,9 @@
 //     1] and the slots u (S,) = [ddq_r / a, (dq / v) x (dq_r / v), 1] (kept), and theta^T phi (n,) =
 //     psi^T Theta_i u per joint, phi = psi (x) u never formed;
 //   * add_outer(theta, a): theta += phi a^T IN PLACE (Theta_i += u (a_i psi)^T, the rank-one update of
-//     KroneckerFeatures.add_outer) and, in the same pass, |theta|_F^2 after it (WeightLaw.project's norm).
+//     KroneckerFeatures.add_outer) and, in the same pass, |theta|_F^2 after it (WeightLaw.project's norm);
+//   * step(theta, s, dt): WeightLaw.step_kronecker around it (the normalized gain, a modification, the
+//     projection) with the weight law's constants (set_weight_law), in the same operations.
 // theta (F, n), F = M S, is the law's array: float64, Fortran-ordered (theta.T C-contiguous: joint i's block
 // Theta_i (M, S) row-major at offset i M S), aligned; add_outer also needs it writeable. The law keeps that
 // layout (WeightLaw.step_kronecker); anything else is refused (ValueError), never copied here.
@@ -17,7 +19,9 @@
 
 #include "numpy_interop.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #include <immintrin.h>
@@ -113,6 +117,9 @@ class KroneckerNetwork {
     rows_ = Vector::Zero(n_ * (nodes_ + 1));
     factors_ = Vector::Zero(n_ * (nodes_ + 1));
     wide_ = cpu_has_avx2();
+    eta_ = Vector::Zero(n_);
+    gains_ = Vector::Zero(n_);
+    theta_max_ = std::numeric_limits<double>::infinity();
   }
 
   // Whether the passes over the weights run 4 wide (AVX2; the default where the CPU has it). Setting it true on a
@@ -148,12 +155,60 @@ class KroneckerNetwork {
   // theta += phi a^T in place for a (n,) (Theta_i += u (a_i psi)^T), with the psi and u of the last output;
   // returns |theta|_F^2 after the update, summed in the same pass.
   double add_outer(const bp::object& theta, const bp::object& a) {
-    const Eigen::Index n = n_, M = nodes_ + 1, S = slots_.size();
-    const bp::object a_checked = checked_array(a, "a", {n});
-    const auto gains = vector_of(a_checked, n);
+    const bp::object a_checked = checked_array(a, "a", {n_});
+    return rank_one(weights_of(theta, true), vector_of(a_checked, n_));
+  }
+
+  // The constants of the weight law that step() runs (WeightLaw): eta (n,), the normalization nu, the modification
+  // (0 none, 1 sigma, 2 e) and its gain, the projection radius theta_max (inf: none).
+  void set_weight_law(const CRef& eta, double normalization, int modification, double gain, double theta_max) {
+    require(eta.size() == n_ && modification >= 0 && modification <= 2, "set_weight_law: eta (n,), modification 0-2");
+    eta_ = eta;
+    normalization_ = normalization;
+    modification_ = modification;
+    gain_ = gain;
+    theta_max_ = theta_max;
+  }
+
+  // WeightLaw.step_kronecker on the last output's features, in place, operation by operation: eta' = eta / max(1,
+  // nu |phi|^2); the modification's scaling of theta (sigma: 1 - dt sigma; e: column i by 1 - dt eta_i nu |s|);
+  // theta += phi (dt eta' s)^T; the projection onto |theta|_F <= theta_max. Returns |theta|_F after it.
+  double step(const bp::object& theta, const bp::object& s, double dt) {
+    const Eigen::Index n = n_, F = (nodes_ + 1) * slots_.size();
+    const bp::object s_checked = checked_array(s, "s", {n});
+    const auto s_w = vector_of(s_checked, n);
     double* weights = weights_of(theta, true);
+    gains_ = eta_;
+    if (normalization_ != 0.0) gains_ /= std::max(1.0, normalization_ * squared_norm());
+    if (modification_ == 1) {
+      Eigen::Map<Vector>(weights, n * F) *= 1.0 - dt * gain_;
+    } else if (modification_ == 2) {
+      const double size = std::sqrt(s_w.squaredNorm());
+      for (Eigen::Index i = 0; i < n; ++i)
+        Eigen::Map<Vector>(weights + i * F, F) *= 1.0 - dt * eta_[i] * gain_ * size;  // Python's order
+    }
+    for (Eigen::Index i = 0; i < n; ++i) gains_[i] = (dt * gains_[i]) * s_w[i];
+    double size = std::sqrt(rank_one(weights, gains_));
+    if (size > theta_max_) {  // WeightLaw.onto_ball
+      Eigen::Map<Vector>(weights, n * F) *= theta_max_ / size;
+      size = theta_max_;
+    }
+    return size;
+  }
+
+  // |phi|^2 = |psi|^2 |u|^2 of the last output (KroneckerFeatures.squared_norm).
+  double squared_norm() const { return psi_.squaredNorm() * slots_.squaredNorm(); }
+
+  // Copies of the last output's factors psi (M,) and u (S,) (for tests and the Python path's objects).
+  bp::object psi() const { return copy_of(psi_); }
+  bp::object slots() const { return copy_of(slots_); }
+
+ private:
+  // weights += phi a^T (rows i M + j += u (a_i psi_j)); returns |weights|^2 after it, summed in the same pass.
+  double rank_one(double* weights, const Eigen::Ref<const Vector>& a) {
+    const Eigen::Index n = n_, M = nodes_ + 1, S = slots_.size();
     for (Eigen::Index i = 0; i < n; ++i)  // (a x psi)_ij, row i M + j's factor: dger's products on (a x psi)
-      factors_.segment(i * M, M) = psi_ * gains[i];
+      factors_.segment(i * M, M) = psi_ * a[i];
 #ifdef FFSR_HAVE_AVX2_PATH
     if (wide_) return rank_one_avx2(weights, slots_.data(), factors_.data(), n * M, S);
 #endif
@@ -166,14 +221,6 @@ class KroneckerNetwork {
     return squares;
   }
 
-  // |phi|^2 = |psi|^2 |u|^2 of the last output (KroneckerFeatures.squared_norm).
-  double squared_norm() const { return psi_.squaredNorm() * slots_.squaredNorm(); }
-
-  // Copies of the last output's factors psi (M,) and u (S,) (for tests and the Python path's objects).
-  bp::object psi() const { return copy_of(psi_); }
-  bp::object slots() const { return copy_of(slots_); }
-
- private:
   // psi(q) and the slots u: RBFNetwork.__call__ and StructuredRegressor.signals, number by number.
   void features(const Eigen::Map<Vector>& q, const Eigen::Map<Vector>& dq, const Eigen::Map<Vector>& dq_r,
                 const Eigen::Map<Vector>& ddq_r) {
@@ -215,8 +262,10 @@ class KroneckerNetwork {
   const RowMatrix centres_;
   const Vector inv_scale_, minus_inv_w2_, inv_a_, inv_v_;
   const Eigen::Index n_, nodes_;
-  Vector psi_, slots_, x_, w_, rows_, factors_;
+  Vector psi_, slots_, x_, w_, rows_, factors_, eta_, gains_;
   bool wide_ = false;
+  double normalization_ = 0.0, gain_ = 0.0, theta_max_ = 0.0;
+  int modification_ = 0;
 };
 
 }  // namespace ffsr
