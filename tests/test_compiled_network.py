@@ -19,11 +19,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import on_backend
 from ffsr_pin.control.adaptation import WeightLaw
 from ffsr_pin.control.compiled_network import CompiledKronecker
 from ffsr_pin.dynamics import kernel_build, registry
-from ffsr_pin.exceptions import KernelUnavailableError, ShapeError
+from ffsr_pin.exceptions import KernelUnavailableError
 from ffsr_pin.scenario import presets as scenarios
 
 RTOL = 1e-12
@@ -121,22 +120,6 @@ def test_the_wide_passes_equal_the_eigen_ones() -> None:
             norms.append(compiled.add_outer(theta, a))
         assert _relative(outs[0], outs[1]) <= 1e-14 and norms[0] == pytest.approx(norms[1], rel=1e-14)
         assert np.array_equal(thetas[0], thetas[1])
-
-
-def test_the_model_feedforward_is_one_call_on_both_backends() -> None:
-    """``model_force`` (M* ddq_r + C* dq_r): the compiled backend's one call equals the Python backend's formula at
-    random states of the Panda, and refuses a rate of the wrong shape with the library's ShapeError."""
-    robot = scenarios.arm_on_base("panda", t_final=0.3).nominal
-    python, compiled = on_backend(robot, "python").backend, on_backend(robot, "compiled").backend
-    assert (python.name, compiled.name) == ("python", "compiled")
-    rng = np.random.default_rng(6)
-    for _ in range(5):
-        q, dq, dq_r, ddq_r = (rng.uniform(-1.5, 1.5, robot.n) for _ in range(4))
-        M, C = python.inertia_and_coriolis(q, dq)
-        assert _relative(compiled.model_force(q, dq, dq_r, ddq_r), M @ ddq_r + C @ dq_r) <= RTOL
-        assert _relative(python.model_force(q, dq, dq_r, ddq_r), M @ ddq_r + C @ dq_r) == 0.0
-    with pytest.raises(ShapeError, match="dq_r"):
-        compiled.model_force(q, dq, np.zeros(robot.n + 1), ddq_r)
 
 
 def test_a_weight_layout_it_cannot_update_in_place_is_refused() -> None:

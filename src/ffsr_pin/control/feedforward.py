@@ -17,7 +17,8 @@ def model_force(model: SpaceRobot, q: np.ndarray, dq: np.ndarray, dq_r: np.ndarr
     r""":math:`M^*(q)\ddot q_r + C^*(q,\dot q)\dot q_r` of ``model`` ``(n,)`` [N m]; for a batch of runs every
     argument is ``(B, n)`` and so is the result (one backend call for the ``B`` states)."""
     if q.ndim == 1:
-        return model.backend.model_force(q, dq, dq_r, ddq_r)  # the compiled backend: one call
+        M, C = model.generalized_inertia_and_coriolis(q, dq)
+        return M @ ddq_r + C @ dq_r
     M, C = model.generalized_inertia_and_coriolis_batch(q, dq)
     return matvec(M, ddq_r) + matvec(C, dq_r)
 

@@ -134,11 +134,6 @@ class DynamicsBackend(Protocol):
         """:math:`(M^*, C^*)`, both ``(n, n)``, at zero momentum, at ``q``, ``dq`` ``(n,)`` (checked)."""
         ...
 
-    def model_force(self, q: Any, dq: Any, dq_r: np.ndarray, ddq_r: np.ndarray) -> np.ndarray:
-        r""":math:`M^*\ddot q_r + C^*\dot q_r` ``(n,)`` at zero momentum at ``q``, ``dq`` (checked) for reference rates
-        ``dq_r``, ``ddq_r`` ``(n,)`` float arrays (a controller's model feedforward; the compiled one: one call)."""
-        ...
-
     def inertia_and_coriolis_batch(self, q_table: np.ndarray, dq_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:math:`(M^*, C^*)` per row of joint coordinates ``q_table`` and rates ``dq_table`` ``(B, n)`` (shapes
         checked by the caller): two ``(B, n, n)``."""
@@ -220,10 +215,6 @@ class PythonBackend:
         if not is_checked_vector(dq, self._n):
             dq = as_vector(dq, self._n, "dq")
         return reduction.generalized_inertia_and_coriolis(self.model, self.data, q_full, dq)
-
-    def model_force(self, q: Any, dq: Any, dq_r: np.ndarray, ddq_r: np.ndarray) -> np.ndarray:
-        M, C = self.inertia_and_coriolis(q, dq)
-        return M @ ddq_r + C @ dq_r
 
     def inertia_and_coriolis_batch(self, q_table: np.ndarray, dq_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pairs = [self.inertia_and_coriolis(q, dq) for q, dq in zip(q_table, dq_table, strict=True)]

@@ -93,7 +93,6 @@ class CompiledBackend:
         self._native = module.Backend(model, coordinates, rates)
         self.inertia = self._native.inertia
         self.inertia_and_coriolis = self._native.inertia_and_coriolis
-        self.model_force = self._native.model_force  # M* ddq_r + C* dq_r: one call
         self._observer = module.Observer(self._native)
         self.observation = self._observer.observe  # (M*, c*, J_b*, R_base, [frame terms]): one C++ call
 

@@ -54,8 +54,6 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .def("inertia", &Backend::inertia, bp::arg("q"), "M* (n, n) at joint coordinates q (n,)")
       .def("inertia_and_coriolis", &Backend::inertia_and_coriolis, (bp::arg("q"), bp::arg("dq")),
            "(M*, C*) at zero momentum, joint coordinates q (n,) and rates dq (n,)")
-      .def("model_force", &Backend::model_force, (bp::arg("q"), bp::arg("dq"), bp::arg("dq_r"), bp::arg("ddq_r")),
-           "M* ddq_r + C* dq_r (n,) at zero momentum (a controller's model feedforward)")
       .def("centroidal", &Backend::centroidal, (bp::arg("q_table"), bp::arg("v_table")),
            "(N, 9): [h_G linear, angular | com] per row");
   bp::class_<Observer, boost::noncopyable>(

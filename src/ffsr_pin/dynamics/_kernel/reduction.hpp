@@ -69,23 +69,6 @@ class Backend {
     return bp::make_tuple(M_star, C_star);
   }
 
-  // M* ddq_r + C* dq_r (n,) at zero momentum, joint coordinates q (n,) and rates dq (n,), for reference rates
-  // dq_r, ddq_r (n,): a controller's model feedforward in one call (PythonBackend.model_force).
-  bp::object model_force(const bp::object& q, const bp::object& dq, const bp::object& dq_r,
-                         const bp::object& ddq_r) {
-    bp::object q_checked, dq_checked;
-    const double* q_data = checked(q, coordinates_, q_checked);
-    const Eigen::Map<const Vector> rates(checked(dq, rates_, dq_checked), n_);
-    const bp::object dq_r_a = checked_array(dq_r, "dq_r", {n_}), ddq_r_a = checked_array(ddq_r, "ddq_r", {n_});
-    configure(q_data);
-    M_.resize(n_, n_);
-    C_.resize(n_, n_);
-    pair(CRef(q_full_), CRef(rates), Eigen::Ref<Matrix>(M_), Eigen::Ref<Matrix>(C_));
-    bp::object force = new_array(n_);
-    vector_of(force, n_).noalias() = M_ * vector_of(ddq_r_a, n_) + C_ * vector_of(dq_r_a, n_);
-    return force;
-  }
-
   // (M*, C*) at zero momentum at joint coordinates q (n,) and rates dq (n,), into M_star, C_star (n, n): the
   // path of batch_inertia_and_coriolis, whose tables are checked in Python.
   void reduced_pair(const CRef& q, const CRef& dq, Matrix& M_star, Matrix& C_star) {
@@ -186,7 +169,7 @@ class Backend {
   bool flat_;
   bp::object coordinates_, rates_;
   Vector q_full_, neutral_, tangent_, v_;
-  Matrix L_m_, ST_, STC_, M_, C_;
+  Matrix L_m_, ST_, STC_;
 };
 
 }  // namespace ffsr
