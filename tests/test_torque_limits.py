@@ -130,9 +130,10 @@ def test_every_joint_preset_takes_a_torque_limit() -> None:
         np.testing.assert_allclose(limited, np.clip(free, -0.5, 0.5), rtol=1e-12, err_msg=name)
 
 
-def test_conditional_integration_freezes_the_pushing_joints() -> None:
-    """Joint 0 saturated with s_0 pushing further out: its weight column and lambda-hat stay; joint 1 learns as
-    without a limit."""
+def test_conditional_integration_freezes_every_column_while_any_joint_is_clipped() -> None:
+    """Joint 0 saturated: no weight column (joint 1's, unclipped, included) and not lambda-hat integrates, neither
+    in that period nor in the first one after it (inside the limits, its s still holding the lag); the next one
+    learns as without a limit. The free law learns both columns from the same states."""
     traj = paper_trajectory()
     options = dict(Lambda=6.0, Kp=20.0, Kd=15.0, epsilon_M=0.9, eta=50.0, gamma1=8.0, gamma2=0.1, lambda0=1.0,
                    nn_input="desired", centres="trajectory", nodes=16, normalize=True, trajectory=traj, horizon=6.3,
@@ -142,18 +143,24 @@ def test_conditional_integration_freezes_the_pushing_joints() -> None:
     free = AdaptiveNNRobustController(2, dt=1e-3, **options)  # type: ignore[arg-type]
     tau = free.compute(0.4, q, dq, ref)
     assert tau[0] > 5.0 and abs(tau[1]) < 4.0
+    assert (np.abs(free.theta).max(axis=0) > 0).all() and free.lambda_hat > 1.0
     limited = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], **options)  # type: ignore[arg-type]
     assert limited.compute(0.4, q, dq, ref)[0] == 5.0
-    assert np.abs(free.theta[:, 0]).max() > 0 and np.abs(limited.theta[:, 0]).max() == 0.0
-    np.testing.assert_array_equal(limited.theta[:, 1], free.theta[:, 1])
-    assert free.lambda_hat > 1.0 and limited.lambda_hat == 1.0
-    # the opposite error (s_0 < 0 while clipped at the upper limit cannot happen here; at the lower limit it
-    # would pull back inside): a command clipped at -5 with s_0 > 0 is not pushing, so it integrates
-    back = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], Kp=20.0, **{
-        k: v for k, v in options.items() if k != "Kp"})  # type: ignore[arg-type]
-    back._advance(np.ones((1, back.regressor.features)), np.array([1.0, 0.0]), None, 1.0,
+    assert np.abs(limited.theta).max() == 0.0 and limited.lambda_hat == 1.0
+    # the first period inside the limits after a clipped one: still frozen; the one after: it learns
+    near = ref.q - np.array([0.001, 0.001]), ref.dq - np.array([0.005, 0.0005])
+    assert np.abs(limited.compute(0.401, *near, ref)).max() < 5.0
+    assert np.abs(limited.theta).max() == 0.0 and limited.lambda_hat == 1.0
+    limited.compute(0.402, *near, ref)
+    assert (np.abs(limited.theta).max(axis=0) > 0).all()
+    # an excess handed in directly (no period before it clipped): frozen whatever its sign against s
+    back = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], **options)  # type: ignore[arg-type]
+    back._advance(np.ones((1, back.regressor.features)), np.array([1.0, 1.0]), None, 1.0,
                   excess=np.array([-3.0, 0.0]))
-    assert np.abs(back.theta[:, 0]).max() > 0
+    assert np.abs(back.theta).max() == 0.0
+    back._clipped_before = np.False_
+    back._advance(np.ones((1, back.regressor.features)), np.array([1.0, 1.0]), None, 1.0, excess=np.zeros(2))
+    assert (np.abs(back.theta).max(axis=0) > 0).all()
 
 
 @pytest.mark.slow
@@ -170,6 +177,27 @@ def test_weights_stay_bounded_under_limits_below_the_required_peak() -> None:
     assert told["weight_norm"].max() <= 3.0 * size
     assert untold["weight_norm"].max() > 10.0 * size
     assert (np.abs(told["tau"]) <= limits).all() and max(told.meta["saturated_fraction"]) > 0.01
+
+
+@pytest.mark.slow
+def test_panda_weights_stay_bounded_where_one_joint_clipping_moves_the_others() -> None:
+    """Issue 20's Panda at 0.9x the required peak (study case panda_limits_0.9 #1, per-link +/-30 % plant): the
+    weights stay within 3x their size without limits (0.59x) and the quiet window holds (<= 2 mrad). Freezing only
+    the clipped joints' columns, the others learned the deficit the coupling spread and the release periods' lag:
+    9.1x."""
+    import study_arms
+
+    sc = study_arms.build_arm_case("panda_limits_0.9", 1, 0).scenario
+    t = np.arange(int(round(sc.t_final / sc.dt)) + 1) * sc.dt
+    limits = 0.9 * np.abs(metrics.desired_torque(sc.robot, sc.trajectory, t)).max(axis=0)
+    size = sc.run("robust", progress=False)["weight_norm"].max()
+    told = sc.run(sc.controller("robust", torque_limit=limits), torque_limits=limits, progress=False)
+    assert max(told.meta["saturated_fraction"]) > 0.2  # the clipping is real, on several joints
+    assert (np.asarray(told.meta["saturated_fraction"]) > 0.01).sum() >= 2
+    assert told["weight_norm"].max() <= 3.0 * size
+    quiet = study_arms.quiet_samples((np.abs(told["tau_command"]) >= limits).any(axis=1), told["t"], sc.dt)
+    assert quiet.sum() > 0.05 * (told["t"] >= 3.0).sum()
+    assert np.abs(told["q_ref"] - told["q"])[quiet].max() <= 2e-3
 
 
 def test_the_reference_restarts_at_the_first_period_after_clipping() -> None:
@@ -286,7 +314,7 @@ def test_every_task_space_preset_takes_a_torque_limit(preset: str) -> None:
 
 def test_task_adaptive_nn_tells_its_inner_law_the_limit_and_the_inner_law_does_not_wind_up() -> None:
     """task_adaptive_nn passes ``torque_limit`` (by name, or the scenario's by default) to its inner joint law,
-    which saturates and freezes the weight columns of the joints it pushes against the limit."""
+    which saturates and, clipped, freezes its weights (every column: conditional integration)."""
     sc = task_scenario()
     urdf = dataclasses.replace(sc, torque_limits="urdf")
     np.testing.assert_array_equal(urdf.controller("task_adaptive_nn").inner.torque_limit,
@@ -302,5 +330,4 @@ def test_task_adaptive_nn_tells_its_inner_law_the_limit_and_the_inner_law_does_n
     over = np.abs(tau) > limit
     moved_free = np.abs(free.inner.theta - theta0).max(axis=0) > 0
     moved_limited = np.abs(limited.inner.theta - theta0).max(axis=0) > 0
-    assert (over & moved_free & ~moved_limited).any()  # a pushing joint: learns without the limit, not with it
-    np.testing.assert_array_equal(limited.inner.theta[:, ~over], free.inner.theta[:, ~over])
+    assert over.any() and (~over).any() and moved_free.any() and not moved_limited.any()

@@ -246,9 +246,10 @@ class AdaptiveNNRobustController(Controller):
         torque_limit: the actuator limits :math:`\bar\tau` [N m] (scalar or ``(n,)``; ``None``: none): the command is
             saturated at :math:`\min(\tau_{max}, \bar\tau)`. Under any saturation the adaptation does not
             wind up (conditional integration, ``docs/control-law.md`` "Actuator limits"): with the excess
-            :math:`x = \tau_c - \mathrm{sat}(\tau_c)` of the unsaturated command :math:`\tau_c`, column :math:`i` of
-            :math:`\hat\theta` is frozen while :math:`s_i x_i > 0` (its update would push joint :math:`i` further
-            past its limit), and :math:`\hat\lambda` does not grow while that holds for any joint.
+            :math:`x = \tau_c - \mathrm{sat}(\tau_c)` of the unsaturated command :math:`\tau_c`, :math:`\hat\theta`
+            (every column) and the growth of :math:`\hat\lambda` are frozen in a period with :math:`x \ne 0` on any
+            joint and in the first period after one (through :math:`M^{*-1}` the deficit of one joint moves every
+            joint's :math:`s`; the release period's :math:`s` still holds the lag the reference hedge removes next).
         adaptation_gate: :math:`\hat\theta` (and :math:`\hat\lambda` if ``gate_lambda``) adapt only
             while :math:`z = \max(\lVert s\rVert_\infty, \lVert\Lambda e\rVert_\infty) \le` this value
             [rad/s] (``inf``: always). Including :math:`\Lambda e` keeps the network from learning
@@ -477,22 +478,22 @@ class AdaptiveNNRobustController(Controller):
         open_gate = True if z is None else z <= self.adaptation_gate
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
-        s_w, stalled = s_a, None
+        frozen = None
         if excess is not None:
-            # Conditional integration: theta's column i moves f_hat_i by eta |phi|^2 s_i dt, lambda-hat raises the
-            # robust term k s along s. Neither integrates while that pushes a saturated joint further out.
-            pushing = s_a * excess > 0.0
-            s_w = np.where(pushing, 0.0, s_a)
-            stalled = pushing.any(axis=-1)
+            # Conditional integration: no weight and no lambda-hat growth in a period clipped on ANY joint (through
+            # the coupling of M* every joint's s then carries the actuator's deficit, not a model error), nor in
+            # the first period after one (its s still holds the lag; the reference hedge restarts only next).
+            frozen = (excess != 0.0).any(axis=-1) | self._clipped_before
+            open_gate = (open_gate and not frozen) if is_scalar(frozen) else open_gate & ~frozen
         if is_scalar(open_gate):
             if open_gate:
-                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
+                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
         else:  # a batch: the closed gates keep their runs' weights
-            theta, weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
+            theta, weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
             self.theta = choose(open_gate, theta, self.theta)
             self.weight_norm = np.where(open_gate, weight_norm, self.weight_norm)
         grow = (open_gate or not self.gate_lambda) if is_scalar(open_gate) else open_gate | (not self.gate_lambda)
-        if stalled is not None:
-            grow = (grow and not bool(stalled)) if np.ndim(stalled) == 0 else grow & ~stalled
+        if frozen is not None:
+            grow = (grow and not frozen) if is_scalar(frozen) else grow & ~frozen
         self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=grow)
         self.omega = self.omega_law.step(self.omega, dt)
