@@ -130,14 +130,40 @@ def test_every_joint_preset_takes_a_torque_limit() -> None:
         np.testing.assert_allclose(limited, np.clip(free, -0.5, 0.5), rtol=1e-12, err_msg=name)
 
 
-def test_conditional_integration_freezes_every_column_while_any_joint_is_clipped() -> None:
-    """Joint 0 saturated: no weight column (joint 1's, unclipped, included) and not lambda-hat integrates, neither
-    in that period nor in the first one after it (inside the limits, its s still holding the lag); the next one
-    learns as without a limit. The free law learns both columns from the same states."""
+def test_conditional_integration_freezes_the_pushing_joints() -> None:
+    """Joint 0 saturated with s_0 pushing further out: its weight column and lambda-hat stay; joint 1 learns as
+    without a limit."""
     traj = paper_trajectory()
     options = dict(Lambda=6.0, Kp=20.0, Kd=15.0, epsilon_M=0.9, eta=50.0, gamma1=8.0, gamma2=0.1, lambda0=1.0,
                    nn_input="desired", centres="trajectory", nodes=16, normalize=True, trajectory=traj, horizon=6.3,
                    initial_weights="zero")
+    ref = traj.sample(0.4)
+    q, dq = ref.q - np.array([0.3, 0.001]), ref.dq - np.array([1.0, 0.0005])  # s_0 > 0 large, s_1 > 0 small
+    free = AdaptiveNNRobustController(2, dt=1e-3, **options)  # type: ignore[arg-type]
+    tau = free.compute(0.4, q, dq, ref)
+    assert tau[0] > 5.0 and abs(tau[1]) < 4.0
+    limited = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], **options)  # type: ignore[arg-type]
+    assert limited.compute(0.4, q, dq, ref)[0] == 5.0
+    assert np.abs(free.theta[:, 0]).max() > 0 and np.abs(limited.theta[:, 0]).max() == 0.0
+    np.testing.assert_array_equal(limited.theta[:, 1], free.theta[:, 1])
+    assert free.lambda_hat > 1.0 and limited.lambda_hat == 1.0
+    # the opposite error (s_0 < 0 while clipped at the upper limit cannot happen here; at the lower limit it
+    # would pull back inside): a command clipped at -5 with s_0 > 0 is not pushing, so it integrates
+    back = AdaptiveNNRobustController(2, dt=1e-3, torque_limit=[5.0, 50.0], Kp=20.0, **{
+        k: v for k, v in options.items() if k != "Kp"})  # type: ignore[arg-type]
+    back._advance(np.ones((1, back.regressor.features)), np.array([1.0, 0.0]), None, 1.0,
+                  excess=np.array([-3.0, 0.0]))
+    assert np.abs(back.theta[:, 0]).max() > 0
+
+
+def test_conditional_integration_freezes_every_column_while_any_joint_is_clipped() -> None:
+    """windup_rule "any" (robust's): joint 0 saturated, no weight column (joint 1's, unclipped, included) and not
+    lambda-hat integrates, neither in that period nor in the first one after it (inside the limits, its s still
+    holding the lag); the next one learns as without a limit. The free law learns both columns from the same states."""
+    traj = paper_trajectory()
+    options = dict(Lambda=6.0, Kp=20.0, Kd=15.0, epsilon_M=0.9, eta=50.0, gamma1=8.0, gamma2=0.1, lambda0=1.0,
+                   nn_input="desired", centres="trajectory", nodes=16, normalize=True, trajectory=traj, horizon=6.3,
+                   initial_weights="zero", windup_rule="any")
     ref = traj.sample(0.4)
     q, dq = ref.q - np.array([0.3, 0.001]), ref.dq - np.array([1.0, 0.0005])  # s_0 > 0 large, s_1 > 0 small
     free = AdaptiveNNRobustController(2, dt=1e-3, **options)  # type: ignore[arg-type]
@@ -314,7 +340,7 @@ def test_every_task_space_preset_takes_a_torque_limit(preset: str) -> None:
 
 def test_task_adaptive_nn_tells_its_inner_law_the_limit_and_the_inner_law_does_not_wind_up() -> None:
     """task_adaptive_nn passes ``torque_limit`` (by name, or the scenario's by default) to its inner joint law,
-    which saturates and, clipped, freezes its weights (every column: conditional integration)."""
+    which saturates and, clipped, freezes its weights (its default inner law, robust: every column)."""
     sc = task_scenario()
     urdf = dataclasses.replace(sc, torque_limits="urdf")
     np.testing.assert_array_equal(urdf.controller("task_adaptive_nn").inner.torque_limit,
@@ -330,4 +356,5 @@ def test_task_adaptive_nn_tells_its_inner_law_the_limit_and_the_inner_law_does_n
     over = np.abs(tau) > limit
     moved_free = np.abs(free.inner.theta - theta0).max(axis=0) > 0
     moved_limited = np.abs(limited.inner.theta - theta0).max(axis=0) > 0
+    assert limited.inner.windup_rule == "any"
     assert over.any() and (~over).any() and moved_free.any() and not moved_limited.any()

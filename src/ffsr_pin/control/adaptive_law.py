@@ -46,6 +46,8 @@ from .shaping import QuinticBlend, RecoveryBlend
 #: The network inputs: the paper's three RBF readings (:class:`~ffsr_pin.control.regressors.RBFRegressor`)
 #: and the dynamics-structured one (:class:`~ffsr_pin.control.regressors.StructuredRegressor`).
 NN_INPUTS = ("per_joint", "shared", "desired", "structured")
+#: The conditional integrations under a saturation (``windup_rule``; ``docs/control-law.md`` "Actuator limits").
+WINDUP_RULES = ("pushing", "any")
 
 _POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
 _NONNEGATIVE: dict[str, Any] = {"low": 0.0}
@@ -126,6 +128,10 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("recovery_time", "number", 0.0, "s", "reference hedge under torque limits: after clipping the "
               "reference restarts at the measured state and rejoins the path over this time (0: none)",
               **_NONNEGATIVE),
+    Parameter("windup_rule", "choice", "pushing", "", "conditional integration under a saturation: pushing "
+              "freezes weight column i (and lambda-hat growth) while s_i pushes joint i past its limit; any freezes "
+              "every column and lambda-hat in a period clipped on any joint and in the first one after",
+              choices=WINDUP_RULES),
 )
 
 
@@ -245,11 +251,14 @@ class AdaptiveNNRobustController(Controller):
         tau_max: symmetric saturation of each :math:`\tau_i` [N m] (scalar or ``(n,)``).
         torque_limit: the actuator limits :math:`\bar\tau` [N m] (scalar or ``(n,)``; ``None``: none): the command is
             saturated at :math:`\min(\tau_{max}, \bar\tau)`. Under any saturation the adaptation does not
-            wind up (conditional integration, ``docs/control-law.md`` "Actuator limits"): with the excess
-            :math:`x = \tau_c - \mathrm{sat}(\tau_c)` of the unsaturated command :math:`\tau_c`, :math:`\hat\theta`
-            (every column) and the growth of :math:`\hat\lambda` are frozen in a period with :math:`x \ne 0` on any
-            joint and in the first period after one (through :math:`M^{*-1}` the deficit of one joint moves every
-            joint's :math:`s`; the release period's :math:`s` still holds the lag the reference hedge removes next).
+            wind up (conditional integration, ``docs/control-law.md`` "Actuator limits", see ``windup_rule``).
+        windup_rule: with the excess :math:`x = \tau_c - \mathrm{sat}(\tau_c)` of the unsaturated command
+            :math:`\tau_c`: ``"pushing"``, column :math:`i` of :math:`\hat\theta` is frozen while :math:`s_i x_i > 0`
+            (its update would push joint :math:`i` further past its limit) and :math:`\hat\lambda` does not grow
+            while that holds for any joint; ``"any"``, :math:`\hat\theta` (every column) and the growth of
+            :math:`\hat\lambda` are frozen in a period with :math:`x \ne 0` on any joint and in the first period
+            after one (through :math:`M^{*-1}` the deficit of one joint moves every joint's :math:`s`; the release
+            period's :math:`s` still holds the lag the reference hedge removes next). ``robust``: ``"any"``.
         adaptation_gate: :math:`\hat\theta` (and :math:`\hat\lambda` if ``gate_lambda``) adapt only
             while :math:`z = \max(\lVert s\rVert_\infty, \lVert\Lambda e\rVert_\infty) \le` this value
             [rad/s] (``inf``: always). Including :math:`\Lambda e` keeps the network from learning
@@ -330,6 +339,7 @@ class AdaptiveNNRobustController(Controller):
         self._saturated = bool(np.isfinite(tau_cap).any())
         self.adaptation_gate, self.gate_lambda = float(o.adaptation_gate), bool(o.gate_lambda)
         self.gate_on_error = bool(o.gate_on_error)
+        self.windup_rule = o.windup_rule
         self.adaptation_error_bound = float(o.adaptation_error_bound)
         self.initial_weights, self.seed = o.initial_weights, int(o.seed)
         self.random_range = (float(o.random_range[0]), float(o.random_range[1]))
@@ -478,22 +488,29 @@ class AdaptiveNNRobustController(Controller):
         open_gate = True if z is None else z <= self.adaptation_gate
         bound = self.adaptation_error_bound
         s_a = s if bound == np.inf else np.minimum(np.maximum(s, -bound), bound)
-        frozen = None
-        if excess is not None:
-            # Conditional integration: no weight and no lambda-hat growth in a period clipped on ANY joint (through
-            # the coupling of M* every joint's s then carries the actuator's deficit, not a model error), nor in
-            # the first period after one (its s still holds the lag; the reference hedge restarts only next).
+        s_w, frozen, stalled = s_a, None, None
+        if excess is not None and self.windup_rule == "any":
+            # No weight and no lambda-hat growth in a period clipped on ANY joint (through the coupling of M* every
+            # joint's s then carries the actuator's deficit, not a model error), nor in the first period after one
+            # (its s still holds the lag; the reference hedge restarts only next).
             frozen = (excess != 0.0).any(axis=-1) | self._clipped_before
             open_gate = (open_gate and not frozen) if is_scalar(frozen) else open_gate & ~frozen
+        elif excess is not None:
+            # Column i of theta moves f_hat_i by eta |phi|^2 s_i dt, lambda-hat raises the robust term k s along s:
+            # neither integrates while that pushes a saturated joint further out.
+            pushing = s_a * excess > 0.0
+            s_w = np.where(pushing, 0.0, s_a)
+            stalled = pushing.any(axis=-1)
         if is_scalar(open_gate):
             if open_gate:
-                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+                self.theta, self.weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
         else:  # a batch: the closed gates keep their runs' weights
-            theta, weight_norm = self.weight_law.step(self.theta, phi, s_a, dt)
+            theta, weight_norm = self.weight_law.step(self.theta, phi, s_w, dt)
             self.theta = choose(open_gate, theta, self.theta)
             self.weight_norm = np.where(open_gate, weight_norm, self.weight_norm)
         grow = (open_gate or not self.gate_lambda) if is_scalar(open_gate) else open_gate | (not self.gate_lambda)
-        if frozen is not None:
-            grow = (grow and not frozen) if is_scalar(frozen) else grow & ~frozen
+        held = frozen if frozen is not None else stalled  # lambda-hat does not grow (None: no saturation)
+        if held is not None:
+            grow = (grow and not held) if is_scalar(held) else grow & ~held
         self.lambda_hat = self.lambda_law.step(self.lambda_hat, rho, s_a, dt, grow=grow)
         self.omega = self.omega_law.step(self.omega, dt)

@@ -87,9 +87,14 @@ def robust_options() -> dict[str, Any]:
       reference steered from the initial state onto the desired path.
     * under torque limits, the reference hedge (:class:`~ffsr_pin.control.shaping.RecoveryBlend` over 0.25 s):
       after a clipped period the reference restarts at the measured state and rejoins the path, so the lag the
-      actuator left is removed in 0.25 s instead of decaying at :math:`\Lambda`.
+      actuator left is removed in 0.25 s instead of decaying at :math:`\Lambda`;
+    * under torque limits, no adaptation at all in a period clipped on any joint and in the first one after
+      (``windup_rule = "any"``): with the nominal model carrying :math:`f`, what the joints meet while one is
+      clipped is the actuator's deficit, not the residual the network learns. ``model_free`` keeps ``"pushing"``
+      (per joint): its network IS its model, and frozen whenever a joint clips it never learns one (on the
+      paper robot at 0.9x, max abs(e) 34 -> 914 mrad).
     """
-    return {**_generalizing_options(), "feedback_gain_fraction": 0.5, "use_nominal": True}
+    return {**_generalizing_options(), "feedback_gain_fraction": 0.5, "use_nominal": True, "windup_rule": "any"}
 
 
 def model_free_options() -> dict[str, Any]:
