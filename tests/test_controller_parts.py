@@ -16,7 +16,7 @@ from acceptance import PAPER_RUN_LIMITS  # benchmarks/acceptance.py (conftest pu
 
 from ffsr_pin import metrics, scenarios
 from ffsr_pin.control.adaptation import LambdaLaw, OmegaLaw, WeightLaw
-from ffsr_pin.control.adaptive_nn import model_free_options
+from ffsr_pin.control.adaptive_nn import PAPER_INERTIA_BOUND, model_free_options
 from ffsr_pin.control.regressors import StructuredRegressor, network_output
 from ffsr_pin.control.robust_terms import RobustTerm, sampled_gain_bound
 from ffsr_pin.control.shaping import QuinticBlend, RecoveryBlend
@@ -284,7 +284,7 @@ def test_model_free_needs_no_model_but_a_stated_bound() -> None:
     controller = scenario.controller("model_free")
     assert controller.nominal is None and controller.feedforward is None
     assert "f_nominal" not in controller.log_names
-    # eta and the robust cap follow the stated inertia bound
+    # eta and the robust cap follow the stated inertia bound (the paper scenario states one per joint)
     other = scenario.controller("model_free", inertia_min=1.0)
-    assert other.eta == pytest.approx(2 * controller.eta)
-    assert controller.eta == pytest.approx(model_free_options()["learning_rate"] * 0.5)
+    assert other.eta == pytest.approx(model_free_options()["learning_rate"] * 1.0)
+    np.testing.assert_allclose(controller.eta, model_free_options()["learning_rate"] * np.array(PAPER_INERTIA_BOUND))

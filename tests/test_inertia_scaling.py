@@ -78,8 +78,33 @@ def test_model_free_per_joint_bound_and_its_sampled_data_check() -> None:
     assert np.all(np.isfinite(c.robust_gain_max))
     with pytest.raises(ConfigurationError, match="leaves no room"):
         sc.controller("model_free", inertia_min=float(d.min()), Kd=Kd, Kp=Kd, robust_gain_fraction=1.0)
-    scalar = sc.controller("model_free")  # a stated number: unchanged (the paper robot's 0.5 kg m^2)
+    scalar = sc.controller("model_free", inertia_min=0.5)  # a stated number: unchanged (the preset's default)
     assert scalar.eta == rate * 0.5 and scalar.robust_gain_max == 60.0 * 0.5  # 30 < 3.3 Kd = 49.5
+
+
+def test_the_paper_scenario_states_model_free_per_joint_bound() -> None:
+    """paper_two_link states model_free's inertia_min per joint (PAPER_INERTIA_BOUND): eta = learning_rate x d, the
+    robust cap min(60 d_i, 3.3 K_d), each d_i a lower bound of joint i's inertia with the other joint free, 1 /
+    (M*^-1)_ii of the nominal model along the path (Pinocchio's M*, inverted here), and of the TRUE robot's. It
+    survives dataclasses.replace (the study's plants), an override wins, and the preset's own default is unchanged."""
+    import dataclasses
+
+    from ffsr_pin.control.adaptive_nn import PAPER_INERTIA_BOUND
+
+    sc = scenarios.paper_two_link()
+    d = np.array(PAPER_INERTIA_BOUND)
+    rate = model_free_options()["learning_rate"]
+    c = sc.controller("model_free")
+    np.testing.assert_allclose(c.eta, rate * d, rtol=1e-12)
+    np.testing.assert_allclose(c.robust_gain_max, np.minimum(60.0 * d, 3.3 * 15.0), rtol=1e-12)
+    assert c.eta[0] == pytest.approx(3.0 * c.eta[1])  # the heavy joint learns at 3x the light one's gain
+    for robot in (sc.nominal, sc.robot):
+        free = np.min([1.0 / np.diag(np.linalg.inv(robot.generalized_inertia(sc.trajectory.sample(t).q)))
+                       for t in np.linspace(0.0, sc.t_final, 201)], axis=0)
+        assert np.all(d < free), (robot.name, free)
+    np.testing.assert_allclose(dataclasses.replace(sc, t_final=1.0).controller("model_free").eta, rate * d)
+    assert sc.controller("model_free", inertia_min=0.5).eta == rate * 0.5
+    assert model_free_options()["inertia_min"] == 0.5
 
 
 def test_vector_gains_run_in_a_batch_as_alone() -> None:
@@ -103,3 +128,23 @@ def test_vector_gains_run_in_a_batch_as_alone() -> None:
                                            initial_weights="zero")
         np.testing.assert_allclose(tau[b], alone.compute(0.2, Q[b], dQ[b], ref), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(batch.theta[b], alone.theta, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_the_per_joint_bound_lets_the_heavy_joint_learn() -> None:
+    """model_free on the paper scenario, max|e| over [3, 10] s: with the scalar bound 0.5 kg m^2 the heavy joint 1
+    learns at the light joint's gain and is the worst (measured 2.1 mrad); with the scenario's per-joint bound both
+    joints are within 1 mrad (measured 0.72 / 0.75)."""
+    import warnings
+
+    from ffsr_pin import metrics
+
+    sc = scenarios.paper_two_link()
+    errors = {}
+    for label, overrides in (("scalar", {"inertia_min": 0.5}), ("per joint", {})):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = sc.run(sc.controller("model_free", **overrides), progress=False)
+        errors[label] = metrics.max_error(result, metrics.Window.seconds(3.0, 10.0))
+    assert errors["scalar"][0] > 1.5e-3 and errors["scalar"][0] > errors["scalar"][1]
+    assert errors["per joint"].max() <= 1e-3

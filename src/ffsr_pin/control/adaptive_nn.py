@@ -39,6 +39,13 @@ _POSITIVE: dict[str, Any] = {"low": 0.0, "strict": True}
 #: The presets' robust-gain cap is at most this x each joint's K_d (issue 11's 49 / 15 on the paper robot).
 ROBUST_TO_DAMPING = 3.3
 
+#: ``model_free``'s stated per-joint bound for the paper robot [kg m^2] (the paper scenario states it:
+#: :func:`~ffsr_pin.scenario.presets.paper_two_link`): lower bounds of its joints' inertias (7.2 and 0.86 kg m^2
+#: with the other joint free along the paper path), so that the heavy joint learns at 3x the light one's gain
+#: instead of the same gain. Joint 1's is not its free inertia: the light joint's adaptation loop and the sensor
+#: noise bound it (``docs/control-law.md``, "model_free: what limits its tracking").
+PAPER_INERTIA_BOUND = (1.5, 0.5)
+
 
 # ------------------------------------------------------------------- presets
 def paper_options() -> dict[str, Any]:

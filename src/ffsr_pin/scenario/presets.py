@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control.adaptive_nn import PAPER_INERTIA_BOUND
 from ..control.base import Controller
 from ..control.parameters import PAPER_GAINS
 from ..control.registry import (
@@ -174,6 +175,7 @@ def paper_two_link(*, disturbance_reading: str = "product") -> Scenario:
         q0=np.zeros(2),
         dq0=np.zeros(2),
         name="paper_two_link",
+        controller_options={"model_free": {"inertia_min": np.array(PAPER_INERTIA_BOUND)}},  # its robot's, per joint
     )
 
 
