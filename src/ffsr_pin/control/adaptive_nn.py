@@ -103,10 +103,12 @@ def model_free_options() -> dict[str, Any]:
     r"""``robust`` without any model: no feedforward, the network learns all of :math:`f`. The inertia bound
     that sets :math:`\eta` and the robust-gain cap is a stated number, ``inertia_min`` = 0.5 kg m^2 (a rough
     lower bound for the paper robot, whose :math:`M^*` has eigenvalues from about 0.8 kg m^2): give the
-    robot's own for another robot. The learning rate is 4000 1/s (``robust``: 2000): the network learns all
-    of :math:`f`, not a residual. Not more: under sensor noise (1e-4 rad, 1e-3 rad/s) the torque's total
-    variation is 2.5x the required torque's at 4000, 2.9x at 5000 and 8.3x at 6000 (the sampled adaptation
-    loop amplifies the noise near its limit; 12000 chatters without noise); ``adaptation_step`` 0.35."""
+    robot's own for another robot, a number or one per joint (the paper scenario states
+    :data:`PAPER_INERTIA_BOUND` per joint, so that its heavy joint learns at 3x the light one's gain). The
+    learning rate is 4000 1/s (``robust``: 2000): the network learns all of :math:`f`, not a residual. Not more
+    (a scalar bound): under sensor noise (1e-4 rad, 1e-3 rad/s) the torque's total variation is 2.5x the required
+    torque's at 4000, 2.9x at 5000 and 8.3x at 6000 (the sampled adaptation loop amplifies the noise near its
+    limit; 12000 chatters without noise); ``adaptation_step`` 0.35."""
     return {**_generalizing_options(), "inertia_min": 0.5, "learning_rate": 4000.0, "adaptation_step": 0.35,
             "use_nominal": False}
 
