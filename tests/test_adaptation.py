@@ -38,12 +38,13 @@ def reference_weight_step(law: WeightLaw, theta: np.ndarray, phi: np.ndarray, s:
     rows = phi.shape[0]
     power = sum(float(phi[r, f]) ** 2 for r in range(rows) for f in range(features))
     etas = [float(x) for x in np.broadcast_to(law.eta, (joints,))]  # a number or one per joint
+    nus = [float(x) for x in np.broadcast_to(law.normalization, (joints,))]  # likewise
     s_norm = math.sqrt(sum(float(x) ** 2 for x in s))
     new = np.empty_like(theta)
     for f in range(features):
         for i in range(joints):
             row = 0 if rows == 1 else i
-            eta = etas[i] / max(1.0, law.normalization * power / rows)
+            eta = etas[i] / max(1.0, nus[i] * power / rows)
             mu = {"none": 0.0, "sigma": law.gain * theta[f, i],
                   "e": etas[i] * law.gain * s_norm * theta[f, i]}[law.modification]
             new[f, i] = theta[f, i] + dt * (eta * phi[row, f] * s[i] - mu)
@@ -64,6 +65,11 @@ LAWS = {
     "e": WeightLaw(40.0, "e", 0.3),
     "e, normalized": WeightLaw(40.0, "e", 0.3, normalization=0.5),
     "normalized": WeightLaw(40.0, normalization=0.5),
+    # per joint, nu_i times the features' power (about 7) on either side of 1: joint 0 untouched, 1 and 2 capped
+    "normalized per joint": WeightLaw(40.0, normalization=np.array([0.02, 0.5, 5.0])),
+    "normalized per joint, all capped": WeightLaw(40.0, normalization=np.array([0.5, 1.0, 5.0])),
+    "e, normalized per joint": WeightLaw(np.array([40.0, 4.0, 400.0]), "e", 0.3,
+                                         normalization=np.array([0.5, 0.02, 5.0])),
     "projected": WeightLaw(40.0, "e", 0.3, theta_max=1.0),
 }
 
@@ -80,8 +86,11 @@ def test_one_step_of_the_weight_law_is_its_formula(name: str, rows: int) -> None
     expected, expected_size = reference_weight_step(law, theta, phi, s, dt)
     close(new, expected)
     assert size == pytest.approx(expected_size, rel=STEP)
-    if law.normalization:  # the case is one where the normalization acts (else it tests nothing)
-        assert law.normalization * float(np.vdot(phi, phi)) / rows > 1.0
+    acting = np.asarray(law.normalization) * float(np.vdot(phi, phi)) / rows > 1.0
+    if np.ndim(law.normalization):  # per joint: some joints normalized and some not, or all (the two branches)
+        assert acting.all() if "all capped" in name else acting.any() and not acting.all()
+    elif law.normalization:  # the case is one where the normalization acts (else it tests nothing)
+        assert acting
     if law.theta_max < math.inf:
         assert np.linalg.norm(theta + dt * law.rate(theta, phi, s)) > law.theta_max  # projected, not inside
 
@@ -144,19 +153,22 @@ def test_the_projection_keeps_a_step_inside_and_scales_one_outside_onto_the_ball
 
 def test_the_weight_law_refuses_what_it_cannot_mean() -> None:
     for bad in ({"eta": -1.0}, {"eta": 1.0, "gain": -0.1}, {"eta": 1.0, "theta_max": 0.0},
-                {"eta": 1.0, "normalization": -1.0}, {"eta": 1.0, "modification": "bogus"}):
+                {"eta": 1.0, "normalization": -1.0}, {"eta": 1.0, "normalization": np.array([0.1, -1.0])},
+                {"eta": 1.0, "modification": "bogus"}):
         with pytest.raises(ConfigurationError):
             WeightLaw(**bad)  # type: ignore[arg-type]
 
 
 # ------------------------------------------------------------------ the weight law, a batch of runs
+@pytest.mark.parametrize("nu", [0.1, (0.02, 0.1, 0.5)], ids=["one nu", "nu per joint"])
 @pytest.mark.parametrize("rows", [1, 3], ids=["shared", "per joint"])
-def test_a_batch_step_is_each_run_stepped_alone(rows: int) -> None:
-    """Runs chosen so that each batch branch matters: the normalization acts on some runs and not on others,
-    the ball contains some runs and not others, the e-modification sees different errors."""
+def test_a_batch_step_is_each_run_stepped_alone(rows: int, nu: float | tuple[float, ...]) -> None:
+    """Runs chosen so that each batch branch matters: the normalization acts on some runs and not on others
+    (per joint: on some joints of a run and not on others), the ball contains some runs and not others, the
+    e-modification sees different errors."""
     rng = np.random.default_rng(15)
     runs, features, joints, dt = 6, 5, 3, 5e-2
-    law = WeightLaw(20.0, "e", 0.3, theta_max=2.0, normalization=0.1)
+    law = WeightLaw(20.0, "e", 0.3, theta_max=2.0, normalization=np.asarray(nu) if np.ndim(nu) else nu)
     phi = rng.normal(size=(runs, rows, features)) * np.array([0.3, 0.5, 3.0, 4.0, 0.4, 5.0])[:, None, None]
     theta = batched_weights(rng.normal(size=(features, joints)) * 0.3, runs)
     theta[3] *= 8.0  # starts outside the ball
@@ -166,7 +178,9 @@ def test_a_batch_step_is_each_run_stepped_alone(rows: int) -> None:
     for b in range(runs):
         close(stepped[b], alone[b][0], rtol=1e-12)
         assert norms[b] == pytest.approx(alone[b][1], rel=1e-12)
-    capped = law.normalization * np.einsum("bpf,bpf->b", phi, phi) / rows > 1.0
+    capped = np.multiply.outer(np.einsum("bpf,bpf->b", phi, phi) / rows, law.normalization) > 1.0  # (B,) or (B, n)
+    if np.ndim(nu):
+        assert (capped.any(axis=1) & ~capped.all(axis=1)).any()  # a run with joints on either side of the cap
     projected = np.array([np.linalg.norm(theta[b] + dt * law.rate(theta[b], phi[b], s[b])) > law.theta_max
                           for b in range(runs)])
     assert capped.any() and not capped.all() and projected.any() and not projected.all()
@@ -245,10 +259,13 @@ def test_a_step_with_factored_features_is_the_formula_on_their_product(name: str
     in the law's layout (``theta.T`` C-contiguous), and from any other layout into a copy."""
     rng = np.random.default_rng(joints)
     base = LAWS[name]
-    law = WeightLaw(40.0 * rng.uniform(0.5, 2.0, size=joints), base.modification, base.gain, base.theta_max,
-                    base.normalization)  # per-joint eta (the presets' inertia-aware scaling)
     psi, u, dt = rng.uniform(0.5, 1.0, size=5), 2.0 * rng.normal(size=joints + joints**2 + 1), 2e-2
     phi = np.multiply.outer(psi, u).reshape(1, -1)
+    power = float(np.vdot(phi, phi))
+    # per joint: nu_i |phi|^2 from 5 (capped) to 0.2 (untouched)
+    normalization = base.normalization if np.ndim(base.normalization) == 0 else np.geomspace(5.0, 0.2, joints) / power
+    law = WeightLaw(40.0 * rng.uniform(0.5, 2.0, size=joints), base.modification, base.gain, base.theta_max,
+                    normalization)  # per-joint eta (the presets' inertia-aware scaling)
     theta, s = rng.normal(size=(phi.shape[1], joints)), rng.normal(size=joints)
     expected, expected_size = reference_weight_step(law, theta, phi, s, dt)
     stored = np.array(theta.T, order="C").T  # a copy in the law's layout: updated in place
@@ -263,5 +280,5 @@ def test_a_step_with_factored_features_is_the_formula_on_their_product(name: str
         new, _ = law.step(c_ordered, KroneckerFeatures(psi, u), s, dt)
         close(new, expected)
         np.testing.assert_array_equal(c_ordered, theta)
-    if law.normalization:  # the case is one where the normalization acts (else it tests nothing)
-        assert law.normalization * float(np.vdot(phi, phi)) > 1.0
+    if np.any(law.normalization):  # the case is one where the normalization acts (else it tests nothing)
+        assert np.any(np.asarray(law.normalization) * power > 1.0)

@@ -47,7 +47,7 @@ def test_per_joint_learning_rate() -> None:
 def test_robust_sizes_every_gain_per_joint() -> None:
     """robust's eta is 2000 d per joint, with d_i = min over the path of 1 / (M*_nom^-1)_ii; its robust-gain cap
     min(60 d_i, sampled bound d_i (1/dt - r_Kd) / kappa, 3.3 K_d,ii) and eps_M min(0.9, that cap) per joint; the
-    normalization and the sampled-data bound use kappa = max lambda_max(M*^-1 D)."""
+    sampled-data bound uses kappa = max lambda_max(M*^-1 D)."""
     sc = scenarios.paper_two_link()
     c = sc.controller("robust")
     inertias = [sc.nominal.generalized_inertia(sc.trajectory.sample(t).q) for t in np.linspace(0, sc.t_final, 41)]
@@ -59,8 +59,50 @@ def test_robust_sizes_every_gain_per_joint() -> None:
     np.testing.assert_allclose(c.robust_gain_max, cap, rtol=1e-12)
     assert cap[0] == pytest.approx(3.3 * 15.0) and cap[1] == pytest.approx(60.0 * d[1])  # each bound binds once
     np.testing.assert_allclose(c.epsilon_M, np.minimum(0.9, cap), rtol=1e-12)
-    assert c.weight_law.normalization == pytest.approx(2000.0 * kappa * sc.dt**2 / 0.2**2, rel=1e-12)
     assert 1.0 < kappa < 2.5 and d[0] / d[1] > 5  # the paper robot: joint 1 is about 9x heavier than joint 2
+
+
+def path_metric(sc: scenarios.Scenario) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``(d, M*_nom(q_d(t)) at 41 samples)``: the joints' inertias and the nominal inertias along the path."""
+    inertias = [sc.nominal.generalized_inertia(sc.trajectory.sample(t).q) for t in np.linspace(0, sc.t_final, 41)]
+    return np.min([1.0 / np.diag(np.linalg.inv(M)) for M in inertias], axis=0), inertias
+
+
+def test_robust_normalizes_each_joint_by_its_column_of_the_adaptation_loop() -> None:
+    """nu_i = r beta_i dt^2 / c^2 per joint, beta proportional to the largest column sums max_t d_j sum_i
+    |(M*^-1)_ij| of the adaptation loop's matrix M*^-1 D, scaled so that diag(beta) >= D^1/2 M*^-1 D^1/2 at every
+    sample of the path, with equality at the worst one (the certificate, computed here from its definition)."""
+    sc = scenarios.paper_two_link()
+    c = sc.controller("robust")
+    d, inertias = path_metric(sc)
+    beta = np.asarray(c.weight_law.normalization) * 0.2**2 / (2000.0 * sc.dt**2)
+    columns = np.max([d * np.abs(np.linalg.inv(M)).sum(axis=0) for M in inertias], axis=0)
+    np.testing.assert_allclose(beta / columns, (beta / columns)[0], rtol=1e-12)  # a multiple of the column sums
+    margins = [np.linalg.eigvalsh(np.diag(beta) - np.sqrt(np.outer(d, d)) * np.linalg.inv(M))[0] for M in inertias]
+    assert min(margins) >= -1e-12 and min(margins) <= 1e-9  # a certificate, tight at the worst sample
+    assert beta[0] > 1.5 * beta[1]  # the heavy joint's learned torque moves the light one: it is normalized more
+
+
+def test_the_sampled_adaptation_loop_stays_at_c_and_the_light_joints_learn_faster() -> None:
+    """On the Panda (M* over four decades): for every feature power P the adaptation loop's matrix
+    P M*^-1 diag(eta / max(1, nu P)) [1/s^2] along the path has its largest eigenvalue times dt^2 at most c^2 (c =
+    adaptation_step = 0.2), reached at large P; and the wrist's divisor is well under the one a single kappa gives
+    (one divisor for all joints halved the wrist's learning: 4.21 instead of about 2 mrad on
+    examples/panda_on_base.toml)."""
+    sc = scenarios.arm_on_base("panda")
+    c = sc.controller("robust")
+    _, inertias = path_metric(sc)
+    worst = 0.0
+    for power in np.geomspace(1e-2, 1e8, 21):
+        gains = np.broadcast_to(c.weight_law.normalized_eta(float(power)), (sc.robot.n,)) * power
+        rate = max(float(eigh(np.diag(gains), M, eigvals_only=True)[-1]) for M in inertias)  # of M^-1 diag(gains)
+        worst = max(worst, rate * sc.dt**2 / 0.2**2)
+    assert 0.999 < worst <= 1.0 + 1e-9
+    d = np.min([1.0 / np.diag(np.linalg.inv(M)) for M in inertias], axis=0)
+    kappa = max(float(eigh(np.diag(d), M, eigvals_only=True)[-1]) for M in inertias)
+    nu = np.asarray(c.weight_law.normalization)
+    wrist = int(np.argmin(d))
+    assert nu[wrist] < 0.6 * 2000.0 * kappa * sc.dt**2 / 0.2**2
 
 
 def test_model_free_per_joint_bound_and_its_sampled_data_check() -> None:

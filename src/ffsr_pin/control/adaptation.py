@@ -11,7 +11,7 @@ law's rate).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -45,26 +45,57 @@ class WeightLaw:
             :math:`\mu = \eta\nu\lVert s\rVert\hat\theta` (``gain`` is :math:`\sigma` [1/s] or :math:`\nu` [s/rad]).
         gain: see ``modification``.
         theta_max: the projection radius (``inf``: none).
-        normalization: :math:`\nu_n \ge 0` (``0``: the paper's gradient). The adaptation loop
+        normalization: :math:`\nu_n \ge 0` (``0``: the paper's gradient), a number or ``(n,)`` one per joint
+            (column ``i`` divided by :math:`\max(1, \nu_{n,i}\lVert\varphi\rVert_F^2/p)`). The adaptation loop
             (:math:`\hat f` integrating :math:`s` through the plant's inertia :math:`m`) has the natural frequency
             :math:`\omega_a = (\eta\lVert\varphi\rVert^2/m)^{1/2}`; a sampled loop needs :math:`\omega_a dt`
             well below 1. The normalization caps :math:`\eta\lVert\varphi\rVert_F^2/p` at :math:`\eta/\nu_n`
             (with :math:`\eta = r\,m` and :math:`\nu_n = r\,dt^2/c^2`: :math:`\omega_a dt \le c`) and leaves
-            smaller features alone. It depends on the features only, never on the size of the error.
+            smaller features alone. It depends on the features only, never on the size of the error. Per joint
+            (coupled joints, ``docs/control-law.md`` "Inertia-aware scaling"): :math:`\nu_{n,i} = r\,\beta_i
+            dt^2/c^2` with :math:`\mathrm{diag}(\beta) \succeq D^{1/2}M^{-1}D^{1/2}` holds the coupled loop at
+            :math:`c`.
     """
 
     eta: Any
     modification: str = "none"
     gain: float = 0.0
     theta_max: float = math.inf
-    normalization: float = 0.0
+    normalization: Any = 0.0
+    _nu_max: float = field(init=False, repr=False, compare=False)
+    _nu_min: float = field(init=False, repr=False, compare=False)
+    _eta_over_nu: np.ndarray | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.modification not in THETA_MODIFICATIONS:
             raise ConfigurationError(f"theta_modification must be one of {THETA_MODIFICATIONS}, "
                                      f"got {self.modification!r}")
-        if np.any(np.asarray(self.eta) < 0) or self.gain < 0 or not self.theta_max > 0 or self.normalization < 0:
+        if (np.any(np.asarray(self.eta) < 0) or self.gain < 0 or not self.theta_max > 0
+                or np.any(np.asarray(self.normalization) < 0)):
             raise ConfigurationError("weight law: eta, gain, normalization must be >= 0 and theta_max > 0")
+        # per joint: eta_i / max(1, nu_i P) = min(eta_i, (eta_i / nu_i) / P); no joint is normalized while
+        # max(nu) P <= 1 and every one while min(nu) P > 1 (scalar tests: one array operation at most, as one nu)
+        nu = np.asarray(self.normalization, dtype=float)
+        object.__setattr__(self, "_nu_max", float(nu.max()) if nu.size else 0.0)
+        object.__setattr__(self, "_nu_min", float(nu.min()) if nu.size else 0.0)
+        object.__setattr__(self, "_eta_over_nu", None if nu.ndim == 0 else np.divide(
+            np.broadcast_to(np.asarray(self.eta, dtype=float), nu.shape), nu, out=np.full(nu.shape, np.inf),
+            where=nu > 0))
+
+    def normalized_eta(self, power: Any) -> Any:
+        r""":math:`\eta / \max(1, \nu_n P)` for the mean squared row norm :math:`P = \lVert\varphi\rVert_F^2/p`: a
+        number (the law's :math:`\eta`: a number or ``(n,)``), or ``(B,)`` per run (then ``(B, 1)`` for a number
+        :math:`\eta` and :math:`\nu_n`, else ``(B, n)``)."""
+        if self._eta_over_nu is None:  # one nu for every joint
+            if is_scalar(power):
+                return self.eta / max(1.0, self.normalization * power)
+            divisor = np.maximum(1.0, self.normalization * power)  # (B,)
+            return per_run(self.eta / divisor, 1) if np.ndim(self.eta) == 0 else self.eta / divisor[..., None]
+        if is_scalar(power):
+            if self._nu_min * power > 1.0:
+                return self._eta_over_nu / power
+            return self.eta if self._nu_max * power <= 1.0 else np.minimum(self.eta, self._eta_over_nu / power)
+        return self.eta / np.maximum(1.0, np.multiply.outer(power, self.normalization))  # (B, n)
 
     def rate(self, theta: np.ndarray, phi: Any, s: np.ndarray) -> np.ndarray:
         r""":math:`\dot{\hat\theta}` ``(F, n)`` for ``theta`` ``(F, n)``, features ``phi`` ``(p, F)`` (``p = 1``:
@@ -74,13 +105,11 @@ class WeightLaw:
         if isinstance(phi, KroneckerFeatures):
             phi = phi.dense()
         eta: Any = self.eta  # a number or (n,)
-        if self.normalization:
+        if self._nu_max:
             if phi.ndim == 2:
-                eta = eta / max(1.0, self.normalization * float(np.vdot(phi, phi)) / phi.shape[0])
+                eta = self.normalized_eta(float(np.vdot(phi, phi)) / phi.shape[0])
             else:
-                power = np.einsum("...pf,...pf->...", phi, phi)
-                divisor = np.maximum(1.0, self.normalization * power / phi.shape[-2])  # (B,)
-                eta = per_run(eta / divisor, 1) if np.ndim(eta) == 0 else eta / divisor[..., None]
+                eta = self.normalized_eta(np.einsum("...pf,...pf->...", phi, phi) / phi.shape[-2])
         # shared: outer(phi, s); per joint: column i = phi_i s_i. The gain scales the short s, not the (F, n) product.
         if phi.ndim == 2:  # computed as (n, F) and transposed: F innermost, loops F long (n long: 5-10x slower)
             rate = ((eta * s)[:, None] * phi).T
@@ -134,8 +163,14 @@ class WeightLaw:
         if not theta.T.flags.c_contiguous or not theta.flags.writeable:
             theta = np.ascontiguousarray(theta.T).T  # the layout the rank-one update runs in (a copy)
         eta: Any = self.eta
-        if self.normalization:
-            eta = eta / max(1.0, self.normalization * phi.squared_norm())  # p = 1: one row of features
+        if self._nu_max:  # inline of normalized_eta for one run (the per-period path): p = 1, one row of features
+            power = phi.squared_norm()
+            if self._eta_over_nu is None:
+                eta = eta / max(1.0, self.normalization * power)
+            elif self._nu_min * power > 1.0:  # every joint normalized (the Panda: 97-99 % of its periods)
+                eta = self._eta_over_nu / power
+            elif self._nu_max * power > 1.0:
+                eta = np.minimum(eta, self._eta_over_nu / power)
         if self.modification == "sigma":
             theta *= 1.0 - dt * self.gain
         elif self.modification == "e":

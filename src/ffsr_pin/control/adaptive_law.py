@@ -119,8 +119,8 @@ ADAPTIVE_NN_PARAMETERS: tuple[Parameter, ...] = (
               "points^n <= nodes, else nodes random centres in the box)", low=1),
     Parameter("structure_margin", "number", 0.3, "rad", "structured: the box of psi(q) is the range of q_d "
               "widened by this each side", **_NONNEGATIVE),
-    Parameter("weight_normalization", "number", 0.0, "", "nu of the normalized weight law eta / (1 + nu "
-              "|phi|^2 / p) (0: the paper's gradient)", **_NONNEGATIVE),
+    Parameter("weight_normalization", "number", 0.0, "", "nu of the normalized weight law eta / max(1, nu "
+              "|phi|^2 / p) (0: the paper's gradient; per joint: (n,))", shapes=((), ("n",)), **_NONNEGATIVE),
     Parameter("blend_time", "number", 0.0, "s", "transient shaper: the law tracks a quintic blend from the "
               "initial state onto the desired path over this time (0: none)", **_NONNEGATIVE),
     Parameter("recovery_time", "number", 0.0, "s", "reference hedge under torque limits: after clipping the "
@@ -268,7 +268,8 @@ class AdaptiveNNRobustController(Controller):
             (:class:`~ffsr_pin.control.regressors.StructuredRegressor`): grid points per joint of
             :math:`\psi(q)` (``nodes`` random centres when ``points**n > nodes``) and the margin [rad]
             around the range of :math:`q_d`.
-        weight_normalization: :math:`\nu_n` of :class:`~ffsr_pin.control.adaptation.WeightLaw`.
+        weight_normalization: :math:`\nu_n` of :class:`~ffsr_pin.control.adaptation.WeightLaw` (a number or
+            ``(n,)``, one per joint).
         blend_time: duration [s] of the transient shaper
             (:class:`~ffsr_pin.control.shaping.QuinticBlend`; ``0``: none).
         recovery_time: under a saturation (``tau_max`` or ``torque_limit``), duration [s] of the reference hedge
@@ -349,7 +350,7 @@ class AdaptiveNNRobustController(Controller):
                                           o.normalize, o.error_scale, o.trajectory, o.horizon, int(o.seed),
                                           self.random_range)
         self.weight_law = WeightLaw(self.eta, o.theta_modification, float(o.modification_gain), float(o.theta_max),
-                                    float(o.weight_normalization))
+                                    _number_or_joints(o.weight_normalization, n))
         self.lambda_law = LambdaLaw(float(o.gamma1), float(o.lambda_dead_zone), float(o.lambda_leakage),
                                     float(o.lambda_max))
         self.omega_law = OmegaLaw(float(o.gamma2), float(o.omega_min))

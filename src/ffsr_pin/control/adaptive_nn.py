@@ -72,11 +72,12 @@ def robust_options() -> dict[str, Any]:
       :math:`[\ddot q_r, \dot q\otimes\dot q_r, 1]`), zero initial weights;
     * learning never gated or bounded by the error: :math:`\eta_i = 2000\,d_i` per joint with :math:`d_i` the
       inertia joint :math:`i` shows along the path (:func:`_inertia_bounds`: a rate of 2000 1/s per unit feature on
-      every joint, whatever the robot), normalized only where the features are large:
-      ``weight_normalization`` :math:`= r\,\kappa\,dt^2/c^2`
-      with ``adaptation_step`` :math:`c = 0.2`, so the sampled adaptation loop's frequency times dt stays
-      below 0.2 at EVERY control rate (0.05 at 1 kHz, 1.25 at 200 Hz; on the paper robot at 1 kHz it never
-      acts, on the Panda's 57 slots per node it does, see :class:`~ffsr_pin.control.adaptation.WeightLaw`);
+      every joint, whatever the robot), normalized only where the features are large, per joint:
+      ``weight_normalization`` :math:`\nu_i = r\,\beta_i\,dt^2/c^2` (:func:`_normalization_metric`: column
+      :math:`i` of the loop's matrix :math:`M^{*-1}D`) with ``adaptation_step`` :math:`c = 0.2`, so the sampled
+      adaptation loop's frequency times dt stays below 0.2 at EVERY control rate (0.05 at 1 kHz, 1.25 at 200 Hz;
+      on the paper robot at 1 kHz it acts on joint 1 in 81 % of the periods, on joint 2 in 8 %; on the Panda's 57
+      slots per node in nearly all, see :class:`~ffsr_pin.control.adaptation.WeightLaw`);
     * the robust term with :math:`\hat\lambda(0) = 30` N m, a 0.05 rad/s dead zone, :math:`\omega(0) = 0.1`
       and its small-``s`` gain capped per joint at :math:`\min(60\,d_i, 3.3\,K_{d,ii})` [N m s/rad] (50 and 45
       N m s/rad on the paper robot; never beyond the sampled-data bound, ``docs/control-law.md`` "Inertia-aware
@@ -141,34 +142,47 @@ def _sampled_feedback_gains(robot: SpaceRobot, trajectory: Trajectory, horizon: 
     return Kp, Kd
 
 
+def _normalization_metric(d: np.ndarray, inertias: list[np.ndarray]) -> np.ndarray:
+    r""":math:`\beta` ``(n,)`` [-] with :math:`\mathrm{diag}(\beta) \succeq G(t) = D^{1/2}M^{*-1}(q_d(t))D^{1/2}`
+    at every sample of ``inertias`` (``docs/control-law.md``, "Inertia-aware scaling"): the largest column sums
+    :math:`\gamma_j = \max_t d_j\sum_i\lvert(M^{*-1})_{ij}\rvert` of the adaptation loop's matrix :math:`M^{*-1}D`
+    (Gershgorin on its columns: column :math:`j` is what joint :math:`j`'s learned torque does to every joint),
+    scaled by :math:`\max_t\lambda_{max}(\Gamma^{-1/2}G\,\Gamma^{-1/2}) \le 1` so the certificate is tight at the
+    worst sample."""
+    columns = np.max([d * np.abs(np.linalg.inv(M)).sum(axis=0) for M in inertias], axis=0)
+    root = np.sqrt(d / columns)
+    return columns * max(float(np.linalg.eigvalsh(np.outer(root, root) * np.linalg.inv(M))[-1]) for M in inertias)
+
+
 def _inertia_bounds(robot: SpaceRobot | None, inertia_min: Any, trajectory: Trajectory, horizon: float,
-                    Kd: np.ndarray) -> tuple[Any, float, float]:
-    r"""``(d, kappa, kd_rate)``: the joints' inertias :math:`d` [kg m^2] (a number or ``(n,)``), the metric's
-    :math:`\kappa = \max\lambda_{max}(M^{*-1}D)` and :math:`r_{K_d} = \max\lambda_{max}(M^{*-1}K_d)` [1/s]
+                    Kd: np.ndarray) -> tuple[Any, float, Any, float]:
+    r"""``(d, kappa, beta, kd_rate)``: the joints' inertias :math:`d` [kg m^2] (a number or ``(n,)``), the metric's
+    :math:`\kappa = \max\lambda_{max}(M^{*-1}D)`, the weight normalization's per-joint metric :math:`\beta`
+    (:func:`_normalization_metric`; a number or ``(n,)``) and :math:`r_{K_d} = \max\lambda_{max}(M^{*-1}K_d)` [1/s]
     (``docs/control-law.md``, "Inertia-aware scaling").
 
     From the model ``robot`` along the desired path (41 samples over ``[0, horizon]``): :math:`d_i = \min_t
     1/(M^{*-1})_{ii}`, the inertia joint :math:`i` shows with the other joints free (at most :math:`M^*_{ii}`, at
-    least :math:`\lambda_{min}(M^*)`), and :math:`\kappa`, :math:`r_{K_d}` their values along the path (about 2 on
-    the arms tried, whose :math:`M^*` spans four decades). From a stated ``inertia_min`` (no model): :math:`d`
-    as given, :math:`\kappa = 1` (the statement is the metric) and :math:`r_{K_d} = \lambda_{max}(D^{-1/2}K_d
-    D^{-1/2})` (for a number: :math:`\lambda_{max}(K_d)/d`; per joint with a diagonal :math:`K_d`:
-    :math:`\max_i K_{d,ii}/d_i`)."""
+    least :math:`\lambda_{min}(M^*)`), and :math:`\kappa`, :math:`\beta`, :math:`r_{K_d}` their values along the
+    path (about 2 on the arms tried, whose :math:`M^*` spans four decades). From a stated ``inertia_min`` (no
+    model): :math:`d` as given, :math:`\kappa = \beta = 1` (the statement is the metric) and :math:`r_{K_d} =
+    \lambda_{max}(D^{-1/2}K_d D^{-1/2})` (for a number: :math:`\lambda_{max}(K_d)/d`; per joint with a diagonal
+    :math:`K_d`: :math:`\max_i K_{d,ii}/d_i`)."""
     from scipy.linalg import eigh
 
     if inertia_min is not None:
         if np.ndim(inertia_min) == 0:
-            return float(inertia_min), 1.0, float(np.linalg.eigvalsh(Kd)[-1]) / float(inertia_min)
+            return float(inertia_min), 1.0, 1.0, float(np.linalg.eigvalsh(Kd)[-1]) / float(inertia_min)
         d = np.asarray(inertia_min, dtype=float)
         root = 1.0 / np.sqrt(d)
-        return d.copy(), 1.0, float(np.linalg.eigvalsh(Kd * np.outer(root, root))[-1])
+        return d.copy(), 1.0, 1.0, float(np.linalg.eigvalsh(Kd * np.outer(root, root))[-1])
     if robot is None:
         raise ConfigurationError("inertia_min: a model-free preset needs a stated lower bound of M*'s inertias")
     inertias = _path_inertias(robot, trajectory, horizon)
     d = np.min([1.0 / np.diag(np.linalg.inv(M)) for M in inertias], axis=0)
     kappa = max(float(eigh(np.diag(d), M, eigvals_only=True)[-1]) for M in inertias)
     kd_rate = max(float(eigh(Kd, M, eigvals_only=True)[-1]) for M in inertias)
-    return d, kappa, kd_rate
+    return d, kappa, _normalization_metric(d, inertias), kd_rate
 
 
 #: Parameters of the presets' factories beyond the constructor's (see :func:`robust_options`).
@@ -186,9 +200,9 @@ _FACTORY_PARAMETERS: tuple[Parameter, ...] = (
               shapes=((), ("n",)), optional=True, **_POSITIVE),
     Parameter("learning_rate", "number", None, "1/s", "eta = learning_rate x the joints' inertias when eta is none",
               optional=True, **_POSITIVE),
-    Parameter("adaptation_step", "number", None, "", "c: weight_normalization = learning_rate dt^2 / c^2 when "
-              "weight_normalization is none, so the sampled adaptation loop's omega_a dt <= c at any control "
-              "rate", optional=True, **_POSITIVE),
+    Parameter("adaptation_step", "number", None, "", "c: weight_normalization = learning_rate beta dt^2 / c^2 "
+              "per joint when weight_normalization is none, so the sampled adaptation loop's omega_a dt <= c at any "
+              "control rate", optional=True, **_POSITIVE),
 )
 
 
@@ -245,16 +259,18 @@ def _build(scenario: Any, params: dict[str, Any], *, name: str) -> AdaptiveNNRob
     robust_rate = options.pop("robust_gain_rate")
     needs_bounds = (options["eta"] is None and learning_rate is not None) or robust_rate is not None or (
         options["robust_gain_max"] is None and fraction is not None)
-    kappa = 1.0
+    kappa, beta = 1.0, 1.0
     if needs_bounds:
         # Per joint, in the metric of the joints' inertias d (docs/control-law.md, "Inertia-aware scaling"): from the
         # NOMINAL model the controller uses along the path, or from the stated bound (model-free).
-        d, kappa, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
-                                            gain(options["Kd"], n, "Kd"))
+        d, kappa, beta, kd_rate = _inertia_bounds(model, inertia_min, scenario.trajectory, scenario.t_final,
+                                                  gain(options["Kd"], n, "Kd"))
     if options["weight_normalization"] is None:
-        # nu = r kappa dt^2 / c^2 caps omega_a dt at c (WeightLaw; the loop's matrix r |phi|^2 M^-1 D has its largest
-        # eigenvalue r |phi|^2 kappa): one sampled-data margin at every control rate.
-        options["weight_normalization"] = float(learning_rate) * kappa * scenario.dt ** 2 / float(adaptation_step) ** 2
+        # nu_i = r beta_i dt^2 / c^2 caps omega_a dt at c (WeightLaw): the loop's matrix r |phi|^2 M^-1 D N^-1 has
+        # eigenvalues at most c^2 / dt^2 once diag(beta) >= D^1/2 M^-1 D^1/2; per joint, so a light joint weakly
+        # coupled to the heavy ones is not slowed to the coupled mode's kappa. One margin at every control rate.
+        options["weight_normalization"] = (float(learning_rate) * scenario.dt ** 2 / float(adaptation_step) ** 2
+                                           * beta)
     if options["eta"] is None:  # an explicit eta wins over the learning rate
         if learning_rate is None:
             raise ConfigurationError("eta: give eta or learning_rate")
