@@ -73,12 +73,14 @@ def test_each_call_equals_the_python_path() -> None:
         assert squares == pytest.approx(float(np.vdot(reference, reference)), rel=1e-13)
 
 
-@pytest.mark.parametrize("options", [{}, {"theta_modification": "sigma", "modification_gain": 2.0},
+@pytest.mark.parametrize("options", [{}, {"weight_normalization": 2e-4},
+                                     {"theta_modification": "sigma", "modification_gain": 2.0},
                                      {"theta_modification": "e", "modification_gain": 0.5, "theta_max": 0.5}],
-                         ids=["normalized", "sigma", "e, projected"])
+                         ids=["normalized per joint", "one normalization", "sigma", "e, projected"])
 def test_the_compiled_weight_step_equals_the_python_one(options: dict) -> None:
     """``CompiledKronecker.step`` (the whole weight step in C++) against ``WeightLaw.step_kronecker`` on Python
-    features, period after period at random states, for the Panda's normalized law and the modifications."""
+    features, period after period at random states, for the Panda's law (normalized per joint, as the preset does),
+    one normalization for every joint, and the modifications."""
     _, law = _panda_law(network_backend="compiled", **options)
     weight_law, compiled, regressor = law.weight_law, law.compiled_network, law.regressor
     assert compiled.weight_law is weight_law

@@ -62,9 +62,11 @@ class CompiledKronecker:
     def _bind(self, module: Any) -> None:
         native = module.KroneckerNetwork(*self._constants)
         law = self.weight_law
-        native.set_weight_law(np.broadcast_to(np.asarray(law.eta, dtype=float), (len(self._constants[1]),)).copy(),
-                              float(law.normalization), MODIFICATION_CODES[law.modification], float(law.gain),
-                              float(law.theta_max))
+        n = len(self._constants[1])
+        nu = np.asarray(law.normalization, dtype=float)  # a number, or (n,) one per joint
+        native.set_weight_law(np.broadcast_to(np.asarray(law.eta, dtype=float), (n,)).copy(),
+                              np.broadcast_to(nu, (n,)).copy(), nu.ndim == 1, MODIFICATION_CODES[law.modification],
+                              float(law.gain), float(law.theta_max))
         self._native = native
         self.evaluate, self.add_outer, self.step = native.output, native.add_outer, native.step
         self.squared_norm, self.psi, self.slots = native.squared_norm, native.psi, native.slots

@@ -97,8 +97,10 @@ BOOST_PYTHON_MODULE(_ffsr_kernel) {
       .add_property("wide", &KroneckerNetwork::wide, &KroneckerNetwork::set_wide,
                     "the passes over the weights 4 doubles wide (AVX2, where the CPU has it)")
       .def("set_weight_law", &KroneckerNetwork::set_weight_law,
-           (bp::arg("eta"), bp::arg("normalization"), bp::arg("modification"), bp::arg("gain"), bp::arg("theta_max")),
-           "the constants of WeightLaw that step() runs (modification: 0 none, 1 sigma, 2 e)")
+           (bp::arg("eta"), bp::arg("normalization"), bp::arg("per_joint"), bp::arg("modification"), bp::arg("gain"),
+            bp::arg("theta_max")),
+           "the constants of WeightLaw that step() runs (normalization (n,), per_joint: else one number repeated; "
+           "modification: 0 none, 1 sigma, 2 e)")
       .def("step", &KroneckerNetwork::step, (bp::arg("theta"), bp::arg("s"), bp::arg("dt")),
            "WeightLaw.step_kronecker in place on the last output's features; returns |theta|_F after the projection")
       .def("squared_norm", &KroneckerNetwork::squared_norm, "|phi|^2 = |psi|^2 |u|^2 of the last output")

@@ -159,12 +159,21 @@ class KroneckerNetwork {
     return rank_one(weights_of(theta, true), vector_of(a_checked, n_));
   }
 
-  // The constants of the weight law that step() runs (WeightLaw): eta (n,), the normalization nu, the modification
-  // (0 none, 1 sigma, 2 e) and its gain, the projection radius theta_max (inf: none).
-  void set_weight_law(const CRef& eta, double normalization, int modification, double gain, double theta_max) {
-    require(eta.size() == n_ && modification >= 0 && modification <= 2, "set_weight_law: eta (n,), modification 0-2");
+  // The constants of the weight law that step() runs (WeightLaw): eta (n,), the normalization nu (n,) and whether
+  // it is one per joint (else one number, repeated), the modification (0 none, 1 sigma, 2 e) and its gain, the
+  // projection radius theta_max (inf: none).
+  void set_weight_law(const CRef& eta, const CRef& normalization, bool per_joint, int modification, double gain,
+                      double theta_max) {
+    require(eta.size() == n_ && normalization.size() == n_ && modification >= 0 && modification <= 2,
+            "set_weight_law: eta (n,), normalization (n,), modification 0-2");
     eta_ = eta;
     normalization_ = normalization;
+    per_joint_ = per_joint;
+    nu_min_ = normalization.minCoeff();
+    nu_max_ = normalization.maxCoeff();
+    eta_over_nu_.resize(n_);  // WeightLaw's eta / nu (inf where nu = 0)
+    for (Eigen::Index i = 0; i < n_; ++i)
+      eta_over_nu_[i] = normalization[i] > 0.0 ? eta[i] / normalization[i] : std::numeric_limits<double>::infinity();
     modification_ = modification;
     gain_ = gain;
     theta_max_ = theta_max;
@@ -178,8 +187,7 @@ class KroneckerNetwork {
     const bp::object s_checked = checked_array(s, "s", {n});
     const auto s_w = vector_of(s_checked, n);
     double* weights = weights_of(theta, true);
-    gains_ = eta_;
-    if (normalization_ != 0.0) gains_ /= std::max(1.0, normalization_ * squared_norm());
+    normalized_gains();
     if (modification_ == 1) {
       Eigen::Map<Vector>(weights, n * F) *= 1.0 - dt * gain_;
     } else if (modification_ == 2) {
@@ -194,6 +202,21 @@ class KroneckerNetwork {
       size = theta_max_;
     }
     return size;
+  }
+
+  // gains_ = eta / max(1, nu |phi|^2) per joint, in WeightLaw.step_kronecker's operations (one nu: one division;
+  // per joint: eta / nu / |phi|^2 where every joint is normalized, the smaller of the two where some are).
+  void normalized_gains() {
+    gains_ = eta_;
+    if (nu_max_ == 0.0) return;
+    const double power = squared_norm();
+    if (!per_joint_) {
+      gains_ /= std::max(1.0, normalization_[0] * power);
+    } else if (nu_min_ * power > 1.0) {
+      gains_ = eta_over_nu_ / power;
+    } else if (nu_max_ * power > 1.0) {
+      gains_ = eta_.cwiseMin(eta_over_nu_ / power);
+    }
   }
 
   // |phi|^2 = |psi|^2 |u|^2 of the last output (KroneckerFeatures.squared_norm).
@@ -264,7 +287,9 @@ class KroneckerNetwork {
   const Eigen::Index n_, nodes_;
   Vector psi_, slots_, x_, w_, rows_, factors_, eta_, gains_;
   bool wide_ = false;
-  double normalization_ = 0.0, gain_ = 0.0, theta_max_ = 0.0;
+  Vector normalization_, eta_over_nu_;
+  bool per_joint_ = false;
+  double nu_min_ = 0.0, nu_max_ = 0.0, gain_ = 0.0, theta_max_ = 0.0;
   int modification_ = 0;
 };
 
