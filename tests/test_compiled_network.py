@@ -195,6 +195,26 @@ def test_auto_takes_the_compiled_network_where_the_kernel_is(monkeypatch: pytest
     assert scenario.controller("robust").paths() == {"network": "python", "network_reason": "FFSR_PIN_KERNEL=off"}
 
 
+def test_without_the_kernel_auto_says_why_and_compiled_refuses(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the kernel cannot be loaded, ``auto`` runs NumPy and its paths say why; ``compiled`` (and ``auto`` under
+    FFSR_PIN_KERNEL=require) raises KernelUnavailableError naming the reason: never a silent fall-back."""
+    def unavailable() -> None:
+        raise KernelUnavailableError("no compiler here (test)")
+
+    monkeypatch.setattr(kernel_build, "load_module", unavailable)
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "auto")
+    scenario = scenarios.paper_two_link()
+    law = scenario.controller("robust", network_backend="auto")
+    assert law.compiled_network is None
+    assert law.paths() == {"network": "python",
+                           "network_reason": "the compiled kernel is unavailable: no compiler here (test)"}
+    with pytest.raises(KernelUnavailableError, match="network_backend='compiled'.*no compiler here"):
+        scenario.controller("robust", network_backend="compiled")
+    monkeypatch.setenv("FFSR_PIN_KERNEL", "require")
+    with pytest.raises(KernelUnavailableError, match="FFSR_PIN_KERNEL=require.*no compiler here"):
+        scenario.controller("robust")
+
+
 def test_copies_and_pickles_get_their_own_compiled_network() -> None:
     """A deep copy or a pickle (a campaign's worker) builds its own C++ object from the same constants: it runs
     and computes what the original computes."""
